@@ -1,0 +1,51 @@
+"""ament_python package zeppelin_swarm (also a plain pip package for machines without ROS 2)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'zeppelin_swarm'
+
+NODES = ['leader', 'follower', 'plant', 'planner', 'bridge']
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/scenarios', glob('config/scenarios/*.yaml')),
+        # The DDS backend derives its types from these .msg files (the only definition).
+        ('share/' + package_name + '/msg_defs/msg', glob('msg_defs/msg/*.msg')),
+    ],
+    python_requires='>=3.10',
+    install_requires=[
+        'setuptools',
+        'numpy>=1.26',
+        'scipy>=1.11',
+        'pyyaml>=6.0',
+        'matplotlib>=3.8',
+        'cyclonedds==11.0.1',
+        'ruckig>=0.12',
+        'cvxpy>=1.5',
+        'clarabel>=0.9',
+        'osqp>=0.6.5',
+        'pymavlink>=2.4.40',
+        'cflib>=0.1.25',
+        'mcap>=1.1',
+        'mcap-ros2-support>=0.5',
+    ],
+    extras_require={'test': ['pytest>=8', 'pytest-timeout>=2.2']},
+    zip_safe=True,
+    maintainer='zeppelin_swarm developers',
+    maintainer_email='dev@zeppelin-swarm.invalid',
+    description='Multi-UAV formation flight with semi-global output consensus under '
+                'position- and rate-limited actuators.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'zeppelin-swarm = zeppelin_swarm.cli:main',
+        ] + [f'{n} = zeppelin_swarm.nodes.{n}:main' for n in NODES],
+    },
+)

@@ -1,0 +1,75 @@
+"""``zeppelin-swarm bench NAME``: benchmarks that print one JSON object each.
+
+Every result has at least ``name, unit, n, median, p95, p99, max`` (DESIGN.md) and a ``machine``
+block. Benchmarks live beside the code they measure and are registered here as
+``'module:function'``; the function takes parsed options and returns the result dict
+(use :func:`summarize`).
+"""
+import argparse
+import json
+import os
+import platform
+import sys
+
+import numpy as np
+
+__all__ = ['BENCHES', 'summarize', 'machine', 'main']
+
+BENCHES = {
+    'follower-tick': 'zeppelin_swarm.bench.core:follower_tick',
+    'simulate': 'zeppelin_swarm.bench.core:simulate',
+    'dds-latency': 'zeppelin_swarm.bench.middleware:dds_latency',
+    'control-loop': 'zeppelin_swarm.bench.middleware:control_loop',
+    'navigation-function': 'zeppelin_swarm.bench.planning:navigation_function',
+    'iris': 'zeppelin_swarm.bench.planning:iris',
+    'planner-cycle': 'zeppelin_swarm.bench.planning:planner_cycle',
+    'mission': 'zeppelin_swarm.bench.planning:mission',
+    'swarm': 'zeppelin_swarm.bench.swarm:swarm',
+    'bridge': 'zeppelin_swarm.bench.vehicle:bridge',
+}
+
+
+def summarize(name, unit, samples, **extra):
+    """The common result record for ``samples`` (a sequence of numbers in ``unit``)."""
+    x = np.asarray(samples, dtype=float)
+    if x.size == 0:
+        stats = dict(n=0, median=None, p95=None, p99=None, max=None)
+    else:
+        stats = dict(n=int(x.size), median=float(np.median(x)), p95=float(np.percentile(x, 95)),
+                     p99=float(np.percentile(x, 99)), max=float(x.max()))
+    return dict(name=name, unit=unit, **stats, **extra)
+
+
+def machine():
+    """What the benchmark ran on (goes in the README table beside the figures)."""
+    model = ''
+    try:
+        with open('/proc/cpuinfo') as f:
+            model = next((ln.split(':', 1)[1].strip() for ln in f if ln.startswith('model name')), '')
+    except OSError:
+        pass
+    return dict(cpu=model or platform.processor(), cores=os.cpu_count(),
+                python=platform.python_version(), system=platform.platform())
+
+
+def main(argv):
+    parser = argparse.ArgumentParser(prog='zeppelin-swarm bench', description=__doc__.split('\n')[0])
+    parser.add_argument('name', nargs='?', help='benchmark to run (see --list)')
+    parser.add_argument('--list', action='store_true', help='name every benchmark and exit')
+    parser.add_argument('--json', action='store_true',
+                        help='accepted for symmetry; the output is always JSON')
+    parser.add_argument('--quick', action='store_true',
+                        help='fewer repetitions (used by the tests to check the command works)')
+    opts = parser.parse_args(argv)
+    if opts.list or not opts.name:
+        print('\n'.join(BENCHES))
+        return 0 if opts.list else 2
+    if opts.name not in BENCHES:
+        print(f'zeppelin-swarm bench: unknown benchmark {opts.name!r}; one of: '
+              + ', '.join(BENCHES), file=sys.stderr)
+        return 2
+    from ..cli import load
+    result = load(BENCHES[opts.name])(opts)
+    result['machine'] = machine()
+    print(json.dumps(result))
+    return 0

@@ -1,0 +1,65 @@
+"""The ``zeppelin-swarm`` command: one sub-command per job, each in the module that owns it.
+
+Sub-commands are imported lazily so that ``zeppelin-swarm simulate`` never loads DDS and
+``zeppelin-swarm topic`` never loads cvxpy. Each entry is ``'module:function'``; the function
+takes the remaining argv and returns an exit status.
+"""
+import importlib
+import sys
+
+from .errors import ZeppelinError
+
+__all__ = ['main', 'COMMANDS']
+
+COMMANDS = {
+    'simulate': ('zeppelin_swarm.sim.consensus_cli:simulate_main',
+                 'run a kind: consensus scenario in-process (Sections 2-3)'),
+    'tune': ('zeppelin_swarm.sim.consensus_cli:tune_main',
+             'choose epsilon for a consensus scenario and print the search'),
+    'mission': ('zeppelin_swarm.sim.mission_cli:mission_main',
+                'fly a kind: mission scenario in one process (Section 4)'),
+    'region': ('zeppelin_swarm.sim.mission_cli:region_main',
+               'compute one IRIS region of a mission map from a seed point'),
+    'topic': ('zeppelin_swarm.ros.topic_cli:main',
+              'list, echo and measure topics over DDS without ROS 2'),
+    'record': ('zeppelin_swarm.sim.recording:record_main',
+               'record topics to an MCAP file'),
+    'plot': ('zeppelin_swarm.sim.recording:plot_main',
+             'draw a mission recording (MCAP)'),
+    'bench': ('zeppelin_swarm.bench:main', 'run a benchmark and print JSON'),
+}
+
+
+def _usage():
+    lines = ['usage: zeppelin-swarm COMMAND [ARGS...]', '', 'commands:']
+    lines += [f'  {name:<10} {help_}' for name, (_, help_) in COMMANDS.items()]
+    lines += ['', "'zeppelin-swarm COMMAND --help' describes one command."]
+    return '\n'.join(lines)
+
+
+def load(target):
+    """Import ``'module:function'`` and return the function."""
+    module_name, func_name = target.split(':')
+    return getattr(importlib.import_module(module_name), func_name)
+
+
+def main(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ('-h', '--help'):
+        print(_usage())
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f'zeppelin-swarm: unknown command {name!r}\n\n{_usage()}', file=sys.stderr)
+        return 2
+    try:
+        return int(load(COMMANDS[name][0])(rest) or 0)
+    except ZeppelinError as exc:
+        print(f'zeppelin-swarm {name}: error: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Thin nodes: read cached inputs, call a core stepper, publish."""

@@ -1,0 +1,1 @@
+"""Formation planning (Section 4): navigation function, primitives, PSO, IRIS, formations. Pure."""

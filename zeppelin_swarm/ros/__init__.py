@@ -1,0 +1,1 @@
+"""Node API with two backends (rclpy, bare Cyclone DDS with ROS 2 wire conventions)."""
