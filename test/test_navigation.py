@@ -1,0 +1,142 @@
+"""Navigation function (Algorithm 1) and the mission map it is computed on."""
+import heapq
+import itertools
+
+import numpy as np
+import pytest
+
+from zeppelin_swarm.planning.navigation import NavigationFunction, neighbour_offsets
+from zeppelin_swarm.planning.world import World, box_vertices
+
+
+def _random_world(rng, dim, n_obs=6):
+    hi = np.array([3.0, 2.5, 1.5][:dim])
+    obstacles = []
+    for _ in range(n_obs):
+        lo = rng.uniform(0, hi - 0.4)
+        obstacles.append(box_vertices(lo, lo + rng.uniform(0.1, 0.6, dim)))
+    return World(np.zeros(dim), hi, obstacles)
+
+
+def _octile(cells, target):
+    """Shortest 8/26-connected path length on an empty grid (cells of unit size)."""
+    d = np.sort(np.abs(cells - target), axis=1)[:, ::-1]
+    out = d[:, 0] - d[:, 1] + np.sqrt(2) * d[:, 1]
+    if d.shape[1] == 3:
+        out = (d[:, 0] - d[:, 1]) + np.sqrt(2) * (d[:, 1] - d[:, 2]) + np.sqrt(3) * d[:, 2]
+    return out
+
+
+@pytest.mark.parametrize('dim', [2, 3])
+def test_equals_shortest_path_without_obstacle_cost(dim):
+    shape = (30, 20, 10)[:dim]
+    res = 0.1
+    nf = NavigationFunction(np.zeros(shape, bool), res, np.zeros(dim), obs_weight=0.0)
+    nf.set_target((np.array([4, 7, 3][:dim]) + 0.5) * res)
+    cells = np.indices(shape).reshape(dim, -1).T
+    np.testing.assert_allclose(nf.values.ravel(), res * _octile(cells, [4, 7, 3][:dim]),
+                               rtol=1e-12, atol=1e-12)
+
+
+def _reference_dijkstra(nf):
+    """Algorithm 1 written out literally with a heap (independent of csgraph)."""
+    dist = np.full(nf.shape, np.inf)
+    tgt = nf._target_cell
+    dist[tgt] = nf.obs_cost[tgt]
+    heap, offs = [(dist[tgt], tgt)], neighbour_offsets(len(nf.shape))
+    done = np.zeros(nf.shape, bool)
+    while heap:
+        d, u = heapq.heappop(heap)
+        if done[u]:
+            continue
+        done[u] = True
+        for off in offs:
+            v = tuple(np.add(u, off))
+            if not all(0 <= c < n for c, n in zip(v, nf.shape)) or nf.blocked[v]:
+                continue
+            cur = d + np.linalg.norm(off) * nf.resolution + nf.obs_cost[v]
+            if cur < dist[v]:
+                dist[v] = cur
+                heapq.heappush(heap, (cur, v))
+    return dist
+
+
+def test_matches_literal_algorithm_1_with_obstacles():
+    rng = np.random.default_rng(3)
+    world = _random_world(rng, 2)
+    res = 0.1
+    nf = NavigationFunction(world.rasterise(res), res, world.lo, [2.85, 2.35], inflate=0.1)
+    np.testing.assert_allclose(nf.values, _reference_dijkstra(nf), rtol=1e-12)
+
+
+@pytest.mark.parametrize('dim,seed', [(2, 0), (2, 1), (3, 2)])
+def test_no_local_minimum(dim, seed):
+    """From every finite cell a strictly lower neighbour exists, so descent reaches the target."""
+    rng = np.random.default_rng(seed)
+    world = _random_world(rng, dim, n_obs=8 if dim == 2 else 5)
+    res = 0.05 if dim == 2 else 0.1
+    nf = NavigationFunction(world.rasterise(res), res, world.lo, inflate=0.1)
+    free_centres = world.cell_centres(res)[~nf.blocked]
+    nf.set_target(free_centres[rng.integers(len(free_centres))])
+    finite = np.argwhere(np.isfinite(nf.values))
+    assert len(finite) > 0.3 * nf.values.size
+    offs = neighbour_offsets(dim)
+    best = np.min([nf.cell_values(finite + o) for o in offs], axis=0)
+    own = nf.values[tuple(finite.T)]
+    not_target = np.any(finite != np.array(nf._target_cell), axis=1)
+    assert np.all(best[not_target] < own[not_target])
+    for cell in finite[rng.choice(len(finite), 10)]:
+        path = nf.descend(world.lo + (cell + 0.5) * res)
+        assert tuple(path[-1]) == nf._target_cell
+
+
+def test_blocked_unreachable_and_inflation():
+    world = World([0, 0], [3, 2], [box_vertices([1.0, 0.0], [1.2, 2.0])])   # wall cuts the area
+    res = 0.05
+    nf = NavigationFunction(world.rasterise(res), res, world.lo, [2.5, 1.0], inflate=0.1)
+    assert np.isinf(nf.value([[0.5, 1.0]]))[0]                    # other side of the wall
+    assert np.isfinite(nf.value([[2.0, 1.0]]))[0]
+    centres = world.cell_centres(res)
+    assert np.all(world.clearance(centres[~nf.blocked]) >= 0.1)
+    assert np.isinf(nf.value([[1.25, 1.0]]))[0]                   # within the agent radius
+
+
+def test_recomputes_only_on_change():
+    world = _random_world(np.random.default_rng(5), 2)
+    grid = world.rasterise(0.1)
+    nf = NavigationFunction(grid, 0.1, world.lo, [0.05, 0.05])
+    assert not nf.set_target([0.06, 0.07])                       # same cell
+    assert nf.set_target([1.55, 0.05]) or np.all(np.isinf(nf.values))
+    assert not nf.set_map(grid.copy())
+    grid2 = grid.copy()
+    grid2[0, -1] = True
+    assert nf.set_map(grid2)
+
+
+def test_continuous_value_and_gradient_point_downhill():
+    nf = NavigationFunction(np.zeros((40, 40), bool), 0.1, [0, 0], [3.55, 3.55], obs_weight=0.0)
+    p = np.array([[1.0, 1.2], [2.0, 0.3]])
+    v = nf.value(p)
+    g = nf.gradient(p)
+    assert np.all(np.isfinite(v))
+    step = p - 0.05 * g / np.linalg.norm(g, axis=1, keepdims=True)
+    assert np.all(nf.value(step) < v)
+    assert np.isinf(nf.value([[-1.0, 1.0]]))[0]                   # outside the grid
+
+
+def test_world_clearance_matches_dense_sampling():
+    rng = np.random.default_rng(7)
+    tri = World([0, 0], [4, 4], [[[1.0, 1.0], [3.0, 1.5], [1.5, 3.0]]])
+    pts = rng.uniform(0, 4, (200, 2))
+    edge = np.concatenate([np.linspace(a, b, 2001) for a, b in
+                           zip(tri.obstacles[0].vertices, np.roll(tri.obstacles[0].vertices, -1, 0))])
+    dense = np.min(np.linalg.norm(pts[:, None] - edge[None], axis=2), axis=1)
+    c = tri.clearance(pts)
+    np.testing.assert_allclose(np.abs(c), dense, atol=2e-3)
+    inside = tri.in_obstacle(pts)
+    assert np.all((c < 0) == inside)
+    box3 = World([0, 0, 0], [2, 2, 2], [box_vertices([0.5, 0.5, 0.5], [1, 1, 1])])
+    np.testing.assert_allclose(box3.clearance([[0, 0, 0], [0.75, 0.75, 0.6]]),
+                               [np.sqrt(3 * 0.25), -0.1])
+    assert set(map(tuple, itertools.product((0.5, 1.0), repeat=3))) == set(
+        map(tuple, box3.obstacles[0].vertices))

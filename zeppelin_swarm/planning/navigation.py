@@ -1,0 +1,220 @@
+"""Navigation function, Algorithm 1: Dijkstra from the target with an obstacle cost from the EDT.
+
+The grid graph links every free cell to its 8 (2-D) or 26 (3-D) neighbours; the edge u -> v
+costs ``length(u, v) + obsCost(v)`` as in Algorithm 1, line 11, and the target starts at
+``obsCost(target)`` (line 5). ``obsCost`` comes from the Euclidean distance transform of the
+occupancy grid (:func:`scipy.ndimage.distance_transform_edt`), the search is
+:func:`scipy.sparse.csgraph.dijkstra`. Cells closer to an obstacle than the agent radius are
+blocked; cells that cannot reach the target are ``inf``. A navigation function has no local
+minimum: from every finite cell a neighbour with a smaller value leads to the target.
+"""
+import itertools
+
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+__all__ = ['NavigationFunction', 'neighbour_offsets']
+
+
+def neighbour_offsets(dimension, connectivity=None):
+    """Integer neighbour offsets ``(m, D)``: all ``3**D - 1`` (default) or the ``2 D`` axis ones."""
+    offs = np.array([o for o in itertools.product((-1, 0, 1), repeat=dimension) if any(o)])
+    if connectivity is None or connectivity == len(offs):
+        return offs
+    if connectivity == 2 * dimension:
+        return offs[np.abs(offs).sum(axis=1) == 1]
+    raise ValueError(f'connectivity must be {2 * dimension} or {len(offs)}, got {connectivity}')
+
+
+class NavigationFunction:
+    """Navigation function of Algorithm 1 on an occupancy grid.
+
+    Parameters
+    ----------
+    grid_map : array_like of bool, (nx, ny) or (nx, ny, nz)
+        True where a cell is occupied; cell ``i`` has centre ``origin + (i + 0.5) * resolution``
+        (the raster of :meth:`zeppelin_swarm.planning.world.World.rasterise`).
+    resolution : float
+        Cell edge (m).
+    origin : array_like, (D,)
+        World position of the grid corner (m, ENU).
+    target : array_like, (D,), optional
+        Goal position (m); :meth:`set_target` may give it later.
+    inflate : float
+        Agent radius (m): cells whose centre is closer than ``inflate + resolution / 2`` to an
+        occupied cell centre are blocked.
+    obs_weight : float
+        ``obsCost(v) = obs_weight * resolution * max(0, 1 - c(v) / obs_range)`` with ``c(v)``
+        the clearance of cell ``v`` beyond the inflation (m): a path hugging an obstacle costs
+        ``1 + obs_weight`` per metre. 0 gives the plain shortest path.
+    obs_range : float
+        Clearance (m) beyond which ``obsCost`` is zero.
+    connectivity : int, optional
+        8 or 4 in 2-D, 26 or 6 in 3-D (default 8 / 26).
+
+    Attributes
+    ----------
+    values : ndarray, grid shape
+        NF per cell (m-equivalent), ``inf`` where blocked or unreachable.
+    blocked : ndarray of bool, grid shape
+        The inflated occupancy.
+    """
+
+    def __init__(self, grid_map, resolution, origin, target=None, inflate=0.0, obs_weight=2.0,
+                 obs_range=0.5, connectivity=None):
+        self.resolution = float(resolution)
+        self.origin = np.asarray(origin, float)
+        self.inflate, self.obs_weight, self.obs_range = float(inflate), float(obs_weight), float(obs_range)
+        self.connectivity = connectivity
+        self.target = None
+        self.values = None
+        self._target_cell = None
+        self.set_map(grid_map)
+        if target is not None:
+            self.set_target(target)
+
+    # -- construction ------------------------------------------------------------------------
+    @property
+    def shape(self):
+        return self.blocked.shape
+
+    def set_map(self, grid_map):
+        """Replace the occupancy grid; rebuilds the graph and, when a target is set, the NF.
+
+        Returns False (and does nothing) when the grid is unchanged.
+        """
+        grid = np.asarray(grid_map, bool)
+        if getattr(self, 'grid_map', None) is not None and np.array_equal(grid, self.grid_map):
+            return False
+        if grid.ndim != self.origin.size:
+            raise ValueError(f'grid_map has {grid.ndim} axes but origin has {self.origin.size}')
+        self.grid_map = grid.copy()
+        clear = (distance_transform_edt(~grid) * self.resolution if grid.any()
+                 else np.full(grid.shape, np.inf))
+        # Centre-to-centre distances exceed the distance to the obstacle surface by up to half a
+        # cell, so the inflation adds that half cell.
+        margin = self.inflate + 0.5 * self.resolution if self.inflate > 0 else 0.0
+        self.blocked = (clear < margin) | grid
+        extra = np.clip(clear - margin, 0.0, None)
+        self.obs_cost = (self.obs_weight * self.resolution
+                         * np.clip(1.0 - extra / self.obs_range, 0.0, None))
+        self._graph = self._build_graph()
+        if self.target is not None:
+            target, self.target = self.target, None
+            self._target_cell = None
+            self.set_target(target)
+        return True
+
+    def _build_graph(self):
+        """Sparse digraph with w(u -> v) = |u - v| + obsCost(v) between free cells.
+
+        Nodes are the cells of the grid padded by one blocked cell on every side (so no
+        bounds test is needed); built directly in CSR form, rows in increasing neighbour order.
+        """
+        free = np.pad(~self.blocked, 1, constant_values=False)
+        cost = np.pad(self.obs_cost, 1).ravel()
+        offs = neighbour_offsets(free.ndim, self.connectivity)        # lexicographic order
+        strides = np.array(free.strides) // free.itemsize
+        rows = np.flatnonzero(free).astype(np.int32)
+        nbr = rows[:, None] + (offs @ strides).astype(np.int32)       # (F, m)
+        ok = free.ravel()[nbr]
+        cols = nbr[ok]
+        length = np.linalg.norm(offs, axis=1) * self.resolution
+        data = np.broadcast_to(length, nbr.shape)[ok] + cost[cols]
+        counts = np.zeros(free.size, np.int64)
+        counts[rows] = ok.sum(axis=1)
+        indptr = np.concatenate([[0], np.cumsum(counts)])
+        self._padded_shape = free.shape
+        return csr_matrix((data, cols, indptr), shape=(free.size, free.size))
+
+    def cell_of(self, points):
+        """Integer cell indices ``(n, D)`` of ``points`` (n, D); may fall outside the grid."""
+        p = np.atleast_2d(np.asarray(points, float))
+        return np.floor((p - self.origin) / self.resolution).astype(int)
+
+    def set_target(self, target):
+        """Set the goal (m) and run Algorithm 1; returns False when its cell is unchanged."""
+        target = np.asarray(target, float)
+        cell = tuple(self.cell_of(target)[0])
+        if self._target_cell == cell and self.values is not None:
+            self.target = target
+            return False
+        self.target, self._target_cell = target, cell
+        values = np.full(self.shape, np.inf)
+        inside = all(0 <= c < n for c, n in zip(cell, self.shape))
+        if inside and not self.blocked[cell]:
+            src = np.ravel_multi_index(tuple(c + 1 for c in cell), self._padded_shape)
+            # Dijkstra runs from the target along u -> v, so the distance to v is NF(v) of
+            # Algorithm 1 (line 11 adds obsCost of the cell entered; line 5 starts the target).
+            dist = dijkstra(self._graph, directed=True, indices=src, min_only=True)
+            inner = (slice(1, -1),) * len(self.shape)
+            values = dist.reshape(self._padded_shape)[inner] + self.obs_cost[cell]
+        self.values = values
+        return True
+
+    # -- lookups -----------------------------------------------------------------------------
+    def cell_values(self, cells):
+        """NF at integer ``cells`` (n, D); ``inf`` outside the grid."""
+        cells = np.atleast_2d(cells)
+        inside = np.all((cells >= 0) & (cells < np.array(self.shape)), axis=1)
+        out = np.full(len(cells), np.inf)
+        out[inside] = self.values[tuple(cells[inside].T)]
+        return out
+
+    def value(self, points):
+        """NF at continuous ``points`` (n, D), multilinear between cell centres.
+
+        Where a surrounding cell is ``inf`` the value of the cell holding the point is used;
+        ``inf`` outside the grid, in blocked cells or where the target cannot be reached.
+        """
+        p = np.atleast_2d(np.asarray(points, float))
+        f = (p - self.origin) / self.resolution - 0.5
+        base = np.floor(f).astype(int)
+        frac = f - base
+        dim = p.shape[1]
+        total = np.zeros(len(p))
+        for corner in itertools.product((0, 1), repeat=dim):
+            c = np.array(corner)
+            cells = np.clip(base + c, 0, np.array(self.shape) - 1)
+            weight = np.prod(np.where(c, frac, 1.0 - frac), axis=1)
+            v = self.values[tuple(cells.T)]
+            with np.errstate(invalid='ignore'):
+                total += np.where(weight > 0, weight * v, 0.0)
+        own = self.cell_values(self.cell_of(p))
+        return np.where(np.isfinite(total) & np.isfinite(own), total, own)
+
+    def gradient(self, points):
+        """Central-difference gradient of :meth:`value` (n, D), zero where the NF is not finite."""
+        p = np.atleast_2d(np.asarray(points, float))
+        h = 0.5 * self.resolution
+        grad = np.zeros_like(p)
+        for k in range(p.shape[1]):
+            step = np.zeros(p.shape[1])
+            step[k] = h
+            with np.errstate(invalid='ignore'):
+                grad[:, k] = (self.value(p + step) - self.value(p - step)) / (2 * h)
+        grad[~np.isfinite(grad)] = 0.0
+        return grad
+
+    def descend(self, start, max_steps=None):
+        """Cells visited by steepest descent over neighbours from ``start`` (m) to the target.
+
+        Returns the path as cell indices ``(m, D)``; it stops at the target or where no
+        neighbour is lower (which a navigation function never has).
+        """
+        cell = self.cell_of(start)[0]
+        offs = neighbour_offsets(len(self.shape), self.connectivity)
+        path = [cell]
+        for _ in range(max_steps or self.blocked.size):
+            if tuple(cell) == self._target_cell:
+                break
+            nbr = cell + offs
+            vals = self.cell_values(nbr)
+            k = int(np.argmin(vals))
+            if not vals[k] < self.cell_values(cell[None])[0]:
+                break
+            cell = nbr[k]
+            path.append(cell)
+        return np.array(path)
