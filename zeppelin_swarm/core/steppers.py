@@ -1,0 +1,344 @@
+"""Fixed-step steppers for observer (5), law (6) and the saturated follower (2).
+
+Each comes twice, built from the same precomputed matrices: a per-follower stepper (what one
+follower node runs) and a stacked one over all followers (what the simulator runs). The
+formulas live once, in :func:`observer_transition`, :func:`law_gains` and
+:func:`plant_transition`.
+
+Discretisation (fixed step ``dt``)
+----------------------------------
+* Observer (5): follower i's own dynamics ``S - mu d_i I`` (``d_i`` its in-degree) are
+  discretised exactly; the neighbour estimates and the leader state are held over the step.
+* Leader (1) and latency compensation: ``e^{S tau}`` exactly.
+* Follower (2): the command ``u`` is held over the step (a digital controller), so the actuator
+  state ramps exactly, ``s+ = s + dt sigma_r(u)``; ``sigma_p(s)`` is interpolated linearly over
+  the step (exact unless it reaches the limit inside the step) and ``W w`` follows ``e^{S t}``
+  exactly.
+"""
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+__all__ = ['sigma_p', 'sigma_r', 'propagate', 'observer_transition', 'law_gains',
+           'plant_transition', 'dynamics', 'Observer', 'StackedObserver', 'ConsensusLaw',
+           'StackedLaw', 'Actuator', 'Plant', 'StackedPlant', 'hold_command']
+
+
+def sigma_p(s, p):
+    """Position saturation of (2): ``sgn(s) min(|s|, p)`` per channel (``p`` scalar or (q,))."""
+    return np.clip(s, -p, p)
+
+
+def sigma_r(u, r):
+    """Rate saturation of (2): ``sgn(u) min(|u|, r)`` per channel."""
+    return np.clip(u, -r, r)
+
+
+def propagate(S, eta, tau):
+    """Leader state ``tau`` seconds later by (1): ``e^{S tau} eta`` (tau may be negative).
+
+    Used for latency compensation: an estimate stamped ``t`` is brought to ``t + tau``.
+    ``eta`` may be (s,) or (..., s).
+    """
+    return np.asarray(eta, float) @ sla.expm(np.asarray(S, float) * float(tau)).T
+
+
+def observer_transition(S, mu, degree, dt):
+    """One step of observer (5) for a follower that hears ``degree`` nodes.
+
+    Writing (5) as ``d eta_i/dt = (S - mu d_i I) eta_i + mu v_i`` with the neighbour sum
+    ``v_i = sum_j a_ij eta_j + a_i0 w`` held over the step:
+    ``eta_i+ = Phi eta_i + Psi v_i``, ``Phi = e^{-mu d_i dt} e^{S dt}``,
+    ``Psi = mu int_0^dt e^{(S - mu d_i I) t} dt``.
+
+    Returns
+    -------
+    Phi, Psi : (s, s) arrays
+    """
+    S = np.asarray(S, float)
+    s = S.shape[0]
+    M = np.zeros((2 * s, 2 * s))
+    M[:s, :s] = S - mu * degree * np.eye(s)
+    M[:s, s:] = mu * np.eye(s)
+    E = sla.expm(M * dt)
+    return E[:s, :s], E[:s, s:]
+
+
+def law_gains(design):
+    """Gains of law (6) written as ``u = -Kx x - s / eps^2 + Keta eta``.
+
+    ``Kx = B^T P / eps^2`` and ``Keta = (B^T P Pi + Gamma) / eps^2 + Gamma S``.
+
+    Returns
+    -------
+    Kx : (q, n), Keta : (q, s), ks : float (``1 / eps^2``)
+    """
+    ks = 1.0 / design.eps ** 2
+    BtP = design.B.T @ design.P
+    Kx = ks * BtP
+    Keta = ks * (BtP @ design.Pi + design.Gamma) + design.Gamma @ design.S
+    return Kx, Keta, ks
+
+
+def plant_transition(A, B, W, S, dt):
+    """Exact step of ``dx/dt = A x + B v(t) + W w(t)`` with ``v`` linear over the step.
+
+    With ``v(t) = v0 + t rho`` and ``w(t) = e^{S t} w0``:
+    ``x+ = Ad x + G0 v0 + G1 rho + Gw w0`` (one matrix exponential of the augmented system).
+
+    Returns
+    -------
+    Ad (n, n), G0 (n, q), G1 (n, q), Gw (n, s)
+    """
+    A, B, W, S = (np.atleast_2d(np.asarray(m, float)) for m in (A, B, W, S))
+    n, q, s = A.shape[0], B.shape[1], S.shape[0]
+    k = n + 2 * q + s
+    M = np.zeros((k, k))
+    M[:n, :n] = A
+    M[:n, n:n + q] = B
+    M[:n, n + 2 * q:] = W
+    M[n:n + q, n + q:n + 2 * q] = np.eye(q)
+    M[n + 2 * q:, n + 2 * q:] = S
+    E = sla.expm(M * dt)
+    return E[:n, :n], E[:n, n:n + q], E[:n, n + q:n + 2 * q], E[:n, n + 2 * q:]
+
+
+def dynamics(t, state, u, params):
+    """Continuous-time follower (2) in the python-control shape.
+
+    ``state = [x, s, w]`` (n + q + s), ``params`` a :class:`~zeppelin_swarm.core.lowgain.
+    FollowerDesign`; returns ``[A x + B sigma_p(s) + W w, sigma_r(u), S w]``.
+    """
+    d = params
+    n, q = d.n, d.q
+    x, s, w = state[:n], state[n:n + q], state[n + q:]
+    return np.concatenate([d.A @ x + d.B @ sigma_p(s, d.p) + d.W @ w, sigma_r(u, d.r), d.S @ w])
+
+
+# -- observer (5) ------------------------------------------------------------------------------
+class Observer:
+    """Observer (5) of one follower at a fixed ``dt``.
+
+    The in-degree is taken at each step from the inputs present (a neighbour whose estimate is
+    stale is simply left out), and its transition is computed once per degree and cached.
+
+    Parameters
+    ----------
+    S : (s, s) array
+        Leader matrix of (1).
+    mu : float
+        Coupling gain of (5).
+    dt : float
+        Step, s.
+    """
+
+    def __init__(self, S, mu, dt):
+        self.S = np.asarray(S, float)
+        self.mu, self.dt = float(mu), float(dt)
+        self._cache = {}
+        self.E = self.transition(0)[0]           # e^{S dt}, the prediction with no neighbour
+
+    def transition(self, degree):
+        """(Phi, Psi) of :func:`observer_transition` for ``degree`` inputs (cached)."""
+        if degree not in self._cache:
+            self._cache[degree] = observer_transition(self.S, self.mu, degree, self.dt)
+        return self._cache[degree]
+
+    def step(self, eta_i, neighbour_etas=(), leader_w=None):
+        """``eta_i`` one step later.
+
+        Parameters
+        ----------
+        eta_i : (s,) array
+        neighbour_etas : sequence of (s,) arrays
+            Estimates of the in-neighbours this follower hears (followers only).
+        leader_w : (s,) array or None
+            The leader state when this follower hears the leader (``a_i0 = 1``).
+        """
+        inputs = list(neighbour_etas) + ([] if leader_w is None else [leader_w])
+        Phi, Psi = self.transition(len(inputs))
+        out = Phi @ eta_i
+        if inputs:
+            out = out + Psi @ np.sum(inputs, axis=0)
+        return out
+
+    def predict(self, eta, tau):
+        """``e^{S tau} eta`` (latency compensation; see :func:`propagate`)."""
+        if tau == self.dt:
+            return self.E @ eta
+        return propagate(self.S, eta, tau)
+
+
+class StackedObserver:
+    """Observer (5) of all N followers on a :class:`~zeppelin_swarm.core.graph.Graph`.
+
+    The same per-follower transitions as :class:`Observer` (grouped by in-degree), with the
+    neighbour sums ``A_ff eta + a_l0 w`` done as one (sparse) product. ``eta`` is (N, s).
+    """
+
+    def __init__(self, S, mu, dt, graph):
+        self.single = Observer(S, mu, dt)
+        self.N = graph.n_followers
+        adj = graph.adjacency
+        self.A_ff = sp.csr_matrix(adj[1:, 1:])
+        self.a_l0 = adj[1:, 0].copy()
+        self._leader_rows = np.flatnonzero(self.a_l0)
+        degrees = adj[1:].sum(axis=1).astype(int)
+        self.groups = []
+        for d in np.unique(degrees):
+            rows = np.flatnonzero(degrees == d)
+            Phi, Psi = self.single.transition(int(d))
+            self.groups.append((rows if rows.size < self.N else slice(None), Phi.T.copy(),
+                                Psi.T.copy()))
+
+    def step(self, eta, w):
+        """All estimates one step later; ``eta`` (N, s), ``w`` (s,) the leader state."""
+        v = self.A_ff @ eta
+        v[self._leader_rows] += w
+        out = np.empty_like(eta)
+        for rows, PhiT, PsiT in self.groups:
+            out[rows] = eta[rows] @ PhiT + v[rows] @ PsiT
+        return out
+
+
+# -- law (6) -----------------------------------------------------------------------------------
+class ConsensusLaw:
+    """Law (6) of one follower: ``u = -(B^T P (x - Pi eta) + (s - Gamma eta)) / eps^2 +
+    Gamma S eta``, with the gains of :func:`law_gains` precomputed.
+
+    Parameters
+    ----------
+    design : FollowerDesign
+    S : (s, s) array, optional
+        Leader matrix (default ``design.S``).
+    """
+
+    def __init__(self, design, S=None):
+        if S is not None and design.S is None:
+            from dataclasses import replace
+            design = replace(design, S=np.asarray(S, float))
+        self.design = design
+        self.Kx, self.Keta, self.ks = law_gains(design)
+
+    def command(self, x_i, s_i, eta_i):
+        """u_i of (6), (q,), before the rate saturation sigma_r of (2)."""
+        return self.Keta @ eta_i.ravel() - self.Kx @ x_i - self.ks * s_i
+
+
+def hold_command(design, x, s, w_rest=None):
+    """Bring a follower to rest within its actuator limits: law (6) with ``eta`` a leader
+    state at rest.
+
+    Parameters
+    ----------
+    design : FollowerDesign
+    x, s : (n,), (q,) arrays
+        Current plant and actuator state.
+    w_rest : (s,) array, optional
+        The rest state; default :func:`~zeppelin_swarm.core.lowgain.rest_state` at ``x`` (for
+        the UAV: the current position, zero velocity, acceleration and jerk). A node should
+        compute it once when the hold begins and pass it on every tick, so that the vehicle
+        settles where the hold began instead of drifting with it.
+
+    Returns
+    -------
+    u : (q,) array
+        The command, already inside ``[-r, r]``; the closed loop is (2) with (6) for a constant
+        leader, so by Theorem 1 it brings ``x -> Pi w_rest`` and ``s -> Gamma w_rest`` (zero for
+        the UAV) while ``sigma_p`` and ``sigma_r`` keep the actuator inside ``p`` and ``r``.
+    """
+    from .lowgain import rest_state
+    if w_rest is None:
+        w_rest = rest_state(design, x)
+    return sigma_r(ConsensusLaw(design).command(np.asarray(x, float), np.asarray(s, float),
+                                                np.asarray(w_rest, float)), design.r)
+
+
+def _block_diag(blocks, sparse):
+    return sp.block_diag(blocks, format='csr') if sparse else sla.block_diag(*blocks)
+
+
+class StackedLaw(ConsensusLaw):
+    """Law (6) for all followers: the block-diagonal of the per-follower :func:`law_gains`.
+
+    ``command(x, s, eta)`` takes the stacked plant and actuator states (n total, q total) and
+    ``eta`` (N, s). Dense below ``sparse_above`` total states, sparse above.
+    """
+
+    def __init__(self, designs, sparse_above=400):
+        gains = [law_gains(d) for d in designs]
+        sparse = sum(d.n for d in designs) > sparse_above
+        self.designs = list(designs)
+        self.Kx = _block_diag([g[0] for g in gains], sparse)
+        self.Keta = _block_diag([g[1] for g in gains], sparse)
+        self.ks = np.concatenate([np.full(d.q, g[2]) for d, g in zip(designs, gains)])
+
+
+# -- follower (2) ------------------------------------------------------------------------------
+class Actuator:
+    """Actuator of (2): ``ds/dt = sigma_r(u)`` with ``u`` held over ``dt``; output sigma_p(s)."""
+
+    def __init__(self, p, r, dt):
+        self.p, self.r, self.dt = p, r, float(dt)
+
+    def step(self, s, u):
+        """Actuator state one step later."""
+        return s + self.dt * sigma_r(u, self.r)
+
+    def output(self, s):
+        """The applied actuator ``sigma_p(s)``."""
+        return sigma_p(s, self.p)
+
+
+class Plant:
+    """Follower (2) at a fixed ``dt``: both saturations, exact linear part
+    (:func:`plant_transition`).
+
+    Parameters
+    ----------
+    A, B, W : arrays (n, n), (n, q), (n, s)
+    S : (s, s) array
+        Leader matrix (for the disturbance ``W w``).
+    dt : float
+        Step, s.
+    p, r : float or (q,) arrays
+        Position and rate limits.
+    """
+
+    def __init__(self, A, B, W, S, dt, p, r):
+        self._build([plant_transition(A, B, W, S, dt)], dt, p, r, sparse=False)
+
+    def _build(self, mats, dt, p, r, sparse):
+        self.Ad = _block_diag([m[0] for m in mats], sparse)
+        self.G0 = _block_diag([m[1] for m in mats], sparse)
+        self.G1 = _block_diag([m[2] / dt for m in mats], sparse)
+        self.Gw = np.vstack([m[3] for m in mats])
+        self.has_w = bool(np.any(self.Gw))
+        self.actuator = Actuator(p, r, dt)
+
+    @classmethod
+    def from_design(cls, design, dt):
+        return cls(design.A, design.B, design.W, design.S, dt, design.p, design.r)
+
+    def step(self, x, s, u, w=None):
+        """``(x, s)`` one step later under command ``u`` (and leader state ``w`` for ``W w``)."""
+        act = self.actuator
+        s_new = act.step(s, u)
+        v0, v1 = act.output(s), act.output(s_new)
+        x_new = self.Ad @ x + self.G0 @ v0 + self.G1 @ (v1 - v0)
+        if self.has_w and w is not None:
+            x_new += self.Gw @ w
+        return x_new, s_new
+
+
+class StackedPlant(Plant):
+    """All followers (2): the block-diagonal of the per-follower :class:`Plant` matrices.
+
+    ``step(x, s, u, w)`` on the stacked states; ``p`` and ``r`` are per channel (q total).
+    """
+
+    def __init__(self, designs, dt, sparse_above=400):
+        self.p = np.concatenate([np.full(d.q, d.p) for d in designs])
+        self.r = np.concatenate([np.full(d.q, d.r) for d in designs])
+        self._build([plant_transition(d.A, d.B, d.W, d.S, dt) for d in designs], dt,
+                    self.p, self.r, sparse=sum(d.n for d in designs) > sparse_above)
