@@ -1,0 +1,87 @@
+"""Jerk-limited boundary-state primitives (ruckig) as piecewise-constant-jerk leader trajectories."""
+import numpy as np
+import pytest
+
+from zeppelin_swarm.planning.primitives import (JerkTrajectory, PrimitiveGenerator,
+                                                clamp_boundary_state, knot_states, sample_pieces)
+
+V, A, J = 2.0, 2.0, 1.0
+TOL = 1e-9
+
+
+def _random_state(rng, dim, scale=1.0):
+    return np.vstack([rng.uniform(-3, 3, dim), scale * rng.uniform(-V, V, dim),
+                      scale * rng.uniform(-A, A, dim)])
+
+
+@pytest.mark.parametrize('dim', [2, 3])
+def test_limits_hold_and_boundary_states_are_hit(dim):
+    rng = np.random.default_rng(dim)
+    gen = PrimitiveGenerator(dim, V, A, J)
+    for _ in range(40):
+        start, target = _random_state(rng, dim, 0.5), _random_state(rng, dim)
+        traj = gen.plan(start, target)
+        vf, af, _ = clamp_boundary_state(target[1], target[2], V, A, J)
+        np.testing.assert_allclose(traj.start, start, atol=1e-12)
+        np.testing.assert_allclose(traj.end, np.vstack([target[0], vf, af]), atol=1e-7)
+        p, v, a, j = traj.sample(np.linspace(0, traj.duration, 2001))
+        assert np.all(np.abs(v) <= V + 1e-7)
+        assert np.all(np.abs(a) <= A + 1e-7)
+        assert np.all(np.abs(j) <= J + TOL)
+        # matches ruckig's own sampling of the same trajectory
+        for t in np.linspace(0, traj.duration, 7):
+            ref = np.array(gen._traj.at_time(t)).reshape(3, dim)
+            np.testing.assert_allclose(np.vstack(traj.sample([t])[:3])[:, :], ref, atol=1e-8)
+
+
+def test_unreachable_boundary_states_are_clamped_not_raised():
+    gen = PrimitiveGenerator(2, V, A, J)
+    start = np.array([[0.0, 0.0], [5.0, -0.5], [3.0, 0.0]])            # beyond every limit
+    target = np.array([[1.0, 1.0], [9.0, 0.0], [-7.0, 1.9]])
+    traj = gen.plan(start, target)
+    assert gen.clamped >= 2
+    p, v, a, j = traj.sample(np.linspace(0, traj.duration, 3001))
+    assert np.all(np.abs(v) <= V + 1e-7) and np.all(np.abs(a) <= A + 1e-7)
+    assert np.all(np.abs(j) <= J + TOL)
+    np.testing.assert_allclose(traj.end[0], target[0], atol=1e-7)
+    # the clamped terminal (v, a) is one a jerk-limited motion can arrive with
+    vf, af = traj.end[1], traj.end[2]
+    assert np.all(np.abs(vf - af * np.abs(af) / (2 * J)) <= V + 1e-9)
+
+
+def test_segments_are_model_18_and_sampling_integrates_it():
+    """Sampling equals a fine Euler-free integration of (18) with the segment jerks."""
+    gen = PrimitiveGenerator(2, V, A, J)
+    traj = gen.plan([[0, 0], [0.3, -0.2], [0.1, 0.0]], [[2.0, -1.0], [0.0, 0.5], [0.0, 0.0]])
+    state = traj.start.copy()
+    t = 0.0
+    for dur, jerk in traj.segments:
+        n = 200
+        h = dur / n
+        for _ in range(n):                     # exact per step: polynomial of degree 3
+            p, v, a = state
+            state = np.array([p + v * h + a * h * h / 2 + jerk * h ** 3 / 6,
+                              v + a * h + jerk * h * h / 2, a + jerk * h])
+        t += dur
+        np.testing.assert_allclose(state, np.vstack(traj.sample([t])[:3]), atol=1e-9)
+    w = traj.leader_state(0.5)
+    assert w.shape == (8,)
+
+
+def test_batch_equals_single_and_after_is_a_tail():
+    rng = np.random.default_rng(9)
+    gen = PrimitiveGenerator(2, V, A, J)
+    start = _random_state(rng, 2, 0.3)
+    targets = np.array([_random_state(rng, 2) for _ in range(5)])
+    s, d, j = gen.plan_batch(start, targets)
+    knots, states = knot_states(np.broadcast_to(s, (5, 3, 2)), d, j)
+    t = np.linspace(0, 6, 50)
+    p, v, a, jj = sample_pieces(knots, states, j, t)
+    for n in range(5):
+        single = gen.plan(start, targets[n])
+        np.testing.assert_allclose(p[n].T, single.sample(t)[0], atol=1e-9)
+    tail = single.after(1.3)
+    np.testing.assert_allclose(tail.sample([0.0, 0.7])[0], single.sample([1.3, 2.0])[0], atol=1e-12)
+    np.testing.assert_allclose(tail.duration, single.duration - 1.3)
+    merged = JerkTrajectory.from_axes(s, d[0], j[0])
+    assert all(dur > 0 for dur, _ in merged.segments)
