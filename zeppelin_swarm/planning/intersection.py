@@ -1,0 +1,221 @@
+"""Convex polytopes and Algorithm 2, the distributed intersection of convex regions (Section 4.3).
+
+A region is a halfspace set ``{x : A x <= b}`` in the world frame (m, ENU). Every agent starts
+from its own IRIS region ``C_i(0)``; in round k it sends only the rows that are new since round
+k - 1, merges what its in-neighbours sent and drops redundant rows, giving
+
+    C_i(k+1) = C_i(k) ∩ ⋂_{j ∈ V_i} C_j(k)          (Algorithm 2, line 5; (27) in the limit)
+
+Claim (checked by ``test/test_intersection.py``): every row of ``C_j(k)`` has been sent by j in
+some round <= k, so after k rounds agent i holds exactly the intersection of the regions of all
+agents with a directed path of at most k edges to i. On a strongly connected digraph of diameter
+d, after d rounds *every* agent holds the exact intersection of *all* regions; on a graph that is
+not strongly connected an agent only ever learns the regions of the agents that reach it.
+
+Redundancy removal is exact for bounded polytopes with an interior: one LP gives the Chebyshev
+centre c, and a row is irredundant exactly when its polar point ``a_i / (b_i - a_i . c)`` is a
+vertex of the convex hull of all polar points (polar duality). Flat or empty polytopes keep all
+their rows (nothing is dropped, so the set stays exact).
+"""
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull, QhullError
+
+__all__ = ['Polytope', 'normalise', 'remove_redundant', 'chebyshev', 'Intersector',
+           'distributed_intersection']
+
+_KEY_DECIMALS = 9            # rows equal to 1e-9 after normalisation are the same hyperplane
+
+
+def normalise(A, b):
+    """Scale rows to unit-norm normals. Zero rows are dropped (``0 <= b`` with b >= 0 is void).
+
+    Returns
+    -------
+    A : ndarray (m, D), b : ndarray (m,)
+    """
+    A = np.array(A, dtype=float, ndmin=2)
+    b = np.asarray(b, dtype=float).reshape(-1)
+    if A.shape[0] != b.shape[0]:
+        raise ValueError(f'A has {A.shape[0]} rows but b has {b.shape[0]} entries')
+    n = np.linalg.norm(A, axis=1)
+    keep = n > 1e-12
+    return A[keep] / n[keep, None], b[keep] / n[keep]
+
+
+def chebyshev(A, b):
+    """Centre and radius of the largest ball in ``{A x <= b}`` (unit rows), by one LP.
+
+    Returns
+    -------
+    centre : ndarray (D,) or None
+        None when the polytope is empty (radius then is ``-inf``).
+    radius : float
+        ``inf`` when unbounded with no rows.
+    """
+    D = A.shape[1]
+    if len(A) == 0:
+        return np.zeros(D), np.inf
+    c = np.zeros(D + 1)
+    c[-1] = -1.0
+    res = linprog(c, A_ub=np.hstack([A, np.ones((len(A), 1))]), b_ub=b,
+                  bounds=[(None, None)] * D + [(None, None)], method='highs')
+    if res.status == 2:
+        return None, -np.inf
+    if res.status == 3:                     # unbounded: some direction is free
+        return np.zeros(D), np.inf
+    return res.x[:D], float(res.x[-1])
+
+
+def remove_redundant(A, b, tol=1e-9):
+    """Drop the rows of ``{A x <= b}`` that do not change the set (exact duplicates first).
+
+    Parameters
+    ----------
+    A : array_like (m, D)
+        Normals (normalised here).
+    b : array_like (m,)
+    tol : float
+        Chebyshev radius below which the polytope counts as flat (rows then all kept).
+
+    Returns
+    -------
+    A, b : ndarrays
+        An irredundant description of the same set (unit-norm rows), in the input row order.
+    """
+    A, b = normalise(A, b)
+    _, first = np.unique(np.round(np.hstack([A, b[:, None]]), _KEY_DECIMALS), axis=0,
+                         return_index=True)
+    first = np.sort(first)
+    A, b = A[first], b[first]
+    D = A.shape[1]
+    if len(A) <= D:
+        return A, b
+    centre, radius = chebyshev(A, b)
+    if centre is None or not np.isfinite(radius) or radius <= tol:
+        return A, b
+    slack = b - A @ centre                                # >= radius > 0
+    polar = A / slack[:, None]
+    try:
+        hull = ConvexHull(polar)
+    except (QhullError, ValueError):
+        return A, b
+    keep = np.sort(hull.vertices)
+    return A[keep], b[keep]
+
+
+@dataclass(frozen=True)
+class Polytope:
+    """The set ``{x : A x <= b}`` (m, ENU).
+
+    Attributes
+    ----------
+    A : ndarray (m, D)
+    b : ndarray (m,)
+    """
+    A: np.ndarray
+    b: np.ndarray
+
+    @property
+    def dimension(self):
+        return self.A.shape[1]
+
+    def contains(self, points, margin=0.0):
+        """True where the ball of radius ``margin`` around each of ``points`` (n, D) is inside.
+
+        Rows are assumed of unit norm (as every constructor here makes them).
+        """
+        p = np.atleast_2d(np.asarray(points, dtype=float))
+        return np.all(p @ self.A.T <= self.b - margin + 1e-12, axis=1)
+
+    def chebyshev(self):
+        """Largest inscribed ball: ``(centre (D,) or None when empty, radius)``."""
+        return chebyshev(self.A, self.b)
+
+    def is_empty(self):
+        return self.chebyshev()[0] is None
+
+    def intersect(self, other):
+        """The intersection with ``other`` (redundant rows removed)."""
+        return Polytope(*remove_redundant(np.vstack([self.A, other.A]),
+                                          np.concatenate([self.b, other.b])))
+
+
+def _keys(A, b):
+    return [tuple(r) for r in np.round(np.hstack([A, b[:, None]]), _KEY_DECIMALS)]
+
+
+class Intersector:
+    """One agent's side of Algorithm 2.
+
+    Parameters
+    ----------
+    A0, b0 : array_like (m, D), (m,)
+        The agent's own region ``C_i(0)`` (line 1 of Algorithm 2).
+
+    Use per round k: ``normals, offsets = outgoing()`` (send to the out-neighbours), then
+    ``merge(...)`` each in-neighbour's round-k rows; :attr:`polytope` is ``C_i(k+1)``.
+    """
+
+    def __init__(self, A0, b0):
+        A, b = remove_redundant(A0, b0)
+        self._A, self._b = A, b
+        self._pending = []
+        self._sent = set()
+
+    def _settle(self):
+        if self._pending:
+            self._A, self._b = remove_redundant(
+                np.vstack([self._A] + [n for n, _ in self._pending]),
+                np.concatenate([self._b] + [o for _, o in self._pending]))
+            self._pending = []
+
+    @property
+    def polytope(self):
+        """The current region ``C_i(k)`` (irredundant)."""
+        self._settle()
+        return Polytope(self._A, self._b)
+
+    def outgoing(self):
+        """Rows of the current region not sent before: ``Ā_i(k) = A_i(k) \\ A_i(k-1)``."""
+        self._settle()
+        keys = _keys(self._A, self._b)
+        new = np.array([k not in self._sent for k in keys], dtype=bool)
+        self._sent.update(keys)
+        return self._A[new].copy(), self._b[new].copy()
+
+    def merge(self, normals, offsets):
+        """Add a neighbour's rows (line 5); redundant rows are dropped before the next use."""
+        normals = np.asarray(normals, dtype=float).reshape(-1, self._A.shape[1])
+        offsets = np.asarray(offsets, dtype=float).reshape(-1)
+        if len(normals):
+            self._pending.append((normals, offsets))
+
+
+def distributed_intersection(regions, in_neighbors, rounds):
+    """Run Algorithm 2 in one process.
+
+    Parameters
+    ----------
+    regions : dict[int, (A, b)]
+        Each agent's own region.
+    in_neighbors : dict[int, iterable of int]
+        ``in_neighbors[i]``: the agents whose messages i receives.
+    rounds : int
+        Number of rounds (the graph diameter d for the exact intersection everywhere).
+
+    Returns
+    -------
+    dict[int, Polytope]
+        ``C_i(rounds)`` per agent.
+    """
+    agents = {i: Intersector(*ab) for i, ab in regions.items()}
+    for _ in range(rounds):
+        sent = {i: a.outgoing() for i, a in agents.items()}
+        for i, a in agents.items():
+            for j in in_neighbors.get(i, ()):
+                if j in sent:
+                    a.merge(*sent[j])
+    return {i: a.polytope for i, a in agents.items()}
