@@ -1,0 +1,174 @@
+"""What both backends' nodes share: logger, once-only warnings, bad-message counting, and
+(for the DDS backend) ``--ros-args`` handling, declared parameters and name resolution.
+"""
+import sys
+import time
+
+from ..errors import ParameterError
+from . import rosargs
+from .params import check_value, kind_of
+
+__all__ = ['Logger', 'OnceMixin', 'NodeBase', 'exit_on_parameter_error']
+
+_LEVELS = {name: i for i, name in enumerate(rosargs.LOG_LEVELS)}
+
+
+class Logger:
+    """ROS-style console logger: ``[WARN] [1700000000.123456789] [uav1.follower]: text``."""
+
+    def __init__(self, name, level='info', stream=None):
+        self.name, self.stream = name, stream
+        self.set_level(level)
+
+    def set_level(self, level):
+        self.level = _LEVELS[level.lower()]
+
+    def _log(self, level, text):
+        if _LEVELS[level] >= self.level:
+            t = time.time_ns()
+            print(f'[{level.upper()}] [{t // 10**9}.{t % 10**9:09d}] [{self.name}]: {text}',
+                  file=self.stream or sys.stderr, flush=True)
+
+    def debug(self, text):
+        self._log('debug', text)
+
+    def info(self, text):
+        self._log('info', text)
+
+    def warn(self, text):
+        self._log('warn', text)
+
+    warning = warn
+
+    def error(self, text):
+        self._log('error', text)
+
+    def fatal(self, text):
+        self._log('fatal', text)
+
+
+class OnceMixin:
+    """``warn_once`` and ``reject``; needs ``self.logger``."""
+
+    def _once_state(self):
+        if not hasattr(self, '_warned'):
+            self._warned, self.rejected = set(), {}
+        return self._warned
+
+    def warn_once(self, key, text):
+        """Log ``text`` as a warning the first time ``key`` is seen; True when it was logged."""
+        warned = self._once_state()
+        if key in warned:
+            return False
+        warned.add(key)
+        self.logger.warn(text)
+        return True
+
+    def reject(self, topic, reason):
+        """Count a dropped incoming message and log the first one of each (topic, reason).
+
+        Nodes call it for samples they refuse (NaN, wrong length ...); the DDS backend calls it
+        for samples it cannot decode. ``node.rejected[(topic, reason)]`` holds the counts.
+        """
+        self._once_state()
+        key = (topic, reason)
+        self.rejected[key] = self.rejected.get(key, 0) + 1
+        self.warn_once(('reject',) + key,
+                       f'dropping a bad message on {topic}: {reason} (further ones are counted '
+                       'silently)')
+
+    def rejected_count(self, topic=None):
+        """Total rejected messages (on ``topic`` only when given)."""
+        self._once_state()
+        return sum(n for (t, _), n in self.rejected.items() if topic in (None, t))
+
+
+def exit_on_parameter_error(where, exc, logger=None):
+    """Print a ParameterError as one line and leave with status 2 (``SystemExit(2)``)."""
+    print(f'{where}: error: {exc}', file=sys.stderr, flush=True)
+    raise SystemExit(2)
+
+
+class NodeBase(OnceMixin):
+    """Name, namespace, parameters and logger from ``--ros-args`` (rcl semantics)."""
+
+    def __init__(self, name, argv=None):
+        try:
+            self._args = rosargs.parse_ros_args(sys.argv[1:] if argv is None else argv)
+            self.name = self._args.node_remap(name, '__node', self._args.node_remap(
+                name, '__name', name))
+            rosargs.validate_fqn('/' + self.name, 'node name')
+            ns = self._args.node_remap(name, '__ns', '/')
+            self.namespace = rosargs.validate_fqn('/' + ns.strip('/') if ns.strip('/') else '/',
+                                                  'namespace')
+            self.fqn = rosargs._join(self.namespace, self.name)
+            self._overrides = self._args.overrides(self.name, self.fqn)
+            self._remaps = self._args.topic_remaps(self.name, self.namespace)
+        except ParameterError as exc:
+            exit_on_parameter_error(name, exc)
+        self.logger = Logger(self.fqn.strip('/').replace('/', '.'),
+                             self._args.log_level(self.fqn.strip('/').replace('/', '.')))
+        self.parameters = {}
+        self._once_state()
+
+    @property
+    def user_args(self):
+        """The non-ROS command-line arguments."""
+        return list(self._args.user_args)
+
+    def resolve(self, topic):
+        """Fully qualified name of ``topic`` (relative to the namespace, ``~`` private), remapped."""
+        try:
+            full = rosargs.resolve_name(topic, self.namespace, self.fqn)
+        except ParameterError as exc:
+            raise ValueError(str(exc)) from None
+        return self._remaps.get(full, full)
+
+    def declare(self, name, default, description='', lo=None, hi=None, read_only=True,
+                kind=None):
+        """Declare parameter ``name`` and return its value (override or default).
+
+        Exits with status 2 (one line on stderr) when the given value has the wrong type or is
+        out of ``[lo, hi]``, or when a required parameter (``default=None``) is not given.
+        """
+        kind = kind_of(name, default, kind)
+        value, source = default, ''
+        for ov in self._overrides:
+            if ov.name == name:
+                value, source = ov.value, ov.source
+        if isinstance(value, tuple):
+            value = list(value)
+        try:
+            value = check_value(self.fqn, name, value, kind, lo, hi, source)
+        except ParameterError as exc:
+            exit_on_parameter_error(self.fqn, exc)
+        self.parameters[name] = dict(value=value, description=description, lo=lo, hi=hi,
+                                     read_only=read_only, kind=kind)
+        return value
+
+    def check_overrides(self):
+        """Exit 2 when ``-p`` or a node-specific params-file section sets an undeclared name.
+
+        Wildcard sections (``/**``) may hold values for other nodes and are not checked.
+        """
+        unknown = sorted({ov.name for ov in self._overrides
+                          if ov.exact and ov.name not in self.parameters})
+        if unknown:
+            src = {ov.name: ov.source for ov in self._overrides}
+            exit_on_parameter_error(self.fqn, ParameterError(
+                ', '.join(f'{n!r} (from {src[n]})' for n in unknown)
+                + f': unknown parameter{"s" if len(unknown) > 1 else ""}; this node declares: '
+                + ', '.join(sorted(self.parameters))))
+
+    def now(self):
+        """ROS time (system clock) in seconds."""
+        return time.time()
+
+    def stamp(self, t=None):
+        """A ``builtin_interfaces/msg/Time`` of ``t`` (seconds; default now)."""
+        ns = time.time_ns() if t is None else int(round(t * 1e9))
+        return self.message_class('builtin_interfaces/msg/Time')(sec=ns // 10**9,
+                                                                 nanosec=ns % 10**9)
+
+    def message_class(self, type_name):
+        raise NotImplementedError

@@ -1,0 +1,362 @@
+"""The DDS backend: ROS 2 nodes on bare Cyclone DDS with ROS 2 Jazzy's wire conventions.
+
+What goes on the wire is set out in ``ROS2_WIRE.md``: topic ``/a/b`` is ``rt/a/b``; types are
+derived from the ``.msg`` files (:mod:`.idl`); endpoints carry ``typehash=RIHS01_...;`` and the
+participant ``enclave=/;`` in USER_DATA; each process announces its nodes with their reader and
+writer GIDs on ``ros_discovery_info`` (republished when endpoints change); the participant is
+deleted when the last node is destroyed.
+
+Execution is single-threaded like rclpy's executor: :func:`spin` waits on one wait set (all
+readers plus a guard condition) until the next timer is due, then runs the callbacks of every
+sample taken and of every due timer, in the spinning thread. Nothing runs in DDS threads.
+"""
+import atexit
+import heapq
+import math
+import os
+import signal
+import threading
+import time
+import zlib
+from fnmatch import fnmatch
+
+import numpy as np
+from cyclonedds.core import GuardCondition, InstanceState, Policy, Qos, ReadCondition, \
+    SampleState, ViewState, WaitSet
+from cyclonedds.domain import Domain, DomainParticipant
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
+from cyclonedds.util import duration
+from cyclonedds._clayer import ddspy_take
+
+from ..errors import ParameterError
+from . import discovery
+from .base import NodeBase
+from .idl import struct_class
+from .qos import profile
+from .typehash import user_data
+
+__all__ = ['DdsNode', 'spin', 'spin_once', 'shutdown_all']
+
+_ANY = SampleState.Any | ViewState.Any | InstanceState.Any
+_TAKE_MAX = 64
+
+
+def _dds_qos(qos, type_name, writer):
+    p = profile(qos)
+    policies = [
+        Policy.Reliability.Reliable(duration(infinite=True)) if p.reliable
+        else Policy.Reliability.BestEffort,
+        Policy.Durability.TransientLocal if p.transient_local else Policy.Durability.Volatile,
+        Policy.History.KeepLast(p.depth),
+        Policy.DataRepresentation(use_cdrv0_representation=True),
+        Policy.Userdata(user_data(type_name)),
+    ]
+    if writer:
+        policies.append(Policy.WriterDataLifecycle(autodispose=False))
+        if p.transient_local:
+            policies.append(Policy.DurabilityService(0, Policy.History.KeepLast(p.depth),
+                                                     -1, -1, -1))
+    return Qos(*policies)
+
+
+class _Context:
+    """One DDS participant per process and domain, shared by the nodes of the process."""
+
+    def __init__(self, domain_id):
+        self.domain_id = domain_id
+        xml = discovery.cyclone_config()
+        self.domain = Domain(domain_id, xml) if xml else None
+        self.participant = DomainParticipant(domain_id, qos=Qos(Policy.Userdata(b'enclave=/;')))
+        self.gid = self.participant.guid.bytes
+        self.nodes = []
+        self.topics = {}
+        self.waitset = WaitSet(self.participant)
+        self.guard = GuardCondition(self.participant)
+        self.waitset.attach(self.guard)
+        self.timers = []            # heap of (due, seq, Timer)
+        self.subscriptions = []
+        self.stop = False
+        self._seq = 0
+        info = 'rmw_dds_common/msg/ParticipantEntitiesInfo'
+        self._info_cls = struct_class(info)
+        self._gid_cls = struct_class('rmw_dds_common/msg/Gid')
+        self._node_info_cls = struct_class('rmw_dds_common/msg/NodeEntitiesInfo')
+        self._info_writer = DataWriter(self.participant, self.topic('ros_discovery_info', info),
+                                       qos=_dds_qos('latched', info, writer=True))
+
+    def topic(self, dds_name, type_name):
+        key = (dds_name, type_name)
+        if key not in self.topics:
+            self.topics[key] = Topic(self.participant, dds_name, struct_class(type_name))
+        return self.topics[key]
+
+    def announce(self):
+        """Publish the ParticipantEntitiesInfo of every live node of this process."""
+        gid = self._gid_cls
+        nodes = [self._node_info_cls(
+            node_namespace=n.namespace, node_name=n.name,
+            reader_gid_seq=[gid(data=s.gid) for s in n.subscriptions],
+            writer_gid_seq=[gid(data=p.gid) for p in n.publishers]) for n in self.nodes]
+        self._info_writer.write(self._info_cls(gid=gid(data=self.gid),
+                                               node_entities_info_seq=nodes))
+
+    def add_timer(self, timer):
+        self._seq += 1
+        heapq.heappush(self.timers, (timer.due, self._seq, timer))
+        self.guard.set(True)
+
+    def wake(self):
+        self.guard.set(True)
+
+    def spin_once(self, timeout_s):
+        """Wait up to ``timeout_s`` for data or a timer, run what is ready; False when stopped."""
+        if self.stop:
+            return False
+        while self.timers and self.timers[0][2].cancelled:
+            heapq.heappop(self.timers)
+        now = time.monotonic()
+        wait = timeout_s
+        if self.timers:
+            wait = min(wait, max(0.0, self.timers[0][0] - now))
+        if wait > 0:
+            self.waitset.wait(int(wait * 1e9))
+        self.guard.set(False)
+        for sub in list(self.subscriptions):
+            sub.take_all()
+        now = time.monotonic()
+        while self.timers and self.timers[0][0] <= now and not self.stop:
+            _, _, timer = heapq.heappop(self.timers)
+            if timer.cancelled:
+                continue
+            timer.fire(now)
+            self.add_timer(timer)
+        return not self.stop
+
+    def close(self):
+        """Delete the participant (and with it every entity), so peers forget us at once."""
+        self.stop = True
+        for sub in self.subscriptions:
+            try:
+                self.waitset.detach(sub.condition)
+            except Exception:       # noqa: BLE001 - best effort during teardown
+                pass
+        self.subscriptions.clear()
+        self.participant.__del__()
+        if self.domain is not None:
+            self.domain.__del__()
+
+
+_contexts = {}
+_lock = threading.Lock()
+
+
+def _context():
+    try:
+        domain = discovery.domain_id()
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None
+    with _lock:
+        if domain not in _contexts:
+            if not _contexts:
+                atexit.register(shutdown_all)
+            _contexts[domain] = _Context(domain)
+        return _contexts[domain]
+
+
+class _DropFilter:
+    """Test hook: drop a fraction of received samples (``ZEPPELIN_DROP_RATE`` etc.)."""
+
+    def __init__(self, fqn, env=None):
+        env = os.environ if env is None else env
+        self.rate = float(env.get('ZEPPELIN_DROP_RATE', '0') or 0)
+        if not 0.0 <= self.rate <= 1.0:
+            raise ParameterError(f'ZEPPELIN_DROP_RATE: expected a number in [0, 1], got {self.rate}')
+        self.patterns = [p for p in env.get('ZEPPELIN_DROP_TOPICS', '*').split(',') if p]
+        seed = int(env.get('ZEPPELIN_DROP_SEED', '0') or 0)
+        self.rng = np.random.default_rng([seed, zlib.crc32(fqn.encode())])
+
+    def applies(self, topic):
+        return self.rate > 0 and any(fnmatch(topic, p) for p in self.patterns)
+
+    def drop(self):
+        return self.rng.random() < self.rate
+
+
+class Publisher:
+    """A typed writer on one topic; ``publish(msg)`` with an instance of the message class."""
+
+    def __init__(self, node, topic, type_name, qos):
+        self.topic, self.type_name, self.qos = topic, type_name, profile(qos).name
+        self.msg_class = struct_class(type_name)
+        ctx = node._ctx
+        self._writer = DataWriter(ctx.participant, ctx.topic('rt' + topic, type_name),
+                                  qos=_dds_qos(qos, type_name, writer=True))
+        self.gid = self._writer.guid.bytes
+
+    def publish(self, msg):
+        if type(msg) is not self.msg_class:
+            raise TypeError(f'{self.topic}: expected a {self.type_name} message, got '
+                            f'{type(msg).__name__}')
+        self._writer.write(msg)
+
+    def subscription_count(self):
+        """Number of matched readers (for readiness checks)."""
+        return len(self._writer.get_matched_subscriptions())
+
+
+class Subscription:
+    """A typed reader; every sample taken is passed to ``callback(msg)`` by :func:`spin`."""
+
+    def __init__(self, node, topic, type_name, callback, qos):
+        self.topic, self.type_name, self.qos = topic, type_name, profile(qos).name
+        self.msg_class = struct_class(type_name)
+        self.node, self.callback = node, callback
+        ctx = node._ctx
+        self._reader = DataReader(ctx.participant, ctx.topic('rt' + topic, type_name),
+                                  qos=_dds_qos(qos, type_name, writer=False))
+        self.gid = self._reader.guid.bytes
+        self.condition = ReadCondition(self._reader, _ANY)
+        self._drop = node._drop.applies(topic)
+        ctx.waitset.attach(self.condition)
+        ctx.subscriptions.append(self)
+
+    def take_all(self):
+        while True:
+            samples = ddspy_take(self._reader._ref, _ANY, _TAKE_MAX)
+            if isinstance(samples, int) or not samples:
+                return
+            for data, info in samples:
+                if not info.valid_data:
+                    continue
+                if self._drop and self.node._drop.drop():
+                    continue
+                try:
+                    msg = self.msg_class.deserialize(data)
+                except Exception as exc:    # noqa: BLE001 - any decoding failure is a bad sample
+                    self.node.reject(self.topic, f'cannot decode a {self.type_name} '
+                                                 f'({type(exc).__name__})')
+                    continue
+                self.callback(msg)
+            if len(samples) < _TAKE_MAX:
+                return
+
+    def publisher_count(self):
+        """Number of matched writers (for readiness checks)."""
+        return len(self._reader.get_matched_publications())
+
+
+class Timer:
+    """A periodic callback on the monotonic clock; missed periods are skipped, not queued."""
+
+    def __init__(self, ctx, period_s, callback):
+        if not period_s > 0:
+            raise ValueError(f'timer period must be > 0 s, got {period_s}')
+        self.period, self.callback, self.cancelled = float(period_s), callback, False
+        self.due = time.monotonic() + self.period
+        ctx.add_timer(self)
+
+    def fire(self, now):
+        self.callback()
+        self.due += self.period
+        if self.due <= now:
+            self.due += self.period * math.ceil((now - self.due) / self.period + 1e-12)
+
+    def cancel(self):
+        self.cancelled = True
+
+
+class DdsNode(NodeBase):
+    """A ROS 2 node on Cyclone DDS. Build it with :func:`zeppelin_swarm.ros.node_api.create_node`."""
+
+    backend = 'dds'
+
+    def __init__(self, name, argv=None):
+        super().__init__(name, argv)
+        self._ctx = _context()
+        self._drop = _DropFilter(self.fqn)
+        self.publishers, self.subscriptions, self.timers = [], [], []
+        self._ctx.nodes.append(self)
+        self._ctx.announce()
+
+    # -- endpoints ------------------------------------------------------------------------
+    def publisher(self, topic, type_name, qos='default'):
+        pub = Publisher(self, self.resolve(topic), type_name, qos)
+        self.publishers.append(pub)
+        self._ctx.announce()
+        return pub
+
+    def subscription(self, topic, type_name, callback, qos='default'):
+        sub = Subscription(self, self.resolve(topic), type_name, callback, qos)
+        self.subscriptions.append(sub)
+        self._ctx.announce()
+        return sub
+
+    def timer(self, period_s, callback):
+        t = Timer(self._ctx, period_s, callback)
+        self.timers.append(t)
+        return t
+
+    def message_class(self, type_name):
+        return struct_class(type_name)
+
+    def request_shutdown(self):
+        self._ctx.stop = True
+        self._ctx.wake()
+
+    def destroy(self):
+        """Remove the node; the last node of the process deletes the DDS participant."""
+        ctx = self._ctx
+        if self not in ctx.nodes:
+            return
+        for t in self.timers:
+            t.cancel()
+        for sub in self.subscriptions:
+            if sub in ctx.subscriptions:
+                ctx.subscriptions.remove(sub)
+                ctx.waitset.detach(sub.condition)
+        ctx.nodes.remove(self)
+        if ctx.nodes:
+            for ent in [s._reader for s in self.subscriptions] + [p._writer for p in self.publishers]:
+                ent.__del__()
+            ctx.announce()
+        else:
+            ctx.close()
+            with _lock:
+                _contexts.pop(ctx.domain_id, None)
+
+
+def spin_once(node, timeout_s=0.1):
+    """Run ready callbacks of every node of the process (waits up to ``timeout_s``)."""
+    return node._ctx.spin_once(timeout_s)
+
+
+def spin(node, until=None):
+    """Run callbacks until SIGINT/SIGTERM, :meth:`DdsNode.request_shutdown` or ``until()``."""
+    ctx = node._ctx
+    node.check_overrides()
+    previous = {}
+
+    def handler(signum, frame):
+        ctx.stop = True
+        ctx.wake()
+
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, handler)
+    try:
+        while ctx.spin_once(0.5 if until is None else 0.05):
+            if until is not None and until():
+                break
+    finally:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
+
+
+def shutdown_all():
+    """Destroy every node of the process (used at interpreter exit)."""
+    for ctx in list(_contexts.values()):
+        for n in list(ctx.nodes):
+            n.destroy()
+

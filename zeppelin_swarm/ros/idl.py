@@ -1,0 +1,87 @@
+"""Cyclone DDS wire types derived at run time from the ``.msg`` files (DDS backend only).
+
+``pkg/msg/Name`` becomes an :class:`cyclonedds.idl.IdlStruct` named ``pkg::msg::dds_::Name_``
+(final extensibility, no keys), with the fields in ``.msg`` order and the IDL types rosidl
+generates for them (``ROS2_WIRE.md``): ``float64[]`` → ``sequence<double>``, ``T[N]`` → array,
+``T[<=N]`` → bounded sequence, ``string<=N`` → bounded string, ``char``/``uint8`` → octet-sized
+unsigned, nested messages by their own struct. The binding then serialises them as XCDR1 with the
+``00 01 00 00`` header, the layout ``rmw_cyclonedds_cpp`` uses.
+
+Constants become class attributes (``InputCommand_.MODE_HOLD``); every field has the ROS default
+(zero, empty, or the ``.msg`` default), so classes are built with keyword fields like rclpy's.
+"""
+import dataclasses
+import functools
+
+from cyclonedds.idl import IdlMeta, IdlStruct
+from cyclonedds.idl import types as t
+
+from .msgdefs import load_spec, split_type_name
+
+__all__ = ['dds_type_name', 'struct_class', 'idl_type']
+
+_PRIM = {
+    'bool': bool, 'byte': t.byte, 'char': t.uint8, 'int8': t.int8, 'uint8': t.uint8,
+    'int16': t.int16, 'uint16': t.uint16, 'int32': t.int32, 'uint32': t.uint32,
+    'int64': t.int64, 'uint64': t.uint64, 'float32': t.float32, 'float64': t.float64,
+    'string': str,
+}
+_ZERO = {'bool': False, 'string': '', 'float32': 0.0, 'float64': 0.0}
+
+
+def dds_type_name(type_name):
+    """``'pkg/msg/Name'`` → ``'pkg::msg::dds_::Name_'`` (the DDS type name ROS 2 uses)."""
+    package, name = split_type_name(type_name)
+    return f'{package}::msg::dds_::{name}_'
+
+
+def idl_type(ftype):
+    """The cyclonedds annotation for a :class:`~zeppelin_swarm.ros.msgdefs.FieldType`."""
+    if ftype.is_primitive:
+        if ftype.base not in _PRIM:
+            raise TypeError(f'{ftype.base} is not supported by the DDS backend')
+        elem = t.bounded_str[ftype.string_bound] if ftype.string_bound is not None else _PRIM[ftype.base]
+    else:
+        elem = struct_class(ftype.base)
+    if ftype.array == 'sequence':
+        return t.sequence[elem]
+    if ftype.array == 'bounded':
+        return t.sequence[elem, ftype.size]
+    if ftype.array == 'fixed':
+        return t.array[elem, ftype.size]
+    return elem
+
+
+def _default_factory(field):
+    ft = field.type
+    if not ft.is_primitive:
+        cls = struct_class(ft.base)
+        if ft.array == 'fixed':
+            return lambda: [cls() for _ in range(ft.size)]
+        return list if ft.array else cls
+    zero = field.default if field.default is not None else _ZERO.get(ft.base, 0)
+    if ft.array == 'fixed':
+        if ft.base in ('uint8', 'char', 'byte') and field.default is None:
+            return lambda: bytes(ft.size)       # what the binding decodes octet arrays to
+        value = zero if isinstance(zero, list) else [zero] * ft.size
+        return lambda: list(value)
+    if ft.array:
+        value = zero if isinstance(zero, list) else []
+        return lambda: list(value)
+    return lambda: zero
+
+
+@functools.lru_cache(maxsize=None)
+def struct_class(type_name):
+    """The IdlStruct class of ``type_name`` (built once from its ``.msg``, nested types first)."""
+    spec = load_spec(type_name)
+    cls_name = spec.name + '_'
+    namespace = IdlMeta.__prepare__(cls_name, (IdlStruct,), typename=dds_type_name(type_name))
+    for f in spec.fields:
+        namespace['__annotations__'][f.name] = idl_type(f.type)
+        namespace[f.name] = dataclasses.field(default_factory=_default_factory(f))
+    for c in spec.constants:
+        namespace[c.name] = c.value
+    namespace['__ros_type__'] = spec.type_name
+    namespace['__doc__'] = f'{spec.type_name} (from {spec.path})'
+    return dataclasses.dataclass(IdlMeta(cls_name, (IdlStruct,), namespace))

@@ -1,0 +1,3 @@
+# ROS 2 Jazzy geometry_msgs/msg/Pose.
+Point position
+Quaternion orientation

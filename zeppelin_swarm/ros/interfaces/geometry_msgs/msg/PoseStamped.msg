@@ -1,0 +1,3 @@
+# ROS 2 Jazzy geometry_msgs/msg/PoseStamped.
+std_msgs/Header header
+Pose pose

@@ -1,0 +1,5 @@
+# ROS 2 Jazzy geometry_msgs/msg/Quaternion (identity by default).
+float64 x 0
+float64 y 0
+float64 z 0
+float64 w 1

@@ -1,0 +1,3 @@
+# ROS 2 Jazzy nav_msgs/msg/Path.
+std_msgs/Header header
+geometry_msgs/PoseStamped[] poses

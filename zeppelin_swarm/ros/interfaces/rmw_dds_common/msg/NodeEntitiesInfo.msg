@@ -1,0 +1,5 @@
+# ROS 2 Jazzy rmw_dds_common/msg/NodeEntitiesInfo.
+string<=256 node_namespace
+string<=256 node_name
+Gid[] reader_gid_seq
+Gid[] writer_gid_seq

@@ -1,0 +1,5 @@
+# ROS 2 Jazzy std_msgs/msg/ColorRGBA.
+float32 r
+float32 g
+float32 b
+float32 a

@@ -1,0 +1,2 @@
+# ROS 2 Jazzy visualization_msgs/msg/MarkerArray.
+Marker[] markers

@@ -1,0 +1,44 @@
+"""The three QoS profiles the nodes use, named once (``ROS2_WIRE.md``, "QoS equivalents").
+
+============  ===========  ===============  ==========  =====================================
+name          reliability  durability       history     ROS 2 equivalent
+============  ===========  ===============  ==========  =====================================
+``default``   reliable     volatile         keep last 10  ``rclpy.qos.qos_profile_system_default``
+                                                        / ``QoSProfile(depth=10)``
+``sensor``    best effort  volatile         keep last 5   ``qos_profile_sensor_data``
+``latched``   reliable     transient local  keep last 1   latched topic (late joiners get the
+                                                        last sample)
+============  ===========  ===============  ==========  =====================================
+
+Peer protocol messages use ``default``; high-rate vehicle state uses ``sensor``; a subscriber
+must use the same profile as the publisher (a reliable reader does not match a best-effort writer,
+a transient-local reader does not match a volatile writer).
+"""
+from dataclasses import dataclass
+
+__all__ = ['QosProfile', 'PROFILES', 'profile']
+
+
+@dataclass(frozen=True)
+class QosProfile:
+    name: str
+    reliable: bool
+    transient_local: bool
+    depth: int
+
+
+PROFILES = {
+    'default': QosProfile('default', reliable=True, transient_local=False, depth=10),
+    'sensor': QosProfile('sensor', reliable=False, transient_local=False, depth=5),
+    'latched': QosProfile('latched', reliable=True, transient_local=True, depth=1),
+}
+
+
+def profile(qos):
+    """The :class:`QosProfile` named ``qos`` (a profile passes through)."""
+    if isinstance(qos, QosProfile):
+        return qos
+    try:
+        return PROFILES[qos]
+    except KeyError:
+        raise ValueError(f'unknown QoS profile {qos!r}; one of: {", ".join(PROFILES)}') from None
