@@ -1,0 +1,248 @@
+"""MAVLink link and stand-in vehicle over UDP loopback (threads in this process).
+
+Ports 47100-47199 belong to this file.
+"""
+import socket
+import time
+
+import numpy as np
+import pytest
+
+from zeppelin_swarm.errors import ParameterError
+from zeppelin_swarm.vehicles.actuator import SetpointGenerator
+from zeppelin_swarm.vehicles.mavlink_link import (ClockSync, Engager, MavlinkLink,
+                                                  load_signing_key, mavutil)
+from zeppelin_swarm.vehicles.standin_vehicle import StandinVehicle, TrackingDynamics
+
+KEY = bytes(range(32))
+OTHER_KEY = bytes(range(1, 33))
+
+
+def wait_for(predicate, timeout=5.0, step=0.01):
+    """Poll ``predicate`` until true (readiness by observation, never a fixed sleep)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(step)
+    return bool(predicate())
+
+
+@pytest.fixture
+def pair(request):
+    """A link listening on a port and a stand-in vehicle sending to it; both closed after."""
+    made = []
+
+    def make(port, link_key=None, vehicle_key=None, autopilot='px4', **vehicle_kw):
+        link = MavlinkLink(f'udpin:127.0.0.1:{port}', signing_key=link_key, autopilot=autopilot)
+        vehicle = StandinVehicle(f'udpout:127.0.0.1:{port}', p0=[1.0, 2.0, 3.0],
+                                 signing_key=vehicle_key, autopilot=autopilot, **vehicle_kw)
+        made.extend([link, vehicle])
+        return link.start(), vehicle.start()
+    yield make
+    for endpoint in made:
+        endpoint.close()
+
+
+def stream(link, seconds, p=(1.0, 2.0, 3.0), v=(0, 0, 0), a=(0, 0, 0), until=None):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and not (until and until()):
+        link.send_setpoint(p, v, a)
+        time.sleep(0.01)
+
+
+# -- actuator model of (2) ---------------------------------------------------------------------
+def test_setpoint_generator_respects_both_saturations_and_integrates_the_references():
+    rng = np.random.default_rng(0)
+    dt, p_lim, r_lim = 0.01, 1.5, 2.0
+    gen = SetpointGenerator(3, dt, p_lim, r_lim)
+    gen.reset([0.0, 0.0, 1.0], [0.0, 0.0, 0.0])
+    s_prev, (_, v_prev, a_prev) = gen.s.copy(), gen.setpoint()
+    for _ in range(2000):
+        u = rng.normal(scale=5.0, size=3)
+        p, v, a = gen.step(u)
+        assert np.all(np.abs(a) <= p_lim + 1e-12)                       # sigma_p
+        assert np.all(np.abs(gen.s - s_prev) <= r_lim * dt + 1e-12)     # sigma_r
+        inside = (np.abs(gen.s) < p_lim) & (np.abs(s_prev) < p_lim)
+        # v' = sigma_p(s), with s ramping linearly over the step: trapezoid rule is exact.
+        np.testing.assert_allclose((v - v_prev)[inside], (0.5 * dt * (a + a_prev))[inside],
+                                   atol=1e-12)
+        s_prev, v_prev, a_prev = gen.s.copy(), v, a
+    assert np.any(np.abs(gen.s) > p_lim)          # the position limit was exercised
+
+
+# -- pure pieces --------------------------------------------------------------------------------
+def test_engager_streams_before_offboard_then_arms_and_retries():
+    e = Engager(offboard=True, arm=True, prestream_s=1.0, retry_s=1.0)
+    assert e.step(0.0, streaming_for=0.5, in_mode=False, armed=False, stale=False) == []
+    assert e.step(1.0, 1.0, False, False, False) == ['mode']
+    assert e.step(1.5, 1.5, False, False, False) == []                 # waits for the retry
+    assert e.step(2.0, 2.0, False, False, False) == ['mode']
+    assert e.step(2.1, 2.1, True, False, False) == ['arm']
+    assert e.step(2.2, 2.2, True, True, False) == []
+    assert e.step(9.0, 9.0, False, True, True) == []                   # stale: ask nothing
+    assert e.step(9.5, 9.5, False, True, False) == ['mode']            # dropped out: ask again
+
+
+def test_clock_sync_stamps_within_the_smallest_latency():
+    rng = np.random.default_rng(4)
+    sync, offset, base_latency = ClockSync(), 1000.0, 0.002
+    errors = []
+    for k in range(500):
+        boot = 0.02 * k
+        latency = base_latency + rng.exponential(0.003)
+        errors.append(sync.stamp(boot, boot + offset + latency) - (boot + offset))
+    errors = np.array(errors[50:])
+    assert np.all(errors >= -1e-9) and np.all(errors <= base_latency + 0.003)
+    # A reboot (boot time back to 0) re-anchors at once.
+    assert abs(sync.stamp(0.0, 5000.0 + base_latency) - 5000.0) <= base_latency + 1e-9
+
+
+def test_stale_is_decided_by_the_half_second_timeout():
+    """Deterministic: a fake clock fed to the watchdog; stale exactly when older than 0.5 s."""
+    now = [100.0]
+    link = MavlinkLink('udpin:127.0.0.1:47199', clock=lambda: now[0])
+    link.mavlink = mavutil().mavlink
+    hb = link.mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3)
+    hb._header = type('H', (), {'srcSystem': 1, 'srcComponent': 1})()
+    link.handle(hb, now[0])
+    assert not link.is_stale() and not link.stale
+    for dt, stale in ((0.3, False), (0.5, False), (0.5001, True), (3.0, True)):
+        assert link.is_stale(100.0 + dt) is stale
+    now[0] = 100.49
+    link.tick(now[0])
+    assert not link.stale
+    now[0] = 100.51
+    link.tick(now[0])
+    assert link.stale and link.stale_events[-1] == (100.51, 'lost')
+    link.handle(hb, 100.6)
+    assert not link.stale and link.stale_events[-1] == (100.6, 'back')
+
+
+def test_tracking_dynamics_error_vanishes_on_a_consistent_setpoint_stream():
+    dt = 1 / 400
+    dyn = TrackingDynamics([0.3, -0.2, 1.0], [0, 0, 0], dt)
+    errs = []
+    for k in range(4000):
+        t = k * dt
+        p = np.array([np.sin(t), np.cos(t), 1.0])
+        v = np.array([np.cos(t), -np.sin(t), 0.0])
+        a = np.array([-np.sin(t), -np.cos(t), 0.0])
+        dyn.step(p, v, a)
+        errs.append(np.linalg.norm(dyn.p - np.array([np.sin(t + dt), np.cos(t + dt), 1.0])))
+    assert errs[-1] < 1e-3 * errs[0]
+
+
+def test_signing_key_file_forms(tmp_path):
+    hexfile = tmp_path / 'k.hex'
+    hexfile.write_text(KEY.hex() + '\n')
+    assert load_signing_key(hexfile) == KEY
+    phrase = tmp_path / 'k.txt'
+    phrase.write_text('correct horse battery staple')
+    assert len(load_signing_key(phrase)) == 32 and load_signing_key(phrase) != KEY
+    with pytest.raises(ParameterError, match='signing_key_file'):
+        load_signing_key(tmp_path / 'missing')
+
+
+def test_bad_url_is_a_parameter_error():
+    with pytest.raises(ParameterError, match='link'):
+        MavlinkLink('http://nowhere').start()
+
+
+# -- over UDP loopback --------------------------------------------------------------------------
+def test_telemetry_frames_arming_offboard_and_tracking(pair):
+    link, vehicle = pair(47101)
+    assert link.wait_heartbeat(5.0)
+    assert wait_for(lambda: link.telemetry is not None)
+    np.testing.assert_allclose(link.telemetry.position, [1.0, 2.0, 3.0], atol=1e-6)  # ENU back
+    # PX4 refuses OFFBOARD without a setpoint stream.
+    link.request_offboard()
+    assert wait_for(lambda: 176 in link.acks)
+    assert link.acks[176] == link.mavlink.MAV_RESULT_DENIED and not link.in_offboard
+    stream(link, 0.3)
+    link.request_offboard()
+    stream(link, 3.0, until=lambda: link.in_offboard)
+    assert link.in_offboard
+    link.request_arm()
+    stream(link, 3.0, until=lambda: link.armed)
+    assert link.armed
+    stream(link, 1.5, p=(1.0, 2.5, 3.5))                  # 0.5 m north and up, in ENU
+    np.testing.assert_allclose(link.telemetry.position, [1.0, 2.5, 3.5], atol=0.02)
+    np.testing.assert_allclose(vehicle.dynamics.p, [1.0, 2.5, 3.5], atol=0.02)
+    # Setpoints stop: after 0.5 s the vehicle holds and (PX4) leaves OFFBOARD.
+    assert wait_for(lambda: vehicle.holding and not link.in_offboard, timeout=3.0)
+    held = vehicle.dynamics.p.copy()
+    assert wait_for(lambda: link.telemetry.seq > 0, 1.0)
+    np.testing.assert_allclose(vehicle.dynamics.p, held, atol=0.01)
+
+
+def test_heartbeat_loss_marks_stale_and_recovers(pair):
+    link, vehicle = pair(47102)
+    assert link.wait_heartbeat(5.0) and wait_for(lambda: not link.stale)
+    vehicle.send_heartbeats = False
+    assert wait_for(lambda: link.stale, timeout=3.0)
+    t_lost = link.stale_events[-1][0]
+    assert link.stale_events[-1][1] == 'lost' and t_lost - link.last_heartbeat > 0.5
+    assert link.is_stale()
+    vehicle.send_heartbeats = True
+    assert wait_for(lambda: not link.stale, timeout=3.0)
+    assert [e for _, e in link.stale_events][-2:] == ['lost', 'back']
+
+
+@pytest.mark.parametrize('link_key, vehicle_key, accepted', [
+    (KEY, KEY, True),            # right key
+    (KEY, None, False),          # vehicle does not sign: rejected as unsigned
+    (KEY, OTHER_KEY, False),     # wrong key: rejected as badly signed
+])
+def test_signing(pair, link_key, vehicle_key, accepted):
+    port = {True: 47111, False: 47112 if vehicle_key is None else 47113}[accepted]
+    link, vehicle = pair(port, link_key=link_key, vehicle_key=vehicle_key)
+    if accepted:
+        assert link.wait_heartbeat(5.0) and wait_for(lambda: link.telemetry is not None)
+        assert link.counts['rejected_unsigned'] == link.counts['rejected_bad_signature'] == 0
+        # ...and the vehicle accepts the link's signed setpoints.
+        stream(link, 2.0, until=lambda: vehicle.counts['setpoints'] > 5)
+        assert vehicle.counts['setpoints'] > 5
+    else:
+        key = 'rejected_unsigned' if vehicle_key is None else 'rejected_bad_signature'
+        assert wait_for(lambda: link.counts[key] >= 20, timeout=5.0)
+        assert link.telemetry is None and link.last_heartbeat is None and link.is_stale()
+
+
+def test_signing_vehicle_rejects_an_unsigned_link(pair):
+    link, vehicle = pair(47114, link_key=None, vehicle_key=KEY)
+    # The link hears nothing valid (signed frames pass an unsigning receiver), so send blind.
+    assert wait_for(lambda: link.counts['received'] > 0, timeout=5.0)
+    stream(link, 1.0)
+    assert vehicle.counts['setpoints'] == 0 and vehicle.counts['rejected_unsigned'] > 10
+
+
+def test_fuzzed_byte_stream_never_breaks_the_link(pair):
+    link, vehicle = pair(47120)
+    assert link.wait_heartbeat(5.0) and wait_for(lambda: link.telemetry is not None)
+    rng = np.random.default_rng(12345)
+    mav = mavutil().mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    good = mav.local_position_ned_encode(0, 9.0, 9.0, 9.0, 0, 0, 0).pack(mav)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for k in range(3000):
+            kind = k % 3
+            if kind == 0:                                    # pure noise
+                data = rng.integers(0, 256, size=rng.integers(1, 300), dtype=np.uint8).tobytes()
+            elif kind == 1:                                  # a real frame with bit flips
+                buf = bytearray(good)
+                for i in rng.integers(0, len(buf), size=rng.integers(1, 4)):
+                    buf[i] ^= 1 << int(rng.integers(0, 8))
+                data = bytes(buf)
+            else:                                            # MAVLink 2 magic then noise
+                data = b'\xfd' + rng.integers(0, 256, size=rng.integers(1, 60),
+                                               dtype=np.uint8).tobytes()
+            sock.sendto(data, ('127.0.0.1', 47120))
+    finally:
+        sock.close()
+    seq = link.telemetry.seq
+    assert wait_for(lambda: link.telemetry.seq > seq + 10, timeout=5.0)
+    assert link.alive and not link.is_stale()
+    assert link.counts['bad_data'] > 100
+    # None of the corrupted frames was taken for telemetry (CRC or prefix rejected them).
+    assert np.linalg.norm(link.telemetry.position - [1.0, 2.0, 3.0]) < 0.01
