@@ -68,6 +68,7 @@ class NavigationFunction:
         self.origin = np.asarray(origin, float)
         self.inflate, self.obs_weight, self.obs_range = float(inflate), float(obs_weight), float(obs_range)
         self.connectivity = connectivity
+        self._corners = np.array(list(itertools.product((0, 1), repeat=self.origin.size)))
         self.target = None
         self.values = None
         self._target_cell = None
@@ -170,18 +171,18 @@ class NavigationFunction:
         ``inf`` outside the grid, in blocked cells or where the target cannot be reached.
         """
         p = np.atleast_2d(np.asarray(points, float))
+        shape = np.array(self.shape)
         f = (p - self.origin) / self.resolution - 0.5
-        base = np.floor(f).astype(int)
+        base = np.floor(f)
         frac = f - base
-        dim = p.shape[1]
-        total = np.zeros(len(p))
-        for corner in itertools.product((0, 1), repeat=dim):
-            c = np.array(corner)
-            cells = np.clip(base + c, 0, np.array(self.shape) - 1)
-            weight = np.prod(np.where(c, frac, 1.0 - frac), axis=1)
-            v = self.values[tuple(cells.T)]
-            with np.errstate(invalid='ignore'):
-                total += np.where(weight > 0, weight * v, 0.0)
+        base = base.astype(int)
+        corners = self._corners                                        # (2**D, D)
+        cells = np.clip(base[:, None, :] + corners[None], 0, shape - 1)   # (n, 2**D, D)
+        weight = np.prod(np.where(corners[None], frac[:, None, :], 1.0 - frac[:, None, :]),
+                         axis=2)
+        v = self.values.ravel()[np.ravel_multi_index(tuple(np.moveaxis(cells, 2, 0)), self.shape)]
+        with np.errstate(invalid='ignore'):
+            total = np.where(weight > 0, weight * v, 0.0).sum(axis=1)
         own = self.cell_values(self.cell_of(p))
         return np.where(np.isfinite(total) & np.isfinite(own), total, own)
 

@@ -1,0 +1,92 @@
+"""PSO-MPC over jerk-limited primitives: constraints (23)-(25) and the Fig. 1 claim."""
+import numpy as np
+import pytest
+
+from zeppelin_swarm.planning.navigation import NavigationFunction
+from zeppelin_swarm.planning.primitives import PrimitiveGenerator
+from zeppelin_swarm.planning.pso import PSOPlanner, distance_to
+from zeppelin_swarm.planning.world import World, box_vertices
+
+V, A, J = 2.0, 2.0, 1.0
+
+# A U-shaped obstacle open towards the start, the goal behind its bottom (Fig. 1).
+U_MAP = World([0, 0], [6, 5], [box_vertices([2.5, 3.3], [4.0, 3.5]),
+                               box_vertices([2.5, 1.5], [4.0, 1.7]),
+                               box_vertices([3.8, 1.5], [4.0, 3.5])])
+GOAL = np.array([5.2, 2.5])
+
+
+def _planner(world, seed=0, **kw):
+    return PSOPlanner(PrimitiveGenerator(world.dimension, V, A, J), world,
+                      np.random.default_rng(seed), **kw)
+
+
+def _fly(planner, progress, start, goal, cycles, dt=0.25, peers_fn=None, region=None):
+    """Receding horizon: plan, fly dt of the plan, replan. Returns the visited samples."""
+    s = np.vstack([start, np.zeros((2, len(start)))])
+    visited = [s[0]]
+    for _ in range(cycles):
+        res = planner.plan(s, progress, region=region)
+        p, v, a, j = res.trajectory.sample(np.linspace(0, dt, 11))
+        visited += list(p[1:])
+        s = np.vstack([p[-1], v[-1], a[-1]])
+        if np.linalg.norm(s[0] - goal) < 0.2:
+            break
+    return np.array(visited), res
+
+
+def test_fig1_navigation_function_escapes_the_u_distance_cost_does_not():
+    res = 0.05
+    nf = NavigationFunction(U_MAP.rasterise(res), res, U_MAP.lo, GOAL, inflate=0.1)
+    start = np.array([3.0, 2.5])
+    with_nf, last = _fly(_planner(U_MAP), nf.value, start, GOAL, cycles=60)
+    plain, _ = _fly(_planner(U_MAP), distance_to(GOAL), start, GOAL, cycles=60)
+    assert np.linalg.norm(with_nf[-1] - GOAL) < 0.2
+    assert U_MAP.clearance(with_nf).min() >= 0.1 - 1e-9
+    assert last.feasible
+    # plain distance: stuck at the local minimum inside the U (never reaches the goal)
+    assert np.linalg.norm(plain[-1] - GOAL) > 1.0
+    assert plain[-1][0] < 3.8
+
+
+def test_samples_respect_region_obstacles_and_peers():
+    world = World([0, 0], [6, 5], [box_vertices([2.0, 2.0], [2.6, 2.6])])
+    planner = _planner(world, seed=1)
+    start = np.array([[1.0, 1.0], [0.5, 0.5], [0.0, 0.0]])
+    region = (np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]),
+              np.array([1.9, 3.0, -0.5, -0.5]))
+    peer = np.column_stack([np.full(len(planner.times), 1.6), np.linspace(0.6, 2.6, len(planner.times))])
+    result = planner.plan(start, distance_to([5.0, 4.0]), region=region, peers=[peer])
+    assert result.feasible and result.violation == 0.0
+    p, v, a, j = result.trajectory.sample(planner.times)
+    A_, b_ = region
+    assert np.all(p @ A_.T <= b_ - 0.1 + 1e-9)
+    assert np.all(world.clearance(p) >= 0.1)
+    assert np.all(np.linalg.norm(p - peer, axis=1) >= 0.2)
+    dense = result.trajectory.sample(np.linspace(0, result.trajectory.duration, 500))
+    assert np.all(np.abs(dense[1]) <= V + 1e-7) and np.all(np.abs(dense[2]) <= A + 1e-7)
+    assert np.all(np.abs(dense[3]) <= J + 1e-9)
+
+
+def test_infeasible_is_reported_and_seeded_runs_repeat():
+    world = World([0, 0], [6, 5], [box_vertices([0.0, 0.0], [6.0, 0.5])])
+    start = np.array([[3.0, 0.55], [0.0, -1.5], [0.0, 0.0]])      # too close, moving in
+    r1 = _planner(world, seed=4).plan(start, distance_to([3.0, 4.0]))
+    r2 = _planner(world, seed=4).plan(start, distance_to([3.0, 4.0]))
+    assert not r1.feasible and r1.violation > 0
+    np.testing.assert_array_equal(r1.terminal, r2.terminal)
+    assert r1.cost == r2.cost
+
+
+def test_warm_start_never_worse():
+    nf = NavigationFunction(U_MAP.rasterise(0.05), 0.05, U_MAP.lo, GOAL, inflate=0.1)
+    start = np.array([[1.0, 4.0], [0.3, 0.0], [0.0, 0.0]])
+    planner = _planner(U_MAP, seed=2)
+    first = planner.plan(start, nf.value)
+    again = planner.plan(start, nf.value)           # warm: last best is one particle
+    assert again.cost <= first.cost + 1e-12
+
+
+def test_rng_is_required():
+    with pytest.raises(TypeError):
+        PSOPlanner(PrimitiveGenerator(2, V, A, J), U_MAP, rng=0)

@@ -1,0 +1,199 @@
+"""PSO over terminal boundary states of jerk-limited primitives: the MPC (21)-(25) of Section 4.2.
+
+A particle is a terminal boundary state ``(p_f, v_f)`` (``a_f = 0``) reached from the current
+state by a ruckig primitive (:mod:`.primitives`), so the limits (23) hold by construction. Its
+cost (21) is the cost-to-go (the navigation function of Algorithm 1, or any callable) at the
+samples and at the end of the primitive, plus jerk (smoothness) and duration (time) terms.
+Constraints are penalties large enough that any feasible particle beats every infeasible one:
+samples at least ``agent_radius`` clear of every obstacle (24), inside the common convex region
+``A x <= b`` and the area, and at least ``separation`` from every peer's planned positions at
+the same times (25).
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from .primitives import JerkTrajectory, knot_states, sample_pieces
+
+__all__ = ['PSOPlanner', 'PSOResult', 'distance_to']
+
+INFEASIBLE = 1e3            # added to the cost of any particle that breaks a constraint
+
+
+def distance_to(goal):
+    """Cost-to-go ``|p - goal|`` (m): the plain distance cost Fig. 1 compares against."""
+    goal = np.asarray(goal, float)
+    return lambda points: np.linalg.norm(np.atleast_2d(points) - goal, axis=1)
+
+
+@dataclass
+class PSOResult:
+    """Best primitive found.
+
+    Attributes
+    ----------
+    trajectory : JerkTrajectory
+        From the start state to the best terminal state.
+    cost : float
+        Its cost (21), including penalties when infeasible.
+    feasible : bool
+        No constraint (24)-(25) or region bound broken at the samples.
+    terminal : ndarray, (3, D)
+        The terminal boundary state (p, v, a).
+    violation : float
+        Sum of constraint violations (m), 0 when feasible.
+    """
+    trajectory: JerkTrajectory
+    cost: float
+    feasible: bool
+    terminal: np.ndarray
+    violation: float
+
+
+class PSOPlanner:
+    """Particle swarm over terminal boundary states (Section 4.2 (d), with constraint (25)).
+
+    Parameters
+    ----------
+    generator : PrimitiveGenerator
+        Builds the primitives (limits (23)).
+    world : World
+        Obstacles and area (24).
+    rng : numpy.random.Generator
+        The only source of randomness.
+    particles, iterations : int
+        Swarm size and iterations (the paper: 20 x 20).
+    horizon : float
+        Planning horizon T of (21) (s); the samples cover ``[0, T]``.
+    samples : int
+        Sample times in ``(0, T]``.
+    agent_radius : float
+        Clearance from obstacles and region faces (m).
+    separation : float, optional
+        Minimum distance to peers' planned positions (m), default ``2 * agent_radius``.
+    w_end, w_path, w_jerk, w_time : float
+        Weights of cost-to-go at the end, mean cost-to-go over the samples, integral of |j|^2
+        and primitive duration.
+    inertia, c_own, c_swarm : float
+        PSO coefficients.
+    """
+
+    def __init__(self, generator, world, rng, particles=20, iterations=20, horizon=2.0,
+                 samples=20, agent_radius=0.1, separation=None, w_end=1.0, w_path=1.0,
+                 w_jerk=0.01, w_time=0.01, inertia=0.6, c_own=1.5, c_swarm=1.5):
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError('rng must be a numpy.random.Generator')
+        self.gen, self.world, self.rng = generator, world, rng
+        self.particles, self.iterations = int(particles), int(iterations)
+        self.horizon = float(horizon)
+        self.times = np.linspace(0.0, self.horizon, int(samples) + 1)[1:]
+        self.agent_radius = float(agent_radius)
+        self.separation = 2 * self.agent_radius if separation is None else float(separation)
+        self.w = (w_end, w_path, w_jerk, w_time)
+        self.inertia, self.c_own, self.c_swarm = inertia, c_own, c_swarm
+        self.dim = generator.dimension
+        self._warm = None           # last best terminal (p_f, v_f), for warm starting
+        self.evaluations = 0
+
+    # -- decision variables ------------------------------------------------------------------
+    def _bounds(self, start):
+        reach = self.gen.v_max * self.horizon
+        lo = np.concatenate([np.maximum(start[0] - reach, self.world.lo), -self.gen.v_max])
+        hi = np.concatenate([np.minimum(start[0] + reach, self.world.hi), self.gen.v_max])
+        return lo, hi
+
+    def _targets(self, x):
+        """Decision vectors (P, 2 D) -> terminal states (P, 3, D) with a_f = 0."""
+        p, v = x[:, :self.dim], x[:, self.dim:]
+        return np.stack([p, v, np.zeros_like(p)], axis=1)
+
+    # -- cost --------------------------------------------------------------------------------
+    def evaluate(self, start, x, progress, region=None, peers=()):
+        """Cost (21) and constraint violation of decision vectors ``x`` (P, 2 D).
+
+        Returns
+        -------
+        cost, violation : ndarray, (P,)
+        """
+        st, dur, jerk = self.gen.plan_batch(start, self._targets(x))
+        n = len(x)
+        knots, states = knot_states(np.broadcast_to(st, (n,) + st.shape), dur, jerk)
+        ends = knots[..., -1].max(axis=1)                                     # (P,)
+        pos = sample_pieces(knots, states, jerk, self.times)[0]               # (P, D, T)
+        pos = np.moveaxis(pos, 1, 2)                                          # (P, T, D)
+        end_pos = self._targets(x)[:, 0]
+        flat = pos.reshape(-1, self.dim)
+        togo = progress(flat).reshape(n, -1)
+        togo_end = progress(end_pos)
+        r = self.agent_radius
+        viol = np.clip(r - self.world.clearance(flat), 0.0, None).reshape(n, -1).sum(axis=1)
+        viol += np.clip(np.maximum(self.world.lo + r - flat, flat - self.world.hi + r), 0.0,
+                        None).sum(axis=1).reshape(n, -1).sum(axis=1)
+        if region is not None:
+            A, b = region
+            excess = flat @ A.T - (b - r * np.linalg.norm(A, axis=1))
+            viol += np.clip(excess, 0.0, None).max(axis=1).reshape(n, -1).sum(axis=1)
+        for peer in peers:
+            gap = np.linalg.norm(pos - np.asarray(peer)[None], axis=2)
+            viol += np.clip(self.separation - gap, 0.0, None).sum(axis=1)
+        unreachable = ~np.isfinite(togo).all(axis=1) | ~np.isfinite(togo_end)
+        big = np.nanmax(np.where(np.isfinite(togo), togo, np.nan), initial=0.0) + 10.0
+        togo = np.where(np.isfinite(togo), togo, big)
+        togo_end = np.where(np.isfinite(togo_end), togo_end, big)
+        w_end, w_path, w_jerk, w_time = self.w
+        cost = (w_end * togo_end + w_path * togo.mean(axis=1)
+                + w_jerk * (jerk ** 2 * dur).sum(axis=(1, 2)) + w_time * ends)
+        viol = viol + unreachable
+        self.evaluations += n
+        return cost + INFEASIBLE * (viol > 0) + 10.0 * viol, viol
+
+    # -- search ------------------------------------------------------------------------------
+    def plan(self, start, progress, region=None, peers=(), warm=True):
+        """Best terminal boundary state from ``start`` by PSO.
+
+        Parameters
+        ----------
+        start : array_like, (3, D)
+            Rows p, v, a at t0.
+        progress : callable
+            Cost-to-go of points ``(n, D) -> (n,)`` (m), e.g. ``NavigationFunction.value``
+            or :func:`distance_to`; ``inf`` marks unreachable points.
+        region : tuple (A (m, D), b (m,)), optional
+            The common convex region the samples must stay in.
+        peers : sequence of ndarray (T, D)
+            Peers' planned positions at ``t0 + self.times`` (constraint (25)).
+        warm : bool
+            Seed one particle with the last best terminal state.
+
+        Returns
+        -------
+        PSOResult
+        """
+        start = np.array(start, float)
+        if region is not None:
+            region = (np.atleast_2d(np.asarray(region[0], float)),
+                      np.asarray(region[1], float).reshape(-1))
+        lo, hi = self._bounds(start)
+        span = hi - lo
+        x = lo + self.rng.random((self.particles, lo.size)) * span
+        x[0] = np.concatenate([start[0], np.zeros(self.dim)])                # come to rest here
+        if warm and self._warm is not None:
+            x[1] = np.clip(self._warm, lo, hi)
+        vel = (self.rng.random(x.shape) - 0.5) * span * 0.2
+        cost, viol = self.evaluate(start, x, progress, region, peers)
+        best_x, best_c, best_v = x.copy(), cost.copy(), viol.copy()
+        g = int(np.argmin(best_c))
+        for _ in range(self.iterations - 1):
+            r1, r2 = self.rng.random(x.shape), self.rng.random(x.shape)
+            vel = (self.inertia * vel + self.c_own * r1 * (best_x - x)
+                   + self.c_swarm * r2 * (best_x[g] - x))
+            vel = np.clip(vel, -0.5 * span, 0.5 * span)
+            x = np.clip(x + vel, lo, hi)
+            cost, viol = self.evaluate(start, x, progress, region, peers)
+            better = cost < best_c
+            best_x[better], best_c[better], best_v[better] = x[better], cost[better], viol[better]
+            g = int(np.argmin(best_c))
+        self._warm = best_x[g].copy()
+        terminal = self._targets(best_x[g:g + 1])[0]
+        traj = self.gen.plan(start, terminal)
+        return PSOResult(traj, float(best_c[g]), bool(best_v[g] == 0), traj.end, float(best_v[g]))
