@@ -8,7 +8,8 @@ formulas live once, in :func:`observer_transition`, :func:`law_gains` and
 Discretisation (fixed step ``dt``)
 ----------------------------------
 * Observer (5): follower i's own dynamics ``S - mu d_i I`` (``d_i`` its in-degree) are
-  discretised exactly; the neighbour estimates and the leader state are held over the step.
+  discretised exactly; the neighbour estimates and the leader state are propagated by
+  ``e^{S t}`` over the step (see :func:`observer_transition`).
 * Leader (1) and latency compensation: ``e^{S tau}`` exactly.
 * Follower (2): the command ``u`` is held over the step (a digital controller), so the actuator
   state ramps exactly, ``s+ = s + dt sigma_r(u)``; ``sigma_p(s)`` is interpolated linearly over
@@ -47,21 +48,19 @@ def observer_transition(S, mu, degree, dt):
     """One step of observer (5) for a follower that hears ``degree`` nodes.
 
     Writing (5) as ``d eta_i/dt = (S - mu d_i I) eta_i + mu v_i`` with the neighbour sum
-    ``v_i = sum_j a_ij eta_j + a_i0 w`` held over the step:
+    ``v_i = sum_j a_ij eta_j + a_i0 w``, the own dynamics are integrated exactly and ``v_i`` is
+    taken to move with the leader over the step, ``v_i(t_k + t) = e^{S t} v_i(t_k)`` (exact once
+    the estimates agree, so a follower in consensus tracks a moving leader with no lag per hop):
     ``eta_i+ = Phi eta_i + Psi v_i``, ``Phi = e^{-mu d_i dt} e^{S dt}``,
-    ``Psi = mu int_0^dt e^{(S - mu d_i I) t} dt``.
+    ``Psi = (1 - e^{-mu d_i dt}) / d_i e^{S dt}`` (zero when ``d_i = 0``).
 
     Returns
     -------
     Phi, Psi : (s, s) arrays
     """
-    S = np.asarray(S, float)
-    s = S.shape[0]
-    M = np.zeros((2 * s, 2 * s))
-    M[:s, :s] = S - mu * degree * np.eye(s)
-    M[:s, s:] = mu * np.eye(s)
-    E = sla.expm(M * dt)
-    return E[:s, :s], E[:s, s:]
+    E = sla.expm(np.asarray(S, float) * dt)
+    decay = np.exp(-mu * degree * dt)
+    return decay * E, (E * (1.0 - decay) / degree if degree else np.zeros_like(E))
 
 
 def law_gains(design):

@@ -1,0 +1,65 @@
+"""``zeppelin-swarm simulate`` and ``zeppelin-swarm tune`` for ``kind: consensus`` scenarios."""
+import argparse
+import json
+import sys
+
+from . import consensus
+
+__all__ = ['simulate_main', 'tune_main']
+
+
+def _parser(name, description):
+    parser = argparse.ArgumentParser(prog=f'zeppelin-swarm {name}', description=description)
+    parser.add_argument('scenario', help='a kind: consensus scenario (YAML)')
+    return parser
+
+
+def _warn(name, warnings):
+    for text in warnings:
+        print(f'zeppelin-swarm {name}: warning: {text}', file=sys.stderr)
+
+
+def simulate_main(argv):
+    """Run a consensus scenario; print metrics (``--json``: one JSON object) and plot."""
+    parser = _parser('simulate', 'run a kind: consensus scenario in-process (Sections 2-3)')
+    parser.add_argument('--json', action='store_true', help='print one JSON object of metrics')
+    parser.add_argument('--plot', metavar='FILE.png', help='draw errors, actuator and observer')
+    parser.add_argument('--epsilon', type=float, help='override control.epsilon')
+    opts = parser.parse_args(argv)
+    scenario = consensus.load_scenario(opts.scenario)
+    des = consensus.design(scenario, opts.epsilon)
+    _warn('simulate', des.warnings)
+    result = consensus.simulate(des)
+    if opts.plot:
+        consensus.plot(result, opts.plot)
+    out = consensus.metrics(result)
+    if opts.json:
+        print(json.dumps(out))
+    else:
+        print(f"{opts.scenario}: converged = {out['converged']}  eps = {out['epsilon']:g}  "
+              f"mu = {out['mu']:.4g}  observer error (final) = {out['observer_error_final']:.3g}")
+        for f in out['followers']:
+            print(f"  follower {f['id']}: tail max |e| = {f['tail_error_max']:.3g}, final "
+                  f"|e| = {f['final_error']:.3g}, saturated position "
+                  f"{100 * f['position_saturation_fraction']:.1f}% rate "
+                  f"{100 * f['rate_saturation_fraction']:.1f}%")
+    return 0
+
+
+def tune_main(argv):
+    """Choose eps for a scenario's initial set and print the search."""
+    parser = _parser('tune', 'choose epsilon for a consensus scenario and print the search')
+    parser.add_argument('--json', action='store_true', help='print the search as JSON')
+    opts = parser.parse_args(argv)
+    result = consensus.tune(consensus.load_scenario(opts.scenario))
+    report = consensus.tune_report(result)
+    if opts.json:
+        print(json.dumps(report))
+        return 0
+    for step in report['steps']:
+        print(f"eps = {step['eps']:<10.4g} {'ok' if step['ok'] else 'fails: ' + step['reason']}")
+    print(f"chosen eps = {report['epsilon']:g}")
+    if report['next_larger']:
+        print(f"next larger eps = {report['next_larger']['eps']:g} failed: "
+              f"{report['next_larger']['reason']}")
+    return 0
