@@ -17,7 +17,9 @@ The loop stops when det C grows by less than ``tolerance`` (2 %). Because every 
 disjoint from every obstacle, the next planes never cut it and the volume is non-decreasing.
 Only obstacles within ``sensing_radius`` of the sensing centre are considered; the area box
 bounds the region. The region always contains the seed: should a tangent plane cut off the
-seed, the plane through the obstacle's point closest to the seed (same metric) replaces it.
+seed, the plane through the obstacle's point closest to the seed (same metric) replaces it;
+such a plane may cut the ellipsoid, and when the next ellipsoid comes out smaller the previous
+polytope and ellipsoid are returned (both valid), so ``volumes`` is non-decreasing.
 """
 from dataclasses import dataclass, field
 
@@ -263,12 +265,19 @@ def iris_region(seed, obstacles, bounds, *, sensing_radius=np.inf, sensing_centr
     solver = _ellipsoid_solver(D)
     volumes = []
     A, b = Ab, bb
-    for it in range(1, max_iterations + 1):
+    for _ in range(max_iterations):
         if seen:
             Ao, bo = _separating_planes(seen, C, d, seed)
             A, b = np.vstack([Ab, Ao]), np.concatenate([bb, bo])
-        C, d = solver.solve(A, b)
-        volumes.append(float(np.linalg.det(C)))
-        if not seen or (len(volumes) > 1 and volumes[-1] < (1.0 + tolerance) * volumes[-2]):
+        Cn, dn = solver.solve(A, b)
+        vol = float(np.linalg.det(Cn))
+        if volumes and vol < volumes[-1]:
+            # Only a seed-keeping plane (see the module notes) can shrink the ellipsoid: keep
+            # the previous polytope and ellipsoid, which are valid, and stop.
+            A, b = prev
             break
-    return Region(A=A, b=b, C=C, d=d, iterations=it, volumes=tuple(volumes), seed=seed)
+        C, d, prev = Cn, dn, (A, b)
+        volumes.append(vol)
+        if not seen or (len(volumes) > 1 and vol < (1.0 + tolerance) * volumes[-2]):
+            break
+    return Region(A=A, b=b, C=C, d=d, iterations=len(volumes), volumes=tuple(volumes), seed=seed)

@@ -1,0 +1,110 @@
+"""IRIS regions: contain their seed, intersect no seen obstacle, volume monotone, sensing radius."""
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from zeppelin_swarm.planning.iris import SeedInObstacle, iris_region, min_norm_point
+from zeppelin_swarm.planning.world import World, box_vertices
+
+
+def random_world(rng, dim, n):
+    lo, hi = np.zeros(dim), np.array([6.0, 5.0, 3.0][:dim])
+    obstacles = []
+    for _ in range(n):
+        c = rng.uniform(lo, hi)
+        if rng.random() < 0.5:
+            obstacles.append(box_vertices(c - rng.uniform(0.1, 0.4, dim), c + rng.uniform(0.1, 0.4, dim)))
+        else:                                       # random convex polytope (hull of points)
+            obstacles.append(c + rng.uniform(-0.4, 0.4, (dim + 4, dim)))
+    return World(lo, hi, obstacles)
+
+
+def free_seed(rng, world):
+    while True:
+        p = rng.uniform(world.lo + 0.05, world.hi - 0.05)
+        if world.clearance(p)[0] > 0.02:
+            return p
+
+
+def overlap(A, b, obstacle, tol=1e-7):
+    """Exact test: does {A x <= b - tol} meet the obstacle {obstacle.A x <= obstacle.b}? (LP)"""
+    res = linprog(np.zeros(A.shape[1]), A_ub=np.vstack([A, obstacle.A]),
+                  b_ub=np.concatenate([b - tol, obstacle.b - tol]),
+                  bounds=[(None, None)] * A.shape[1], method='highs')
+    return res.status == 0
+
+
+def inside_ellipsoid_margin(region):
+    """max_k |C a_k| + a_k . d - b_k: <= 0 iff the ellipsoid lies in the polytope."""
+    return np.max(np.linalg.norm(region.A @ region.C, axis=1) + region.A @ region.d - region.b)
+
+
+@pytest.mark.parametrize('dim,n', [(2, 20), (3, 12)])
+def test_regions_contain_seed_and_no_obstacle(dim, n):
+    rng = np.random.default_rng(10 + dim)
+    for _ in range(6):
+        world = random_world(rng, dim, n)
+        seed = free_seed(rng, world)
+        region = iris_region(seed, world.obstacle_vertices, world.bounds)
+        assert region.contains(seed)[0]
+        assert not any(overlap(region.A, region.b, o) for o in world.obstacles)
+        assert np.all(world.bounds[0] @ np.zeros(dim) <= world.bounds[1])
+        # inside the area: every vertex of the area-bounded region satisfies the bounds
+        lo_hi = [linprog(c, A_ub=region.A, b_ub=region.b, bounds=[(None, None)] * dim,
+                         method='highs').fun for c in np.vstack([np.eye(dim), -np.eye(dim)])]
+        assert np.all(np.array(lo_hi[:dim]) >= world.lo - 1e-7)
+        assert np.all(-np.array(lo_hi[dim:]) <= world.hi + 1e-7)
+        # the ellipsoid is inscribed, its volume never decreased, and iteration stopped at 2 %
+        assert inside_ellipsoid_margin(region) <= 1e-5
+        vols = np.array(region.volumes)
+        assert np.all(np.diff(vols) >= -1e-6 * vols[:-1])
+        assert region.iterations == len(vols)
+        assert np.allclose(region.C, region.C.T) and np.all(np.linalg.eigvalsh(region.C) > 0)
+
+
+def test_region_grows_beyond_start_ball():
+    world = World([0, 0], [6, 5], [box_vertices([2, 2], [3, 3])])
+    region = iris_region([1.0, 1.0], world.obstacle_vertices, world.bounds)
+    assert np.linalg.det(region.C) > 1.0          # far more than the seed's free ball
+    vols = region.volumes
+    assert len(vols) >= 2 and vols[-1] < 1.02 * vols[-2]      # stopped at < 2 % growth
+    assert all(v1 >= 1.02 * v0 for v0, v1 in zip(vols[:-2], vols[1:-1]))   # not earlier
+
+
+def test_sensing_radius_respected():
+    near = box_vertices([1.5, 0.0], [2.0, 5.0])     # a wall 0.5 m from the seed
+    far = box_vertices([4.0, 2.0], [4.5, 3.0])      # 3 m away
+    world = World([0, 0], [6, 5], [near, far])
+    seed = [1.0, 2.5]
+    region = iris_region(seed, world.obstacle_vertices, world.bounds, sensing_radius=2.0)
+    assert not overlap(region.A, region.b, world.obstacles[0])
+    assert region.contains(seed)[0]
+    # the far obstacle is unseen: a region seeded beside it (sensing from far away) overlaps it
+    blind = iris_region([3.5, 2.5], world.obstacle_vertices, world.bounds, sensing_radius=0.5,
+                        sensing_centre=[3.5, 0.5])
+    assert overlap(blind.A, blind.b, world.obstacles[1])
+    seen = iris_region([3.5, 2.5], world.obstacle_vertices, world.bounds, sensing_radius=2.0)
+    assert not overlap(seen.A, seen.b, world.obstacles[1])
+
+
+def test_seed_inside_obstacle_is_refused():
+    world = World([0, 0], [6, 5], [box_vertices([2, 2], [3, 3])])
+    with pytest.raises(SeedInObstacle):
+        iris_region([2.5, 2.5], world.obstacle_vertices, world.bounds)
+    with pytest.raises(SeedInObstacle):
+        iris_region([7.0, 2.5], world.obstacle_vertices, world.bounds)
+
+
+def test_min_norm_point_is_the_closest_point():
+    rng = np.random.default_rng(3)
+    for dim in (2, 3):
+        for _ in range(50):
+            P = rng.normal(size=(rng.integers(1, 9), dim)) + rng.normal(size=dim) * 2
+            x = min_norm_point(P)
+            # optimality: x . (p - x) >= 0 for every p (x is the projection of 0 on conv P)
+            assert np.all(P @ x - x @ x >= -1e-9 * max(1.0, x @ x))
+            # and x lies in conv P (LP feasibility of the weights)
+            res = linprog(np.zeros(len(P)), A_eq=np.vstack([P.T, np.ones(len(P))]),
+                          b_eq=np.concatenate([x, [1.0]]), bounds=[(0, None)] * len(P),
+                          method='highs')
+            assert res.status == 0
