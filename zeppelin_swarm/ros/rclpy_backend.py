@@ -1,0 +1,176 @@
+"""The rclpy backend: the same node API as plain rclpy, for ROS 2 Jazzy machines.
+
+Messages are the classes colcon builds from ``msg_defs`` (package ``zeppelin_swarm_msgs``);
+``--ros-args`` are handled by rcl itself; the QoS profiles are those of :mod:`.qos`. Parameter
+values are checked with the same rules as on the DDS backend (:mod:`.params`) on top of rclpy's
+own descriptor ranges, and undeclared names are refused the same way, so a command line means
+the same on both backends. This module imports rclpy at import time: only
+:func:`zeppelin_swarm.ros.node_api.create_node` imports it, and only when rclpy is there.
+"""
+import math
+import sys
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node as _RosNode
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..errors import ParameterError
+from . import rosargs
+from .base import OnceMixin, exit_on_parameter_error
+from .messages import message_class
+from .params import check_value, kind_of
+from .qos import profile
+
+__all__ = ['RclpyNode', 'spin', 'spin_once']
+
+_PARAM_TYPE = {'bool': Parameter.Type.BOOL, 'int': Parameter.Type.INTEGER,
+               'float': Parameter.Type.DOUBLE, 'str': Parameter.Type.STRING,
+               'bool[]': Parameter.Type.BOOL_ARRAY, 'int[]': Parameter.Type.INTEGER_ARRAY,
+               'float[]': Parameter.Type.DOUBLE_ARRAY, 'str[]': Parameter.Type.STRING_ARRAY}
+_INT_LIMIT = 2**63 - 1
+
+
+def _rclpy_qos(qos):
+    p = profile(qos)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=p.depth,
+        reliability=ReliabilityPolicy.RELIABLE if p.reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if p.transient_local
+                    else DurabilityPolicy.VOLATILE))
+
+
+class _Publisher:
+    def __init__(self, node, topic, type_name, qos):
+        self._pub = node.create_publisher(message_class(type_name), topic, _rclpy_qos(qos))
+        self.topic, self.type_name = self._pub.topic_name, type_name
+
+    def publish(self, msg):
+        self._pub.publish(msg)
+
+    def subscription_count(self):
+        return self._pub.get_subscription_count()
+
+
+class _Subscription:
+    def __init__(self, node, topic, type_name, callback, qos):
+        self._node = node
+        self._sub = node.create_subscription(message_class(type_name), topic, callback,
+                                             _rclpy_qos(qos))
+        self.topic, self.type_name = self._sub.topic_name, type_name
+
+    def publisher_count(self):
+        return self._node.count_publishers(self.topic)
+
+
+class RclpyNode(OnceMixin):
+    """A ROS 2 node on rclpy. Build it with :func:`zeppelin_swarm.ros.node_api.create_node`."""
+
+    backend = 'rclpy'
+
+    def __init__(self, name, argv=None):
+        args = sys.argv if argv is None else [sys.argv[0]] + list(argv)
+        try:
+            self._args = rosargs.parse_ros_args(args[1:])
+            if not rclpy.ok():
+                rclpy.init(args=args)
+            self._node = _RosNode(name)
+        except ParameterError as exc:
+            exit_on_parameter_error(name, exc)
+        except Exception as exc:   # noqa: BLE001 - rcl reports bad --ros-args as RCLError
+            exit_on_parameter_error(name, ParameterError(f'--ros-args: {exc}'))
+        self.name, self.namespace = self._node.get_name(), self._node.get_namespace()
+        self.fqn = self._node.get_fully_qualified_name()
+        self.logger = self._node.get_logger()
+        self.parameters = {}
+        self._stop = False
+        self._once_state()
+
+    @property
+    def user_args(self):
+        return list(self._args.user_args)
+
+    def resolve(self, topic):
+        return self._node.resolve_topic_name(topic)
+
+    def declare(self, name, default, description='', lo=None, hi=None, read_only=True,
+                kind=None):
+        kind = kind_of(name, default, kind)
+        desc = ParameterDescriptor(description=description, read_only=read_only)
+        if kind == 'float' and (lo is not None or hi is not None):
+            desc.floating_point_range = [FloatingPointRange(
+                from_value=-math.inf if lo is None else float(lo),
+                to_value=math.inf if hi is None else float(hi), step=0.0)]
+        elif kind == 'int' and (lo is not None or hi is not None):
+            desc.integer_range = [IntegerRange(
+                from_value=-_INT_LIMIT if lo is None else int(lo),
+                to_value=_INT_LIMIT if hi is None else int(hi), step=0)]
+        try:
+            param = self._node.declare_parameter(
+                name, _PARAM_TYPE[kind] if default is None else default, desc)
+            value = param.value
+        except Exception as exc:   # noqa: BLE001 - rclpy's Invalid*/Uninitialized exceptions
+            exit_on_parameter_error(self.fqn, ParameterError(f'parameter {name!r}: {exc}'))
+        try:
+            value = check_value(self.fqn, name, value, kind, lo, hi)
+        except ParameterError as exc:
+            exit_on_parameter_error(self.fqn, exc)
+        self.parameters[name] = dict(value=value, description=description, lo=lo, hi=hi,
+                                     read_only=read_only, kind=kind)
+        return value
+
+    def check_overrides(self):
+        unknown = sorted({ov.name for ov in self._args.overrides(self.name, self.fqn)
+                          if ov.exact and ov.name not in self.parameters})
+        if unknown:
+            exit_on_parameter_error(self.fqn, ParameterError(
+                ', '.join(map(repr, unknown)) + ': unknown parameter(s); this node declares: '
+                + ', '.join(sorted(self.parameters))))
+
+    def publisher(self, topic, type_name, qos='default'):
+        return _Publisher(self._node, topic, type_name, qos)
+
+    def subscription(self, topic, type_name, callback, qos='default'):
+        return _Subscription(self._node, topic, type_name, callback, qos)
+
+    def timer(self, period_s, callback):
+        return self._node.create_timer(period_s, callback)
+
+    def message_class(self, type_name):
+        return message_class(type_name)
+
+    def now(self):
+        return self._node.get_clock().now().nanoseconds * 1e-9
+
+    def stamp(self, t=None):
+        if t is None:
+            return self._node.get_clock().now().to_msg()
+        ns = int(round(t * 1e9))
+        return Time(sec=ns // 10**9, nanosec=ns % 10**9)
+
+    def request_shutdown(self):
+        self._stop = True
+
+    def destroy(self):
+        if self._node is not None:
+            self._node.destroy_node()
+            self._node = None
+            rclpy.try_shutdown()
+
+
+def spin_once(node, timeout_s=0.1):
+    rclpy.spin_once(node._node, timeout_sec=timeout_s)
+    return rclpy.ok() and not node._stop
+
+
+def spin(node, until=None):
+    node.check_overrides()
+    try:
+        while spin_once(node, 0.1 if until is not None else 0.5):
+            if until is not None and until():
+                break
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
