@@ -61,7 +61,7 @@ def chebyshev(A, b):
     c = np.zeros(D + 1)
     c[-1] = -1.0
     res = linprog(c, A_ub=np.hstack([A, np.ones((len(A), 1))]), b_ub=b,
-                  bounds=[(None, None)] * D + [(None, None)], method='highs')
+                  bounds=[(None, None)] * D + [(0.0, None)], method='highs')
     if res.status == 2:
         return None, -np.inf
     if res.status == 3:                     # unbounded: some direction is free
