@@ -1,0 +1,145 @@
+"""Multi-process test harness: each node a real OS process on a private DDS domain.
+
+Nodes start as ``python -m zeppelin_swarm.nodes.<node> --ros-args ...`` in their own session
+(``start_new_session=True``) with ``ROS_DOMAIN_ID`` unique to the test,
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (unicast discovery on loopback) and
+``PYTHONUNBUFFERED=1``. Readiness is awaited by polling a condition (first message seen, a log
+line printed), never by sleeping a fixed time; teardown is SIGINT, wait, then SIGKILL, and the
+caller asserts the exit status.
+"""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+__all__ = ['ROOT', 'node_env', 'NodeProcess', 'Swarm', 'wait_until']
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def node_env(domain_id):
+    """Environment of a node process (and of the test's own DDS participant) on ``domain_id``."""
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONUNBUFFERED='1', ZEPPELIN_BACKEND='dds')
+    env.pop('ROS_STATIC_PEERS', None)
+    env.pop('CYCLONEDDS_URI', None)
+    return env
+
+
+class NodeProcess:
+    """One node as an OS process; stdout and stderr go to ``log_dir/label.log``.
+
+    Parameters
+    ----------
+    node : str
+        Module name under ``zeppelin_swarm.nodes`` (``leader``, ``follower``, ``plant``).
+    ros_args : list of str
+        Arguments after ``--ros-args``.
+    domain_id : int
+        ROS_DOMAIN_ID of the test.
+    log_dir : pathlib.Path
+        Where the log file goes.
+    label : str
+        Name of the process in messages and of its log file.
+    """
+
+    def __init__(self, node, ros_args, domain_id, log_dir, label):
+        self.label = label
+        self.log_path = Path(log_dir) / f'{label}.log'
+        self._log = open(self.log_path, 'wb')
+        cmd = [sys.executable, '-m', f'zeppelin_swarm.nodes.{node}', '--ros-args', *ros_args]
+        self.popen = subprocess.Popen(cmd, env=node_env(domain_id), cwd=ROOT, stdin=subprocess.DEVNULL,
+                                      stdout=self._log, stderr=subprocess.STDOUT,
+                                      start_new_session=True)
+
+    def output(self):
+        """Everything the process has printed so far."""
+        self._log.flush()
+        return self.log_path.read_text(errors='replace')
+
+    def alive(self):
+        return self.popen.poll() is None
+
+    def interrupt(self):
+        """Send SIGINT (what Ctrl-C sends) if still running."""
+        if self.alive():
+            self.popen.send_signal(signal.SIGINT)
+
+    def wait(self, timeout=10.0):
+        """Wait for exit after :meth:`interrupt`; SIGKILL after ``timeout``. Returns the status."""
+        try:
+            rc = self.popen.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            self.popen.wait()
+            rc = 'killed (no exit within %.0f s of SIGINT)' % timeout
+        self._log.close()
+        return rc
+
+    def stop(self, timeout=10.0):
+        self.interrupt()
+        return self.wait(timeout)
+
+
+class Swarm:
+    """A set of node processes started and stopped together (a context manager).
+
+    ``stop()`` interrupts every process first and then waits for each, so that shutdown runs in
+    parallel; it returns ``{label: exit status}``. Leaving the ``with`` block stops whatever is
+    still running (and kills it when it does not exit).
+    """
+
+    def __init__(self, domain_id, log_dir):
+        self.domain_id, self.log_dir = domain_id, Path(log_dir)
+        self.procs = {}
+
+    def start(self, label, node, *ros_args):
+        proc = NodeProcess(node, list(ros_args), self.domain_id, self.log_dir, label)
+        self.procs[label] = proc
+        return proc
+
+    def stop(self, labels=None, timeout=15.0):
+        chosen = [self.procs[k] for k in (labels or list(self.procs)) if k in self.procs]
+        for proc in chosen:
+            proc.interrupt()
+        codes = {proc.label: proc.wait(timeout) for proc in chosen}
+        for label in codes:
+            del self.procs[label]
+        return codes
+
+    def check_running(self):
+        """Raise with the log of any process that has exited early."""
+        for proc in self.procs.values():
+            if not proc.alive():
+                raise AssertionError(f'{proc.label} exited early with status {proc.popen.returncode}:\n'
+                                     + proc.output()[-3000:])
+
+    def logs(self):
+        return '\n'.join(f'--- {p.label}\n{p.output()[-2000:]}' for p in self.procs.values())
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+
+
+def wait_until(condition, timeout, what, swarm=None, poll=0.01):
+    """Poll ``condition()`` until true; fail naming ``what`` after ``timeout`` seconds.
+
+    A deadline, not a sleep: returns as soon as the condition holds. When ``swarm`` is given, a
+    process that died meanwhile fails the wait at once with its log.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        if condition():
+            return
+        if swarm is not None:
+            swarm.check_running()
+        if time.monotonic() > deadline:
+            logs = swarm.logs() if swarm is not None else ''
+            raise AssertionError(f'timed out after {timeout} s waiting for {what}\n{logs}')
+        time.sleep(poll)

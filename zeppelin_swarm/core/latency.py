@@ -1,0 +1,60 @@
+"""Latency compensation: the leader's flow ``e^{S tau}`` of (1), cheap enough to apply per tick.
+
+A follower hears stamped estimates ``eta_j(t_j)`` and leader states ``w(t_0)`` and brings each to
+its own time ``t`` before observer (5) uses it: ``eta_j(t) ~ e^{S (t - t_j)} eta_j(t_j)`` (exact
+for the leader, and for an estimate once the observers agree). A full matrix exponential per
+message costs a few hundred microseconds for the 12-state UAV leader (18); :class:`Propagator`
+splits ``tau = k h + r`` with ``0 <= r < h`` and uses a cached ``e^{S k h}`` times a short Taylor
+series of ``e^{S r}`` applied to the vector, which costs a few matrix-vector products.
+"""
+import math
+
+import numpy as np
+import scipy.linalg as sla
+
+__all__ = ['Propagator']
+
+
+class Propagator:
+    """``e^{S tau} eta`` for any ``tau`` (s), with a truncation error below ``tol`` (relative).
+
+    Parameters
+    ----------
+    S : (s, s) array
+        Leader matrix of (1).
+    horizon : float
+        Largest ``|tau|`` (s) whose ``e^{S k h}`` factors are cached; beyond it each call takes a
+        full matrix exponential.
+    tol : float
+        Bound on the relative error of the Taylor factor: the step ``h`` is chosen so that
+        ``(|S| h)^(terms+1) / (terms+1)! <= tol`` with ``terms = 4``.
+    """
+
+    TERMS = 4
+
+    def __init__(self, S, horizon=1.0, tol=1e-12):
+        self.S = np.asarray(S, dtype=float)
+        norm = float(np.linalg.norm(self.S, 2))
+        fact = math.factorial(self.TERMS + 1)
+        h = (tol * fact) ** (1.0 / (self.TERMS + 1)) / norm if norm > 0 else horizon
+        self.h = float(min(h, horizon, 1e-2))
+        self.k_max = int(math.ceil(horizon / self.h))
+        self._cache = {}
+
+    def _factor(self, k):
+        mat = self._cache.get(k)
+        if mat is None:
+            mat = sla.expm(self.S * (k * self.h))
+            if abs(k) <= self.k_max:
+                self._cache[k] = mat
+        return mat
+
+    def __call__(self, eta, tau):
+        """``e^{S tau} eta``; ``eta`` (s,), ``tau`` in seconds (negative allowed)."""
+        k = math.floor(tau / self.h)
+        r = tau - k * self.h
+        out = term = np.asarray(eta, dtype=float)
+        for j in range(1, self.TERMS + 1):
+            term = (self.S @ term) * (r / j)
+            out = out + term
+        return out if k == 0 else self._factor(k) @ out
