@@ -1,0 +1,228 @@
+"""The DDS wire types derived from the .msg files agree with the files and with ROS 2's layout.
+
+- every message's struct has the ``.msg`` fields in order, with the IDL types rosidl generates
+  (read here with an independent, naive reading of the ``.msg`` text);
+- the XCDR1 bytes of known samples equal a CDR layout computed by hand (encapsulation header
+  ``00 01 00 00``, little endian, each primitive aligned to its size from the start of the body);
+- the REP 2011 type hashes equal the ones rosidl publishes for standard messages.
+"""
+import dataclasses
+import struct
+import typing
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip('cyclonedds')
+
+from cyclonedds.idl import IdlStruct  # noqa: E402
+
+from zeppelin_swarm.ros import idl, msgdefs, typehash  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+OUR = sorted(p.stem for p in (ROOT / 'msg_defs' / 'msg').glob('*.msg'))
+STD = sorted(f'{p.parent.parent.name}/msg/{p.stem}' for p in
+             (ROOT / 'zeppelin_swarm' / 'ros' / 'interfaces').glob('*/msg/*.msg'))
+ALL = [f'zeppelin_swarm_msgs/msg/{n}' for n in OUR] + STD
+
+# IDL element type that rosidl uses for each .msg primitive (as cyclonedds annotations name it).
+IDL_NAME = {'bool': bool, 'byte': 'byte', 'char': 'uint8', 'int8': 'int8', 'uint8': 'uint8',
+            'int16': 'int16', 'uint16': 'uint16', 'int32': 'int32', 'uint32': 'uint32',
+            'int64': 'int64', 'uint64': 'uint64', 'float32': 'float32', 'float64': 'float64',
+            'string': str}
+
+
+def naive_fields(path):
+    """(type text, name) of every field line of a .msg file (constants and comments skipped)."""
+    out = []
+    for line in Path(path).read_text().splitlines():
+        line = line.split('#', 1)[0].strip()
+        if line and '=' not in line.split(None, 1)[1]:
+            out.append(tuple(line.split()[:2]))
+    return out
+
+
+def element_matches(annotation, base):
+    """Does a cyclonedds element annotation stand for the .msg base type ``base``?"""
+    if base in IDL_NAME:
+        want = IDL_NAME[base]
+        if isinstance(want, type):
+            return annotation is want
+        return typing.get_origin(annotation) is typing.Annotated and annotation.__metadata__[0] == want
+    return isinstance(annotation, type) and issubclass(annotation, IdlStruct) and \
+        annotation.__idl_typename__ == idl.dds_type_name(base if '/' in base else base)
+
+
+def test_every_definition_is_found_and_parses():
+    assert len(OUR) >= 10 and len(STD) >= 15
+    for name in ALL:
+        spec = msgdefs.load_spec(name)
+        assert spec.fields, name
+
+
+@pytest.mark.parametrize('type_name', ALL)
+def test_struct_fields_equal_the_msg_file(type_name):
+    cls = idl.struct_class(type_name)
+    package, name = msgdefs.split_type_name(type_name)
+    assert cls.__idl_typename__ == f'{package}::msg::dds_::{name}_'
+    fields = dataclasses.fields(cls)
+    naive = naive_fields(msgdefs.find_msg_file(type_name))
+    assert [f.name for f in fields] == [n for _, n in naive]
+    for f, (text, _) in zip(fields, naive):
+        base, _, arr = text.partition('[')
+        bound = None
+        if '<=' in base:
+            base, bound = base.split('<=')
+        if base not in IDL_NAME and '/' not in base:
+            base = f'{package}/{base}'
+        if '/' in base:
+            base = base.replace('/', '/msg/') if base.count('/') == 1 else base
+        ann = f.type
+        if arr:
+            meta = ann.__metadata__[0]
+            kind = type(meta).__name__
+            size = arr.rstrip(']')
+            if size == '':
+                assert kind == 'sequence' and meta.max_length is None, f.name
+            elif size.startswith('<='):
+                assert kind == 'sequence' and meta.max_length == int(size[2:]), f.name
+            else:
+                assert kind == 'array' and meta.length == int(size), f.name
+            ann = meta.subtype
+        if bound is not None:
+            meta = ann.__metadata__[0]
+            assert type(meta).__name__ == 'bounded_str' and meta.max_length == int(bound)
+        else:
+            assert element_matches(ann, base), (type_name, f.name, ann)
+
+
+def test_constants_are_class_attributes():
+    cmd = idl.struct_class('zeppelin_swarm_msgs/msg/InputCommand')
+    assert (cmd.MODE_TRACK, cmd.MODE_HOLD) == (0, 1)
+    ref = idl.struct_class('zeppelin_swarm_msgs/msg/Reference')
+    assert [ref.MODE_FORMATION, ref.MODE_TRANSITION, ref.MODE_INDIVIDUAL, ref.MODE_HOLD] == [0, 1, 2, 3]
+    assert 'MODE_HOLD' not in [f.name for f in dataclasses.fields(cmd)]
+    q = idl.struct_class('geometry_msgs/msg/Quaternion')()
+    assert (q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 1.0)     # .msg default values
+
+
+# ---- hand-computed CDR ---------------------------------------------------------------------
+class Cdr:
+    """Little-endian classic CDR writer: every primitive aligned to its size from the body start."""
+
+    def __init__(self):
+        self.body = b''
+
+    def _align(self, n):
+        self.body += b'\0' * (-len(self.body) % n)
+
+    def put(self, fmt, *values):
+        self._align(struct.calcsize(fmt.lstrip('0123456789')))
+        self.body += struct.pack('<' + fmt, *values)
+
+    def string(self, s):
+        data = s.encode() + b'\0'
+        self.put('I', len(data))
+        self.body += data
+
+    def doubles(self, xs):
+        self.put('I', len(xs))
+        if xs:
+            self.put('%dd' % len(xs), *xs)
+
+    def bytes(self):
+        return b'\x00\x01\x00\x00' + self.body
+
+
+def Time(sec, nanosec):
+    return idl.struct_class('builtin_interfaces/msg/Time')(sec=sec, nanosec=nanosec)
+
+
+def Header(sec, nanosec, frame):
+    return idl.struct_class('std_msgs/msg/Header')(stamp=Time(sec, nanosec), frame_id=frame)
+
+
+def test_time_and_header_layout():
+    c = Cdr()
+    c.put('i', -3)
+    c.put('I', 123456789)
+    assert Time(-3, 123456789).serialize() == c.bytes()
+    c.string('world')
+    assert Header(-3, 123456789, 'world').serialize() == c.bytes()
+    assert len(c.body) == 8 + 4 + 6
+
+
+@pytest.mark.parametrize('output', [[], [3.5]])
+def test_agent_state_layout(output):
+    cls = idl.struct_class('zeppelin_swarm_msgs/msg/AgentState')
+    msg = cls(header=Header(1700000000, 42, 'world'), agent_id=7, state=[1.0, -2.0],
+              actuator=[0.25], output=output, stale=True)
+    c = Cdr()
+    c.put('i', 1700000000)
+    c.put('I', 42)
+    c.string('world')                 # body offset 8..17
+    c.put('I', 7)                     # agent_id, aligned to 20
+    c.doubles([1.0, -2.0])            # length at 24, doubles aligned to 32
+    c.doubles([0.25])
+    c.doubles(output)
+    c.put('?', True)
+    assert msg.serialize() == c.bytes()
+    assert cls.deserialize(c.bytes()) == msg
+    assert c.body[20:24] == struct.pack('<I', 7) and c.body[32:40] == struct.pack('<d', 1.0)
+
+
+def test_nested_sequences_and_fixed_octet_arrays():
+    gid = idl.struct_class('rmw_dds_common/msg/Gid')
+    info = idl.struct_class('rmw_dds_common/msg/ParticipantEntitiesInfo')
+    node = idl.struct_class('rmw_dds_common/msg/NodeEntitiesInfo')
+    g = bytes(range(16))
+    msg = info(gid=gid(data=g), node_entities_info_seq=[
+        node(node_namespace='/uav1', node_name='plant', reader_gid_seq=[gid(data=g)],
+             writer_gid_seq=[])])
+    c = Cdr()
+    c.body += g
+    c.put('I', 1)
+    c.string('/uav1')
+    c.string('plant')
+    c.put('I', 1)
+    c.body += g
+    c.put('I', 0)
+    assert msg.serialize() == c.bytes()
+
+
+# ---- REP 2011 type hashes --------------------------------------------------------------------
+# Published by rosidl in generated C sources (`*__description.c`, `*_EXPECTED_HASH`) of ROS 2
+# Iron and later; these three standard types have not changed since.
+PUBLISHED = {
+    'builtin_interfaces/msg/Time':
+        'RIHS01_b106235e25a4c5ed35098aa0a61a3ee9c9b18d197f398b0e4206cea9acf9c197',
+    'std_msgs/msg/Header':
+        'RIHS01_f49fb3ae2cf070f793645ff749683ac6b06203e41c891e17701b1cb597ce6a01',
+    'geometry_msgs/msg/Point':
+        'RIHS01_6963084842a9b04494d6b2941d11444708d892da2f4b09843b9c43f42a7f6881',
+}
+
+
+@pytest.mark.parametrize('type_name', sorted(PUBLISHED))
+def test_type_hash_equals_rosidl(type_name):
+    assert typehash.type_hash(type_name) == PUBLISHED[type_name]
+
+
+def test_type_hash_sees_layout_changes_not_comments():
+    spec_a = 'float64 x  # metres\nuint32 n\n'
+    spec_b = '# another comment\nfloat64 x\nuint32 n\n'
+    spec_c = 'uint32 n\nfloat64 x\n'
+    descs = []
+    for text in (spec_a, spec_b, spec_c):
+        spec = msgdefs.parse_msg(text, 'demo_msgs/msg/Demo')
+        descs.append([(f.name, typehash._field_type(f.type)['type_id']) for f in spec.fields])
+    assert descs[0] == descs[1] != descs[2]
+    assert typehash.user_data('std_msgs/msg/Header') == \
+        f'typehash={PUBLISHED["std_msgs/msg/Header"]};'.encode()
+
+
+def test_bad_definition_names_file_and_line():
+    with pytest.raises(msgdefs.MsgDefinitionError, match=r'x\.msg:2: '):
+        msgdefs.parse_msg('float64 a\nfloat64[ b\n', 'demo_msgs/msg/X', 'x.msg')
+    with pytest.raises(msgdefs.MsgDefinitionError, match='no Nope.msg'):
+        msgdefs.load_spec('zeppelin_swarm_msgs/msg/Nope')
