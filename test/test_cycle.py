@@ -1,0 +1,143 @@
+"""The Section 4.4 cycle state machine: agreement, formation switching, modes, message loss."""
+import numpy as np
+import pytest
+
+from zeppelin_swarm.planning.cycle import (AgentPlanner, CycleSettings, Mode, Plan, ProposalData,
+                                           run_cycle, trajectory_of)
+from zeppelin_swarm.planning.formations import Formations, Template
+from zeppelin_swarm.planning.world import World, box_vertices
+
+SQUARE = Template('square', np.array([[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]]))
+LINE = Template('line', np.array([[-0.45, 0.0], [-0.15, 0.0], [0.15, 0.0], [0.45, 0.0]]))
+FORMS = Formations([SQUARE, LINE])
+# an open area with a 0.7 m wide corridor for x in [4, 8]: the square (0.6 m + 2 x 0.1 m) cannot
+# pass, the line can
+WORLD = World([0, -2], [12, 2], [box_vertices([4, -2], [8, -0.35]),
+                                 box_vertices([4, 0.35], [8, 2])])
+RING = {1: [4], 2: [1], 3: [2], 4: [3]}          # directed ring 1 -> 2 -> 3 -> 4 -> 1, d = 3
+SPEED = 1.0
+
+
+def cruise(cost_of):
+    """A leader proposer flying +x at SPEED (zero jerk); cost chosen per agent."""
+    def propose(agent_id):
+        def f(t0, start, region):
+            return Plan(cost_of(agent_id), True, ((2.0, np.zeros(2)),))
+        return f
+    return propose
+
+
+def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hold=2):
+    settings = CycleSettings(dimension=2, bounds=WORLD.bounds, agent_radius=0.1,
+                             sensing_radius=2.0, formation_every=2, dt3=0.5, horizon=1.0,
+                             upgrade_hold=upgrade_hold)
+    calls = []
+
+    def plan_agent(t0, start, goal, region, peers):
+        calls.append((t0, goal, region, peers))
+        return Plan(0.0, True, ((1.0, np.zeros(2)),))
+
+    w0 = np.zeros((4, 2))
+    w0[0], w0[1, 0] = [1.0, 0.0], SPEED
+    propose = cruise(cost_of)
+    planners = {}
+    for i in ins:
+        leader = propose(i) if feasible else (lambda t0, s, r: Plan(np.inf, False, ()))
+        planners[i] = AgentPlanner(i, i - 1, ins[i], diameter, FORMS, settings, leader,
+                                   plan_agent, (0.0, w0), formation='square')
+    return planners, calls
+
+
+def on_slots(planners, t0):
+    """Agents that track perfectly: on the slot of the template they fly (or switch to)."""
+    states = {}
+    for i, ap in planners.items():
+        t, w, segs = ap.leader
+        p, v, a, _ = trajectory_of(w, segs).sample([t0 - t])
+        name = ap.formation or 'square'
+        states[i] = np.vstack([p[0] + FORMS[name].offsets[i - 1], v[0], a[0]])
+    return states
+
+
+def fly(planners, cycles, deliver=None):
+    log = []
+    for c in range(cycles):
+        t0 = 0.25 * c
+        refs = run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices,
+                         deliver)
+        log.append((t0, refs))
+    return log
+
+
+def test_everyone_agrees_on_min_cost_proposal_ties_by_id():
+    costs = {1: 3.0, 2: 1.0, 3: 2.0, 4: 1.0}          # 2 and 4 tie: 2 wins
+    planners, _ = make(cost_of=costs.get)
+    fly(planners, 1)
+    bests = {i: ap._best for i, ap in planners.items()}
+    assert {b.agent_id for b in bests.values()} == {2}
+    leaders = [ap.leader for ap in planners.values()]
+    assert all(leader[0] == 0.0 and len(leader[2]) == 1 for leader in leaders)
+    commons = [ap.common for ap in planners.values()]
+    pts = np.random.default_rng(0).uniform(WORLD.lo, WORLD.hi, (3000, 2))
+    member = [c.contains(pts) for c in commons]
+    assert all(np.array_equal(member[0], m) for m in member[1:])
+    # the common region is the exact intersection of the four own regions
+    own = np.all([ap.region.contains(pts) for ap in planners.values()], axis=0)
+    assert np.array_equal(own, member[0])
+
+
+def test_formation_switches_square_line_square_through_corridor():
+    planners, calls = make()
+    log = fly(planners, 40)                      # leader from x = 1 to x = 10.75
+    seq = []
+    for c, (t0, refs) in enumerate(log):
+        modes = {(r.mode, r.formation) for r in refs.values()}
+        assert len(modes) == 1, f'agents disagree at t0={t0}: {modes}'
+        mode, name = modes.pop()
+        x = 1.0 + SPEED * t0
+        if mode == Mode.FORMATION and c % 2 == 0:
+            # on a formation cycle, the flown template fits the common region at t0 + dt3
+            for ap in planners.values():
+                p3 = trajectory_of(*ap.leader[1:]).sample([t0 + 0.5 - ap.leader[0]])[0][0]
+                assert FORMS.fits_all(ap.common, p3, 0.1)[FORMS.index(name)]
+            if 4.0 <= x <= 8.0:
+                assert name == 'line'
+        seq.append((round(x, 2), int(mode), name))
+    names = [n for _, m, n in seq if m == Mode.FORMATION]
+    collapsed = [n for k, n in enumerate(names) if k == 0 or names[k - 1] != n]
+    assert collapsed == ['square', 'line', 'square'], seq
+    assert any(m == Mode.TRANSITION for _, m, _ in seq)
+    # transitions are planned with the agents' own MPC, aiming at the new slots
+    assert calls
+
+
+def test_no_feasible_proposal_holds():
+    planners, _ = make(feasible=False)
+    log = fly(planners, 2)
+    assert all(r.mode == Mode.HOLD and not r.segments for _, refs in log for r in refs.values())
+
+
+def test_peer_missing_a_round_is_left_out():
+    costs = {1: 5.0, 2: 4.0, 3: 3.0, 4: 0.5}
+    complete = {i: [j for j in RING if j != i] for i in RING}      # d = 1
+    planners, _ = make(cost_of=costs.get, diameter=1, ins=complete)
+    # agent 4's proposal round is lost: the others agree without it, 4 keeps its own
+    fly(planners, 1, deliver=lambda k, j, i: not (j == 4 and k == 1))
+    assert planners[4]._best.agent_id == 4
+    assert {planners[i]._best.agent_id for i in (1, 2, 3)} == {3}
+    assert all(planners[i].leader == planners[1].leader for i in (2, 3))
+
+
+def test_stale_or_foreign_payloads_are_refused():
+    planners, _ = make()
+    ap = planners[2]
+    out = {i: p.start_cycle(0, 0.0, on_slots(planners, 0.0)[i], WORLD.obstacle_vertices)
+           for i, p in planners.items()}
+    assert not ap.receive(0, 3, out[3])          # 3 is not an in-neighbour of 2
+    assert not ap.receive(1, 1, out[1])          # wrong round
+    assert ap.receive(0, 1, out[1])
+    assert not ap.receive(0, 1, out[1])          # twice
+    assert ap.missing() == set()
+    assert ap.rejected == 3
+    with pytest.raises(ValueError):
+        ap.finish_round(2)
