@@ -1,0 +1,24 @@
+# Scenario 1 of Section 5 (Fig. 3): 6 m x 5 m, four convex obstacles, four targets; the square
+# fits everywhere along the route, so consensus formation control keeps it the whole way.
+kind: mission
+area: {min: [0.0, 0.0], max: [6.0, 5.0]}
+resolution: 0.05
+obstacles:
+  - {box: {min: [1.6, 2.0], max: [2.2, 3.4]}}
+  - {polygon: [[3.2, 0.0], [4.0, 0.0], [3.6, 0.5]]}
+  - {box: {min: [3.4, 2.4], max: [4.0, 3.0]}}
+  - {polygon: [[0.6, 3.8], [1.4, 3.6], [1.2, 4.4]]}
+targets: [[5.0, 1.4], [5.0, 3.8], [2.8, 4.2], [2.8, 1.2]]
+target_radius: 0.2
+limits: {v_max: 2.0, a_max: 2.0, j_max: 1.0}
+agent_radius: 0.1
+sensing_radius: 2.0
+formations:
+  - {name: square, offsets: [[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]]}
+  - {name: line, offsets: [[-0.45, 0.0], [-0.15, 0.0], [0.15, 0.0], [0.45, 0.0]]}
+agents: [{id: 1, start: [0.5, 0.5]}, {id: 2, start: [1.1, 0.5]},
+         {id: 3, start: [1.1, 1.1]}, {id: 4, start: [0.5, 1.1]}]
+graph: {edges: [[0, 1], [1, 2], [2, 3], [3, 4], [4, 1]]}
+control: {epsilon: 0.1, mu: 2.0, rate_hz: 200}
+planner: {rate_hz: 4, formation_rate_hz: 2, horizon_s: 2.0, particles: 20, iterations: 20, seed: 0}
+sim: {duration: 60.0, settle_s: 2.0}

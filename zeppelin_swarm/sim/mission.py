@@ -1,0 +1,490 @@
+"""A whole Section 4/5 mission in one process, with the objects the planner and follower nodes use.
+
+Per agent: one :class:`~zeppelin_swarm.planning.cycle.AgentPlanner` (IRIS, Algorithm 2, PSO
+leader proposal, formation vote, own MPC) at the planner rate, and a follower running observer
+(5) and law (6) on the shifted output (20) against the :class:`ReferenceData` its planner gives,
+on a plant (19) with both saturations at the control rate. Between agents a simulated network on
+the scenario graph carries the cycle's plain payloads (the same fields the topics carry), with
+optional seeded loss and delay. Everything random comes from the scenario's seeds.
+"""
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..config import Section, load_yaml
+from ..core.graph import Graph
+from ..core.lowgain import design_follower
+from ..core.models import formation_shift, uav_follower, uav_leader
+from ..core.steppers import ConsensusLaw, Observer, Plant, sigma_p, sigma_r
+from ..errors import ScenarioError
+from ..planning.cycle import AgentPlanner, CycleSettings, Mode, Plan, trajectory_of
+from ..planning.formations import Formations, Template
+from ..planning.navigation import NavigationFunction
+from ..planning.primitives import PrimitiveGenerator
+from ..planning.pso import PSOPlanner, distance_to
+from ..planning.world import Obstacle, World, box_vertices
+
+__all__ = ['MissionScenario', 'load_mission', 'parse_mission', 'MissionSim', 'run_mission']
+
+
+@dataclass
+class MissionScenario:
+    """A parsed ``kind: mission`` file (see docs/planning.md for every key)."""
+    source: str
+    world: World
+    resolution: float
+    targets: np.ndarray              # (T, D)
+    target_radius: float
+    v_max: float
+    a_max: float
+    j_max: float
+    agent_radius: float
+    sensing_radius: float
+    formations: Formations
+    formation: str                   # initial template
+    ids: list
+    starts: np.ndarray               # (N, D)
+    graph: Graph
+    epsilon: float
+    mu: float
+    control_rate: float
+    planner_rate: float
+    formation_rate: float
+    horizon: float
+    dt3: float
+    particles: int
+    iterations: int
+    seed: int
+    network: dict = field(default_factory=dict)
+    duration: float = 60.0
+    settle: float = 2.0
+
+    @property
+    def dimension(self):
+        return self.world.dimension
+
+
+def load_mission(path):
+    """Read and check a mission file (raises ScenarioError naming the key)."""
+    return parse_mission(load_yaml(path))
+
+
+def parse_mission(doc: Section):
+    """Build a :class:`MissionScenario` from a loaded YAML :class:`Section`."""
+    doc.check_keys(required=('kind', 'area', 'obstacles', 'targets', 'limits', 'formations',
+                             'agents', 'graph'),
+                   optional=('resolution', 'target_radius', 'agent_radius', 'sensing_radius',
+                             'control', 'planner', 'network', 'sim', 'formation'))
+    doc.string('kind', choices=('mission',))
+    area = doc.section('area').check_keys(required=('min', 'max'))
+    lo = area.vector('min')
+    if lo.size not in (2, 3):
+        raise area.error('min', f'expected 2 or 3 numbers (2-D or 3-D), got {lo.size}')
+    hi = area.vector('max', lo.size)
+    if np.any(hi <= lo):
+        raise area.error('max', 'expected every coordinate above area.min')
+    D = lo.size
+    res = doc.number('resolution', 0.05, lo=0, lo_open=True)
+    radius = doc.number('agent_radius', 0.1, lo=0, lo_open=True)
+    obstacles = [_obstacle(o, lo, hi, D) for o in doc.sections('obstacles')]
+    world = World(lo, hi, obstacles)
+
+    limits = doc.section('limits').check_keys(required=('v_max', 'a_max', 'j_max'))
+    v_max, a_max, j_max = (limits.number(k, lo=0, lo_open=True) for k in ('v_max', 'a_max', 'j_max'))
+
+    agents = doc.sections('agents', min_len=1)
+    ids, starts = [], []
+    for k, ag in enumerate(agents):
+        ag.check_keys(required=('id', 'start'))
+        ids.append(ag.number('id', integer=True, lo=1))
+        starts.append(_free_point(ag, 'start', world, radius, D))
+    if sorted(ids) != list(range(1, len(ids) + 1)):
+        raise doc.error('agents', f'expected ids 1..{len(ids)} once each, got {ids}')
+    order = np.argsort(ids)
+    ids, starts = [ids[k] for k in order], np.array(starts)[order]
+    N = len(ids)
+
+    templates = []
+    for k, f in enumerate(doc.sections('formations', min_len=1)):
+        f.check_keys(required=('name', 'offsets'))
+        offsets = f.matrix('offsets')
+        if offsets.shape != (N, D):
+            raise f.error('offsets', f'expected {N} slots of {D} numbers (one per agent), '
+                                     f'got {offsets.shape[0]}x{offsets.shape[1]}')
+        templates.append(Template(f.string('name'), offsets))
+    names = [t.name for t in templates]
+    if len(set(names)) != len(names):
+        raise doc.error('formations', f'template names must be unique, got {names}')
+    formations = Formations(templates)
+    formation = doc.string('formation', names[0], choices=names)
+
+    graph_sec = doc.section('graph').check_keys(required=('edges',))
+    edges = graph_sec.matrix('edges', (None, 2)) if graph_sec.list('edges') else np.zeros((0, 2))
+    try:
+        graph = Graph([tuple(int(v) for v in e) for e in edges], N)
+    except ValueError as exc:
+        raise graph_sec.error('edges', str(exc)) from None
+    if not np.isfinite(graph.follower_diameter):
+        raise graph_sec.error('edges', 'the agents must form a strongly connected digraph '
+                                       '(Algorithm 2 needs every agent to reach every other)')
+
+    control = doc.section('control', {}).check_keys(optional=('epsilon', 'mu', 'rate_hz'))
+    planner = doc.section('planner', {}).check_keys(optional=(
+        'rate_hz', 'formation_rate_hz', 'horizon_s', 'dt3_s', 'particles', 'iterations', 'seed'))
+    network = doc.section('network', {}).check_keys(optional=('loss', 'delay_s', 'jitter_s',
+                                                              'round_s', 'seed'))
+    sim = doc.section('sim', {}).check_keys(optional=('duration', 'settle_s'))
+    rate = planner.number('rate_hz', 4.0, lo=0, lo_open=True)
+    frate = planner.number('formation_rate_hz', rate / 2, lo=0, lo_open=True, hi=rate)
+    if not float(rate / frate).is_integer():
+        raise planner.error('formation_rate_hz', f'expected rate_hz / formation_rate_hz to be an '
+                                                 f'integer, got {rate} / {frate}')
+    target_radius = doc.number('target_radius', 0.2, lo=0, lo_open=True)
+    scenario = MissionScenario(
+        source=doc.source, world=world, resolution=res, targets=None,
+        target_radius=target_radius, v_max=v_max, a_max=a_max, j_max=j_max,
+        agent_radius=radius, sensing_radius=doc.number('sensing_radius', float('inf'), lo=0,
+                                                       lo_open=True),
+        formations=formations, formation=formation, ids=ids, starts=starts, graph=graph,
+        epsilon=control.number('epsilon', 0.1, lo=0, lo_open=True, hi=1.0),
+        mu=control.number('mu', 2.0, lo=0, lo_open=True),
+        control_rate=control.number('rate_hz', 200.0, lo=0, lo_open=True),
+        planner_rate=rate, formation_rate=frate,
+        horizon=planner.number('horizon_s', 2.0, lo=0, lo_open=True),
+        dt3=planner.number('dt3_s', 1.0 / frate, lo=0),
+        particles=planner.number('particles', 20, lo=2, integer=True),
+        iterations=planner.number('iterations', 20, lo=1, integer=True),
+        seed=planner.number('seed', 0, lo=0, integer=True),
+        network=dict(loss=network.number('loss', 0.0, lo=0, hi=1),
+                     delay_s=network.number('delay_s', 0.0, lo=0),
+                     jitter_s=network.number('jitter_s', 0.0, lo=0),
+                     round_s=network.number('round_s', 0.02, lo=0, lo_open=True),
+                     seed=network.number('seed', 0, lo=0, integer=True)),
+        duration=sim.number('duration', 60.0, lo=0, lo_open=True),
+        settle=sim.number('settle_s', 2.0, lo=0))
+    targets = [_free_point(doc, ('targets', k), world, radius, D)
+               for k in range(len(doc.list('targets', min_len=1)))]
+    scenario.targets = np.array(targets)
+    _check_reachable(doc, scenario)
+    return scenario
+
+
+def _obstacle(sec, lo, hi, D):
+    sec.check_keys(optional=('box', 'polygon'))
+    if ('box' in sec) == ('polygon' in sec):
+        raise sec.error(None, 'expected exactly one of box or polygon')
+    if 'box' in sec:
+        box = sec.section('box').check_keys(required=('min', 'max'))
+        bmin, bmax = box.vector('min', D), box.vector('max', D)
+        if np.any(bmax <= bmin):
+            raise box.error('max', 'expected every coordinate above box.min')
+        verts, key = box_vertices(bmin, bmax), sec.key('box')
+    else:
+        if D != 2:
+            raise sec.error('polygon', 'polygons are 2-D; use box obstacles in 3-D')
+        verts, key = sec.matrix('polygon', (None, 2)), sec.key('polygon')
+        if len(verts) < 3:
+            raise sec.error('polygon', f'expected at least 3 vertices, got {len(verts)}')
+        edges = np.roll(verts, -1, axis=0) - verts
+        cross = edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1] - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
+        if np.any(cross <= 0):
+            raise sec.error('polygon', 'expected a convex polygon with counter-clockwise '
+                                       'vertices (the turn at every vertex must be to the left)')
+    if np.any(verts < lo - 1e-12) or np.any(verts > hi + 1e-12):
+        raise ScenarioError(sec.source, key, 'obstacle lies (partly) outside the area')
+    return Obstacle(verts)
+
+
+def _free_point(sec, name, world, radius, D):
+    """A point that lies in the area and at least ``radius`` from every obstacle."""
+    if isinstance(name, tuple):                     # element of a list
+        lst, k = name
+        p = _as_point(sec, lst, k, D)
+        key = f'{sec.key(lst)}[{k}]'
+    else:
+        p, key = sec.vector(name, D), sec.key(name)
+    if not world.in_area(p[None])[0]:
+        raise ScenarioError(sec.source, key, f'point {p.tolist()} is outside the area')
+    if world.clearance(p[None])[0] < radius:
+        raise ScenarioError(sec.source, key, f'point {p.tolist()} is inside an obstacle or '
+                                             f'closer than agent_radius {radius} to one')
+    return p
+
+
+def _as_point(sec, lst, k, D):
+    from ..config import as_vector
+    return as_vector(sec.list(lst)[k], D, lambda _n, exp: ScenarioError(
+        sec.source, f'{sec.key(lst)}[{k}]', exp), k)
+
+
+def _check_reachable(doc, sc):
+    """Every target must be reachable (navigation function finite) from the previous one."""
+    nf = NavigationFunction(sc.world.rasterise(sc.resolution), sc.resolution, sc.world.lo,
+                            inflate=sc.agent_radius)
+    here = leader_start(sc)
+    for k, target in enumerate(sc.targets):
+        nf.set_target(target)
+        if not np.isfinite(nf.value(here[None])[0]):
+            raise ScenarioError(doc.source, f'targets[{k}]', 'target unreachable from '
+                                + ('the start' if k == 0 else f'targets[{k - 1}]')
+                                + ' for an agent of agent_radius')
+        here = target
+
+
+def leader_start(sc):
+    """Virtual-leader position at the start: the agents' centroid minus the slots' centroid."""
+    return sc.starts.mean(axis=0) - sc.formations[sc.formation].offsets.mean(axis=0)
+
+
+# -- simulation --------------------------------------------------------------------------------
+class _Network:
+    """Delivery on the scenario graph with seeded loss and delay (a message later than the
+    round deadline misses its round)."""
+
+    def __init__(self, params, in_neighbors):
+        self.rng = np.random.default_rng(params['seed'])
+        self.p = params
+        self.in_neighbors = in_neighbors
+        self.sent = self.lost = 0
+
+    def delivered(self):
+        self.sent += 1
+        p = self.p
+        late = p['delay_s'] + p['jitter_s'] * self.rng.random() > p['round_s']
+        if late or (p['loss'] > 0 and self.rng.random() < p['loss']):
+            self.lost += 1
+            return False
+        return True
+
+
+class _Agent:
+    """One agent: planner objects (per-agent, as in the planner node) and follower objects."""
+
+    def __init__(self, sc, k, nf, in_neighbors, diameter):
+        D = sc.dimension
+        self.id, self.sc, self.nf = sc.ids[k], sc, nf
+        gen = PrimitiveGenerator(D, sc.v_max, sc.a_max, sc.j_max)
+        rng = np.random.default_rng([sc.seed, self.id])
+        common = dict(particles=sc.particles, iterations=sc.iterations, horizon=sc.horizon,
+                      agent_radius=sc.agent_radius)
+        self.leader_pso = PSOPlanner(gen, sc.world, rng, **common)
+        self.own_pso = PSOPlanner(PrimitiveGenerator(D, sc.v_max, sc.a_max, sc.j_max),
+                                  sc.world, rng, **common)
+        settings = CycleSettings(dimension=D, bounds=sc.world.bounds,
+                                 agent_radius=sc.agent_radius, sensing_radius=sc.sensing_radius,
+                                 formation_every=int(round(sc.planner_rate / sc.formation_rate)),
+                                 dt3=sc.dt3, horizon=sc.horizon)
+        w0 = np.zeros((4, D))
+        w0[0] = leader_start(sc)
+        self.planner = AgentPlanner(self.id, k, in_neighbors, diameter, sc.formations, settings,
+                                    self.propose_leader, self.plan_agent, (0.0, w0),
+                                    formation=sc.formation)
+        S, Q = uav_leader(D)
+        A, B, C, W = uav_follower(D)
+        design = design_follower(A, B, C, W, S, Q, sc.epsilon, sc.a_max, sc.j_max, id=self.id)
+        dt = 1.0 / sc.control_rate
+        self.observer, self.law = Observer(S, sc.mu, dt), ConsensusLaw(design)
+        self.plant = Plant.from_design(design, dt)
+        self.x = np.concatenate([sc.starts[k], np.zeros(D)])
+        self.s = np.zeros(D)
+        self.eta = np.zeros(4 * D)
+        self.reference = None
+        self.ref_traj = None
+
+    # planner callables (cycle.AgentPlanner) ------------------------------------------------
+    def propose_leader(self, t0, start, region):
+        res = self.leader_pso.plan(start[:3], self.nf.value, region=(region.A, region.b))
+        return Plan(res.cost, res.feasible, res.trajectory.segments)
+
+    def plan_agent(self, t0, start, goal, region, peer_plans):
+        times = t0 + self.own_pso.times
+        peers = [trajectory_of(p.start, p.segments).sample(times - p.start_time)[0]
+                 for p in peer_plans.values()]
+        reg = None if region is None else (region.A, region.b)
+        res = self.own_pso.plan(start, distance_to(goal[0]), region=reg, peers=peers)
+        return Plan(res.cost, res.feasible, res.trajectory.segments)
+
+    # follower ------------------------------------------------------------------------------
+    def set_reference(self, ref):
+        self.reference = ref
+        self.ref_traj = trajectory_of(ref.start, ref.segments)
+
+    def reference_w(self, t):
+        """w(t) of (18) the follower tracks: the reference's trajectory at time t (HOLD: rest
+        at the position where the hold began)."""
+        if self.reference.mode == Mode.HOLD:
+            w = np.zeros_like(self.reference.start)
+            w[0] = self.reference.start[0]
+            return w.ravel()
+        return self.ref_traj.leader_state(t - self.reference.start_time)
+
+    def control_step(self, t):
+        """One control tick: observer (5) fed by the reference, law (6) on (20), plant (19)."""
+        w = self.reference_w(t)
+        self.eta = self.observer.step(self.eta, (), w)
+        offset = self.reference.offset
+        u = self.law.command(formation_shift(self.x, offset), self.s, self.eta)
+        jerk = sigma_r(u, self.sc.j_max)
+        self.x, self.s = self.plant.step(self.x, self.s, u)
+        return jerk
+
+
+class MissionSim:
+    """N agents, the planner cycle, the network and the followers, stepped at the control rate.
+
+    Parameters
+    ----------
+    scenario : MissionScenario
+    """
+
+    def __init__(self, scenario):
+        sc = self.sc = scenario
+        D, N = sc.dimension, len(sc.ids)
+        self.nf = NavigationFunction(sc.world.rasterise(sc.resolution), sc.resolution,
+                                     sc.world.lo, sc.targets[0], inflate=sc.agent_radius)
+        g = sc.graph
+        in_nb = {i: [j for j in g.in_neighbors(i) if j != 0] for i in sc.ids}
+        d = int(g.follower_diameter)
+        self.agents = [_Agent(sc, k, self.nf, in_nb[i], d) for k, i in enumerate(sc.ids)]
+        self.net = _Network(sc.network, in_nb)
+        self.out_nb = {j: [i for i in sc.ids if j in in_nb[i]] for j in sc.ids}
+        self.target_index = 0
+        for a in self.agents:
+            a.eta = np.concatenate([a.planner.leader[1].ravel()])
+        self.log = dict(t=[], p=[], v=[], a=[], j=[], leader=[], regions=[], timeline=[],
+                        cycle_ms=[], slots=[])
+        self.reached = []
+
+    # planner cycle ----------------------------------------------------------------------------
+    def planner_cycle(self, cycle, t0):
+        """One cycle for every agent, round by round over the simulated network."""
+        agents = {a.id: a for a in self.agents}
+        obstacles = self.sc.world.obstacle_vertices
+        outbox, spent = {}, {}
+        for a in self.agents:
+            tic = time.perf_counter()
+            pva = np.vstack([a.x.reshape(2, -1), sigma_p(a.s, self.sc.a_max)])
+            outbox[a.id] = a.planner.start_cycle(cycle, t0, pva, obstacles)
+            spent[a.id] = time.perf_counter() - tic
+        for k in range(self.agents[0].planner.rounds(cycle)):
+            for a in self.agents:
+                tic = time.perf_counter()
+                for j in a.planner.in_neighbors:
+                    if outbox[j] is not None and self.net.delivered():
+                        a.planner.receive(k, j, outbox[j])
+                spent[a.id] += time.perf_counter() - tic
+            new = {}
+            for a in self.agents:
+                tic = time.perf_counter()
+                new[a.id] = a.planner.finish_round(k)
+                spent[a.id] += time.perf_counter() - tic
+            outbox = new
+        for a in self.agents:                        # plans go to every peer (constraint (25))
+            if a.planner.plan is not None:
+                for b in self.agents:
+                    if b is not a and self.net.delivered():
+                        b.planner.receive_plan(a.id, a.planner.plan)
+            a.set_reference(a.planner.reference)
+        self.log['cycle_ms'] += [1e3 * spent[i] for i in agents]
+        return self.agents[0].planner
+
+    def _advance_target(self, t):
+        """Next target once the agreed virtual leader is within target_radius of the current."""
+        lead = self.agents[0].planner.leader
+        p = trajectory_of(lead[1], lead[2]).sample([t - lead[0]])[0][0]
+        if self.target_index < len(self.sc.targets) and \
+                np.linalg.norm(p - self.sc.targets[self.target_index]) <= self.sc.target_radius:
+            self.reached.append(t)
+            self.target_index += 1
+            if self.target_index < len(self.sc.targets):
+                self.nf.set_target(self.sc.targets[self.target_index])
+        return p
+
+    def run(self):
+        """Fly until the last target is reached (plus ``settle_s``) or ``sim.duration``."""
+        sc = self.sc
+        dt = 1.0 / sc.control_rate
+        per_cycle = int(round(sc.control_rate / sc.planner_rate))
+        steps = int(round(sc.duration * sc.control_rate))
+        cycle, end_at = 0, None
+        wall = time.perf_counter()
+        for n in range(steps):
+            t = n * dt
+            if n % per_cycle == 0:
+                lead_p = self._advance_target(t)
+                if end_at is None and self.target_index >= len(sc.targets):
+                    end_at = t + sc.settle
+                if end_at is not None and t >= end_at:
+                    break
+                head = self.planner_cycle(cycle, t)
+                self._log_cycle(t, head, lead_p)
+                cycle += 1
+            jerks = [a.control_step(t) for a in self.agents]
+            self._log_state(t + dt, jerks)
+        self.wall_s = time.perf_counter() - wall
+        self.sim_s = t
+        return self.metrics()
+
+    # logging and metrics ---------------------------------------------------------------------
+    def _log_cycle(self, t, head, lead_p):
+        modes = [a.planner.mode for a in self.agents]
+        mode = max(set(modes), key=lambda m: (modes.count(m), -int(m)))
+        entry = [round(t, 3), head.formation or '', Mode(mode).name.lower()]
+        if not self.log['timeline'] or self.log['timeline'][-1][1:] != entry[1:]:
+            self.log['timeline'].append(entry)
+        region = getattr(head, 'common', None)
+        offsets = (self.sc.formations[head.formation].offsets if head.formation
+                   else np.zeros((len(self.agents), self.sc.dimension)))
+        self.log['regions'].append((t, region, np.array([a.x[:self.sc.dimension] for a in self.agents]),
+                                    lead_p + offsets))
+
+    def _log_state(self, t, jerks):
+        D = self.sc.dimension
+        L = self.log
+        L['t'].append(t)
+        L['p'].append([a.x[:D].copy() for a in self.agents])
+        L['v'].append([a.x[D:].copy() for a in self.agents])
+        L['a'].append([sigma_p(a.s, self.sc.a_max) for a in self.agents])
+        L['j'].append(jerks)
+        lead = self.agents[0].planner.leader
+        L['leader'].append(trajectory_of(lead[1], lead[2]).sample([t - lead[0]])[0][0])
+
+    def metrics(self):
+        sc = self.sc
+        P, V, A, J = (np.array(self.log[k]) for k in ('p', 'v', 'a', 'j'))      # (T, N, D)
+        diff = P[:, :, None, :] - P[:, None, :, :]
+        dist = np.linalg.norm(diff, axis=3)
+        N = P.shape[1]
+        dist[:, np.arange(N), np.arange(N)] = np.inf
+        clear = sc.world.clearance(P.reshape(-1, sc.dimension))
+        lead = np.array(self.log['leader'])
+        ms = np.array(self.log['cycle_ms'])
+
+        def vs(x, lim):
+            return {'value': float(np.abs(x).max()), 'limit': lim}
+        reached = self.target_index >= len(sc.targets)
+        return {
+            'reached_all_targets': bool(reached),
+            'mission_time_s': float(self.reached[-1]) if reached else None,
+            'targets_reached_at_s': [float(x) for x in self.reached],
+            'formation_timeline': self.log['timeline'],
+            'min_inter_agent_distance': float(dist.min()) if N > 1 else None,
+            'separation_required': 2 * sc.agent_radius,
+            'min_obstacle_clearance': float(clear.min()),
+            'agent_radius': sc.agent_radius,
+            'max_speed': vs(V, sc.v_max), 'max_accel': vs(A, sc.a_max), 'max_jerk': vs(J, sc.j_max),
+            'path_length': {'leader': float(np.linalg.norm(np.diff(lead, axis=0), axis=1).sum()),
+                            'agents': [float(x) for x in
+                                       np.linalg.norm(np.diff(P, axis=0), axis=2).sum(axis=0)]},
+            'planner_cycle_ms': {'p50': float(np.percentile(ms, 50)),
+                                 'p95': float(np.percentile(ms, 95)), 'max': float(ms.max())},
+            'messages': {'sent': self.net.sent, 'lost': self.net.lost},
+            'sim_time_s': float(self.sim_s), 'wall_time_s': float(self.wall_s),
+        }
+
+
+def run_mission(scenario):
+    """Fly ``scenario``; returns ``(metrics dict, MissionSim)``."""
+    sim = MissionSim(scenario)
+    return sim.run(), sim
