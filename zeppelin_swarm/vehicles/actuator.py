@@ -11,9 +11,9 @@ own controller then tracks ``(p, v, a)``. This is exactly the core's
 import numpy as np
 
 from ..core.models import uav_follower, uav_leader
-from ..core.steppers import Plant
+from ..core.steppers import Plant, sigma_r
 
-__all__ = ['SetpointGenerator']
+__all__ = ['SetpointGenerator', 'brake_command']
 
 
 class SetpointGenerator:
@@ -61,3 +61,22 @@ class SetpointGenerator:
         """Current ``(p, v, sigma_p(s))``, each (D,)."""
         D = self.D
         return self.x[:D].copy(), self.x[D:].copy(), self.plant.actuator.output(self.s)
+
+
+def brake_command(v, s, r, rate=1.0):
+    """Jerk that brings the reference to rest when no command arrives (the bridge's own hold).
+
+    ``u = sigma_r(-2 w s - w^2 v)`` makes the reference chain ``v' = a, a' = u`` critically
+    damped with rate ``w`` [1/s] while unsaturated, so ``v, a -> 0``; the position settles
+    wherever that leaves it.
+
+    Parameters
+    ----------
+    v, s : ndarray (D,)
+        Reference velocity [m/s] and actuator state [m/s^2].
+    r : float
+        Rate limit [m/s^3].
+    rate : float
+        w [1/s].
+    """
+    return sigma_r(-2.0 * rate * np.asarray(s, float) - rate ** 2 * np.asarray(v, float), r)

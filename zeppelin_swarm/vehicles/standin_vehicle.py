@@ -24,7 +24,7 @@ from .mavlink_link import (AUTOPILOTS, MavlinkEndpoint, _ARDUCOPTER_GUIDED,
                            _PX4_CUSTOM_MAIN_MODE_OFFBOARD, mavutil)
 from ..errors import ParameterError
 
-__all__ = ['TrackingDynamics', 'StandinVehicle']
+__all__ = ['TrackingDynamics', 'StandinVehicle', 'serve', 'main']
 
 _PX4_AUTO, _PX4_AUTO_LOITER = 4, 3        # PX4 hold: main mode AUTO, sub mode LOITER
 _PX4_POSCTL = 3                           # PX4 main mode at power-up of the stand-in
@@ -240,3 +240,55 @@ class StandinVehicle(MavlinkEndpoint):
         self.post(lambda mav: mav.attitude_send(boot_ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
         if n % max(1, int(self.rate_hz)) == 0:            # SYS_STATUS at 1 Hz
             self.post(lambda mav: mav.sys_status_send(0, 0, 0, 0, 12600, -1, 90, 0, 0, 0, 0, 0, 0))
+
+
+def serve(vehicle, log=None):
+    """Run a started ``vehicle`` until SIGINT/SIGTERM; close it and log its counters."""
+    import signal
+    stop = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        while not stop.wait(0.2):
+            if not vehicle.alive:
+                raise RuntimeError('stand-in vehicle: I/O thread ended')
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+        vehicle.close()
+        (log or vehicle.log).info(f'stand-in vehicle: counts {dict(vehicle.counts)}')
+
+
+def main(argv=None):
+    """``python -m zeppelin_swarm.vehicles.standin_vehicle --link URL [...]``: a stand-in alone
+    (the ``plant`` node's MAVLink mode runs the same object)."""
+    import argparse
+    import logging
+    import sys
+    from .mavlink_link import load_signing_key
+    parser = argparse.ArgumentParser(prog='standin_vehicle', description=main.__doc__.split('\n')[0])
+    parser.add_argument('--link', required=True, help='MAVLink URL, e.g. udpout:127.0.0.1:14540')
+    parser.add_argument('--position', type=float, nargs=3, default=[0.0, 0.0, 1.0],
+                        metavar=('E', 'N', 'U'), help='initial ENU position [m]')
+    parser.add_argument('--velocity', type=float, nargs=3, default=[0.0, 0.0, 0.0],
+                        metavar=('E', 'N', 'U'), help='initial ENU velocity [m/s]')
+    parser.add_argument('--autopilot', choices=AUTOPILOTS, default='px4')
+    parser.add_argument('--system-id', type=int, default=1)
+    parser.add_argument('--rate', type=float, default=50.0, help='telemetry rate [Hz]')
+    parser.add_argument('--signing-key-file', default='', help='enforce MAVLink 2 signing')
+    opts = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format='[%(levelname)s] %(message)s', stream=sys.stderr)
+    try:
+        key = load_signing_key(opts.signing_key_file) if opts.signing_key_file else None
+        vehicle = StandinVehicle(opts.link, opts.position, opts.velocity, system_id=opts.system_id,
+                                 autopilot=opts.autopilot, rate_hz=opts.rate, signing_key=key)
+        vehicle.start()
+    except ParameterError as exc:
+        print(f'standin_vehicle: error: {exc}', file=sys.stderr)
+        return 2
+    vehicle.log.info(f'stand-in vehicle: {opts.link} at {opts.position} ({opts.autopilot})')
+    serve(vehicle)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,163 @@
+"""``bridge``: the follower's jerk command to a real vehicle, the vehicle's telemetry to ``state``.
+
+Swapping a simulated ``plant`` for a vehicle is a change of one process: ``bridge`` subscribes
+``command`` (``zeppelin_swarm_msgs/msg/InputCommand``) and publishes ``state``
+(``zeppelin_swarm_msgs/msg/AgentState``, sensor QoS) in the agent's namespace, like ``plant``.
+Every ``1 / setpoint_rate_hz`` its timer runs one :class:`~zeppelin_swarm.vehicles.bridge_loop.
+BridgeLoop` step: the actuator model of (2) (rate limit r, position limit p) integrates the
+command into position/velocity/acceleration references, sent to the vehicle as MAVLink
+SET_POSITION_TARGET_LOCAL_NED or Crazyflie full-state setpoints; ``state`` carries the measured
+position and velocity (stamped with the vehicle's measurement time), the bridge's own actuator
+state, and ``stale`` when the vehicle's heartbeat is older than ``heartbeat_timeout``.
+
+Parameters are listed by ``declare`` below and in docs/vehicles.md. Example::
+
+    bridge --ros-args -r __ns:=/uav1 -p agent_id:=1 -p link:=udpin:0.0.0.0:14540 \\
+        -p arm_on_start:=true -p offboard_on_start:=true
+"""
+import math
+import time
+
+import numpy as np
+
+from ..errors import ParameterError, ZeppelinError
+from ..ros import node_api
+from ..ros.base import exit_on_parameter_error
+from ..vehicles.bridge_loop import BridgeConfig, BridgeLoop
+
+__all__ = ['main', 'read_limits', 'make_link']
+
+STATE = 'zeppelin_swarm_msgs/msg/AgentState'
+COMMAND = 'zeppelin_swarm_msgs/msg/InputCommand'
+
+
+def read_limits(scenario_path, agent_id):
+    """(D, p, r) of follower ``agent_id`` of a consensus scenario, which must be a UAV (19)."""
+    from ..core.models import uav_follower
+    from ..sim.consensus import load_scenario
+    scen = load_scenario(scenario_path)
+    spec = next((f for f in scen.followers if f.id == agent_id), None)
+    if spec is None:
+        raise ParameterError(f'agent_id: {scenario_path} has no follower {agent_id}')
+    D = spec.B.shape[1]
+    A, B, C, _ = uav_follower(D) if D <= 3 else (None,) * 4
+    if A is None or not (np.array_equal(spec.A, A) and np.array_equal(spec.B, B)
+                         and np.array_equal(spec.C, C) and not np.any(spec.W)):
+        raise ParameterError(f'scenario: follower {agent_id} of {scenario_path} is not the UAV '
+                             'model (19); a vehicle can only fly (19)')
+    return D, spec.p, spec.r
+
+
+def make_link(node, link, P):
+    """A MavlinkLink or CrazyflieLink for the ``link`` parameter."""
+    from ..vehicles.crazyflie_link import CrazyflieLink, is_crazyflie_uri
+    if is_crazyflie_uri(link):
+        return CrazyflieLink(link, log_rate_hz=P['telemetry_rate_hz'],
+                             stale_timeout=P['heartbeat_timeout'], stamp_clock=node.now,
+                             log=node.logger)
+    from ..vehicles.mavlink_link import MavlinkLink, load_signing_key
+    key = load_signing_key(P['signing_key_file']) if P['signing_key_file'] else None
+    return MavlinkLink(link, target_system=P['target_system'],
+                       target_component=P['target_component'], autopilot=P['autopilot'],
+                       signing_key=key, heartbeat_timeout=P['heartbeat_timeout'],
+                       source_system=P['source_system'], source_component=P['source_component'],
+                       stamp_clock=node.now, log=node.logger)
+
+
+def _declare(node):
+    d = node.declare
+    P = dict(
+        agent_id=d('agent_id', 1, 'id of this agent (AgentState.agent_id)', lo=1),
+        link=d('link', 'udpin:0.0.0.0:14540', 'vehicle link: a MAVLink URL (udpin:, udpout:, tcp:, '
+               'serial:DEV:BAUD) or a Crazyflie URI (radio://0/80/2M/E7E7E7E701)'),
+        scenario=d('scenario', '', 'consensus scenario to take axes, position_limit and '
+                   'rate_limit of this agent from ("" = the parameters below)'),
+        axes=d('axes', 3, 'D of model (19): model axes are the first D ENU axes', lo=1, hi=3),
+        position_limit=d('position_limit', 2.0, 'p of (2): acceleration limit [m/s^2]',
+                         lo=1e-6, hi=100.0),
+        rate_limit=d('rate_limit', 1.0, 'r of (2): jerk limit [m/s^3]', lo=1e-6, hi=1000.0),
+        hold_position=d('hold_position', [0.0, 0.0, 1.0],
+                        'ENU position [m] held on the axes beyond D (e.g. altitude)'),
+        yaw=d('yaw', 0.0, 'heading setpoint [rad, ENU: 0 = east]', lo=-math.pi, hi=math.pi),
+        setpoint_rate_hz=d('setpoint_rate_hz', 100.0, 'setpoint and state rate [Hz]',
+                           lo=50.0, hi=1000.0),
+        telemetry_rate_hz=d('telemetry_rate_hz', 50.0, 'position telemetry rate requested '
+                            'from the vehicle [Hz]', lo=1.0, hi=500.0),
+        autopilot=d('autopilot', 'px4', 'mode conventions: px4 (OFFBOARD) or ardupilot (GUIDED)'),
+        target_system=d('target_system', 1, 'MAVLink system id of the vehicle', lo=1, hi=255),
+        target_component=d('target_component', 1, 'MAVLink component of the autopilot',
+                           lo=0, hi=255),
+        source_system=d('source_system', 1, 'our MAVLink system id', lo=1, hi=255),
+        source_component=d('source_component', 191, 'our MAVLink component (191: onboard '
+                           'computer)', lo=1, hi=255),
+        signing_key_file=d('signing_key_file', '', 'MAVLink 2 signing key file (64 hex digits '
+                           'or a passphrase); "" = no signing'),
+        heartbeat_timeout=d('heartbeat_timeout', 0.5, 'vehicle silent this long [s]: state stale',
+                            lo=0.05, hi=10.0),
+        arm_on_start=d('arm_on_start', False, 'arm the vehicle when its heartbeat is heard'),
+        offboard_on_start=d('offboard_on_start', False, 'switch to OFFBOARD/GUIDED (after '
+                            'prestream_s of setpoints)'),
+        prestream_s=d('prestream_s', 1.0, 'setpoints streamed before the mode request [s]',
+                      lo=0.0, hi=10.0),
+        command_timeout=d('command_timeout', 0.5, 'no command this long [s]: the bridge brakes',
+                          lo=0.01, hi=10.0),
+        frame_id=d('frame_id', 'world', 'header.frame_id of state'),
+    )
+    if P['autopilot'] not in ('px4', 'ardupilot'):
+        exit_on_parameter_error(node.fqn, ParameterError(
+            f"autopilot: expected px4 or ardupilot, got {P['autopilot']!r}"))
+    if len(P['hold_position']) != 3:
+        exit_on_parameter_error(node.fqn, ParameterError('hold_position: expected 3 numbers'))
+    return P
+
+
+def main(args=None):
+    node = node_api.create_node('bridge', args)
+    P = _declare(node)
+    try:
+        D, p, r = (read_limits(P['scenario'], P['agent_id']) if P['scenario']
+                   else (P['axes'], P['position_limit'], P['rate_limit']))
+        link = make_link(node, P['link'], P)
+        link.start()
+    except ZeppelinError as exc:
+        exit_on_parameter_error(node.fqn, exc)
+    cfg = BridgeConfig(axes=D, dt=1.0 / P['setpoint_rate_hz'], p=p, r=r,
+                       hold_position=tuple(P['hold_position']), yaw=P['yaw'],
+                       arm=P['arm_on_start'], offboard=P['offboard_on_start'],
+                       prestream_s=P['prestream_s'], command_timeout=P['command_timeout'])
+    loop = BridgeLoop(cfg, link)
+    State = node.message_class(STATE)
+    Header = node.message_class('std_msgs/msg/Header')
+    pub = node.publisher('state', STATE, 'sensor')
+    command_topic = node.resolve('command')
+
+    def on_command(msg):
+        u = np.asarray(msg.input, dtype=float)
+        if u.shape != (D,) or not np.all(np.isfinite(u)):
+            node.reject(command_topic, f'input must be {D} finite numbers')
+            return
+        loop.command(u, time.monotonic())
+
+    def tick():
+        st = loop.step(time.monotonic())
+        if st is None or not (st.new or st.stale):
+            return
+        pub.publish(State(header=Header(stamp=node.stamp(st.stamp), frame_id=P['frame_id']),
+                          agent_id=P['agent_id'], state=st.x.tolist(), actuator=st.s.tolist(),
+                          output=st.y.tolist(), stale=bool(st.stale)))
+
+    node.subscription('command', COMMAND, on_command, 'sensor')
+    node.timer(cfg.dt, tick)
+    node.logger.info(f'bridge: link {P["link"]} ({P["autopilot"]}), D={D}, p={p}, r={r}, '
+                     f'{P["setpoint_rate_hz"]:g} Hz')
+    try:
+        node_api.spin(node)
+    finally:
+        link.close()
+        counts = dict(link.counts)
+        node.logger.info(f'bridge: link counts {counts}; commands rejected '
+                         f'{node.rejected_count()}; brakes {loop.brakes}')
+
+
+if __name__ == '__main__':
+    main()

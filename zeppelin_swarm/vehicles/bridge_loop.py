@@ -1,0 +1,136 @@
+"""What the ``bridge`` node does every setpoint period, with no middleware in sight.
+
+:class:`BridgeLoop` joins a vehicle link (:class:`~zeppelin_swarm.vehicles.mavlink_link.MavlinkLink`
+or :class:`~zeppelin_swarm.vehicles.crazyflie_link.CrazyflieLink`), the actuator model
+(:class:`~zeppelin_swarm.vehicles.actuator.SetpointGenerator`) and the engage sequence
+(:class:`~zeppelin_swarm.vehicles.mavlink_link.Engager`):
+
+1. while the vehicle is not engaged (armed and in OFFBOARD/GUIDED) the references follow the
+   measured state and the actuator state is zero, and that is streamed (PX4 wants a stream before
+   it accepts OFFBOARD);
+2. once engaged, the newest jerk command (or :func:`~zeppelin_swarm.vehicles.actuator.brake_command`
+   when none arrived for ``command_timeout``) drives model (19)'s actuator, and ``(p, v, a)`` goes
+   out as the setpoint;
+3. after the link was stale the references are re-anchored on the measurement.
+
+Axes of the model (``axes`` = D, 1 to 3) are the first D world axes (ENU); the others are held
+at ``hold_position``.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from .actuator import SetpointGenerator, brake_command
+from .mavlink_link import Engager
+
+__all__ = ['BridgeConfig', 'BridgeState', 'BridgeLoop']
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """Everything the loop needs, read once from the node's parameters.
+
+    Attributes
+    ----------
+    axes : int
+        D of model (19).
+    dt : float
+        Setpoint period [s].
+    p, r : float
+        Position (acceleration, m/s^2) and rate (jerk, m/s^3) limits of (2).
+    hold_position : tuple of 3 floats
+        ENU position [m] of the axes beyond D (e.g. the altitude of a planar swarm).
+    yaw : float
+        Heading setpoint [rad, ENU].
+    arm, offboard : bool
+        Request arming / the offboard mode.
+    prestream_s : float
+        Setpoints streamed before the mode request [s].
+    command_timeout : float
+        [s] without a command after which the bridge brakes the references itself.
+    brake_rate : float
+        w of :func:`brake_command` [1/s].
+    """
+    axes: int
+    dt: float
+    p: float
+    r: float
+    hold_position: tuple = (0.0, 0.0, 1.0)
+    yaw: float = 0.0
+    arm: bool = False
+    offboard: bool = False
+    prestream_s: float = 1.0
+    command_timeout: float = 0.5
+    brake_rate: float = 1.0
+
+
+@dataclass(frozen=True)
+class BridgeState:
+    """One ``state`` sample: measured x = [p, v] (2D,), the bridge's own actuator s (D,)."""
+    stamp: float
+    x: np.ndarray
+    s: np.ndarray
+    y: np.ndarray
+    stale: bool
+    new: bool              # a telemetry sample not published before
+    engaged: bool
+
+
+class BridgeLoop:
+    """One step per setpoint period: telemetry in, setpoint out (module docstring)."""
+
+    def __init__(self, cfg, link):
+        self.cfg, self.link = cfg, link
+        self.gen = SetpointGenerator(cfg.axes, cfg.dt, cfg.p, cfg.r)
+        self.engager = Engager(cfg.offboard, cfg.arm, cfg.prestream_s)
+        self.hold = np.array(cfg.hold_position, dtype=float).reshape(3)
+        self.u = np.zeros(cfg.axes)
+        self.t_command = -np.inf
+        self.stream_start = None
+        self.was_stale = True
+        self.last_seq = 0
+        self.brakes = 0
+
+    def command(self, u, t):
+        """Store the newest jerk command ``u`` (D,) received at ``t`` [s, monotonic]."""
+        self.u, self.t_command = np.asarray(u, dtype=float).reshape(self.cfg.axes), t
+
+    def _full(self, vec, hold):
+        out = hold.copy()
+        out[:self.cfg.axes] = vec
+        return out
+
+    def step(self, now):
+        """Advance one period at monotonic time ``now``; the state to publish, or None before
+        the first telemetry."""
+        link, D, gen = self.link, self.cfg.axes, self.gen
+        tel = link.telemetry
+        stale = link.is_stale(now)
+        if tel is None:
+            return None
+        engaged = bool(link.armed and link.in_offboard)
+        if not engaged:
+            gen.reset(tel.position, tel.velocity, np.zeros(D))
+        elif self.was_stale and not stale:
+            gen.reset(tel.position, tel.velocity)
+        if engaged:
+            if now - self.t_command <= self.cfg.command_timeout:
+                u = self.u
+            else:
+                u = brake_command(gen.x[D:], gen.s, self.cfg.r, self.cfg.brake_rate)
+                self.brakes += 1
+            p, v, a = gen.step(u)
+        else:
+            p, v, a = gen.setpoint()
+        zero = np.zeros(3)
+        link.send_setpoint(self._full(p, self.hold), self._full(v, zero), self._full(a, zero),
+                           self.cfg.yaw)
+        if self.stream_start is None:
+            self.stream_start = now
+        for action in self.engager.step(now, now - self.stream_start, link.in_offboard,
+                                        link.armed, stale):
+            (link.request_offboard if action == 'mode' else link.request_arm)()
+        self.was_stale = stale
+        new, self.last_seq = tel.seq != self.last_seq, tel.seq
+        return BridgeState(tel.stamp, np.concatenate([tel.position[:D], tel.velocity[:D]]),
+                           gen.s.copy(), tel.position[:D].copy(), stale, new, engaged)
