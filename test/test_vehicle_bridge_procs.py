@@ -1,0 +1,108 @@
+"""bridge node <-> MAVLink stand-in vehicle as separate OS processes over UDP loopback.
+
+ROS_DOMAIN_ID 50-54 and UDP ports 47200-47299 belong to this file.
+"""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from procs import ROOT, Swarm, node_env, wait_until
+
+pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
+
+
+def start_standin(domain, port, log_dir, position=(0.5, 0.0, 1.0), extra=()):
+    log = open(log_dir / 'standin.log', 'wb')
+    cmd = [sys.executable, '-m', 'zeppelin_swarm.vehicles.standin_vehicle',
+           '--link', f'udpout:127.0.0.1:{port}', '--position', *map(str, position), *extra]
+    return subprocess.Popen(cmd, env=node_env(domain), cwd=ROOT, stdin=subprocess.DEVNULL,
+                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def stop(proc, timeout=10.0):
+    proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return 'killed'
+
+
+class Probe:
+    """Test-side node: publishes commands to /uav1/command, records /uav1/state."""
+
+    def __init__(self, domain):
+        os.environ.update(node_env(domain))
+        from zeppelin_swarm.ros import node_api
+        self.api = node_api
+        self.node = node_api.create_node('probe', [])
+        self.Cmd = self.node.message_class('zeppelin_swarm_msgs/msg/InputCommand')
+        self.Header = self.node.message_class('std_msgs/msg/Header')
+        self.pub = self.node.publisher('/uav1/command', 'zeppelin_swarm_msgs/msg/InputCommand', 'sensor')
+        self.states = []
+        self.node.subscription('/uav1/state', 'zeppelin_swarm_msgs/msg/AgentState',
+                               lambda m: self.states.append((time.monotonic(), m)), 'sensor')
+
+    def spin(self, seconds, u=None):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if u is not None:
+                self.pub.publish(self.Cmd(header=self.Header(stamp=self.node.stamp(), frame_id=''),
+                                          agent_id=1, input=list(u), mode=0))
+            self.api.spin_once(self.node, 0.005)
+
+    def close(self):
+        self.node.destroy()
+
+
+def test_bridge_flies_the_standin_and_fails_safe(tmp_path):
+    domain, port = 50, 47201
+    vehicle = start_standin(domain, port, tmp_path)
+    probe = Probe(domain)
+    try:
+        with Swarm(domain, tmp_path) as swarm:
+            swarm.start('bridge', 'bridge', '-r', '__ns:=/uav1', '-p', f'link:=udpin:127.0.0.1:{port}',
+                        '-p', 'axes:=1', '-p', 'position_limit:=2.0', '-p', 'rate_limit:=1.0',
+                        '-p', 'arm_on_start:=true', '-p', 'offboard_on_start:=true',
+                        '-p', 'prestream_s:=0.3')
+            wait_until(lambda: (probe.spin(0.02), any(not m.stale for _, m in probe.states))[1],
+                       30, 'a fresh state from the bridge', swarm)
+            # Engaged once the bridge brakes by itself (no command yet): wait for the log line.
+            wait_until(lambda: (probe.spin(0.05), 'link up' in swarm.procs['bridge'].output())[1],
+                       10, 'the link', swarm)
+            probe.spin(2.0)                                 # mode + arming + settle
+            x_start = probe.states[-1][1].state[0]
+            n0 = len(probe.states)
+            probe.spin(1.0, u=[3.0])                        # jerk beyond r = 1: sigma_r caps it
+            probe.spin(1.0, u=[-3.0])
+            probe.spin(0.3, u=[0.0])
+            seen = [m for _, m in probe.states[n0:]]
+            s = np.array([m.actuator[0] for m in seen])
+            v = np.array([m.state[1] for m in seen])
+            assert s.max() <= 1.0 * 1.0 + 0.05         # s <= r * 1 s: rate limit held
+            assert s.max() > 0.8                       # and it did ramp at (about) r
+            assert v.max() > 0.6                       # the vehicle followed: v ~ int s = 1 m/s
+            assert seen[-1].state[0] - x_start > 0.5   # and moved east
+            assert all(not m.stale for m in seen)
+
+            # Freeze the vehicle process: heartbeats stop -> stale; resume -> fresh again.
+            vehicle.send_signal(signal.SIGSTOP)
+            try:
+                wait_until(lambda: (probe.spin(0.02), probe.states[-1][1].stale)[1], 10,
+                           'stale state after heartbeat loss', swarm)
+            finally:
+                vehicle.send_signal(signal.SIGCONT)
+            wait_until(lambda: (probe.spin(0.02), not probe.states[-1][1].stale)[1], 10,
+                       'fresh state after the vehicle is back', swarm)
+            assert 'heartbeat lost' in swarm.procs['bridge'].output()
+            codes = swarm.stop()
+        assert codes == {'bridge': 0}
+    finally:
+        probe.close()
+        assert stop(vehicle) == 0
