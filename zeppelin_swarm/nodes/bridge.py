@@ -18,12 +18,10 @@ Parameters are listed by ``declare`` below and in docs/vehicles.md. Example::
 import math
 import time
 
-import numpy as np
-
 from ..errors import ParameterError, ZeppelinError
-from ..ros import node_api
+from ..ros import convert, node_api
 from ..ros.base import exit_on_parameter_error
-from ..vehicles.bridge_loop import BridgeConfig, BridgeLoop
+from ..vehicles.bridge_loop import BridgeConfig, BridgeLoop, uav_axes
 
 __all__ = ['main', 'read_limits', 'make_link']
 
@@ -33,19 +31,12 @@ COMMAND = 'zeppelin_swarm_msgs/msg/InputCommand'
 
 def read_limits(scenario_path, agent_id):
     """(D, p, r) of follower ``agent_id`` of a consensus scenario, which must be a UAV (19)."""
-    from ..core.models import uav_follower
     from ..sim.consensus import load_scenario
     scen = load_scenario(scenario_path)
     spec = next((f for f in scen.followers if f.id == agent_id), None)
     if spec is None:
         raise ParameterError(f'agent_id: {scenario_path} has no follower {agent_id}')
-    D = spec.B.shape[1]
-    A, B, C, _ = uav_follower(D) if D <= 3 else (None,) * 4
-    if A is None or not (np.array_equal(spec.A, A) and np.array_equal(spec.B, B)
-                         and np.array_equal(spec.C, C) and not np.any(spec.W)):
-        raise ParameterError(f'scenario: follower {agent_id} of {scenario_path} is not the UAV '
-                             'model (19); a vehicle can only fly (19)')
-    return D, spec.p, spec.r
+    return uav_axes(spec, f'follower {agent_id} of {scenario_path}'), spec.p, spec.r
 
 
 def make_link(node, link, P):
@@ -127,14 +118,14 @@ def main(args=None):
                        prestream_s=P['prestream_s'], command_timeout=P['command_timeout'])
     loop = BridgeLoop(cfg, link)
     State = node.message_class(STATE)
-    Header = node.message_class('std_msgs/msg/Header')
     pub = node.publisher('state', STATE, 'sensor')
     command_topic = node.resolve('command')
 
     def on_command(msg):
-        u = np.asarray(msg.input, dtype=float)
-        if u.shape != (D,) or not np.all(np.isfinite(u)):
-            node.reject(command_topic, f'input must be {D} finite numbers')
+        try:
+            _, u, _ = convert.command_from_msg(msg, D)
+        except convert.BadMessage as exc:
+            node.reject(command_topic, str(exc))
             return
         loop.command(u, time.monotonic())
 
@@ -142,9 +133,8 @@ def main(args=None):
         st = loop.step(time.monotonic())
         if st is None or not (st.new or st.stale):
             return
-        pub.publish(State(header=Header(stamp=node.stamp(st.stamp), frame_id=P['frame_id']),
-                          agent_id=P['agent_id'], state=st.x.tolist(), actuator=st.s.tolist(),
-                          output=st.y.tolist(), stale=bool(st.stale)))
+        pub.publish(convert.agent_state_msg(State, convert.header(node, st.stamp, P['frame_id']),
+                                            P['agent_id'], st.x, st.s, st.y, st.stale))
 
     node.subscription('command', COMMAND, on_command, 'sensor')
     node.timer(cfg.dt, tick)

@@ -20,10 +20,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.models import uav_follower
+from ..errors import ParameterError
 from .actuator import SetpointGenerator, brake_command
 from .mavlink_link import Engager
 
-__all__ = ['BridgeConfig', 'BridgeState', 'BridgeLoop']
+__all__ = ['BridgeConfig', 'BridgeState', 'BridgeLoop', 'uav_axes']
+
+
+def uav_axes(spec, who):
+    """D of a follower spec (A, B, C, W attributes) that is the UAV model (19), else ParameterError.
+
+    A vehicle can only fly (19): a bridge or a MAVLink stand-in refuses any other follower.
+    """
+    D = spec.B.shape[1]
+    if D <= 3:
+        A, B, C, _ = uav_follower(D)
+        if (spec.A.shape == A.shape and spec.C.shape == C.shape and np.array_equal(spec.A, A)
+                and np.array_equal(spec.B, B) and np.array_equal(spec.C, C)
+                and not np.any(spec.W)):
+            return D
+    raise ParameterError(f'{who} is not the UAV model (19) in 1-3 axes; a vehicle can only fly (19)')
 
 
 @dataclass(frozen=True)
