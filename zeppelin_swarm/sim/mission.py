@@ -25,7 +25,8 @@ from ..planning.primitives import PrimitiveGenerator
 from ..planning.pso import PSOPlanner, distance_to
 from ..planning.world import Obstacle, World, box_vertices
 
-__all__ = ['MissionScenario', 'load_mission', 'parse_mission', 'MissionSim', 'run_mission']
+__all__ = ['MissionScenario', 'load_mission', 'parse_mission', 'MissionSim', 'run_mission',
+           'AgentPlanning', 'agent_design', 'navigation_function', 'leader_start']
 
 
 @dataclass
@@ -258,17 +259,34 @@ class _Network:
         return True
 
 
-class _Agent:
-    """One agent: planner objects (per-agent, as in the planner node) and follower objects."""
+class AgentPlanning:
+    """The planning half of agent ``agent_id``: its PSO wrappers and its AgentPlanner.
 
-    def __init__(self, sc, k, nf, in_neighbors, diameter):
+    Built the same way by the mission simulator and the planner node (one per process there),
+    so that both fly the same planners.
+
+    Parameters
+    ----------
+    sc : MissionScenario
+    agent_id : int
+        1..N.
+    nf : NavigationFunction, optional
+        The navigation function of Algorithm 1 (the leader PSO's cost); built from the scenario
+        (aimed at the first target) when not given.
+    """
+
+    def __init__(self, sc, agent_id, nf=None):
         D = sc.dimension
-        self.id, self.sc, self.nf = sc.ids[k], sc, nf
-        gen = PrimitiveGenerator(D, sc.v_max, sc.a_max, sc.j_max)
+        self.id, self.sc = int(agent_id), sc
+        k = sc.ids.index(self.id)
+        self.nf = nf if nf is not None else navigation_function(sc)
+        g = sc.graph
+        self.in_neighbors = [j for j in g.in_neighbors(self.id) if j != 0]
         rng = np.random.default_rng([sc.seed, self.id])
         common = dict(particles=sc.particles, iterations=sc.iterations, horizon=sc.horizon,
                       agent_radius=sc.agent_radius)
-        self.leader_pso = PSOPlanner(gen, sc.world, rng, **common)
+        self.leader_pso = PSOPlanner(PrimitiveGenerator(D, sc.v_max, sc.a_max, sc.j_max),
+                                     sc.world, rng, **common)
         self.own_pso = PSOPlanner(PrimitiveGenerator(D, sc.v_max, sc.a_max, sc.j_max),
                                   sc.world, rng, **common)
         settings = CycleSettings(dimension=D, bounds=sc.world.bounds,
@@ -277,20 +295,9 @@ class _Agent:
                                  dt3=sc.dt3, horizon=sc.horizon)
         w0 = np.zeros((4, D))
         w0[0] = leader_start(sc)
-        self.planner = AgentPlanner(self.id, k, in_neighbors, diameter, sc.formations, settings,
-                                    self.propose_leader, self.plan_agent, (0.0, w0),
-                                    formation=sc.formation)
-        S, Q = uav_leader(D)
-        A, B, C, W = uav_follower(D)
-        design = design_follower(A, B, C, W, S, Q, sc.epsilon, sc.a_max, sc.j_max, id=self.id)
-        dt = 1.0 / sc.control_rate
-        self.observer, self.law = Observer(S, sc.mu, dt), ConsensusLaw(design)
-        self.plant = Plant.from_design(design, dt)
-        self.x = np.concatenate([sc.starts[k], np.zeros(D)])
-        self.s = np.zeros(D)
-        self.eta = np.zeros(4 * D)
-        self.reference = None
-        self.ref_traj = None
+        self.planner = AgentPlanner(self.id, k, self.in_neighbors, int(g.follower_diameter),
+                                    sc.formations, settings, self.propose_leader,
+                                    self.plan_agent, (0.0, w0), formation=sc.formation)
 
     # planner callables (cycle.AgentPlanner) ------------------------------------------------
     def propose_leader(self, t0, start, region):
@@ -304,6 +311,42 @@ class _Agent:
         reg = None if region is None else (region.A, region.b)
         res = self.own_pso.plan(start, distance_to(goal[0]), region=reg, peers=peers)
         return Plan(res.cost, res.feasible, res.trajectory.segments)
+
+
+def navigation_function(sc):
+    """Algorithm 1 on the scenario map, inflated by the agent radius, aimed at targets[0]."""
+    return NavigationFunction(sc.world.rasterise(sc.resolution), sc.resolution, sc.world.lo,
+                              sc.targets[0], inflate=sc.agent_radius)
+
+
+def agent_design(sc, agent_id):
+    """``(S, Q, FollowerDesign)`` of agent ``agent_id``: models (18)/(19), law (6) with the
+    scenario's epsilon, p = a_max and r = j_max (the follower node's and the simulator's)."""
+    D = sc.dimension
+    S, Q = uav_leader(D)
+    A, B, C, W = uav_follower(D)
+    return S, Q, design_follower(A, B, C, W, S, Q, sc.epsilon, sc.a_max, sc.j_max,
+                                 id=int(agent_id))
+
+
+class _Agent:
+    """One agent: planner objects (:class:`AgentPlanning`, as in the planner node) and follower
+    objects."""
+
+    def __init__(self, sc, k, nf, in_neighbors, diameter):
+        D = sc.dimension
+        self.id, self.sc, self.nf = sc.ids[k], sc, nf
+        self.planning = AgentPlanning(sc, self.id, nf)
+        self.planner = self.planning.planner
+        S, Q, design = agent_design(sc, self.id)
+        dt = 1.0 / sc.control_rate
+        self.observer, self.law = Observer(S, sc.mu, dt), ConsensusLaw(design)
+        self.plant = Plant.from_design(design, dt)
+        self.x = np.concatenate([sc.starts[k], np.zeros(D)])
+        self.s = np.zeros(D)
+        self.eta = np.zeros(4 * D)
+        self.reference = None
+        self.ref_traj = None
 
     # follower ------------------------------------------------------------------------------
     def set_reference(self, ref):
@@ -341,8 +384,7 @@ class MissionSim:
     def __init__(self, scenario):
         sc = self.sc = scenario
         D, N = sc.dimension, len(sc.ids)
-        self.nf = NavigationFunction(sc.world.rasterise(sc.resolution), sc.resolution,
-                                     sc.world.lo, sc.targets[0], inflate=sc.agent_radius)
+        self.nf = navigation_function(sc)
         g = sc.graph
         in_nb = {i: [j for j in g.in_neighbors(i) if j != 0] for i in sc.ids}
         d = int(g.follower_diameter)
