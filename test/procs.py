@@ -14,18 +14,19 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ['ROOT', 'node_env', 'NodeProcess', 'Swarm', 'wait_until']
+from zeppelin_swarm.ros import node_api
+from zeppelin_swarm.ros.discovery import localhost_env
+
+__all__ = ['ROOT', 'node_env', 'NodeProcess', 'Swarm', 'Probe', 'wait_until']
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def node_env(domain_id):
     """Environment of a node process (and of the test's own DDS participant) on ``domain_id``."""
-    env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONUNBUFFERED='1', ZEPPELIN_BACKEND='dds')
+    env = localhost_env(domain_id)
+    env['ZEPPELIN_BACKEND'] = 'dds'
     env.pop('ROS_STATIC_PEERS', None)
-    env.pop('CYCLONEDDS_URI', None)
     return env
 
 
@@ -143,3 +144,52 @@ def wait_until(condition, timeout, what, swarm=None, poll=0.01):
             logs = swarm.logs() if swarm is not None else ''
             raise AssertionError(f'timed out after {timeout} s waiting for {what}\n{logs}')
         time.sleep(poll)
+
+
+class Probe:
+    """The test's own DDS node on the test's domain: records topics, publishes injected messages.
+
+    Use inside ``monkeypatch``-free code: the domain and loopback discovery are set in
+    ``os.environ`` for the lifetime of the probe and restored by :meth:`close`.
+    """
+
+    def __init__(self, domain_id, name='probe'):
+        self._saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                                      'ROS_STATIC_PEERS', 'CYCLONEDDS_URI',
+                                                      'ZEPPELIN_BACKEND')}
+        for key, value in self._saved.items():
+            os.environ.pop(key, None)
+        os.environ.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                          ZEPPELIN_BACKEND='dds')
+        self.node = node_api.create_node(name, ['--ros-args'])
+        self.samples = {}
+
+    def record(self, topic, type_name, qos='default'):
+        """Keep every sample of ``topic`` as ``(receive time, msg)`` in ``self.samples[topic]``."""
+        store = self.samples.setdefault(topic, [])
+        return self.node.subscription(topic, type_name,
+                                      lambda msg: store.append((time.time(), msg)), qos)
+
+    def publisher(self, topic, type_name, qos='default'):
+        return self.node.publisher(topic, type_name, qos)
+
+    def spin_until(self, condition, timeout, what, swarm=None):
+        """Run the probe's callbacks until ``condition()`` (see :func:`wait_until`)."""
+        def step():
+            node_api.spin_once(self.node, 0.01)
+            return condition()
+        wait_until(step, timeout, what, swarm, poll=0.0)
+
+    def spin_for(self, seconds, swarm=None):
+        """Record for ``seconds`` of measurement (a measurement window, not a readiness wait)."""
+        end = time.monotonic() + seconds
+        self.spin_until(lambda: time.monotonic() >= end, seconds + 5, 'the measurement window',
+                        swarm)
+
+    def close(self):
+        self.node.destroy()
+        for key, value in self._saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value

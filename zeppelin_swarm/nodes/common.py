@@ -1,0 +1,149 @@
+"""What the consensus nodes share: their scenario parameters, the agent's design, validated
+inputs and loop timing. No mathematics here (that is :mod:`zeppelin_swarm.core`) and no message
+layouts (that is :mod:`zeppelin_swarm.ros.convert`).
+"""
+import math
+import re
+import time
+
+import numpy as np
+
+from ..errors import ZeppelinError
+from ..ros import convert
+from ..ros.base import exit_on_parameter_error
+
+__all__ = ['TYPES', 'declare_scenario', 'declare_agent_id', 'load_design', 'Latest', 'LoopClock',
+           'fail', 'rejected_summary']
+
+#: ROS type names of the topics the consensus nodes exchange.
+TYPES = dict(
+    state='zeppelin_swarm_msgs/msg/AgentState',
+    command='zeppelin_swarm_msgs/msg/InputCommand',
+    leader_state='zeppelin_swarm_msgs/msg/LeaderState',
+    leader_estimate='zeppelin_swarm_msgs/msg/LeaderEstimate',
+)
+
+_UAV_NS = re.compile(r'^/uav([1-9][0-9]*)$')
+
+
+def fail(node, exc):
+    """Leave with status 2 and one line naming the node (bad scenario, violated assumption)."""
+    exit_on_parameter_error(node.fqn, exc)
+
+
+def declare_scenario(node):
+    """The ``scenario`` parameter: path of the ``kind: consensus`` file every node reads."""
+    return node.declare('scenario', None, 'consensus scenario file (kind: consensus) that the '
+                        'leader, every follower and every plant read, so that they share S, Q, '
+                        'the graph, epsilon and mu', kind='str')
+
+
+def declare_agent_id(node):
+    """The ``agent_id`` parameter; 0 takes N from the namespace ``/uavN``."""
+    agent_id = node.declare('agent_id', 0, 'follower id i in the scenario (1..N); 0: the N of '
+                            'the namespace /uavN', lo=0, hi=100000)
+    if agent_id == 0:
+        match = _UAV_NS.match(node.namespace)
+        if not match:
+            fail(node, ZeppelinError(f"agent_id: not set and the namespace {node.namespace!r} is "
+                                     "not /uavN; pass -p agent_id:=N"))
+        agent_id = int(match.group(1))
+    return agent_id
+
+
+def load_design(node, path, agent_id=None):
+    """Parse and design the scenario at ``path`` (the simulator's own parser and design).
+
+    Returns the :class:`zeppelin_swarm.sim.consensus.Design`; exits 2 with one line when the
+    file is bad, an assumption fails, or ``agent_id`` is not one of its followers.
+    """
+    from ..sim import consensus
+    try:
+        des = consensus.design(consensus.load_scenario(path))
+    except ZeppelinError as exc:
+        fail(node, exc)
+    if agent_id is not None and not 1 <= agent_id <= des.scenario.N:
+        fail(node, ZeppelinError(f'agent_id: {agent_id} is not a follower of {path} '
+                                 f'(ids 1..{des.scenario.N})'))
+    for text in des.warnings:
+        node.logger.warn(text)
+    return des
+
+
+def rejected_summary(node):
+    """``rejected messages: N (topic: reason: n; ...)`` for the exit report."""
+    items = sorted(node.rejected.items())
+    if not items:
+        return 'rejected messages: 0'
+    return (f'rejected messages: {sum(n for _, n in items)} ('
+            + '; '.join(f'{t}: {r}: {n}' for (t, r), n in items) + ')')
+
+
+class Latest:
+    """The newest valid sample of one topic, as parsed by a :mod:`~zeppelin_swarm.ros.convert`
+    reader returning a tuple whose first item is the stamp (s).
+
+    A malformed sample is handed to ``node.reject`` (counted, first one logged) and the previous
+    sample stays; a sample stamped older than the one held is ignored.
+    """
+
+    def __init__(self, node, topic, type_name, parse, qos='default'):
+        self.node, self.parse = node, parse
+        self.value, self.t = None, -math.inf
+        self.sub = node.subscription(topic, type_name, self._receive, qos)
+        self.topic = self.sub.topic
+
+    def _receive(self, msg):
+        try:
+            value = self.parse(msg)
+        except convert.BadMessage as exc:
+            self.node.reject(self.topic, str(exc))
+            return
+        if value[0] >= self.t:
+            self.value, self.t = value, value[0]
+
+    def age(self, now):
+        """Seconds since the held sample's stamp (inf when none)."""
+        return now - self.t
+
+    def fresh(self, now, timeout):
+        return self.value is not None and now - self.t <= timeout
+
+
+class LoopClock:
+    """Start times of the last ``capacity`` ticks of a periodic loop (monotonic clock).
+
+    Gives the period error (actual minus nominal period) for the exit report and, when
+    ``dump_path`` is set, saves the tick times as ``.npy`` at exit (used by the ``control-loop``
+    benchmark).
+    """
+
+    def __init__(self, rate_hz, dump_path='', capacity=1 << 18):
+        self.period = 1.0 / rate_hz
+        self.dump_path = dump_path
+        self._ticks = np.empty(capacity)
+        self._n = 0
+
+    def tick(self):
+        self._ticks[self._n % self._ticks.size] = time.monotonic()
+        self._n += 1
+
+    def times(self):
+        n = self._n
+        if n <= self._ticks.size:
+            return self._ticks[:n].copy()
+        k = n % self._ticks.size
+        return np.concatenate([self._ticks[k:], self._ticks[:k]])
+
+    def summary(self):
+        """One line: ticks and |period error| median / p99 / max in microseconds."""
+        err = np.abs(np.diff(self.times()) - self.period) * 1e6
+        if err.size == 0:
+            return f'{self._n} ticks'
+        return (f'{self._n} ticks at {1 / self.period:g} Hz, |period error| median '
+                f'{np.median(err):.0f} us, p99 {np.percentile(err, 99):.0f} us, '
+                f'max {err.max():.0f} us')
+
+    def save(self):
+        if self.dump_path:
+            np.save(self.dump_path, self.times())

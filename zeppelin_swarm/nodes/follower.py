@@ -1,0 +1,211 @@
+"""``follower`` node: observer (5) and law (6) of one follower, at ``rate_hz``.
+
+Inputs (cached by their callbacks, read by the tick):
+
+- its own ``state`` (sensor-data QoS) from its plant or vehicle bridge;
+- the ``leader_estimate`` of every in-neighbour j of the scenario's graph, on the peer topic
+  ``/uav<j>/leader_estimate`` (``peer_topic``), and, when a_i0 = 1, the leader's
+  ``leader_state``.
+
+Each tick brings every input to the follower's own time with e^{S tau} from its stamp (latency
+compensation), leaves out the ones older than ``neighbor_timeout`` (logged when they go and come
+back), steps observer (5) and publishes ``leader_estimate`` and the ``command`` of law (6).
+
+The estimate carries the stamp of the newest leader sample it rests on, taken over the leader
+(if heard) and the fresh in-neighbours. When that is older than ``leader_timeout`` the follower
+has lost every path to the leader: it enters hold mode (``MODE_HOLD``), law (6) with a leader at
+rest where the hold began (:func:`~zeppelin_swarm.core.steppers.hold_command`), which brings the
+vehicle to rest inside its actuator limits; it resumes tracking as soon as a path returns.
+"""
+import math
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.latency import Propagator
+from ..core.lowgain import rest_state
+from ..core.steppers import ConsensusLaw, Observer, hold_command
+from ..ros import convert, node_api
+from .common import (TYPES, Latest, LoopClock, declare_agent_id, declare_scenario, load_design,
+                     rejected_summary)
+
+__all__ = ['FollowerParams', 'FollowerNode', 'main']
+
+#: Most observer steps taken in one tick to catch up a late tick (beyond: the time is skipped).
+MAX_CATCH_UP_STEPS = 50
+
+
+@dataclass(frozen=True)
+class FollowerParams:
+    """Parameters of the follower node (read once at start)."""
+    scenario: str
+    agent_id: int
+    rate_hz: float
+    neighbor_timeout: float
+    leader_timeout: float
+    state_timeout: float
+    leader_topic: str
+    peer_topic: str
+    timing_file: str
+    frame_id: str
+
+    @classmethod
+    def declare(cls, node):
+        return cls(
+            scenario=declare_scenario(node),
+            agent_id=declare_agent_id(node),
+            rate_hz=node.declare('rate_hz', 200.0, 'rate of observer (5) and law (6) [Hz]',
+                                 lo=1.0, hi=2000.0),
+            neighbor_timeout=node.declare('neighbor_timeout', 0.25, 'an in-neighbour estimate '
+                                          '(or leader sample) older than this [s] leaves the '
+                                          'coupling sum of (5)', lo=1e-3, hi=60.0),
+            leader_timeout=node.declare('leader_timeout', 1.0, 'hold when the newest leader '
+                                        'sample reachable through fresh inputs is older than '
+                                        'this [s]', lo=1e-3, hi=600.0),
+            state_timeout=node.declare('state_timeout', 0.25, 'no command is sent while the own '
+                                       'state is older than this [s]', lo=1e-3, hi=60.0),
+            leader_topic=node.declare('leader_topic', '/leader_state', 'the leader state '
+                                      '(heard when a_i0 = 1)', kind='str'),
+            peer_topic=node.declare('peer_topic', '/uav{id}/leader_estimate', 'topic of '
+                                    'in-neighbour {id}\'s estimate', kind='str'),
+            timing_file=node.declare('timing_file', '', 'when set, the tick times (monotonic '
+                                     's) are saved there as .npy at exit', kind='str'),
+            frame_id=node.declare('frame_id', 'world', 'frame_id of the headers', kind='str'))
+
+
+class FollowerNode:
+    """State and wiring of one follower."""
+
+    def __init__(self, node):
+        self.node = node
+        self.params = prm = FollowerParams.declare(node)
+        des = load_design(node, prm.scenario, prm.agent_id)
+        sc, i = des.scenario, prm.agent_id
+        self.design = d = des.followers[i - 1]
+        s_dim = sc.S.shape[0]
+        self.dt = 1.0 / prm.rate_hz
+        self.observer = Observer(sc.S, des.mu, self.dt)
+        self.law = ConsensusLaw(d)
+        self.propagate = Propagator(sc.S, horizon=max(prm.neighbor_timeout, 10 * self.dt))
+        self.eta, self.t_eta = sc.followers[i - 1].eta0.copy(), None
+        self.clock = LoopClock(prm.rate_hz, prm.timing_file)
+
+        self.state = Latest(node, 'state', TYPES['state'],
+                            lambda m: convert.agent_state_from_msg(m, d.n, d.q), 'sensor')
+        estimate = lambda m: convert.leader_estimate_from_msg(m, s_dim)  # noqa: E731
+        self.neighbors = {j: Latest(node, prm.peer_topic.format(id=j), TYPES['leader_estimate'],
+                                    estimate) for j in sc.graph.in_neighbors(i)}
+        self.leader = None
+        if sc.graph.hears_leader(i):
+            self.leader = Latest(node, prm.leader_topic, TYPES['leader_state'],
+                                 lambda m: convert.leader_state_from_msg(m, s_dim))
+        self.fresh = {j: False for j in self.neighbors}
+        self.t_leader = -math.inf          # newest leader sample the estimate rests on
+        self.w_rest = None                 # hold target (None: tracking)
+        self.holds = 0
+
+        self.cmd_cls = node.message_class(TYPES['command'])
+        self.est_cls = node.message_class(TYPES['leader_estimate'])
+        self.cmd_pub = node.publisher('command', TYPES['command'], 'default')
+        self.est_pub = node.publisher('leader_estimate', TYPES['leader_estimate'], 'default')
+        node.timer(self.dt, self.tick)
+        hears = ', '.join(['leader'] * (self.leader is not None)
+                          + [self.neighbors[j].topic for j in self.neighbors])
+        node.logger.info(f'follower {i} of {prm.scenario}: eps = {d.eps:g}, mu = {des.mu:.4g}, '
+                         f'{prm.rate_hz:g} Hz, hears {hears}')
+
+    # -- inputs ----------------------------------------------------------------------------
+    def _inputs(self, t):
+        """Fresh inputs of (5) brought to time t, and the newest leader stamp they rest on."""
+        timeout, etas, t_leader = self.params.neighbor_timeout, [], -math.inf
+        for j, src in self.neighbors.items():
+            fresh = src.fresh(t, timeout)
+            if fresh != self.fresh[j]:
+                self.fresh[j] = fresh
+                self.node.logger.info(f'in-neighbour {j} ({src.topic}) ' + (
+                    'back in (5)' if fresh else
+                    f'stale ({src.age(t):.3f} s old): left out of the coupling sum of (5)'))
+            if fresh:
+                t_j, eta_j, _, t_lead_j = src.value
+                etas.append(self.propagate(eta_j, t - t_j))
+                t_leader = max(t_leader, t_lead_j)
+        w = None
+        if self.leader is not None and self.leader.fresh(t, timeout):
+            t_w, w = self.leader.value
+            w = self.propagate(w, t - t_w)
+            t_leader = max(t_leader, t_w)
+        return etas, w, t_leader
+
+    # -- tick ------------------------------------------------------------------------------
+    def tick(self):
+        self.clock.tick()
+        now = self.node.now()
+        if self.t_eta is None:
+            self.t_eta = now - self.dt
+        steps = int(round((now - self.t_eta) / self.dt))
+        if steps > MAX_CATCH_UP_STEPS:
+            self.eta = self.propagate(self.eta, now - self.dt - self.t_eta)
+            self.t_eta, steps = now - self.dt, 1
+        if steps == 0:
+            return
+        etas, w, t_leader = self._inputs(self.t_eta)
+        self.t_leader = max(self.t_leader, t_leader) if t_leader > -math.inf else self.t_leader
+        E = self.observer.E
+        for _ in range(steps):
+            self.eta = self.observer.step(self.eta, etas, w)
+            etas = [E @ e for e in etas]
+            w = None if w is None else E @ w
+        self.t_eta += steps * self.dt
+        path = self.t_eta - self.t_leader <= self.params.leader_timeout
+        self._publish_estimate(path)
+        self._command(path)
+
+    def _publish_estimate(self, path):
+        t_lead = self.t_leader if self.t_leader > 0 else 0.0
+        self.est_pub.publish(convert.leader_estimate_msg(
+            self.est_cls, convert.header(self.node, self.t_eta, self.params.frame_id),
+            self.params.agent_id, self.eta, path, self.node.stamp(t_lead)))
+
+    def _command(self, path):
+        if not self.state.fresh(self.t_eta, self.params.state_timeout):
+            self.node.warn_once('no-state', f'no fresh state on {self.state.topic}: no command '
+                                'until it arrives (the plant zeroes a stale command)')
+            return
+        _, x, s, stale = self.state.value
+        hold = not path or stale
+        if hold and self.w_rest is None:
+            self.w_rest = rest_state(self.design, x)
+            self.holds += 1
+            self.node.logger.warn('hold: ' + ('no path to the leader (newest leader sample '
+                                  f'{self.t_eta - self.t_leader:.3f} s old)' if not path else
+                                  'the vehicle reports a stale state')
+                                  + ': bringing the vehicle to rest')
+        elif not hold and self.w_rest is not None:
+            self.w_rest = None
+            self.node.logger.info('leader path back: tracking')
+        if hold:
+            u, mode = hold_command(self.design, x, s, self.w_rest), self.cmd_cls.MODE_HOLD
+        else:
+            u, mode = self.law.command(x, s, self.eta), self.cmd_cls.MODE_TRACK
+        self.cmd_pub.publish(convert.command_msg(
+            self.cmd_cls, convert.header(self.node, self.t_eta, self.params.frame_id),
+            self.params.agent_id, u, mode))
+
+    def report(self):
+        """The exit diagnostics line (loop timing, holds, rejected messages)."""
+        self.clock.save()
+        self.node.logger.info(f'loop: {self.clock.summary()}; holds entered: {self.holds}; '
+                              + rejected_summary(self.node))
+
+
+def main(args=None):
+    node = node_api.create_node('follower', args)
+    follower = FollowerNode(node)
+    node_api.spin(node)
+    follower.report()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

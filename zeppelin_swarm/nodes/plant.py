@@ -1,0 +1,165 @@
+"""``plant`` node: the simulated vehicle, follower (2) with both actuator saturations.
+
+Integrates (2) (for the UAV case, (19)) at ``rate_hz`` with the core :class:`~zeppelin_swarm.
+core.steppers.Plant`, applying the newest ``command``; a command older than
+``command_timeout`` counts as zero input, so the actuator winds down at its rate limit and the
+vehicle decelerates. Publishes ``state`` (sensor-data QoS) stamped with the time at which it
+holds. The plant's own time advances in whole steps locked to the ROS clock, so a late tick is
+caught up with several steps instead of stretching time.
+"""
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.latency import Propagator
+from ..core.steppers import Plant as PlantStepper
+from ..ros import convert, node_api
+from .common import (TYPES, Latest, declare_agent_id, declare_scenario, fail, load_design,
+                     rejected_summary)
+
+__all__ = ['PlantParams', 'PlantNode', 'main']
+
+#: Longest stretch (s) the plant catches up after a stall; beyond it the lost time is skipped.
+MAX_CATCH_UP = 0.5
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Parameters of the plant node (read once at start)."""
+    scenario: str
+    agent_id: int
+    rate_hz: float
+    command_timeout: float
+    leader_topic: str
+    frame_id: str
+
+    @classmethod
+    def declare(cls, node):
+        return cls(
+            scenario=declare_scenario(node),
+            agent_id=declare_agent_id(node),
+            rate_hz=node.declare('rate_hz', 400.0, 'integration (and state publication) rate '
+                                 '[Hz]', lo=1.0, hi=5000.0),
+            command_timeout=node.declare('command_timeout', 0.25, 'a command older than this '
+                                         '[s] is treated as zero input', lo=1e-3, hi=60.0),
+            leader_topic=node.declare('leader_topic', '/leader_state', 'leader state, heard '
+                                      'only for the disturbance W w when W is not zero',
+                                      kind='str'),
+            frame_id=node.declare('frame_id', 'world', 'frame_id of the state header',
+                                  kind='str'))
+
+
+class PlantNode:
+    """State and wiring of one simulated vehicle."""
+
+    def __init__(self, node):
+        self.node = node
+        self.params = prm = PlantParams.declare(node)
+        des = load_design(node, prm.scenario, prm.agent_id)
+        self.design = d = des.followers[prm.agent_id - 1]
+        spec = des.scenario.followers[prm.agent_id - 1]
+        self.dt = 1.0 / prm.rate_hz
+        self.stepper = PlantStepper.from_design(d, self.dt)
+        self.x, self.s = spec.x0.copy(), spec.s0.copy()
+        self.u_zero = np.zeros(d.q)
+        self.t = None                      # plant time: the time at which (x, s) holds
+        self.command = Latest(node, 'command', TYPES['command'],
+                              lambda m: convert.command_from_msg(m, d.q))
+        self.leader = None
+        if self.stepper.has_w:
+            self.leader = Latest(node, prm.leader_topic, TYPES['leader_state'],
+                                 lambda m: convert.leader_state_from_msg(m, d.S.shape[0]))
+            self.propagate = Propagator(d.S)
+        self.commanded = self.published = False
+        self.cls = node.message_class(TYPES['state'])
+        self.pub = node.publisher('state', TYPES['state'], 'sensor')
+        node.timer(self.dt, self.tick)
+        node.logger.info(f'plant {prm.agent_id} of {prm.scenario}: n = {d.n}, q = {d.q}, '
+                         f'p = {d.p:g}, r = {d.r:g}, {prm.rate_hz:g} Hz, x0 = '
+                         f'{np.round(self.x, 4).tolist()}')
+
+    def _input(self, now):
+        fresh = self.command.fresh(now, self.params.command_timeout)
+        if fresh != self.commanded:
+            self.commanded = fresh
+            self.node.logger.info('command received: applying it' if fresh else
+                                  f'no command for {self.params.command_timeout:g} s: zero input')
+        return self.command.value[1] if fresh else self.u_zero
+
+    def _leader(self, t):
+        if self.leader is None or self.leader.value is None:
+            return None
+        t_w, w = self.leader.value
+        return self.propagate(w, t - t_w)
+
+    def tick(self):
+        now = self.node.now()
+        if self.t is None:
+            self.t = now
+        steps = int(round((now - self.t) / self.dt))
+        if steps * self.dt > MAX_CATCH_UP:
+            self.node.logger.warn(f'stalled {now - self.t:.3f} s: skipping the lost time')
+            self.t, steps = now - self.dt, 1
+        if steps == 0 and self.published:
+            return
+        self.published = True
+        u = self._input(now)
+        for _ in range(steps):
+            self.x, self.s = self.stepper.step(self.x, self.s, u, self._leader(self.t))
+            self.t += self.dt
+        d = self.design
+        self.pub.publish(convert.agent_state_msg(
+            self.cls, convert.header(self.node, self.t, self.params.frame_id),
+            self.params.agent_id, self.x, self.s, d.C @ self.x))
+
+
+# -- MAVLink mode (issue 6): the plant is the vehicle a ``bridge`` flies ---------------------
+def mavlink_mode(node, url):
+    """Run a MAVLink stand-in vehicle (:mod:`zeppelin_swarm.vehicles.standin_vehicle`) starting
+    at this follower's x0 instead of publishing ``state``; the ``bridge`` does that."""
+    from ..errors import ZeppelinError
+    from ..vehicles.bridge_loop import uav_axes
+    from ..vehicles.mavlink_link import load_signing_key
+    from ..vehicles.standin_vehicle import StandinVehicle
+    prm = PlantParams.declare(node)
+    key_file = node.declare('mavlink_signing_key_file', '', 'MAVLink mode: enforce MAVLink 2 '
+                            'signing with this key file ("" = none)', kind='str')
+    autopilot = node.declare('mavlink_autopilot', 'px4', 'MAVLink mode: px4 or ardupilot '
+                             'conventions', kind='str')
+    hold = node.declare('hold_position', [0.0, 0.0, 1.0], 'MAVLink mode: ENU position [m] of '
+                        'the axes beyond the model\'s D (as the bridge\'s hold_position)')
+    spec = load_design(node, prm.scenario, prm.agent_id).scenario.followers[prm.agent_id - 1]
+    try:
+        D = uav_axes(spec, f'follower {prm.agent_id} of {prm.scenario}')
+        p0, v0 = np.array(hold, float), np.zeros(3)
+        p0[:D], v0[:D] = spec.x0[:D], spec.x0[D:]
+        vehicle = StandinVehicle(url, p0, v0, system_id=1, autopilot=autopilot,
+                                 signing_key=load_signing_key(key_file) if key_file else None,
+                                 log=node.logger).start()
+    except ZeppelinError as exc:
+        fail(node, exc)
+    node.logger.info(f'plant {prm.agent_id}: MAVLink mode on {url} at {p0.tolist()} ({autopilot})')
+    try:
+        node_api.spin(node)
+    finally:
+        vehicle.close()
+        node.logger.info(f'plant {prm.agent_id}: MAVLink counts {dict(vehicle.counts)}')
+    return 0
+
+
+def main(args=None):
+    node = node_api.create_node('plant', args)
+    url = node.declare('mavlink', '', 'MAVLink mode: a URL (e.g. udpout:127.0.0.1:14540) on '
+                       'which this plant is the vehicle a bridge flies; "" = simulated plant '
+                       'publishing state', kind='str')
+    if url:
+        return mavlink_mode(node, url)
+    PlantNode(node)
+    node_api.spin(node)
+    node.logger.info(rejected_summary(node))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
