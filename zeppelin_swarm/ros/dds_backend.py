@@ -77,7 +77,7 @@ class _Context:
         self.waitset.attach(self.guard)
         self.timers = []            # heap of (due, seq, Timer)
         self.subscriptions = []
-        self.stop = False
+        self.stop = self.closed = False
         self._seq = 0
         info = 'rmw_dds_common/msg/ParticipantEntitiesInfo'
         self._info_cls = struct_class(info)
@@ -108,7 +108,8 @@ class _Context:
         self.guard.set(True)
 
     def wake(self):
-        self.guard.set(True)
+        if not self.closed:
+            self.guard.set(True)
 
     def spin_once(self, timeout_s):
         """Wait up to ``timeout_s`` for data or a timer, run what is ready; False when stopped."""
@@ -136,7 +137,7 @@ class _Context:
 
     def close(self):
         """Delete the participant (and with it every entity), so peers forget us at once."""
-        self.stop = True
+        self.stop = self.closed = True
         for sub in self.subscriptions:
             try:
                 self.waitset.detach(sub.condition)
@@ -336,9 +337,10 @@ def spin(node, until=None):
     """Run callbacks until SIGINT/SIGTERM, :meth:`DdsNode.request_shutdown` or ``until()``."""
     ctx = node._ctx
     node.check_overrides()
-    previous = {}
+    previous, signalled = {}, []
 
     def handler(signum, frame):
+        signalled.append(signum)
         ctx.stop = True
         ctx.wake()
 
@@ -350,8 +352,11 @@ def spin(node, until=None):
             if until is not None and until():
                 break
     finally:
-        for sig, h in previous.items():
-            signal.signal(sig, h)
+        # After a signal the handler stays: a second Ctrl-C (terminal and script both send one)
+        # must not turn the clean shutdown under way into a KeyboardInterrupt.
+        if not signalled:
+            for sig, h in previous.items():
+                signal.signal(sig, h)
 
 
 def shutdown_all():
