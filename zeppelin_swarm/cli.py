@@ -22,9 +22,9 @@ COMMANDS = {
                'compute one IRIS region of a mission map from a seed point'),
     'topic': ('zeppelin_swarm.ros.topic_cli:main',
               'list, echo and measure topics over DDS without ROS 2'),
-    'record': ('zeppelin_swarm.sim.recording:record_main',
+    'record': ('zeppelin_swarm.ros.recording:record_main',
                'record topics to an MCAP file'),
-    'plot': ('zeppelin_swarm.sim.recording:plot_main',
+    'plot': ('zeppelin_swarm.sim.replay:plot_main',
              'draw a mission recording (MCAP)'),
     'bench': ('zeppelin_swarm.bench:main', 'run a benchmark and print JSON'),
 }
