@@ -314,19 +314,17 @@ class Recorder:
 
     def _discover(self):
         for sample in self._builtin.take(N=_TAKE_MAX):
+            if sample.sample_info.instance_state != InstanceState.Alive:
+                for topic in self.topics.values():     # a writer left (the sample has only its key)
+                    topic.offers.pop(sample.key, None)
+                continue
             name, tname = sample.topic_name, ros_type_of_dds(sample.type_name)
             if not name.startswith('rt/'):
                 continue
             ros = '/' + name[3:]
             if not any(fnmatch.fnmatchcase(ros, p) for p in self.patterns):
                 continue
-            key = sample.key
-            alive = sample.sample_info.instance_state == InstanceState.Alive
             topic = self.topics.get(ros)
-            if not alive:
-                if topic is not None:
-                    topic.offers.pop(key, None)
-                continue
             if topic is None:
                 if tname is None or not _known(tname):
                     self._skip(ros, f'type {sample.type_name} has no .msg definition here')
@@ -338,7 +336,7 @@ class Recorder:
                 self._skip(ros + f' [{tname}]', f'published with a second type besides '
                                                 f'{topic.type_name}; only that one is recorded')
                 continue
-            topic.offers[key] = _Offer.of(sample.qos)
+            topic.offers[sample.key] = _Offer.of(sample.qos)
             self._subscribe(topic)
 
     def _skip(self, ros, why):
