@@ -1,0 +1,191 @@
+"""The consensus swarm as 9 OS processes (leader, 4 followers, 4 plants) on hetero4.yaml.
+
+One swarm is started for the module and exercised in order: convergence against the in-process
+simulator, saturation bounds on the wire, hold mode when the leader goes away and resumption when
+it comes back, and a clean SIGINT exit of every process. Everything is measured from the test's
+own DDS subscriber (the probe), never from inside a node.
+"""
+import time
+
+import numpy as np
+import pytest
+
+from procs import ROOT, Probe, Swarm
+from zeppelin_swarm.core.latency import Propagator
+from zeppelin_swarm.ros import convert
+from zeppelin_swarm.sim import consensus
+
+pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
+
+DOMAIN = 31
+SCENARIO = ROOT / 'config' / 'scenarios' / 'hetero4.yaml'
+T = dict(state='zeppelin_swarm_msgs/msg/AgentState', command='zeppelin_swarm_msgs/msg/InputCommand',
+         leader='zeppelin_swarm_msgs/msg/LeaderState')
+PLANT_HZ = 400.0         # the plant's default rate
+HOLD_S = 10.0            # how long the swarm is watched holding without its leader
+RESUME_S = 6.0           # and tracking again once the leader is back
+
+
+@pytest.fixture(scope='module')
+def design():
+    return consensus.design(consensus.load_scenario(SCENARIO))
+
+
+@pytest.fixture(scope='module')
+def fleet(tmp_path_factory, design):
+    """The running swarm, its probe, and the leader epoch (shared by a restarted leader)."""
+    probe = Probe(DOMAIN)
+    N = design.scenario.N
+    for i in range(1, N + 1):
+        probe.record(f'/uav{i}/state', T['state'], 'sensor')
+        probe.record(f'/uav{i}/command', T['command'])
+    probe.record('/leader_state', T['leader'])
+    swarm = Swarm(DOMAIN, tmp_path_factory.mktemp('swarm'))
+    epoch = time.time()
+    leader_args = ('-p', f'scenario:={SCENARIO}', '-p', f'epoch:={epoch}')
+    swarm.start('leader', 'leader', *leader_args)
+    for i in range(1, N + 1):
+        for node in ('plant', 'follower'):
+            swarm.start(f'{node}{i}', node, '-r', f'__ns:=/uav{i}', '-p', f'scenario:={SCENARIO}')
+    yield dict(swarm=swarm, probe=probe, N=N, leader_args=leader_args)
+    swarm.stop()
+    probe.close()
+
+
+# -- reading the probe's samples ---------------------------------------------------------------
+def states(probe, i, t_from=-np.inf, t_to=np.inf):
+    """Stamps (K,), x (K, n), s (K, q), y (K, m) of follower i's state samples in [t_from, t_to]."""
+    rows = sorted((convert.time_of(m.header.stamp), m) for _, m in probe.samples[f'/uav{i}/state'])
+    rows = [(t, m) for t, m in rows if t_from <= t <= t_to]
+    t = np.array([r[0] for r in rows])
+    return (t, np.array([r[1].state for r in rows]), np.array([r[1].actuator for r in rows]),
+            np.array([r[1].output for r in rows]))
+
+
+def leader_output(probe, S, Q, t):
+    """y_0 = -Q w at the times t (from the newest leader sample before each, brought by e^{S tau})."""
+    rows = sorted((convert.time_of(m.header.stamp), np.array(m.w)) for _, m in
+                  probe.samples['/leader_state'])
+    stamps = np.array([r[0] for r in rows])
+    prop = Propagator(S, horizon=1.0)
+    k = np.clip(np.searchsorted(stamps, t, side='right') - 1, 0, len(rows) - 1)
+    return np.array([-Q @ prop(rows[kk][1], tt - rows[kk][0]) for kk, tt in zip(k, t)])
+
+
+def modes(probe, i, t_from=-np.inf):
+    return [m.mode for _, m in probe.samples[f'/uav{i}/command']
+            if convert.time_of(m.header.stamp) >= t_from]
+
+
+def last_mode_is(probe, N, mode):
+    return all(probe.samples[f'/uav{i}/command']
+               and probe.samples[f'/uav{i}/command'][-1][1].mode == mode for i in range(1, N + 1))
+
+
+def speeds(probe, i, t_from, t_to):
+    """|dx/dt| between consecutive state samples (plant steps) in [t_from, t_to]."""
+    t, x, _, _ = states(probe, i, t_from, t_to)
+    dt = np.diff(t)
+    ok = dt > 0
+    return np.linalg.norm(np.diff(x, axis=0)[ok], axis=1) / dt[ok]
+
+
+# -- the tests, in order -----------------------------------------------------------------------
+def test_swarm_converges_to_the_simulated_tail_error(fleet, design):
+    """y_i - y_0 measured on the wire ends within the scenario tolerance of the simulator's.
+
+    The tail error is max |y_i - y_0| over the scenario's last ``tail`` seconds, measured from the
+    moment every follower tracks. Tolerance: the scenario's own ``sim.tolerance`` (0.01), the bar
+    it sets for "converged". What separates the two runs is far below it: law (6) is held for
+    5 ms (200 Hz) instead of 1 ms, inputs arrive a few hundred microseconds late and are
+    compensated by e^{S tau}, and the processes start from a held rest instead of all at t = 0
+    (that transient has died out long before the tail).
+    """
+    probe, swarm, N, sc = fleet['probe'], fleet['swarm'], fleet['N'], design.scenario
+    MODE_TRACK = 0
+    probe.spin_until(lambda: last_mode_is(probe, N, MODE_TRACK), 90,
+                     'every follower tracking the leader (first MODE_TRACK command)', swarm)
+    t_start = time.time()
+    probe.spin_for(sc.duration, swarm)
+    sim = consensus.simulate(design)
+    tail_from, tail_to = t_start + sc.duration - sc.tail, t_start + sc.duration
+    for i in range(1, N + 1):
+        t, _, _, y = states(probe, i, tail_from, tail_to)
+        assert t.size > 0.5 * sc.tail * 400, f'follower {i}: only {t.size} state samples in the tail'
+        e = np.linalg.norm(y - leader_output(probe, sc.S, sc.Q, t), axis=1)
+        tail_proc = float(e.max())
+        tail_sim = sim.per_follower[i - 1]['tail_error_max']
+        print(f'follower {i}: tail error {tail_proc:.3g} (processes), {tail_sim:.3g} (simulator)')
+        assert abs(tail_proc - tail_sim) <= sc.tolerance, (
+            f'follower {i}: tail error {tail_proc:.4g} over the wire, {tail_sim:.4g} simulated')
+        assert MODE_TRACK in modes(probe, i, tail_from) and 1 not in modes(probe, i, tail_from)
+
+
+def test_saturation_bounds_hold_on_the_wire(fleet, design):
+    """Every plant keeps its actuator rate |ds/dt| <= r and its applied actuator |sigma_p(s)| <= p.
+
+    The rate is read from consecutive actuator samples; the plant's time advances in whole steps
+    of 1/400 s, so the step between two samples is that multiple (the float stamps themselves,
+    about 1.8e9 s, resolve only ~0.2 us). The applied actuator is recovered from the
+    plant state alone, v = B^+ ((x_{k+1} - x_k)/dt - A (x_k + x_{k+1})/2) (W = 0 in hetero4), so
+    the position limit is checked from its effect on the vehicle, not from the reported actuator;
+    the midpoint rule over a 2.5 ms step is accurate to far better than the 1 % allowed.
+    """
+    probe, N = fleet['probe'], fleet['N']
+    for i in range(1, N + 1):
+        d = design.followers[i - 1]
+        t, x, s, _ = states(probe, i)
+        dt = np.round(np.diff(t) * PLANT_HZ) / PLANT_HZ
+        step = (dt > 0) & (dt <= 3.0 / PLANT_HZ)     # consecutive plant steps (best effort drops)
+        assert step.sum() > 1000, f'follower {i}: too few consecutive state samples'
+        rate = np.abs(np.diff(s, axis=0)[step]) / dt[step, None]
+        assert rate.max() <= d.r * (1 + 1e-9), f'follower {i}: |ds/dt| = {rate.max():.6g} > r = {d.r}'
+        xdot = np.diff(x, axis=0)[step] / dt[step, None]
+        xmid = 0.5 * (x[1:] + x[:-1])[step]
+        applied = np.linalg.lstsq(d.B, (xdot - xmid @ d.A.T).T, rcond=None)[0].T
+        assert np.abs(applied).max() <= d.p * 1.01, (
+            f'follower {i}: applied actuator {np.abs(applied).max():.4g} > p = {d.p}')
+        cmds = [np.array(m.input) for _, m in probe.samples[f'/uav{i}/command']]
+        assert all(np.all(np.isfinite(u)) and u.shape == (d.q,) for u in cmds)
+
+
+def test_hold_without_leader_and_resume(fleet, design):
+    """Leader gone: every follower holds and its vehicle comes to rest within the actuator limits;
+    leader back (same epoch, same trajectory): every follower tracks again and the error falls."""
+    probe, swarm, N, sc = fleet['probe'], fleet['swarm'], fleet['N'], design.scenario
+    MODE_TRACK, MODE_HOLD = 0, 1
+    assert swarm.stop(['leader']) == {'leader': 0}
+    t_lost = time.time()
+    probe.spin_until(lambda: last_mode_is(probe, N, MODE_HOLD), 10,
+                     'every follower in MODE_HOLD after the leader stopped', swarm)
+    t_hold = time.time()
+    probe.spin_for(HOLD_S, swarm)
+    for i in range(1, N + 1):
+        d = design.followers[i - 1]
+        start = speeds(probe, i, t_lost - 1.0, t_hold + 0.5).max()
+        end = speeds(probe, i, t_hold + HOLD_S - 1.0, t_hold + HOLD_S).max()
+        assert end <= 0.25 * start, (f'follower {i}: speed {end:.3g} after {HOLD_S} s of hold, '
+                                     f'{start:.3g} when it began: not coming to rest')
+        held = [np.array(m.input) for _, m in probe.samples[f'/uav{i}/command']
+                if m.mode == MODE_HOLD and convert.time_of(m.header.stamp) >= t_hold]
+        assert held and max(np.abs(u).max() for u in held) <= d.r * (1 + 1e-12)
+
+    swarm.start('leader', 'leader', *fleet['leader_args'])
+    t_back = time.time()
+    probe.spin_until(lambda: last_mode_is(probe, N, MODE_TRACK), 30,
+                     'every follower tracking again after the leader came back', swarm)
+    t_track = time.time()
+    probe.spin_for(RESUME_S, swarm)
+    for i in range(1, N + 1):
+        def error(t0, t1):
+            t, _, _, y = states(probe, i, t0, t1)
+            return np.linalg.norm(y - leader_output(probe, sc.S, sc.Q, t), axis=1).mean()
+        early, late = error(t_back, t_track + 1.0), error(t_track + RESUME_S - 1.0, t_track + RESUME_S)
+        assert late < early, f'follower {i}: error {early:.3g} -> {late:.3g} after resuming'
+        assert 1 not in modes(probe, i, t_track + 0.5)
+
+
+def test_every_process_exits_0_on_sigint(fleet):
+    codes = fleet['swarm'].stop()
+    assert len(codes) == 2 * fleet['N'] + 1
+    assert codes == {label: 0 for label in codes}, codes
