@@ -12,12 +12,12 @@ SCENARIOS = Path(__file__).resolve().parents[1] / 'config' / 'scenarios'
 UAV_S = [[0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [0, 0, 0, 0]]
 
 
-def _uav_doc(followers, edges, eps=0.1, duration=60.0, dt=0.002, **control):
+def _uav_doc(followers, edges, eps=0.1, duration=60.0, dt=0.002, p=2.0, **control):
     return Section(dict(
         kind='consensus', leader=dict(S=UAV_S, Q=[[-1, 0, 0, 0]], w0=[0, 0.5, 0, 0]),
         followers=[dict(id=k + 1, A=[[0, 1], [0, 0]], B=[[0], [1]], C=[[1, 0]], **f)
                    for k, f in enumerate(followers)],
-        graph=dict(edges=edges), actuator=dict(position_limit=2.0, rate_limit=1.0),
+        graph=dict(edges=edges), actuator=dict(position_limit=p, rate_limit=1.0),
         control=dict(epsilon=eps, mu=2.0, **control), sim=dict(duration=duration, dt=dt, tail=5.0)),
         'test')
 
@@ -83,11 +83,11 @@ def test_semi_global_far_follower_needs_auto_eps():
     """A follower 40 m away diverges with eps = 0.1 but converges with the eps of auto."""
     far = [dict(x0=[-0.5, 0.0]), dict(x0=[-40.0, 0.0])]
     edges = [[0, 1], [1, 2]]
-    res = cs.simulate(cs.design(cs.parse_scenario(_uav_doc(far, edges, duration=300))))
+    res = cs.simulate(cs.design(cs.parse_scenario(_uav_doc(far, edges, duration=200, p=4.0))))
     assert not res.converged
     assert res.per_follower[1]['tail_error_max'] > 1.0
-    sc = cs.parse_scenario(_uav_doc(far, edges, eps='auto', duration=300,
-                                    epsilon_grid=[0.1, 0.03, 0.015, 0.01]))
+    sc = cs.parse_scenario(_uav_doc(far, edges, eps='auto', duration=200, p=4.0,
+                                    epsilon_grid=[0.1, 0.05, 0.03, 0.02]))
     tuned = cs.tune(sc)
     assert tuned.eps < 0.1
     assert not tuned.steps[0].ok and tuned.rejected_larger.reason

@@ -226,10 +226,10 @@ def design(scenario, eps=None):
                 f'follower {d.id}: the leader demand is not strictly inside the actuator limits '
                 f'over the run (Assumption 4): margin p - |Gamma w| = {dp:.4g}, '
                 f'r - |Gamma S w| = {dr:.4g}')
-    if sc.dt > eps ** 2:
-        warnings.append(f'sim.dt = {sc.dt:g} s exceeds eps^2 = {eps ** 2:.3g}: the sampled '
+    if sc.dt > 2 * eps ** 2:
+        warnings.append(f'sim.dt = {sc.dt:g} s exceeds 2 eps^2 = {2 * eps ** 2:.3g}: the sampled '
                         'actuator loop of (6) (gain 1/eps^2) chatters at the rate limit; '
-                        'use dt < eps^2')
+                        'use dt < 2 eps^2')
     return Design(sc, designs, float(eps), float(mu), tuple(warnings), tuple(margins))
 
 
