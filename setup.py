@@ -11,6 +11,8 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
+    # Standard ROS 2 interface definitions the DDS backend parses (std_msgs/Header, ...).
+    package_data={'zeppelin_swarm.ros': ['interfaces/*/msg/*.msg']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -37,7 +39,7 @@ setup(
         'mcap-ros2-support>=0.5',
     ],
     extras_require={'test': ['pytest>=8', 'pytest-timeout>=2.2']},
-    zip_safe=True,
+    zip_safe=False,      # the .msg files are read from the installed tree
     maintainer='zeppelin_swarm developers',
     maintainer_email='dev@zeppelin-swarm.invalid',
     description='Multi-UAV formation flight with semi-global output consensus under '
