@@ -173,6 +173,10 @@ class Probe:
     def publisher(self, topic, type_name, qos='default'):
         return self.node.publisher(topic, type_name, qos)
 
+    def spin_once(self, timeout_s=0.01):
+        """Run the probe's ready callbacks, waiting up to ``timeout_s``."""
+        node_api.spin_once(self.node, timeout_s)
+
     def spin_until(self, condition, timeout, what, swarm=None):
         """Run the probe's callbacks until ``condition()`` (see :func:`wait_until`)."""
         def step():

@@ -1,0 +1,161 @@
+"""Faults injected from the test side into a leader + follower 1 + plant 1 of hetero4.yaml.
+
+Follower 1 hears the leader and in-neighbour 3 (the graph's edge [3, 1]); the test plays
+neighbour 3 itself on /uav3/leader_estimate.
+
+- Stale neighbour: a fake neighbour 3 whose estimate is off by a constant pulls eta_1 away from w;
+  once it falls silent it is older than ``neighbor_timeout``, leaves the coupling sum of (5)
+  (logged), and eta_1 returns to w while the follower keeps tracking the leader.
+- Malformed messages (NaN / infinity, wrong lengths) on every topic the two nodes hear: each
+  is dropped and counted, the first of each kind logged once, and both nodes keep running.
+"""
+import re
+import time
+
+import numpy as np
+import pytest
+
+from procs import ROOT, Probe, Swarm
+from zeppelin_swarm.core.latency import Propagator
+from zeppelin_swarm.ros import convert
+from zeppelin_swarm.sim import consensus
+
+pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
+
+DOMAIN = 34
+SCENARIO = ROOT / 'config' / 'scenarios' / 'hetero4.yaml'
+T = dict(state='zeppelin_swarm_msgs/msg/AgentState', command='zeppelin_swarm_msgs/msg/InputCommand',
+         leader='zeppelin_swarm_msgs/msg/LeaderState',
+         estimate='zeppelin_swarm_msgs/msg/LeaderEstimate')
+BIAS = np.array([0.5, 0.0])      # the fake neighbour's constant error
+REPEAT = 5                       # copies of every malformed message
+
+
+@pytest.fixture(scope='module')
+def rig(tmp_path_factory):
+    sc = consensus.load_scenario(SCENARIO)
+    assert sc.graph.in_neighbors(1) == [3] and sc.graph.hears_leader(1)
+    probe = Probe(DOMAIN)
+    for topic, kind, qos in (('/uav1/leader_estimate', 'estimate', 'default'),
+                             ('/uav1/command', 'command', 'default'),
+                             ('/uav1/state', 'state', 'sensor'), ('/leader_state', 'leader', 'default')):
+        probe.record(topic, T[kind], qos)
+    pubs = {topic: probe.publisher(topic, T[kind], qos) for topic, kind, qos in (
+        ('/uav3/leader_estimate', 'estimate', 'default'), ('/leader_state', 'leader', 'default'),
+        ('/uav1/state', 'state', 'sensor'), ('/uav1/command', 'command', 'default'))}
+    swarm = Swarm(DOMAIN, tmp_path_factory.mktemp('faults'))
+    swarm.start('leader', 'leader', '-p', f'scenario:={SCENARIO}')
+    for node in ('plant', 'follower'):
+        swarm.start(node, node, '-r', '__ns:=/uav1', '-p', f'scenario:={SCENARIO}')
+    probe.spin_until(lambda: probe.samples['/uav1/command'] and pubs['/uav3/leader_estimate']
+                     .subscription_count() > 0 and pubs['/uav1/command'].subscription_count() > 0
+                     and pubs['/uav1/state'].subscription_count() > 0,
+                     90, 'follower 1 commanding and every injector matched', swarm)
+    yield dict(sc=sc, probe=probe, pubs=pubs, swarm=swarm, prop=Propagator(sc.S))
+    swarm.stop()
+    probe.close()
+
+
+def leader_now(rig):
+    """The newest leader state brought to now (the leader's own samples, seen by the probe)."""
+    _, msg = rig['probe'].samples['/leader_state'][-1]
+    t = time.time()
+    return t, rig['prop'](np.array(msg.w), t - convert.time_of(msg.header.stamp))
+
+
+def estimate_error(rig, t_from):
+    """|eta_1 - w| of follower 1's estimates stamped after t_from."""
+    probe, out = rig['probe'], []
+    leader = sorted((convert.time_of(m.header.stamp), np.array(m.w)) for _, m in
+                    probe.samples['/leader_state'] if np.all(np.isfinite(m.w)) and len(m.w) == 2)
+    stamps = np.array([r[0] for r in leader])
+    for _, m in probe.samples['/uav1/leader_estimate']:
+        t = convert.time_of(m.header.stamp)
+        if t >= t_from:
+            k = max(0, np.searchsorted(stamps, t) - 1)
+            out.append(np.linalg.norm(np.array(m.eta) - rig['prop'](leader[k][1], t - leader[k][0])))
+    return np.array(out)
+
+
+def fake_estimate(rig, eta):
+    probe, (t, _) = rig['probe'], leader_now(rig)
+    cls = probe.node.message_class(T['estimate'])
+    return convert.leader_estimate_msg(cls, convert.header(probe.node, t), 3, eta, True,
+                                       probe.node.stamp(t))
+
+
+def test_stale_neighbour_leaves_the_coupling_sum(rig):
+    probe, swarm = rig['probe'], rig['swarm']
+    pub = rig['pubs']['/uav3/leader_estimate']
+    t_fake = time.time()
+    while time.time() < t_fake + 3.0:                   # 3 s of a biased neighbour at ~100 Hz
+        pub.publish(fake_estimate(rig, leader_now(rig)[1] + BIAS))
+        probe.spin_once(0.01)             # paces the fake publisher and records meanwhile
+    biased = estimate_error(rig, t_fake + 2.0)
+    t_quiet = time.time()
+    log = swarm.procs['follower']
+    probe.spin_until(lambda: 'in-neighbour 3 (/uav3/leader_estimate) stale' in log.output(), 10,
+                     'the follower logging neighbour 3 as stale', swarm)
+    probe.spin_for(2.5, swarm)
+    recovered = estimate_error(rig, time.time() - 0.5)
+    # with the fake neighbour in (5) the estimate settles between w and w + BIAS
+    assert biased.min() > 0.2 * np.linalg.norm(BIAS), biased.min()
+    assert recovered.max() < 0.01 * np.linalg.norm(BIAS), recovered.max()
+    assert 'back in (5)' in log.output()             # it was in the sum before it went stale
+    tracked = [m.mode for _, m in probe.samples['/uav1/command']
+               if convert.time_of(m.header.stamp) >= t_quiet]
+    assert tracked and set(tracked) == {0}, 'follower 1 still hears the leader: no hold'
+
+
+MALFORMED = [
+    # topic, node that hears it, reason logged, message builder
+    ('/uav3/leader_estimate', 'follower', 'eta: NaN or infinity',
+     lambda rig, node: fake_estimate(rig, [np.nan, 0.0])),
+    ('/uav3/leader_estimate', 'follower', 'eta: 3 values, expected 2',
+     lambda rig, node: fake_estimate(rig, [1.0, 0.0, 0.0])),
+    ('/leader_state', 'follower', 'w: NaN or infinity',
+     lambda rig, node: convert.leader_state_msg(node.message_class(T['leader']),
+                                                convert.header(node, time.time()), [np.inf, 0.0])),
+    ('/uav1/state', 'follower', 'state: 3 values, expected 2',
+     lambda rig, node: convert.agent_state_msg(node.message_class(T['state']),
+                                               convert.header(node, time.time()), 1,
+                                               [0.0, 0.0, 0.0], [0.0], [0.0])),
+    ('/uav1/command', 'plant', 'input: NaN or infinity',
+     lambda rig, node: convert.command_msg(node.message_class(T['command']),
+                                           convert.header(node, time.time()), 1, [np.nan], 0)),
+    ('/uav1/command', 'plant', 'input: 2 values, expected 1',
+     lambda rig, node: convert.command_msg(node.message_class(T['command']),
+                                           convert.header(node, time.time()), 1, [0.0, 0.0], 0)),
+]
+
+
+def test_malformed_messages_are_dropped_counted_and_logged_once(rig):
+    probe, swarm, pubs = rig['probe'], rig['swarm'], rig['pubs']
+    t_inject = time.time()
+    for topic, _, _, build in MALFORMED:
+        for _ in range(REPEAT):
+            pubs[topic].publish(build(rig, probe.node))
+    for topic, node, reason, _ in MALFORMED:
+        line = f'dropping a bad message on {topic}: {reason}'
+        probe.spin_until(lambda: line in swarm.procs[node].output(), 10,
+                         f'{node} logging "{line}"', swarm)
+    # both nodes run on: fresh, finite commands and states keep coming, and the follower tracks
+    n_cmd = len(probe.samples['/uav1/command'])
+    n_state = len(probe.samples['/uav1/state'])
+    probe.spin_for(1.0, swarm)
+    later = probe.samples['/uav1/command'][n_cmd:]
+    assert len(later) > 50 and len(probe.samples['/uav1/state']) - n_state > 100
+    assert all(np.all(np.isfinite(m.input)) and m.mode == 0 for _, m in later)
+    assert estimate_error(rig, t_inject).max() < 0.05
+
+    codes = swarm.stop()
+    assert codes == {'leader': 0, 'plant': 0, 'follower': 0}, codes
+    for topic, node, reason, _ in MALFORMED:
+        out = (rig['swarm'].log_dir / f'{node}.log').read_text()
+        line = f'dropping a bad message on {topic}: {reason}'
+        assert out.count(line) == 1, f'{node}: "{line}" logged {out.count(line)} times'
+        counts = re.search(r'rejected messages: \d+ \((.*)\)', out)
+        assert counts, f'{node}: no rejected-messages report at exit'
+        n = int(re.search(re.escape(f'{topic}: {reason}: ') + r'(\d+)', counts.group(1)).group(1))
+        # reliable topics deliver every copy; the best-effort state topic may lose some
+        assert 1 <= n <= REPEAT and (n == REPEAT or topic == '/uav1/state'), (topic, reason, n)
