@@ -36,6 +36,7 @@ ROS 2 machine ``ros2 bag record -s mcap`` does the same job.
 """
 import argparse
 import fnmatch
+import os
 import signal
 import struct
 import threading
@@ -43,6 +44,7 @@ import time
 from dataclasses import dataclass, field
 from datetime import datetime
 from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
 
 import yaml
 from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication
@@ -209,6 +211,7 @@ class Recorder:
         self.skipped = {}                  # ROS name -> why not recorded
         self._schemas = {}                 # type -> schema id
         self._stop = threading.Event()
+        self._lock = threading.Lock()         # the MCAP writer is used by two threads
         self._thread = None
         self._writer = self._file = self.node = None
         self.started_ns = self.stopped_ns = None
@@ -245,6 +248,14 @@ class Recorder:
             self._thread.start()
         return self
 
+    def attach(self, name, data, media_type='application/yaml'):
+        """Store a file in the recording as an MCAP attachment (e.g. the mission scenario as
+        ``scenario.yaml``, which ``zeppelin-swarm plot`` reads). Call between start and stop."""
+        now = time.time_ns()
+        with self._lock:
+            self._writer.add_attachment(now, now, name, media_type,
+                                        data.encode() if isinstance(data, str) else bytes(data))
+
     def run(self, until=None):
         """Record in the calling thread until :meth:`request_stop` or ``until()`` is true."""
         self._loop(until)
@@ -264,10 +275,11 @@ class Recorder:
         if self._writer is None:
             return self.summary()
         self.stopped_ns = time.time_ns()
-        self._writer.add_metadata('rosbag2', {'serialized_metadata': self._bag_metadata()})
-        self._writer.finish()
-        self._file.close()
-        self._writer = None
+        with self._lock:
+            self._writer.add_metadata('rosbag2', {'serialized_metadata': self._bag_metadata()})
+            self._writer.finish()
+            self._file.close()
+            self._writer = None
         for t in self.topics.values():
             self._drop_reader(t)
         self._waitset.detach(self._builtin_cond)
@@ -366,11 +378,12 @@ class Recorder:
         self._waitset.attach(topic.condition)
         topic.qos = want
         if topic.channel is None:
-            topic.channel = self._writer.register_channel(
-                topic=topic.name, message_encoding=MessageEncoding.CDR,
-                schema_id=self._schema(topic.type_name),
-                metadata={'offered_qos_profiles': _qos_yaml(offers),
-                          'topic_type_hash': type_hash(topic.type_name)})
+            with self._lock:
+                topic.channel = self._writer.register_channel(
+                    topic=topic.name, message_encoding=MessageEncoding.CDR,
+                    schema_id=self._schema(topic.type_name),
+                    metadata={'offered_qos_profiles': _qos_yaml(offers),
+                              'topic_type_hash': type_hash(topic.type_name)})
 
     def _drop_reader(self, topic):
         if topic.reader is None:
@@ -393,16 +406,18 @@ class Recorder:
             if isinstance(samples, int) or not samples:
                 return
             now = time.time_ns()
-            for data, info in samples:
-                if not info.valid_data:
-                    continue
-                published = _stamp_ns(data) if topic.stamped else 0
-                self._writer.add_message(channel_id=topic.channel, log_time=now,
-                                         publish_time=published or max(info.source_timestamp, 0),
-                                         data=bytes(data), sequence=topic.count)
-                topic.count += 1
-                topic.first_ns = topic.first_ns or now
-                topic.last_ns = now
+            with self._lock:
+                for data, info in samples:
+                    if not info.valid_data:
+                        continue
+                    published = (_stamp_ns(data) if topic.stamped else 0) or \
+                        max(info.source_timestamp, 0)
+                    self._writer.add_message(channel_id=topic.channel, log_time=now,
+                                             publish_time=published, data=bytes(data),
+                                             sequence=topic.count)
+                    topic.count += 1
+                    topic.first_ns = topic.first_ns or now
+                    topic.last_ns = now
             if len(samples) < _TAKE_MAX:
                 return
 
@@ -453,12 +468,24 @@ def record_main(argv):
                     help='output file (default: recording_YYYYmmdd_HHMMSS.mcap here)')
     ap.add_argument('--duration', type=float, metavar='S',
                     help='stop after S seconds (default: run until Ctrl-C)')
+    ap.add_argument('--attach', action='append', default=[], metavar='FILE',
+                    help='store FILE in the recording as an attachment under its base name '
+                         '(e.g. the mission scenario, which the plot command reads); repeatable')
     opts = ap.parse_args(argv)
     if opts.duration is not None and not opts.duration > 0:
         ap.error(f'--duration: expected a number of seconds > 0, got {opts.duration}')
     path = opts.output or datetime.now().strftime('recording_%Y%m%d_%H%M%S.mcap')
+    attachments = []
+    for name in opts.attach:
+        try:
+            attachments.append((os.path.basename(name), Path(name).read_bytes()))
+        except OSError as exc:
+            raise ParameterError(f'--attach {name}: cannot read ({exc.strerror or exc})') from None
     rec = Recorder(path, opts.topics)
     rec.start(thread=False)
+    for name, data in attachments:
+        rec.attach(name, data, 'application/yaml' if name.endswith(('.yaml', '.yml'))
+                   else 'application/octet-stream')
     previous = {sig: signal.signal(sig, lambda *_: rec.request_stop())
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     deadline = None if opts.duration is None else time.monotonic() + opts.duration
