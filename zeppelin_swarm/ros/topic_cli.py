@@ -39,8 +39,11 @@ def _scalar(value):
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, float):
-        return repr(value) if math.isfinite(value) else ('.nan' if math.isnan(value)
-                                                        else ('.inf' if value > 0 else '-.inf'))
+        if not math.isfinite(value):
+            return '.nan' if math.isnan(value) else ('.inf' if value > 0 else '-.inf')
+        text = repr(value)
+        mantissa, e, exp = text.partition('e')
+        return f'{mantissa}.0e{exp}' if e and '.' not in mantissa else text   # YAML 1.1 float
     if isinstance(value, str):
         return "''" if value == '' else ("'" + value.replace("'", "''") + "'"
                                          if any(c in value for c in ":#{}[],&*!|>'\"%@`")
