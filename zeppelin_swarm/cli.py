@@ -26,6 +26,8 @@ COMMANDS = {
                'record topics to an MCAP file'),
     'plot': ('zeppelin_swarm.sim.replay:plot_main',
              'draw a mission recording (MCAP)'),
+    'swarm': ('zeppelin_swarm.sim.swarm_run:swarm_main',
+              'fly a mission as separate processes over DDS; record, score and plot it'),
     'bench': ('zeppelin_swarm.bench:main', 'run a benchmark and print JSON'),
 }
 

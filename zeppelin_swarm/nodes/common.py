@@ -58,6 +58,9 @@ def load_design(node, path, agent_id=None):
     file is bad, an assumption fails, or ``agent_id`` is not one of its followers.
     """
     from ..sim import consensus
+    from .mission_mode import is_mission, mission_design
+    if is_mission(path):                     # Section 4/5 flight (docs/swarm.md)
+        return mission_design(node, path, agent_id)
     try:
         des = consensus.design(consensus.load_scenario(path))
     except ZeppelinError as exc:
@@ -111,39 +114,51 @@ class Latest:
 
 
 class LoopClock:
-    """Start times of the last ``capacity`` ticks of a periodic loop (monotonic clock).
+    """Start and end times of the last ``capacity`` ticks of a periodic loop (monotonic clock).
 
-    Gives the period error (actual minus nominal period) for the exit report and, when
-    ``dump_path`` is set, saves the tick times as ``.npy`` at exit (used by the ``control-loop``
-    benchmark).
+    Gives the period error (actual minus nominal period) and the work time of a tick for the
+    exit report and, when ``dump_path`` is set, saves both as a (K, 2) ``.npy`` array of
+    [start, end] at exit (used by the ``control-loop`` benchmark).
     """
 
     def __init__(self, rate_hz, dump_path='', capacity=1 << 18):
         self.period = 1.0 / rate_hz
         self.dump_path = dump_path
-        self._ticks = np.empty(capacity)
+        self._ticks = np.zeros((capacity, 2))
         self._n = 0
 
     def tick(self):
-        self._ticks[self._n % self._ticks.size] = time.monotonic()
+        """Call at the start of a tick."""
+        self._ticks[self._n % len(self._ticks), 0] = time.monotonic()
+
+    def done(self):
+        """Call at the end of a tick."""
+        self._ticks[self._n % len(self._ticks), 1] = time.monotonic()
         self._n += 1
 
-    def times(self):
-        n = self._n
-        if n <= self._ticks.size:
+    def records(self):
+        """(K, 2) [start, end] of the completed ticks, oldest first."""
+        n, size = self._n, len(self._ticks)
+        if n <= size:
             return self._ticks[:n].copy()
-        k = n % self._ticks.size
+        k = n % size
         return np.concatenate([self._ticks[k:], self._ticks[:k]])
+
+    def times(self):
+        return self.records()[:, 0]
 
     def summary(self):
         """One line: ticks and |period error| median / p99 / max in microseconds."""
-        err = np.abs(np.diff(self.times()) - self.period) * 1e6
+        rec = self.records()
+        err = np.abs(np.diff(rec[:, 0]) - self.period) * 1e6
         if err.size == 0:
             return f'{self._n} ticks'
+        work = (rec[:, 1] - rec[:, 0]) * 1e6
         return (f'{self._n} ticks at {1 / self.period:g} Hz, |period error| median '
                 f'{np.median(err):.0f} us, p99 {np.percentile(err, 99):.0f} us, '
-                f'max {err.max():.0f} us')
+                f'max {err.max():.0f} us; tick work median {np.median(work):.0f} us, '
+                f'p99 {np.percentile(work, 99):.0f} us')
 
     def save(self):
         if self.dump_path:
-            np.save(self.dump_path, self.times())
+            np.save(self.dump_path, self.records())

@@ -69,8 +69,9 @@ class FollowerParams:
                                       '(heard when a_i0 = 1)', kind='str'),
             peer_topic=node.declare('peer_topic', '/uav{id}/leader_estimate', 'topic of '
                                     'in-neighbour {id}\'s estimate', kind='str'),
-            timing_file=node.declare('timing_file', '', 'when set, the tick times (monotonic '
-                                     's) are saved there as .npy at exit', kind='str'),
+            timing_file=node.declare('timing_file', '', 'when set, [start, end] of every tick '
+                                     '(monotonic s) are saved there as .npy at exit',
+                                     kind='str'),
             frame_id=node.declare('frame_id', 'world', 'frame_id of the headers', kind='str'))
 
 
@@ -140,6 +141,10 @@ class FollowerNode:
     # -- tick ------------------------------------------------------------------------------
     def tick(self):
         self.clock.tick()
+        self._step()
+        self.clock.done()
+
+    def _step(self):
         now = self.node.now()
         if self.t_eta is None:
             self.t_eta = now - self.dt
@@ -201,7 +206,10 @@ class FollowerNode:
 
 def main(args=None):
     node = node_api.create_node('follower', args)
-    follower = FollowerNode(node)
+    from .mission_mode import MissionFollower, is_mission
+    prm = FollowerParams.declare(node)
+    # A kind: mission scenario: track the planner's reference (mission_mode.py).
+    follower = MissionFollower(node, prm) if is_mission(prm.scenario) else FollowerNode(node)
     node_api.spin(node)
     follower.report()
     return 0

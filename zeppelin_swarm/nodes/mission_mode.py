@@ -1,0 +1,169 @@
+"""Mission mode of the follower and plant nodes: a ``kind: mission`` scenario (Section 4/5).
+
+When the ``scenario`` parameter names a mission file,
+
+- the plant flies model (19) from the agent's ``start`` at rest, with p = a_max, r = j_max
+  (:func:`mission_design` gives it the same view of the file a consensus scenario gives);
+- the follower (:class:`MissionFollower`) tracks its planner's ``reference``
+  (``zeppelin_swarm_msgs/msg/Reference``): observer (5) with the reference trajectory as its
+  leader, law (6) on the shifted output (20) ``y_i - offset``, exactly as the mission simulator's
+  follower. A reference older than ``reference_timeout`` (or none yet, or mode HOLD) puts it in
+  hold: law (6) with a leader at rest where the hold began.
+
+Both build their design with :func:`zeppelin_swarm.sim.mission.agent_design`, the simulator's.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import load_yaml
+from ..core.lowgain import rest_state
+from ..core.models import formation_shift
+from ..core.steppers import ConsensusLaw, Observer, hold_command
+from ..errors import ZeppelinError
+from ..planning.cycle import Mode, trajectory_of
+from ..ros import convert
+from .common import TYPES, Latest, LoopClock, fail, rejected_summary
+
+__all__ = ['is_mission', 'mission_design', 'MissionFollower', 'REFERENCE']
+
+REFERENCE = 'zeppelin_swarm_msgs/msg/Reference'
+
+
+def is_mission(path):
+    """True when the scenario file says ``kind: mission`` (unreadable files: False, so the
+    consensus parser reports the problem)."""
+    try:
+        return load_yaml(path).string('kind', '') == 'mission'
+    except (ZeppelinError, OSError):
+        return False
+
+
+def _load(node, path, agent_id):
+    from ..sim.mission import load_mission
+    try:
+        sc = load_mission(path)
+    except ZeppelinError as exc:
+        fail(node, exc)
+    if agent_id not in sc.ids:
+        fail(node, ZeppelinError(f'agent_id: {agent_id} is not an agent of {path} '
+                                 f'(ids {sc.ids})'))
+    return sc
+
+
+@dataclass(frozen=True)
+class _Spec:
+    x0: np.ndarray
+    s0: np.ndarray
+
+
+@dataclass(frozen=True)
+class _View:
+    """The fields of :class:`zeppelin_swarm.sim.consensus.Design` the plant reads."""
+    scenario: object
+    followers: tuple
+    mission: object
+
+
+def mission_design(node, path, agent_id):
+    """A consensus-``Design``-shaped view of agent ``agent_id`` of a mission file (for the
+    plant: ``followers[i-1]`` its FollowerDesign, ``scenario.followers[i-1]`` its x0, s0)."""
+    from types import SimpleNamespace
+    from ..sim.mission import agent_design
+    sc = _load(node, path, agent_id)
+    D, N = sc.dimension, len(sc.ids)
+    designs, specs = [], []
+    for k, i in enumerate(sc.ids):
+        designs.append(agent_design(sc, i)[2] if i == agent_id else None)
+        specs.append(_Spec(np.concatenate([sc.starts[k], np.zeros(D)]), np.zeros(D)))
+    return _View(SimpleNamespace(followers=tuple(specs), N=N), tuple(designs), sc)
+
+
+class MissionFollower:
+    """Follower of one agent in a mission: law (6) on (20) against the planner's reference."""
+
+    def __init__(self, node, params):
+        from ..sim.mission import agent_design, leader_start
+        self.node, self.params = node, params
+        prm = params
+        self.reference_timeout = node.declare(
+            'reference_timeout', 1.0, 'mission mode: hold when the newest reference is older '
+            'than this [s] (4 planner cycles by default)', lo=1e-3, hi=60.0)
+        self.sc = sc = _load(node, prm.scenario, prm.agent_id)
+        D = sc.dimension
+        S, _, self.design = agent_design(sc, prm.agent_id)
+        self.dt = 1.0 / prm.rate_hz
+        self.observer, self.law = Observer(S, sc.mu, self.dt), ConsensusLaw(self.design)
+        w0 = np.zeros((4, D))
+        w0[0] = leader_start(sc)
+        self.eta, self.t_eta = w0.ravel(), None
+        self.clock = LoopClock(prm.rate_hz, prm.timing_file)
+        d = self.design
+        self.state = Latest(node, 'state', TYPES['state'],
+                            lambda m: convert.agent_state_from_msg(m, d.n, d.q), 'sensor')
+        self.reference = Latest(node, 'reference', REFERENCE,
+                                lambda m: convert.reference_from_msg(m, D))
+        self._ref_seen, self._traj = None, None
+        self.w_rest, self.holds, self.hold_why = None, 0, None
+        self.cmd_cls = node.message_class(TYPES['command'])
+        self.cmd_pub = node.publisher('command', TYPES['command'], 'default')
+        node.timer(self.dt, self.tick)
+        node.logger.info(f'follower {prm.agent_id} of {prm.scenario} (mission mode): eps = '
+                         f'{d.eps:g}, mu = {sc.mu:g}, {prm.rate_hz:g} Hz, tracks '
+                         f'{self.reference.topic}')
+
+    def _leader_w(self, t):
+        """w(t) of the reference trajectory, or None when it says hold (or is stale/absent)."""
+        if not self.reference.fresh(t, self.reference_timeout):
+            return None, 'no fresh reference'
+        _, ref = self.reference.value
+        if ref.mode == Mode.HOLD:
+            return None, 'the planner says hold'
+        if ref is not self._ref_seen:
+            self._ref_seen, self._traj = ref, trajectory_of(ref.start, ref.segments)
+        return self._traj.leader_state(t - ref.start_time), None
+
+    def tick(self):
+        self.clock.tick()
+        now = self.node.now()
+        if self.t_eta is None:
+            self.t_eta = now - self.dt
+        steps = min(int(round((now - self.t_eta) / self.dt)), 50)
+        if steps <= 0:
+            return
+        for _ in range(steps):
+            self.t_eta += self.dt
+            w, why = self._leader_w(self.t_eta)
+            if w is not None:
+                self.eta = self.observer.step(self.eta, (), w)
+        self.t_eta = max(self.t_eta, now - self.dt)
+        if not self.state.fresh(self.t_eta, self.params.state_timeout):
+            self.node.warn_once('no-state', f'no fresh state on {self.state.topic}: no command '
+                                'until it arrives')
+            return
+        _, x, s, stale = self.state.value
+        if stale:
+            w, why = None, 'the vehicle reports a stale state'
+        offset = (self._ref_seen.offset if w is not None and self._ref_seen is not None
+                  else np.zeros(self.sc.dimension))
+        if w is None:
+            if self.w_rest is None:
+                self.w_rest, self.holds, self.hold_why = rest_state(self.design, x), \
+                    self.holds + 1, why
+                self.node.logger.warn(f'hold: {why}: bringing the vehicle to rest')
+            u, mode = hold_command(self.design, x, s, self.w_rest), self.cmd_cls.MODE_HOLD
+        else:
+            if self.w_rest is not None:
+                self.w_rest = None
+                self.eta = w.copy()
+                self.node.logger.info('reference back: tracking')
+            u = self.law.command(formation_shift(x, offset), s, self.eta)
+            mode = self.cmd_cls.MODE_TRACK
+        self.cmd_pub.publish(convert.command_msg(
+            self.cmd_cls, convert.header(self.node, self.t_eta, self.params.frame_id),
+            self.params.agent_id, u, mode))
+
+    def report(self):
+        self.clock.save()
+        self.node.logger.info(f'loop: {self.clock.summary()}; holds entered: {self.holds}; '
+                              + rejected_summary(self.node))

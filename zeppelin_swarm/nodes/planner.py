@@ -1,0 +1,448 @@
+"""``planner`` node: the Section 4.4 cycle of one agent over DDS topics, around
+:class:`~zeppelin_swarm.planning.cycle.AgentPlanner` (built by
+:class:`~zeppelin_swarm.sim.mission.AgentPlanning`, exactly as the mission simulator builds it).
+
+Cycle c starts at ``epoch + c / rate_hz`` on the shared clock (every process of the swarm is
+given the same ``epoch``), so all agents agree on cycle numbers without talking. Within a cycle
+the rounds (Algorithm 2 hyperplanes, leader proposals, formation votes on every
+``formation_every``-th cycle) each carry their cycle and round numbers; a round closes when every
+in-neighbour's payload has arrived or at its deadline, whichever comes first (the deadline: the
+end of the round's slot of ``cycle_budget`` x the period, weighted towards the rounds that
+follow IRIS and the PSO, and at least ``round_timeout`` after the round opened). A
+peer that missed the deadline is left out of that round and logged (never waited for). A cycle
+still undecided when the next one is due is a *deadline miss*: its remaining rounds are closed
+at once (counted, logged) and the new cycle starts on time.
+
+Subscribes: own ``state`` (sensor QoS); ``/uav<j>/hyperplanes``, ``/uav<j>/leader_proposal``,
+``/uav<j>/formation_vote`` of its in-neighbours j and ``/uav<j>/plan`` of every other agent.
+Publishes: ``reference`` (what the follower tracks), ``hyperplanes``, ``leader_proposal``,
+``formation_vote``, ``plan``; for people ``pose`` (geometry_msgs/PoseStamped), ``plan_path`` and
+``leader_path`` (nav_msgs/Path), ``markers`` (visualization_msgs/MarkerArray: common region, own
+region, formation slots, targets).
+
+Targets: at each cycle start the agent checks the agreed virtual leader against the current
+target, as the simulator does, and aims the navigation function at the next one once within
+``target_radius``.
+"""
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.steppers import sigma_p
+from ..errors import ZeppelinError
+from ..planning.cycle import trajectory_of
+from ..planning.formations import slot_positions
+from ..ros import convert, node_api
+from .common import Latest, declare_agent_id, fail, rejected_summary
+
+__all__ = ['PlannerParams', 'PlannerNode', 'TYPES', 'region_vertices', 'main']
+
+#: ROS type names of the planner's topics (relative names; peers' under /uav<j>/).
+TYPES = dict(
+    state='zeppelin_swarm_msgs/msg/AgentState',
+    reference='zeppelin_swarm_msgs/msg/Reference',
+    hyperplanes='zeppelin_swarm_msgs/msg/Hyperplanes',
+    leader_proposal='zeppelin_swarm_msgs/msg/LeaderProposal',
+    formation_vote='zeppelin_swarm_msgs/msg/FormationVote',
+    plan='zeppelin_swarm_msgs/msg/PlannedTrajectory',
+    pose='geometry_msgs/msg/PoseStamped',
+    plan_path='nav_msgs/msg/Path',
+    leader_path='nav_msgs/msg/Path',
+    markers='visualization_msgs/msg/MarkerArray',
+)
+_PHASE_TOPIC = dict(hyperplanes='hyperplanes', proposal='leader_proposal', vote='formation_vote')
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """Parameters of the planner node (read once at start)."""
+    scenario: str
+    agent_id: int
+    epoch: float
+    round_timeout: float
+    cycle_budget: float
+    state_timeout: float
+    start_delay: float
+    ready_timeout: float
+    peer_topic: str
+    tick_hz: float
+    pose_hz: float
+    path_samples: int
+    timing_file: str
+    frame_id: str
+
+    @classmethod
+    def declare(cls, node):
+        return cls(
+            scenario=node.declare('scenario', None, 'mission scenario file (kind: mission) '
+                                  'that every planner, follower and plant of the swarm reads',
+                                  kind='str'),
+            agent_id=declare_agent_id(node),
+            epoch=node.declare('epoch', None, 'shared clock epoch [s, ROS time]: cycle c '
+                               'starts at epoch + c / rate_hz; the same value for every agent '
+                               '(e.g. the launch time)', kind='float'),
+            round_timeout=node.declare('round_timeout', 0.01, 'a round waits at least this '
+                                       'long [s] after it opened for missing in-neighbours',
+                                       lo=1e-3, hi=5.0),
+            cycle_budget=node.declare('cycle_budget', 0.8, 'fraction of the cycle period the '
+                                      'rounds may take: round k waits for missing '
+                                      'in-neighbours until its slot of it ends (they are then '
+                                      'left out of that round)', lo=0.05, hi=1.0),
+            state_timeout=node.declare('state_timeout', 0.5, 'own state older than this [s] '
+                                       'is stale: the cycle is skipped (follower holds)',
+                                       lo=1e-3, hi=60.0),
+            start_delay=node.declare('start_delay', 0.5, 'the first cycle starts at least '
+                                     'this long [s] after the peers were discovered', lo=0.0,
+                                     hi=60.0),
+            ready_timeout=node.declare('ready_timeout', 60.0, 'start cycling after this long '
+                                       '[s] even if peers are still missing', lo=0.0,
+                                       hi=3600.0),
+            peer_topic=node.declare('peer_topic', '/uav{id}/{topic}', 'topic {topic} of peer '
+                                    'agent {id}', kind='str'),
+            tick_hz=node.declare('tick_hz', 100.0, 'rate at which cycle starts and round '
+                                 'deadlines are checked [Hz]', lo=10.0, hi=2000.0),
+            pose_hz=node.declare('pose_hz', 10.0, 'rate of the PoseStamped for viewers [Hz]',
+                                 lo=0.1, hi=100.0),
+            path_samples=node.declare('path_samples', 20, 'poses per nav_msgs/Path',
+                                      lo=2, hi=1000),
+            timing_file=node.declare('timing_file', '', 'when set, one JSON line per cycle '
+                                     '(phase times, misses) is written there at exit',
+                                     kind='str'),
+            frame_id=node.declare('frame_id', 'world', 'frame_id of every header', kind='str'))
+
+
+def region_vertices(A, b):
+    """Vertices (k, 2), counter-clockwise, of a bounded 2-D polytope ``A x <= b`` (empty: (0, 2))."""
+    A, b = np.asarray(A, float), np.asarray(b, float)
+    pts = []
+    for i in range(len(A)):
+        for j in range(i + 1, len(A)):
+            M = A[[i, j], :2]
+            if abs(np.linalg.det(M)) > 1e-12:
+                x = np.linalg.solve(M, b[[i, j]])
+                if np.all(A[:, :2] @ x <= b + 1e-9):
+                    pts.append(x)
+    if len(pts) < 3:
+        return np.zeros((0, 2))
+    pts = np.array(pts)
+    c = pts.mean(axis=0)
+    return pts[np.argsort(np.arctan2(pts[:, 1] - c[1], pts[:, 0] - c[0]))]
+
+
+class PlannerNode:
+    """State and wiring of one agent's planner."""
+
+    def __init__(self, node):
+        from ..sim.mission import AgentPlanning, load_mission
+        self.node = node
+        self.params = prm = PlannerParams.declare(node)
+        try:
+            self.sc = sc = load_mission(prm.scenario)
+        except (ZeppelinError, OSError) as exc:
+            fail(node, exc)
+        if prm.agent_id not in sc.ids:
+            fail(node, ZeppelinError(f'agent_id: {prm.agent_id} is not an agent of '
+                                     f'{prm.scenario} (ids {sc.ids})'))
+        self.D = D = sc.dimension
+        self.planning = AgentPlanning(sc, prm.agent_id)
+        self.ap = ap = self.planning.planner
+        self.period = 1.0 / sc.planner_rate
+        self.epoch = prm.epoch
+        self.mc = mc = node.message_class
+        i = prm.agent_id
+
+        self.state = Latest(node, 'state', TYPES['state'],
+                            lambda m: convert.agent_state_from_msg(m, 2 * D, D), 'sensor')
+        self.pub = {k: node.publisher(k, t) for k, t in TYPES.items() if k != 'state'}
+        readers = dict(
+            hyperplanes=lambda m: convert.hyperplanes_from_msg(m, D),
+            proposal=lambda m: convert.proposal_from_msg(m, D),
+            vote=lambda m: convert.vote_from_msg(m, len(sc.formations)))
+        self.peer_subs = []
+        for j in sorted(ap.in_neighbors):
+            for phase, parse in readers.items():
+                topic = prm.peer_topic.format(id=j, topic=_PHASE_TOPIC[phase])
+                self.peer_subs.append(node.subscription(
+                    topic, TYPES[_PHASE_TOPIC[phase]],
+                    lambda m, j=j, parse=parse, topic=topic: self._on_payload(j, m, parse,
+                                                                              topic)))
+        self.plan_subs = []
+        for j in sc.ids:
+            if j != i:
+                topic = prm.peer_topic.format(id=j, topic='plan')
+                self.plan_subs.append(node.subscription(
+                    topic, TYPES['plan'], lambda m, j=j, topic=topic: self._on_plan(j, m, topic)))
+
+        self.cycle = None            # cycle in progress (None: idle between cycles)
+        self.round = None
+        self.next_cycle = self.first_cycle = self._t_created = None
+        self.deadline = math.inf
+        self.buffer = {}             # (cycle, round) -> {sender: payload}
+        self.target = 0
+        self.counts = dict(cycles=0, deadline_misses=0, left_out=0, late=0, skipped=0)
+        self.records = []
+        self._rec = None
+        self._last_pose = -math.inf
+        node.timer(1.0 / prm.tick_hz, self.tick)
+        node.logger.info(
+            f'planner {i} of {prm.scenario}: {sc.planner_rate:g} Hz cycle, votes every '
+            f'{ap.settings.formation_every} cycles, d = {ap.d}, hears '
+            f'{sorted(ap.in_neighbors)}, epoch {prm.epoch:.3f}')
+
+    # -- clock ---------------------------------------------------------------------------------
+    def mission_time(self, now=None):
+        """Seconds since the epoch on the shared clock."""
+        return (self.node.now() if now is None else now) - self.epoch
+
+    def _start_of(self, c):
+        return c * self.period
+
+    # -- incoming --------------------------------------------------------------------------------
+    def _on_payload(self, sender, msg, parse, topic):
+        try:
+            payload = parse(msg)
+        except convert.BadMessage as exc:
+            self.node.reject(topic, str(exc))
+            return
+        key = (payload.cycle, payload.round)
+        if self.cycle is not None and key == (self.cycle, self.round):
+            if not self.ap.receive(self.round, sender, payload):
+                self.node.reject(topic, 'refused by the cycle (wrong phase, duplicate or size)')
+            self._pump()
+        elif self.cycle is None or key > (self.cycle, self.round):
+            self.buffer.setdefault(key, {})[sender] = payload
+        else:
+            self.counts['late'] += 1
+            self.node.logger.debug(f'late payload from {sender}: cycle {key[0]} round {key[1]} '
+                                   f'(now cycle {self.cycle} round {self.round})')
+
+    def _on_plan(self, sender, msg, topic):
+        try:
+            plan = convert.plan_from_msg(msg, self.D, self.epoch)
+        except convert.BadMessage as exc:
+            self.node.reject(topic, str(exc))
+            return
+        self.ap.receive_plan(sender, plan)
+
+    # -- the cycle -------------------------------------------------------------------------------
+    def tick(self):
+        now = self.node.now()
+        t = self.mission_time(now)
+        if self.next_cycle is None and not self._ready(now):
+            return
+        if t >= self._start_of(self.next_cycle):
+            if self.cycle is not None:
+                self._miss()
+            self._start(self.next_cycle, now)
+            self.next_cycle = max(self.next_cycle + 1, math.floor(t / self.period) + 1)
+        if self.cycle is not None:
+            self._pump()
+        if now - self._last_pose >= 1.0 / self.params.pose_hz and self.state.value is not None:
+            self._last_pose = now
+            _, x, _, _ = self.state.value
+            self.pub['pose'].publish(convert.pose_stamped_msg(
+                self.mc, self._header(self.state.t), x[:self.D]))
+
+    def _ready(self, now):
+        """Start cycling once the own state and every peer are there (or ``ready_timeout``):
+        the first cycle is the first one ``start_delay`` after that, so that agents that become
+        ready together (discovery is symmetric) begin with the same cycle."""
+        prm = self.params
+        if self._t_created is None:
+            self._t_created = now
+        absent = sorted({sub.topic for sub in self.peer_subs + self.plan_subs
+                         if sub.publisher_count() == 0})
+        if self.state.value is None:
+            absent.insert(0, self.state.topic)
+        late = now - self._t_created > prm.ready_timeout
+        if absent and not late:
+            return False
+        if absent:
+            self.node.logger.warn(f'starting without {absent} after {prm.ready_timeout:g} s')
+        t = self.mission_time(now) + prm.start_delay
+        self.next_cycle = max(0, math.ceil(t / self.period - 1e-9))
+        self.first_cycle = self.next_cycle
+        self.node.logger.info(f'peers discovered: first cycle {self.next_cycle} at t = '
+                              f'{self._start_of(self.next_cycle):.2f} s after the epoch')
+        return True
+
+    def _pva(self):
+        _, x, s, _ = self.state.value
+        return np.vstack([x.reshape(2, self.D), sigma_p(s, self.sc.a_max)])
+
+    def _start(self, c, now):
+        if not self.state.fresh(now, self.params.state_timeout):
+            self.counts['skipped'] += 1
+            self.node.warn_once('no-state', f'cycle {c}: no fresh state on {self.state.topic}: '
+                                'cycles are skipped until it arrives')
+            return
+        t0 = self._start_of(c)
+        self._advance_target(t0)
+        self.buffer = {k: v for k, v in self.buffer.items() if k[0] >= c}
+        tic = time.perf_counter()
+        out = self.ap.start_cycle(c, t0, self._pva(), self.sc.world.obstacle_vertices)
+        self._rec = dict(cycle=c, lag_ms=1e3 * (self.mission_time(now) - t0), wait_ms=0.0,
+                         left_out=[], miss=False)
+        self.cycle, self.round = c, None
+        self.counts['cycles'] += 1
+        self._open(0, out, tic)
+
+    def _open(self, k, out, tic):
+        """Publish this agent's round-k payload and take what peers already sent for it."""
+        self._publish_payload(k, out)
+        self.round = k
+        self._round_opened = time.perf_counter()
+        self.deadline = max(self.node.now() + self.params.round_timeout,
+                            self.epoch + self._start_of(self.cycle) + self._slot_end(k))
+        for sender, payload in sorted(self.buffer.pop((self.cycle, k), {}).items()):
+            self.ap.receive(k, sender, payload)
+
+    def _slot_end(self, k):
+        """End of round k's slot after t0 [s]: ``cycle_budget`` of the period shared by the
+        rounds, with extra weight where peers compute first (round 0 after IRIS: 2, round d
+        after the PSO: 3)."""
+        ap = self.ap
+        weights = np.ones(ap.rounds(self.cycle))
+        weights[0], weights[ap.d] = 2.0, 3.0
+        return self.params.cycle_budget * self.period * weights[:k + 1].sum() / weights.sum()
+
+    def _publish_payload(self, k, out):
+        phase = self.ap.phase(k)
+        hdr = self._header()
+        if phase == 'hyperplanes':
+            msg = convert.hyperplanes_msg(self.mc, hdr, out)
+        elif phase == 'proposal':
+            msg = convert.proposal_msg(self.mc, hdr, out)
+        else:
+            msg = convert.vote_msg(self.mc, hdr, out)
+        self.pub[_PHASE_TOPIC[phase]].publish(msg)
+
+    def _pump(self, force=False):
+        """Close rounds that are complete (or past their deadline, or all when ``force``)."""
+        while self.cycle is not None:
+            missing = self.ap.missing()
+            if missing and not force and self.node.now() < self.deadline:
+                return
+            k = self.round
+            self._rec['wait_ms'] += 1e3 * (time.perf_counter() - self._round_opened)
+            if missing:
+                self.counts['left_out'] += len(missing)
+                self._rec['left_out'].append([k, sorted(missing)])
+                self.node.logger.info(f'cycle {self.cycle} round {k} ({self.ap.phase(k)}): '
+                                      f'{sorted(missing)} missed the deadline, left out')
+            tic = time.perf_counter()
+            out = self.ap.finish_round(k)
+            if out is None:
+                self._decided()
+            else:
+                self._open(k + 1, out, tic)
+
+    def _miss(self):
+        self.counts['deadline_misses'] += 1
+        self._rec['miss'] = True
+        self.node.logger.warn(f'cycle {self.cycle} missed its deadline (undecided at the next '
+                              f'cycle start, round {self.round}): closing its rounds now')
+        self._pump(force=True)
+
+    def _decided(self):
+        ap, rec = self.ap, self._rec
+        rec.update({k: float(v) for k, v in ap.timings.items()})
+        rec['cycle_ms'] = 1e3 * (self.mission_time() - self._start_of(self.cycle))
+        rec.update(mode=ap.mode.name.lower(), formation=ap.formation or '', target=self.target)
+        self.records.append(rec)
+        self._publish_results()
+        self.cycle = self.round = None
+        self.deadline = math.inf
+
+    # -- outputs -----------------------------------------------------------------------------
+    def _header(self, t=None):
+        return convert.header(self.node, self.node.now() if t is None else t,
+                              self.params.frame_id)
+
+    def _publish_results(self):
+        ap, mc, e = self.ap, self.mc, self.epoch
+        self.pub['reference'].publish(convert.reference_msg(mc, self._header(), ap.reference, e))
+        if ap.plan is not None:
+            self.pub['plan'].publish(convert.plan_msg(mc, self._header(), ap.plan, e))
+            self.pub['plan_path'].publish(self._path(ap.plan.start_time, ap.plan.start,
+                                                     ap.plan.segments))
+        t, w, segs = ap.leader
+        self.pub['leader_path'].publish(self._path(max(t, self._start_of(ap.cycle)), None,
+                                                   segs, leader=(t, w)))
+        self.pub['markers'].publish(self._markers())
+
+    def _path(self, t_start, start, segments, leader=None):
+        """A Path over the planning horizon from ``t_start`` (mission s)."""
+        if leader is not None:
+            t_ref, start = leader
+        else:
+            t_ref = t_start
+        times = t_start + np.linspace(0.0, self.sc.horizon, self.params.path_samples)
+        p = trajectory_of(start, segments).sample(times - t_ref)[0]
+        return convert.path_msg(self.mc, self._header(), times + self.epoch, p)
+
+    def _markers(self):
+        ap, mc, hdr = self.ap, self.mc, self._header()
+        i = ap.agent_id
+        markers = []
+        if self.D == 2:
+            for name, poly, rgba in (('common_region', getattr(ap, 'common', None),
+                                      (0.55, 0.35, 0.8, 0.9)),
+                                     ('own_region', ap.region, (0.3, 0.6, 0.9, 0.5))):
+                if poly is not None:
+                    v = region_vertices(poly.A, poly.b)
+                    if len(v):
+                        markers.append(convert.marker_msg(mc, hdr, name, i, 'line_strip',
+                                                          np.vstack([v, v[:1]]), 0.02, rgba))
+        if ap.formation:
+            t, w, segs = ap.leader
+            p = trajectory_of(w, segs).sample([self._start_of(ap.cycle) - t])[0][0]
+            slots = slot_positions(self.sc.formations[ap.formation].offsets, p)
+            markers.append(convert.marker_msg(mc, hdr, 'slots', i, 'sphere_list', slots,
+                                              2 * self.sc.agent_radius, (0.2, 0.4, 1.0, 0.6)))
+        markers.append(convert.marker_msg(mc, hdr, 'targets', i, 'points', self.sc.targets,
+                                          0.1, (0.1, 0.8, 0.2, 1.0)))
+        return convert.marker_array_msg(mc, markers)
+
+    def _advance_target(self, t0):
+        """Next target once the agreed leader is within target_radius (as the simulator)."""
+        sc = self.sc
+        if self.target >= len(sc.targets):
+            return
+        t, w, segs = self.ap.leader
+        p = trajectory_of(w, segs).sample([t0 - t])[0][0]
+        if np.linalg.norm(p - sc.targets[self.target]) <= sc.target_radius:
+            self.node.logger.info(f'target {self.target} reached at t = {t0:.2f} s')
+            self.target += 1
+            if self.target < len(sc.targets):
+                self.planning.nf.set_target(sc.targets[self.target])
+            else:
+                self.node.logger.info('last target reached: the mission is complete')
+
+    def report(self):
+        """The exit line, and the timing file (one JSON object per cycle)."""
+        if self.params.timing_file:
+            with open(self.params.timing_file, 'w') as fh:
+                for rec in self.records:
+                    fh.write(json.dumps(rec) + '\n')
+                fh.write(json.dumps(dict(summary=self.counts, first_cycle=self.first_cycle, rejected_by_cycle=self.ap.rejected,
+                                         rejected=self.node.rejected_count())) + '\n')
+        self.node.logger.info(f'planner {self.ap.agent_id}: {self.counts}; targets reached '
+                              f'{self.target}/{len(self.sc.targets)}; '
+                              + rejected_summary(self.node))
+
+
+def main(args=None):
+    node = node_api.create_node('planner', args)
+    planner = PlannerNode(node)
+    node_api.spin(node)
+    planner.report()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
