@@ -85,3 +85,7 @@ def localhost_env(domain, base=None):
                PYTHONUNBUFFERED='1')
     env.pop('CYCLONEDDS_URI', None)
     return env
+
+
+if __name__ == '__main__':      # print the generated Cyclone XML (for CYCLONEDDS_URI)
+    print(cyclone_config() or '')
