@@ -1,0 +1,292 @@
+"""A recorded multi-process flight replayed into the mission simulator's log: its plot and metrics.
+
+The MCAP file of ``zeppelin-swarm record`` (or of ``./scripts/demo.sh``) holds, per agent under
+``/uav<id>``: ``state`` (AgentState), ``command`` (InputCommand), ``reference`` (Reference),
+``hyperplanes`` and ``leader_proposal`` of every cycle. :func:`read_recording` turns them into
+the ``log`` that :class:`~zeppelin_swarm.sim.mission.MissionSim` keeps while it flies, so that
+the simulator's own :func:`~zeppelin_swarm.sim.mission_cli.plot_mission` and
+:meth:`~zeppelin_swarm.sim.mission.MissionSim.metrics` draw and measure the recorded flight:
+
+- mission time t = ROS time − epoch; the shared epoch of the planners is recovered as the least
+  ``stamp − cycle / rate_hz`` over the round-0 hyperplanes (each cycle's first message, sent when
+  the cycle opens at ``epoch + cycle / rate_hz``);
+- positions, velocities (``state``) and accelerations ``sigma_p(actuator)`` of every agent are
+  interpolated onto the first agent's state times; jerk is ``sigma_r(command input)``;
+- the virtual leader of cycle c is the agreed proposal — least ``ProposalData.key()`` among the
+  cycle's ``leader_proposal`` messages, adopted when feasible or carrying a fallback, else the
+  previous one (the rule of :mod:`zeppelin_swarm.planning.cycle`) — from ``c / rate_hz``;
+- the common region of cycle c is the polytope of every hyperplane sent in it (Algorithm 2 sends
+  each agent's rows, so with no loss this is the intersection of all regions); formation and
+  mode per cycle from the ``reference`` messages, the mode being the agents' majority;
+- ``planner_cycle_ms`` is, per agent and cycle, the time from the cycle's opening to its
+  ``reference`` (compute and communication rounds); targets count as reached as in the
+  simulator, when the agreed leader is within ``target_radius`` at a cycle start.
+
+Reading the file needs only ``mcap`` and ``mcap-ros2-support`` (no DDS).
+"""
+import argparse
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import yaml
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from ..config import Section
+from ..core.steppers import sigma_p, sigma_r
+from ..errors import ScenarioError
+from ..planning.cycle import Mode, trajectory_of
+from ..planning.intersection import Polytope
+from ..ros import convert
+from .mission import MissionSim, leader_start, load_mission, parse_mission
+from .mission_cli import plot_mission
+
+__all__ = ['RecordedMission', 'read_recording', 'recording_metrics', 'plot_main',
+           'SCENARIO_ATTACHMENT']
+
+#: Name of the attachment holding the mission scenario (``zeppelin-swarm record --attach``).
+SCENARIO_ATTACHMENT = 'scenario.yaml'
+_TOPICS = ('state', 'command', 'reference', 'hyperplanes', 'leader_proposal')
+_PEER = ('hyperplanes', 'leader_proposal', 'formation_vote', 'plan')
+
+
+class RecordedMission:
+    """A recorded flight in the shape of :class:`~zeppelin_swarm.sim.mission.MissionSim`.
+
+    Attributes ``sc``, ``log`` (keys ``t``, ``p``, ``v``, ``a``, ``j``, ``leader``, ``regions``,
+    ``timeline``, ``cycle_ms``), ``reached``, ``target_index``, ``net``, ``sim_s``, ``wall_s``
+    are those the simulator's metrics and plot read; ``epoch`` (ROS s) and ``counts`` (messages
+    per topic) describe the recording.
+    """
+
+    metrics = MissionSim.metrics        # the simulator's metrics, on the recorded log
+
+    def __init__(self, scenario, log, reached, net, sim_s, wall_s, epoch, counts):
+        self.sc, self.log, self.reached, self.net = scenario, log, reached, net
+        self.target_index = len(reached)
+        self.sim_s, self.wall_s, self.epoch, self.counts = sim_s, wall_s, epoch, counts
+
+
+def _open(path):
+    try:
+        return open(path, 'rb')
+    except OSError as exc:
+        raise ScenarioError(path, '', f'cannot read the recording ({exc.strerror})') from None
+
+
+def _scenario(path, scenario):
+    """The scenario given, else the one attached to the recording."""
+    if scenario is not None:
+        return load_mission(scenario) if isinstance(scenario, (str, Path)) else scenario
+    with _open(path) as f:
+        try:
+            for att in make_reader(f).iter_attachments():
+                if att.name == SCENARIO_ATTACHMENT:
+                    source = f'{path}:{SCENARIO_ATTACHMENT}'
+                    try:
+                        data = yaml.safe_load(att.data.decode())
+                    except (yaml.YAMLError, UnicodeDecodeError):
+                        raise ScenarioError(source, '', 'not valid YAML') from None
+                    if not isinstance(data, dict):
+                        raise ScenarioError(source, '', 'expected a YAML mapping')
+                    return parse_mission(Section(data, source))
+        except McapError as exc:
+            raise ScenarioError(path, '', f'not a readable MCAP file ({exc})') from None
+    raise ScenarioError(path, '', f'the recording has no {SCENARIO_ATTACHMENT} attachment: '
+                                  'give the mission file with --scenario')
+
+
+def _read(path, names):
+    """``{topic: [decoded messages]}`` of the topics in ``names`` (log-time order)."""
+    out = {n: [] for n in names}
+    with _open(path) as f:
+        try:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            for _, channel, _, msg in reader.iter_decoded_messages(topics=list(names)):
+                out[channel.topic].append(msg)
+            stats = reader.get_summary().statistics if reader.get_summary() else None
+        except McapError as exc:
+            raise ScenarioError(path, '', f'not a readable MCAP file ({exc})') from None
+    wall = (stats.message_end_time - stats.message_start_time) / 1e9 if stats else 0.0
+    return out, wall
+
+
+def read_recording(path, scenario=None, namespace='/uav{id}'):
+    """Replay a mission recording into a :class:`RecordedMission`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.mcap`` file.
+    scenario : str, Path or MissionScenario, optional
+        The mission flown; default the ``scenario.yaml`` attached to the recording.
+    namespace : str
+        Namespace of agent ``{id}``'s topics.
+
+    Raises
+    ------
+    ScenarioError
+        Unreadable file, no scenario, or no state / hyperplanes of an agent in the recording.
+    """
+    path = str(path)
+    sc = _scenario(path, scenario)
+    D, ids, rate = sc.dimension, sc.ids, sc.planner_rate
+    topic = {(i, k): f'{namespace.format(id=i)}/{k}' for i in ids for k in _TOPICS}
+    msgs, wall = _read(path, topic.values())
+
+    def of(i, kind):
+        return msgs[topic[(i, kind)]]
+
+    def parsed(i, kind, read):
+        """``read(msg)`` of each message; bad ones (``convert.BadMessage``) left out, counted."""
+        out = []
+        for m in of(i, kind):
+            try:
+                out.append(read(m))
+            except convert.BadMessage:
+                dropped[topic[(i, kind)]] = dropped.get(topic[(i, kind)], 0) + 1
+        return out
+    dropped = {}
+
+    for i in ids:
+        if not of(i, 'state'):
+            raise ScenarioError(path, topic[(i, 'state')], 'no messages recorded on this topic '
+                                '(is this a recording of this mission?)')
+    hyper = [h for i in ids for h in parsed(i, 'hyperplanes',
+                                            lambda m: convert.hyperplanes_from_msg(m, D))]
+    opened = [convert.time_of(m.header.stamp) - m.cycle / rate
+              for i in ids for m in of(i, 'hyperplanes') if m.round == 0]
+    if not opened:
+        raise ScenarioError(path, topic[(ids[0], 'hyperplanes')], 'no round-0 hyperplanes '
+                            'recorded: the planners never ran a cycle')
+    epoch = min(opened)
+
+    # states on the first agent's times -----------------------------------------------------
+    n = 2 * D
+    series = {}
+    for i in ids:
+        rows = parsed(i, 'state', lambda m: convert.agent_state_from_msg(m, n, D))
+        if not rows:
+            raise ScenarioError(path, topic[(i, 'state')], f'no AgentState with {n} states and '
+                                f'{D} actuators (a {D}-D mission)')
+        t = np.array([r[0] for r in rows]) - epoch
+        series[i] = (t, np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))
+    first_cycle = min(h.cycle for h in hyper)
+    t_grid = series[ids[0]][0]
+    t_grid = t_grid[t_grid >= first_cycle / rate]
+
+    def interp(t, values):
+        return np.stack([np.interp(t_grid, t, values[:, k]) for k in range(values.shape[1])], 1)
+    X = np.stack([interp(t, x) for t, x, _ in series.values()], 1)          # (T, N, 2D)
+    S = np.stack([interp(t, s) for t, _, s in series.values()], 1)
+    jerks = [sigma_r(np.array([u for _, u, _ in parsed(
+        i, 'command', lambda m: convert.command_from_msg(m, D))]).reshape(-1, D), sc.j_max)
+        for i in ids]
+    J = np.zeros((len(t_grid), len(ids), D))
+    for k, j in enumerate(jerks):           # the peak is what the metrics read: pad with zeros
+        J[:min(len(j), len(t_grid)), k] = j[:len(t_grid)]
+
+    # cycles: leader, region, formation and mode ----------------------------------------------
+    refs = {}
+    for i in ids:
+        for t, ref in parsed(i, 'reference', lambda m: convert.reference_from_msg(m, D, epoch)):
+            refs.setdefault(ref.cycle, {})[i] = (t - epoch, ref)
+    proposals = {}
+    for i in ids:
+        for p in parsed(i, 'leader_proposal', lambda m: convert.proposal_from_msg(m, D)):
+            proposals.setdefault(p.cycle, []).append(p)
+    rows = {}
+    for h in hyper:
+        rows.setdefault(h.cycle, []).append((h.normals, h.offsets))
+
+    leaders = []                           # (from time, start, segments) per cycle
+    w0 = np.zeros((4, D))
+    w0[0] = leader_start(sc)                  # as every planner starts
+    leader = (first_cycle / rate, w0, ())
+    cycles = sorted(set(rows) | set(refs))
+    log = dict(t=list(t_grid), regions=[], timeline=[], cycle_ms=[])
+    reached, target = [], 0
+    for c in cycles:
+        t0 = c / rate
+        p_lead = trajectory_of(leader[1], leader[2]).sample([t0 - leader[0]])[0][0]
+        if target < len(sc.targets) and \
+                np.linalg.norm(p_lead - sc.targets[target]) <= sc.target_radius:
+            reached.append(t0)
+            target += 1
+        best = min(proposals.get(c, []), key=lambda p: p.key(), default=None)
+        if best is not None and (best.feasible or best.segments):
+            leader = (t0, best.start, best.segments)
+        leaders.append(leader)
+        decided = refs.get(c, {})
+        log['cycle_ms'] += [1e3 * (t - t0) for t, _ in decided.values()]
+        if decided:
+            head = decided[min(decided)][1]
+            modes = [r.mode for _, r in decided.values()]
+            mode = max(set(modes), key=lambda m: (modes.count(m), -int(m)))
+            entry = [round(t0, 3), head.formation or '', Mode(mode).name.lower()]
+            if not log['timeline'] or log['timeline'][-1][1:] != entry[1:]:
+                log['timeline'].append(entry)
+            offsets = (sc.formations[head.formation].offsets if head.formation
+                       else np.zeros((len(ids), D)))
+            region = None
+            if c in rows:
+                region = Polytope(np.vstack([a for a, _ in rows[c]]),
+                                  np.concatenate([b for _, b in rows[c]]))
+            k = min(np.searchsorted(t_grid, t0), len(t_grid) - 1)
+            log['regions'].append((t0, region, X[k, :, :D], p_lead + offsets))
+
+    # leader position on the grid: the leader decided at the latest cycle start ---------------
+    L = np.zeros((len(t_grid), D))
+    if leaders:
+        which = np.clip(np.searchsorted(np.array(cycles) / rate, t_grid, side='right') - 1, 0,
+                        None)
+        for k in np.unique(which):
+            sel = which == k
+            t_from, start, segments = leaders[k]
+            L[sel] = trajectory_of(start, segments).sample(t_grid[sel] - t_from)[0]
+    log.update(p=list(X[:, :, :D]), v=list(X[:, :, D:]), a=list(sigma_p(S, sc.a_max)),
+               j=list(J), leader=list(L))
+    if not log['cycle_ms']:
+        log['cycle_ms'] = [float('nan')]
+    counts = {name: len(v) for name, v in msgs.items()}
+    peer = sum(counts[topic[(i, k)]] for i in ids for k in ('hyperplanes', 'leader_proposal'))
+    net = SimpleNamespace(sent=peer, lost=None)
+    rec = RecordedMission(sc, log, reached, net, float(t_grid[-1]) if len(t_grid) else 0.0,
+                          wall, epoch, counts)
+    rec.dropped = dropped
+    return rec
+
+
+def recording_metrics(path, scenario=None, namespace='/uav{id}'):
+    """The ``zeppelin-swarm mission --json`` metrics of a recorded flight (same keys)."""
+    return read_recording(path, scenario, namespace).metrics()
+
+
+def plot_main(argv):
+    """Draw a mission recording (MCAP) with the mission simulator's plot; print its metrics."""
+    ap = argparse.ArgumentParser(prog='zeppelin-swarm plot', description=plot_main.__doc__)
+    ap.add_argument('file', metavar='FILE.mcap', help='a recording of a mission flight')
+    ap.add_argument('-o', '--output', metavar='FILE.png',
+                    help='picture to write (default: FILE.png beside the recording)')
+    ap.add_argument('--scenario', metavar='MISSION.yaml',
+                    help=f'the mission flown (default: the {SCENARIO_ATTACHMENT} attached to '
+                         'the recording)')
+    ap.add_argument('--namespace', default='/uav{id}', help='namespace of agent {id} '
+                    '(default /uav{id})')
+    ap.add_argument('--json', metavar='FILE.json', help='also write the metrics there '
+                    '(the keys of zeppelin-swarm mission --json)')
+    opts = ap.parse_args(argv)
+    rec = read_recording(opts.file, opts.scenario, opts.namespace)
+    out = opts.output or str(Path(opts.file).with_suffix('.png'))
+    plot_mission(rec, out)
+    metrics = rec.metrics()
+    if opts.json:
+        Path(opts.json).write_text(json.dumps(metrics) + '\n')
+    print(f'{out}: {len(rec.log["t"])} samples of {len(rec.sc.ids)} agents, '
+          f'{len(rec.log["regions"])} cycles; reached all targets: '
+          f'{metrics["reached_all_targets"]}, formations: '
+          + ' -> '.join(e[1] or e[2] for e in metrics['formation_timeline']))
+    return 0
