@@ -121,7 +121,7 @@ def plot_mission(sim, path, snapshots=6):
     ax.set_title('(b) agents (red) and virtual leader (blue)')
     ax = axes[2]
     tl = sim.log['timeline']
-    names = sim.sc.formations.names + ['']
+    names = list(sim.sc.formations.names) + ['']
     modes = ['formation', 'transition', 'individual', 'hold']
     ts = [e[0] for e in tl] + [sim.sim_s]
     ax.step(ts, [names.index(e[1]) for e in tl] + [names.index(tl[-1][1])], where='post',
