@@ -89,8 +89,116 @@ def dds_latency(opts):
                      processes=2, transport='loopback unicast')
 
 
-# --- control_loop (owned by the nodes work) ------------------------------------------------
-# The nodes helper adds ``control_loop(opts)`` below: period error of the follower loop with
-# leader + 4 x follower + 4 x plant at 200 Hz and 500 Hz.
+# --- control_loop (nodes work) ---------------------------------------------------------------
+_LOOP_DOMAIN = 230
+_LOOP_SCENARIO = 'hetero4.yaml'
+
+
+def _scenario_path(name):
+    from pathlib import Path
+    here = Path(__file__).resolve().parents[2] / 'config' / 'scenarios' / name
+    if here.exists():
+        return here
+    return Path(sys.prefix) / 'share' / 'zeppelin_swarm' / 'config' / 'scenarios' / name
+
+
+def _loop_run(rate_hz, seconds, scenario, workdir):
+    """One swarm (leader + N x (follower, plant)) with the followers at ``rate_hz``.
+
+    Returns the |period error| and tick work-time samples (us) of every follower inside the
+    measurement window, the count of periods longer than 1.5 nominal, and the exit status of
+    every process.
+    """
+    import numpy as np
+
+    from ..ros import discovery, node_api
+    from ..sim.consensus import load_scenario
+
+    N = load_scenario(scenario).N
+    env = discovery.localhost_env(_LOOP_DOMAIN)
+    env['ZEPPELIN_BACKEND'] = 'dds'
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                           'ZEPPELIN_BACKEND')})
+    os.environ.pop('CYCLONEDDS_URI', None)
+
+    def start(node, *args):
+        return subprocess.Popen([sys.executable, '-m', f'zeppelin_swarm.nodes.{node}', '--ros-args',
+                                 '-p', f'scenario:={scenario}', *args], env=env,
+                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True)
+
+    dumps = [os.path.join(workdir, f'ticks_{rate_hz:g}_{i}.npy') for i in range(1, N + 1)]
+    procs = {'leader': start('leader')}
+    for i in range(1, N + 1):
+        ns = ('-r', f'__ns:=/uav{i}')
+        procs[f'plant{i}'] = start('plant', *ns, '-p', f'rate_hz:={max(400.0, rate_hz):.1f}')
+        procs[f'follower{i}'] = start('follower', *ns, '-p', f'rate_hz:={float(rate_hz):.1f}',
+                                      '-p', f'timing_file:={dumps[i - 1]}')
+    node = node_api.create_node('control_loop_probe', ['--ros-args'])
+    seen = set()
+    for i in range(1, N + 1):
+        node.subscription(f'/uav{i}/command', 'zeppelin_swarm_msgs/msg/InputCommand',
+                          lambda m, i=i: seen.add(i))
+    codes = {}
+    try:
+        deadline = time.monotonic() + 120.0
+        while len(seen) < N:                       # ready: every follower has commanded
+            if time.monotonic() > deadline or any(p.poll() is not None for p in procs.values()):
+                raise RuntimeError('control-loop: the swarm did not come up within 120 s')
+            node_api.spin_once(node, 0.05)
+        t0 = time.monotonic() + 1.0                # one settling second, then the window
+        end = t0 + seconds
+        while time.monotonic() < end:
+            node_api.spin_once(node, 0.1)
+    finally:
+        node.destroy()
+        for p in procs.values():
+            p.send_signal(signal.SIGINT)
+        for name, p in procs.items():
+            try:
+                codes[name] = p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes[name] = 'killed'
+    errors, work, late = [], [], 0
+    for path in dumps:
+        rec = np.load(path)
+        rec = rec[(rec[:, 0] >= t0) & (rec[:, 0] <= end)]
+        periods = np.diff(rec[:, 0])
+        errors.append(np.abs(periods - 1.0 / rate_hz) * 1e6)
+        work.append((rec[:, 1] - rec[:, 0]) * 1e6)
+        late += int(np.sum(periods > 1.5 / rate_hz))
+    return np.concatenate(errors), np.concatenate(work), late, codes
+
+
 def control_loop(opts):
-    raise NotImplementedError('control-loop benchmark: added by the nodes work')
+    """Period error of the follower loop (|actual - nominal period|, us) with the leader,
+    4 followers and 4 plants as 9 processes on hetero4.yaml, at 200 Hz and at 500 Hz.
+
+    Each follower records the monotonic start and end of every tick (``timing_file``) and saves
+    them at exit (``tick_work`` is the time a tick itself takes, apart from waiting for the CPU); the window starts one second after every follower has commanded. Plants run at
+    max(400 Hz, follower rate), the leader at 200 Hz. The headline figures are the 500 Hz run
+    (goal p99 <= 1 ms); the 200 Hz run is under ``at_200hz``.
+    """
+    import tempfile
+
+    seconds = 3.0 if opts.quick else 20.0
+    scenario = str(_scenario_path(_LOOP_SCENARIO))
+    load = os.getloadavg()[0]
+    runs = {}
+    with tempfile.TemporaryDirectory() as work:
+        for rate in (200.0, 500.0):
+            runs[rate] = _loop_run(rate, seconds, scenario, work)
+    def work_stats(samples):
+        w = summarize('tick-work', 'us', samples)
+        return {k: w[k] for k in ('median', 'p99', 'max')}
+
+    errors, work, late, codes = runs[500.0]
+    low = summarize('control-loop@200Hz', 'us', runs[200.0][0], late_periods=runs[200.0][2],
+                    tick_work=work_stats(runs[200.0][1]))
+    ok = all(c == 0 for run in runs.values() for c in run[3].values())
+    return summarize('control-loop', 'us', errors, rate_hz=500.0, late_periods=late,
+                     tick_work=work_stats(work),
+                     window_s=seconds, at_200hz=low, goal={'p99': 1000.0}, processes=9,
+                     scenario=_LOOP_SCENARIO, load_average_1min_at_start=load,
+                     exit_codes_ok=ok)

@@ -5,7 +5,7 @@ its own time ``t`` before observer (5) uses it: ``eta_j(t) ~ e^{S (t - t_j)} eta
 for the leader, and for an estimate once the observers agree). A full matrix exponential per
 message costs a few hundred microseconds for the 12-state UAV leader (18); :class:`Propagator`
 splits ``tau = k h + r`` with ``0 <= r < h`` and uses a cached ``e^{S k h}`` times a short Taylor
-series of ``e^{S r}`` applied to the vector, which costs a few matrix-vector products.
+series of ``e^{S r}`` applied to the vector (one stacked matrix-vector product).
 """
 import math
 
@@ -40,6 +40,13 @@ class Propagator:
         self.h = float(min(h, horizon, 1e-2))
         self.k_max = int(math.ceil(horizon / self.h))
         self._cache = {}
+        # the Taylor terms S^j / j!, j = 1..TERMS, stacked: one product gives all of them
+        powers, term = [], np.eye(self.S.shape[0])
+        for j in range(1, self.TERMS + 1):
+            term = term @ self.S / j
+            powers.append(term)
+        self._taylor = np.vstack(powers)                     # (TERMS s, s)
+        self._exponents = np.arange(1, self.TERMS + 1)
 
     def _factor(self, k):
         mat = self._cache.get(k)
@@ -53,8 +60,6 @@ class Propagator:
         """``e^{S tau} eta``; ``eta`` (s,), ``tau`` in seconds (negative allowed)."""
         k = math.floor(tau / self.h)
         r = tau - k * self.h
-        out = term = np.asarray(eta, dtype=float)
-        for j in range(1, self.TERMS + 1):
-            term = (self.S @ term) * (r / j)
-            out = out + term
+        eta = np.asarray(eta, dtype=float)
+        out = eta + (r ** self._exponents) @ (self._taylor @ eta).reshape(self.TERMS, -1)
         return out if k == 0 else self._factor(k) @ out
