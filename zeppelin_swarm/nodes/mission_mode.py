@@ -125,6 +125,10 @@ class MissionFollower:
 
     def tick(self):
         self.clock.tick()
+        self._step()
+        self.clock.done()
+
+    def _step(self):
         now = self.node.now()
         if self.t_eta is None:
             self.t_eta = now - self.dt

@@ -1,0 +1,111 @@
+"""The whole swarm as OS processes over DDS (plant, follower, planner per agent + recorder).
+
+Launch-free: :class:`zeppelin_swarm.sim.swarm_run.SwarmFlight` starts every node as
+``[sys.executable, '-m', ...]`` in its own session on a private ROS_DOMAIN_ID (70..89), readiness
+by discovery (planners) and first messages (the watcher), teardown SIGINT -> wait -> kill with
+every exit status asserted. Each flight is flown once per module and scored from its MCAP
+recording with the mission simulator's own metrics. These are the heaviest tests of the suite.
+"""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from zeppelin_swarm.sim.mission import load_mission, run_mission
+from zeppelin_swarm.sim.swarm_run import SwarmFlight, read_flight
+
+pytestmark = pytest.mark.multiprocess
+
+ROOT = Path(__file__).resolve().parents[1]
+SC1 = ROOT / 'config/scenarios/paper_scenario1.yaml'
+SC2 = ROOT / 'config/scenarios/paper_scenario2.yaml'
+
+
+def _fly(path, out, domain, **kw):
+    with SwarmFlight(path, out, domain, log=lambda text: None, **kw) as flight:
+        flight.start()
+        flight.fly()
+        codes = flight.stop()
+    rec = read_flight(flight.mcap, flight.sc, flight.wall_s, flight.timing())
+    return dict(codes=codes, rec=rec, metrics=rec.metrics(), sc=flight.sc)
+
+
+def _sequence(timeline):
+    """Formations in the order flown, repeats merged ('' = individual left out)."""
+    out = []
+    for _, name, _ in timeline:
+        if name and (not out or out[-1] != name):
+            out.append(name)
+    return out
+
+
+def _no_collision(m):
+    assert m['min_inter_agent_distance'] >= m['separation_required'], m
+    assert m['min_obstacle_clearance'] >= m['agent_radius'], m
+
+
+@pytest.fixture(scope='module')
+def flight1(tmp_path_factory):
+    return _fly(SC1, tmp_path_factory.mktemp('scenario1'), 70)
+
+
+def test_scenario1_as_12_processes(flight1):
+    m = flight1['metrics']
+    assert all(code == 0 for code in flight1['codes'].values()), flight1['codes']
+    assert m['reached_all_targets'], m['targets_reached_at_s']
+    _no_collision(m)
+    assert _sequence(m['formation_timeline']) == ['square'], m['formation_timeline']
+    assert flight1['rec'].extra['deadline_misses'] == 0, flight1['rec'].extra
+    # the recording holds the standard types people look at
+    assert m['messages']['sent'] > 0
+
+
+def test_flight_agrees_with_the_simulator(flight1):
+    """Same outcome in processes over DDS and in one process: every target reached, the same
+    formation sequence, and obstacle clearance / inter-agent distance within 0.1 m (the
+    follower's tracking error under the different timing of real processes)."""
+    sim, _ = run_mission(load_mission(SC1))
+    fl = flight1['metrics']
+    assert sim['reached_all_targets'] and fl['reached_all_targets']
+    assert _sequence(sim['formation_timeline']) == _sequence(fl['formation_timeline'])
+    for key in ('min_obstacle_clearance', 'min_inter_agent_distance'):
+        assert abs(sim[key] - fl[key]) <= 0.1, (key, sim[key], fl[key])
+
+
+def test_scenario1_with_20_percent_of_peer_messages_dropped(tmp_path):
+    res = _fly(SC1, tmp_path, 72, drop_rate=0.2, drop_seed=3)
+    m = res['metrics']
+    assert all(code == 0 for code in res['codes'].values()), res['codes']
+    assert m['reached_all_targets'], m['targets_reached_at_s']
+    _no_collision(m)
+    assert res['rec'].extra['left_out'] > 0          # the drops did happen and were survived
+
+
+@pytest.mark.slow
+def test_scenario2_square_line_square(tmp_path):
+    res = _fly(SC2, tmp_path, 74)
+    m = res['metrics']
+    assert all(code == 0 for code in res['codes'].values()), res['codes']
+    assert m['reached_all_targets'], m['targets_reached_at_s']
+    _no_collision(m)
+    seq = _sequence(m['formation_timeline'])
+    assert seq[:3] == ['square', 'line', 'square'], m['formation_timeline']
+    sim, _ = run_mission(load_mission(SC2))
+    assert _sequence(sim['formation_timeline'])[:3] == seq[:3]
+    assert abs(sim['min_obstacle_clearance'] - m['min_obstacle_clearance']) <= 0.1
+
+
+def test_bad_mission_file_exits_2(tmp_path):
+    """A node given a broken mission file prints one line and exits 2 (no traceback)."""
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(SC1.read_text().replace('v_max: 2.0', 'v_max: -1'))
+    out = subprocess.run([sys.executable, '-m', 'zeppelin_swarm.nodes.planner', '--ros-args',
+                          '-r', '__ns:=/uav1', '-p', f'scenario:={bad}', '-p', 'epoch:=0.0'],
+                         capture_output=True, text=True, timeout=120,
+                         env={**os.environ, 'ZEPPELIN_BACKEND': 'dds',
+                              'ROS_DOMAIN_ID': '76',
+                              'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    assert out.returncode == 2, out.stderr
+    assert 'v_max' in out.stderr and 'Traceback' not in out.stderr

@@ -1,0 +1,55 @@
+"""``bench swarm``: the planner cycle in the multi-process flight (4 agents, 13 processes).
+
+Flies Scenario 2 (``--quick``: Scenario 1 for 8 s) with :class:`~zeppelin_swarm.sim.swarm_run.
+SwarmFlight` and reads the planners' timing files: the wall time of each phase of every cycle
+(regions = IRIS, rounds = time spent waiting in the communication rounds, pso = the leader
+proposal, formation = the decision incl. the own MPC), the whole cycle (cycle start to
+decision), deadline misses (goal: 0 at 4 Hz with 4 agents on 2 cores), peers left out of rounds,
+and the CPU share (CPU s / wall s) of every process.
+"""
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from . import summarize
+
+__all__ = ['swarm']
+
+ROOT = Path(__file__).resolve().parents[2]
+_PHASES = dict(regions='iris_ms', rounds='wait_ms', pso='proposal_ms', formation='decide_ms')
+
+
+def swarm(opts):
+    from ..sim.swarm_run import SwarmFlight
+    quick = getattr(opts, 'quick', False)
+    scenario = ROOT / 'config/scenarios' / ('paper_scenario1.yaml' if quick
+                                            else 'paper_scenario2.yaml')
+    with tempfile.TemporaryDirectory() as out:
+        with SwarmFlight(scenario, out, 88, log=lambda text: None) as flight:
+            flight.start()
+            watch = flight.fly(time_limit=8.0 if quick else None)
+            codes = flight.stop()
+        timing = flight.timing()
+    cycles = [c for t in timing.values() for c in t['cycles']]
+    summary = [t['summary'].get('summary', {}) for t in timing.values()]
+    phases = {name: summarize(name, 'ms', [c[key] for c in cycles if key in c])
+              for name, key in _PHASES.items()}
+    cpu = flight.cpu_share()
+    by_node = {node: float(np.mean([v for k, v in cpu.items() if k.startswith(node)]))
+               for node in ('plant', 'follower', 'planner', 'recorder')
+               if any(k.startswith(node) for k in cpu)}
+    return summarize(
+        'swarm', 'ms', [c['cycle_ms'] for c in cycles if 'cycle_ms' in c],
+        scenario=scenario.name, agents=len(flight.sc.ids), cycles=len(cycles),
+        rate_hz=flight.sc.planner_rate,
+        deadline_misses=int(sum(s.get('deadline_misses', 0) for s in summary)),
+        left_out=int(sum(s.get('left_out', 0) for s in summary)),
+        late_payloads=int(sum(s.get('late', 0) for s in summary)),
+        skipped_cycles=int(sum(s.get('skipped', 0) for s in summary)),
+        phases={k: {x: v[x] for x in ('n', 'median', 'p95', 'p99', 'max')}
+                for k, v in phases.items()},
+        targets_reached=len(watch['reached']),
+        cpu_share_mean={k: round(v, 4) for k, v in by_node.items()},
+        cpu_share_total=round(float(sum(cpu.values())), 3),
+        exit_codes_ok=all(c == 0 for c in codes.values()))
