@@ -106,3 +106,13 @@ def test_bridge_flies_the_standin_and_fails_safe(tmp_path):
     finally:
         probe.close()
         assert stop(vehicle) == 0
+
+
+def test_bench_bridge_quick_runs():
+    out = subprocess.run([sys.executable, '-m', 'zeppelin_swarm.cli', 'bench', 'bridge', '--quick'],
+                         cwd=ROOT, env=node_env(69), capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    import json
+    result = json.loads(out.stdout)
+    assert result['name'] == 'bridge' and result['flips_seen'] == result['flips'] > 0
+    assert result['setpoint_rate_hz'] >= 50.0           # the floor, not a timing race
