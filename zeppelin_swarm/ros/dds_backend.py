@@ -102,10 +102,11 @@ class _Context:
         self._info_writer.write(self._info_cls(gid=gid(data=self.gid),
                                                node_entities_info_seq=nodes))
 
-    def add_timer(self, timer):
+    def add_timer(self, timer, wake=True):
         self._seq += 1
         heapq.heappush(self.timers, (timer.due, self._seq, timer))
-        self.guard.set(True)
+        if wake:                # a new timer may be due before the wait under way ends
+            self.wake()
 
     def wake(self):
         if not self.closed:
@@ -132,7 +133,7 @@ class _Context:
             if timer.cancelled:
                 continue
             timer.fire(now)
-            self.add_timer(timer)
+            self.add_timer(timer, wake=False)
         return not self.stop
 
     def close(self):
