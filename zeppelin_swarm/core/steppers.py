@@ -339,5 +339,11 @@ class StackedPlant(Plant):
     def __init__(self, designs, dt, sparse_above=400):
         self.p = np.concatenate([np.full(d.q, d.p) for d in designs])
         self.r = np.concatenate([np.full(d.q, d.r) for d in designs])
-        self._build([plant_transition(d.A, d.B, d.W, d.S, dt) for d in designs], dt,
-                    self.p, self.r, sparse=sum(d.n for d in designs) > sparse_above)
+        cache = {}                      # followers of one model share their matrices
+        for d in designs:
+            key = (d.A.tobytes(), d.B.tobytes(), d.W.tobytes(), d.A.shape, d.B.shape)
+            if key not in cache:
+                cache[key] = plant_transition(d.A, d.B, d.W, d.S, dt)
+        self._build([cache[(d.A.tobytes(), d.B.tobytes(), d.W.tobytes(), d.A.shape, d.B.shape)]
+                     for d in designs], dt, self.p, self.r,
+                    sparse=sum(d.n for d in designs) > sparse_above)

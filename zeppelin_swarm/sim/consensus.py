@@ -5,7 +5,7 @@ A ``kind: consensus`` scenario (DESIGN.md, docs/consensus.md) is parsed by
 :func:`simulate`, vectorised over followers with the stacked steppers of
 :mod:`zeppelin_swarm.core.steppers` -- the same matrices the follower node uses.
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import scipy.sparse as sp
 from scipy.linalg import block_diag
@@ -205,8 +205,17 @@ def design(scenario, eps=None):
     eps = sc.epsilon if eps is None else eps
     if eps == 'auto':
         return tune(sc).design
-    designs = tuple(lowgain.design_follower(f.A, f.B, f.C, f.W, sc.S, sc.Q, eps, f.p, f.r, f.id)
-                    for f in sc.followers)
+    cache = {}                          # followers of one model share one design
+
+    def one(f):
+        key = tuple(m.tobytes() + bytes(str(m.shape), 'ascii') for m in (f.A, f.B, f.C, f.W))
+        key += (f.p, f.r)
+        if key not in cache:
+            cache[key] = lowgain.design_follower(f.A, f.B, f.C, f.W, sc.S, sc.Q, eps, f.p, f.r,
+                                                 f.id)
+        return replace(cache[key], id=f.id)
+
+    designs = tuple(one(f) for f in sc.followers)
     demands = [lowgain.leader_demand(d.Gamma, sc.S) for d in designs]
     lowgain.check_leader_spectrum(sc.S, sc.w0, demands, [d.id for d in designs])
     mu = choose_mu(sc.S, sc.graph, sc.observer_rate) if sc.mu == 'auto' else sc.mu
