@@ -101,7 +101,7 @@ def test_stale_neighbour_leaves_the_coupling_sum(rig):
     # with the fake neighbour in (5) the estimate settles between w and w + BIAS
     assert biased.min() > 0.2 * np.linalg.norm(BIAS), biased.min()
     assert recovered.max() < 0.01 * np.linalg.norm(BIAS), recovered.max()
-    assert 'back in (5)' in log.output()             # it was in the sum before it went stale
+    assert 'in-neighbour 3 (/uav3/leader_estimate) fresh: in the coupling sum' in log.output()
     tracked = [m.mode for _, m in probe.samples['/uav1/command']
                if convert.time_of(m.header.stamp) >= t_quiet]
     assert tracked and set(tracked) == {0}, 'follower 1 still hears the leader: no hold'

@@ -8,8 +8,8 @@ Inputs (cached by their callbacks, read by the tick):
   ``leader_state``.
 
 Each tick brings every input to the follower's own time with e^{S tau} from its stamp (latency
-compensation), leaves out the ones older than ``neighbor_timeout`` (logged when they go and come
-back), steps observer (5) and publishes ``leader_estimate`` and the ``command`` of law (6).
+compensation), leaves out the ones older than ``neighbor_timeout`` (logged when they go and when
+they come), steps observer (5) and publishes ``leader_estimate`` and the ``command`` of law (6).
 
 The estimate carries the stamp of the newest leader sample it rests on, taken over the leader
 (if heard) and the fresh in-neighbours. When that is older than ``leader_timeout`` the follower
@@ -125,7 +125,7 @@ class FollowerNode:
             if fresh != self.fresh[j]:
                 self.fresh[j] = fresh
                 self.node.logger.info(f'in-neighbour {j} ({src.topic}) ' + (
-                    'back in (5)' if fresh else
+                    'fresh: in the coupling sum of (5)' if fresh else
                     f'stale ({src.age(t):.3f} s old): left out of the coupling sum of (5)'))
             if fresh:
                 t_j, eta_j, _, t_lead_j = src.value
@@ -155,7 +155,7 @@ class FollowerNode:
         if steps == 0:
             return
         etas, w, t_leader = self._inputs(self.t_eta)
-        self.t_leader = max(self.t_leader, t_leader) if t_leader > -math.inf else self.t_leader
+        self.t_leader = max(self.t_leader, t_leader)
         E = self.observer.E
         for _ in range(steps):
             self.eta = self.observer.step(self.eta, etas, w)
