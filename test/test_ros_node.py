@@ -3,7 +3,9 @@ in USER_DATA, bad samples dropped and counted, the drop hook, parameter errors e
 exits 0 and deletes the participant. The far end is the echo node
 (``python -m zeppelin_swarm.ros.echo``), each test on its own ROS_DOMAIN_ID (10..29).
 """
+import json
 import math
+import os
 import re
 import signal
 import subprocess
@@ -223,3 +225,16 @@ def test_bad_parameters_exit_2(tmp_path, args, needle):
     assert done.returncode == 2
     assert needle in done.stderr and 'Traceback' not in done.stderr
     assert len([ln for ln in done.stderr.splitlines() if 'error' in ln]) == 1
+
+
+def test_dds_latency_bench_runs():
+    """``zeppelin-swarm bench dds-latency --quick`` works (no timing is asserted)."""
+    env = dict(os.environ, ZEPPELIN_BENCH_DOMAIN='20')
+    done = subprocess.run([sys.executable, '-m', 'zeppelin_swarm.cli', 'bench', 'dds-latency',
+                           '--quick'], env=env, capture_output=True, text=True, timeout=300,
+                          stdin=subprocess.DEVNULL, start_new_session=True)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert result['name'] == 'dds-latency' and result['unit'] == 'us'
+    assert result['n'] + result['lost'] == 300 and result['echo_exit'] == 0
+    assert 0 < result['median'] <= result['p99'] <= result['max']

@@ -18,7 +18,7 @@ from . import summarize
 
 __all__ = ['dds_latency', 'control_loop']
 
-_BENCH_DOMAIN = 231      # a domain id no test uses (tests use 10..99)
+_BENCH_DOMAIN = 231      # default domain id (ZEPPELIN_BENCH_DOMAIN overrides; tests use 10..99)
 
 
 def _time(cls, ns):
@@ -34,7 +34,7 @@ def dds_latency(opts):
     from ..ros import discovery, node_api
 
     n, warmup, gap_s = (300, 30, 0.002) if opts.quick else (5000, 200, 0.002)
-    env = discovery.localhost_env(_BENCH_DOMAIN)
+    env = discovery.localhost_env(int(os.environ.get('ZEPPELIN_BENCH_DOMAIN', _BENCH_DOMAIN)))
     env['ZEPPELIN_BACKEND'] = 'dds'
     os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
                                            'ZEPPELIN_BACKEND')})
@@ -52,6 +52,7 @@ def dds_latency(opts):
     pong = node.subscription('pong', 'zeppelin_swarm_msgs/msg/LeaderEstimate',
                              lambda m: got.append((time.monotonic_ns(), m)))
     oneway, rtt, lost = [], [], 0
+    load_before = os.getloadavg()[0]
     try:
         deadline = time.monotonic() + 30.0
         while not (ping.subscription_count() and pong.publisher_count()):
@@ -86,7 +87,8 @@ def dds_latency(opts):
     return summarize('dds-latency', 'us', oneway, lost=lost, qos='default (reliable, keep last 10)',
                      rtt_median=rtt_stats['median'], rtt_p99=rtt_stats['p99'],
                      goal={'median': 200.0, 'p99': 1000.0}, echo_exit=echo_rc,
-                     processes=2, transport='loopback unicast')
+                     processes=2, transport='loopback unicast',
+                     load_avg_1min=[round(load_before, 2), round(os.getloadavg()[0], 2)])
 
 
 # --- control_loop (nodes work) ---------------------------------------------------------------
