@@ -200,6 +200,11 @@ PUBLISHED = {
         'RIHS01_f49fb3ae2cf070f793645ff749683ac6b06203e41c891e17701b1cb597ce6a01',
     'geometry_msgs/msg/Point':
         'RIHS01_6963084842a9b04494d6b2941d11444708d892da2f4b09843b9c43f42a7f6881',
+    # char[16], bounded strings and nested sequences (rmw_dds_common, Jazzy's 16-byte GID)
+    'rmw_dds_common/msg/Gid':
+        'RIHS01_ab6f21cfbb0a6dbb837161e1110c2051a2850ed9f9c53944d7115d9bcebedf71',
+    'rmw_dds_common/msg/NodeEntitiesInfo':
+        'RIHS01_8ffef65ee2d088c63b1e8fcd31e800ba9fc8dbe0ee15ca60d1676de5218087a7',
 }
 
 
