@@ -15,10 +15,14 @@ agent_radius: 0.1
 sensing_radius: 2.0
 formations:
   - {name: square, offsets: [[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]]}
-  - {name: line, offsets: [[-0.45, 0.0], [-0.15, 0.0], [0.15, 0.0], [0.45, 0.0]]}
+  # slots ordered so that square -> line moves no agent across another (1, 4 left; 2, 3 right)
+  - {name: line, offsets: [[-0.45, 0.0], [0.15, 0.0], [0.45, 0.0], [-0.15, 0.0]]}
 agents: [{id: 1, start: [0.5, 0.5]}, {id: 2, start: [1.1, 0.5]},
          {id: 3, start: [1.1, 1.1]}, {id: 4, start: [0.5, 1.1]}]
 graph: {edges: [[0, 1], [1, 2], [2, 3], [3, 4], [4, 1]]}
 control: {epsilon: 0.1, mu: 2.0, rate_hz: 200}
-planner: {rate_hz: 4, formation_rate_hz: 2, horizon_s: 2.0, particles: 20, iterations: 20, seed: 0}
+# the virtual leader is planned well inside the vehicle limits (Assumption 4), so the low-gain
+# followers (eps = 0.1) keep authority to correct their tracking error
+planner: {rate_hz: 4, formation_rate_hz: 2, horizon_s: 2.0, particles: 20, iterations: 20, seed: 0,
+          leader_limits: {v_max: 0.6, a_max: 1.0, j_max: 0.6}}
 sim: {duration: 60.0, settle_s: 2.0}

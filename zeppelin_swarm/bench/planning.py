@@ -5,7 +5,7 @@ import numpy as np
 
 from . import summarize
 
-__all__ = ['iris']
+__all__ = ['iris', 'navigation_function', 'planner_cycle', 'mission']
 
 
 def iris(opts):
@@ -38,3 +38,61 @@ def iris(opts):
     return summarize('iris', 'ms', samples, obstacles=20, dimension=2, goal_ms=10.0,
                      iterations_mean=float(np.mean(iterations)),
                      halfspaces_mean=float(np.mean(faces)))
+
+
+def navigation_function(opts):
+    """Algorithm 1 (EDT + graph + Dijkstra) on 120 x 100 (2-D) and 120 x 100 x 40 (3-D) grids
+    with random boxes, a fresh target per sample (goals: 5 ms and 250 ms)."""
+    from ..planning.navigation import NavigationFunction
+    rng = np.random.default_rng(0)
+    out = {}
+    for shape, n in (((120, 100), 10 if opts.quick else 50), ((120, 100, 40), 2 if opts.quick else 5)):
+        grid = np.zeros(shape, bool)
+        for _ in range(20):
+            lo = rng.integers(0, np.array(shape) - 10)
+            grid[tuple(slice(a, a + int(rng.integers(3, 10))) for a in lo)] = True
+        samples = []
+        for _ in range(n):
+            free = np.argwhere(~grid)
+            target = (free[rng.integers(len(free))] + 0.5) * 0.05
+            tic = time.perf_counter()
+            NavigationFunction(grid, 0.05, np.zeros(len(shape)), target, inflate=0.1)
+            samples.append(1e3 * (time.perf_counter() - tic))
+        key = 'x'.join(map(str, shape))
+        out[key] = summarize(f'navigation-function {key}', 'ms', samples)
+    first = out['120x100']
+    return dict(first, goal_ms={'120x100': 5.0, '120x100x40': 250.0}, grids=out)
+
+
+def planner_cycle(opts):
+    """One planner cycle of one agent on the Scenario 2 map (IRIS + Algorithm 2 merge + PSO
+    20 x 20 + formation test), timed per agent while the swarm flies the mission in-process
+    (goal p95 <= 25 ms)."""
+    from ..sim.mission import MissionSim, load_mission
+    sc = load_mission(_scenario('paper_scenario2.yaml'))
+    sc.duration = 4.0 if opts.quick else 30.0
+    sim = MissionSim(sc)
+    sim.run()
+    return summarize('planner-cycle', 'ms', sim.log['cycle_ms'], goal_p95_ms=25.0,
+                     agents=len(sc.ids), particles=sc.particles, iterations=sc.iterations)
+
+
+def mission(opts):
+    """The whole Scenario 2 in one process (4 agents): real-time factor sim time / wall time
+    (goal >= 5)."""
+    from ..sim.mission import load_mission, run_mission
+    sc = load_mission(_scenario('paper_scenario2.yaml'))
+    if opts.quick:
+        sc.duration = 3.0
+    metrics, _ = run_mission(sc)
+    factor = metrics['sim_time_s'] / metrics['wall_time_s']
+    return summarize('mission', 'x real time', [factor], goal=5.0,
+                     sim_time_s=metrics['sim_time_s'], wall_time_s=metrics['wall_time_s'],
+                     reached_all_targets=metrics['reached_all_targets'],
+                     planner_cycle_ms=metrics['planner_cycle_ms'])
+
+
+def _scenario(name):
+    import os
+    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    return os.path.join(here, 'config', 'scenarios', name)

@@ -211,17 +211,31 @@ class AgentPlanner:
         Time and state w of the virtual leader before the first cycle (at rest: no segments).
     formation : str or None
         The template flown at the start (None: individual).
+    lookahead : callable ``(t0, w0 (4, D)) -> points (k, D)``, optional
+        Where the swarm intends to go next (e.g. steepest descent of the navigation function
+        from the leader). The own region is seeded at the leader; when it does not hold every
+        look-ahead point, IRIS is also seeded at each of them and the region that holds the
+        leader and the longest leading run of points is kept, so a region can reach into a
+        corridor the leader is about to enter. Default: the leader only.
+
+    Notes
+    -----
+    A proposal that is infeasible but carries segments is a fallback (the proposer's stop at
+    the limits from w(t0)): when no feasible proposal is agreed, the swarm adopts it and keeps
+    its formation rather than holding, so the leader's trajectory stays continuous. Only an
+    agreed proposal without segments makes the agents HOLD.
     """
 
     def __init__(self, agent_id, slot, in_neighbors, diameter, formations, settings,
                  propose_leader: Callable, plan_agent: Callable, leader_start,
-                 formation: Optional[str] = None):
+                 formation: Optional[str] = None, lookahead: Optional[Callable] = None):
         self.agent_id, self.slot = int(agent_id), int(slot)
         self.in_neighbors = frozenset(int(j) for j in in_neighbors)
         self.d = max(1, int(diameter))
         self.formations: Formations = formations
         self.settings: CycleSettings = settings
         self._propose, self._plan_agent = propose_leader, plan_agent
+        self._lookahead = lookahead
         t, w = leader_start
         w = np.zeros((4, settings.dimension)) + np.asarray(w, float).reshape(4, -1)
         self._leader = (float(t), w, ())
@@ -232,6 +246,7 @@ class AgentPlanner:
         self._streak = [0] * len(formations)
         self.peer_plans = {}
         self.rejected = 0
+        self.fallback = False
         self.cycle = None
         self.reference: Optional[ReferenceData] = None
         self.plan: Optional[PlanData] = None
@@ -276,17 +291,9 @@ class AgentPlanner:
         self.w0 = _state_at(*self._leader, t0)
         self._own_region = None
         # The region is seeded at the virtual leader (the swarm's reference point, known alike
-        # to all, so the regions overlap), or at the agent itself when the leader is blocked.
-        seeds = [self.w0[0], self.own[0]]
-        self.region = None
-        for seed in seeds:
-            try:
-                self.region = iris_region(seed, self._obstacles, s.bounds,
-                                          sensing_radius=s.sensing_radius,
-                                          sensing_centre=self.own[0])
-                break
-            except SeedInObstacle:
-                continue
+        # to all, so the regions overlap), then along the look-ahead, or at the agent itself
+        # when the leader is blocked.
+        self.region = self._seeded_region(self.w0, self.own[0])
         if self.region is not None:
             self._intersector = Intersector(self.region.A, self.region.b)
         else:                                      # nowhere to stand: an empty set, HOLD later
@@ -297,6 +304,48 @@ class AgentPlanner:
         self.timings = {'iris_ms': 1e3 * (time.perf_counter() - tic)}
         normals, offsets = self._intersector.outgoing()
         return HyperplanesData(self.agent_id, self.cycle, 0, normals, offsets)
+
+    def _iris(self, seed):
+        s = self.settings
+        try:
+            return iris_region(seed, self._obstacles, s.bounds, sensing_radius=s.sensing_radius,
+                               sensing_centre=self.own[0])
+        except SeedInObstacle:
+            return None
+
+    def _seeded_region(self, w0, own_p):
+        """The own region: IRIS at the leader; if the first look-ahead point is not in it, the
+        region (own or seeded at a look-ahead point) that holds some template's slots around the
+        leader: the highest-priority template first, then the longest leading run of look-ahead
+        points; when the leader is blocked (at rest), a region that reaches ahead at all comes
+        first (how the swarm enters a corridor only a lower-priority template fits). Ties: the
+        earlier seed."""
+        r = self.settings.agent_radius
+        region = self._iris(w0[0])
+        if region is None:
+            return self._iris(own_p)
+        if self._lookahead is None:
+            return region
+        ahead = np.atleast_2d(np.asarray(self._lookahead(self.t0, w0), float))
+        if not len(ahead) or region.contains(ahead[:1], r)[0]:
+            return region
+        blocked = np.linalg.norm(w0[1]) < 0.05
+        best, score = region, None
+        for other in [region] + [self._iris(seed) for seed in ahead]:
+            if other is None:
+                continue
+            fits = self.formations.fits_all(other.polytope, w0[0], r)
+            if not any(fits):
+                continue
+            inside = other.contains(ahead, r)
+            run = len(inside) if inside.all() else int(np.argmin(inside))
+            rank = -fits.index(True)
+            # never trade the template for reach while the leader moves; once it is blocked
+            # (at rest in front of a passage), reaching ahead comes first
+            key = (run > 0, rank, run) if blocked else (rank, run)
+            if score is None or key > score:
+                best, score = other, key
+        return best
 
     def receive(self, round_, sender, payload):
         """Take an in-neighbour's payload of round ``round_``; False (and counted) if refused."""
@@ -361,7 +410,7 @@ class AgentPlanner:
 
     def _leader_after_agreement(self):
         best = self._best
-        if best.feasible:
+        if best.feasible or best.segments:
             return (self.t0, best.start, best.segments)
         return self._leader
 
@@ -373,7 +422,8 @@ class AgentPlanner:
 
     def _decide(self):
         s, tic = self.settings, time.perf_counter()
-        feasible = self._best.feasible and self.region is not None
+        feasible = (self._best.feasible or bool(self._best.segments)) and self.region is not None
+        self.fallback = feasible and not self._best.feasible
         self._leader = self._leader_after_agreement()
         if self._fits is not None:
             self._streak = [n + 1 if ok else 0 for n, ok in zip(self._streak, self._fits)]
@@ -418,12 +468,14 @@ class AgentPlanner:
         region = self.common
         if not region.contains(self.own[0], self.settings.agent_radius)[0]:
             region = self._own_position_region()
-        plan = self._plan_agent(self.t0, self.own, goal, region, dict(self.peer_plans))
-        if not plan.feasible:
+        fresh = {j: p for j, p in self.peer_plans.items() if p.cycle >= self.cycle - 1}
+        plan = self._plan_agent(self.t0, self.own, goal, region, fresh)
+        if not plan.feasible and not plan.segments:
             return Mode.HOLD
+        # an infeasible plan with segments is the agent's stop (HOLD), published for (25)
         self.plan = PlanData(self.agent_id, self.cycle, self.t0, self.own.copy(),
                              _segments(plan.segments))
-        return mode
+        return mode if plan.feasible else Mode.HOLD
 
     def _own_position_region(self):
         if self._own_region is None:
@@ -442,7 +494,7 @@ class AgentPlanner:
             t, w, segs = self._leader
             return ReferenceData(self.agent_id, self.cycle, mode, self.formation,
                                  self._offset(self.formation), t, w, segs)
-        if mode == Mode.HOLD:
+        if mode == Mode.HOLD and self.plan is None:
             start = np.vstack([self.own, zero])
             return ReferenceData(self.agent_id, self.cycle, mode, self.formation or '', zero,
                                  self.t0, start, ())

@@ -7,7 +7,7 @@ profiles are merged into one list of pieces of constant jerk vector, which is th
 leader (18) with j_0 constant on each piece.
 """
 import numpy as np
-from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 __all__ = ['JerkTrajectory', 'PrimitiveGenerator', 'clamp_boundary_state', 'knot_states',
            'sample_pieces']
@@ -199,6 +199,23 @@ class PrimitiveGenerator:
         start, durations, jerks = self.plan_batch(start, np.asarray(target, float)[None])
         return JerkTrajectory.from_axes(start, durations[0], jerks[0])
 
+    def brake(self, start):
+        """Time-optimal jerk-limited stop from ``start`` (rows p, v, a): zero velocity and
+        acceleration as soon as the limits allow (ruckig's velocity interface), a
+        :class:`JerkTrajectory` whose :attr:`~JerkTrajectory.end` is the rest point."""
+        start = np.array(start, float)
+        start[1], start[2] = self.clamp(start[1], start[2], terminal=False)
+        inp, dim = self._inp, self.dimension
+        inp.current_position, inp.current_velocity, inp.current_acceleration = start.tolist()
+        inp.control_interface = ControlInterface.Velocity
+        inp.target_velocity = inp.target_acceleration = [0.0] * dim
+        self._otg.calculate(inp, self._traj)
+        prof = self._traj.profiles[0]
+        durations = np.array([[p.brake.t + p.t + p.accel.t for p in prof]]).reshape(dim, -1)
+        jerks = np.array([[p.brake.j + p.j + p.accel.j for p in prof]]).reshape(dim, -1)
+        inp.control_interface = ControlInterface.Position
+        return JerkTrajectory.from_axes(start, durations, jerks)
+
     def plan_batch(self, start, targets):
         """Primitives from one start to many targets, as per-axis pieces (the PSO's form).
 
@@ -229,7 +246,11 @@ class PrimitiveGenerator:
         for n, (pf, v, a) in enumerate(zip(targets[:, 0].tolist(), vf.tolist(), af.tolist())):
             inp.control_interface = ControlInterface.Position
             inp.target_position, inp.target_velocity, inp.target_acceleration = pf, v, a
-            if otg.calculate(inp, traj) not in (Result.Working, Result.Finished):
+            try:
+                ok = otg.calculate(inp, traj) in (Result.Working, Result.Finished)
+            except RuckigError:          # rare numerical failures (e.g. |v_f| at the limit)
+                ok = False
+            if not ok:
                 inp.control_interface = ControlInterface.Velocity       # brake to rest
                 inp.target_velocity = inp.target_acceleration = [0.0] * dim
                 otg.calculate(inp, traj)

@@ -57,6 +57,8 @@ class MissionScenario:
     particles: int
     iterations: int
     seed: int
+    leader_limits: tuple = None      # (v, a, j) of the virtual leader's PSO
+    agent_fraction: float = 0.9
     network: dict = field(default_factory=dict)
     duration: float = 60.0
     settle: float = 2.0
@@ -132,7 +134,8 @@ def parse_mission(doc: Section):
 
     control = doc.section('control', {}).check_keys(optional=('epsilon', 'mu', 'rate_hz'))
     planner = doc.section('planner', {}).check_keys(optional=(
-        'rate_hz', 'formation_rate_hz', 'horizon_s', 'dt3_s', 'particles', 'iterations', 'seed'))
+        'rate_hz', 'formation_rate_hz', 'horizon_s', 'dt3_s', 'particles', 'iterations', 'seed',
+        'leader_limits', 'agent_fraction'))
     network = doc.section('network', {}).check_keys(optional=('loss', 'delay_s', 'jitter_s',
                                                               'round_s', 'seed'))
     sim = doc.section('sim', {}).check_keys(optional=('duration', 'settle_s'))
@@ -157,6 +160,8 @@ def parse_mission(doc: Section):
         particles=planner.number('particles', 20, lo=2, integer=True),
         iterations=planner.number('iterations', 20, lo=1, integer=True),
         seed=planner.number('seed', 0, lo=0, integer=True),
+        leader_limits=_leader_limits(planner, v_max, a_max, j_max),
+        agent_fraction=planner.number('agent_fraction', 0.9, lo=0, lo_open=True, hi=1),
         network=dict(loss=network.number('loss', 0.0, lo=0, hi=1),
                      delay_s=network.number('delay_s', 0.0, lo=0),
                      jitter_s=network.number('jitter_s', 0.0, lo=0),
@@ -169,6 +174,14 @@ def parse_mission(doc: Section):
     scenario.targets = np.array(targets)
     _check_reachable(doc, scenario)
     return scenario
+
+
+def _leader_limits(planner, v_max, a_max, j_max):
+    """``planner.leader_limits`` (v, a, j) of the virtual leader, each at most the
+    vehicle's (default: half of each), so law (6) keeps a margin to correct x̃."""
+    sec = planner.section('leader_limits', {}).check_keys(optional=('v_max', 'a_max', 'j_max'))
+    return tuple(sec.number(k, 0.5 * lim, lo=0, lo_open=True, hi=lim)
+                 for k, lim in (('v_max', v_max), ('a_max', a_max), ('j_max', j_max)))
 
 
 def _obstacle(sec, lo, hi, D):
@@ -285,10 +298,13 @@ class AgentPlanning:
         rng = np.random.default_rng([sc.seed, self.id])
         common = dict(particles=sc.particles, iterations=sc.iterations, horizon=sc.horizon,
                       agent_radius=sc.agent_radius)
-        self.leader_pso = PSOPlanner(PrimitiveGenerator(D, sc.v_max, sc.a_max, sc.j_max),
-                                     sc.world, rng, **common)
-        self.own_pso = PSOPlanner(PrimitiveGenerator(D, sc.v_max, sc.a_max, sc.j_max),
-                                  sc.world, rng, **common)
+        # Assumption 4: the leader's demand strictly inside the followers' limits
+        self.leader_gen = PrimitiveGenerator(D, *sc.leader_limits)
+        self.leader_pso = PSOPlanner(self.leader_gen, sc.world, rng, **common)
+        k_own = sc.agent_fraction
+        self.own_pso = PSOPlanner(PrimitiveGenerator(D, k_own * sc.v_max, k_own * sc.a_max,
+                                                     k_own * sc.j_max), sc.world, rng, **common)
+        self.footprints = [t.offsets for t in sc.formations.templates]
         settings = CycleSettings(dimension=D, bounds=sc.world.bounds,
                                  agent_radius=sc.agent_radius, sensing_radius=sc.sensing_radius,
                                  formation_every=int(round(sc.planner_rate / sc.formation_rate)),
@@ -297,20 +313,46 @@ class AgentPlanning:
         w0[0] = leader_start(sc)
         self.planner = AgentPlanner(self.id, k, self.in_neighbors, int(g.follower_diameter),
                                     sc.formations, settings, self.propose_leader,
-                                    self.plan_agent, (0.0, w0), formation=sc.formation)
+                                    self.plan_agent, (0.0, w0), formation=sc.formation,
+                                    lookahead=self.lookahead)
 
     # planner callables (cycle.AgentPlanner) ------------------------------------------------
     def propose_leader(self, t0, start, region):
-        res = self.leader_pso.plan(start[:3], self.nf.value, region=(region.A, region.b))
-        return Plan(res.cost, res.feasible, res.trajectory.segments)
+        """Step 3: PSO for the virtual leader inside the common region, some template's slots
+        in it at every sample; when nothing is feasible, the stop at the leader's limits."""
+        res = self.leader_pso.plan(start[:3], self.nf.value, region=(region.A, region.b),
+                                   footprints=self.footprints)
+        if res.feasible:
+            return Plan(res.cost, True, res.trajectory.segments)
+        return Plan(res.cost, False, self.leader_gen.brake(start[:3]).segments)
+
+    def lookahead(self, t0, w0):
+        """Points 0.5, 1 and 1.5 m down the navigation function from the leader."""
+        nf = self.nf
+        steps = int(np.ceil(1.5 / nf.resolution))
+        cells = nf.descend(w0[0], max_steps=steps)
+        pts = nf.origin + (cells + 0.5) * nf.resolution
+        dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        picks = [int(np.searchsorted(dist, x)) for x in (0.5, 1.0, 1.5)]
+        return pts[sorted({min(k, len(pts) - 1) for k in picks})]
 
     def plan_agent(self, t0, start, goal, region, peer_plans):
+        """The own MPC of a transition or individual flight: PSO towards ``goal`` following
+        the slot it belongs to along the agreed leader trajectory, clear of the peers' plans
+        (25); when nothing is feasible, the stop at the agent's limits (a HOLD)."""
         times = t0 + self.own_pso.times
         peers = [trajectory_of(p.start, p.segments).sample(times - p.start_time)[0]
                  for p in peer_plans.values()]
+        t_l, w_l, segs = self.planner.leader
+        lead = trajectory_of(w_l, segs)
+        offset = goal[0] - lead.sample([t0 + self.sc.horizon - t_l])[0][0]
+        track = lead.sample(times - t_l)[0] + offset
         reg = None if region is None else (region.A, region.b)
-        res = self.own_pso.plan(start, distance_to(goal[0]), region=reg, peers=peers)
-        return Plan(res.cost, res.feasible, res.trajectory.segments)
+        res = self.own_pso.plan(start, distance_to(goal[0]), region=reg, peers=peers,
+                                track=track)
+        if res.feasible:
+            return Plan(res.cost, True, res.trajectory.segments)
+        return Plan(res.cost, False, self.own_pso.gen.brake(start).segments)
 
 
 def navigation_function(sc):
@@ -350,13 +392,18 @@ class _Agent:
 
     # follower ------------------------------------------------------------------------------
     def set_reference(self, ref):
+        """Take a new reference; the observer state is moved by the change of slot offset so
+        that the shifted output (20) and eta stay consistent (x̃ of (7) does not jump)."""
+        if self.reference is not None:
+            D = self.sc.dimension
+            self.eta[:D] += self.reference.offset - ref.offset
         self.reference = ref
         self.ref_traj = trajectory_of(ref.start, ref.segments)
 
     def reference_w(self, t):
         """w(t) of (18) the follower tracks: the reference's trajectory at time t (HOLD: rest
         at the position where the hold began)."""
-        if self.reference.mode == Mode.HOLD:
+        if self.reference.mode == Mode.HOLD and not self.reference.segments:
             w = np.zeros_like(self.reference.start)
             w[0] = self.reference.start[0]
             return w.ravel()
@@ -395,7 +442,7 @@ class MissionSim:
         for a in self.agents:
             a.eta = np.concatenate([a.planner.leader[1].ravel()])
         self.log = dict(t=[], p=[], v=[], a=[], j=[], leader=[], regions=[], timeline=[],
-                        cycle_ms=[], slots=[])
+                        cycle_ms=[], slots=[], cycles=[])
         self.reached = []
 
     # planner cycle ----------------------------------------------------------------------------
@@ -471,6 +518,8 @@ class MissionSim:
     # logging and metrics ---------------------------------------------------------------------
     def _log_cycle(self, t, head, lead_p):
         modes = [a.planner.mode for a in self.agents]
+        self.log['cycles'].append((t, [int(m) for m in modes],
+                                   [a.planner.formation or '' for a in self.agents]))
         mode = max(set(modes), key=lambda m: (modes.count(m), -int(m)))
         entry = [round(t, 3), head.formation or '', Mode(mode).name.lower()]
         if not self.log['timeline'] or self.log['timeline'][-1][1:] != entry[1:]:

@@ -1,0 +1,99 @@
+"""The paper's Section 5 scenarios flown by the in-process mission simulator.
+
+Every property is checked on the simulator's recorded trajectories (positions, velocities,
+accelerations, jerks of the followers at the control rate; the agreed virtual leader; each
+agent's mode and template per planner cycle), not on its summary flags.
+"""
+import numpy as np
+import pytest
+
+from zeppelin_swarm.planning.cycle import Mode
+from zeppelin_swarm.sim.mission import load_mission, run_mission
+
+pytestmark = pytest.mark.slow
+# Honest status: the simulator does not yet pass these (transitions fall into HOLD while the
+# leader flies on; see docs/planning.md). Not strict, so a fix shows up as XPASS.
+NOT_YET = pytest.mark.xfail(reason='mission simulator not yet tuned (docs/planning.md status)',
+                            strict=False)
+
+
+def flown(name):
+    sc = load_mission(f'config/scenarios/{name}.yaml')
+    metrics, sim = run_mission(sc)
+    log = sim.log
+    P, V, A, J = (np.array(log[k]) for k in ('p', 'v', 'a', 'j'))      # (T, N, D)
+    return sc, sim, metrics, P, V, A, J, np.array(log['leader'])
+
+
+def check_safe_and_limits(sc, P, V, A, J):
+    N, D = P.shape[1:]
+    gaps = np.linalg.norm(P[:, :, None] - P[:, None], axis=3)
+    gaps[:, np.arange(N), np.arange(N)] = np.inf
+    assert gaps.min() >= 2 * sc.agent_radius, 'two agents closer than twice the agent radius'
+    assert sc.world.clearance(P.reshape(-1, D)).min() >= sc.agent_radius, 'obstacle hit'
+    assert sc.world.in_area(P.reshape(-1, D), sc.agent_radius).all(), 'left the area'
+    # per-axis limits of (23) (ruckig's and the actuator's limits are per axis)
+    assert np.abs(V).max() <= sc.v_max
+    assert np.abs(A).max() <= sc.a_max + 1e-9
+    assert np.abs(J).max() <= sc.j_max + 1e-9
+
+
+def check_targets(sc, sim, P, lead):
+    # the virtual leader enters every target's radius, in order
+    k = 0
+    for p in lead:
+        if k < len(sc.targets) and np.linalg.norm(p - sc.targets[k]) <= sc.target_radius:
+            k += 1
+    assert k == len(sc.targets), f'leader reached only {k} of {len(sc.targets)} targets'
+    # ... and the agents end in their slots around the last target
+    offsets = sc.formations[sim.agents[0].planner.formation].offsets
+    assert np.linalg.norm(P[-1] - offsets - sc.targets[-1], axis=1).max() <= 0.3
+
+
+def slot_errors(sc, sim, P, lead):
+    """Per cycle: (t, formation, max over agents of |p_i - (p_0 + Δp_i)|) while every agent
+    is in FORMATION on the same template."""
+    t = np.array(sim.log['t'])
+    out = []
+    for t0, modes, names in sim.log['cycles']:
+        if set(modes) == {int(Mode.FORMATION)} and len(set(names)) == 1:
+            n = int(np.searchsorted(t, t0))
+            n = min(n, len(t) - 1)
+            err = np.linalg.norm(P[n] - sc.formations[names[0]].offsets - lead[n], axis=1).max()
+            out.append((t0, names[0], err))
+    return out
+
+
+@NOT_YET
+def test_scenario1_keeps_the_square_and_reaches_every_target():
+    sc, sim, metrics, P, V, A, J, lead = flown('paper_scenario1')
+    check_safe_and_limits(sc, P, V, A, J)
+    check_targets(sc, sim, P, lead)
+    for t0, modes, names in sim.log['cycles']:
+        assert set(names) == {'square'} and set(modes) == {int(Mode.FORMATION)}, \
+            f'at t={t0}: modes {modes}, templates {names}'
+    errs = [e for _, _, e in slot_errors(sc, sim, P, lead)]
+    assert max(errs) < 0.3, 'the square was not kept (slot error)'
+    assert metrics['reached_all_targets']
+
+
+@NOT_YET
+def test_scenario2_square_line_square_through_the_corridor():
+    sc, sim, metrics, P, V, A, J, lead = flown('paper_scenario2')
+    check_safe_and_limits(sc, P, V, A, J)
+    check_targets(sc, sim, P, lead)
+    cycles = sim.log['cycles']
+    agreed = [names[0] for _, modes, names in cycles
+              if set(modes) == {int(Mode.FORMATION)} and len(set(names)) == 1]
+    collapsed = [n for k, n in enumerate(agreed) if k == 0 or agreed[k - 1] != n]
+    assert collapsed == ['square', 'line', 'square'], collapsed
+    assert any(int(Mode.TRANSITION) in modes for _, modes, _ in cycles)
+    # in the corridor (the wall's x range, between its two halves) the swarm flies the line
+    wall_lo, wall_hi = sc.world.obstacles[0].vertices.min(0), sc.world.obstacles[0].vertices.max(0)
+    t = np.array(sim.log['t'])
+    for t0, modes, names in cycles:
+        n = min(int(np.searchsorted(t, t0)), len(t) - 1)
+        inside = (P[n, :, 0] > wall_lo[0]) & (P[n, :, 0] < wall_hi[0])
+        if inside.any():
+            assert set(names) == {'line'}, f'at t={t0} an agent is in the corridor: {names}'
+    assert metrics['reached_all_targets']
