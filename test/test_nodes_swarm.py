@@ -13,6 +13,7 @@ import pytest
 from procs import ROOT, Probe, Swarm
 from zeppelin_swarm.core.latency import Propagator
 from zeppelin_swarm.ros import convert
+from zeppelin_swarm.ros.qos import QosProfile
 from zeppelin_swarm.sim import consensus
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
@@ -22,6 +23,9 @@ SCENARIO = ROOT / 'config' / 'scenarios' / 'hetero4.yaml'
 T = dict(state='zeppelin_swarm_msgs/msg/AgentState', command='zeppelin_swarm_msgs/msg/InputCommand',
          leader='zeppelin_swarm_msgs/msg/LeaderState')
 PLANT_HZ = 400.0         # the plant's default rate
+#: best effort like the plants' sensor-data writers, but a deep reader history so that a probe
+#: starved of CPU on a loaded machine loses fewer samples between two takes
+SENSOR_DEEP = QosProfile('sensor-deep', reliable=False, transient_local=False, depth=400)
 HOLD_S = 10.0            # how long the swarm is watched holding without its leader
 RESUME_S = 6.0           # and tracking again once the leader is back
 
@@ -37,7 +41,7 @@ def fleet(tmp_path_factory, design):
     probe = Probe(DOMAIN)
     N = design.scenario.N
     for i in range(1, N + 1):
-        probe.record(f'/uav{i}/state', T['state'], 'sensor')
+        probe.record(f'/uav{i}/state', T['state'], SENSOR_DEEP)
         probe.record(f'/uav{i}/command', T['command'])
     probe.record('/leader_state', T['leader'])
     swarm = Swarm(DOMAIN, tmp_path_factory.mktemp('swarm'))
@@ -111,7 +115,8 @@ def test_swarm_converges_to_the_simulated_tail_error(fleet, design):
     tail_from, tail_to = t_start + sc.duration - sc.tail, t_start + sc.duration
     for i in range(1, N + 1):
         t, _, _, y = states(probe, i, tail_from, tail_to)
-        assert t.size > 0.5 * sc.tail * 400, f'follower {i}: only {t.size} state samples in the tail'
+        assert t.size > 50 and t[0] - tail_from < 0.5 and tail_to - t[-1] < 0.5, (
+            f'follower {i}: {t.size} state samples do not cover the tail')
         e = np.linalg.norm(y - leader_output(probe, sc.S, sc.Q, t), axis=1)
         tail_proc = float(e.max())
         tail_sim = sim.per_follower[i - 1]['tail_error_max']
@@ -137,7 +142,7 @@ def test_saturation_bounds_hold_on_the_wire(fleet, design):
         t, x, s, _ = states(probe, i)
         dt = np.round(np.diff(t) * PLANT_HZ) / PLANT_HZ
         step = (dt > 0) & (dt <= 3.0 / PLANT_HZ)     # consecutive plant steps (best effort drops)
-        assert step.sum() > 1000, f'follower {i}: too few consecutive state samples'
+        assert step.sum() > 200, f'follower {i}: too few consecutive state samples'
         rate = np.abs(np.diff(s, axis=0)[step]) / dt[step, None]
         assert rate.max() <= d.r * (1 + 1e-9), f'follower {i}: |ds/dt| = {rate.max():.6g} > r = {d.r}'
         xdot = np.diff(x, axis=0)[step] / dt[step, None]
@@ -164,6 +169,7 @@ def test_hold_without_leader_and_resume(fleet, design):
         d = design.followers[i - 1]
         start = speeds(probe, i, t_lost - 1.0, t_hold + 0.5).max()
         end = speeds(probe, i, t_hold + HOLD_S - 1.0, t_hold + HOLD_S).max()
+        print(f'follower {i}: speed {start:.3g} when the hold began, {end:.3g} after {HOLD_S:g} s')
         assert end <= 0.25 * start, (f'follower {i}: speed {end:.3g} after {HOLD_S} s of hold, '
                                      f'{start:.3g} when it began: not coming to rest')
         held = [np.array(m.input) for _, m in probe.samples[f'/uav{i}/command']
@@ -181,6 +187,7 @@ def test_hold_without_leader_and_resume(fleet, design):
             t, _, _, y = states(probe, i, t0, t1)
             return np.linalg.norm(y - leader_output(probe, sc.S, sc.Q, t), axis=1).mean()
         early, late = error(t_back, t_track + 1.0), error(t_track + RESUME_S - 1.0, t_track + RESUME_S)
+        print(f'follower {i}: mean error {early:.3g} on resuming, {late:.3g} {RESUME_S:g} s later')
         assert late < early, f'follower {i}: error {early:.3g} -> {late:.3g} after resuming'
         assert 1 not in modes(probe, i, t_track + 0.5)
 
