@@ -47,10 +47,12 @@ def rig(tmp_path_factory):
     swarm.start('leader', 'leader', '-p', f'scenario:={SCENARIO}')
     for node in ('plant', 'follower'):
         swarm.start(node, node, '-r', '__ns:=/uav1', '-p', f'scenario:={SCENARIO}')
-    probe.spin_until(lambda: probe.samples['/uav1/command'] and pubs['/uav3/leader_estimate']
+    probe.spin_until(lambda: probe.samples['/uav1/command'] and probe.samples['/leader_state']
+                     and pubs['/uav3/leader_estimate']
                      .subscription_count() > 0 and pubs['/uav1/command'].subscription_count() > 0
                      and pubs['/uav1/state'].subscription_count() > 0,
-                     90, 'follower 1 commanding and every injector matched', swarm)
+                     90, 'follower 1 commanding, the leader heard and every injector matched',
+                     swarm)
     yield dict(sc=sc, probe=probe, pubs=pubs, swarm=swarm, prop=Propagator(sc.S))
     swarm.stop()
     probe.close()
@@ -105,6 +107,37 @@ def test_stale_neighbour_leaves_the_coupling_sum(rig):
     tracked = [m.mode for _, m in probe.samples['/uav1/command']
                if convert.time_of(m.header.stamp) >= t_quiet]
     assert tracked and set(tracked) == {0}, 'follower 1 still hears the leader: no hold'
+
+
+def test_plant_without_commands_winds_its_actuator_down(rig):
+    """Follower stopped: after ``command_timeout`` the plant takes zero input, its actuator goes
+    to zero no faster than r and stays there; a restarted follower takes over again."""
+    probe, swarm = rig['probe'], rig['swarm']
+    d = consensus.design(rig['sc']).followers[0]
+    assert swarm.stop(['follower']) == {'follower': 0}
+    plant = swarm.procs['plant']
+    probe.spin_until(lambda: 'zero input' in plant.output(), 10, 'the plant zeroing its input',
+                     swarm)
+    t_zero = time.time()
+    settle = 2 * (d.p / d.r) + 0.5           # |s| <= p (tracking) reaches 0 within p / r
+    probe.spin_for(settle, swarm)
+    rows = sorted((convert.time_of(m.header.stamp), m.actuator[0])
+                  for _, m in probe.samples['/uav1/state'] if convert.time_of(m.header.stamp) >= t_zero)
+    t, s = np.array(rows).T
+    dt = np.round(np.diff(t) * 400) / 400
+    ok = dt > 0
+    assert np.all(np.abs(np.diff(s)[ok]) <= d.r * dt[ok] * (1 + 1e-9))
+    assert np.abs(s[t >= t_zero + settle - 0.5]).max() < 1e-12, 'actuator not at zero'
+    swarm.start('follower', 'follower', '-r', '__ns:=/uav1', '-p', f'scenario:={SCENARIO}')
+    n = len(probe.samples['/uav1/command'])
+    probe.spin_until(lambda: len(probe.samples['/uav1/command']) > n
+                     and probe.samples['/uav1/command'][-1][1].mode == 0, 60,
+                     'the restarted follower tracking', swarm)
+    probe.spin_until(lambda: 'command received' in plant.output().rsplit('zero input', 1)[-1], 10,
+                     'the plant applying commands again', swarm)
+    t_restart = time.time()
+    probe.spin_until(lambda: (e := estimate_error(rig, t_restart)).size and e[-1] < 0.01, 30,
+                     'the restarted follower\'s estimate reaching w', swarm)
 
 
 MALFORMED = [

@@ -2,8 +2,9 @@
 
 Integrates (2) (for the UAV case, (19)) at ``rate_hz`` with the core :class:`~zeppelin_swarm.
 core.steppers.Plant`, applying the newest ``command``; a command older than
-``command_timeout`` counts as zero input, so the actuator winds down at its rate limit and the
-vehicle decelerates. Publishes ``state`` (sensor-data QoS) stamped with the time at which it
+``command_timeout`` counts as zero input: the actuator winds down to zero at its rate limit
+(the applied sigma_p(s) -> 0) and the vehicle coasts under its own dynamics (2), decelerating
+where they are damped (bringing it to rest is the follower's hold mode). Publishes ``state`` (sensor-data QoS) stamped with the time at which it
 holds. The plant's own time advances in whole steps locked to the ROS clock, so a late tick is
 caught up with several steps instead of stretching time.
 """
@@ -42,7 +43,8 @@ class PlantParams:
             rate_hz=node.declare('rate_hz', 400.0, 'integration (and state publication) rate '
                                  '[Hz]', lo=1.0, hi=5000.0),
             command_timeout=node.declare('command_timeout', 0.25, 'a command older than this '
-                                         '[s] is treated as zero input', lo=1e-3, hi=60.0),
+                                         '[s] is treated as zero input (the actuator winds down '
+                                         'to zero at its rate limit)', lo=1e-3, hi=60.0),
             leader_topic=node.declare('leader_topic', '/leader_state', 'leader state, heard '
                                       'only for the disturbance W w when W is not zero',
                                       kind='str'),
@@ -62,7 +64,6 @@ class PlantNode:
         self.dt = 1.0 / prm.rate_hz
         self.stepper = PlantStepper.from_design(d, self.dt)
         self.x, self.s = spec.x0.copy(), spec.s0.copy()
-        self.u_zero = np.zeros(d.q)
         self.t = None                      # plant time: the time at which (x, s) holds
         self.command = Latest(node, 'command', TYPES['command'],
                               lambda m: convert.command_from_msg(m, d.q))
@@ -84,8 +85,9 @@ class PlantNode:
         if fresh != self.commanded:
             self.commanded = fresh
             self.node.logger.info('command received: applying it' if fresh else
-                                  f'no command for {self.params.command_timeout:g} s: zero input')
-        return self.command.value[1] if fresh else self.u_zero
+                                  f'no command for {self.params.command_timeout:g} s: zero input '
+                                  '(actuator winding down)')
+        return self.command.value[1] if fresh else None
 
     def _leader(self, t):
         if self.leader is None or self.leader.value is None:
@@ -106,7 +108,9 @@ class PlantNode:
         self.published = True
         u = self._input(now)
         for _ in range(steps):
-            self.x, self.s = self.stepper.step(self.x, self.s, u, self._leader(self.t))
+            # no fresh command: wind the actuator down to zero (sigma_r limits the rate)
+            u_k = -self.s / self.dt if u is None else u
+            self.x, self.s = self.stepper.step(self.x, self.s, u_k, self._leader(self.t))
             self.t += self.dt
         d = self.design
         self.pub.publish(convert.agent_state_msg(
