@@ -5,8 +5,9 @@ core.steppers.Plant`, applying the newest ``command``; a command older than
 ``command_timeout`` counts as zero input: the actuator winds down to zero at its rate limit
 (the applied sigma_p(s) -> 0) and the vehicle coasts under its own dynamics (2), decelerating
 where they are damped (bringing it to rest is the follower's hold mode). Publishes ``state``
-(sensor-data QoS) stamped with the time at which it holds. The plant's own time advances in whole steps locked to the ROS clock, so a late tick is
-caught up with several steps instead of stretching time.
+(sensor-data QoS) stamped with the time at which it holds. The plant's own time advances in
+whole steps locked to the ROS clock, so a late tick is caught up with several steps instead of
+stretching time.
 """
 import sys
 from dataclasses import dataclass
