@@ -52,9 +52,9 @@ class NodeProcess:
         self.log_path = Path(log_dir) / f'{label}.log'
         self._log = open(self.log_path, 'wb')
         cmd = [sys.executable, '-m', f'zeppelin_swarm.nodes.{node}', '--ros-args', *ros_args]
-        self.popen = subprocess.Popen(cmd, env=node_env(domain_id), cwd=ROOT, stdin=subprocess.DEVNULL,
-                                      stdout=self._log, stderr=subprocess.STDOUT,
-                                      start_new_session=True)
+        self.popen = subprocess.Popen(cmd, env=node_env(domain_id), cwd=ROOT,
+                                      stdin=subprocess.DEVNULL, stdout=self._log,
+                                      stderr=subprocess.STDOUT, start_new_session=True)
 
     def output(self):
         """Everything the process has printed so far."""
@@ -115,8 +115,8 @@ class Swarm:
         """Raise with the log of any process that has exited early."""
         for proc in self.procs.values():
             if not proc.alive():
-                raise AssertionError(f'{proc.label} exited early with status {proc.popen.returncode}:\n'
-                                     + proc.output()[-3000:])
+                raise AssertionError(f'{proc.label} exited early with status '
+                                     f'{proc.popen.returncode}:\n' + proc.output()[-3000:])
 
     def logs(self):
         return '\n'.join(f'--- {p.label}\n{p.output()[-2000:]}' for p in self.procs.values())
@@ -154,9 +154,9 @@ class Probe:
     """
 
     def __init__(self, domain_id, name='probe'):
-        self._saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
-                                                      'ROS_STATIC_PEERS', 'CYCLONEDDS_URI',
-                                                      'ZEPPELIN_BACKEND')}
+        keys = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
+                'CYCLONEDDS_URI', 'ZEPPELIN_BACKEND')
+        self._saved = {k: os.environ.get(k) for k in keys}
         for key, value in self._saved.items():
             os.environ.pop(key, None)
         os.environ.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',

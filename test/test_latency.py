@@ -1,4 +1,4 @@
-"""Latency compensation e^{S tau} of (1): the cached-factor propagator equals the matrix exponential."""
+"""Latency compensation e^{S tau} of (1): the cached-factor propagator equals expm."""
 import numpy as np
 import pytest
 import scipy.linalg as sla

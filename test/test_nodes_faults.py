@@ -38,7 +38,8 @@ def rig(tmp_path_factory):
     probe = Probe(DOMAIN)
     for topic, kind, qos in (('/uav1/leader_estimate', 'estimate', 'default'),
                              ('/uav1/command', 'command', 'default'),
-                             ('/uav1/state', 'state', 'sensor'), ('/leader_state', 'leader', 'default')):
+                             ('/uav1/state', 'state', 'sensor'),
+                             ('/leader_state', 'leader', 'default')):
         probe.record(topic, T[kind], qos)
     pubs = {topic: probe.publisher(topic, T[kind], qos) for topic, kind, qos in (
         ('/uav3/leader_estimate', 'estimate', 'default'), ('/leader_state', 'leader', 'default'),
@@ -75,7 +76,8 @@ def estimate_error(rig, t_from):
         t = convert.time_of(m.header.stamp)
         if t >= t_from:
             k = max(0, np.searchsorted(stamps, t) - 1)
-            out.append(np.linalg.norm(np.array(m.eta) - rig['prop'](leader[k][1], t - leader[k][0])))
+            w = rig['prop'](leader[k][1], t - leader[k][0])
+            out.append(np.linalg.norm(np.array(m.eta) - w))
     return np.array(out)
 
 
@@ -122,7 +124,8 @@ def test_plant_without_commands_winds_its_actuator_down(rig):
     settle = 2 * (d.p / d.r) + 0.5           # |s| <= p (tracking) reaches 0 within p / r
     probe.spin_for(settle, swarm)
     rows = sorted((convert.time_of(m.header.stamp), m.actuator[0])
-                  for _, m in probe.samples['/uav1/state'] if convert.time_of(m.header.stamp) >= t_zero)
+                  for _, m in probe.samples['/uav1/state']
+                  if convert.time_of(m.header.stamp) >= t_zero)
     t, s = np.array(rows).T
     dt = np.round(np.diff(t) * 400) / 400
     ok = dt > 0

@@ -20,7 +20,8 @@ def run_node(node, *ros_args):
 
 @pytest.mark.parametrize('node, args, says', [
     ('follower', ['-p', 'scenario:=/no/such.yaml', '-p', 'agent_id:=1'], '/no/such.yaml'),
-    ('plant', ['-p', f'scenario:={SCENARIO}', '-p', 'agent_id:=9'], 'agent_id: 9 is not a follower'),
+    ('plant', ['-p', f'scenario:={SCENARIO}', '-p', 'agent_id:=9'],
+     'agent_id: 9 is not a follower'),
     ('follower', ['-p', f'scenario:={SCENARIO}'], 'agent_id: not set'),
     ('follower', ['-r', '__ns:=/uav1', '-p', f'scenario:={SCENARIO}', '-p', 'rate_hz:=0.0'],
      'rate_hz'),

@@ -67,7 +67,7 @@ def states(probe, i, t_from=-np.inf, t_to=np.inf):
 
 
 def leader_output(probe, S, Q, t):
-    """y_0 = -Q w at the times t (from the newest leader sample before each, brought by e^{S tau})."""
+    """y_0 = -Q w at the times t (the newest leader sample before each, brought by e^{S tau})."""
     rows = sorted((convert.time_of(m.header.stamp), np.array(m.w)) for _, m in
                   probe.samples['/leader_state'])
     stamps = np.array([r[0] for r in rows])
@@ -144,7 +144,8 @@ def test_saturation_bounds_hold_on_the_wire(fleet, design):
         step = (dt > 0) & (dt <= 3.0 / PLANT_HZ)     # consecutive plant steps (best effort drops)
         assert step.sum() > 200, f'follower {i}: too few consecutive state samples'
         rate = np.abs(np.diff(s, axis=0)[step]) / dt[step, None]
-        assert rate.max() <= d.r * (1 + 1e-9), f'follower {i}: |ds/dt| = {rate.max():.6g} > r = {d.r}'
+        assert rate.max() <= d.r * (1 + 1e-9), (
+            f'follower {i}: |ds/dt| = {rate.max():.6g} > r = {d.r}')
         xdot = np.diff(x, axis=0)[step] / dt[step, None]
         xmid = 0.5 * (x[1:] + x[:-1])[step]
         applied = np.linalg.lstsq(d.B, (xdot - xmid @ d.A.T).T, rcond=None)[0].T
@@ -186,7 +187,8 @@ def test_hold_without_leader_and_resume(fleet, design):
         def error(t0, t1):
             t, _, _, y = states(probe, i, t0, t1)
             return np.linalg.norm(y - leader_output(probe, sc.S, sc.Q, t), axis=1).mean()
-        early, late = error(t_back, t_track + 1.0), error(t_track + RESUME_S - 1.0, t_track + RESUME_S)
+        early = error(t_back, t_track + 1.0)
+        late = error(t_track + RESUME_S - 1.0, t_track + RESUME_S)
         print(f'follower {i}: mean error {early:.3g} on resuming, {late:.3g} {RESUME_S:g} s later')
         assert late < early, f'follower {i}: error {early:.3g} -> {late:.3g} after resuming'
         assert 1 not in modes(probe, i, t_track + 0.5)

@@ -178,7 +178,8 @@ def control_loop(opts):
     4 followers and 4 plants as 9 processes on hetero4.yaml, at 200 Hz and at 500 Hz.
 
     Each follower records the monotonic start and end of every tick (``timing_file``) and saves
-    them at exit (``tick_work`` is the time a tick itself takes, apart from waiting for the CPU); the window starts one second after every follower has commanded. Plants run at
+    them at exit (``tick_work`` is the time a tick itself takes, apart from waiting for the
+    CPU); the window starts one second after every follower has commanded. Plants run at
     max(400 Hz, follower rate), the leader at 200 Hz. The headline figures are the 500 Hz run
     (goal p99 <= 1 ms); the 200 Hz run is under ``at_200hz``.
     """

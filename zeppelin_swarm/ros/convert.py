@@ -56,7 +56,8 @@ def header(node, t, frame_id='world'):
 
 # -- AgentState ----------------------------------------------------------------------------
 def agent_state_msg(cls, hdr, agent_id, x, s, y, stale=False):
-    """``AgentState`` of follower ``agent_id``: plant state x (n,), actuator s (q,), output y (m,)."""
+    """``AgentState`` of follower ``agent_id``: plant state x (n,), actuator s (q,), output
+    y (m,)."""
     return cls(header=hdr, agent_id=int(agent_id), state=np.asarray(x, float).tolist(),
                actuator=np.asarray(s, float).tolist(), output=np.asarray(y, float).tolist(),
                stale=bool(stale))
@@ -93,7 +94,8 @@ def leader_state_from_msg(msg, s):
 
 # -- LeaderEstimate ------------------------------------------------------------------------
 def leader_estimate_msg(cls, hdr, agent_id, eta, leader_path, leader_stamp):
-    """``LeaderEstimate`` eta (s,) of observer (5); ``leader_stamp`` a Time (newest leader sample)."""
+    """``LeaderEstimate`` eta (s,) of observer (5); ``leader_stamp`` a Time (the newest leader
+    sample the estimate rests on)."""
     return cls(header=hdr, agent_id=int(agent_id), eta=np.asarray(eta, float).tolist(),
                leader_path=bool(leader_path), leader_stamp=leader_stamp)
 
