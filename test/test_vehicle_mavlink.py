@@ -176,6 +176,37 @@ def test_telemetry_frames_arming_offboard_and_tracking(pair):
     np.testing.assert_allclose(vehicle.dynamics.p, held, atol=0.01)
 
 
+def test_link_asks_for_fast_streams_on_connect_and_the_standin_honours_them(pair):
+    """On link-up the link sends MAV_CMD_SET_MESSAGE_INTERVAL for HEARTBEAT (id 0, 10 Hz: five
+    per 0.5 s timeout) and LOCAL_POSITION_NED / ATTITUDE (50 Hz); the stand-in, started at 20 Hz
+    for everything, answers ACCEPTED and changes its rates (compared as a ratio of counts in one
+    window: 50 / 10 = 5, where an ignored request leaves 20 / 20 = 1)."""
+    link, vehicle = pair(47103, rate_hz=20.0)
+    assert link.wait_heartbeat(5.0)
+    ml = link.mavlink
+    cmd = ml.MAV_CMD_SET_MESSAGE_INTERVAL
+    assert wait_for(lambda: vehicle.counts[f'command_{cmd}'] >= 3 and cmd in link.acks)
+    assert link.acks[cmd] == ml.MAV_RESULT_ACCEPTED
+    assert vehicle.heartbeat_period == pytest.approx(0.1)
+    assert vehicle.intervals[ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED] == pytest.approx(0.02)
+    assert vehicle.intervals[ml.MAVLINK_MSG_ID_ATTITUDE] == pytest.approx(0.02)
+    assert wait_for(lambda: link.telemetry is not None)
+    h0, p0 = link.counts['vehicle_heartbeats'], link.telemetry.seq
+    assert wait_for(lambda: link.counts['vehicle_heartbeats'] - h0 >= 20, timeout=15.0)
+    ratio = (link.telemetry.seq - p0) / (link.counts['vehicle_heartbeats'] - h0)
+    assert 2.5 < ratio < 8.0, f'position samples per heartbeat {ratio:.2f}, expected about 5'
+    # A message the stand-in does not stream: UNSUPPORTED, over the wire.
+    link.request_interval(ml.MAVLINK_MSG_ID_STATUSTEXT, 10.0)
+    assert wait_for(lambda: link.acks[cmd] == ml.MAV_RESULT_UNSUPPORTED)
+    # 0 restores the default, -1 disables a stream but never the heartbeat.
+    pos = ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+    assert vehicle.set_interval(pos, 0) == ml.MAV_RESULT_ACCEPTED
+    assert vehicle.intervals[pos] == pytest.approx(0.05)
+    assert vehicle.set_interval(pos, -1) == ml.MAV_RESULT_ACCEPTED and vehicle.intervals[pos] is None
+    assert vehicle.set_interval(ml.MAVLINK_MSG_ID_HEARTBEAT, -1) == ml.MAV_RESULT_DENIED
+    assert vehicle.heartbeat_period == pytest.approx(0.1)
+
+
 def test_heartbeat_loss_marks_stale_and_recovers(pair):
     link, vehicle = pair(47102)
     assert link.wait_heartbeat(5.0) and wait_for(lambda: not link.stale)

@@ -51,7 +51,7 @@ def make_link(node, link, P):
     return MavlinkLink(link, target_system=P['target_system'],
                        target_component=P['target_component'], autopilot=P['autopilot'],
                        signing_key=key, heartbeat_timeout=P['heartbeat_timeout'],
-                       source_system=P['source_system'], source_component=P['source_component'],
+                       telemetry_rate_hz=P['telemetry_rate_hz'], source_system=P['source_system'], source_component=P['source_component'],
                        stamp_clock=node.now, log=node.logger)
 
 
@@ -129,9 +129,17 @@ def main(args=None):
             return
         loop.command(u, time.monotonic())
 
+    engaged = [False]
+
     def tick():
         st = loop.step(time.monotonic())
-        if st is None or not (st.new or st.stale):
+        if st is None:
+            return
+        if st.engaged != engaged[0]:
+            engaged[0] = st.engaged
+            node.logger.info('vehicle engaged (armed, OFFBOARD/GUIDED): flying the command'
+                             if st.engaged else 'vehicle not engaged: references follow it')
+        if not (st.new or st.stale):
             return
         pub.publish(convert.agent_state_msg(State, convert.header(node, st.stamp, P['frame_id']),
                                             P['agent_id'], st.x, st.s, st.y, st.stale))

@@ -402,6 +402,8 @@ class MavlinkLink(MavlinkEndpoint):
         [s] without a vehicle heartbeat after which the link is stale (default 0.5).
     heartbeat_rate_hz : float
         Rate of our own heartbeat.
+    telemetry_rate_hz : float
+        LOCAL_POSITION_NED and ATTITUDE rate asked for on connect (see :meth:`request_streams`).
     source_system, source_component : int
         Our address (default 1, 191 = MAV_COMP_ID_ONBOARD_COMPUTER).
     stamp_clock : callable
@@ -412,8 +414,8 @@ class MavlinkLink(MavlinkEndpoint):
 
     def __init__(self, url, *, target_system=1, target_component=1, autopilot='px4',
                  signing_key=None, heartbeat_timeout=HEARTBEAT_TIMEOUT_S, heartbeat_rate_hz=10.0,
-                 source_system=1, source_component=191, stamp_clock=time.time, log=None,
-                 clock=time.monotonic, poll_s=0.01):
+                 telemetry_rate_hz=50.0, source_system=1, source_component=191,
+                 stamp_clock=time.time, log=None, clock=time.monotonic, poll_s=0.01):
         if autopilot not in AUTOPILOTS:
             raise ParameterError(f'autopilot: expected one of {", ".join(AUTOPILOTS)}, got {autopilot!r}')
         mu = mavutil()
@@ -425,6 +427,7 @@ class MavlinkLink(MavlinkEndpoint):
         self.target_system, self.target_component = target_system, target_component
         self.autopilot = autopilot
         self.heartbeat_timeout = heartbeat_timeout
+        self.telemetry_rate_hz = telemetry_rate_hz
         self.stamp_clock = stamp_clock
         self.sync = ClockSync()
         self.telemetry = None              # Telemetry, replaced whole (atomic for readers)
@@ -473,11 +476,18 @@ class MavlinkLink(MavlinkEndpoint):
         self._command(self.mavlink.MAV_CMD_DO_SET_MODE,
                       float(self.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(mode))
 
-    def request_telemetry(self, rate_hz):
-        """Ask for LOCAL_POSITION_NED and ATTITUDE at ``rate_hz`` (MAV_CMD_SET_MESSAGE_INTERVAL)."""
-        for msg_id in (self.mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-                       self.mavlink.MAVLINK_MSG_ID_ATTITUDE):
-            self._command(self.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id), 1e6 / rate_hz)
+    def request_interval(self, msg_id, rate_hz):
+        """MAV_CMD_SET_MESSAGE_INTERVAL: message ``msg_id`` every ``1 / rate_hz`` s (param2 in us)."""
+        self._command(self.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id), 1e6 / rate_hz)
+
+    def request_streams(self):
+        """Sent on every link-up: HEARTBEAT (message id 0) five times per ``heartbeat_timeout``
+        (10 Hz for 0.5 s; PX4 and ArduPilot default to 1 Hz, which would trip the failsafe), and
+        LOCAL_POSITION_NED and ATTITUDE at ``telemetry_rate_hz``."""
+        ml = self.mavlink
+        self.request_interval(ml.MAVLINK_MSG_ID_HEARTBEAT, 5.0 / self.heartbeat_timeout)
+        for msg_id in (ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED, ml.MAVLINK_MSG_ID_ATTITUDE):
+            self.request_interval(msg_id, self.telemetry_rate_hz)
 
     def send_setpoint(self, position, velocity, acceleration, yaw=np.pi / 2):
         """Queue one SET_POSITION_TARGET_LOCAL_NED.
@@ -523,6 +533,7 @@ class MavlinkLink(MavlinkEndpoint):
                 self.stale = False
                 self.stale_events.append((t, 'back'))
                 self.log.info(f'vehicle {self.target_system} heartbeat on {self.url}: link up')
+                self.request_streams()          # (again: a rebooted vehicle forgets intervals)
             self._heard.set()
         elif kind == 'LOCAL_POSITION_NED':
             att, rates = self._attitude
@@ -538,11 +549,18 @@ class MavlinkLink(MavlinkEndpoint):
             self._battery = msg.voltage_battery / 1000.0 if msg.voltage_battery != 0xFFFF else float('nan')
         elif kind == 'COMMAND_ACK':
             self.acks[msg.command] = msg.result
+            if (msg.command == self.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+                    and msg.result != self.mavlink.MAV_RESULT_ACCEPTED):
+                self.warn_once('interval', f'vehicle {self.target_system} refused '
+                               f'SET_MESSAGE_INTERVAL (MAV_RESULT {msg.result}): if its HEARTBEAT '
+                               f'stays slower than heartbeat_timeout ({self.heartbeat_timeout} s) '
+                               'the state goes stale between beats; raise heartbeat_timeout')
 
     def tick(self, t):
         if not self.stale and self.is_stale(t):
             self.stale = True
             self.stale_events.append((t, 'lost'))
             self.warn(f'vehicle {self.target_system} heartbeat lost on {self.url} '
-                             f'(none for {t - self.last_heartbeat:.2f} s > {self.heartbeat_timeout} s): '
-                             'state marked stale')
+                      f'(none for {t - self.last_heartbeat:.2f} s > {self.heartbeat_timeout} s): '
+                      'state marked stale (if this repeats every second, the autopilot ignores '
+                      'SET_MESSAGE_INTERVAL for HEARTBEAT: raise heartbeat_timeout above its period)')

@@ -1,8 +1,8 @@
 """A MAVLink vehicle stand-in: what the ``plant`` node runs in MAVLink mode.
 
 It behaves, on the wire, like a PX4 (or ArduPilot copter) autopilot seen from a companion
-computer: it sends HEARTBEAT and LOCAL_POSITION_NED (and ATTITUDE, SYS_STATUS) at ``rate_hz``;
-it accepts MAV_CMD_COMPONENT_ARM_DISARM and MAV_CMD_DO_SET_MODE (answering COMMAND_ACK); with
+computer: it sends HEARTBEAT and LOCAL_POSITION_NED (and ATTITUDE, SYS_STATUS) at ``rate_hz``,
+at the intervals a MAV_CMD_SET_MESSAGE_INTERVAL asks for (as PX4 and ArduPilot do); it accepts MAV_CMD_COMPONENT_ARM_DISARM and MAV_CMD_DO_SET_MODE (answering COMMAND_ACK); with
 PX4 conventions it refuses OFFBOARD unless setpoints already stream; armed in OFFBOARD/GUIDED it
 tracks SET_POSITION_TARGET_LOCAL_NED (position, velocity, acceleration) with its own dynamics; and
 when setpoints stop for ``setpoint_timeout`` (0.5 s, like PX4's offboard loss) it holds position
@@ -76,9 +76,11 @@ class StandinVehicle(MavlinkEndpoint):
     autopilot : {'px4', 'ardupilot'}
         Which mode conventions to follow.
     rate_hz : float
-        HEARTBEAT and LOCAL_POSITION_NED rate (default 50).
+        Default HEARTBEAT, LOCAL_POSITION_NED and ATTITUDE rate (50; SYS_STATUS at 1 Hz), until
+        a MAV_CMD_SET_MESSAGE_INTERVAL changes it (:meth:`set_interval`).
     physics_hz : float
-        Integration rate of :class:`TrackingDynamics` (a multiple of ``rate_hz`` is best).
+        Integration rate of :class:`TrackingDynamics`; telemetry goes out on physics steps, so
+        this is also the fastest stream rate.
     setpoint_timeout : float
         [s] without setpoints after which the vehicle holds position (default 0.5).
     signing_key : bytes or None
@@ -110,10 +112,18 @@ class StandinVehicle(MavlinkEndpoint):
         self.holding = False
         self.setpoint = None                    # (p, v, a) ENU of the newest setpoint
         self.last_setpoint = -np.inf            # monotonic receipt time
-        self.setpoint_log = None                # list of (receipt time, p, v, a) when enabled
+        self.setpoint_log = None                # list of (receipt time, p, v, a, seq, time_boot_ms)
+        #                                         when enabled (seq: the MAVLink packet sequence)
         self.send_telemetry = True              # a test switch, like send_heartbeats
         self._hold = self.dynamics.p.copy()
         self._lock = threading.Lock()
+        ml = mu.mavlink
+        #: default interval [s] of each stream (HEARTBEAT goes out from the writer thread)
+        self.default_intervals = {ml.MAVLINK_MSG_ID_HEARTBEAT: 1.0 / rate_hz,
+                                  ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0 / rate_hz,
+                                  ml.MAVLINK_MSG_ID_ATTITUDE: 1.0 / rate_hz,
+                                  ml.MAVLINK_MSG_ID_SYS_STATUS: 1.0}
+        self.intervals = dict(self.default_intervals)     # None: stream disabled
 
     # -- modes -------------------------------------------------------------------------------
     @property
@@ -159,7 +169,7 @@ class StandinVehicle(MavlinkEndpoint):
                     self.holding = False
             self.counts['setpoints'] += 1
             if self.setpoint_log is not None:
-                self.setpoint_log.append((t, p, v, a))
+                self.setpoint_log.append((t, p, v, a, msg.get_seq(), msg.time_boot_ms))
         elif kind == 'COMMAND_LONG' and self._for_me(msg):
             self._command(msg, t)
 
@@ -185,12 +195,32 @@ class StandinVehicle(MavlinkEndpoint):
                 self.holding = mode != _ARDUCOPTER_GUIDED or not fresh
                 self._hold = self.dynamics.p.copy()
         elif msg.command == ml.MAV_CMD_SET_MESSAGE_INTERVAL:
-            pass                                        # fixed-rate telemetry; accepted
+            result = self.set_interval(int(msg.param1), msg.param2)
         else:
             result = ml.MAV_RESULT_UNSUPPORTED
         self.counts[f'command_{msg.command}'] += 1
         sysid, compid, cmd = msg.get_srcSystem(), msg.get_srcComponent(), msg.command
         self.post(lambda mav: mav.command_ack_send(cmd, result, 0, 0, sysid, compid))
+
+    def set_interval(self, msg_id, interval_us):
+        """MAV_CMD_SET_MESSAGE_INTERVAL (param1 = message id, param2 = interval [us]; 0: the
+        default, -1: disabled); returns the MAV_RESULT. Intervals shorter than the physics step
+        are served at the physics rate; HEARTBEAT cannot be disabled."""
+        ml = self.mavlink
+        if msg_id not in self.intervals:
+            return ml.MAV_RESULT_UNSUPPORTED
+        if interval_us == 0:
+            interval = self.default_intervals[msg_id]
+        elif interval_us < 0:
+            if msg_id == ml.MAVLINK_MSG_ID_HEARTBEAT:
+                return ml.MAV_RESULT_DENIED
+            interval = None
+        else:
+            interval = max(interval_us * 1e-6, 1.0 / self.physics_hz)
+        self.intervals[msg_id] = interval
+        if msg_id == ml.MAVLINK_MSG_ID_HEARTBEAT:
+            self.heartbeat_period = interval
+        return ml.MAV_RESULT_ACCEPTED
 
     # -- physics and telemetry -----------------------------------------------------------------
     def start(self):
@@ -216,9 +246,8 @@ class StandinVehicle(MavlinkEndpoint):
                 d.v[:], d.a[:] = 0.0, 0.0           # on the ground / disarmed: at rest
 
     def _physics(self):
-        substeps = max(1, int(round(self.physics_hz / self.rate_hz)))
         period = 1.0 / self.physics_hz
-        next_t, k = self.clock(), 0
+        next_t, due = self.clock(), {}
         while not self._stop.is_set():
             now = self.clock()
             if now < next_t:
@@ -228,17 +257,31 @@ class StandinVehicle(MavlinkEndpoint):
             next_t += period
             if next_t < now - 0.1:                  # fell far behind (suspended): resynchronise
                 next_t = now + period
-            k += 1
-            if k % substeps == 0 and self.send_telemetry:
-                self._send_telemetry(now, k // substeps)
+            if self.send_telemetry:
+                self._send_due(now, due, period)
 
-    def _send_telemetry(self, now, n):
-        d = self.dynamics
+    def _send_due(self, now, due, period):
+        """Send every telemetry stream whose interval has elapsed (``due``: id -> next time)."""
+        ml = self.mavlink
+        for msg_id, interval in list(self.intervals.items()):
+            if interval is None or msg_id == ml.MAVLINK_MSG_ID_HEARTBEAT:
+                continue
+            t_next = due.get(msg_id, now)
+            if now + 0.5 * period < t_next:
+                continue
+            # next slot on the interval grid; after a stall, restart from now (no burst)
+            due[msg_id] = t_next + interval if t_next + interval > now else now + interval
+            self._send_stream(msg_id, now)
+
+    def _send_stream(self, msg_id, now):
+        ml, d = self.mavlink, self.dynamics
         boot_ms = int((now - self.t_start) * 1000) & 0xFFFFFFFF
-        p, v = frames.ned_from_enu(d.p), frames.ned_from_enu(d.v)
-        self.post(lambda mav: mav.local_position_ned_send(boot_ms, *p, *v))
-        self.post(lambda mav: mav.attitude_send(boot_ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
-        if n % max(1, int(self.rate_hz)) == 0:            # SYS_STATUS at 1 Hz
+        if msg_id == ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            p, v = frames.ned_from_enu(d.p), frames.ned_from_enu(d.v)
+            self.post(lambda mav: mav.local_position_ned_send(boot_ms, *p, *v))
+        elif msg_id == ml.MAVLINK_MSG_ID_ATTITUDE:
+            self.post(lambda mav: mav.attitude_send(boot_ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+        elif msg_id == ml.MAVLINK_MSG_ID_SYS_STATUS:
             self.post(lambda mav: mav.sys_status_send(0, 0, 0, 0, 12600, -1, 90, 0, 0, 0, 0, 0, 0))
 
 
