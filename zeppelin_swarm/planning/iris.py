@@ -16,8 +16,9 @@ small ball at the seed, two steps alternate:
 The loop stops when det C grows by less than ``tolerance`` (2 %). Because every ellipsoid is
 disjoint from every obstacle, the next planes never cut it and the volume is non-decreasing.
 Only obstacles within ``sensing_radius`` of the sensing centre are considered; the area box
-bounds the region. The region always contains the seed: should a tangent plane cut off the
-seed, the plane through the obstacle's point closest to the seed (same metric) replaces it;
+bounds the region. The region always contains the seed, and optionally a set of required
+points (a formation's footprint, a path ahead): should a tangent plane cut one off, the plane
+through the obstacle's point closest to their hull (Euclidean, normal to the gap) replaces it;
 such a plane may cut the ellipsoid, and when the next ellipsoid comes out smaller the previous
 polytope and ellipsoid are returned (both valid), so ``volumes`` is non-decreasing.
 """
@@ -29,7 +30,8 @@ import numpy as np
 from ..errors import ZeppelinError
 from .intersection import Polytope, normalise
 
-__all__ = ['Region', 'SeedInObstacle', 'iris_region', 'min_norm_point', 'MaxVolumeEllipsoid']
+__all__ = ['Region', 'SeedInObstacle', 'iris_region', 'min_norm_point', 'hull_distance',
+           'MaxVolumeEllipsoid']
 
 
 class SeedInObstacle(ZeppelinError):
@@ -179,8 +181,20 @@ def _ellipsoid_solver(dimension):
     return _ELLIPSOIDS[dimension]
 
 
-def _separating_planes(obstacles, C, d, seed):
-    """Step 1: unit-normal planes ``(A, b)`` that put every obstacle outside, nearest first."""
+def hull_distance(P, Q):
+    """Euclidean distance between the convex hulls of points ``P`` (k, D) and ``Q`` (l, D)
+    (Wolfe's algorithm on the Minkowski difference; 0 when they intersect)."""
+    P, Q = np.atleast_2d(P), np.atleast_2d(Q)
+    return float(np.linalg.norm(min_norm_point((P[:, None] - Q[None]).reshape(-1, P.shape[1]))))
+
+
+def _separating_planes(obstacles, C, d, keep, margin):
+    """Step 1: unit-normal planes ``(A, b)`` that put every obstacle outside, nearest first.
+
+    A tangent plane that would leave a point of ``keep`` (k, D) closer than ``margin`` to it is
+    replaced by the plane through the obstacle's point nearest to the hull of ``keep``
+    (Euclidean), normal to the gap, which holds the whole hull.
+    """
     Cinv = np.linalg.inv(C)
     whitened = [(V - d) @ Cinv.T for V in obstacles]          # u = C^-1 (x - d)
     # Order by the nearest whitened vertex (a cheap proxy of the distance; the order only
@@ -193,22 +207,24 @@ def _separating_planes(obstacles, C, d, seed):
             continue                                          # already excluded by one plane
         u = min_norm_point(whitened[k])
         a = Cinv.T @ u                                        # normal in world coordinates
-        x_star = C @ u + d
-        if a @ seed > a @ x_star:                             # would cut the seed off
-            Us = (V - seed) @ Cinv.T
-            us = min_norm_point(Us)
-            a, x_star = Cinv.T @ us, C @ us + seed
         n = np.linalg.norm(a)
-        if n <= 1e-12:
-            raise SeedInObstacle('the seed lies inside an obstacle')
-        rows.append(a / n)
-        offs.append(a @ x_star / n)
+        a, off = a / max(n, 1e-300), a @ (C @ u + d) / max(n, 1e-300)
+        if n <= 1e-12 or np.any(keep @ a > off - margin):     # would cut a kept point off
+            gap = min_norm_point((V[:, None] - keep[None]).reshape(-1, V.shape[1]))
+            n = np.linalg.norm(gap)
+            if n <= 1e-12:
+                raise SeedInObstacle('a point the region must hold lies inside an obstacle')
+            a = gap / n
+            off = float(np.min(V @ a))
+        rows.append(a)
+        offs.append(off)
     D = C.shape[0]
     return np.array(rows).reshape(-1, D), np.array(offs)
 
 
 def iris_region(seed, obstacles, bounds, *, sensing_radius=np.inf, sensing_centre=None,
-                max_iterations=20, tolerance=0.02, initial_radius=None):
+                max_iterations=20, tolerance=0.02, initial_radius=None, required=None,
+                margin=0.0):
     """Compute an obstacle-free convex region containing ``seed`` (IRIS, Section 4.3).
 
     Parameters
@@ -229,6 +245,13 @@ def iris_region(seed, obstacles, bounds, *, sensing_radius=np.inf, sensing_centr
     initial_radius : float, optional
         Radius of the starting ball (m). Default: the largest ball around the seed that is clear
         of the seen obstacles and the area walls (shrunk by 1 %), which saves iterations.
+    required : array_like (k, D), optional
+        Points the region must also hold, at least ``margin`` inside every obstacle face (e.g.
+        a formation's slots around the seed, a path ahead); their hull must be at least
+        ``margin`` clear of every seen obstacle (see :func:`hull_distance`). The area walls
+        are not moved for them.
+    margin : float
+        Clearance (m) of the required points from the obstacle faces (the seed needs none).
 
     Returns
     -------
@@ -262,12 +285,15 @@ def iris_region(seed, obstacles, bounds, *, sensing_radius=np.inf, sensing_centr
     gap = min(gap, float(np.min(bb - Ab @ seed)))
     C = np.eye(D) * (0.99 * gap if initial_radius is None else min(initial_radius, 0.99 * gap))
     d = seed.copy()
+    keep = seed[None] if required is None else np.vstack(
+        [seed[None], np.asarray(required, float).reshape(-1, D)])
+    margin = 0.0 if required is None else float(margin)
     solver = _ellipsoid_solver(D)
     volumes = []
     A, b = Ab, bb
     for _ in range(max_iterations):
         if seen:
-            Ao, bo = _separating_planes(seen, C, d, seed)
+            Ao, bo = _separating_planes(seen, C, d, keep, margin)
             A, b = np.vstack([Ab, Ao]), np.concatenate([bb, bo])
         Cn, dn = solver.solve(A, b)
         vol = float(np.linalg.det(Cn))

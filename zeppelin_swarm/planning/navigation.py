@@ -14,8 +14,9 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import Delaunay, QhullError
 
-__all__ = ['NavigationFunction', 'neighbour_offsets']
+__all__ = ['NavigationFunction', 'FormationNavigation', 'footprint_grid', 'neighbour_offsets']
 
 
 def neighbour_offsets(dimension, connectivity=None):
@@ -219,3 +220,87 @@ class NavigationFunction:
             cell = nbr[k]
             path.append(cell)
         return np.array(path)
+
+
+def _footprint_cells(offsets, resolution):
+    """Integer cell offsets ``(m, D)`` covering the convex hull of ``offsets`` (N, D) (m)."""
+    offsets = np.atleast_2d(np.asarray(offsets, float)) / resolution
+    lo, hi = np.floor(offsets.min(axis=0)) - 1, np.ceil(offsets.max(axis=0)) + 1
+    axes = [np.arange(a, b + 1) for a, b in zip(lo, hi)]
+    cells = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, offsets.shape[1])
+    # the hull's boundary: segments between every pair of slots, sampled finer than a cell
+    t = np.linspace(0.0, 1.0, int(np.ceil(2 * np.ptp(offsets, axis=0).max())) + 2)
+    pairs = offsets[:, None, None, :] * (1 - t)[None, None, :, None] \
+        + offsets[None, :, None, :] * t[None, None, :, None]
+    keep = [np.rint(pairs.reshape(-1, offsets.shape[1]))]
+    try:                                             # the interior (full-dimensional hulls)
+        keep.append(cells[Delaunay(offsets).find_simplex(cells) >= 0])
+    except (QhullError, ValueError):                 # flat template (a line): boundary only
+        pass
+    return np.unique(np.vstack(keep).astype(int), axis=0)
+
+
+def footprint_grid(grid_map, offsets, resolution):
+    """Occupancy of the formation's configuration space: cell c is blocked when the convex hull
+    of the slots ``c + offsets`` (the template placed with its reference point at c) covers an
+    occupied cell or leaves the grid (a Minkowski sum of the obstacles with the mirrored
+    footprint, rasterised).
+
+    Parameters
+    ----------
+    grid_map : ndarray of bool, grid shape
+    offsets : array_like (N, D)
+        The template's slot offsets (m).
+    resolution : float
+        Cell edge (m).
+    """
+    grid = np.asarray(grid_map, bool)
+    out = np.zeros_like(grid)
+    padded_shape = np.array(grid.shape)
+    for s in _footprint_cells(offsets, resolution):
+        # out[x] |= grid[x + s], cells beyond the grid count as occupied
+        src = tuple(slice(max(k, 0), n + min(k, 0)) for k, n in zip(s, padded_shape))
+        dst = tuple(slice(max(-k, 0), n - max(k, 0)) for k, n in zip(s, padded_shape))
+        shifted = np.ones_like(grid)
+        shifted[dst] = grid[src]
+        out |= shifted
+    return out
+
+
+class FormationNavigation:
+    """Algorithm 1 for the virtual leader of every template, plus the plain (point) one.
+
+    The navigation function of template f runs on :func:`footprint_grid` (inflated by the agent
+    radius): it is finite exactly where the whole formation f can travel to the target, and its
+    descent keeps every slot clear of the obstacles. ``point`` is the NF of one agent (the
+    individual mode and the scenario checks).
+
+    Parameters
+    ----------
+    grid_map, resolution, origin, target, inflate
+        As :class:`NavigationFunction`.
+    templates : dict[str, array_like (N, D)]
+        Slot offsets per template name.
+    """
+
+    def __init__(self, grid_map, resolution, origin, templates, target=None, inflate=0.0):
+        self.point = NavigationFunction(grid_map, resolution, origin, target, inflate=inflate)
+        self.templates = {name: NavigationFunction(footprint_grid(grid_map, off, resolution),
+                                                   resolution, origin, target, inflate=inflate)
+                          for name, off in templates.items()}
+
+    def __getitem__(self, name):
+        """The NF of template ``name`` (None: the point NF)."""
+        return self.point if name is None else self.templates[name]
+
+    def set_target(self, target):
+        """Aim every navigation function at ``target``; True when any changed."""
+        return any([nf.set_target(target) for nf in [self.point, *self.templates.values()]])
+
+    def reachable(self, name, points):
+        """True where template ``name`` can travel from ``points`` (n, D) to the target."""
+        return np.isfinite(self[name].value(points))
+
+    # the point NF's interface (value, descend, resolution, origin, target, ...)
+    def __getattr__(self, attr):
+        return getattr(self.__dict__['point'], attr)
