@@ -23,6 +23,7 @@ from cyclonedds.util import duration  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 
 from zeppelin_swarm.ros import convert, msgdefs  # noqa: E402
+from zeppelin_swarm.ros.qos import QosProfile  # noqa: E402
 from zeppelin_swarm.ros.recording import Recorder, full_definition  # noqa: E402
 from zeppelin_swarm.ros.typehash import type_hash  # noqa: E402
 
@@ -37,6 +38,9 @@ REF = 'zeppelin_swarm_msgs/msg/Reference'
 POSE = 'geometry_msgs/msg/PoseStamped'
 MARKERS = 'visualization_msgs/msg/MarkerArray'
 SEP = '\n' + '=' * 80 + '\n'
+# reliable and volatile like 'default', but deep enough that a burst of samples stays in the
+# writer's history until acknowledged (keep-last 10 may drop one on a loaded machine)
+BURST = QosProfile('burst', reliable=True, transient_local=False, depth=100)
 
 
 def _short(type_name):
@@ -82,7 +86,7 @@ def test_recorder_in_process_records_exactly_what_was_published(tmp_path):
         latched = MarkerArray(markers=[Marker(ns='slots', id=k, type=Marker.SPHERE,
                                               action=Marker.ADD) for k in range(3)])
         markers.publish(latched)                          # before the recorder exists
-        state = probe.publisher('/uav1/state', STATE, 'default')
+        state = probe.publisher('/uav1/state', STATE, BURST)
         ref = probe.publisher('/uav1/reference', REF, 'default')
         pose = probe.publisher('/uav1/pose', POSE, 'sensor')
         ignored = probe.publisher('/other/state', STATE, 'default')
@@ -169,6 +173,36 @@ def test_recorder_in_process_records_exactly_what_was_published(tmp_path):
         assert bag['message_count'] == s.statistics.message_count == summary['messages']
 
 
+def test_recorder_picks_up_late_publishers_and_weakens_its_qos_to_their_offers(tmp_path):
+    """rosbag2's rule: reliable only while every offer is; a later best-effort publisher makes the
+    reader re-subscribe best effort, and a writer that left drops out of the offers."""
+    probe, recorders = Probe(96), []
+    try:
+        State = probe.node.message_class(STATE)
+        rec = Recorder(tmp_path / 'late.mcap', ['/uav1/state']).start()
+        recorders.append(rec)
+        first = probe.publisher('/uav1/state', STATE, 'default')         # reliable
+        wait_until(lambda: first.subscription_count() and rec.topics['/uav1/state'].qos ==
+                   (True, False), 20, 'the recorder to subscribe reliably')
+        first.publish(State(agent_id=1))
+        wait_until(lambda: rec.counts.get('/uav1/state') == 1, 20, 'the first sample')
+        late = probe.publisher('/uav1/state', STATE, 'sensor')           # best effort, later
+        wait_until(lambda: rec.topics['/uav1/state'].qos == (False, False) and
+                   late.subscription_count(), 20, 'the recorder to re-subscribe best effort')
+        assert sorted(o.reliable for o in rec.topics['/uav1/state'].offers.values()) == \
+            [False, True]
+        late.publish(State(agent_id=2))
+        wait_until(lambda: rec.counts.get('/uav1/state') == 2, 20, 'the late sample')
+        late._writer.__del__()                    # the node API has no destroy_publisher
+        wait_until(lambda: len(rec.topics['/uav1/state'].offers) == 1, 20,
+                   'the departed writer to leave the offers')
+    finally:
+        summary = [r.stop() for r in recorders]
+        probe.close()
+    assert summary[0]['topics']['/uav1/state'] == {'type': STATE, 'count': 2}
+    assert [m.ros_msg.agent_id for m in read_ros2_messages(str(tmp_path / 'late.mcap'))] == [1, 2]
+
+
 def _record_cmd(*args):
     return [sys.executable, '-m', 'zeppelin_swarm.cli', 'record', *args]
 
@@ -184,7 +218,7 @@ def test_record_command_in_its_own_process_stops_on_sigint(tmp_path):
     probe = Probe(94)
     try:
         State = probe.node.message_class(STATE)
-        pub = probe.publisher('/uav1/state', STATE, 'default')
+        pub = probe.publisher('/uav1/state', STATE, BURST)
         other = probe.publisher('/uav1/command', 'zeppelin_swarm_msgs/msg/InputCommand')
         wait_until(lambda: pub.subscription_count() >= 1 or proc.poll() is not None, 30,
                    'the record command to subscribe')

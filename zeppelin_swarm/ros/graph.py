@@ -4,16 +4,18 @@ The cyclonedds 11.0.1 Python binding's own built-in topic readers
 (``DataReader(dp, BuiltinTopicDcpsPublication)``) corrupt memory on ``take`` on these machines
 (``realloc(): invalid pointer``), so this module reads the same built-in topics through the C
 API with loaned samples (``dds_take`` / ``dds_return_loan`` on ``dds_builtintopic_endpoint_t``).
-Used by ``zeppelin-swarm topic list|echo|hz``.
+Used by ``zeppelin-swarm topic list|echo|hz`` and the MCAP recorder (which also needs the
+offered deadline, lifespan and lease duration, and wakes its wait set on discovery:
+:meth:`GraphReader.attach`).
 """
 import ctypes as ct
 from dataclasses import dataclass
 
 from cyclonedds.builtin import BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubscription
-from cyclonedds.core import InstanceState
+from cyclonedds.core import InstanceState, SampleState, ViewState
 from cyclonedds.internal import dds_c_t, load_cyclonedds
 
-__all__ = ['Endpoint', 'GraphReader']
+__all__ = ['Endpoint', 'GraphReader', 'INFINITE_NS']
 
 _lib = load_cyclonedds()
 
@@ -37,11 +39,22 @@ _lib.dds_qget_reliability.restype = ct.c_bool
 _lib.dds_qget_reliability.argtypes = [ct.c_void_p, ct.POINTER(ct.c_int), ct.POINTER(ct.c_int64)]
 _lib.dds_qget_durability.restype = ct.c_bool
 _lib.dds_qget_durability.argtypes = [ct.c_void_p, ct.POINTER(ct.c_int)]
+for _name in ('dds_qget_deadline', 'dds_qget_lifespan'):
+    getattr(_lib, _name).restype = ct.c_bool
+    getattr(_lib, _name).argtypes = [ct.c_void_p, ct.POINTER(ct.c_int64)]
+_lib.dds_qget_liveliness.restype = ct.c_bool
+_lib.dds_qget_liveliness.argtypes = [ct.c_void_p, ct.POINTER(ct.c_int), ct.POINTER(ct.c_int64)]
+_lib.dds_create_readcondition.restype = ct.c_int32
+_lib.dds_create_readcondition.argtypes = [ct.c_int32, ct.c_uint32]
+_lib.dds_waitset_attach.restype = ct.c_int32
+_lib.dds_waitset_attach.argtypes = [ct.c_int32, ct.c_int32, ct.c_int64]
 _lib.dds_free.argtypes = [ct.c_void_p]
 _lib.dds_delete.argtypes = [ct.c_int32]
 
 _ALIVE = int(InstanceState.Alive)
+_ANY_STATE = int(SampleState.Any | ViewState.Any | InstanceState.Any)
 _BATCH = 64
+INFINITE_NS = 2**63 - 1                  # DDS_INFINITY: a duration policy that is absent or unset
 
 
 @dataclass(frozen=True)
@@ -55,6 +68,9 @@ class Endpoint:
     user_data: bytes
     reliable: bool
     transient_local: bool
+    deadline_ns: int = INFINITE_NS
+    lifespan_ns: int = INFINITE_NS
+    lease_ns: int = INFINITE_NS         # liveliness lease duration
 
 
 def _reliable(qos):
@@ -66,6 +82,17 @@ def _reliable(qos):
 def _transient_local(qos):
     kind = ct.c_int()
     return bool(qos) and _lib.dds_qget_durability(qos, ct.byref(kind)) and kind.value >= 1
+
+
+def _duration_ns(qos, getter):
+    value = ct.c_int64()
+    return value.value if qos and getter(qos, ct.byref(value)) else INFINITE_NS
+
+
+def _lease_ns(qos):
+    kind, lease = ct.c_int(), ct.c_int64()
+    return lease.value if qos and _lib.dds_qget_liveliness(qos, ct.byref(kind), ct.byref(lease)) \
+        else INFINITE_NS
 
 
 def _user_data(qos):
@@ -110,7 +137,10 @@ class GraphReader:
                             self.endpoints[key] = Endpoint(
                                 kind, key, bytes(ep.participant_key),
                                 (ep.topic_name or b'').decode(), (ep.type_name or b'').decode(),
-                                _user_data(ep.qos), _reliable(ep.qos), _transient_local(ep.qos))
+                                _user_data(ep.qos), _reliable(ep.qos), _transient_local(ep.qos),
+                                _duration_ns(ep.qos, _lib.dds_qget_deadline),
+                                _duration_ns(ep.qos, _lib.dds_qget_lifespan),
+                                _lease_ns(ep.qos))
                         elif info[k].instance_state != _ALIVE:
                             self.endpoints.pop(key, None)
                 finally:
@@ -118,6 +148,16 @@ class GraphReader:
                 if n < _BATCH:
                     break
         return self.endpoints
+
+    def attach(self, waitset):
+        """Make ``waitset`` (a ``cyclonedds.core.WaitSet``) wake up when discovery data arrives.
+
+        The read conditions belong to the built-in readers and go with them in :meth:`close`.
+        """
+        for _, handle in self._readers:
+            cond = _lib.dds_create_readcondition(handle, _ANY_STATE)
+            if cond < 0 or _lib.dds_waitset_attach(waitset._ref, cond, cond) < 0:
+                raise RuntimeError(f'cannot wait on the DDS built-in topics (error {cond})')
 
     def close(self):
         for _, handle in self._readers:

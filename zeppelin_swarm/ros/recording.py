@@ -17,7 +17,8 @@ What the file holds (the MCAP ``ros2`` profile, as ``rosbag2_storage_mcap`` of J
 - a Metadata record ``rosbag2`` with ``serialized_metadata`` (the bag metadata YAML), so
   ``ros2 bag info`` / ``ros2 bag play`` show the distro, topics and QoS.
 
-Which topics: DDS built-in discovery (``DCPSPublication``) reports every writer on the domain;
+Which topics: DDS built-in discovery (``DCPSPublication``, read by :class:`.graph.GraphReader`)
+reports every writer on the domain;
 each ``rt/...`` topic whose type is ``pkg::msg::dds_::Name_`` with a ``.msg`` this package can
 find (:mod:`.msgdefs`) and whose ROS name matches one of the requested names or fnmatch patterns
 (default: all) gets a reader whose QoS is adapted to the offers as rosbag2 does (reliable only
@@ -47,7 +48,6 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import yaml
-from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication
 from cyclonedds.core import GuardCondition, InstanceState, Policy, Qos, ReadCondition, \
     SampleState, ViewState, WaitSet
 from cyclonedds.sub import DataReader
@@ -57,6 +57,7 @@ from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
 from ..errors import ParameterError
+from .graph import INFINITE_NS, GraphReader
 from .msgdefs import MsgDefinitionError, find_msg_file, load_spec, split_type_name
 from .typehash import type_hash, user_data
 
@@ -65,7 +66,6 @@ __all__ = ['Recorder', 'full_definition', 'ros_type_of_dds', 'record_main']
 _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 _TAKE_MAX = 256
 _DEPTH = 1000                           # reader history: room for bursts between two drains
-_NS_INF = 2**63 - 1                     # Cyclone's infinite duration (ns)
 _RMW_INF = {'sec': 9223372036, 'nsec': 854775807}   # RMW_DURATION_INFINITE as rosbag2 writes it
 _SEPARATOR = '=' * 80 + '\n'
 _HEADER = 'std_msgs/msg/Header'
@@ -117,14 +117,8 @@ def _known(type_name):
 
 
 # -- QoS as rosbag2 writes it ---------------------------------------------------------------------
-def _duration_ns(qos, kind, attr):
-    """A duration (ns) of a policy of a discovered Qos; infinite when the policy is absent."""
-    policy = qos[kind]
-    return _NS_INF if policy is None else int(getattr(policy, attr))
-
-
 def _rmw_time(ns):
-    return dict(_RMW_INF) if ns >= _NS_INF else {'sec': ns // 10**9, 'nsec': ns % 10**9}
+    return dict(_RMW_INF) if ns >= INFINITE_NS else {'sec': ns // 10**9, 'nsec': ns % 10**9}
 
 
 @dataclass(frozen=True)
@@ -132,20 +126,15 @@ class _Offer:
     """The QoS a publisher offers, in the terms rosbag2 stores (rmw enum values)."""
     reliable: bool
     transient_local: bool
-    deadline_ns: int = _NS_INF
-    lifespan_ns: int = _NS_INF
-    lease_ns: int = _NS_INF
+    deadline_ns: int = INFINITE_NS
+    lifespan_ns: int = INFINITE_NS
+    lease_ns: int = INFINITE_NS
 
     @classmethod
-    def of(cls, qos):
-        """The offer of a ``DCPSPublication`` sample's Qos (absent policies: DDS defaults)."""
-        return cls(reliable=qos[Policy.Reliability] != Policy.Reliability.BestEffort,
-                   transient_local=qos[Policy.Durability] in (
-                       Policy.Durability.TransientLocal, Policy.Durability.Transient,
-                       Policy.Durability.Persistent),
-                   deadline_ns=_duration_ns(qos, Policy.Deadline, 'deadline'),
-                   lifespan_ns=_duration_ns(qos, Policy.Lifespan, 'lifespan'),
-                   lease_ns=_duration_ns(qos, Policy.Liveliness, 'lease_duration'))
+    def of(cls, writer):
+        """The offer of a discovered writer (a :class:`.graph.Endpoint`)."""
+        return cls(writer.reliable, writer.transient_local, writer.deadline_ns,
+                   writer.lifespan_ns, writer.lease_ns)
 
     def as_rosbag2(self):
         # rmw enums: history UNKNOWN=3 (not discoverable; rmw reports depth 0), reliability
@@ -239,9 +228,9 @@ class Recorder:
         self._waitset = WaitSet(participant)
         self._guard = GuardCondition(participant)
         self._waitset.attach(self._guard)
-        self._builtin = BuiltinDataReader(participant, BuiltinTopicDcpsPublication)
-        self._builtin_cond = ReadCondition(self._builtin, _ANY)
-        self._waitset.attach(self._builtin_cond)
+        self._graph = GraphReader(participant)
+        self._graph.attach(self._waitset)
+        self._writers = {}                 # GUID -> Endpoint of the writers handled so far
         self.started_ns = time.time_ns()
         if thread:
             self._thread = threading.Thread(target=self._loop, name='recorder', daemon=True)
@@ -282,7 +271,7 @@ class Recorder:
             self._writer = None
         for t in self.topics.values():
             self._drop_reader(t)
-        self._waitset.detach(self._builtin_cond)
+        self._graph.close()
         self._waitset.detach(self._guard)
         self.node.destroy()
         return self.summary()
@@ -325,12 +314,16 @@ class Recorder:
             self._drain(t)
 
     def _discover(self):
-        for sample in self._builtin.take(N=_TAKE_MAX):
-            if sample.sample_info.instance_state != InstanceState.Alive:
-                for topic in self.topics.values():     # a writer left (the sample has only its key)
-                    topic.offers.pop(sample.key, None)
-                continue
-            name, tname = sample.topic_name, ros_type_of_dds(sample.type_name)
+        writers = {k: e for k, e in self._graph.poll().items() if e.kind == 'writer'}
+        if writers.keys() == self._writers.keys():
+            return
+        for key in self._writers.keys() - writers.keys():
+            for topic in self.topics.values():         # a writer left
+                topic.offers.pop(key, None)
+        new = [e for k, e in writers.items() if k not in self._writers]
+        self._writers = writers
+        for writer in new:
+            name, tname = writer.topic, ros_type_of_dds(writer.type_name)
             if not name.startswith('rt/'):
                 continue
             ros = '/' + name[3:]
@@ -339,7 +332,7 @@ class Recorder:
             topic = self.topics.get(ros)
             if topic is None:
                 if tname is None or not _known(tname):
-                    self._skip(ros, f'type {sample.type_name} has no .msg definition here')
+                    self._skip(ros, f'type {writer.type_name} has no .msg definition here')
                     continue
                 topic = self.topics[ros] = _Topic(ros, tname)
                 topic.stamped = bool(load_spec(tname).fields) and \
@@ -348,7 +341,7 @@ class Recorder:
                 self._skip(ros + f' [{tname}]', f'published with a second type besides '
                                                 f'{topic.type_name}; only that one is recorded')
                 continue
-            topic.offers[sample.key] = _Offer.of(sample.qos)
+            topic.offers[writer.key] = _Offer.of(writer)
             self._subscribe(topic)
 
     def _skip(self, ros, why):
