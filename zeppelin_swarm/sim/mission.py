@@ -25,7 +25,8 @@ from ..planning.primitives import PrimitiveGenerator
 from ..planning.pso import PSOPlanner, distance_to
 from ..planning.world import Obstacle, World, box_vertices
 
-__all__ = ['MissionScenario', 'load_mission', 'parse_mission', 'MissionSim', 'run_mission',
+__all__ = ['MissionScenario', 'load_mission', 'parse_mission', 'MissionSim', 'mission_metrics',
+           'run_mission',
            'AgentPlanning', 'agent_design', 'navigation_function', 'leader_start']
 
 
@@ -542,37 +543,59 @@ class MissionSim:
         L['leader'].append(trajectory_of(lead[1], lead[2]).sample([t - lead[0]])[0][0])
 
     def metrics(self):
-        sc = self.sc
-        P, V, A, J = (np.array(self.log[k]) for k in ('p', 'v', 'a', 'j'))      # (T, N, D)
-        diff = P[:, :, None, :] - P[:, None, :, :]
-        dist = np.linalg.norm(diff, axis=3)
-        N = P.shape[1]
-        dist[:, np.arange(N), np.arange(N)] = np.inf
-        clear = sc.world.clearance(P.reshape(-1, sc.dimension))
-        lead = np.array(self.log['leader'])
-        ms = np.array(self.log['cycle_ms'])
+        return mission_metrics(self.sc, self.log, self.reached, self.net.sent, self.net.lost,
+                               self.sim_s, self.wall_s)
 
-        def vs(x, lim):
-            return {'value': float(np.abs(x).max()), 'limit': lim}
-        reached = self.target_index >= len(sc.targets)
-        return {
-            'reached_all_targets': bool(reached),
-            'mission_time_s': float(self.reached[-1]) if reached else None,
-            'targets_reached_at_s': [float(x) for x in self.reached],
-            'formation_timeline': self.log['timeline'],
-            'min_inter_agent_distance': float(dist.min()) if N > 1 else None,
-            'separation_required': 2 * sc.agent_radius,
-            'min_obstacle_clearance': float(clear.min()),
-            'agent_radius': sc.agent_radius,
-            'max_speed': vs(V, sc.v_max), 'max_accel': vs(A, sc.a_max), 'max_jerk': vs(J, sc.j_max),
-            'path_length': {'leader': float(np.linalg.norm(np.diff(lead, axis=0), axis=1).sum()),
-                            'agents': [float(x) for x in
-                                       np.linalg.norm(np.diff(P, axis=0), axis=2).sum(axis=0)]},
-            'planner_cycle_ms': {'p50': float(np.percentile(ms, 50)),
-                                 'p95': float(np.percentile(ms, 95)), 'max': float(ms.max())},
-            'messages': {'sent': self.net.sent, 'lost': self.net.lost},
-            'sim_time_s': float(self.sim_s), 'wall_time_s': float(self.wall_s),
-        }
+
+def mission_metrics(sc, log, reached, sent, lost, sim_s, wall_s):
+    """The metrics of a mission flight (``zeppelin-swarm mission --json``) from its log.
+
+    Parameters
+    ----------
+    sc : MissionScenario
+        The mission flown.
+    log : dict
+        ``p``, ``v``, ``a``, ``j``: per sample (N, D) positions [m], velocities [m/s],
+        accelerations [m/s^2], jerks [m/s^3] (ENU world); ``leader``: per sample (D,) virtual
+        leader position [m]; ``cycle_ms``: planner cycle times [ms]; ``timeline``: formation
+        entries — as :class:`MissionSim` keeps it, or rebuilt from a recording.
+    reached : list of float
+        Mission times [s] at which the targets were reached, in order.
+    sent, lost : int or None
+        Peer messages sent and lost.
+    sim_s, wall_s : float
+        Mission time flown and wall time taken [s].
+    """
+    P, V, A, J = (np.array(log[k]) for k in ('p', 'v', 'a', 'j'))      # (T, N, D)
+    diff = P[:, :, None, :] - P[:, None, :, :]
+    dist = np.linalg.norm(diff, axis=3)
+    N = P.shape[1]
+    dist[:, np.arange(N), np.arange(N)] = np.inf
+    clear = sc.world.clearance(P.reshape(-1, sc.dimension))
+    lead = np.array(log['leader'])
+    ms = np.array(log['cycle_ms'])
+
+    def vs(x, lim):
+        return {'value': float(np.abs(x).max()), 'limit': lim}
+    done = len(reached) >= len(sc.targets)
+    return {
+        'reached_all_targets': done,
+        'mission_time_s': float(reached[-1]) if done else None,
+        'targets_reached_at_s': [float(x) for x in reached],
+        'formation_timeline': log['timeline'],
+        'min_inter_agent_distance': float(dist.min()) if N > 1 else None,
+        'separation_required': 2 * sc.agent_radius,
+        'min_obstacle_clearance': float(clear.min()),
+        'agent_radius': sc.agent_radius,
+        'max_speed': vs(V, sc.v_max), 'max_accel': vs(A, sc.a_max), 'max_jerk': vs(J, sc.j_max),
+        'path_length': {'leader': float(np.linalg.norm(np.diff(lead, axis=0), axis=1).sum()),
+                        'agents': [float(x) for x in
+                                   np.linalg.norm(np.diff(P, axis=0), axis=2).sum(axis=0)]},
+        'planner_cycle_ms': {'p50': float(np.percentile(ms, 50)),
+                             'p95': float(np.percentile(ms, 95)), 'max': float(ms.max())},
+        'messages': {'sent': sent, 'lost': lost},
+        'sim_time_s': float(sim_s), 'wall_time_s': float(wall_s),
+    }
 
 
 def run_mission(scenario):
