@@ -89,6 +89,7 @@ def last_mode_is(probe, N, mode):
 def speeds(probe, i, t_from, t_to):
     """|dx/dt| between consecutive state samples (plant steps) in [t_from, t_to]."""
     t, x, _, _ = states(probe, i, t_from, t_to)
+    assert t.size > 10, f'follower {i}: {t.size} state samples in [{t_from:.3f}, {t_to:.3f}]'
     dt = np.diff(t)
     ok = dt > 0
     return np.linalg.norm(np.diff(x, axis=0)[ok], axis=1) / dt[ok]
