@@ -161,8 +161,11 @@ def test_hold_without_leader_and_resume(fleet, design):
     leader back (same epoch, same trajectory): every follower tracks again and the error falls."""
     probe, swarm, N, sc = fleet['probe'], fleet['swarm'], fleet['N'], design.scenario
     MODE_TRACK, MODE_HOLD = 0, 1
-    assert swarm.stop(['leader']) == {'leader': 0}
     t_lost = time.time()
+    leader = swarm.procs['leader']
+    leader.interrupt()                               # the probe keeps recording meanwhile
+    probe.spin_until(lambda: not leader.alive(), 15, 'the leader exiting on SIGINT')
+    assert swarm.stop(['leader']) == {'leader': 0}
     probe.spin_until(lambda: last_mode_is(probe, N, MODE_HOLD), 10,
                      'every follower in MODE_HOLD after the leader stopped', swarm)
     t_hold = time.time()
