@@ -34,6 +34,7 @@ setup(
         'clarabel>=0.9',
         'osqp>=0.6.5',
         'pymavlink>=2.4.40',
+        'pyserial>=3.5',            # pymavlink's serial links (bridge link:=serial:DEV:BAUD)
         'cflib>=0.1.25',
         'mcap>=1.1',
         'mcap-ros2-support>=0.5',

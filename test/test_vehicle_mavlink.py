@@ -144,9 +144,74 @@ def test_signing_key_file_forms(tmp_path):
         load_signing_key(tmp_path / 'missing')
 
 
+@pytest.mark.parametrize('url, says', [
+    ('serial::921600', 'expected serial:DEVICE:BAUD'),          # no device
+    ('serial:/dev/ttyACM0', 'expected serial:DEVICE:BAUD'),     # no baud rate
+    ('serial:/dev/zeppelin-no-such-tty:921600', 'cannot open'),
+])
+def test_bridge_with_a_bad_serial_link_exits_2_with_one_line(url, says):
+    import subprocess
+    import sys
+    from procs import ROOT, node_env
+    out = subprocess.run([sys.executable, '-m', 'zeppelin_swarm.nodes.bridge', '--ros-args',
+                          '-p', f'link:={url}'], cwd=ROOT, env=node_env(58), capture_output=True,
+                         text=True, timeout=120, stdin=subprocess.DEVNULL)
+    lines = out.stderr.strip().splitlines()
+    assert out.returncode == 2 and len(lines) == 1, out.stderr
+    assert says in lines[0] and 'link' in lines[0] and 'Traceback' not in out.stderr
+
+
 def test_bad_url_is_a_parameter_error():
     with pytest.raises(ParameterError, match='link'):
         MavlinkLink('http://nowhere').start()
+
+
+class FakeLink:
+    """The link attributes BridgeLoop reads: an engaged vehicle at rest, setpoints recorded."""
+    armed = in_offboard = True
+
+    def __init__(self):
+        from zeppelin_swarm.vehicles.mavlink_link import Telemetry
+        self.telemetry = Telemetry(0.0, np.zeros(3), np.zeros(3), seq=1)
+        self.sent = []
+
+    def is_stale(self, now):
+        return False
+
+    def send_setpoint(self, p, v, a, yaw, t):
+        self.sent.append((t, np.array(p), np.array(v), np.array(a)))
+
+
+def test_bridge_references_run_in_real_time_whatever_the_tick_pattern():
+    """Late, bunched and early ticks advance the references by the clock, in whole periods:
+    after the same time they equal those of a bridge ticking exactly every period; a stall
+    beyond MAX_CATCH_UP is skipped, not replayed."""
+    from zeppelin_swarm.vehicles.bridge_loop import MAX_CATCH_UP, BridgeConfig, BridgeLoop
+    cfg = BridgeConfig(axes=1, dt=0.01, p=2.0, r=1.0, command_timeout=10.0)
+    rng = np.random.default_rng(3)
+    ragged = np.cumsum(rng.choice([0.004, 0.01, 0.01, 0.03, 0.07], size=200))
+    ragged = ragged[ragged < 1.5]
+    steady = np.arange(1, 151) * 0.01
+    finals = []
+    for times in (steady, ragged):
+        loop = BridgeLoop(cfg, FakeLink())
+        loop.step(0.0)                               # first tick: anchored at rest
+        loop.command([0.6], 0.0)
+        for t in times:
+            loop.step(t)
+        loop.step(1.5)
+        finals.append((loop.gen.x.copy(), loop.gen.s.copy(), loop.t_ref))
+        # each setpoint is stamped with the time its references hold at: |delta a| <= r delta t
+        t_sp, a_sp = (np.array([e[k] for e in loop.link.sent]) for k in (0, 3))
+        assert np.all(np.abs(np.diff(a_sp[:, 0])) <= cfg.r * np.diff(t_sp) + 1e-12)
+    (x_a, s_a, t_a), (x_b, s_b, t_b) = finals
+    assert t_a == pytest.approx(1.5) and t_b == pytest.approx(1.5)
+    np.testing.assert_allclose(s_b, s_a, atol=1e-12)
+    np.testing.assert_allclose(s_a, [0.6 * 1.5], atol=1e-9)      # s' = u for 1.5 s
+    np.testing.assert_allclose(x_b, x_a, atol=1e-12)
+    s_before = loop.gen.s.copy()
+    loop.step(1.5 + MAX_CATCH_UP + 0.2)              # a stall: one step, counted
+    assert loop.skipped == 1 and loop.gen.s[0] - s_before[0] == pytest.approx(0.6 * cfg.dt)
 
 
 # -- over UDP loopback --------------------------------------------------------------------------

@@ -95,11 +95,18 @@ def open_connection(url, source_system, source_component):
     if url.startswith('serial:'):
         device, _, rate = url[len('serial:'):].rpartition(':')
         if not device or not rate.isdigit():
-            raise ParameterError(f'link: expected serial:DEVICE:BAUD, got {url!r}')
+            raise ParameterError(f'link: expected serial:DEVICE:BAUD (e.g. '
+                                 f'serial:/dev/ttyACM0:921600), got {url!r}')
         baud = int(rate)
     elif not url.startswith(schemes) and not url.startswith('/dev/'):
         raise ParameterError(f'link: expected a MAVLink URL starting with one of '
                              f'{", ".join(schemes)} or /dev/, got {url!r}')
+    if url.startswith(('serial:', '/dev/')):
+        try:
+            import serial  # noqa: F401  (pymavlink opens serial ports with pyserial)
+        except ImportError:
+            raise ParameterError(f'link: {url!r} is a serial port, which needs pyserial '
+                                 '(pip install pyserial)') from None
     try:
         conn = mu.mavlink_connection(device, baud=baud, source_system=source_system,
                                      source_component=source_component, dialect='common',
@@ -489,7 +496,7 @@ class MavlinkLink(MavlinkEndpoint):
         for msg_id in (ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED, ml.MAVLINK_MSG_ID_ATTITUDE):
             self.request_interval(msg_id, self.telemetry_rate_hz)
 
-    def send_setpoint(self, position, velocity, acceleration, yaw=np.pi / 2):
+    def send_setpoint(self, position, velocity, acceleration, yaw=np.pi / 2, t=None):
         """Queue one SET_POSITION_TARGET_LOCAL_NED.
 
         Parameters
@@ -498,12 +505,16 @@ class MavlinkLink(MavlinkEndpoint):
             [m], [m/s], [m/s^2] in ENU; sent as NED.
         yaw : float
             Heading [rad] in ENU (pi/2 = north, NED yaw 0).
+        t : float or None
+            Time [s, ``clock``] the setpoint holds at, sent as its ``time_boot_ms`` (our boot
+            time); None: now.
         """
         p, v, a = (frames.ned_from_enu(np.asarray(x, dtype=float)) for x in
                    (position, velocity, acceleration))
         yaw_ned = float(frames.wrap_angle(np.pi / 2 - yaw))
         ts, tc = self.target_system, self.target_component
-        boot_ms = int((self.clock() - self.t_start) * 1000) & 0xFFFFFFFF
+        t = self.clock() if t is None else t
+        boot_ms = int((t - self.t_start) * 1000) & 0xFFFFFFFF
         frame = self.mavlink.MAV_FRAME_LOCAL_NED
 
         def send(mav):
