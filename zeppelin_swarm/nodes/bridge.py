@@ -154,7 +154,8 @@ def main(args=None):
         link.close()
         counts = dict(link.counts)
         node.logger.info(f'bridge: link counts {counts}; commands rejected '
-                         f'{node.rejected_count()}; brakes {loop.brakes}')
+                         f'{node.rejected_count()}; brakes {loop.brakes}; stalls skipped '
+                         f'{loop.skipped}')
 
 
 if __name__ == '__main__':

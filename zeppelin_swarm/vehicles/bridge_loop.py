@@ -13,6 +13,11 @@ or :class:`~zeppelin_swarm.vehicles.crazyflie_link.CrazyflieLink`), the actuator
    out as the setpoint;
 3. after the link was stale the references are re-anchored on the measurement.
 
+The references run in real time: a step advances them by as many whole periods as the clock
+moved since the last one (a late tick on a loaded computer is caught up, as the simulated
+``plant`` does), so a vehicle flies the model's time, not the bridge's tick count. A stall
+longer than :data:`MAX_CATCH_UP` is skipped rather than replayed.
+
 Axes of the model (``axes`` = D, 1 to 3) are the first D world axes (ENU); the others are held
 at ``hold_position``.
 """
@@ -25,7 +30,10 @@ from ..errors import ParameterError
 from .actuator import SetpointGenerator, brake_command
 from .mavlink_link import Engager
 
-__all__ = ['BridgeConfig', 'BridgeState', 'BridgeLoop', 'uav_axes']
+__all__ = ['BridgeConfig', 'BridgeState', 'BridgeLoop', 'uav_axes', 'MAX_CATCH_UP']
+
+#: Longest stretch [s] the references catch up after a late tick; beyond it the time is skipped.
+MAX_CATCH_UP = 0.5
 
 
 def uav_axes(spec, who):
@@ -107,6 +115,8 @@ class BridgeLoop:
         self.was_stale = True
         self.last_seq = 0
         self.brakes = 0
+        self.t_ref = None          # time [s, monotonic] at which the references hold
+        self.skipped = 0           # stalls longer than MAX_CATCH_UP
 
     def command(self, u, t):
         """Store the newest jerk command ``u`` (D,) received at ``t`` [s, monotonic]."""
@@ -130,18 +140,26 @@ class BridgeLoop:
             gen.reset(tel.position, tel.velocity, np.zeros(D))
         elif self.was_stale and not stale:
             gen.reset(tel.position, tel.velocity)
-        if engaged:
-            if now - self.t_command <= self.cfg.command_timeout:
-                u = self.u
-            else:
-                u = brake_command(gen.x[D:], gen.s, self.cfg.r, self.cfg.brake_rate)
-                self.brakes += 1
-            p, v, a = gen.step(u)
+        if engaged and self.t_ref is not None:
+            dt = self.cfg.dt
+            steps = int(round((now - self.t_ref) / dt))
+            if steps * dt > MAX_CATCH_UP:
+                self.skipped += 1
+                self.t_ref, steps = now - dt, 1
+            for _ in range(steps):
+                if now - self.t_command <= self.cfg.command_timeout:
+                    u = self.u
+                else:
+                    u = brake_command(gen.x[D:], gen.s, self.cfg.r, self.cfg.brake_rate)
+                    self.brakes += 1
+                gen.step(u)
+            self.t_ref += steps * dt
         else:
-            p, v, a = gen.setpoint()
+            self.t_ref = now
+        p, v, a = gen.setpoint()
         zero = np.zeros(3)
         link.send_setpoint(self._full(p, self.hold), self._full(v, zero), self._full(a, zero),
-                           self.cfg.yaw)
+                           self.cfg.yaw, t=self.t_ref)
         if self.stream_start is None:
             self.stream_start = now
         for action in self.engager.step(now, now - self.stream_start, link.in_offboard,

@@ -168,7 +168,7 @@ class CrazyflieLink:
         self._cf.supervisor.send_arming_request(arm)
         self.armed = arm
 
-    def send_setpoint(self, position, velocity, acceleration, yaw=0.0):
+    def send_setpoint(self, position, velocity, acceleration, yaw=0.0, t=None):
         """Send one full-state setpoint.
 
         Parameters
@@ -177,6 +177,8 @@ class CrazyflieLink:
             [m], [m/s], [m/s^2] in the world frame (ENU, z up).
         yaw : float
             Heading [rad] (0 = along world x).
+        t : float or None
+            Time the setpoint holds at; unused (the full-state packet has no stamp).
         """
         pva = [np.asarray(x, dtype=float).reshape(3) for x in (position, velocity, acceleration)]
         clipped = [np.clip(x, -INT16_MM_LIMIT, INT16_MM_LIMIT) for x in pva]
