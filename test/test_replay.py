@@ -42,7 +42,7 @@ def _hdr(t):
     return Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id='world')
 
 
-def _write_flight(path, sc, attach=False):
+def _write_flight(path, sc, attach=False, first=0):
     p0, rate = leader_start(sc), sc.planner_rate
     offsets = sc.formations['square'].offsets
     with open(path, 'wb') as f:
@@ -69,7 +69,7 @@ def _write_flight(path, sc, attach=False):
                     struct_class('zeppelin_swarm_msgs/msg/InputCommand'), _hdr(EPOCH + t), i,
                     [2.0, -0.5], 0), t)
         mc = struct_class
-        for c in range(CYCLES):
+        for c in range(first, first + CYCLES):          # cycle c opens at EPOCH + c / rate
             t0 = c / rate
             start = np.zeros((4, 2))
             start[0], start[1] = p0 + V * t0, V
@@ -131,6 +131,24 @@ def test_replay_gives_the_flight_and_its_metrics(flight):
     assert m['path_length']['leader'] == pytest.approx(np.linalg.norm(V) * (t[-1] - t[0]), rel=1e-6)
     assert m['reached_all_targets'] is False and m['mission_time_s'] is None
     json.dumps(m)
+
+
+def test_mission_time_starts_when_the_first_recorded_cycle_opens(tmp_path):
+    """Planners that start at cycle 4 (as processes do, after their start-up): t = 0 at the
+    opening of cycle 4, the leader then where the proposals of cycle 4 put it."""
+    sc = load_mission(SCENARIO)
+    path = tmp_path / 'late.mcap'
+    _write_flight(path, sc, first=4)
+    rec = read_recording(path, SCENARIO)
+    late = 4 / sc.planner_rate
+    assert rec.epoch == pytest.approx(EPOCH, abs=1e-6)
+    assert rec.origin == pytest.approx(EPOCH + late, abs=1e-6)
+    t = np.array(rec.log['t'])
+    assert 0.0 <= t[0] < 0.02
+    np.testing.assert_allclose(np.array(rec.log['leader']),
+                               leader_start(sc) + V * (t[:, None] + late), atol=1e-9)
+    assert rec.metrics()['formation_timeline'] == [[0.0, 'square', 'formation']]
+    assert rec.metrics()['planner_cycle_ms']['p50'] == pytest.approx(50.0, abs=1e-3)
 
 
 def test_plot_command_reads_the_attached_scenario(flight, tmp_path):

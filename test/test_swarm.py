@@ -14,7 +14,8 @@ from pathlib import Path
 import pytest
 
 from zeppelin_swarm.sim.mission import load_mission, run_mission
-from zeppelin_swarm.sim.swarm_run import SwarmFlight, read_flight
+from zeppelin_swarm.sim.replay import read_recording
+from zeppelin_swarm.sim.swarm_run import SwarmFlight, planner_counts
 
 pytestmark = pytest.mark.multiprocess
 
@@ -28,8 +29,9 @@ def _fly(path, out, domain, **kw):
         flight.start()
         flight.fly()
         codes = flight.stop()
-    rec = read_flight(flight.mcap, flight.sc, flight.wall_s, flight.timing())
-    return dict(codes=codes, rec=rec, metrics=rec.metrics(), sc=flight.sc)
+    rec = read_recording(flight.mcap)                 # the scenario attached to the recording
+    return dict(codes=codes, rec=rec, metrics=rec.metrics(), sc=flight.sc,
+                counts=planner_counts(flight.timing()))
 
 
 def _sequence(timeline):
@@ -57,7 +59,7 @@ def test_scenario1_as_12_processes(flight1):
     assert m['reached_all_targets'], m['targets_reached_at_s']
     _no_collision(m)
     assert _sequence(m['formation_timeline']) == ['square'], m['formation_timeline']
-    assert flight1['rec'].extra['deadline_misses'] == 0, flight1['rec'].extra
+    assert flight1['counts']['deadline_misses'] == 0, flight1['counts']
     # the recording holds the standard types people look at
     assert m['messages']['sent'] > 0
 
@@ -80,7 +82,7 @@ def test_scenario1_with_20_percent_of_peer_messages_dropped(tmp_path):
     assert all(code == 0 for code in res['codes'].values()), res['codes']
     assert m['reached_all_targets'], m['targets_reached_at_s']
     _no_collision(m)
-    assert res['rec'].extra['left_out'] > 0          # the drops did happen and were survived
+    assert res['counts']['left_out'] > 0             # the drops did happen and were survived
 
 
 @pytest.mark.slow

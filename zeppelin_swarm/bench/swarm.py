@@ -21,7 +21,7 @@ _PHASES = dict(regions='iris_ms', rounds='wait_ms', pso='proposal_ms', formation
 
 
 def swarm(opts):
-    from ..sim.swarm_run import SwarmFlight
+    from ..sim.swarm_run import SwarmFlight, planner_counts
     quick = getattr(opts, 'quick', False)
     scenario = ROOT / 'config/scenarios' / ('paper_scenario1.yaml' if quick
                                             else 'paper_scenario2.yaml')
@@ -32,7 +32,7 @@ def swarm(opts):
             codes = flight.stop()
         timing = flight.timing()
     cycles = [c for t in timing.values() for c in t['cycles']]
-    summary = [t['summary'].get('summary', {}) for t in timing.values()]
+    counts = {k: v or 0 for k, v in planner_counts(timing).items()}
     phases = {name: summarize(name, 'ms', [c[key] for c in cycles if key in c])
               for name, key in _PHASES.items()}
     cpu = flight.cpu_share()
@@ -43,10 +43,8 @@ def swarm(opts):
         'swarm', 'ms', [c['cycle_ms'] for c in cycles if 'cycle_ms' in c],
         scenario=scenario.name, agents=len(flight.sc.ids), cycles=len(cycles),
         rate_hz=flight.sc.planner_rate,
-        deadline_misses=int(sum(s.get('deadline_misses', 0) for s in summary)),
-        left_out=int(sum(s.get('left_out', 0) for s in summary)),
-        late_payloads=int(sum(s.get('late', 0) for s in summary)),
-        skipped_cycles=int(sum(s.get('skipped', 0) for s in summary)),
+        deadline_misses=counts['deadline_misses'], left_out=counts['left_out'],
+        late_payloads=counts['late'], skipped_cycles=counts['skipped'],
         phases={k: {x: v[x] for x in ('n', 'median', 'p95', 'p99', 'max')}
                 for k, v in phases.items()},
         targets_reached=len(watch['reached']),

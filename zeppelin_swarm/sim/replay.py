@@ -5,13 +5,16 @@ The MCAP file of ``zeppelin-swarm record`` (or of ``./scripts/demo.sh``) holds, 
 ``hyperplanes`` and ``leader_proposal`` of every cycle. :func:`read_recording` turns them into
 the ``log`` that :class:`~zeppelin_swarm.sim.mission.MissionSim` keeps while it flies, so that
 the simulator's own :func:`~zeppelin_swarm.sim.mission_cli.plot_mission` and
-:meth:`~zeppelin_swarm.sim.mission.MissionSim.metrics` draw and measure the recorded flight:
+:func:`~zeppelin_swarm.sim.mission.mission_metrics` draw and measure the recorded flight (the
+one reader of recordings: ``zeppelin-swarm plot`` and ``zeppelin-swarm swarm`` both use it):
 
-- mission time t = ROS time − epoch; the shared epoch of the planners is recovered as the least
-  ``stamp − cycle / rate_hz`` over the round-0 hyperplanes (each cycle's first message, sent when
-  the cycle opens at ``epoch + cycle / rate_hz``);
+- the shared epoch of the planners is recovered as the least ``stamp − cycle / rate_hz`` over
+  the round-0 hyperplanes (each cycle's first message, sent when the cycle opens at
+  ``epoch + cycle / rate_hz``); mission time t = ROS time − epoch − c0 / rate_hz, zero when the
+  first cycle c0 recorded opens (as the simulator's first cycle does);
 - positions, velocities (``state``) and accelerations ``sigma_p(actuator)`` of every agent are
-  interpolated onto the first agent's state times; jerk is ``sigma_r(command input)``;
+  interpolated onto the first agent's state times; jerk is ``sigma_r(command input)`` of the
+  latest command at each time (zero before the first);
 - the virtual leader of cycle c is the agreed proposal — least ``ProposalData.key()`` among the
   cycle's ``leader_proposal`` messages, adopted when feasible or carrying a fallback, else the
   previous one (the rule of :mod:`zeppelin_swarm.planning.cycle`) — from ``c / rate_hz``;
@@ -20,14 +23,15 @@ the simulator's own :func:`~zeppelin_swarm.sim.mission_cli.plot_mission` and
   mode per cycle from the ``reference`` messages, the mode being the agents' majority;
 - ``planner_cycle_ms`` is, per agent and cycle, the time from the cycle's opening to its
   ``reference`` (compute and communication rounds); targets count as reached as in the
-  simulator, when the agreed leader is within ``target_radius`` at a cycle start.
+  simulator, when the agreed leader is within ``target_radius`` at a cycle start
+  (:func:`targets_reached`).
 
 Reading the file needs only ``mcap`` and ``mcap-ros2-support`` (no DDS).
 """
 import argparse
 import json
+from dataclasses import dataclass, field
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import yaml
@@ -41,11 +45,11 @@ from ..errors import ScenarioError
 from ..planning.cycle import Mode, trajectory_of
 from ..planning.intersection import Polytope
 from ..ros import convert
-from .mission import MissionSim, leader_start, load_mission, parse_mission
+from .mission import leader_start, load_mission, mission_metrics, parse_mission
 from .mission_cli import plot_mission
 
-__all__ = ['RecordedMission', 'read_recording', 'recording_metrics', 'plot_main',
-           'SCENARIO_ATTACHMENT']
+__all__ = ['RecordedMission', 'read_recording', 'recording_metrics', 'targets_reached',
+           'plot_main', 'SCENARIO_ATTACHMENT']
 
 #: Name of the attachment holding the mission scenario (``zeppelin-swarm record --attach``).
 SCENARIO_ATTACHMENT = 'scenario.yaml'
@@ -53,21 +57,44 @@ _TOPICS = ('state', 'command', 'reference', 'hyperplanes', 'leader_proposal')
 _PEER = ('hyperplanes', 'leader_proposal', 'formation_vote', 'plan')
 
 
+def targets_reached(times, positions, targets, radius):
+    """Times at which the leader reaches each target in order: the simulator's rule, the next
+    target counts once the leader position (D,) [m] is within ``radius`` of it at a cycle start."""
+    reached, k = [], 0
+    for t, p in zip(times, positions):
+        if k < len(targets) and np.linalg.norm(np.asarray(p)[:targets.shape[1]] - targets[k]) \
+                <= radius:
+            reached.append(float(t))
+            k += 1
+    return reached
+
+
+@dataclass
 class RecordedMission:
-    """A recorded flight in the shape of :class:`~zeppelin_swarm.sim.mission.MissionSim`.
+    """A recorded flight: ``sc``, ``log`` (keys ``t``, ``p``, ``v``, ``a``, ``j``, ``leader``,
+    ``regions``, ``timeline``, ``cycle_ms``, as the simulator keeps them) and ``sim_s`` are what
+    :func:`~zeppelin_swarm.sim.mission_cli.plot_mission` draws; :meth:`metrics` measures it.
 
-    Attributes ``sc``, ``log`` (keys ``t``, ``p``, ``v``, ``a``, ``j``, ``leader``, ``regions``,
-    ``timeline``, ``cycle_ms``), ``reached``, ``target_index``, ``net``, ``sim_s``, ``wall_s``
-    are those the simulator's metrics and plot read; ``epoch`` (ROS s) and ``counts`` (messages
-    per topic) describe the recording.
+    ``reached`` are the target times [s], ``sent`` the peer protocol messages recorded,
+    ``wall_s`` the recording's span [s], ``epoch`` (ROS s) the planners' epoch, ``origin``
+    (ROS s) mission time 0, ``counts`` the messages per topic, ``dropped`` the bad messages left
+    out per topic.
     """
+    sc: object
+    log: dict
+    reached: list
+    sent: int
+    sim_s: float
+    wall_s: float
+    epoch: float
+    origin: float
+    counts: dict
+    dropped: dict = field(default_factory=dict)
 
-    metrics = MissionSim.metrics        # the simulator's metrics, on the recorded log
-
-    def __init__(self, scenario, log, reached, net, sim_s, wall_s, epoch, counts):
-        self.sc, self.log, self.reached, self.net = scenario, log, reached, net
-        self.target_index = len(reached)
-        self.sim_s, self.wall_s, self.epoch, self.counts = sim_s, wall_s, epoch, counts
+    def metrics(self):
+        """The ``zeppelin-swarm mission --json`` metrics (messages lost: unknown, None)."""
+        return mission_metrics(self.sc, self.log, self.reached, self.sent, None, self.sim_s,
+                               self.wall_s)
 
 
 def _open(path):
@@ -100,18 +127,24 @@ def _scenario(path, scenario):
 
 
 def _read(path, names):
-    """``{topic: [decoded messages]}`` of the topics in ``names`` (log-time order)."""
+    """``{topic: [decoded messages]}`` of the topics in ``names`` (log-time order), the span of
+    the recording [s] and ``{topic: message count}`` of every topic recorded."""
     out = {n: [] for n in names}
     with _open(path) as f:
         try:
             reader = make_reader(f, decoder_factories=[DecoderFactory()])
             for _, channel, _, msg in reader.iter_decoded_messages(topics=list(names)):
                 out[channel.topic].append(msg)
-            stats = reader.get_summary().statistics if reader.get_summary() else None
+            summary = reader.get_summary()
         except McapError as exc:
             raise ScenarioError(path, '', f'not a readable MCAP file ({exc})') from None
-    wall = (stats.message_end_time - stats.message_start_time) / 1e9 if stats else 0.0
-    return out, wall
+    counts = {n: len(v) for n, v in out.items()}
+    stats = summary.statistics if summary else None
+    if stats is None:
+        return out, 0.0, counts
+    for cid, n in stats.channel_message_counts.items():
+        counts[summary.channels[cid].topic] = n
+    return out, (stats.message_end_time - stats.message_start_time) / 1e9, counts
 
 
 def read_recording(path, scenario=None, namespace='/uav{id}'):
@@ -135,7 +168,7 @@ def read_recording(path, scenario=None, namespace='/uav{id}'):
     sc = _scenario(path, scenario)
     D, ids, rate = sc.dimension, sc.ids, sc.planner_rate
     topic = {(i, k): f'{namespace.format(id=i)}/{k}' for i in ids for k in _TOPICS}
-    msgs, wall = _read(path, topic.values())
+    msgs, wall, counts = _read(path, topic.values())
 
     def of(i, kind):
         return msgs[topic[(i, kind)]]
@@ -157,12 +190,14 @@ def read_recording(path, scenario=None, namespace='/uav{id}'):
                                 '(is this a recording of this mission?)')
     hyper = [h for i in ids for h in parsed(i, 'hyperplanes',
                                             lambda m: convert.hyperplanes_from_msg(m, D))]
-    opened = [convert.time_of(m.header.stamp) - m.cycle / rate
+    opened = [(convert.time_of(m.header.stamp), m.cycle)
               for i in ids for m in of(i, 'hyperplanes') if m.round == 0]
     if not opened:
         raise ScenarioError(path, topic[(ids[0], 'hyperplanes')], 'no round-0 hyperplanes '
                             'recorded: the planners never ran a cycle')
-    epoch = min(opened)
+    epoch = min(t - c / rate for t, c in opened)
+    first_cycle = min(c for _, c in opened)
+    origin = epoch + first_cycle / rate
 
     # states on the first agent's times -----------------------------------------------------
     n = 2 * D
@@ -172,28 +207,29 @@ def read_recording(path, scenario=None, namespace='/uav{id}'):
         if not rows:
             raise ScenarioError(path, topic[(i, 'state')], f'no AgentState with {n} states and '
                                 f'{D} actuators (a {D}-D mission)')
-        t = np.array([r[0] for r in rows]) - epoch
+        t = np.array([r[0] for r in rows]) - origin
         series[i] = (t, np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))
-    first_cycle = min(h.cycle for h in hyper)
     t_grid = series[ids[0]][0]
-    t_grid = t_grid[t_grid >= first_cycle / rate]
+    t_grid = t_grid[t_grid >= 0.0]
 
     def interp(t, values):
         return np.stack([np.interp(t_grid, t, values[:, k]) for k in range(values.shape[1])], 1)
     X = np.stack([interp(t, x) for t, x, _ in series.values()], 1)          # (T, N, 2D)
     S = np.stack([interp(t, s) for t, _, s in series.values()], 1)
-    jerks = [sigma_r(np.array([u for _, u, _ in parsed(
-        i, 'command', lambda m: convert.command_from_msg(m, D))]).reshape(-1, D), sc.j_max)
-        for i in ids]
     J = np.zeros((len(t_grid), len(ids), D))
-    for k, j in enumerate(jerks):           # the peak is what the metrics read: pad with zeros
-        J[:min(len(j), len(t_grid)), k] = j[:len(t_grid)]
+    for k, i in enumerate(ids):             # the latest command at each time, zero before any
+        cmds = parsed(i, 'command', lambda m: convert.command_from_msg(m, D))
+        if cmds:
+            t_cmd = np.array([c[0] for c in cmds]) - origin
+            u = sigma_r(np.array([c[1] for c in cmds]), sc.j_max)
+            latest = np.searchsorted(t_cmd, t_grid, side='right') - 1
+            J[latest >= 0, k] = u[latest[latest >= 0]]
 
     # cycles: leader, region, formation and mode ----------------------------------------------
     refs = {}
     for i in ids:
         for t, ref in parsed(i, 'reference', lambda m: convert.reference_from_msg(m, D, epoch)):
-            refs.setdefault(ref.cycle, {})[i] = (t - epoch, ref)
+            refs.setdefault(ref.cycle, {})[i] = (t - origin, ref)
     proposals = {}
     for i in ids:
         for p in parsed(i, 'leader_proposal', lambda m: convert.proposal_from_msg(m, D)):
@@ -205,17 +241,15 @@ def read_recording(path, scenario=None, namespace='/uav{id}'):
     leaders = []                           # (from time, start, segments) per cycle
     w0 = np.zeros((4, D))
     w0[0] = leader_start(sc)                  # as every planner starts
-    leader = (first_cycle / rate, w0, ())
+    leader = (0.0, w0, ())
     cycles = sorted(set(rows) | set(refs))
     log = dict(t=list(t_grid), regions=[], timeline=[], cycle_ms=[])
-    reached, target = [], 0
+    starts, at_start = [], []                 # each cycle's opening time and leader position
     for c in cycles:
-        t0 = c / rate
+        t0 = (c - first_cycle) / rate
         p_lead = trajectory_of(leader[1], leader[2]).sample([t0 - leader[0]])[0][0]
-        if target < len(sc.targets) and \
-                np.linalg.norm(p_lead - sc.targets[target]) <= sc.target_radius:
-            reached.append(t0)
-            target += 1
+        starts.append(t0)
+        at_start.append(p_lead)
         best = min(proposals.get(c, []), key=lambda p: p.key(), default=None)
         if best is not None and (best.feasible or best.segments):
             leader = (t0, best.start, best.segments)
@@ -241,8 +275,7 @@ def read_recording(path, scenario=None, namespace='/uav{id}'):
     # leader position on the grid: the leader decided at the latest cycle start ---------------
     L = np.zeros((len(t_grid), D))
     if leaders:
-        which = np.clip(np.searchsorted(np.array(cycles) / rate, t_grid, side='right') - 1, 0,
-                        None)
+        which = np.clip(np.searchsorted(starts, t_grid, side='right') - 1, 0, None)
         for k in np.unique(which):
             sel = which == k
             t_from, start, segments = leaders[k]
@@ -251,13 +284,10 @@ def read_recording(path, scenario=None, namespace='/uav{id}'):
                j=list(J), leader=list(L))
     if not log['cycle_ms']:
         log['cycle_ms'] = [float('nan')]
-    counts = {name: len(v) for name, v in msgs.items()}
-    peer = sum(counts[topic[(i, k)]] for i in ids for k in ('hyperplanes', 'leader_proposal'))
-    net = SimpleNamespace(sent=peer, lost=None)
-    rec = RecordedMission(sc, log, reached, net, float(t_grid[-1]) if len(t_grid) else 0.0,
-                          wall, epoch, counts)
-    rec.dropped = dropped
-    return rec
+    peer = sum(counts.get(f'{namespace.format(id=i)}/{k}', 0) for i in ids for k in _PEER)
+    reached = targets_reached(starts, at_start, sc.targets, sc.target_radius)
+    return RecordedMission(sc, log, reached, peer, float(t_grid[-1]) if len(t_grid) else 0.0,
+                           wall, epoch, origin, counts, dropped)
 
 
 def recording_metrics(path, scenario=None, namespace='/uav{id}'):

@@ -7,15 +7,16 @@ writing every topic to MCAP. All on loopback DDS (``ros.discovery.localhost_env`
 ``ROS_DOMAIN_ID``. Nothing central: the orchestrator only starts the processes, watches the
 published leader path to know when the mission is over, and stops everything with SIGINT.
 
-The metrics are those of the in-process mission simulator (:meth:`MissionSim.metrics`, the same
-code), computed from the recording by :func:`read_flight`, plus the flight's own counts (cycle
-deadline misses, peers left out of rounds, exit statuses, CPU share per process).
+The metrics are those of the in-process mission simulator (:func:`.mission.mission_metrics`,
+the same code), computed from the recording by :func:`.replay.read_recording` (the same reader
+as ``zeppelin-swarm plot``), plus the flight's own counts from the planners' timing files
+(:func:`planner_counts`: cycle deadline misses, peers left out of rounds), exit
+statuses and CPU share per process.
 
 ``zeppelin-swarm swarm FILE [--out DIR] [--domain N] [--drop-rate R] [--json] [--plot PNG]``.
 """
 import argparse
 import json
-import math
 import os
 import signal
 import subprocess
@@ -27,30 +28,24 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ..core.steppers import sigma_p, sigma_r
-from ..errors import ParameterError
 from ..planning.cycle import Mode
-from ..planning.intersection import Polytope
-from .mission import MissionSim, load_mission
+from .mission import load_mission
+from .replay import SCENARIO_ATTACHMENT, read_recording, targets_reached
 
-__all__ = ['PEER_TOPICS', 'SwarmFlight', 'targets_reached', 'read_flight', 'RecordedMission',
-           'swarm_main']
+__all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts', 'swarm_main']
 
 #: Resolved names of the peer protocol topics (what ``drop_rate`` drops).
 PEER_TOPICS = ('/uav*/hyperplanes', '/uav*/leader_proposal', '/uav*/formation_vote', '/uav*/plan')
 _NODES = ('plant', 'follower', 'planner')
+_COUNTS = ('deadline_misses', 'left_out', 'late', 'skipped')
 
 
-def targets_reached(times, positions, targets, radius):
-    """Times at which the leader reaches each target in order (the simulator's rule: the next
-    target counts once the leader is within ``radius`` of it at a cycle start)."""
-    reached, k = [], 0
-    for t, p in zip(times, positions):
-        if k < len(targets) and np.linalg.norm(np.asarray(p)[:targets.shape[1]] - targets[k]) \
-                <= radius:
-            reached.append(float(t))
-            k += 1
-    return reached
+def planner_counts(timing):
+    """Totals over the planners of :meth:`SwarmFlight.timing`: ``deadline_misses``, ``left_out``
+    (peers left out of a round), ``late`` payloads, ``skipped`` cycles (None when no planner
+    wrote its timing file)."""
+    totals = [t['summary'].get('summary', {}) for t in timing.values()]
+    return {k: int(sum(s.get(k, 0) for s in totals)) if totals else None for k in _COUNTS}
 
 
 def _cpu_seconds(pid):
@@ -120,10 +115,13 @@ class SwarmFlight:
         return (self.logs / f'{label}.log').read_text(errors='replace')
 
     def start(self):
-        """Start the recorder (awaited until it records), then every agent's three nodes."""
+        """Start the recorder (awaited until it records; the scenario goes into the recording
+        for ``zeppelin-swarm plot``), then every agent's three nodes."""
         sc, py = self.sc, sys.executable
-        self._spawn('recorder', [py, '-m', 'zeppelin_swarm.cli', 'record', '-o', str(self.mcap)],
-                    self._env())
+        attached = self.logs / SCENARIO_ATTACHMENT
+        attached.write_text(Path(self.path).read_text())
+        self._spawn('recorder', [py, '-m', 'zeppelin_swarm.cli', 'record', '-o', str(self.mcap),
+                                 '--attach', str(attached)], self._env())
         self._wait(lambda: 'recording to' in self.output('recorder'), 60, 'the recorder')
         self.epoch = time.time()
         rate = f'rate_hz:={float(sc.control_rate)}'
@@ -277,141 +275,6 @@ class SwarmFlight:
         return out
 
 
-# -- the recording -----------------------------------------------------------------------------
-def _region_from_vertices(v):
-    """Halfspaces of a CCW convex polygon (k, 2)."""
-    edges = np.roll(v, -1, axis=0) - v
-    n = np.column_stack([edges[:, 1], -edges[:, 0]])
-    keep = np.linalg.norm(n, axis=1) > 1e-12
-    n = n[keep] / np.linalg.norm(n[keep], axis=1)[:, None]
-    return Polytope(n, np.einsum('ij,ij->i', n, v[keep]))
-
-
-class RecordedMission:
-    """A flight read back from its MCAP in the mission simulator's log layout, so that
-    :meth:`MissionSim.metrics` and the mission plot apply unchanged."""
-
-    metrics = MissionSim.metrics
-
-    def __init__(self, sc, log, reached, net, sim_s, wall_s, extra):
-        self.sc, self.log, self.reached, self.net = sc, log, reached, net
-        self.target_index = len(reached)
-        self.sim_s, self.wall_s, self.extra = sim_s, wall_s, extra
-
-
-def read_flight(mcap_path, sc, wall_s=None, timing=None):
-    """Read a swarm recording (``flight.mcap``) of scenario ``sc`` into a :class:`RecordedMission`.
-
-    The time origin is the first cycle of the head agent (the first pose of its first
-    ``leader_path``); states are resampled on the control-rate grid for the metrics.
-    """
-    from mcap.reader import make_reader
-    from ..ros.convert import path_points, time_of
-    from ..ros.idl import struct_class
-    D, N, ids = sc.dimension, len(sc.ids), sc.ids
-    head = ids[0]
-    states = {i: [] for i in ids}
-    cmds = {i: [] for i in ids}
-    refs, lead, regions, slots = [], [], [], {}
-    protocol = 0
-    with open(mcap_path, 'rb') as fh:
-        for schema, channel, message in make_reader(fh).iter_messages():
-            topic = channel.topic
-            parts = topic.strip('/').split('/')
-            if len(parts) != 2 or not parts[0].startswith('uav'):
-                continue
-            i, name = int(parts[0][3:]), parts[1]
-            if name in ('hyperplanes', 'leader_proposal', 'formation_vote', 'plan'):
-                protocol += 1
-                continue
-            if name not in ('state', 'command', 'reference', 'leader_path', 'markers'):
-                continue
-            msg = struct_class(schema.name).deserialize(message.data)
-            if name == 'state':
-                states[i].append((time_of(msg.header.stamp), *msg.state, *msg.actuator))
-            elif name == 'command':
-                cmds[i].append((time_of(msg.header.stamp), *msg.input))
-            elif name == 'reference':
-                refs.append((i, int(msg.cycle), int(msg.mode), msg.formation,
-                             time_of(msg.header.stamp)))
-            elif name == 'leader_path' and i == head:
-                times, pts = path_points(msg)
-                if len(times):
-                    lead.append((times, pts[:, :D]))
-            elif name == 'markers' and i == head:
-                for m in msg.markers:
-                    pts = np.array([[p.x, p.y, p.z][:D] for p in m.points])
-                    if m.ns == 'common_region' and len(pts) > 3:
-                        regions.append((time_of(m.header.stamp), _region_from_vertices(pts[:-1])))
-                    elif m.ns == 'slots':
-                        slots[time_of(m.header.stamp)] = pts
-    if not lead:
-        raise ParameterError(f'{mcap_path}: no /uav{head}/leader_path in the recording: '
-                             'not a swarm flight, or it never started a cycle')
-    origin = lead[0][0][0]
-    period = 1.0 / sc.planner_rate
-    first_cycle = min(c for _, c, *_ in refs)
-    t_end = min(max(s[-1][0] for s in states.values() if s), lead[-1][0][0] + period)
-    grid = np.arange(0.0, t_end - origin, 1.0 / sc.control_rate)
-    P, V, A, J = (np.zeros((len(grid), N, D)) for _ in range(4))
-    for k, i in enumerate(ids):
-        s = np.array(sorted(states[i]))
-        ts = s[:, 0] - origin
-        for dst, cols in ((P, slice(1, 1 + D)), (V, slice(1 + D, 1 + 2 * D)),
-                          (A, slice(1 + 2 * D, 1 + 3 * D))):
-            dst[:, k] = np.column_stack([np.interp(grid, ts, s[:, c]) for c in
-                                         range(cols.start, cols.stop)])
-        A[:, k] = sigma_p(A[:, k], sc.a_max)
-        if cmds[i]:
-            c = np.array(sorted(cmds[i]))
-            idx = np.clip(np.searchsorted(c[:, 0] - origin, grid, side='right') - 1, 0, None)
-            J[:, k] = sigma_r(c[idx, 1:], sc.j_max) * (grid >= c[0, 0] - origin)[:, None]
-    # leader: the newest published leader path at each grid time
-    starts = np.array([x[0][0] for x in lead]) - origin
-    L = np.zeros((len(grid), D))
-    which = np.clip(np.searchsorted(starts, grid, side='right') - 1, 0, None)
-    for n, (times, pts) in enumerate(lead):
-        sel = which == n
-        if sel.any():
-            L[sel] = np.column_stack([np.interp(grid[sel], times - origin, pts[:, d])
-                                      for d in range(D)])
-    reached = [t - origin for t in targets_reached(
-        [x[0][0] for x in lead], [x[1][0] for x in lead], sc.targets, sc.target_radius)]
-    # timeline and cycle times from the references, grouped by cycle
-    by_cycle = {}
-    for i, c, mode, formation, stamp in refs:
-        by_cycle.setdefault(c, {})[i] = (mode, formation, stamp)
-    timeline, cycle_ms = [], []
-    head_first = min(c for i, c, *_ in refs if i == head)
-    for c in sorted(by_cycle):
-        t0 = (c - head_first) * period
-        modes = [m for m, _, _ in by_cycle[c].values()]
-        mode = max(set(modes), key=lambda m: (modes.count(m), -int(m)))
-        form = by_cycle[c].get(head, next(iter(by_cycle[c].values())))[1]
-        entry = [round(t0, 3), form, Mode(mode).name.lower()]
-        if not timeline or timeline[-1][1:] != entry[1:]:
-            timeline.append(entry)
-        cycle_ms += [1e3 * (stamp - origin - t0) for _, _, stamp in by_cycle[c].values()]
-    log = dict(t=list(grid), p=list(P), v=list(V), a=list(A), j=list(J), leader=list(L),
-               timeline=timeline, cycle_ms=cycle_ms, regions=[])
-    slot_times = np.array(sorted(slots))
-    for t, poly in regions:
-        k = min(int(round((t - origin) * sc.control_rate)), len(grid) - 1)
-        near = slot_times[np.argmin(np.abs(slot_times - t))] if len(slot_times) else None
-        sl = slots[near] if near is not None else P[max(k, 0)]
-        log['regions'].append((t - origin, poly, P[max(k, 0)], sl))
-    timing = timing or {}
-    left_out = sum(v['summary'].get('summary', {}).get('left_out', 0) for v in timing.values())
-    extra = dict(
-        first_cycle=first_cycle,
-        deadline_misses=sum(v['summary'].get('summary', {}).get('deadline_misses', 0)
-                            for v in timing.values()) if timing else None,
-        left_out=left_out if timing else None)
-    return RecordedMission(sc, log, reached, SimpleNamespace(sent=protocol, lost=left_out),
-                           float(grid[-1]) if len(grid) else 0.0,
-                           float(wall_s) if wall_s is not None else float('nan'), extra)
-
-
 # -- command -----------------------------------------------------------------------------------
 def swarm_main(argv):
     """Fly a kind: mission scenario as separate processes over DDS; record, score and plot it."""
@@ -443,10 +306,9 @@ def swarm_main(argv):
     except RuntimeError as exc:
         print(f'zeppelin-swarm swarm: error: {exc}', file=sys.stderr)
         return 1
-    rec = read_flight(flight.mcap, flight.sc, flight.wall_s if hasattr(flight, 'wall_s')
-                      else None, flight.timing())
+    rec = read_recording(flight.mcap, flight.sc)
     metrics = rec.metrics()
-    metrics.update(rec.extra, exit_codes=codes,
+    metrics.update(planner_counts(flight.timing()), exit_codes=codes,
                    cpu_share={k: round(v, 3) for k, v in flight.cpu_share().items()},
                    recording=str(flight.mcap))
     print(json.dumps(metrics))
