@@ -1,9 +1,11 @@
 """Fixed-step steppers for observer (5), law (6) and the saturated follower (2).
 
 Each comes twice, built from the same precomputed matrices: a per-follower stepper (what one
-follower node runs) and a stacked one over all followers (what the simulator runs). The
-formulas live once, in :func:`observer_transition`, :func:`law_gains` and
-:func:`plant_transition`.
+follower node runs) and a stacked one over all followers. The formulas live once, in
+:func:`observer_transition`, :func:`law_gains` and :func:`plant_transition`. The simulator runs
+the fused forms, :class:`NetworkObserver` (the whole observer network and the leader as one
+linear map per step) and :class:`FollowerBlock` (law and follower for many followers of one
+design as dense row-block products, all buffers preallocated).
 
 Discretisation (fixed step ``dt``)
 ----------------------------------
@@ -22,7 +24,8 @@ import scipy.sparse as sp
 
 __all__ = ['sigma_p', 'sigma_r', 'propagate', 'observer_transition', 'law_gains',
            'plant_transition', 'dynamics', 'Observer', 'StackedObserver', 'ConsensusLaw',
-           'StackedLaw', 'Actuator', 'Plant', 'StackedPlant', 'hold_command']
+           'StackedLaw', 'Actuator', 'Plant', 'StackedPlant', 'hold_command', 'NetworkObserver',
+           'FollowerBlock']
 
 
 def sigma_p(s, p):
@@ -347,3 +350,152 @@ class StackedPlant(Plant):
         self._build([cache[(d.A.tobytes(), d.B.tobytes(), d.W.tobytes(), d.A.shape, d.B.shape)]
                      for d in designs], dt, self.p, self.r,
                     sparse=sum(d.n for d in designs) > sparse_above)
+
+
+# -- fused steppers of the simulator -----------------------------------------------------------
+class NetworkObserver:
+    """Observer (5) of all N followers and the leader (1) as one linear map per step.
+
+    The transition of :func:`observer_transition` is ``Phi_i = a_i e^{S dt}``,
+    ``Psi_i = b_i e^{S dt}`` with scalars ``a_i = e^{-mu d_i dt}``, ``b_i = (1 - a_i) / d_i``,
+    so with the estimates as columns, ``H = [eta_1 ... eta_N w]`` ((s, N+1)), a step is
+    ``H+ = e^{S dt} H M^T``, ``M = [[diag(a) + diag(b) A_ff, b * a_l0], [0, 1]]`` (the last
+    column carries the leader).
+
+    Parameters
+    ----------
+    S, mu, dt, graph
+        As for :class:`StackedObserver`.
+    order : (N,) int array, optional
+        Follower index (0-based) held by each of the first N columns of ``H`` (default id
+        order).
+    kron_below : int
+        ``(N+1) s`` up to which a step is one product with ``e^{S dt} (x) M`` (small networks);
+        above, ``M`` is sparse and a step is two products.
+    """
+
+    def __init__(self, S, mu, dt, graph, order=None, kron_below=256):
+        N = graph.n_followers
+        self.E = sla.expm(np.asarray(S, float) * dt)
+        adj = graph.adjacency
+        deg = adj[1:].sum(axis=1)
+        a = np.exp(-mu * deg * dt)
+        b = np.where(deg > 0, (1.0 - a) / np.maximum(deg, 1), 0.0)
+        M = sp.bmat([[sp.diags(a) + sp.diags(b) @ sp.csr_matrix(adj[1:, 1:]),
+                      sp.csr_matrix((b * adj[1:, 0])[:, None])],
+                     [None, sp.csr_matrix(np.ones((1, 1)))]], format='csr')
+        perm = np.r_[np.arange(N) if order is None else np.asarray(order, int), N]
+        self.M = M[perm][:, perm].tocsr()
+        self.N = N
+        size = (N + 1) * self.E.shape[0]
+        self.K = np.kron(self.E, self.M.toarray()) if size <= kron_below else None
+
+    def step(self, H, out):
+        """``out = e^{S dt} H M^T``: every estimate and the leader one step later.
+
+        ``H``, ``out``: (s, N+1) C-contiguous arrays.
+        """
+        if self.K is not None:
+            np.matmul(self.K, H.reshape(-1), out=out.reshape(-1))
+        else:
+            np.matmul(self.E, (self.M @ H.T).T, out=out)
+
+
+class FollowerBlock:
+    """Law (6) and follower (2) for a block of followers, stepped with preallocated buffers.
+
+    The followers are the columns of a block: either ``cols`` followers of one design (a
+    dense ``(n, n) @ (n, cols)`` product per map instead of a block-diagonal matrix) or one
+    column holding several different followers stacked (their matrices block-diagonal, their
+    channels concatenated). The formulas are those of :func:`law_gains`, :class:`Plant` and
+    :class:`Actuator`, rearranged:
+
+    ``u = -Kx x - s / eps^2 + Keta eta``, ``s+ = s + dt sigma_r(u)``, ``v = sigma_p(s)``,
+    ``x+ = Ad x + (G0 - G1 / dt) v + (G1 / dt) v+ + Gw w``.
+
+    The state of a column is ``[x; v; s]`` (heights n, q, q; slices :attr:`x`, :attr:`v`,
+    :attr:`s`), with ``v = sigma_p(s)`` kept alongside ``s`` so that it is clipped once per step.
+
+    Parameters
+    ----------
+    designs : sequence of FollowerDesign
+        The followers stacked in one column (one design for a block of identical followers).
+    dt : float
+        Step, s.
+    cols : int
+        Number of columns (followers of ``designs[0]`` when there is one design).
+    """
+
+    def __init__(self, designs, dt, cols=1):
+        self.designs, self.cols, self.dt = list(designs), int(cols), float(dt)
+        gains = [law_gains(d) for d in designs]
+        mats = [plant_transition(d.A, d.B, d.W, d.S, dt) for d in designs]
+        Kx, Keta = sla.block_diag(*[g[0] for g in gains]), sla.block_diag(*[g[1] for g in gains])
+        ks = np.concatenate([np.full(d.q, g[2]) for d, g in zip(designs, gains)])
+        Ad, G0 = sla.block_diag(*[m[0] for m in mats]), sla.block_diag(*[m[1] for m in mats])
+        G1 = sla.block_diag(*[m[2] / dt for m in mats])
+        Gw = np.vstack([m[3] for m in mats])
+        n, q = Ad.shape[0], G0.shape[1]
+        self.n, self.q = n, q
+        self.x, self.v, self.s = slice(0, n), slice(n, n + q), slice(n + q, n + 2 * q)
+        self.height = n + 2 * q
+        self.L = np.hstack([-Kx, np.zeros((q, q)), -np.diag(ks)])        # [x; v; s] -> u part
+        self.Keta = Keta
+        self.Xv = np.hstack([Ad, G0 - G1])                                 # [x; v] -> x+ part
+        self.G1 = G1
+        self.Gw = Gw if np.any(Gw) else None
+        self.p = np.concatenate([np.full(d.q, d.p) for d in designs])
+        self.r = np.concatenate([np.full(d.q, d.r) for d in designs])
+        full = np.ones((1, self.cols))                 # limits at the full shape: fast ufuncs
+        self._p_hi, self._r_hi = self.p[:, None] * full, self.r[:, None] * full
+        self._p_lo, self._r_lo = -self._p_hi, -self._r_hi
+        self._uq = np.empty((q, self.cols))
+        self._rq = np.empty((q, self.cols))
+        self._xn = np.empty((n, self.cols))
+        self._w = np.empty((n, 1))
+
+    def initial(self, x, s):
+        """Column states ``[x; sigma_p(s); s]`` from (n, cols) and (q, cols) arrays."""
+        return np.vstack([x, sigma_p(s, self.p[:, None]), s])
+
+    def bind(self, Z, eta, out, u, w=None):
+        """The arguments of :meth:`advance` for these buffers (views made once)."""
+        return (Z, Z[:self.n + self.q], Z[self.s], eta, out[self.x], out[self.v], out[self.s],
+                u, w)
+
+    def step(self, Z, eta, out, u, w=None):
+        """One step of every column.
+
+        Parameters
+        ----------
+        Z : (n + 2q, cols) array
+            Column states ``[x; v; s]`` now.
+        eta : (k s, cols) array
+            The estimates of each column's followers, stacked.
+        out : (n + 2q, cols) array
+            Written with the column states one step later.
+        u : (q, cols) array
+            Written with the command of (6) before sigma_r.
+        w : (s,) array
+            Leader state (needed only when a follower has a disturbance ``W w``).
+        """
+        self.advance(*self.bind(Z, eta, out, u, w))
+
+    def advance(self, Z, Zxv, Zs, eta, x_new, v_new, s_new, u, w):
+        """:meth:`step` on the views of :meth:`bind` (what the simulator calls every step)."""
+        np.matmul(self.L, Z, out=u)
+        np.matmul(self.Keta, eta, out=self._uq)
+        u += self._uq
+        rate = self._rq
+        np.minimum(u, self._r_hi, out=rate)
+        np.maximum(rate, self._r_lo, out=rate)             # sigma_r(u)
+        np.multiply(rate, self.dt, out=s_new)
+        s_new += Zs
+        np.minimum(s_new, self._p_hi, out=v_new)
+        np.maximum(v_new, self._p_lo, out=v_new)           # sigma_p(s+)
+        np.matmul(self.Xv, Zxv, out=x_new)
+        np.matmul(self.G1, v_new, out=self._xn)
+        x_new += self._xn
+        if self.Gw is not None:
+            np.matmul(self.Gw, w.reshape(-1, 1), out=self._w)
+            x_new += self._w

@@ -7,7 +7,6 @@ A ``kind: consensus`` scenario (DESIGN.md, docs/consensus.md) is parsed by
 """
 from dataclasses import dataclass, field, replace
 
-import scipy.sparse as sp
 from scipy.linalg import block_diag
 
 import numpy as np
@@ -16,7 +15,7 @@ from ..config import Section, load_yaml
 from ..core import lowgain, tuning
 from ..core.graph import Graph, check_mu, choose_mu, observer_abscissa
 from ..core.models import uav_follower, uav_leader
-from ..core.steppers import StackedLaw, StackedObserver, StackedPlant, Observer
+from ..core.steppers import FollowerBlock, NetworkObserver, Observer
 from ..errors import AssumptionError
 
 __all__ = ['FollowerSpec', 'Scenario', 'Design', 'SimResult', 'load_scenario',
@@ -270,8 +269,73 @@ def _offsets(sizes):
     return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
-def simulate(des, x0=None, s0=None, eta0=None, chunk=256, keep_states=False):
+def _design_key(d):
+    mats = (d.A, d.B, d.C, d.W, d.P, d.Pi, d.Gamma)
+    return tuple(np.asarray(m).tobytes() + bytes(str(np.shape(m)), 'ascii') for m in mats) + (
+        float(d.p), float(d.r), float(d.eps))
+
+
+def _block_plan(designs, merge_states=64):
+    """Followers grouped for :class:`~zeppelin_swarm.core.steppers.FollowerBlock`.
+
+    Followers of one design form a block of rows; one-of-a-kind followers sit side by side in
+    one-row blocks of at most ``merge_states`` states. Returns ``(members, row_designs, rows)``
+    per block, ``members`` the follower indices in row-major order.
+    """
+    groups = {}
+    for k, d in enumerate(designs):
+        groups.setdefault(_design_key(d), []).append(k)
+    plan = [(idx, [designs[idx[0]]], len(idx)) for idx in groups.values() if len(idx) > 1]
+    row = []
+    for k in [idx[0] for idx in groups.values() if len(idx) == 1] + [None]:
+        if row and (k is None or sum(designs[j].n for j in row) + designs[k].n > merge_states):
+            plan.append((row, [designs[j] for j in row], 1))
+            row = []
+        if k is not None:
+            row.append(k)
+    return plan
+
+
+@dataclass(eq=False)
+class _BlockRun:
+    """One FollowerBlock with its chunk buffers and where its members sit in the stacked run
+    (block order: the blocks' members one after the other, see :func:`_block_plan`)."""
+    blk: FollowerBlock
+    members: slice                # block-order positions of the members (column-major)
+    x_pos: slice                  # block-order positions of their stacked x
+    q_pos: slice                  # block-order positions of their stacked channels
+    Z: np.ndarray                 # (chunk + 1, n + 2q, cols) column states [x; v; s]
+    U: np.ndarray                 # (chunk, q, cols) commands before sigma_r
+    CT: np.ndarray                # block-diagonal C of a column
+    Qs: np.ndarray                # Q of every member of a column, stacked
+    m_starts: np.ndarray          # where each member's output starts in a column
+    q_starts: np.ndarray          # where each member's channels start in a column
+
+    def per_member(self, ufunc, a, starts=None):
+        """``ufunc`` reduced over each member's rows: (T, k, cols) -> (T, members)."""
+        starts = self.q_starts if starts is None else starts
+        red = (ufunc.reduce(a, axis=1, keepdims=True) if len(starts) == 1
+               else ufunc.reduceat(a, starts, axis=1))
+        return red.reshape(len(a), -1)
+
+    def errors(self, X, W):
+        """|e_i| = |C_i x_i + Q w| of every member, (T, members), from X (T, n, cols), W (T, s)."""
+        e = self.CT @ X + (W @ self.Qs.T)[:, :, None]
+        return np.sqrt(self.per_member(np.add, e * e, self.m_starts))
+
+    @staticmethod
+    def stacked(a):
+        """(T, k, cols) column quantities -> (T, cols k), each follower's entries together."""
+        return a.transpose(0, 2, 1).reshape(len(a), -1)
+
+
+def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
     """Run the closed loop (1), (2), (5), (6) of ``des`` (a :class:`Design`) for the duration.
+
+    The followers are stepped in blocks of one design
+    (:class:`~zeppelin_swarm.core.steppers.FollowerBlock`), the observers and the leader as one
+    linear map (:class:`~zeppelin_swarm.core.steppers.NetworkObserver`); states are written
+    into chunk buffers in place and the per-step metrics computed once per chunk.
 
     Parameters
     ----------
@@ -279,8 +343,9 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=256, keep_states=False):
     x0, s0 : stacked (n total,), (q total,) arrays, optional
         Initial plant and actuator states (default: the scenario's).
     eta0 : (N, s) array, optional
-    chunk : int
-        Steps between metric updates (memory is O(chunk x states)).
+    chunk : int, optional
+        Steps between metric updates (memory is O(chunk x states)); default: about 1 MB of
+        states, between 16 and 256 steps.
     keep_states : bool
         Also record x, s and x_tilde = x - Pi w at the sample times (for V of the proof).
 
@@ -292,89 +357,133 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=256, keep_states=False):
     dt, N, s_dim = sc.dt, sc.N, sc.S.shape[0]
     steps = int(round(sc.duration / dt))
     every = max(1, int(round(sc.record_dt / dt)))
-    law, plant = StackedLaw(fd), StackedPlant(fd, dt)
-    obs = StackedObserver(sc.S, des.mu, dt, sc.graph)
-    E = obs.single.E
     xs, qs = _offsets([d.n for d in fd]), _offsets([d.q for d in fd])
-    ms = _offsets([d.C.shape[0] for d in fd])
-    Cb = (sp.block_diag([d.C for d in fd], format='csr') if N > 50
-          else block_diag(*[d.C for d in fd]))
-    Qs = np.vstack([sc.Q] * N)
-    Pis = np.vstack([d.Pi for d in fd])
-    f_of_m = np.concatenate([np.full(d.C.shape[0], k) for k, d in enumerate(fd)])
-    p_ch, r_ch = plant.p, plant.r
-
     x = np.concatenate([f.x0 for f in sc.followers]) if x0 is None else np.array(x0, float)
     s = np.concatenate([f.s0 for f in sc.followers]) if s0 is None else np.array(s0, float)
     eta = (np.array([f.eta0 for f in sc.followers]) if eta0 is None
            else np.array(eta0, float).reshape(N, s_dim))
-    w = sc.w0.copy()
+    plan = _block_plan(fd)
+    order = np.concatenate([members for members, _, _ in plan])
+    x_order = np.concatenate([np.arange(xs[k].start, xs[k].stop) for k in order])
+    q_order = np.concatenate([np.arange(qs[k].start, qs[k].stop) for k in order])
+    obs = NetworkObserver(sc.S, des.mu, dt, sc.graph, order)
+    if chunk is None:
+        floats = (N + 1) * s_dim + x.size + 3 * s.size
+        chunk = int(np.clip(2 ** 17 // floats, 16, 256))
+
+    H = np.empty((chunk + 1, s_dim, N + 1))     # estimates (block order), the leader last
+    H[0, :, :N], H[0, :, N] = eta[order].T, sc.w0
+    runs, jobs = [], [[] for _ in range(chunk)]
+    first = xfirst = qfirst = 0
+    for members, row_designs, cols in plan:
+        blk = FollowerBlock(row_designs, dt, cols)
+        k = len(members)
+        pos = slice(first, first + k)
+        xpos = slice(xfirst, xfirst + cols * blk.n)
+        qpos = slice(qfirst, qfirst + cols * blk.q)
+        Z = np.empty((chunk + 1, blk.height, cols))
+        Z[0] = blk.initial(x[x_order[xpos]].reshape(cols, -1).T,
+                           s[q_order[qpos]].reshape(cols, -1).T)
+        U = np.empty((chunk, blk.q, cols))
+        run = _BlockRun(blk, pos, xpos, qpos, Z, U, block_diag(*[d.C for d in row_designs]),
+                        np.vstack([sc.Q] * len(row_designs)),
+                        np.cumsum([0] + [d.C.shape[0] for d in row_designs[:-1]]),
+                        np.cumsum([0] + [d.q for d in row_designs[:-1]]))
+        runs.append(run)
+        gather = np.empty((s_dim * len(row_designs), 1)) if len(row_designs) > 1 else None
+        for j in range(chunk):
+            if gather is None:
+                eta_j = H[j, :, pos]                      # (s, cols) columns of this block
+            else:                                       # members stacked in one column
+                jobs[j].append((np.copyto, (gather.reshape(k, s_dim).T, H[j, :, pos])))
+                eta_j = gather
+            jobs[j].append((blk.advance, blk.bind(Z[j], eta_j, Z[j + 1], U[j], H[j, :, N])))
+        first, xfirst, qfirst = first + k, xfirst + cols * blk.n, qfirst + cols * blk.q
+    for j in range(chunk):
+        jobs[j].append((obs.step, (H[j], H[j + 1])))
 
     n_rec = steps // every + 1
     rec = dict(t=np.empty(n_rec), error=np.empty((n_rec, N)), actuator=np.empty((n_rec, s.size)),
                rate=np.zeros((n_rec, s.size)), observer_error=np.empty(n_rec))
     if keep_states:
-        rec.update(x=np.empty((n_rec, x.size)), s=np.empty((n_rec, s.size)),
-                   x_tilde=np.empty((n_rec, x.size)))
+        rec.update(x=np.empty((n_rec, x.size)), s=np.empty((n_rec, s.size)))
+        w_rec = np.empty((n_rec, s_dim))
     tail_start = steps - int(round(sc.tail / dt))
-    tail_max = np.zeros(N)
+    tail_max, final = np.zeros(N), np.zeros(N)          # per follower in block order
     psat_count, rsat_count = np.zeros(N), np.zeros(N)
     max_act, max_rate = np.zeros(N), np.zeros(N)
 
-    buf_x = np.empty((chunk, x.size))
-    buf_w = np.empty((chunk, s_dim))
-    buf_s = np.empty((chunk, s.size))
-    buf_u = np.empty((chunk, s.size))
-    buf_eta_err = np.empty(chunk)
-
-    def record(k, x, s, rate, w, eta):
-        j = k // every
-        rec['t'][j] = k * dt
-        e = Cb @ x + Qs @ w
-        rec['error'][j] = np.sqrt(np.bincount(f_of_m, e * e, N))
-        rec['actuator'][j] = np.clip(s, -p_ch, p_ch)
-        rec['rate'][j] = rate
-        rec['observer_error'][j] = np.sqrt(((eta - w) ** 2).sum(axis=1)).max()
+    def record(k0, js):
+        """Samples of the states ``k0 + js`` of the chunk (``js`` >= 1 takes u of step js-1)."""
+        ri = (k0 + js) // every
+        W = H[js, :, N]
+        rec['t'][ri] = (k0 + js) * dt
+        e = H[js, :, :N] - W[:, :, None]
+        rec['observer_error'][ri] = np.sqrt((e * e).sum(axis=1)).max(axis=1)
+        for r in runs:
+            b, Zj = r.blk, r.Z[js]
+            rec['error'][ri, r.members] = r.errors(Zj[:, b.x], W)
+            rec['actuator'][ri, r.q_pos] = r.stacked(Zj[:, b.v])
+            if js[0] > 0:
+                rec['rate'][ri, r.q_pos] = r.stacked(np.clip(r.U[js - 1], -b.r[:, None], b.r[:, None]))
+            if keep_states:
+                rec['x'][ri, r.x_pos] = r.stacked(Zj[:, b.x])
+                rec['s'][ri, r.q_pos] = r.stacked(Zj[:, b.s])
         if keep_states:
-            rec['x'][j], rec['s'][j], rec['x_tilde'][j] = x, s, x - Pis @ w
+            w_rec[ri] = W
 
-    def flush(k0, n):
-        """Metrics of steps k0..k0+n-1 from the buffers (vectorised over the chunk)."""
-        bx, bw = buf_x[:n], buf_w[:n]
-        e = (Cb @ bx.T).T + bw @ Qs.T
-        en = np.sqrt(np.add.reduceat(e * e, [sl.start for sl in ms], axis=1))
+    def flush(k0, T):
+        """Metrics of steps k0..k0+T-1 and the samples among states k0+1..k0+T."""
+        W = H[:T, :, N]
         lo = max(0, tail_start - k0)
-        if lo < n:
-            np.maximum(tail_max, en[lo:].max(axis=0), out=tail_max)
-        sat_p = np.abs(buf_s[:n]) > p_ch
-        act = np.minimum(np.abs(buf_s[:n]), p_ch)
-        ra = np.minimum(np.abs(buf_u[:n]), r_ch)
-        sat_r = np.abs(buf_u[:n]) > r_ch
-        starts = [sl.start for sl in qs]
-        psat_count[:] += np.add.reduceat(sat_p, starts, axis=1).astype(bool).sum(axis=0)
-        rsat_count[:] += np.add.reduceat(sat_r, starts, axis=1).astype(bool).sum(axis=0)
-        np.maximum(max_act, np.maximum.reduceat(act, starts, axis=1).max(axis=0), out=max_act)
-        np.maximum(max_rate, np.maximum.reduceat(ra, starts, axis=1).max(axis=0), out=max_rate)
+        for r in runs:
+            b, Zs, U, m = r.blk, r.Z[:T], r.U[:T], r.members
+            if lo < T:
+                np.maximum(tail_max[m], r.errors(Zs[lo:, b.x], W[lo:]).max(axis=0),
+                           out=tail_max[m])
+            psat_count[m] += r.per_member(np.logical_or,
+                                          np.abs(Zs[:, b.s]) > b.p[:, None]).sum(axis=0)
+            rsat_count[m] += r.per_member(np.logical_or, np.abs(U) > b.r[:, None]).sum(axis=0)
+            np.maximum(max_act[m], r.per_member(np.maximum, np.abs(Zs[:, b.v])).max(axis=0),
+                       out=max_act[m])
+            np.maximum(max_rate[m], r.per_member(
+                np.maximum, np.minimum(np.abs(U), b.r[:, None])).max(axis=0), out=max_rate[m])
+        j0 = (-k0) % every or every
+        if j0 <= T:
+            record(k0, np.arange(j0, T + 1, every))
 
-    record(0, x, s, np.zeros(s.size), w, eta)
-    b = 0
-    for k in range(steps):
-        u = law.command(x, s, eta)
-        buf_x[b], buf_w[b], buf_s[b], buf_u[b] = x, w, s, u
-        x_next, s_next = plant.step(x, s, u, w)
-        eta = obs.step(eta, w)
-        x, s, w = x_next, s_next, E @ w
-        b += 1
-        if b == chunk:
-            flush(k + 1 - b, b)
-            b = 0
-        if (k + 1) % every == 0:
-            record(k + 1, x, s, np.clip(u, -r_ch, r_ch), w, eta)
-    if b:
-        flush(steps - b, b)
-    e_final = Cb @ x + Qs @ w
-    final = np.sqrt(np.bincount(f_of_m, e_final * e_final, N))
+    record(0, np.array([0]))
+    k0 = T = 0
+    while k0 < steps:
+        if k0:
+            H[0] = H[T]
+            for r in runs:
+                r.Z[0] = r.Z[T]
+        T = min(chunk, steps - k0)
+        for j in range(T):
+            for step, args in jobs[j]:
+                step(*args)
+        flush(k0, T)
+        k0 += T
+    for r in runs:
+        final[r.members] = r.errors(r.Z[T:T + 1, r.blk.x], H[T:T + 1, :, N])[0]
     np.maximum(tail_max, final, out=tail_max)
+
+    def follower_order(a, where):                  # block order -> follower order (last axis)
+        out = np.empty_like(a)
+        out[..., where] = a
+        return out
+
+    for key in ('error',):
+        rec[key] = follower_order(rec[key], order)
+    for key in ('actuator', 'rate', 's') if keep_states else ('actuator', 'rate'):
+        rec[key] = follower_order(rec[key], q_order)
+    if keep_states:
+        rec['x'] = follower_order(rec['x'], x_order)
+        rec['x_tilde'] = rec['x'] - w_rec @ np.vstack([d.Pi for d in fd]).T
+    tail_max, final, psat_count, rsat_count, max_act, max_rate = (
+        follower_order(a, order) for a in (tail_max, final, psat_count, rsat_count, max_act,
+                                            max_rate))
 
     per = [dict(id=d.id, tail_error_max=float(tail_max[k]), final_error=float(final[k]),
                 position_saturation_fraction=float(psat_count[k] / steps),
@@ -382,9 +491,7 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=256, keep_states=False):
                 max_abs_actuator=float(max_act[k]), max_abs_rate=float(max_rate[k]))
            for k, d in enumerate(fd)]
     converged = bool(np.all(np.isfinite(tail_max)) and np.all(tail_max < sc.tolerance))
-    j = steps // every + 1
-    return SimResult(design=des, per_follower=per, channels=qs, converged=converged,
-                     **{k: v[:j] for k, v in rec.items()})
+    return SimResult(design=des, per_follower=per, channels=qs, converged=converged, **rec)
 
 
 # -- semi-global tuning ------------------------------------------------------------------------
