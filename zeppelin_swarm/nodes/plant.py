@@ -134,14 +134,20 @@ def mavlink_mode(node, url):
                              'conventions', kind='str')
     hold = node.declare('hold_position', [0.0, 0.0, 1.0], 'MAVLink mode: ENU position [m] of '
                         'the axes beyond the model\'s D (as the bridge\'s hold_position)')
+    setpoint_log = node.declare('mavlink_setpoint_log', '', 'MAVLink mode: at exit, write every '
+                                'setpoint received to this .npz file (t, p, v, a ENU, seq, '
+                                'time_boot_ms) ("" = none)', kind='str')
     spec = load_design(node, prm.scenario, prm.agent_id).scenario.followers[prm.agent_id - 1]
     try:
         D = uav_axes(spec, f'follower {prm.agent_id} of {prm.scenario}')
         p0, v0 = np.array(hold, float), np.zeros(3)
         p0[:D], v0[:D] = spec.x0[:D], spec.x0[D:]
         vehicle = StandinVehicle(url, p0, v0, system_id=1, autopilot=autopilot,
+                                 physics_hz=prm.rate_hz,
                                  signing_key=load_signing_key(key_file) if key_file else None,
-                                 log=node.logger).start()
+                                 log=node.logger)
+        vehicle.setpoint_log = [] if setpoint_log else None
+        vehicle.start()
     except ZeppelinError as exc:
         fail(node, exc)
     node.logger.info(f'plant {prm.agent_id}: MAVLink mode on {url} at {p0.tolist()} ({autopilot})')
@@ -150,7 +156,18 @@ def mavlink_mode(node, url):
     finally:
         vehicle.close()
         node.logger.info(f'plant {prm.agent_id}: MAVLink counts {dict(vehicle.counts)}')
+        if setpoint_log:
+            _save_setpoints(setpoint_log, vehicle.setpoint_log)
     return 0
+
+
+def _save_setpoints(path, log):
+    """The stand-in's setpoint log as arrays: t (K,) receipt [s, monotonic], p, v, a (K, 3) ENU,
+    seq (K,) MAVLink packet sequence, time_boot_ms (K,) the sender's stamp."""
+    rows = list(log)
+    vec = lambda k: np.array([r[k] for r in rows], float).reshape(-1, 3)  # noqa: E731
+    np.savez(path, t=np.array([r[0] for r in rows], float), p=vec(1), v=vec(2), a=vec(3),
+             seq=np.array([r[4] for r in rows], int), time_boot_ms=np.array([r[5] for r in rows], int))
 
 
 def main(args=None):
