@@ -8,7 +8,8 @@ from zeppelin_swarm.planning.formations import Formations, Template
 from zeppelin_swarm.planning.world import World, box_vertices
 
 SQUARE = Template('square', np.array([[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]]))
-LINE = Template('line', np.array([[-0.45, 0.0], [-0.15, 0.0], [0.15, 0.0], [0.45, 0.0]]))
+# slots ordered so that no two agents cross in the switch (1, 4 on the left, 2, 3 on the right)
+LINE = Template('line', np.array([[-0.45, 0.0], [0.15, 0.0], [0.45, 0.0], [-0.15, 0.0]]))
 FORMS = Formations([SQUARE, LINE])
 # an open area with a 0.7 m wide corridor for x in [4, 8]: the square (0.6 m + 2 x 0.1 m) cannot
 # pass, the line can
@@ -21,16 +22,21 @@ SPEED = 1.0
 def cruise(cost_of):
     """A leader proposer flying +x at SPEED (zero jerk); cost chosen per agent."""
     def propose(agent_id):
-        def f(t0, start, region):
+        def f(t0, start, region, formation, offsets):
             return Plan(cost_of(agent_id), True, ((2.0, np.zeros(2)),))
         return f
     return propose
 
 
+def ahead(t0, w0, formation):
+    """The swarm heads +x: points 0.5, 1 and 1.5 m ahead of the leader."""
+    return w0[0] + np.outer([0.5, 1.0, 1.5], [1.0, 0.0])
+
+
 def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hold=2):
     settings = CycleSettings(dimension=2, bounds=WORLD.bounds, agent_radius=0.1,
                              sensing_radius=2.0, formation_every=2, dt3=0.5, horizon=1.0,
-                             upgrade_hold=upgrade_hold)
+                             upgrade_hold=upgrade_hold, transition_limits=(2.0, 4.0, 8.0))
     calls = []
 
     def plan_agent(t0, start, goal, region, peers):
@@ -42,9 +48,10 @@ def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hol
     propose = cruise(cost_of)
     planners = {}
     for i in ins:
-        leader = propose(i) if feasible else (lambda t0, s, r: Plan(np.inf, False, ()))
+        leader = propose(i) if feasible else (lambda t0, s, r, f, o: Plan(np.inf, False, ()))
         planners[i] = AgentPlanner(i, i - 1, ins[i], diameter, FORMS, settings, leader,
-                                   plan_agent, (0.0, w0), formation='square')
+                                   plan_agent, (0.0, w0), formation='square',
+                                   lookahead=ahead)
     return planners, calls
 
 
@@ -59,13 +66,15 @@ def on_slots(planners, t0):
     return states
 
 
-def fly(planners, cycles, deliver=None):
+def fly(planners, cycles, deliver=None, trace=None):
     log = []
     for c in range(cycles):
         t0 = 0.25 * c
         refs = run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices,
                          deliver)
         log.append((t0, refs))
+        if trace is not None:
+            trace.append((planners[1].transition, planners[1].leader))
     return log
 
 
@@ -88,7 +97,8 @@ def test_everyone_agrees_on_min_cost_proposal_ties_by_id():
 
 def test_formation_switches_square_line_square_through_corridor():
     planners, calls = make()
-    log = fly(planners, 40)                      # leader from x = 1 to x = 10.75
+    trace = []
+    log = fly(planners, 40, trace=trace)         # leader from x = 1 to x = 10.75
     seq = []
     for c, (t0, refs) in enumerate(log):
         modes = {(r.mode, r.formation) for r in refs.values()}
@@ -107,8 +117,27 @@ def test_formation_switches_square_line_square_through_corridor():
     collapsed = [n for k, n in enumerate(names) if k == 0 or names[k - 1] != n]
     assert collapsed == ['square', 'line', 'square'], seq
     assert any(m == Mode.TRANSITION for _, m, _ in seq)
-    # transitions are planned with the agents' own MPC, aiming at the new slots
-    assert calls
+    # a switch is each agent's own MPC plan: its moving slot, leader + offset, which starts on
+    # the old slot, ends on the new one and keeps (25) between the agents
+    switched = 0
+    for (t0, refs), (trans, leader) in zip(log, trace):
+        if all(r.mode == Mode.TRANSITION for r in refs.values()):
+            times = np.linspace(0.0, 4.0, 81)
+            pos = np.array([trajectory_of(r.start, r.segments).sample(times)[0]
+                            for r in refs.values()])                        # (N, T, D)
+            gaps = np.linalg.norm(pos[:, None] - pos[None], axis=3)
+            gaps[np.arange(4), np.arange(4)] = np.inf
+            assert gaps.min() >= 0.2
+            if trans is not None and trans.start_time == t0:
+                switched += 1
+                lead = trajectory_of(*leader[1:]).sample(times)[0]
+                for i, r in refs.items():
+                    np.testing.assert_allclose(pos[i - 1, 0], lead[0] + trans.old[i - 1],
+                                               atol=1e-9)
+                    end = times >= trans.s.duration
+                    np.testing.assert_allclose(pos[i - 1, end], lead[end] + trans.new[i - 1],
+                                               atol=1e-9)
+    assert switched >= 1
 
 
 def test_no_feasible_proposal_holds():

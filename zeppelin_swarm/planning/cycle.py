@@ -29,10 +29,15 @@ A peer whose payload misses a round is simply left out of that round. With no lo
 ends a cycle with the same common region, the same leader trajectory and the same template.
 
 Modes (``Mode``, equal to ``Reference.msg``'s constants): FORMATION (law (6) on the shifted
-output (20) of the agreed virtual leader), TRANSITION (own MPC plan to the new template's slot;
-becomes FORMATION once within ``settle_tol`` of the slot), INDIVIDUAL (own MPC plan towards the
-agent's slot of the top template, when no template fits), HOLD (no feasible leader or plan:
-come to rest).
+output (20) of the agreed virtual leader), TRANSITION (the MPC switch between templates: the
+agent's own plan is its moving slot ``p_0(t) + Δp_i(t)`` along the agreed leader, where the
+offset moves from the old to the new template by a jerk-limited rest-to-rest primitive
+``Δp_i(t) = Δp_i^old + s(t) (Δp_i^new - Δp_i^old)``, one ``s(t)`` shared by all agents so every
+agent computes the same synchronised schedule without messages; constraint (25) is checked on
+these plans before a switch starts; becomes FORMATION when ``s`` reaches 1; also the own-MPC
+flight from INDIVIDUAL back to a slot, until within ``settle_tol``), INDIVIDUAL (own MPC plan
+towards the agent's slot of the top template, when no template fits), HOLD (no feasible leader
+or plan: come to rest).
 """
 import enum
 import time
@@ -43,11 +48,12 @@ import numpy as np
 
 from .formations import Formations, choose, slot_positions
 from .intersection import Intersector, Polytope
-from .iris import SeedInObstacle, iris_region
-from .primitives import JerkTrajectory
+from .iris import SeedInObstacle, hull_distance, iris_region
+from .primitives import JerkTrajectory, PrimitiveGenerator
 
 __all__ = ['Mode', 'Segment', 'HyperplanesData', 'ProposalData', 'VoteData', 'PlanData',
-           'ReferenceData', 'Plan', 'CycleSettings', 'AgentPlanner', 'trajectory_of', 'run_cycle']
+           'ReferenceData', 'Plan', 'CycleSettings', 'Transition', 'AgentPlanner',
+           'trajectory_of', 'sum_of', 'run_cycle']
 
 
 class Mode(enum.IntEnum):
@@ -156,6 +162,11 @@ class CycleSettings:
     upgrade_hold : int
         Consecutive formation votes a higher-priority template must fit before it replaces the
         current one (see :func:`~zeppelin_swarm.planning.formations.choose`).
+    transition_limits : (float, float, float)
+        Per-axis v, a, j (m/s, m/s^2, m/s^3) of the slot offsets' motion in a template switch;
+        with the leader's limits they must stay inside the vehicles' (Assumption 4).
+    separation_margin : float
+        Constraint (25) of a switch: slots stay ``2 agent_radius + separation_margin`` apart (m).
     """
     dimension: int
     bounds: tuple
@@ -167,6 +178,8 @@ class CycleSettings:
     settle_tol: float = 0.05
     settle_speed: float = 0.2
     upgrade_hold: int = 2
+    transition_limits: tuple = (0.5, 0.5, 0.3)
+    separation_margin: float = 0.02
 
 
 def _segments(pieces):
@@ -188,6 +201,66 @@ def _state_at(start_time, start, segments, t):
     return np.vstack([x[0] for x in trajectory_of(start, segments).sample([t - start_time])])
 
 
+def sum_of(t0, parts):
+    """The sum of piecewise-constant-jerk trajectories from ``t0`` on, again one.
+
+    Parameters
+    ----------
+    t0 : float
+        Start of the sum (s); every part must start at or before it.
+    parts : sequence of ``(start_time, JerkTrajectory)``
+
+    Returns
+    -------
+    start : ndarray (4, D)
+        p, v, a, j of the sum at t0.
+    segments : tuple of Segment
+        Pieces on the merged breakpoints (zero jerk after the last one).
+    """
+    knots = [0.0]
+    for t_start, traj in parts:
+        knots += list(np.cumsum(traj.durations) + t_start - t0)
+    knots = np.unique(np.clip(knots, 0.0, None))
+    knots = knots[np.concatenate([[True], np.diff(knots) > 1e-9])]
+    mids = (knots[:-1] + knots[1:]) / 2
+    start = sum(np.vstack([x[0] for x in traj.sample([t0 - t_start])]) for t_start, traj in parts)
+    jerks = sum(traj.sample(mids + t0 - t_start)[3] for t_start, traj in parts)
+    return start, tuple(Segment(float(d), j) for d, j in zip(np.diff(knots), np.atleast_2d(jerks)))
+
+
+@dataclass(frozen=True)
+class Transition:
+    """A template switch: slot offsets ``old + s(t - start_time) (new - old)``.
+
+    ``s`` (a 1-D :class:`JerkTrajectory` from 0 to 1, rest to rest) is the same for every agent,
+    so the offsets of all slots move on straight lines, synchronised, and stay in the convex
+    hull of the two footprints.
+    """
+    start_time: float
+    source: str
+    target: str
+    old: np.ndarray              # (N, D)
+    new: np.ndarray              # (N, D)
+    s: JerkTrajectory
+
+    @property
+    def end_time(self):
+        return self.start_time + self.s.duration
+
+    def offsets(self, times):
+        """Slot offsets ``(T, N, D)`` at absolute ``times`` (T,)."""
+        local = np.minimum(np.asarray(times, float) - self.start_time, self.s.duration)
+        sv = self.s.sample(local)[0][:, 0]
+        return self.old[None] + sv[:, None, None] * (self.new - self.old)[None]
+
+    def offset_trajectory(self, slot):
+        """The offset of ``slot`` as a :class:`JerkTrajectory` from ``start_time``."""
+        delta = self.new[slot] - self.old[slot]
+        start = np.zeros((3, len(delta)))
+        start[0] = self.old[slot]
+        return JerkTrajectory(start, self.s.durations, self.s.jerks[:, :1] * delta[None])
+
+
 class AgentPlanner:
     """The Section 4.4 cycle for one agent (see the module docstring for the protocol).
 
@@ -202,50 +275,54 @@ class AgentPlanner:
         d, the rounds per phase (graph diameter; >= 1).
     formations : Formations
     settings : CycleSettings
-    propose_leader : callable ``(t0, start (4, D), region: Polytope) -> Plan``
-        The PSO leader planner (step 3).
+    propose_leader : callable ``(t0, start (4, D), region: Polytope, formation, offsets) -> Plan``
+        The PSO leader planner (step 3). ``formation`` is the template the swarm flies or
+        switches to (None: individual), ``offsets(times (T,)) -> (T, K, D)`` the slot offsets
+        around the leader at absolute times (a transition's moving offsets; ``times = inf``
+        gives the final ones): the leader must keep them inside ``region``.
     plan_agent : callable ``(t0, start (3, D), goal (3, D), region: Polytope | None,
         peer_plans: dict[int, PlanData]) -> Plan``
-        The agent's own MPC (transition and individual modes).
+        The agent's own MPC (individual mode and the way back to a slot).
     leader_start : (float, array_like (4, D))
         Time and state w of the virtual leader before the first cycle (at rest: no segments).
     formation : str or None
-        The template flown at the start (None: individual).
-    lookahead : callable ``(t0, w0 (4, D)) -> points (k, D)``, optional
-        Where the swarm intends to go next (e.g. steepest descent of the navigation function
-        from the leader). The own region is seeded at the leader; when it does not hold every
-        look-ahead point, IRIS is also seeded at each of them and the region that holds the
-        leader and the longest leading run of points is kept, so a region can reach into a
-        corridor the leader is about to enter. Default: the leader only.
-
-    Notes
-    -----
-    A proposal that is infeasible but carries segments is a fallback (the proposer's stop at
-    the limits from w(t0)): when no feasible proposal is agreed, the swarm adopts it and keeps
-    its formation rather than holding, so the leader's trajectory stays continuous. Only an
-    agreed proposal without segments makes the agents HOLD.
+        The template flown at the start (None: individual); the agents start on its slots.
+    lookahead : callable ``(t0, w0 (4, D), formation) -> points (k, D)``, optional
+        Where the swarm intends to go next (e.g. descent of the template's navigation
+        function from the leader). The own IRIS region, seeded at the leader, is required to
+        hold the flown footprint around it and the longest leading run of these points whose
+        hull keeps ``agent_radius`` from every seen obstacle, so the region reaches ahead along
+        the path (into a corridor) and always holds the formation.
+    reachable : callable ``(formation, points (n, D)) -> bool (n,)``, optional
+        Whether the template can still travel from a point to the current target (e.g. its
+        navigation function is finite there); a template that cannot does not fit (step 5), so
+        the swarm switches before a passage too narrow for it, not in front of it.
     """
 
     def __init__(self, agent_id, slot, in_neighbors, diameter, formations, settings,
                  propose_leader: Callable, plan_agent: Callable, leader_start,
-                 formation: Optional[str] = None, lookahead: Optional[Callable] = None):
+                 formation: Optional[str] = None, lookahead: Optional[Callable] = None,
+                 reachable: Optional[Callable] = None):
         self.agent_id, self.slot = int(agent_id), int(slot)
         self.in_neighbors = frozenset(int(j) for j in in_neighbors)
         self.d = max(1, int(diameter))
         self.formations: Formations = formations
         self.settings: CycleSettings = settings
         self._propose, self._plan_agent = propose_leader, plan_agent
-        self._lookahead = lookahead
+        self._lookahead, self._reachable = lookahead, reachable
         t, w = leader_start
         w = np.zeros((4, settings.dimension)) + np.asarray(w, float).reshape(4, -1)
         self._leader = (float(t), w, ())
         if formation is not None:
             formations.index(formation)          # KeyError names an unknown template
         self.formation = formation
-        self.mode = Mode.TRANSITION if formation is not None else Mode.INDIVIDUAL
+        self.mode = Mode.FORMATION if formation is not None else Mode.INDIVIDUAL
+        self.transition: Optional[Transition] = None
+        self._s_gen = PrimitiveGenerator(1, 1.0, 1.0, 1.0)
         self._streak = [0] * len(formations)
         self.peer_plans = {}
         self.rejected = 0
+        self.postponed = 0           # switches put off: (25) or the region not met by the plans
         self.fallback = False
         self.cycle = None
         self.reference: Optional[ReferenceData] = None
@@ -286,13 +363,15 @@ class AgentPlanner:
         tic = time.perf_counter()
         self.cycle, self.t0, self._round = int(cycle), float(t0), 0
         self.own = np.asarray(own_pva, float).reshape(3, s.dimension)
-        self._obstacles = list(obstacles)
+        self._obstacles = [np.asarray(V, float).reshape(-1, s.dimension) for V in obstacles]
         self._heard = set()
         self.w0 = _state_at(*self._leader, t0)
+        if self.transition is not None and t0 >= self.transition.end_time:
+            self.formation, self.mode, self.transition = self.transition.target, Mode.FORMATION, None
         self._own_region = None
         # The region is seeded at the virtual leader (the swarm's reference point, known alike
-        # to all, so the regions overlap), then along the look-ahead, or at the agent itself
-        # when the leader is blocked.
+        # to all, so the regions overlap) and holds the footprint and the path ahead; at the
+        # agent itself when the leader is blocked.
         self.region = self._seeded_region(self.w0, self.own[0])
         if self.region is not None:
             self._intersector = Intersector(self.region.A, self.region.b)
@@ -305,47 +384,57 @@ class AgentPlanner:
         normals, offsets = self._intersector.outgoing()
         return HyperplanesData(self.agent_id, self.cycle, 0, normals, offsets)
 
-    def _iris(self, seed):
+    def offsets_at(self, times):
+        """Slot offsets ``(T, K, D)`` around the leader at absolute ``times`` (T,): the moving
+        offsets of a transition, the template's, or the leader point alone (individual)."""
+        times = np.atleast_1d(np.asarray(times, float))
+        if self.transition is not None:
+            return self.transition.offsets(times)
+        off = (np.asarray(self.formations[self.formation].offsets, float)
+               if self.formation is not None else np.zeros((1, self.settings.dimension)))
+        return np.broadcast_to(off, (len(times),) + off.shape)
+
+    @property
+    def heading(self):
+        """The template the swarm flies or switches to (None: individual)."""
+        return self.transition.target if self.transition is not None else self.formation
+
+    def _footprint(self):
+        """Every slot offset the flown formation may take this cycle, ``(K, D)``."""
+        if self.transition is not None:
+            return np.vstack([self.transition.old, self.transition.new])
+        return self.offsets_at([self.t0])[0]
+
+    def _iris(self, seed, required=None):
         s = self.settings
         try:
             return iris_region(seed, self._obstacles, s.bounds, sensing_radius=s.sensing_radius,
-                               sensing_centre=self.own[0])
+                               sensing_centre=self.own[0], required=required,
+                               margin=s.agent_radius)
         except SeedInObstacle:
             return None
 
     def _seeded_region(self, w0, own_p):
-        """The own region: IRIS at the leader; if the first look-ahead point is not in it, the
-        region (own or seeded at a look-ahead point) that holds some template's slots around the
-        leader: the highest-priority template first, then the longest leading run of look-ahead
-        points; when the leader is blocked (at rest), a region that reaches ahead at all comes
-        first (how the swarm enters a corridor only a lower-priority template fits). Ties: the
-        earlier seed."""
+        """The own region: IRIS at the leader, required to hold the footprint around it and the
+        longest leading run of look-ahead points whose hull is clear of the seen obstacles by
+        the agent radius (the footprint alone, or only the seed, when even that is not)."""
         r = self.settings.agent_radius
-        region = self._iris(w0[0])
-        if region is None:
-            return self._iris(own_p)
-        if self._lookahead is None:
-            return region
-        ahead = np.atleast_2d(np.asarray(self._lookahead(self.t0, w0), float))
-        if not len(ahead) or region.contains(ahead[:1], r)[0]:
-            return region
-        blocked = np.linalg.norm(w0[1]) < 0.05
-        best, score = region, None
-        for other in [region] + [self._iris(seed) for seed in ahead]:
-            if other is None:
-                continue
-            fits = self.formations.fits_all(other.polytope, w0[0], r)
-            if not any(fits):
-                continue
-            inside = other.contains(ahead, r)
-            run = len(inside) if inside.all() else int(np.argmin(inside))
-            rank = -fits.index(True)
-            # never trade the template for reach while the leader moves; once it is blocked
-            # (at rest in front of a passage), reaching ahead comes first
-            key = (run > 0, rank, run) if blocked else (rank, run)
-            if score is None or key > score:
-                best, score = other, key
-        return best
+        seen = [V for V in self._obstacles
+                if hull_distance(V, self.own[:1]) < self.settings.sensing_radius]
+        foot = w0[0] + self._footprint()
+        ahead = np.zeros((0, self.settings.dimension))
+        if self._lookahead is not None:
+            ahead = np.atleast_2d(np.asarray(self._lookahead(self.t0, w0, self.heading), float))
+        required = None
+        for k in range(len(ahead), -1, -1):
+            pts = np.vstack([foot, ahead[:k]])
+            if all(hull_distance(V, pts) >= r for V in seen):
+                required = pts
+                break
+        region = self._iris(w0[0], required)
+        if region is None and required is not None:
+            region = self._iris(w0[0])
+        return region if region is not None else self._iris(own_p)
 
     def receive(self, round_, sender, payload):
         """Take an in-neighbour's payload of round ``round_``; False (and counted) if refused."""
@@ -403,7 +492,7 @@ class AgentPlanner:
         self.common = self._intersector.polytope
         plan = Plan(np.inf, False, ())
         if self.region is not None and not self.common.is_empty():
-            plan = self._propose(self.t0, self.w0, self.common)
+            plan = self._propose(self.t0, self.w0, self.common, self.heading, self.offsets_at)
         self._best = ProposalData(self.agent_id, self.cycle, self.d, float(plan.cost),
                                   bool(plan.feasible), self.w0, _segments(plan.segments))
         self.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
@@ -415,35 +504,46 @@ class AgentPlanner:
         return self._leader
 
     def _vote_own(self):
-        """Step 5: which templates fit the common region around the leader at t0 + dt3."""
+        """Step 5: which templates fit the common region around the leader at t0 + dt3 (every
+        row (a, b): ``max_k a . (p + Δp_k) + r |a| <= b``) and can reach the target from there."""
         leader = self._leader_after_agreement()
         p3 = _state_at(*leader, self.t0 + self.settings.dt3)[0]
-        self._fits = self.formations.fits_all(self.common, p3, self.settings.agent_radius)
+        fits = self.formations.fits_all(self.common, p3, self.settings.agent_radius)
+        if self._reachable is not None:
+            fits = tuple(ok and bool(self._reachable(name, p3[None])[0])
+                         for ok, name in zip(fits, self.formations.names))
+        self._fits = fits
 
     def _decide(self):
         s, tic = self.settings, time.perf_counter()
         feasible = (self._best.feasible or bool(self._best.segments)) and self.region is not None
         self.fallback = feasible and not self._best.feasible
         self._leader = self._leader_after_agreement()
+        target = self.formation
         if self._fits is not None:
             self._streak = [n + 1 if ok else 0 for n, ok in zip(self._streak, self._fits)]
-            target = choose(self.formations, self.formation, self._fits, self._streak,
-                            s.upgrade_hold)
-        else:
-            target = self.formation
-        if target is None:
+            if self.transition is None:              # a switch runs to its end
+                target = choose(self.formations, self.formation, self._fits, self._streak,
+                                s.upgrade_hold)
+        if self.transition is not None:
+            mode = Mode.TRANSITION
+        elif target is None:
             mode = Mode.INDIVIDUAL
-        elif target != self.formation or self.mode == Mode.INDIVIDUAL:
-            mode = Mode.TRANSITION
-        elif self.mode == Mode.FORMATION or self._settled(target):
-            mode = Mode.FORMATION
+        elif self.formation is None or self.mode == Mode.INDIVIDUAL or (
+                self.mode == Mode.TRANSITION and not self._settled(target)):
+            mode = Mode.TRANSITION                   # back to a slot by the own MPC
+        elif target != self.formation:
+            mode = self._start_switch(target)
+            target = self.formation        # flown until the switch (if started) ends
         else:
-            mode = Mode.TRANSITION
+            mode = Mode.FORMATION
         self.formation = target
         if not feasible:
             mode = Mode.HOLD
         self.plan = None
-        if mode in (Mode.TRANSITION, Mode.INDIVIDUAL):
+        if mode == Mode.TRANSITION and self.transition is not None:
+            self._plan_switch()
+        elif mode in (Mode.TRANSITION, Mode.INDIVIDUAL):
             mode = self._plan_own(mode)
         self.mode = mode
         self.reference = self._reference(mode)
@@ -452,6 +552,46 @@ class AgentPlanner:
     def _offset(self, name):
         return np.asarray(self.formations[name].offsets, float)[self.slot]
 
+    def _start_switch(self, target):
+        """Start the switch to ``target`` if its plans keep (25) and, along the agreed leader,
+        the common region; else keep the current template while it still fits (postponed)."""
+        s = self.settings
+        old = np.asarray(self.formations[self.formation].offsets, float)
+        new = np.asarray(self.formations[target].offsets, float)
+        span = max(float(np.abs(new - old).max()), 1e-9)
+        self._s_gen.__init__(1, *(lim / span for lim in s.transition_limits))
+        rest = np.zeros((3, 1))
+        end = rest.copy()
+        end[0] = 1.0
+        trans = Transition(self.t0, self.formation, target, old, new, self._s_gen.plan(rest, end))
+        # (25): pairwise distances of the moving slots (the leader is common to all)
+        u = np.linspace(0.0, 1.0, 41)
+        offs = old[None] + u[:, None, None] * (new - old)[None]
+        gaps = np.linalg.norm(offs[:, :, None] - offs[:, None], axis=3)
+        gaps[:, np.arange(len(old)), np.arange(len(old))] = np.inf
+        safe = gaps.min() >= 2 * s.agent_radius + s.separation_margin
+        # the slots along the agreed leader stay in the common region over the horizon
+        times = self.t0 + np.linspace(0.0, s.horizon, 21)
+        lead = trajectory_of(self._leader[1], self._leader[2]).sample(times - self._leader[0])[0]
+        slots = lead[:, None, :] + trans.offsets(times)
+        inside = self.common.contains(slots.reshape(-1, s.dimension), s.agent_radius).all()
+        current_fits = self._fits is not None and self._fits[self.formations.index(self.formation)]
+        if not safe or (not inside and current_fits):
+            self.postponed += 1
+            return Mode.FORMATION
+        self.transition = trans
+        return Mode.TRANSITION
+
+    def _plan_switch(self):
+        """The own plan of a switch: the moving slot, leader + offset, from t0 (the slot state,
+        so the follower's reference is continuous)."""
+        t_l, w_l, segs = self._leader
+        start, segments = sum_of(self.t0, [(t_l, trajectory_of(w_l, segs)),
+                                           (self.transition.start_time,
+                                            self.transition.offset_trajectory(self.slot))])
+        self.plan = PlanData(self.agent_id, self.cycle, self.t0, start[:3].copy(), segments)
+        self._switch_start = start
+
     def _settled(self, name):
         w = self.w0
         slot = slot_positions(self._offset(name)[None, :], w[0])[0]
@@ -459,7 +599,7 @@ class AgentPlanner:
                 and np.linalg.norm(self.own[1] - w[1]) <= self.settings.settle_speed)
 
     def _plan_own(self, mode):
-        """Own MPC to the slot at t0 + horizon (transition: the new template; individual: the
+        """Own MPC to the slot at t0 + horizon (back to a template: that one; individual: the
         top-priority one), inside the common region when the agent is in it, else its own."""
         name = self.formation if mode == Mode.TRANSITION else self.formations.names[0]
         w = _state_at(*self._leader, self.t0 + self.settings.horizon)
@@ -499,8 +639,11 @@ class AgentPlanner:
             return ReferenceData(self.agent_id, self.cycle, mode, self.formation or '', zero,
                                  self.t0, start, ())
         segs = self.plan.segments
-        start = np.vstack([self.own, segs[0].jerk if segs else zero])
-        return ReferenceData(self.agent_id, self.cycle, mode, self.formation or '', zero,
+        if mode == Mode.TRANSITION and self.transition is not None:
+            start = self._switch_start
+        else:
+            start = np.vstack([self.plan.start, segs[0].jerk if segs else zero])
+        return ReferenceData(self.agent_id, self.cycle, mode, self.heading or '', zero,
                              self.t0, start, segs)
 
     @property

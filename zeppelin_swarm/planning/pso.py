@@ -5,9 +5,10 @@ state by a ruckig primitive (:mod:`.primitives`), so the limits (23) hold by con
 cost (21) is the cost-to-go (the navigation function of Algorithm 1, or any callable) at the
 samples and at the end of the primitive, plus jerk (smoothness) and duration (time) terms.
 Constraints are penalties large enough that any feasible particle beats every infeasible one:
-samples at least ``agent_radius`` clear of every obstacle (24) and inside the area; samples and
+samples at least ``agent_radius`` clear of every obstacle (24) (implied by the region when one
+is given: IRIS regions are obstacle-free) and inside the area; samples and
 the terminal stop point (see :meth:`PSOPlanner.stop_points`) inside the common convex region
-``A x <= b``, with the slots of some formation template when footprints are given; and at
+``A x <= b``, with a formation's slots around each sample when given (the leader); and at
 least ``separation`` from every peer's planned positions at the same times (25).
 """
 from dataclasses import dataclass
@@ -75,15 +76,13 @@ class PSOPlanner:
     w_end, w_path, w_jerk, w_time : float
         Weights of cost-to-go at the end, mean cost-to-go over the samples, integral of |j|^2
         and primitive duration.
-    w_shape : float
-        Weight of the mean footprint rank (see ``footprints`` of :meth:`plan`).
     inertia, c_own, c_swarm : float
         PSO coefficients.
     """
 
     def __init__(self, generator, world, rng, particles=20, iterations=20, horizon=2.0,
                  samples=20, agent_radius=0.1, separation=None, w_end=1.0, w_path=1.0,
-                 w_jerk=0.01, w_time=0.01, w_shape=1.0, inertia=0.6, c_own=1.5, c_swarm=1.5):
+                 w_jerk=0.01, w_time=0.01, inertia=0.6, c_own=1.5, c_swarm=1.5):
         if not isinstance(rng, np.random.Generator):
             raise TypeError('rng must be a numpy.random.Generator')
         self.gen, self.world, self.rng = generator, world, rng
@@ -93,7 +92,6 @@ class PSOPlanner:
         self.agent_radius = float(agent_radius)
         self.separation = 2 * self.agent_radius if separation is None else float(separation)
         self.w = (w_end, w_path, w_jerk, w_time)
-        self.w_shape = float(w_shape)
         self.inertia, self.c_own, self.c_swarm = inertia, c_own, c_swarm
         self.dim = generator.dimension
         self._warm = None           # last best terminal (p_f, v_f), for warm starting
@@ -125,15 +123,14 @@ class PSOPlanner:
         dist = np.where(s <= a * a / j, s * np.sqrt(s / j), s * (s / a + a / j) / 2)
         return p + np.sign(v) * dist
 
-    def evaluate(self, start, x, progress, region=None, peers=(), footprints=None,
-                 track=None):
+    def evaluate(self, start, x, progress, region=None, peers=(), slots=None, track=None):
         """Cost (21) and constraint violation of decision vectors ``x`` (P, 2 D).
 
         Parameters
         ----------
         start, x, progress, region, peers
             See :meth:`plan`.
-        footprints, track : optional
+        slots, track : optional
             See :meth:`plan`.
 
         Returns
@@ -152,26 +149,22 @@ class PSOPlanner:
         togo = progress(flat).reshape(n, -1)
         togo_end = progress(end_pos)
         r = self.agent_radius
-        viol = np.clip(r - self.world.clearance(flat), 0.0, None).reshape(n, -1).sum(axis=1)
+        # inside a region (obstacle-free by construction, IRIS) the clearance (24) holds with
+        # the margin; without one it is checked against the map
+        viol = np.zeros(n) if region is not None else np.clip(
+            r - self.world.clearance(flat), 0.0, None).reshape(n, -1).sum(axis=1)
         viol += np.clip(np.maximum(self.world.lo + r - flat, flat - self.world.hi + r), 0.0,
                         None).sum(axis=1).reshape(n, -1).sum(axis=1)
-        checked = np.concatenate([pos, stop[:, None]], axis=1)                # (P, T+1, D)
-        shape = np.zeros(n)
         if region is not None:
             A, b = region
             b_in = b - r * np.linalg.norm(A, axis=1)
-            shapes = [np.zeros((1, self.dim))] if footprints is None else footprints
-            per = []                                   # (P, T+1) violation per footprint
-            for off in shapes:
-                pts = checked[:, :, None, :] + np.asarray(off, float)[None, None]
-                excess = np.clip(pts @ A.T - b_in, 0.0, None).max(axis=3)     # (P, T+1, K)
-                per.append(excess.sum(axis=2))
-            per = np.array(per)                                               # (F, P, T+1)
-            viol += per.min(axis=0).sum(axis=1)
-            # rank of the first footprint that fits at each sample (0: the preferred one)
-            fits = per <= 0
-            first = np.where(fits.any(axis=0), fits.argmax(axis=0), len(shapes))
-            shape = first.mean(axis=1)
+            if slots is None:                          # the point itself
+                along, at_stop = np.zeros((1, 1, self.dim)), np.zeros((1, self.dim))
+            else:
+                along, at_stop = (np.asarray(x_, float) for x_ in slots)
+            for pts in (pos[:, :, None, :] + along[None], stop[:, None, :] + at_stop[None]):
+                excess = np.clip(pts @ A.T - b_in, 0.0, None).max(axis=-1)
+                viol += excess.reshape(n, -1).sum(axis=1)
         for peer in peers:
             gap = np.linalg.norm(pos - np.asarray(peer)[None], axis=2)
             viol += np.clip(self.separation - gap, 0.0, None).sum(axis=1)
@@ -183,15 +176,13 @@ class PSOPlanner:
         togo_end = np.where(np.isfinite(togo_end), togo_end, big)
         w_end, w_path, w_jerk, w_time = self.w
         cost = (w_end * togo_end + w_path * togo.mean(axis=1)
-                + w_jerk * (jerk ** 2 * dur).sum(axis=(1, 2)) + w_time * ends
-                + self.w_shape * shape)
+                + w_jerk * (jerk ** 2 * dur).sum(axis=(1, 2)) + w_time * ends)
         viol = viol + unreachable
         self.evaluations += n
         return cost + INFEASIBLE * (viol > 0) + 10.0 * viol, viol
 
     # -- search ------------------------------------------------------------------------------
-    def plan(self, start, progress, region=None, peers=(), warm=True, footprints=None,
-             track=None):
+    def plan(self, start, progress, region=None, peers=(), warm=True, slots=None, track=None):
         """Best terminal boundary state from ``start`` by PSO.
 
         Parameters
@@ -207,12 +198,11 @@ class PSOPlanner:
             Peers' planned positions at ``t0 + self.times`` (constraint (25)).
         warm : bool
             Seed one particle with the last best terminal state.
-        footprints : sequence of array_like (K, D), optional
-            Formation templates (slot offsets) in priority order: at every sample (and at the
-            stop point) some template's slots, widened by ``agent_radius``, must lie in
-            ``region``; samples where only a lower-priority one fits add ``w_shape`` times its
-            rank to the cost, so the leader keeps to paths the preferred template can fly
-            where such paths exist. Default: the point itself.
+        slots : (ndarray (T, K, D), ndarray (L, D)), optional
+            Slot offsets of the formation around the point at each sample time (they may
+            change along the horizon, as in a transition) and around the terminal stop point:
+            every slot, widened by ``agent_radius``, must lie in ``region``. Default: the
+            point itself.
         track : array_like (T, D), optional
             Positions to follow at ``t0 + self.times`` (a transition's moving slot): their
             distance is added to the cost-to-go at every sample.
@@ -232,7 +222,7 @@ class PSOPlanner:
         if warm and self._warm is not None:
             x[1] = np.clip(self._warm, lo, hi)
         vel = (self.rng.random(x.shape) - 0.5) * span * 0.2
-        cost, viol = self.evaluate(start, x, progress, region, peers, footprints, track)
+        cost, viol = self.evaluate(start, x, progress, region, peers, slots, track)
         best_x, best_c, best_v = x.copy(), cost.copy(), viol.copy()
         g = int(np.argmin(best_c))
         for _ in range(self.iterations - 1):
@@ -241,7 +231,7 @@ class PSOPlanner:
                    + self.c_swarm * r2 * (best_x[g] - x))
             vel = np.clip(vel, -0.5 * span, 0.5 * span)
             x = np.clip(x + vel, lo, hi)
-            cost, viol = self.evaluate(start, x, progress, region, peers, footprints, track)
+            cost, viol = self.evaluate(start, x, progress, region, peers, slots, track)
             better = cost < best_c
             best_x[better], best_c[better], best_v[better] = x[better], cost[better], viol[better]
             g = int(np.argmin(best_c))

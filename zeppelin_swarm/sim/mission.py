@@ -20,14 +20,15 @@ from ..core.steppers import ConsensusLaw, Observer, Plant, sigma_p, sigma_r
 from ..errors import ScenarioError
 from ..planning.cycle import AgentPlanner, CycleSettings, Mode, Plan, trajectory_of
 from ..planning.formations import Formations, Template
-from ..planning.navigation import NavigationFunction
+from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
 from ..planning.pso import PSOPlanner, distance_to
 from ..planning.world import Obstacle, World, box_vertices
 
 __all__ = ['MissionScenario', 'load_mission', 'parse_mission', 'MissionSim', 'mission_metrics',
            'run_mission',
-           'AgentPlanning', 'agent_design', 'navigation_function', 'leader_start']
+           'AgentPlanning', 'agent_design', 'navigation_function', 'formation_navigation',
+           'leader_start']
 
 
 @dataclass
@@ -60,6 +61,8 @@ class MissionScenario:
     seed: int
     leader_limits: tuple = None      # (v, a, j) of the virtual leader's PSO
     agent_fraction: float = 0.9
+    tracking_margin: float = 0.05
+    samples: int = 10
     network: dict = field(default_factory=dict)
     duration: float = 60.0
     settle: float = 2.0
@@ -136,7 +139,7 @@ def parse_mission(doc: Section):
     control = doc.section('control', {}).check_keys(optional=('epsilon', 'mu', 'rate_hz'))
     planner = doc.section('planner', {}).check_keys(optional=(
         'rate_hz', 'formation_rate_hz', 'horizon_s', 'dt3_s', 'particles', 'iterations', 'seed',
-        'leader_limits', 'agent_fraction'))
+        'leader_limits', 'agent_fraction', 'tracking_margin', 'samples'))
     network = doc.section('network', {}).check_keys(optional=('loss', 'delay_s', 'jitter_s',
                                                               'round_s', 'seed'))
     sim = doc.section('sim', {}).check_keys(optional=('duration', 'settle_s'))
@@ -163,6 +166,8 @@ def parse_mission(doc: Section):
         seed=planner.number('seed', 0, lo=0, integer=True),
         leader_limits=_leader_limits(planner, v_max, a_max, j_max),
         agent_fraction=planner.number('agent_fraction', 0.9, lo=0, lo_open=True, hi=1),
+        tracking_margin=planner.number('tracking_margin', 0.05, lo=0),
+        samples=planner.number('samples', 10, lo=2, integer=True),
         network=dict(loss=network.number('loss', 0.0, lo=0, hi=1),
                      delay_s=network.number('delay_s', 0.0, lo=0),
                      jitter_s=network.number('jitter_s', 0.0, lo=0),
@@ -284,63 +289,77 @@ class AgentPlanning:
     sc : MissionScenario
     agent_id : int
         1..N.
-    nf : NavigationFunction, optional
-        The navigation function of Algorithm 1 (the leader PSO's cost); built from the scenario
-        (aimed at the first target) when not given.
+    nf : FormationNavigation, optional
+        Algorithm 1 for the agent and every template (the leader PSO's cost is the flown
+        template's; ``nf.set_target`` aims them all); built from the scenario (aimed at the
+        first target) when not given.
     """
 
     def __init__(self, sc, agent_id, nf=None):
         D = sc.dimension
         self.id, self.sc = int(agent_id), sc
         k = sc.ids.index(self.id)
-        self.nf = nf if nf is not None else navigation_function(sc)
+        self.nf = nf if nf is not None else formation_navigation(sc)
         g = sc.graph
         self.in_neighbors = [j for j in g.in_neighbors(self.id) if j != 0]
         rng = np.random.default_rng([sc.seed, self.id])
+        # 10 samples over the 2 s horizon: 0.12 m apart at the leader's 0.6 m/s, inside a
+        # convex region the path between two samples leaves their chord by < 1 cm
         common = dict(particles=sc.particles, iterations=sc.iterations, horizon=sc.horizon,
-                      agent_radius=sc.agent_radius)
+                      samples=sc.samples, agent_radius=sc.agent_radius)
         # Assumption 4: the leader's demand strictly inside the followers' limits
         self.leader_gen = PrimitiveGenerator(D, *sc.leader_limits)
-        self.leader_pso = PSOPlanner(self.leader_gen, sc.world, rng, **common)
+        # the slots keep the agent radius plus the followers' tracking error from the faces
+        self.leader_pso = PSOPlanner(self.leader_gen, sc.world, rng,
+                                     **dict(common, agent_radius=sc.agent_radius
+                                            + sc.tracking_margin))
         k_own = sc.agent_fraction
-        self.own_pso = PSOPlanner(PrimitiveGenerator(D, k_own * sc.v_max, k_own * sc.a_max,
-                                                     k_own * sc.j_max), sc.world, rng, **common)
-        self.footprints = [t.offsets for t in sc.formations.templates]
+        own = (k_own * sc.v_max, k_own * sc.a_max, k_own * sc.j_max)
+        self.own_pso = PSOPlanner(PrimitiveGenerator(D, *own), sc.world, rng, **common)
+        # a switch moves the slot offsets with what the leader leaves of the own limits
+        transition = tuple(o - l for o, l in zip(own, sc.leader_limits))
         settings = CycleSettings(dimension=D, bounds=sc.world.bounds,
                                  agent_radius=sc.agent_radius, sensing_radius=sc.sensing_radius,
                                  formation_every=int(round(sc.planner_rate / sc.formation_rate)),
-                                 dt3=sc.dt3, horizon=sc.horizon)
+                                 dt3=sc.dt3, horizon=sc.horizon, transition_limits=transition)
         w0 = np.zeros((4, D))
         w0[0] = leader_start(sc)
         self.planner = AgentPlanner(self.id, k, self.in_neighbors, int(g.follower_diameter),
                                     sc.formations, settings, self.propose_leader,
                                     self.plan_agent, (0.0, w0), formation=sc.formation,
-                                    lookahead=self.lookahead)
+                                    lookahead=self.lookahead, reachable=self.nf.reachable)
 
     # planner callables (cycle.AgentPlanner) ------------------------------------------------
-    def propose_leader(self, t0, start, region):
-        """Step 3: PSO for the virtual leader inside the common region, some template's slots
-        in it at every sample; when nothing is feasible, the stop at the leader's limits."""
-        res = self.leader_pso.plan(start[:3], self.nf.value, region=(region.A, region.b),
-                                   footprints=self.footprints)
+    def propose_leader(self, t0, start, region, formation, offsets):
+        """Step 3: PSO for the virtual leader inside the common region with the formation's
+        slots (moving in a switch) around every sample, on the template's navigation function;
+        when nothing is feasible, the stop at the leader's limits."""
+        pso = self.leader_pso
+        along = offsets(t0 + pso.times)
+        at_stop = np.vstack([along[-1], offsets([np.inf])[0]])
+        res = pso.plan(start[:3], self.nf[formation].value, region=(region.A, region.b),
+                       slots=(along, at_stop))
         if res.feasible:
             return Plan(res.cost, True, res.trajectory.segments)
         return Plan(res.cost, False, self.leader_gen.brake(start[:3]).segments)
 
-    def lookahead(self, t0, w0):
-        """Points 0.5, 1 and 1.5 m down the navigation function from the leader."""
-        nf = self.nf
-        steps = int(np.ceil(1.5 / nf.resolution))
+    def lookahead(self, t0, w0, formation):
+        """Points 0.5, 1 and 1.5 m down the template's navigation function from the leader."""
+        nf = self.nf[formation]
+        steps = int(np.ceil(1.5 / nf.resolution)) + 2
         cells = nf.descend(w0[0], max_steps=steps)
         pts = nf.origin + (cells + 0.5) * nf.resolution
         dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
-        picks = [int(np.searchsorted(dist, x)) for x in (0.5, 1.0, 1.5)]
-        return pts[sorted({min(k, len(pts) - 1) for k in picks})]
+        if dist[-1] < 0.5:
+            return pts[:0]
+        picks = [int(np.searchsorted(dist, x)) for x in (0.5, 1.0, 1.5) if x <= dist[-1]]
+        return pts[sorted(set(picks))]
 
     def plan_agent(self, t0, start, goal, region, peer_plans):
-        """The own MPC of a transition or individual flight: PSO towards ``goal`` following
-        the slot it belongs to along the agreed leader trajectory, clear of the peers' plans
-        (25); when nothing is feasible, the stop at the agent's limits (a HOLD)."""
+        """The own MPC of an individual flight (and the way back to a slot): PSO towards
+        ``goal`` following the slot it belongs to along the agreed leader trajectory, clear of
+        the peers' plans (25); when nothing is feasible, the stop at the agent's limits (a
+        HOLD)."""
         times = t0 + self.own_pso.times
         peers = [trajectory_of(p.start, p.segments).sample(times - p.start_time)[0]
                  for p in peer_plans.values()]
@@ -349,11 +368,19 @@ class AgentPlanning:
         offset = goal[0] - lead.sample([t0 + self.sc.horizon - t_l])[0][0]
         track = lead.sample(times - t_l)[0] + offset
         reg = None if region is None else (region.A, region.b)
-        res = self.own_pso.plan(start, distance_to(goal[0]), region=reg, peers=peers,
+        res = self.own_pso.plan(start, self.nf.point.value, region=reg, peers=peers,
                                 track=track)
         if res.feasible:
             return Plan(res.cost, True, res.trajectory.segments)
         return Plan(res.cost, False, self.own_pso.gen.brake(start).segments)
+
+
+def formation_navigation(sc):
+    """Algorithm 1 for the agent and for every template (its footprint's configuration space),
+    inflated by the agent radius, aimed at targets[0]."""
+    return FormationNavigation(sc.world.rasterise(sc.resolution), sc.resolution, sc.world.lo,
+                               {t.name: t.offsets for t in sc.formations.templates},
+                               sc.targets[0], inflate=sc.agent_radius)
 
 
 def navigation_function(sc):
@@ -432,7 +459,7 @@ class MissionSim:
     def __init__(self, scenario):
         sc = self.sc = scenario
         D, N = sc.dimension, len(sc.ids)
-        self.nf = navigation_function(sc)
+        self.nf = formation_navigation(sc)
         g = sc.graph
         in_nb = {i: [j for j in g.in_neighbors(i) if j != 0] for i in sc.ids}
         d = int(g.follower_diameter)
