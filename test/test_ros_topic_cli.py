@@ -10,7 +10,7 @@ import yaml
 
 pytest.importorskip('cyclonedds')
 
-from zeppelin_swarm.ros import discovery, idl, node_api, topic_cli  # noqa: E402
+from zeppelin_swarm.ros import discovery, idl, msgdefs, node_api, topic_cli  # noqa: E402
 
 DOMAIN = 18
 
@@ -33,8 +33,9 @@ def test_yaml_is_the_message_field_by_field():
 
 
 def test_type_and_qos_choice():
-    assert topic_cli.ros_type_of('std_msgs::msg::dds_::Header_') == 'std_msgs/msg/Header'
-    assert topic_cli.ros_type_of('org::eclipse::cyclonedds::builtin::DCPSPublication') is None
+    for name in ('std_msgs/msg/Header', 'zeppelin_swarm_msgs/msg/AgentState'):
+        assert msgdefs.ros_type_of_dds(idl.dds_type_name(name)) == name
+    assert msgdefs.ros_type_of_dds('org::eclipse::cyclonedds::builtin::DCPSPublication') is None
 
     class W:
         def __init__(self, reliable, tl):

@@ -13,7 +13,7 @@ from ..ros import convert
 from ..ros.base import exit_on_parameter_error
 
 __all__ = ['TYPES', 'declare_scenario', 'declare_agent_id', 'load_design', 'Latest', 'LoopClock',
-           'fail', 'rejected_summary']
+           'FollowerOutput', 'fail', 'rejected_summary']
 
 #: ROS type names of the topics the consensus nodes exchange.
 TYPES = dict(
@@ -136,6 +136,14 @@ class LoopClock:
         self._ticks[self._n % len(self._ticks), 1] = time.monotonic()
         self._n += 1
 
+    def timed(self, step):
+        """``step()`` as a timer callback that records each call as one tick."""
+        def tick():
+            self.tick()
+            step()
+            self.done()
+        return tick
+
     def records(self):
         """(K, 2) [start, end] of the completed ticks, oldest first."""
         n, size = self._n, len(self._ticks)
@@ -162,3 +170,23 @@ class LoopClock:
     def save(self):
         if self.dump_path:
             np.save(self.dump_path, self.records())
+
+
+class FollowerOutput:
+    """What both follower modes (consensus, mission) do at the end of a tick and at exit.
+
+    Needs ``node``, ``params`` (``agent_id``, ``frame_id``), ``cmd_pub``, ``cmd_cls``, ``clock``
+    (a :class:`LoopClock`) and ``holds`` (holds entered so far).
+    """
+
+    def publish_command(self, t, u, mode):
+        """``InputCommand`` u (q,) in ``mode`` (``MODE_TRACK`` / ``MODE_HOLD``) stamped ``t``."""
+        self.cmd_pub.publish(convert.command_msg(
+            self.cmd_cls, convert.header(self.node, t, self.params.frame_id),
+            self.params.agent_id, u, mode))
+
+    def report(self):
+        """The exit diagnostics line (loop timing, holds, rejected messages)."""
+        self.clock.save()
+        self.node.logger.info(f'loop: {self.clock.summary()}; holds entered: {self.holds}; '
+                              + rejected_summary(self.node))

@@ -27,8 +27,8 @@ from ..core.latency import Propagator
 from ..core.lowgain import rest_state
 from ..core.steppers import ConsensusLaw, Observer, hold_command
 from ..ros import convert, node_api
-from .common import (TYPES, Latest, LoopClock, declare_agent_id, declare_scenario, load_design,
-                     rejected_summary)
+from .common import (TYPES, FollowerOutput, Latest, LoopClock, declare_agent_id, declare_scenario,
+                     load_design)
 
 __all__ = ['FollowerParams', 'FollowerNode', 'main']
 
@@ -75,7 +75,7 @@ class FollowerParams:
             frame_id=node.declare('frame_id', 'world', 'frame_id of the headers', kind='str'))
 
 
-class FollowerNode:
+class FollowerNode(FollowerOutput):
     """State and wiring of one follower."""
 
     def __init__(self, node):
@@ -110,7 +110,7 @@ class FollowerNode:
         self.est_cls = node.message_class(TYPES['leader_estimate'])
         self.cmd_pub = node.publisher('command', TYPES['command'], 'default')
         self.est_pub = node.publisher('leader_estimate', TYPES['leader_estimate'], 'default')
-        node.timer(self.dt, self.tick)
+        node.timer(self.dt, self.clock.timed(self._step))
         hears = ', '.join(['leader'] * (self.leader is not None)
                           + [self.neighbors[j].topic for j in self.neighbors])
         node.logger.info(f'follower {i} of {prm.scenario}: eps = {d.eps:g}, mu = {des.mu:.4g}, '
@@ -139,11 +139,6 @@ class FollowerNode:
         return etas, w, t_leader
 
     # -- tick ------------------------------------------------------------------------------
-    def tick(self):
-        self.clock.tick()
-        self._step()
-        self.clock.done()
-
     def _step(self):
         now = self.node.now()
         if self.t_eta is None:
@@ -193,15 +188,7 @@ class FollowerNode:
             u, mode = hold_command(self.design, x, s, self.w_rest), self.cmd_cls.MODE_HOLD
         else:
             u, mode = self.law.command(x, s, self.eta), self.cmd_cls.MODE_TRACK
-        self.cmd_pub.publish(convert.command_msg(
-            self.cmd_cls, convert.header(self.node, self.t_eta, self.params.frame_id),
-            self.params.agent_id, u, mode))
-
-    def report(self):
-        """The exit diagnostics line (loop timing, holds, rejected messages)."""
-        self.clock.save()
-        self.node.logger.info(f'loop: {self.clock.summary()}; holds entered: {self.holds}; '
-                              + rejected_summary(self.node))
+        self.publish_command(self.t_eta, u, mode)
 
 
 def main(args=None):

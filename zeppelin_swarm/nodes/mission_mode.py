@@ -23,7 +23,7 @@ from ..core.steppers import ConsensusLaw, Observer, hold_command
 from ..errors import ZeppelinError
 from ..planning.cycle import Mode, trajectory_of
 from ..ros import convert
-from .common import TYPES, Latest, LoopClock, fail, rejected_summary
+from .common import TYPES, FollowerOutput, Latest, LoopClock, fail
 
 __all__ = ['is_mission', 'mission_design', 'MissionFollower', 'REFERENCE']
 
@@ -79,7 +79,7 @@ def mission_design(node, path, agent_id):
     return _View(SimpleNamespace(followers=tuple(specs), N=N), tuple(designs), sc)
 
 
-class MissionFollower:
+class MissionFollower(FollowerOutput):
     """Follower of one agent in a mission: law (6) on (20) against the planner's reference."""
 
     def __init__(self, node, params):
@@ -107,7 +107,7 @@ class MissionFollower:
         self.w_rest, self.holds, self.hold_why = None, 0, None
         self.cmd_cls = node.message_class(TYPES['command'])
         self.cmd_pub = node.publisher('command', TYPES['command'], 'default')
-        node.timer(self.dt, self.tick)
+        node.timer(self.dt, self.clock.timed(self._step))
         node.logger.info(f'follower {prm.agent_id} of {prm.scenario} (mission mode): eps = '
                          f'{d.eps:g}, mu = {sc.mu:g}, {prm.rate_hz:g} Hz, tracks '
                          f'{self.reference.topic}')
@@ -122,11 +122,6 @@ class MissionFollower:
         if ref is not self._ref_seen:
             self._ref_seen, self._traj = ref, trajectory_of(ref.start, ref.segments)
         return self._traj.leader_state(t - ref.start_time), None
-
-    def tick(self):
-        self.clock.tick()
-        self._step()
-        self.clock.done()
 
     def _step(self):
         now = self.node.now()
@@ -163,11 +158,4 @@ class MissionFollower:
                 self.node.logger.info('reference back: tracking')
             u = self.law.command(formation_shift(x, offset), s, self.eta)
             mode = self.cmd_cls.MODE_TRACK
-        self.cmd_pub.publish(convert.command_msg(
-            self.cmd_cls, convert.header(self.node, self.t_eta, self.params.frame_id),
-            self.params.agent_id, u, mode))
-
-    def report(self):
-        self.clock.save()
-        self.node.logger.info(f'loop: {self.clock.summary()}; holds entered: {self.holds}; '
-                              + rejected_summary(self.node))
+        self.publish_command(self.t_eta, u, mode)

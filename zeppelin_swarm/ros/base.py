@@ -8,7 +8,7 @@ from ..errors import ParameterError
 from . import rosargs
 from .params import check_value, kind_of
 
-__all__ = ['Logger', 'OnceMixin', 'NodeBase', 'exit_on_parameter_error']
+__all__ = ['Logger', 'OnceMixin', 'NodeBase', 'exit_on_parameter_error', 'declared']
 
 _LEVELS = {name: i for i, name in enumerate(rosargs.LOG_LEVELS)}
 
@@ -89,6 +89,18 @@ def exit_on_parameter_error(where, exc, logger=None):
     raise SystemExit(2)
 
 
+def declared(node, name, value, kind, description, lo, hi, read_only, source=''):
+    """The value of a parameter being declared on ``node`` (either backend): checked against
+    ``kind`` and ``[lo, hi]`` (exit 2 when bad) and entered in ``node.parameters``."""
+    try:
+        value = check_value(node.fqn, name, value, kind, lo, hi, source)
+    except ParameterError as exc:
+        exit_on_parameter_error(node.fqn, exc)
+    node.parameters[name] = dict(value=value, description=description, lo=lo, hi=hi,
+                                 read_only=read_only, kind=kind)
+    return value
+
+
 class NodeBase(OnceMixin):
     """Name, namespace, parameters and logger from ``--ros-args`` (rcl semantics)."""
 
@@ -138,13 +150,7 @@ class NodeBase(OnceMixin):
                 value, source = ov.value, ov.source
         if isinstance(value, tuple):
             value = list(value)
-        try:
-            value = check_value(self.fqn, name, value, kind, lo, hi, source)
-        except ParameterError as exc:
-            exit_on_parameter_error(self.fqn, exc)
-        self.parameters[name] = dict(value=value, description=description, lo=lo, hi=hi,
-                                     read_only=read_only, kind=kind)
-        return value
+        return declared(self, name, value, kind, description, lo, hi, read_only, source)
 
     def check_overrides(self):
         """Exit 2 when ``-p`` or a node-specific params-file section sets an undeclared name.

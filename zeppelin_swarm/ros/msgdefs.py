@@ -29,7 +29,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = ['PRIMITIVES', 'FieldType', 'Field', 'Constant', 'MsgSpec', 'MsgDefinitionError',
-           'split_type_name', 'find_msg_file', 'load_spec', 'parse_msg', 'dependencies']
+           'split_type_name', 'ros_type_of_dds', 'find_msg_file', 'load_spec', 'parse_msg',
+           'dependencies']
 
 #: ROS 2 primitive type names (rosidl_adapter) → their size in bytes (None for strings).
 PRIMITIVES = {
@@ -122,6 +123,15 @@ class MsgSpec:
     @property
     def name(self):
         return self.type_name.split('/')[-1]
+
+
+def ros_type_of_dds(dds_type):
+    """``'pkg::msg::dds_::Name_'`` → ``'pkg/msg/Name'`` (the inverse of
+    :func:`~zeppelin_swarm.ros.idl.dds_type_name`); None for a DDS type of another form."""
+    parts = dds_type.split('::')
+    if len(parts) == 4 and parts[1:3] == ['msg', 'dds_'] and parts[3].endswith('_'):
+        return f'{parts[0]}/msg/{parts[3][:-1]}'
+    return None
 
 
 def split_type_name(type_name):

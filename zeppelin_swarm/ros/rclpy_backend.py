@@ -20,9 +20,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..errors import ParameterError
 from . import rosargs
-from .base import OnceMixin, exit_on_parameter_error
+from .base import OnceMixin, declared, exit_on_parameter_error
 from .messages import message_class
-from .params import check_value, kind_of
+from .params import kind_of
 from .qos import profile
 
 __all__ = ['RclpyNode', 'spin', 'spin_once']
@@ -114,13 +114,7 @@ class RclpyNode(OnceMixin):
             value = param.value
         except Exception as exc:   # noqa: BLE001 - rclpy's Invalid*/Uninitialized exceptions
             exit_on_parameter_error(self.fqn, ParameterError(f'parameter {name!r}: {exc}'))
-        try:
-            value = check_value(self.fqn, name, value, kind, lo, hi)
-        except ParameterError as exc:
-            exit_on_parameter_error(self.fqn, exc)
-        self.parameters[name] = dict(value=value, description=description, lo=lo, hi=hi,
-                                     read_only=read_only, kind=kind)
-        return value
+        return declared(self, name, value, kind, description, lo, hi, read_only)
 
     def check_overrides(self):
         unknown = sorted({ov.name for ov in self._args.overrides(self.name, self.fqn)

@@ -58,10 +58,10 @@ from mcap.writer import CompressionType, Writer
 
 from ..errors import ParameterError
 from .graph import INFINITE_NS, GraphReader
-from .msgdefs import MsgDefinitionError, find_msg_file, load_spec, split_type_name
+from .msgdefs import MsgDefinitionError, find_msg_file, load_spec, ros_type_of_dds, split_type_name
 from .typehash import type_hash, user_data
 
-__all__ = ['Recorder', 'full_definition', 'ros_type_of_dds', 'record_main']
+__all__ = ['Recorder', 'full_definition', 'record_main']
 
 _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 _TAKE_MAX = 256
@@ -98,14 +98,6 @@ def full_definition(type_name):
                 text += '\n' + _SEPARATOR + f'MSG: {dep}\n' + text_of(dep)
         return text
     return text_of(type_name)
-
-
-def ros_type_of_dds(dds_type):
-    """``'pkg::msg::dds_::Name_'`` → ``'pkg/msg/Name'``, or None for a type of another form."""
-    parts = dds_type.split('::')
-    if len(parts) != 4 or parts[1] != 'msg' or parts[2] != 'dds_' or not parts[3].endswith('_'):
-        return None
-    return f'{parts[0]}/msg/{parts[3][:-1]}'
 
 
 def _known(type_name):

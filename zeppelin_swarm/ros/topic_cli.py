@@ -12,18 +12,12 @@ import os
 import sys
 import time
 
-__all__ = ['main', 'to_yaml', 'ros_type_of', 'choose_qos']
+from .msgdefs import load_spec, ros_type_of_dds
+
+__all__ = ['main', 'to_yaml', 'choose_qos']
 
 _HINT = ('(nothing discovered: on a machine without multicast set '
          'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, as the nodes do)')
-
-
-def ros_type_of(dds_type):
-    """``'pkg::msg::dds_::Name_'`` → ``'pkg/msg/Name'`` (None for other DDS types)."""
-    parts = dds_type.split('::')
-    if len(parts) == 4 and parts[1:3] == ['msg', 'dds_'] and parts[3].endswith('_'):
-        return f'{parts[0]}/msg/{parts[3][:-1]}'
-    return None
 
 
 def choose_qos(writers):
@@ -53,7 +47,6 @@ def _scalar(value):
 
 def to_yaml(msg, type_name, indent=''):
     """``msg`` as the YAML ``ros2 topic echo`` prints (fields in ``.msg`` order)."""
-    from .msgdefs import load_spec
     lines = []
     for f in load_spec(type_name).fields:
         value = getattr(msg, f.name)
@@ -101,7 +94,8 @@ def _ros_topics(eps, own):
     topics = {}
     for ep in eps.values():
         if ep.participant != own and ep.topic.startswith('rt/'):
-            topics.setdefault('/' + ep.topic[3:], set()).add(ros_type_of(ep.type_name) or ep.type_name)
+            topics.setdefault('/' + ep.topic[3:], set()).add(ros_type_of_dds(ep.type_name)
+                                                             or ep.type_name)
     return topics
 
 
@@ -130,7 +124,7 @@ def _subscribe(opts, callback):
             return [e for e in eps.values() if e.kind == 'writer' and e.topic == 'rt' + topic
                     and e.participant != node._ctx.gid]
         found = writers(_discover(node, graph, opts.wait, lambda eps: bool(writers(eps))))
-        type_name = opts.type or next((ros_type_of(w.type_name) for w in found), None)
+        type_name = opts.type or next((ros_type_of_dds(w.type_name) for w in found), None)
         if type_name is None:
             print(f'zeppelin-swarm topic: no publisher of {topic} found within {opts.wait:g} s; '
                   'give --type to wait for one ' + _HINT, file=sys.stderr)
