@@ -546,15 +546,15 @@ class MissionSim:
     # logging and metrics ---------------------------------------------------------------------
     def _log_cycle(self, t, head, lead_p):
         modes = [a.planner.mode for a in self.agents]
+        # the template flown or, in a switch, switched to
         self.log['cycles'].append((t, [int(m) for m in modes],
-                                   [a.planner.formation or '' for a in self.agents]))
+                                   [a.planner.heading or '' for a in self.agents]))
         mode = max(set(modes), key=lambda m: (modes.count(m), -int(m)))
-        entry = [round(t, 3), head.formation or '', Mode(mode).name.lower()]
+        entry = [round(t, 3), head.heading or '', Mode(mode).name.lower()]
         if not self.log['timeline'] or self.log['timeline'][-1][1:] != entry[1:]:
             self.log['timeline'].append(entry)
         region = getattr(head, 'common', None)
-        offsets = (self.sc.formations[head.formation].offsets if head.formation
-                   else np.zeros((len(self.agents), self.sc.dimension)))
+        offsets = head.offsets_at([t])[0]            # the slots (moving in a switch)
         self.log['regions'].append((t, region, np.array([a.x[:self.sc.dimension] for a in self.agents]),
                                     lead_p + offsets))
 
