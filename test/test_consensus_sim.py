@@ -140,3 +140,58 @@ def test_vectorised_matches_per_follower_objects():
         x, s = zip(*[pl.step(xi, si, ui, w) for pl, xi, si, ui in zip(plants, x, s, u)])
         w = obs.E @ w
     assert np.allclose(res.x[-1], np.concatenate(x)) and np.allclose(res.s[-1], np.concatenate(s))
+
+
+def _study(name):
+    if name == 'hetero4x2':             # 4 blocks of 2 followers, not in id order
+        sc = cs.load_scenario(SCENARIOS / 'hetero4.yaml')
+        x0 = np.concatenate([f.x0 for f in sc.followers])
+        s0 = np.concatenate([f.s0 for f in sc.followers])
+        return cs.replicate(sc, [x0, -2 * x0], [s0, s0 + 0.3])
+    if name == 'mixed':                 # a block of 2 identical followers + 2 one-of-a-kind
+        return cs.parse_scenario(_uav_doc(
+            [dict(x0=[-3.0, 0.0]), dict(x0=[1.0, 0.5]), dict(x0=[2.0, 0.0], position_limit=3.0),
+             dict(x0=[0.5, -1.0], rate_limit=2.0)], [[0, 1], [1, 2], [0, 3], [2, 4], [3, 4]],
+            dt=0.001))
+    return cs.load_scenario(SCENARIOS / f'{name}.yaml')
+
+
+@pytest.mark.parametrize('name', ['uav_chain', 'hetero4', 'hetero_disturbance', 'hetero4x2',
+                                  'mixed'])
+def test_fused_simulator_equals_unfused_steps(name):
+    """simulate (followers in dense blocks, the observer network as one linear map, metrics
+    per chunk) gives the trajectories of the unfused stacked steppers to ~1e-12 at every step,
+    through the saturated start, across chunk boundaries; its per-step metrics are those of
+    the reference trajectories."""
+    sc = _study(name)
+    des = cs.design(sc)
+    steps = 2000
+    short = cs.Scenario(**{**sc.__dict__, 'duration': steps * sc.dt, 'record_dt': sc.dt,
+                           'tail': 500 * sc.dt})
+    des = cs.Design(short, des.followers, des.eps, des.mu)
+    res = cs.simulate(des, keep_states=True, chunk=97)
+    x, s, eta, w = cs.reference_run(des, steps)
+    for got, ref in ((res.x, x), (res.s, s)):
+        assert got.shape == ref.shape
+        assert np.abs(got - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
+    obs_err = np.linalg.norm(eta - w[:, None, :], axis=2).max(axis=1)
+    assert np.allclose(res.observer_error, obs_err, rtol=1e-9, atol=1e-12)
+    fd = des.followers
+    xs, qs = cs._offsets([d.n for d in fd]), cs._offsets([d.q for d in fd])
+    sat_any = False
+    for k, (d, f) in enumerate(zip(fd, res.per_follower)):
+        e = x[:, xs[k]] @ d.C.T + w @ sc.Q.T
+        en = np.linalg.norm(e, axis=1)
+        assert np.allclose(res.error[:, k], en, rtol=1e-9, atol=1e-12)
+        assert f['tail_error_max'] == pytest.approx(en[steps - 500:].max(), rel=1e-9)
+        sk = s[:-1, qs[k]]                       # the actuator state at the start of each step
+        psat = (np.abs(sk) > d.p).any(axis=1).mean()
+        assert f['position_saturation_fraction'] == pytest.approx(psat, abs=1.5 / steps)
+        assert f['max_abs_actuator'] == pytest.approx(np.minimum(np.abs(sk), d.p).max(),
+                                                      rel=1e-9)
+        rate = np.diff(s[:, qs[k]], axis=0) / sc.dt          # sigma_r(u) of every step
+        assert f['max_abs_rate'] == pytest.approx(np.abs(rate).max(), rel=1e-6)
+        assert np.allclose(res.rate[1:, qs[k]], rate, atol=1e-6)
+        sat_any |= f['rate_saturation_fraction'] > 0 or psat > 0
+    if name in ('uav_chain', 'mixed'):
+        assert sat_any                           # the clipped branch of the step is exercised

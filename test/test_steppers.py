@@ -138,3 +138,52 @@ def test_hold_command_brings_vehicle_to_rest_within_limits():
 def test_formation_shift_20():
     x = np.array([1.0, 2.0, 0.5, -0.5])
     assert np.allclose(formation_shift(x, [0.3, -0.3]), [0.7, 2.3, 0.5, -0.5])
+
+
+def test_network_observer_matches_stacked():
+    """One linear map of all estimates and the leader == the per-degree stacked observer, in
+    any row order and with either product (Kronecker or sparse)."""
+    g = Graph([[0, 1], [1, 2], [2, 3], [3, 1], [0, 3]], 3)
+    stacked = steppers.StackedObserver(OSC, 1.3, 0.01, g)
+    order = np.array([2, 0, 1])
+    fused = [steppers.NetworkObserver(OSC, 1.3, 0.01, g, order, kron_below=k) for k in (256, 0)]
+    assert fused[0].K is not None and fused[1].K is None
+    rng = np.random.default_rng(3)
+    eta, w = rng.normal(size=(3, 2)), np.array([1.0, 0.0])
+    H = [np.vstack([eta[order], w]) for _ in fused]
+    for _ in range(50):
+        eta, w = stacked.step(eta, w), stacked.single.E @ w
+        for obs, h in zip(fused, H):
+            obs.step(h.copy(), h)
+            assert np.allclose(h[:3], eta[order], rtol=0, atol=1e-13) and np.allclose(h[3], w)
+
+
+@pytest.mark.parametrize('same', [True, False])
+def test_follower_block_matches_law_and_plant(same):
+    """A block step (followers of one design as columns, or different followers stacked in one
+    column) == ConsensusLaw.command + Plant.step per follower, saturated channels included."""
+    S = OSC
+    designs = [lowgain.design_follower(np.array([[0, 1.0], [-a, 0]]), np.array([[0], [1.0]]),
+                                       np.array([[1.0, 0]]), np.array([[0, 0], [0.2, 0]]), S,
+                                       np.array([[-1.0, 0]]), 0.4, 1.5, 0.8, id=k + 1)
+               for k, a in enumerate([1.0, 1.0] if same else [1.0, 2.0])]
+    dt = 0.01
+    blk = (steppers.FollowerBlock(designs[:1], dt, cols=2) if same
+           else steppers.FollowerBlock(designs, dt))
+    rng = np.random.default_rng(4)
+    x, s, eta, w = rng.normal(size=(2, 2)), np.array([[1.45], [-3.0]]), rng.normal(size=(2, 2)), \
+        np.array([1.0, 0.3])
+    shape = (lambda a: a.T) if same else (lambda a: a.reshape(-1, 1))
+    Z = blk.initial(shape(x), shape(s))
+    out, u = np.empty_like(Z), np.empty((blk.q, blk.cols))
+    blk.step(Z, shape(eta), out, u, w)
+    for i, d in enumerate(designs):
+        ui = steppers.ConsensusLaw(d).command(x[i], s[i], eta[i])
+        xi, si = steppers.Plant.from_design(d, dt).step(x[i], s[i], ui, w)
+        col, rows = (i, slice(None)) if same else (0, slice(i, i + 1))   # follower i's place
+        xrows = slice(None) if same else slice(2 * i, 2 * i + 2)
+        assert np.allclose(u[rows, col], ui, rtol=1e-13, atol=1e-13)
+        assert np.allclose(out[blk.x][xrows, col], xi, rtol=1e-13, atol=1e-13)
+        assert np.allclose(out[blk.s][rows, col], si, rtol=1e-15, atol=1e-15)
+    assert np.abs(u).max() > 0.8                 # the rate limit is active in this step
+    assert np.array_equal(out[blk.v], np.clip(out[blk.s], -1.5, 1.5))

@@ -358,19 +358,17 @@ class NetworkObserver:
 
     The transition of :func:`observer_transition` is ``Phi_i = a_i e^{S dt}``,
     ``Psi_i = b_i e^{S dt}`` with scalars ``a_i = e^{-mu d_i dt}``, ``b_i = (1 - a_i) / d_i``,
-    so with the estimates as columns, ``H = [eta_1 ... eta_N w]`` ((s, N+1)), a step is
-    ``H+ = e^{S dt} H M^T``, ``M = [[diag(a) + diag(b) A_ff, b * a_l0], [0, 1]]`` (the last
-    column carries the leader).
+    so with ``H = [eta_1; ...; eta_N; w]`` ((N+1, s)) a step is ``H+ = M H e^{S^T dt}``,
+    ``M = [[diag(a) + diag(b) A_ff, b * a_l0], [0, 1]]`` (the last row carries the leader).
 
     Parameters
     ----------
     S, mu, dt, graph
         As for :class:`StackedObserver`.
     order : (N,) int array, optional
-        Follower index (0-based) held by each of the first N columns of ``H`` (default id
-        order).
+        Follower index (0-based) held by each of the first N rows of ``H`` (default id order).
     kron_below : int
-        ``(N+1) s`` up to which a step is one product with ``e^{S dt} (x) M`` (small networks);
+        ``(N+1) s`` up to which a step is one product with ``M (x) e^{S dt}`` (small networks);
         above, ``M`` is sparse and a step is two products.
     """
 
@@ -386,19 +384,20 @@ class NetworkObserver:
                      [None, sp.csr_matrix(np.ones((1, 1)))]], format='csr')
         perm = np.r_[np.arange(N) if order is None else np.asarray(order, int), N]
         self.M = M[perm][:, perm].tocsr()
+        self.ET = self.E.T.copy()
         self.N = N
         size = (N + 1) * self.E.shape[0]
-        self.K = np.kron(self.E, self.M.toarray()) if size <= kron_below else None
+        self.K = np.kron(self.M.toarray(), self.E) if size <= kron_below else None
 
     def step(self, H, out):
-        """``out = e^{S dt} H M^T``: every estimate and the leader one step later.
+        """``out = M H e^{S^T dt}``: every estimate and the leader one step later.
 
-        ``H``, ``out``: (s, N+1) C-contiguous arrays.
+        ``H``, ``out``: (N+1, s) C-contiguous arrays.
         """
         if self.K is not None:
             np.matmul(self.K, H.reshape(-1), out=out.reshape(-1))
         else:
-            np.matmul(self.E, (self.M @ H.T).T, out=out)
+            np.matmul(self.M @ H, self.ET, out=out)
 
 
 class FollowerBlock:

@@ -15,12 +15,13 @@ from ..config import Section, load_yaml
 from ..core import lowgain, tuning
 from ..core.graph import Graph, check_mu, choose_mu, observer_abscissa
 from ..core.models import uav_follower, uav_leader
-from ..core.steppers import FollowerBlock, NetworkObserver, Observer
+from ..core.steppers import (FollowerBlock, NetworkObserver, Observer, StackedLaw,
+                             StackedObserver, StackedPlant)
 from ..errors import AssumptionError
 
 __all__ = ['FollowerSpec', 'Scenario', 'Design', 'SimResult', 'load_scenario',
-           'parse_scenario', 'design', 'simulate', 'metrics', 'plot', 'replicate', 'tune',
-           'tune_report']
+           'parse_scenario', 'design', 'simulate', 'reference_run', 'metrics', 'plot',
+           'replicate', 'tune', 'tune_report']
 
 
 @dataclass(frozen=True, eq=False)
@@ -371,8 +372,8 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
         floats = (N + 1) * s_dim + x.size + 3 * s.size
         chunk = int(np.clip(2 ** 17 // floats, 16, 256))
 
-    H = np.empty((chunk + 1, s_dim, N + 1))     # estimates (block order), the leader last
-    H[0, :, :N], H[0, :, N] = eta[order].T, sc.w0
+    H = np.empty((chunk + 1, N + 1, s_dim))     # estimates (block order), the leader last
+    H[0, :N], H[0, N] = eta[order], sc.w0
     runs, jobs = [], [[] for _ in range(chunk)]
     first = xfirst = qfirst = 0
     for members, row_designs, cols in plan:
@@ -390,14 +391,10 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
                         np.cumsum([0] + [d.C.shape[0] for d in row_designs[:-1]]),
                         np.cumsum([0] + [d.q for d in row_designs[:-1]]))
         runs.append(run)
-        gather = np.empty((s_dim * len(row_designs), 1)) if len(row_designs) > 1 else None
         for j in range(chunk):
-            if gather is None:
-                eta_j = H[j, :, pos]                      # (s, cols) columns of this block
-            else:                                       # members stacked in one column
-                jobs[j].append((np.copyto, (gather.reshape(k, s_dim).T, H[j, :, pos])))
-                eta_j = gather
-            jobs[j].append((blk.advance, blk.bind(Z[j], eta_j, Z[j + 1], U[j], H[j, :, N])))
+            # (s, cols) for followers of one design; (k s, 1) for k followers in one column
+            eta_j = H[j, pos].T if cols > 1 else H[j, pos].reshape(-1, 1)
+            jobs[j].append((blk.advance, blk.bind(Z[j], eta_j, Z[j + 1], U[j], H[j, N])))
         first, xfirst, qfirst = first + k, xfirst + cols * blk.n, qfirst + cols * blk.q
     for j in range(chunk):
         jobs[j].append((obs.step, (H[j], H[j + 1])))
@@ -413,19 +410,22 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
     psat_count, rsat_count = np.zeros(N), np.zeros(N)
     max_act, max_rate = np.zeros(N), np.zeros(N)
 
-    def record(k0, js):
-        """Samples of the states ``k0 + js`` of the chunk (``js`` >= 1 takes u of step js-1)."""
-        ri = (k0 + js) // every
-        W = H[js, :, N]
-        rec['t'][ri] = (k0 + js) * dt
-        e = H[js, :, :N] - W[:, :, None]
-        rec['observer_error'][ri] = np.sqrt((e * e).sum(axis=1)).max(axis=1)
+    def record(k0, j0, j1):
+        """Samples among the states ``k0 + j0, k0 + j0 + every, ... <= k0 + j1`` of the chunk
+        (``j0 >= 1``: the rate is that of the step before)."""
+        js = slice(j0, j1 + 1, every)
+        ri = slice((k0 + j0) // every, (k0 + j1) // every + 1)
+        W = H[js, N]
+        rec['t'][ri] = (k0 + np.arange(j0, j1 + 1, every)) * dt
+        e = H[js, :N] - W[:, None, :]
+        rec['observer_error'][ri] = np.sqrt(np.einsum('tij,tij->ti', e, e)).max(axis=1)
         for r in runs:
             b, Zj = r.blk, r.Z[js]
             rec['error'][ri, r.members] = r.errors(Zj[:, b.x], W)
             rec['actuator'][ri, r.q_pos] = r.stacked(Zj[:, b.v])
-            if js[0] > 0:
-                rec['rate'][ri, r.q_pos] = r.stacked(np.clip(r.U[js - 1], -b.r[:, None], b.r[:, None]))
+            if j0 > 0:
+                rec['rate'][ri, r.q_pos] = r.stacked(np.clip(r.U[j0 - 1:j1:every],
+                                                             -b.r[:, None], b.r[:, None]))
             if keep_states:
                 rec['x'][ri, r.x_pos] = r.stacked(Zj[:, b.x])
                 rec['s'][ri, r.q_pos] = r.stacked(Zj[:, b.s])
@@ -434,7 +434,7 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
 
     def flush(k0, T):
         """Metrics of steps k0..k0+T-1 and the samples among states k0+1..k0+T."""
-        W = H[:T, :, N]
+        W = H[:T, N]
         lo = max(0, tail_start - k0)
         for r in runs:
             b, Zs, U, m = r.blk, r.Z[:T], r.U[:T], r.members
@@ -450,9 +450,9 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
                 np.maximum, np.minimum(np.abs(U), b.r[:, None])).max(axis=0), out=max_rate[m])
         j0 = (-k0) % every or every
         if j0 <= T:
-            record(k0, np.arange(j0, T + 1, every))
+            record(k0, j0, j0 + (T - j0) // every * every)
 
-    record(0, np.array([0]))
+    record(0, 0, 0)
     k0 = T = 0
     while k0 < steps:
         if k0:
@@ -466,13 +466,13 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
         flush(k0, T)
         k0 += T
     for r in runs:
-        final[r.members] = r.errors(r.Z[T:T + 1, r.blk.x], H[T:T + 1, :, N])[0]
+        final[r.members] = r.errors(r.Z[T:T + 1, r.blk.x], H[T:T + 1, N])[0]
     np.maximum(tail_max, final, out=tail_max)
 
     def follower_order(a, where):                  # block order -> follower order (last axis)
-        out = np.empty_like(a)
-        out[..., where] = a
-        return out
+        if np.array_equal(where, np.arange(where.size)):
+            return a
+        return a.take(np.argsort(where), axis=-1)
 
     for key in ('error',):
         rec[key] = follower_order(rec[key], order)
@@ -492,6 +492,31 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
            for k, d in enumerate(fd)]
     converged = bool(np.all(np.isfinite(tail_max)) and np.all(tail_max < sc.tolerance))
     return SimResult(design=des, per_follower=per, channels=qs, converged=converged, **rec)
+
+
+def reference_run(des, steps):
+    """The closed loop stepped with the unfused stacked steppers (:class:`~zeppelin_swarm.core.
+    steppers.StackedLaw`, ``StackedPlant``, ``StackedObserver``): the simulator before its
+    steps were fused, kept as the reference :func:`simulate` is tested and benchmarked against.
+
+    Returns
+    -------
+    x : (steps + 1, n total), s : (steps + 1, q total), eta : (steps + 1, N, s), w : (steps + 1, s)
+        The states at every step from the scenario's initial state.
+    """
+    sc, fd = des.scenario, des.followers
+    law, plant = StackedLaw(fd), StackedPlant(fd, sc.dt)
+    obs = StackedObserver(sc.S, des.mu, sc.dt, sc.graph)
+    x = np.concatenate([f.x0 for f in sc.followers])
+    s = np.concatenate([f.s0 for f in sc.followers])
+    eta, w = np.array([f.eta0 for f in sc.followers]), sc.w0
+    traj = [(x, s, eta, w)]
+    for _ in range(steps):
+        u = law.command(x, s, eta)
+        x, s = plant.step(x, s, u, w)
+        eta, w = obs.step(eta, w), obs.single.E @ w
+        traj.append((x, s, eta, w))
+    return tuple(np.array(a) for a in zip(*traj))
 
 
 # -- semi-global tuning ------------------------------------------------------------------------
