@@ -72,9 +72,22 @@ def _run(sc):
     return res, t1 - t0, t2 - t1
 
 
+def _unfused_step_us(des, steps):
+    """Wall time per step of :func:`~zeppelin_swarm.sim.consensus.reference_run` (the unfused
+    stacked steppers, no metrics), us: the in-run baseline the fused simulator is compared to."""
+    t0 = time.perf_counter()
+    cs.reference_run(des, steps)
+    return (time.perf_counter() - t0) / steps * 1e6
+
+
 def simulate(opts):
     """4 UAV followers for 60 s at dt = 1 ms (goal <= 2 s wall) and 1,000 on a random digraph
-    (goal real-time factor >= 1); the record's samples are the 4-follower wall times in ms."""
+    (goal real-time factor >= 1); the record's samples are the 4-follower wall times in ms.
+
+    Each study also times the unfused stacked steppers over a shorter span in the same process
+    (``unfused_step_us``; no metrics, so ``speedup`` is conservative), a ratio that the load of
+    a shared machine affects much less than the wall times.
+    """
     rng = np.random.default_rng(0)
     small_duration = 6.0 if opts.quick else 60.0
     sc4 = uav_study(4, small_duration, 1e-3, rng)
@@ -82,12 +95,20 @@ def simulate(opts):
     for _ in range(1 if opts.quick else 3):
         small, _, wall = _run(sc4)
         walls.append(wall * 1e3)
+    small_steps = int(round(small_duration / 1e-3))
+    small_step_us = min(walls) * 1e3 / small_steps
+    small_ref = _unfused_step_us(small.design, 2000 if opts.quick else 10000)
     big_duration = 0.5 if opts.quick else 10.0
     big, design_s, wall = _run(uav_study(1000, big_duration, 1e-3, rng))
+    big_step_us = wall * 1e6 / int(round(big_duration / 1e-3))
+    big_ref = _unfused_step_us(big.design, 50 if opts.quick else 200)
     return summarize(
         'simulate', 'ms', walls, goal_small_wall_ms=2000.0,
         small=dict(followers=4, axes=3, duration_s=small_duration, dt_s=1e-3,
-                   converged=small.converged, real_time_factor=small_duration / (min(walls) / 1e3)),
+                   converged=small.converged, real_time_factor=small_duration / (min(walls) / 1e3),
+                   step_us=small_step_us, unfused_step_us=small_ref,
+                   speedup=small_ref / small_step_us),
         large=dict(followers=1000, axes=3, duration_s=big_duration, dt_s=1e-3,
                    edges=len(big.design.scenario.graph.edges), design_s=design_s,
-                   wall_s=wall, real_time_factor=big_duration / wall, goal_real_time_factor=1.0))
+                   wall_s=wall, real_time_factor=big_duration / wall, goal_real_time_factor=1.0,
+                   step_us=big_step_us, unfused_step_us=big_ref, speedup=big_ref / big_step_us))
