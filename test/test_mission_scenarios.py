@@ -11,10 +11,6 @@ from zeppelin_swarm.planning.cycle import Mode
 from zeppelin_swarm.sim.mission import load_mission, run_mission
 
 pytestmark = pytest.mark.slow
-# Honest status: the simulator does not yet pass these (transitions fall into HOLD while the
-# leader flies on; see docs/planning.md). Not strict, so a fix shows up as XPASS.
-NOT_YET = pytest.mark.xfail(reason='mission simulator not yet tuned (docs/planning.md status)',
-                            strict=False)
 
 
 def flown(name):
@@ -57,14 +53,12 @@ def slot_errors(sc, sim, P, lead):
     out = []
     for t0, modes, names in sim.log['cycles']:
         if set(modes) == {int(Mode.FORMATION)} and len(set(names)) == 1:
-            n = int(np.searchsorted(t, t0))
-            n = min(n, len(t) - 1)
+            n = min(int(np.searchsorted(t, t0)), len(t) - 1)
             err = np.linalg.norm(P[n] - sc.formations[names[0]].offsets - lead[n], axis=1).max()
             out.append((t0, names[0], err))
     return out
 
 
-@NOT_YET
 def test_scenario1_keeps_the_square_and_reaches_every_target():
     sc, sim, metrics, P, V, A, J, lead = flown('paper_scenario1')
     check_safe_and_limits(sc, P, V, A, J)
@@ -77,7 +71,6 @@ def test_scenario1_keeps_the_square_and_reaches_every_target():
     assert metrics['reached_all_targets']
 
 
-@NOT_YET
 def test_scenario2_square_line_square_through_the_corridor():
     sc, sim, metrics, P, V, A, J, lead = flown('paper_scenario2')
     check_safe_and_limits(sc, P, V, A, J)
@@ -87,13 +80,25 @@ def test_scenario2_square_line_square_through_the_corridor():
               if set(modes) == {int(Mode.FORMATION)} and len(set(names)) == 1]
     collapsed = [n for k, n in enumerate(agreed) if k == 0 or agreed[k - 1] != n]
     assert collapsed == ['square', 'line', 'square'], collapsed
+    # both switches are flown as transitions, and nobody holds or flies alone
     assert any(int(Mode.TRANSITION) in modes for _, modes, _ in cycles)
-    # in the corridor (the wall's x range, between its two halves) the swarm flies the line
-    wall_lo, wall_hi = sc.world.obstacles[0].vertices.min(0), sc.world.obstacles[0].vertices.max(0)
+    assert all(set(modes) <= {int(Mode.FORMATION), int(Mode.TRANSITION)}
+               for _, modes, _ in cycles)
+    errs = [e for _, _, e in slot_errors(sc, sim, P, lead)]
+    assert max(errs) < 0.3, 'a template was not kept (slot error)'
+    # the switch to the line is decided before any agent reaches the corridor (the wall's x
+    # range, between its two halves), and in the corridor every agent heads for the line
+    wall_lo = sc.world.obstacles[0].vertices.min(0)
+    wall_hi = sc.world.obstacles[0].vertices.max(0)
     t = np.array(sim.log['t'])
+    entered = None
     for t0, modes, names in cycles:
         n = min(int(np.searchsorted(t, t0)), len(t) - 1)
         inside = (P[n, :, 0] > wall_lo[0]) & (P[n, :, 0] < wall_hi[0])
         if inside.any():
+            entered = t0 if entered is None else entered
             assert set(names) == {'line'}, f'at t={t0} an agent is in the corridor: {names}'
+    assert entered is not None, 'the swarm never went through the corridor'
+    first_line = min(t0 for t0, _, names in cycles if 'line' in names)
+    assert first_line < entered
     assert metrics['reached_all_targets']

@@ -505,10 +505,17 @@ class AgentPlanner:
 
     def _vote_own(self):
         """Step 5: which templates fit the common region around the leader at t0 + dt3 (every
-        row (a, b): ``max_k a . (p + Δp_k) + r |a| <= b``) and can reach the target from there."""
+        row (a, b): ``max_k a . (p + Δp_k) + r |a| <= b``) and can reach the target from there;
+        when none fits there, the flown one counts if it fits around the leader now."""
         leader = self._leader_after_agreement()
         p3 = _state_at(*leader, self.t0 + self.settings.dt3)[0]
         fits = self.formations.fits_all(self.common, p3, self.settings.agent_radius)
+        if not any(fits) and self.formation is not None:
+            # e.g. an agreed brake (fallback) that stops beyond the region: the flown template
+            # still fits where the leader is now, so it is kept rather than flying individually
+            now = self.formations.fits_all(self.common, self.w0[0], self.settings.agent_radius)
+            k = self.formations.index(self.formation)
+            fits = tuple(ok or (n == k and now[k]) for n, ok in enumerate(fits))
         if self._reachable is not None:
             fits = tuple(ok and bool(self._reachable(name, p3[None])[0])
                          for ok, name in zip(fits, self.formations.names))
