@@ -2,6 +2,7 @@
 in USER_DATA, bad samples dropped and counted, the drop hook, parameter errors exit 2, SIGINT
 exits 0 and deletes the participant. The far end is the echo node
 (``python -m zeppelin_swarm.ros.echo``), each test on its own ROS_DOMAIN_ID (10..29).
+A second SIGINT or SIGTERM during shutdown does not change the exit status.
 """
 import json
 import math
@@ -185,6 +186,21 @@ def test_participant_is_deleted_at_exit(side, tmp_path):
     # gone well before the 10 s lease would expire: the participant was deleted, not abandoned
     wait_for(node, lambda: ping.subscription_count() == 0, timeout=8.0)
     assert echo.stop() == 0
+
+
+@pytest.mark.parametrize('sig, domain', [(signal.SIGINT, 16), (signal.SIGTERM, 17)],
+                         ids=['SIGINT', 'SIGTERM'])
+def test_stop_signals_repeated_during_shutdown_exit_0(side, tmp_path, sig, domain):
+    """One stop signal ends the node; more of them while it shuts down (a terminal and a
+    launcher often both send one) are ignored up to the end of interpreter exit."""
+    node = side(domain)
+    echo = Echo(domain, tmp_path)
+    connect(node, echo)
+    while echo.popen.poll() is None:
+        echo.popen.send_signal(sig)
+        time.sleep(0.002)
+    assert echo.popen.wait() == 0, echo.output()
+    assert 'echo: answered 1, rejected 0' in echo.output()
 
 
 def test_drop_hook_drops_the_given_fraction(side, tmp_path):

@@ -1,14 +1,17 @@
 """What both backends' nodes share: logger, once-only warnings, bad-message counting, and
 (for the DDS backend) ``--ros-args`` handling, declared parameters and name resolution.
 """
+import signal
 import sys
+import threading
 import time
 
 from ..errors import ParameterError
 from . import rosargs
 from .params import check_value, kind_of
 
-__all__ = ['Logger', 'OnceMixin', 'NodeBase', 'exit_on_parameter_error', 'declared']
+__all__ = ['Logger', 'OnceMixin', 'NodeBase', 'exit_on_parameter_error', 'declared',
+           'ignore_stop_signals']
 
 _LEVELS = {name: i for i, name in enumerate(rosargs.LOG_LEVELS)}
 
@@ -87,6 +90,20 @@ def exit_on_parameter_error(where, exc, logger=None):
     """Print a ParameterError as one line and leave with status 2 (``SystemExit(2)``)."""
     print(f'{where}: error: {exc}', file=sys.stderr, flush=True)
     raise SystemExit(2)
+
+
+def ignore_stop_signals():
+    """Ignore SIGINT and SIGTERM for the rest of the process (main thread only; else a no-op).
+
+    Called once a stop signal has ended ``spin``: the shutdown under way (node destruction,
+    exit report, interpreter exit) must end with status 0 when a second Ctrl-C arrives (a
+    terminal and a launching script often both send one). A Python-level handler would not
+    do: interpreter finalization restores SIG_DFL before the process is gone, and a signal in
+    that window kills it (status -2). SIG_IGN survives finalization.
+    """
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
 
 
 def declared(node, name, value, kind, description, lo, hi, read_only, source=''):

@@ -32,7 +32,7 @@ from cyclonedds._clayer import ddspy_take
 
 from ..errors import ParameterError
 from . import discovery
-from .base import NodeBase
+from .base import NodeBase, ignore_stop_signals
 from .idl import struct_class
 from .qos import profile
 from .typehash import user_data
@@ -335,9 +335,13 @@ def spin_once(node, timeout_s=0.1):
 
 
 def spin(node, until=None):
-    """Run callbacks until SIGINT/SIGTERM, :meth:`DdsNode.request_shutdown` or ``until()``."""
+    """Run callbacks until SIGINT/SIGTERM, :meth:`DdsNode.request_shutdown` or ``until()``.
+
+    In the main thread SIGINT and SIGTERM are handled while spinning (they stop the loop); after
+    a stop by signal both stay ignored until the process ends (:func:`.base.ignore_stop_signals`),
+    otherwise the previous handlers are restored.
+    """
     ctx = node._ctx
-    node.check_overrides()
     previous, signalled = {}, []
 
     def handler(signum, frame):
@@ -349,13 +353,14 @@ def spin(node, until=None):
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, handler)
     try:
+        node.check_overrides()
         while ctx.spin_once(0.5 if until is None else 0.05):
             if until is not None and until():
                 break
     finally:
-        # After a signal the handler stays: a second Ctrl-C (terminal and script both send one)
-        # must not turn the clean shutdown under way into a KeyboardInterrupt.
-        if not signalled:
+        if signalled:
+            ignore_stop_signals()
+        else:
             for sig, h in previous.items():
                 signal.signal(sig, h)
 

@@ -20,6 +20,8 @@ or a malformed ``--ros-args`` prints one line and exits with status 2.
 import importlib
 import os
 
+from .base import ignore_stop_signals
+
 __all__ = ['backend_name', 'create_node', 'spin', 'spin_once']
 
 
@@ -50,12 +52,12 @@ def create_node(name, argv=None):
 
 def spin(node, until=None):
     """Run the node's callbacks until SIGINT/SIGTERM (or ``node.request_shutdown()``, or
-    ``until()`` returning true), then destroy the node. Returns normally (exit status 0)."""
-    mod = importlib.import_module(type(node).__module__)
+    ``until()`` returning true), then destroy the node. Returns normally (exit status 0); after
+    a stop by signal, further SIGINT/SIGTERM are ignored so that the exit stays clean."""
     try:
-        mod.spin(node, until)
-    except KeyboardInterrupt:
-        pass
+        importlib.import_module(type(node).__module__).spin(node, until)
+    except KeyboardInterrupt:       # a SIGINT before the backend had its handler in place
+        ignore_stop_signals()
     finally:
         node.destroy()
 

@@ -20,7 +20,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..errors import ParameterError
 from . import rosargs
-from .base import OnceMixin, declared, exit_on_parameter_error
+from .base import OnceMixin, declared, exit_on_parameter_error, ignore_stop_signals
 from .messages import message_class
 from .params import kind_of
 from .qos import profile
@@ -168,3 +168,5 @@ def spin(node, until=None):
                 break
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    if not rclpy.ok():          # shut down by a signal: keep the exit clean on a second one
+        ignore_stop_signals()
