@@ -1,5 +1,6 @@
 """The consensus simulator: Theorem 1 on the shipped scenarios, saturation bounds, V of the
 proof, and the semi-global effect of eps."""
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -170,7 +171,8 @@ def test_fused_simulator_equals_unfused_steps(name):
                            'tail': 500 * sc.dt})
     des = cs.Design(short, des.followers, des.eps, des.mu)
     res = cs.simulate(des, keep_states=True, chunk=97)
-    x, s, eta, w = cs.reference_run(des, steps)
+    x, s, eta, w = (np.array(a) for a in zip(*itertools.islice(cs.reference_steps(des),
+                                                                 steps + 1)))
     for got, ref in ((res.x, x), (res.s, s)):
         assert got.shape == ref.shape
         assert np.abs(got - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())

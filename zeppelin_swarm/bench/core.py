@@ -1,4 +1,5 @@
 """Benchmarks of the consensus core: one follower tick, and whole simulated studies."""
+import itertools
 import time
 
 import numpy as np
@@ -73,10 +74,14 @@ def _run(sc):
 
 
 def _unfused_step_us(des, steps):
-    """Wall time per step of :func:`~zeppelin_swarm.sim.consensus.reference_run` (the unfused
-    stacked steppers, no metrics), us: the in-run baseline the fused simulator is compared to."""
+    """Wall time per step of :func:`~zeppelin_swarm.sim.consensus.reference_steps` (the
+    unfused stacked steppers, no metrics, built before the clock starts), us: the in-run
+    baseline the fused simulator is compared to."""
+    run = cs.reference_steps(des)
+    next(run)
     t0 = time.perf_counter()
-    cs.reference_run(des, steps)
+    for _ in itertools.islice(run, steps):
+        pass
     return (time.perf_counter() - t0) / steps * 1e6
 
 
@@ -101,7 +106,7 @@ def simulate(opts):
     big_duration = 0.5 if opts.quick else 10.0
     big, design_s, wall = _run(uav_study(1000, big_duration, 1e-3, rng))
     big_step_us = wall * 1e6 / int(round(big_duration / 1e-3))
-    big_ref = _unfused_step_us(big.design, 50 if opts.quick else 200)
+    big_ref = _unfused_step_us(big.design, 100 if opts.quick else 1000)
     return summarize(
         'simulate', 'ms', walls, goal_small_wall_ms=2000.0,
         small=dict(followers=4, axes=3, duration_s=small_duration, dt_s=1e-3,

@@ -20,7 +20,7 @@ from ..core.steppers import (FollowerBlock, NetworkObserver, Observer, StackedLa
 from ..errors import AssumptionError
 
 __all__ = ['FollowerSpec', 'Scenario', 'Design', 'SimResult', 'load_scenario',
-           'parse_scenario', 'design', 'simulate', 'reference_run', 'metrics', 'plot',
+           'parse_scenario', 'design', 'simulate', 'reference_steps', 'metrics', 'plot',
            'replicate', 'tune', 'tune_report']
 
 
@@ -494,15 +494,15 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
     return SimResult(design=des, per_follower=per, channels=qs, converged=converged, **rec)
 
 
-def reference_run(des, steps):
+def reference_steps(des):
     """The closed loop stepped with the unfused stacked steppers (:class:`~zeppelin_swarm.core.
     steppers.StackedLaw`, ``StackedPlant``, ``StackedObserver``): the simulator before its
     steps were fused, kept as the reference :func:`simulate` is tested and benchmarked against.
 
-    Returns
-    -------
-    x : (steps + 1, n total), s : (steps + 1, q total), eta : (steps + 1, N, s), w : (steps + 1, s)
-        The states at every step from the scenario's initial state.
+    Yields
+    ------
+    x : (n total,), s : (q total,), eta : (N, s), w : (s,) arrays
+        The states from the scenario's initial state on, one step apart, without end.
     """
     sc, fd = des.scenario, des.followers
     law, plant = StackedLaw(fd), StackedPlant(fd, sc.dt)
@@ -510,13 +510,11 @@ def reference_run(des, steps):
     x = np.concatenate([f.x0 for f in sc.followers])
     s = np.concatenate([f.s0 for f in sc.followers])
     eta, w = np.array([f.eta0 for f in sc.followers]), sc.w0
-    traj = [(x, s, eta, w)]
-    for _ in range(steps):
+    while True:
+        yield x, s, eta, w
         u = law.command(x, s, eta)
         x, s = plant.step(x, s, u, w)
         eta, w = obs.step(eta, w), obs.single.E @ w
-        traj.append((x, s, eta, w))
-    return tuple(np.array(a) for a in zip(*traj))
 
 
 # -- semi-global tuning ------------------------------------------------------------------------
