@@ -197,3 +197,17 @@ def test_fused_simulator_equals_unfused_steps(name):
         sat_any |= f['rate_saturation_fraction'] > 0 or psat > 0
     if name in ('uav_chain', 'mixed'):
         assert sat_any                           # the clipped branch of the step is exercised
+
+
+@pytest.mark.slow
+def test_bench_simulate_quick_runs():
+    """`zeppelin-swarm bench simulate --quick` runs both studies and reports the in-run ratio."""
+    import json
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, '-m', 'zeppelin_swarm.cli', 'bench', 'simulate',
+                          '--quick'], capture_output=True, text=True, timeout=300, check=True)
+    rec = json.loads(out.stdout.strip().splitlines()[-1])
+    assert rec['name'] == 'simulate' and rec['large']['followers'] == 1000
+    for study in (rec['small'], rec['large']):
+        assert study['step_us'] > 0 and study['unfused_step_us'] > 0 and study['speedup'] > 0
