@@ -90,7 +90,7 @@ class MissionFollower(FollowerOutput):
             'reference_timeout', 1.0, 'mission mode: hold when the newest reference is older '
             'than this [s] (4 planner cycles by default)', lo=1e-3, hi=60.0)
         self.sc = sc = _load(node, prm.scenario, prm.agent_id)
-        D = sc.dimension
+        self.D = D = sc.dimension
         S, _, self.design = agent_design(sc, prm.agent_id)
         self.dt = 1.0 / prm.rate_hz
         self.observer, self.law = Observer(S, sc.mu, self.dt), ConsensusLaw(self.design)
@@ -105,6 +105,7 @@ class MissionFollower(FollowerOutput):
                                 lambda m: convert.reference_from_msg(m, D))
         self._ref_seen, self._traj = None, None
         self.w_rest, self.holds, self.hold_why = None, 0, None
+        self._no_offset = np.zeros(D)
         self.cmd_cls = node.message_class(TYPES['command'])
         self.cmd_pub = node.publisher('command', TYPES['command'], 'default')
         node.timer(self.dt, self.clock.timed(self._step))
@@ -120,6 +121,10 @@ class MissionFollower(FollowerOutput):
         if ref.mode == Mode.HOLD:
             return None, 'the planner says hold'
         if ref is not self._ref_seen:
+            if self._ref_seen is not None:
+                # as the simulator's follower: a new slot offset moves the estimate with it,
+                # so the shifted output (20) and eta stay consistent (x~ of (7) does not jump)
+                self.eta[:self.D] += self._ref_seen.offset - ref.offset
             self._ref_seen, self._traj = ref, trajectory_of(ref.start, ref.segments)
         return self._traj.leader_state(t - ref.start_time), None
 
@@ -144,7 +149,7 @@ class MissionFollower(FollowerOutput):
         if stale:
             w, why = None, 'the vehicle reports a stale state'
         offset = (self._ref_seen.offset if w is not None and self._ref_seen is not None
-                  else np.zeros(self.sc.dimension))
+                  else self._no_offset)
         if w is None:
             if self.w_rest is None:
                 self.w_rest, self.holds, self.hold_why = rest_state(self.design, x), \

@@ -10,8 +10,9 @@ in-neighbour's payload has arrived or at its deadline, whichever comes first (th
 end of the round's slot of ``cycle_budget`` x the period, weighted towards the rounds that
 follow IRIS and the PSO, and at least ``round_timeout`` after the round opened). A
 peer that missed the deadline is left out of that round and logged (never waited for). A cycle
-still undecided when the next one is due is a *deadline miss*: its remaining rounds are closed
-at once (counted, logged) and the new cycle starts on time.
+still undecided when the next one is due is a *deadline miss*: it is abandoned (counted,
+logged; no late PSO, no decision on partial information), the previously agreed reference stays
+in force, and the new cycle starts on time.
 
 Subscribes: own ``state`` (sensor QoS); ``/uav<j>/hyperplanes``, ``/uav<j>/leader_proposal``,
 ``/uav<j>/formation_vote`` of its in-neighbours j and ``/uav<j>/plan`` of every other agent.
@@ -28,6 +29,7 @@ import json
 import math
 import sys
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -185,6 +187,7 @@ class PlannerNode:
         self.target = 0
         self.counts = dict(cycles=0, deadline_misses=0, left_out=0, late=0, skipped=0)
         self.records = []
+        self._pso_ms = deque(maxlen=8)      # wall ms of the last decided cycles' proposals
         self._rec = None
         self._last_pose = -math.inf
         node.timer(1.0 / prm.tick_hz, self.tick)
@@ -321,11 +324,11 @@ class PlannerNode:
             msg = convert.vote_msg(self.mc, hdr, out)
         self.pub[_PHASE_TOPIC[phase]].publish(msg)
 
-    def _pump(self, force=False):
-        """Close rounds that are complete (or past their deadline, or all when ``force``)."""
+    def _pump(self):
+        """Close rounds that are complete (or past their deadline)."""
         while self.cycle is not None:
             missing = self.ap.missing()
-            if missing and not force and self.node.now() < self.deadline:
+            if missing and self.node.now() < self.deadline:
                 return
             k = self.round
             self._rec['wait_ms'] += 1e3 * (time.perf_counter() - self._round_opened)
@@ -334,6 +337,10 @@ class PlannerNode:
                 self._rec['left_out'].append([k, sorted(missing)])
                 self.node.logger.info(f'cycle {self.cycle} round {k} ({self.ap.phase(k)}): '
                                       f'{sorted(missing)} missed the deadline, left out')
+            if k == self.ap.d - 1 and self._pso_too_late():
+                self._pso_ms.popleft()      # the estimate ages out: a later cycle tries again
+                self._miss('its PSO would end after the next cycle start')
+                return
             tic = time.perf_counter()
             out = self.ap.finish_round(k)
             if out is None:
@@ -341,16 +348,45 @@ class PlannerNode:
             else:
                 self._open(k + 1, out, tic)
 
-    def _miss(self):
+    def _pso_too_late(self):
+        """Whether the PSO, which closing the last hyperplane round starts, would end (at the
+        median of this agent's last proposals) after the next cycle start: then the cycle is
+        a miss anyway, and abandoning it now leaves the CPU to the peers and the followers."""
+        if not self._pso_ms:
+            return False
+        left = self.epoch + self._start_of(self.cycle + 1) - self.node.now()
+        return 1e-3 * float(np.median(self._pso_ms)) > left
+
+    def _miss(self, why='undecided at the next cycle start'):
+        """The cycle in progress cannot be decided in its period: abandon it.
+
+        No late PSO and no decision on whatever arrived: the planner state stays as the last
+        decided cycle left it, so the previously agreed leader (and reference) stays in force.
+        The follower keeps tracking that reference -- continuous, planned over the horizon
+        inside the common region it was agreed in, ending in a state the leader can brake
+        from -- and holds once it is older than its ``reference_timeout``. Peers that did
+        decide fly the new leader, which starts from the same agreed ``w(t0)``, so the two
+        differ only by what the new jerk pieces add within a cycle (mm), and the next cycle
+        every agent hears puts them back on one leader.
+        """
         self.counts['deadline_misses'] += 1
-        self._rec['miss'] = True
-        self.node.logger.warn(f'cycle {self.cycle} missed its deadline (undecided at the next '
-                              f'cycle start, round {self.round}): closing its rounds now')
-        self._pump(force=True)
+        rec = self._rec
+        rec.update({k: float(v) for k, v in self.ap.timings.items()})
+        if 'proposal_ms' in rec:
+            self._pso_ms.append(rec['proposal_ms'])
+        rec.update(miss=True, round=self.round, mode=self.ap.mode.name.lower(),
+                   formation=self.ap.formation or '', target=self.target)
+        self.records.append(rec)
+        self.node.logger.warn(f'cycle {self.cycle} missed its deadline ({why}, round '
+                              f'{self.round} of {self.ap.rounds(self.cycle)}): abandoned, the '
+                              'previous reference stays in force')
+        self.cycle = self.round = None
+        self.deadline = math.inf
 
     def _decided(self):
         ap, rec = self.ap, self._rec
         rec.update({k: float(v) for k, v in ap.timings.items()})
+        self._pso_ms.append(rec['proposal_ms'])
         rec['cycle_ms'] = 1e3 * (self.mission_time() - self._start_of(self.cycle))
         rec.update(mode=ap.mode.name.lower(), formation=ap.formation or '', target=self.target)
         self.records.append(rec)
