@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from zeppelin_swarm.planning.iris import SeedInObstacle, iris_region, min_norm_point
+from zeppelin_swarm.planning.iris import (MaxVolumeEllipsoid, SeedInObstacle, iris_region,
+                                          min_norm_point)
 from zeppelin_swarm.planning.world import World, box_vertices
 
 
@@ -108,3 +109,36 @@ def test_min_norm_point_is_the_closest_point():
                           b_eq=np.concatenate([x, [1.0]]), bounds=[(0, None)] * len(P),
                           method='highs')
             assert res.status == 0
+
+
+def cvxpy_ellipsoid(A, b, tol):
+    """Reference: max log det C s.t. |C a_k| + a_k . d <= b_k, modelled in cvxpy (Clarabel)."""
+    import cvxpy as cp
+    D = A.shape[1]
+    C, d = cp.Variable((D, D), PSD=True), cp.Variable(D)
+    cp.Problem(cp.Maximize(cp.log_det(C)), [cp.norm(A @ C, axis=1) + A @ d <= b]).solve(
+        solver=cp.CLARABEL, tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol)
+    return C.value, d.value
+
+
+@pytest.mark.parametrize('dim', [2, 3])
+def test_direct_ellipsoid_equals_the_cvxpy_model(dim):
+    """The directly assembled conic program (2-D: geometric mean by a second-order cone; 3-D:
+    log det by PSD and exponential cones) has the optimum of cvxpy's log-det model: at tight
+    tolerances (1e-10) the same log det C to 1e-9 and the same C, d to 1e-5 (the optimum is
+    flat: C moves by the square root of the tolerance), at the default ones log det to 1e-7."""
+    rng = np.random.default_rng(40 + dim)
+    tight, default = MaxVolumeEllipsoid(dim, tolerance=1e-10), MaxVolumeEllipsoid(dim)
+    for _ in range(6):
+        n = rng.normal(size=(int(rng.integers(3, 15)), dim))
+        n /= np.linalg.norm(n, axis=1)[:, None]
+        A = np.vstack([n, np.eye(dim), -np.eye(dim)])
+        b = np.concatenate([n @ rng.normal(size=dim) * 0.3 + rng.uniform(0.3, 1.5, len(n)),
+                            rng.uniform(1.0, 3.0, 2 * dim)])
+        C0, d0 = cvxpy_ellipsoid(A, b, 1e-10)
+        C1, d1 = tight.solve(A, b)
+        assert abs(np.linalg.slogdet(C1)[1] - np.linalg.slogdet(C0)[1]) < 1e-9
+        assert np.max(np.abs(C1 - C0)) < 1e-5 and np.max(np.abs(d1 - d0)) < 1e-5
+        C2, d2 = default.solve(A, b)
+        assert abs(np.linalg.slogdet(C2)[1] - np.linalg.slogdet(C0)[1]) < 1e-7
+        assert np.max(np.linalg.norm(A @ C2, axis=1) + A @ d2 - b) < 1e-7    # inscribed

@@ -19,9 +19,12 @@ their rows (nothing is dropped, so the set stays exact).
 """
 from dataclasses import dataclass
 
+import clarabel
 import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, QhullError
+
+from .conic import DUAL_INFEASIBLE, PRIMAL_INFEASIBLE, SOLVED, solve_conic
 
 __all__ = ['Polytope', 'normalise', 'remove_redundant', 'chebyshev', 'Intersector',
            'distributed_intersection']
@@ -56,15 +59,35 @@ def chebyshev(A, b):
         ``inf`` when unbounded with no rows.
     """
     D = A.shape[1]
-    if len(A) == 0:
+    m = len(A)
+    if m == 0:
         return np.zeros(D), np.inf
+    # min -r  s.t.  A x + r <= b,  -r <= 0: Clarabel directly (rows m of A, then r >= 0)
+    q = np.zeros(D + 1)
+    q[-1] = -1.0
+    rows = np.concatenate([np.repeat(np.arange(m), D + 1), [m]])
+    cols = np.concatenate([np.tile(np.arange(D + 1), m), [D]])
+    vals = np.concatenate([np.hstack([A, np.ones((m, 1))]).reshape(-1), [-1.0]])
+    status, x = solve_conic(q, rows, cols, vals, np.append(b, 0.0),
+                            [clarabel.NonnegativeConeT(m + 1)])
+    if status in PRIMAL_INFEASIBLE:
+        return None, -np.inf
+    if status in DUAL_INFEASIBLE:           # unbounded: some direction is free
+        return np.zeros(D), np.inf
+    if status not in SOLVED:                # numerically hard (near-flat): the simplex decides
+        return _chebyshev_simplex(A, b)
+    return x[:D], float(x[-1])
+
+
+def _chebyshev_simplex(A, b):
+    D = A.shape[1]
     c = np.zeros(D + 1)
     c[-1] = -1.0
     res = linprog(c, A_ub=np.hstack([A, np.ones((len(A), 1))]), b_ub=b,
                   bounds=[(None, None)] * D + [(0.0, None)], method='highs')
     if res.status == 2:
         return None, -np.inf
-    if res.status == 3:                     # unbounded: some direction is free
+    if res.status == 3:
         return np.zeros(D), np.inf
     return res.x[:D], float(res.x[-1])
 

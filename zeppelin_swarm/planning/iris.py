@@ -24,10 +24,11 @@ polytope and ellipsoid are returned (both valid), so ``volumes`` is non-decreasi
 """
 from dataclasses import dataclass, field
 
-import cvxpy as cp
+import clarabel
 import numpy as np
 
 from ..errors import ZeppelinError
+from .conic import SOLVED, settings, solve_conic
 from .intersection import Polytope, normalise
 
 __all__ = ['Region', 'SeedInObstacle', 'iris_region', 'min_norm_point', 'hull_distance',
@@ -121,55 +122,103 @@ def min_norm_point(P, tol=1e-12, max_iter=200):
 
 
 class MaxVolumeEllipsoid:
-    """Maximum-volume ellipsoid ``{C u + d : |u| <= 1}`` inside ``{A x <= b}``.
+    """Maximum-volume ellipsoid ``{C u + d : |u| <= 1}`` inside ``{A x <= b}``, by Clarabel.
 
-    One DPP problem per row budget (multiples of 8), built on first use and re-solved.
+    The conic program is assembled directly (sparse triplets in numpy, one Clarabel solve per
+    call; no modelling layer). Variables ``z = (c, d, extra)`` with ``c`` the upper triangle of
+    the symmetric C. Every row k gives the second-order cone
+    ``(b_k - a_k . d, C a_k)`` (i.e. ``|C a_k| + a_k . d <= b_k``, the ellipsoid inside the
+    halfspace). The objective:
+
+    * D = 2: ``max t`` with ``(c00 + c11, 2 c01, 2 t, c00 - c11)`` in a second-order cone, which
+      is ``det C >= t^2`` and C PSD (t is the geometric mean of the eigenvalues);
+    * D >= 3: ``max sum_i u_i`` with ``[[C, Z], [Z^T, diag Z]]`` PSD (Z lower triangular) and
+      ``(u_i, 1, Z_ii)`` in the exponential cone (``u_i <= log Z_ii``), which is
+      ``sum u_i <= log det C`` (Ben-Tal & Nemirovski's log-det representation).
+
+    Both have the same maximiser as ``max log det C``.
 
     Parameters
     ----------
     dimension : int
-        D (2 or 3).
+        D (2 or more).
+    tolerance : float, optional
+        Clarabel's gap and feasibility tolerances (default its own, 1e-8: log det C to about
+        1e-8, C itself to about 1e-5, the square root, since the optimum is flat).
     """
 
-    def __init__(self, dimension):
-        self.dimension = dimension
-        self._problems = {}
-
-    def _problem(self, rows):
-        size = 8 * (-(-rows // 8))
-        if size not in self._problems:
-            D = self.dimension
-            A = cp.Parameter((size, D))
-            b = cp.Parameter(size)
-            d = cp.Variable(D)
-            if D == 2:
-                # C = [[x0, x2], [x2, x1]]; |(2 x2, 2 t, x0 - x1)| <= x0 + x1 <=> det C >= t^2,
-                # C PSD: second-order cones only (half the canonicalisation cost of log det).
-                x, t = cp.Variable(3), cp.Variable()
-                C = cp.bmat([[x[0], x[2]], [x[2], x[1]]])
-                objective = cp.Maximize(t)
-                extra = [cp.norm(cp.hstack([2 * x[2], 2 * t, x[0] - x[1]])) <= x[0] + x[1]]
-            else:
-                C = cp.Variable((D, D), PSD=True)
-                objective = cp.Maximize(cp.log_det(C))
-                extra = []
-            cons = [cp.norm(A @ C, axis=1) + A @ d <= b] + extra
-            self._problems[size] = (cp.Problem(objective, cons), A, b, C, d)
-        return self._problems[size]
+    def __init__(self, dimension, tolerance=None):
+        D = self.dimension = int(dimension)
+        self._options = settings(tolerance)
+        iu, ju = np.triu_indices(D)
+        cidx = np.zeros((D, D), int)
+        cidx[iu, ju] = cidx[ju, iu] = np.arange(len(iu))
+        self._cidx = cidx                                  # C_ij -> variable index
+        self._d = len(iu) + np.arange(D)                   # d -> variable indices
+        n0 = len(iu) + D
+        if D == 2:
+            t = n0
+            self._n = n0 + 1
+            r = np.array([0, 0, 1, 2, 3, 3])
+            c = np.array([cidx[0, 0], cidx[1, 1], cidx[0, 1], t, cidx[0, 0], cidx[1, 1]])
+            v = -np.array([1.0, 1.0, 2.0, 2.0, 1.0, -1.0])
+            self._fixed = (r, c, v, np.zeros(4), [clarabel.SecondOrderConeT(4)])
+            self._q = np.zeros(self._n)
+            self._q[t] = -1.0
+        else:
+            il, jl = np.tril_indices(D)
+            zidx = np.full((D, D), -1)
+            zidx[il, jl] = n0 + np.arange(len(il))         # Z lower triangular
+            u = n0 + len(il) + np.arange(D)
+            self._n = u[-1] + 1
+            # [[C, Z], [Z^T, diag Z]] as Clarabel's PSD triangle: the upper triangle by
+            # columns, off-diagonal entries scaled by sqrt 2.
+            M = np.full((2 * D, 2 * D), -1)
+            M[:D, :D] = cidx
+            M[:D, D:] = zidx
+            M[D:, :D] = zidx.T
+            M[np.arange(D, 2 * D), np.arange(D, 2 * D)] = zidx[np.arange(D), np.arange(D)]
+            pairs = [(i, j) for j in range(2 * D) for i in range(j + 1)]
+            ri, ci, vi = [], [], []
+            for k, (i, j) in enumerate(pairs):
+                if M[i, j] >= 0:
+                    ri.append(k)
+                    ci.append(M[i, j])
+                    vi.append(-1.0 if i == j else -np.sqrt(2.0))
+            npsd = len(pairs)
+            ri += [npsd + 3 * i + e for i in range(D) for e in (0, 2)]
+            ci += [x for i in range(D) for x in (u[i], zidx[i, i])]
+            vi += [-1.0] * (2 * D)
+            h = np.zeros(npsd + 3 * D)
+            h[npsd + 1::3] = 1.0
+            cones = [clarabel.PSDTriangleConeT(2 * D)] + [clarabel.ExponentialConeT()] * D
+            self._fixed = (np.array(ri), np.array(ci), np.array(vi), h, cones)
+            self._q = np.zeros(self._n)
+            self._q[u] = -1.0
 
     def solve(self, A, b):
         """Return ``(C, d)`` for the polytope ``{A x <= b}`` (bounded, with an interior)."""
-        prob, Ap, bp, C, d = self._problem(len(A))
-        size = Ap.shape[0]
-        Apad = np.zeros((size, self.dimension))
-        bpad = np.ones(size)
-        Apad[:len(A)], bpad[:len(A)] = A, b
-        Ap.value, bp.value = Apad, bpad
-        prob.solve(solver=cp.CLARABEL)
-        if C.value is None or prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-            raise RuntimeError(f'max-volume ellipsoid: solver status {prob.status}')
-        Cv = 0.5 * (C.value + C.value.T)
-        return Cv, np.array(d.value)
+        A = np.asarray(A, float)
+        b = np.asarray(b, float)
+        D, m = self.dimension, len(A)
+        block = (D + 1) * np.arange(m)
+        # row (D+1) k: b_k - a_k . d; rows (D+1) k + 1 + i: (C a_k)_i = sum_j C_ij a_kj
+        r_d = np.repeat(block, D)
+        c_d = np.tile(self._d, m)
+        r_c = np.repeat(block[:, None] + 1 + np.arange(D), D, axis=1).reshape(-1)
+        c_c = np.tile(self._cidx.reshape(-1), m)
+        v_c = -np.repeat(A[:, None, :], D, axis=1).reshape(-1)
+        rf, cf, vf, hf, cones = self._fixed
+        off = (D + 1) * m
+        h = np.zeros(off)
+        h[block] = b
+        status, z = solve_conic(
+            self._q, np.concatenate([r_d, r_c, rf + off]), np.concatenate([c_d, c_c, cf]),
+            np.concatenate([A.reshape(-1), v_c, vf]), np.concatenate([h, hf]),
+            [clarabel.SecondOrderConeT(D + 1)] * m + cones, self._options)
+        if status not in SOLVED:
+            raise RuntimeError(f'max-volume ellipsoid: solver status {status}')
+        return z[self._cidx], z[self._d]
 
 
 _ELLIPSOIDS = {}
