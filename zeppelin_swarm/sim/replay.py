@@ -78,7 +78,8 @@ class RecordedMission:
     ``reached`` are the target times [s], ``sent`` the peer protocol messages recorded,
     ``wall_s`` the recording's span [s], ``epoch`` (ROS s) the planners' epoch, ``origin``
     (ROS s) mission time 0, ``counts`` the messages per topic, ``dropped`` the bad messages left
-    out per topic.
+    out per topic, ``references`` ``{cycle: {agent: (t, ReferenceData)}}`` (t mission time
+    of the message, ``start_time`` seconds after the epoch).
     """
     sc: object
     log: dict
@@ -90,12 +91,32 @@ class RecordedMission:
     origin: float
     counts: dict
     dropped: dict = field(default_factory=dict)
+    references: dict = field(default_factory=dict)
 
-    def metrics(self):
-        """The ``zeppelin-swarm mission --json`` metrics (messages lost: unknown, None)."""
-        return mission_metrics(self.sc, self.log, self.reached, self.sent, None, self.sim_s,
-                               self.wall_s)
-
+    def leader_spread(self, reference_timeout=1.0):
+        """How far apart the virtual leaders the agents fly are [m]: per cycle c, every agent's
+        latest reference of a cycle <= c (a missed or abandoned cycle leaves the previous one
+        in force) that is FORMATION-mode and fresh (not older than ``reference_timeout``, the
+        follower's: beyond it the follower holds), sampled over the cycle's period; the
+        largest pairwise distance over all cycles (0 when every agent flies the agreed
+        leader; cycles where fewer than two agents fly one are left out)."""
+        period = 1.0 / self.sc.planner_rate
+        shift = self.origin - self.epoch              # mission time 0, s after the epoch
+        latest, worst = {}, 0.0
+        for c in range(min(self.references, default=0), max(self.references, default=-1) + 1):
+            for i, entry in self.references.get(c, {}).items():
+                latest[i] = entry
+            t0 = c * period - shift                   # mission time of the cycle's start
+            flown = [r for t, r in latest.values()
+                     if r.mode == Mode.FORMATION and t0 - t <= reference_timeout]
+            if len(flown) < 2:
+                continue
+            times = c * period + np.linspace(0.0, period, 6)
+            pos = np.stack([trajectory_of(r.start, r.segments).sample(times - r.start_time)[0]
+                            for r in flown])
+            gaps = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+            worst = max(worst, float(gaps.max()))
+        return worst
 
 def _open(path):
     try:
@@ -287,7 +308,7 @@ def read_recording(path, scenario=None, namespace='/uav{id}'):
     peer = sum(counts.get(f'{namespace.format(id=i)}/{k}', 0) for i in ids for k in _PEER)
     reached = targets_reached(starts, at_start, sc.targets, sc.target_radius)
     return RecordedMission(sc, log, reached, peer, float(t_grid[-1]) if len(t_grid) else 0.0,
-                           wall, epoch, origin, counts, dropped)
+                           wall, epoch, origin, counts, dropped, refs)
 
 
 def recording_metrics(path, scenario=None, namespace='/uav{id}'):

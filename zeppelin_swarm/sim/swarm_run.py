@@ -90,7 +90,8 @@ class SwarmFlight:
         self.log = log or (lambda text: print(text, flush=True))
         self.procs = {}
         self.epoch = None
-        self.cpu = {}
+        self.cpu, self.cpu_window, self.cpu_flying = {}, {}, {}
+        self.wall_start = None
 
     # -- processes ---------------------------------------------------------------------------
     def _env(self, drop=False):
@@ -197,6 +198,7 @@ class SwarmFlight:
                                        f'within {ready_timeout:g} s of the start')
             t_first = lead[0][0] if lead else time.time() - self.epoch
             self.wall_start = time.monotonic()
+            self.cpu_flying = {k: _cpu_seconds(p.popen.pid) for k, p in self.procs.items()}
             self.log(f'[swarm] {len(sc.ids)} agents flying ({3 * len(sc.ids)} node processes, '
                      f'ROS_DOMAIN_ID={self.domain_id}); first cycle at t = {t_first:.2f} s')
             last_print, done_at = 0.0, None
@@ -231,10 +233,14 @@ class SwarmFlight:
     def stop(self, timeout=20.0):
         """SIGINT every node (then the recorder, so it drains last); SIGKILL after ``timeout``.
         Returns ``{label: exit status}`` (``'killed'`` when it had to be)."""
+        now = time.monotonic()
         for label, p in self.procs.items():
             cpu = _cpu_seconds(p.popen.pid)
             if cpu is not None and label not in self.cpu:
-                self.cpu[label] = (cpu, time.monotonic() - p.t0)
+                self.cpu[label] = (cpu, now - p.t0)
+                if self.cpu_flying.get(label) is not None and self.wall_start is not None:
+                    self.cpu_window[label] = (cpu - self.cpu_flying[label],
+                                              now - self.wall_start)
         codes = {}
         for group in ([k for k in self.procs if k != 'recorder'], ['recorder']):
             for label in group:
@@ -252,9 +258,12 @@ class SwarmFlight:
         self.procs.clear()
         return codes
 
-    def cpu_share(self):
-        """CPU seconds / wall seconds of each process over its life up to :meth:`stop`."""
-        return {k: c / w for k, (c, w) in self.cpu.items() if w > 0}
+    def cpu_share(self, whole_life=False):
+        """CPU seconds / wall seconds of each process while the swarm flew (from the first
+        reference of every agent to :meth:`stop`), or over its whole life (start-up: imports,
+        navigation functions) with ``whole_life``."""
+        cpu = self.cpu if whole_life or not self.cpu_window else self.cpu_window
+        return {k: c / w for k, (c, w) in cpu.items() if w > 0}
 
     def __enter__(self):
         return self
