@@ -31,7 +31,7 @@ def _fly(path, out, domain, **kw):
         codes = flight.stop()
     rec = read_recording(flight.mcap)                 # the scenario attached to the recording
     return dict(codes=codes, rec=rec, metrics=rec.metrics(), sc=flight.sc,
-                counts=planner_counts(flight.timing()))
+                counts=planner_counts(flight.timing()), spread=rec.leader_spread())
 
 
 def _sequence(timeline):
@@ -48,6 +48,14 @@ def _no_collision(m):
     assert m['min_obstacle_clearance'] >= m['agent_radius'], m
 
 
+#: Largest distance [m] allowed between the virtual leaders two agents fly at the same time.
+#: Agreement makes it 0; a cycle one agent abandons (deadline miss) or decides on fewer
+#: proposals (a lost message) leaves it on a leader from the same agreed w(t0), a few mm away.
+#: The old forced-close misses let agents fly leaders 3.3 m apart (and collide).
+LEADER_SPREAD = 0.05
+LEADER_SPREAD_LOSSY = 0.1
+
+
 @pytest.fixture(scope='module')
 def flight1(tmp_path_factory):
     return _fly(SC1, tmp_path_factory.mktemp('scenario1'), 70)
@@ -59,9 +67,15 @@ def test_scenario1_as_12_processes(flight1):
     assert m['reached_all_targets'], m['targets_reached_at_s']
     _no_collision(m)
     assert _sequence(m['formation_timeline']) == ['square'], m['formation_timeline']
-    assert flight1['counts']['deadline_misses'] == 0, flight1['counts']
-    # the recording holds the standard types people look at
+    # a missed cycle never sends agents along diverging leaders
+    assert flight1['spread'] <= LEADER_SPREAD, (flight1['spread'], flight1['counts'])
     assert m['messages']['sent'] > 0
+
+
+def test_scenario1_no_missed_cycle_deadline(flight1):
+    """The issue's goal: 0 deadline misses at 4 Hz with 4 agents on 2 cores (separate from the
+    safety assertions above, so a loaded machine shows which one fails)."""
+    assert flight1['counts']['deadline_misses'] == 0, flight1['counts']
 
 
 def test_flight_agrees_with_the_simulator(flight1):
@@ -82,6 +96,7 @@ def test_scenario1_with_20_percent_of_peer_messages_dropped(tmp_path):
     assert all(code == 0 for code in res['codes'].values()), res['codes']
     assert m['reached_all_targets'], m['targets_reached_at_s']
     _no_collision(m)
+    assert res['spread'] <= LEADER_SPREAD_LOSSY, (res['spread'], res['counts'])
     assert res['counts']['left_out'] > 0             # the drops did happen and were survived
 
 
@@ -94,6 +109,7 @@ def test_scenario2_square_line_square(tmp_path):
     _no_collision(m)
     seq = _sequence(m['formation_timeline'])
     assert seq[:3] == ['square', 'line', 'square'], m['formation_timeline']
+    assert res['spread'] <= LEADER_SPREAD, (res['spread'], res['counts'])
     sim, _ = run_mission(load_mission(SC2))
     assert _sequence(sim['formation_timeline'])[:3] == seq[:3]
     assert abs(sim['min_obstacle_clearance'] - m['min_obstacle_clearance']) <= 0.1
