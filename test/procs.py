@@ -4,30 +4,21 @@ Nodes start as ``python -m zeppelin_swarm.nodes.<node> --ros-args ...`` in their
 (``start_new_session=True``) with ``ROS_DOMAIN_ID`` unique to the test,
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (unicast discovery on loopback) and
 ``PYTHONUNBUFFERED=1``. Readiness is awaited by polling a condition (first message seen, a log
-line printed), never by sleeping a fixed time; teardown is SIGINT, wait, then SIGKILL, and the
-caller asserts the exit status.
+line printed), never by sleeping a fixed time; teardown is SIGINT, wait, then SIGKILL
+(:mod:`zeppelin_swarm.processes`), and the caller asserts the exit status.
 """
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
+from zeppelin_swarm import processes
+from zeppelin_swarm.processes import node_env
 from zeppelin_swarm.ros import node_api
-from zeppelin_swarm.ros.discovery import localhost_env
 
 __all__ = ['ROOT', 'node_env', 'NodeProcess', 'Swarm', 'Probe', 'wait_until']
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def node_env(domain_id):
-    """Environment of a node process (and of the test's own DDS participant) on ``domain_id``."""
-    env = localhost_env(domain_id)
-    env['ZEPPELIN_BACKEND'] = 'dds'
-    env.pop('ROS_STATIC_PEERS', None)
-    return env
 
 
 class NodeProcess:
@@ -51,10 +42,9 @@ class NodeProcess:
         self.label = label
         self.log_path = Path(log_dir) / f'{label}.log'
         self._log = open(self.log_path, 'wb')
-        cmd = [sys.executable, '-m', f'zeppelin_swarm.nodes.{node}', '--ros-args', *ros_args]
-        self.popen = subprocess.Popen(cmd, env=node_env(domain_id), cwd=ROOT,
-                                      stdin=subprocess.DEVNULL, stdout=self._log,
-                                      stderr=subprocess.STDOUT, start_new_session=True)
+        self.popen = processes.start(
+            processes.module_command(f'zeppelin_swarm.nodes.{node}', '--ros-args', *ros_args),
+            node_env(domain_id), self._log, cwd=ROOT)
 
     def output(self):
         """Everything the process has printed so far."""
@@ -65,24 +55,16 @@ class NodeProcess:
         return self.popen.poll() is None
 
     def interrupt(self):
-        """Send SIGINT (what Ctrl-C sends) if still running."""
+        """Send SIGINT (what Ctrl-C sends) if still running; :meth:`stop` collects the status."""
         if self.alive():
             self.popen.send_signal(signal.SIGINT)
 
-    def wait(self, timeout=10.0):
-        """Wait for exit after :meth:`interrupt`; SIGKILL after ``timeout``. Returns the status."""
-        try:
-            rc = self.popen.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            self.popen.kill()
-            self.popen.wait()
-            rc = 'killed (no exit within %.0f s of SIGINT)' % timeout
+    def stop(self, timeout=10.0):
+        """SIGINT, wait, SIGKILL after ``timeout`` (:func:`zeppelin_swarm.processes.stop`);
+        returns the exit status."""
+        rc = processes.stop(self.popen, timeout)
         self._log.close()
         return rc
-
-    def stop(self, timeout=10.0):
-        self.interrupt()
-        return self.wait(timeout)
 
 
 class Swarm:
@@ -103,13 +85,11 @@ class Swarm:
         return proc
 
     def stop(self, labels=None, timeout=15.0):
-        chosen = [self.procs[k] for k in (labels or list(self.procs)) if k in self.procs]
+        chosen = [self.procs.pop(k) for k in (labels or list(self.procs)) if k in self.procs]
+        codes = processes.stop_all([proc.popen for proc in chosen], timeout)
         for proc in chosen:
-            proc.interrupt()
-        codes = {proc.label: proc.wait(timeout) for proc in chosen}
-        for label in codes:
-            del self.procs[label]
-        return codes
+            proc._log.close()
+        return {proc.label: rc for proc, rc in zip(chosen, codes)}
 
     def check_running(self):
         """Raise with the log of any process that has exited early."""

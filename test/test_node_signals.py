@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from procs import ROOT, Probe, node_env, wait_until
+from zeppelin_swarm import processes
 
 pytestmark = [pytest.mark.multiprocess]
 
@@ -38,17 +39,12 @@ def sigint_bit():
 
 
 def start(cmd, domain, log):
-    return subprocess.Popen(cmd, env=node_env(domain), cwd=ROOT, stdin=subprocess.DEVNULL,
-                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    return processes.start(cmd, node_env(domain), log, cwd=ROOT)
 
 
 def finish(proc, timeout=20.0):
-    try:
-        return proc.wait(timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-        return 'killed (no exit after SIGINT)'
+    """The exit status of ``proc``, which has been sent SIGINT (SIGKILL after ``timeout``)."""
+    return processes.wait_or_kill(proc, timeout)
 
 
 def test_node_started_with_sigint_ignored_still_stops_on_sigint(tmp_path):

@@ -1,10 +1,10 @@
 """scripts/run_swarm.sh and run_agent.sh: every node its own process; Ctrl-C stops them all."""
-import signal
 import subprocess
 
 import pytest
 
 from procs import ROOT, Probe, node_env
+from zeppelin_swarm import processes
 
 DOMAIN = 35
 SCENARIO = 'config/scenarios/hetero4.yaml'
@@ -24,18 +24,14 @@ def test_run_swarm_starts_every_agent_and_stops_all_on_ctrl_c(tmp_path):
     for i in range(1, 5):
         probe.record(f'/uav{i}/command', 'zeppelin_swarm_msgs/msg/InputCommand')
     log = open(tmp_path / 'run_swarm.log', 'w')
-    script = subprocess.Popen([str(ROOT / 'scripts' / 'run_swarm.sh'), SCENARIO], cwd=ROOT,
-                              env=node_env(DOMAIN), stdin=subprocess.DEVNULL, stdout=log,
-                              stderr=subprocess.STDOUT, start_new_session=True)
+    script = processes.start([ROOT / 'scripts' / 'run_swarm.sh', SCENARIO], node_env(DOMAIN),
+                             log, cwd=ROOT)
     try:
         probe.spin_until(lambda: all(probe.samples[f'/uav{i}/command'] for i in range(1, 5))
                          or script.poll() is not None, 90, 'a command from every follower')
         assert script.poll() is None, (tmp_path / 'run_swarm.log').read_text()
-        script.send_signal(signal.SIGINT)           # what Ctrl-C sends to the script
-        rc = script.wait(timeout=30)
     finally:
-        if script.poll() is None:
-            script.kill()
+        rc = processes.stop(script, timeout=30)     # SIGINT: what Ctrl-C sends to the script
         probe.close()
     out = (tmp_path / 'run_swarm.log').read_text()
     # the script waits for every node and exits 0 only when each of them exited 0

@@ -4,10 +4,8 @@ The test side publishes with the node API on its own ROS_DOMAIN_ID (90..99); the
 the test process (``Recorder.start/stop``) or as ``zeppelin-swarm record`` in its own process;
 the file is read back with mcap_ros2's reader, which decodes only with the schema text written.
 """
-import signal
 from dataclasses import dataclass
 import subprocess
-import sys
 import warnings
 
 import pytest
@@ -22,6 +20,7 @@ from cyclonedds.topic import Topic  # noqa: E402
 from cyclonedds.util import duration  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 
+from zeppelin_swarm import processes  # noqa: E402
 from zeppelin_swarm.ros import convert, msgdefs  # noqa: E402
 from zeppelin_swarm.ros.qos import QosProfile  # noqa: E402
 from zeppelin_swarm.ros.recording import Recorder, full_definition  # noqa: E402
@@ -204,7 +203,7 @@ def test_recorder_picks_up_late_publishers_and_weakens_its_qos_to_their_offers(t
 
 
 def _record_cmd(*args):
-    return [sys.executable, '-m', 'zeppelin_swarm.cli', 'record', *args]
+    return processes.module_command('zeppelin_swarm.cli', 'record', *args)
 
 
 @pytest.mark.multiprocess
@@ -212,9 +211,8 @@ def test_record_command_in_its_own_process_stops_on_sigint(tmp_path):
     path = tmp_path / 'cmd.mcap'
     log = tmp_path / 'record.log'
     with open(log, 'wb') as out:
-        proc = subprocess.Popen(_record_cmd('-o', str(path), '/uav1/state'), env=node_env(94),
-                                cwd=ROOT, stdin=subprocess.DEVNULL, stdout=out,
-                                stderr=subprocess.STDOUT, start_new_session=True)
+        proc = processes.start(_record_cmd('-o', str(path), '/uav1/state'), node_env(94), out,
+                               cwd=ROOT)
     probe = Probe(94)
     try:
         State = probe.node.message_class(STATE)
@@ -230,12 +228,7 @@ def test_record_command_in_its_own_process_stops_on_sigint(tmp_path):
         assert other.subscription_count() == 0                   # not asked for
     finally:
         probe.close()
-        proc.send_signal(signal.SIGINT)
-        try:
-            rc = proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            rc = 'killed'
+        rc = processes.stop(proc, timeout=20)
     text = log.read_text()
     assert rc == 0, text
     assert '30 messages on 1 topics' in text and '/uav1/state' in text

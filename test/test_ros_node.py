@@ -18,9 +18,9 @@ import pytest
 pytest.importorskip('cyclonedds')
 
 from cyclonedds.core import Qos, Policy  # noqa: E402
-from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds._clayer import ddspy_write  # noqa: E402
 
+from zeppelin_swarm import processes  # noqa: E402
 from zeppelin_swarm.ros import discovery, node_api, typehash  # noqa: E402
 
 pytestmark = pytest.mark.multiprocess
@@ -33,26 +33,17 @@ class Echo:
 
     def __init__(self, domain, tmp_path, *ros_args, env=None):
         self.log = tmp_path / f'echo{domain}.log'
-        full_env = discovery.localhost_env(domain)
-        full_env['ZEPPELIN_BACKEND'] = 'dds'
-        full_env.update(env or {})
-        self.popen = subprocess.Popen(
-            [sys.executable, '-m', 'zeppelin_swarm.ros.echo', '--ros-args', '-r', '__ns:=/t',
-             *ros_args], env=full_env, stdin=subprocess.DEVNULL, stdout=self.log.open('wb'),
-            stderr=subprocess.STDOUT, start_new_session=True)
+        self.popen = processes.start(
+            processes.module_command('zeppelin_swarm.ros.echo', '--ros-args', '-r', '__ns:=/t',
+                                     *ros_args),
+            {**processes.node_env(domain), **(env or {})}, self.log.open('wb'))
 
     def output(self):
         return self.log.read_text(errors='replace')
 
     def stop(self):
-        if self.popen.poll() is None:
-            self.popen.send_signal(signal.SIGINT)     # a second one is harmless
-        try:
-            return self.popen.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            self.popen.kill()
-            self.popen.wait()
-            return 'killed'
+        """SIGINT when still running (a second one is harmless), wait, kill after 15 s."""
+        return processes.stop(self.popen, timeout=15)
 
 
 @pytest.fixture
@@ -157,7 +148,7 @@ def test_discovery_info_gids_and_type_hash(side, tmp_path):
         def announced():
             for sample in reader.take(32):
                 seen[sample.gid.data] = sample
-            return echo_reader.participant_key.bytes in seen
+            return echo_reader.participant_key.bytes in seen and ctx.gid in seen
 
         wait_for(node, announced, proc=echo)
         info = seen[echo_reader.participant_key.bytes]

@@ -12,26 +12,16 @@ import numpy as np
 import pytest
 
 from procs import ROOT, Swarm, node_env, wait_until
+from zeppelin_swarm import processes
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
 
 
 def start_standin(domain, port, log_dir, position=(0.5, 0.0, 1.0), extra=()):
-    log = open(log_dir / 'standin.log', 'wb')
-    cmd = [sys.executable, '-m', 'zeppelin_swarm.vehicles.standin_vehicle',
-           '--link', f'udpout:127.0.0.1:{port}', '--position', *map(str, position), *extra]
-    return subprocess.Popen(cmd, env=node_env(domain), cwd=ROOT, stdin=subprocess.DEVNULL,
-                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-
-
-def stop(proc, timeout=10.0):
-    proc.send_signal(signal.SIGINT)
-    try:
-        return proc.wait(timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-        return 'killed'
+    cmd = processes.module_command('zeppelin_swarm.vehicles.standin_vehicle',
+                                   '--link', f'udpout:127.0.0.1:{port}', '--position', *position,
+                                   *extra)
+    return processes.start(cmd, node_env(domain), open(log_dir / 'standin.log', 'wb'), cwd=ROOT)
 
 
 class Probe:
@@ -105,7 +95,7 @@ def test_bridge_flies_the_standin_and_fails_safe(tmp_path):
         assert codes == {'bridge': 0}
     finally:
         probe.close()
-        assert stop(vehicle) == 0
+        assert processes.stop(vehicle) == 0
 
 
 def test_bench_bridge_quick_runs():

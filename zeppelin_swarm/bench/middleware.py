@@ -9,16 +9,25 @@ one host); the round trip is reported beside them. Pings go one at a time (the n
 pong) at most ``rate`` per second, so the figure is the unloaded latency.
 """
 import os
-import signal
-import subprocess
 import sys
 import time
 
+from .. import processes
 from . import summarize
 
 __all__ = ['dds_latency', 'control_loop']
 
 _BENCH_DOMAIN = 231      # default domain id (ZEPPELIN_BENCH_DOMAIN overrides; tests use 10..99)
+
+
+def _join_domain(domain_id):
+    """Put this process's own nodes on ``domain_id`` (loopback, DDS backend); returns the
+    environment for the node processes it starts."""
+    env = processes.node_env(domain_id)
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                           'ZEPPELIN_BACKEND')})
+    os.environ.pop('CYCLONEDDS_URI', None)
+    return env
 
 
 def _time(cls, ns):
@@ -31,18 +40,12 @@ def _ns(t):
 
 def dds_latency(opts):
     """Publish → callback latency in µs (p50 goal ≤ 200 µs, p99 goal ≤ 1 ms)."""
-    from ..ros import discovery, node_api
+    from ..ros import node_api
 
     n, warmup, gap_s = (300, 30, 0.002) if opts.quick else (5000, 200, 0.002)
-    env = discovery.localhost_env(int(os.environ.get('ZEPPELIN_BENCH_DOMAIN', _BENCH_DOMAIN)))
-    env['ZEPPELIN_BACKEND'] = 'dds'
-    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
-                                           'ZEPPELIN_BACKEND')})
-    os.environ.pop('CYCLONEDDS_URI', None)
-    echo = subprocess.Popen([sys.executable, '-m', 'zeppelin_swarm.ros.echo', '--ros-args',
-                             '-r', '__ns:=/bench'], env=env, stdin=subprocess.DEVNULL,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            start_new_session=True)
+    env = _join_domain(int(os.environ.get('ZEPPELIN_BENCH_DOMAIN', _BENCH_DOMAIN)))
+    echo = processes.start(processes.module_command('zeppelin_swarm.ros.echo', '--ros-args',
+                                                    '-r', '__ns:=/bench'), env)
     node = node_api.create_node('latency', ['--ros-args', '-r', '__ns:=/bench'])
     State = node.message_class('zeppelin_swarm_msgs/msg/LeaderState')
     Header = node.message_class('std_msgs/msg/Header')
@@ -77,12 +80,7 @@ def dds_latency(opts):
             time.sleep(gap_s)
     finally:
         node.destroy()
-        echo.send_signal(signal.SIGINT)
-        try:
-            echo_rc = echo.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            echo.kill()
-            echo_rc = 'killed'
+        echo_rc = processes.stop(echo)
     rtt_stats = summarize('rtt', 'us', rtt)
     return summarize('dds-latency', 'us', oneway, lost=lost, qos='default (reliable, keep last 10)',
                      rtt_median=rtt_stats['median'], rtt_p99=rtt_stats['p99'],
@@ -113,21 +111,16 @@ def _loop_run(rate_hz, seconds, scenario, workdir):
     """
     import numpy as np
 
-    from ..ros import discovery, node_api
+    from ..ros import node_api
     from ..sim.consensus import load_scenario
 
     N = load_scenario(scenario).N
-    env = discovery.localhost_env(_LOOP_DOMAIN)
-    env['ZEPPELIN_BACKEND'] = 'dds'
-    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
-                                           'ZEPPELIN_BACKEND')})
-    os.environ.pop('CYCLONEDDS_URI', None)
+    env = _join_domain(_LOOP_DOMAIN)
 
     def start(node, *args):
-        return subprocess.Popen([sys.executable, '-m', f'zeppelin_swarm.nodes.{node}', '--ros-args',
-                                 '-p', f'scenario:={scenario}', *args], env=env,
-                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL, start_new_session=True)
+        return processes.start(processes.module_command(
+            f'zeppelin_swarm.nodes.{node}', '--ros-args', '-p', f'scenario:={scenario}', *args),
+            env)
 
     dumps = [os.path.join(workdir, f'ticks_{rate_hz:g}_{i}.npy') for i in range(1, N + 1)]
     procs = {'leader': start('leader')}
@@ -141,7 +134,6 @@ def _loop_run(rate_hz, seconds, scenario, workdir):
     for i in range(1, N + 1):
         node.subscription(f'/uav{i}/command', 'zeppelin_swarm_msgs/msg/InputCommand',
                           lambda m, i=i: seen.add(i))
-    codes = {}
     try:
         deadline = time.monotonic() + 120.0
         while len(seen) < N:                       # ready: every follower has commanded
@@ -154,14 +146,7 @@ def _loop_run(rate_hz, seconds, scenario, workdir):
             node_api.spin_once(node, 0.1)
     finally:
         node.destroy()
-        for p in procs.values():
-            p.send_signal(signal.SIGINT)
-        for name, p in procs.items():
-            try:
-                codes[name] = p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                codes[name] = 'killed'
+        codes = dict(zip(procs, processes.stop_all(procs.values(), timeout=15)))
     errors, work, late = [], [], 0
     for path in dumps:
         rec = np.load(path)

@@ -8,9 +8,6 @@ acceleration moves the new way (one monotonic clock: DDS hop, the bridge's timer
 actuator step, MAVLink encode and the UDP hop). The setpoint rate is counted at the vehicle.
 """
 import os
-import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -23,22 +20,19 @@ _PORT, _DOMAIN, _RATE_HZ, _FLIP_S = 47950, 69, 100.0, 0.05
 
 
 def bridge(opts):
+    from .. import processes
     from ..ros import node_api
-    from ..ros.discovery import localhost_env
     from ..vehicles.standin_vehicle import StandinVehicle
     flips = 40 if opts.quick else 400
-    env = localhost_env(_DOMAIN)
-    env.update(ZEPPELIN_BACKEND='dds')
+    env = processes.node_env(_DOMAIN)
     os.environ.update(env)
     vehicle = StandinVehicle(f'udpout:127.0.0.1:{_PORT}', [0.0, 0.0, 1.0]).start()
     vehicle.setpoint_log = []
-    proc = subprocess.Popen(
-        [sys.executable, '-m', 'zeppelin_swarm.nodes.bridge', '--ros-args', '-r', '__ns:=/bench',
-         '-p', f'link:=udpin:127.0.0.1:{_PORT}', '-p', 'axes:=1', '-p', 'arm_on_start:=true',
-         '-p', 'offboard_on_start:=true', '-p', 'prestream_s:=0.2',
-         '-p', f'setpoint_rate_hz:={_RATE_HZ}'],
-        env={**os.environ, **env}, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = processes.start(processes.module_command(
+        'zeppelin_swarm.nodes.bridge', '--ros-args', '-r', '__ns:=/bench',
+        '-p', f'link:=udpin:127.0.0.1:{_PORT}', '-p', 'axes:=1', '-p', 'arm_on_start:=true',
+        '-p', 'offboard_on_start:=true', '-p', 'prestream_s:=0.2',
+        '-p', f'setpoint_rate_hz:={_RATE_HZ}'), env)
     node = node_api.create_node('bench_bridge', [])
     try:
         Cmd = node.message_class('zeppelin_swarm_msgs/msg/InputCommand')
@@ -73,11 +67,7 @@ def bridge(opts):
         log = vehicle.setpoint_log[n_log:]
     finally:
         node.destroy()
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        processes.stop(proc)
         vehicle.close()
     t = np.array([e[0] for e in log])
     a = np.array([e[3][0] for e in log])

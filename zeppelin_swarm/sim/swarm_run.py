@@ -18,8 +18,6 @@ statuses and CPU share per process.
 import argparse
 import json
 import os
-import signal
-import subprocess
 import sys
 import time
 from collections import Counter
@@ -29,6 +27,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from ..planning.cycle import Mode
+from ..processes import module_command, node_env, start, stop_all
+from ..ros.discovery import domain_id
 from .mission import load_mission
 from .replay import SCENARIO_ATTACHMENT, read_recording, targets_reached
 
@@ -95,9 +95,7 @@ class SwarmFlight:
 
     # -- processes ---------------------------------------------------------------------------
     def _env(self, drop=False):
-        from ..ros.discovery import localhost_env
-        env = localhost_env(self.domain_id)
-        env['ZEPPELIN_BACKEND'] = 'dds'
+        env = node_env(self.domain_id)
         for key in ('ZEPPELIN_DROP_RATE', 'ZEPPELIN_DROP_TOPICS', 'ZEPPELIN_DROP_SEED'):
             env.pop(key, None)
         if drop and self.drop_rate > 0:
@@ -107,8 +105,7 @@ class SwarmFlight:
 
     def _spawn(self, label, cmd, env):
         fh = open(self.logs / f'{label}.log', 'wb')
-        proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=fh,
-                                stderr=subprocess.STDOUT, start_new_session=True)
+        proc = start(cmd, env, fh)
         self.procs[label] = SimpleNamespace(popen=proc, fh=fh, t0=time.monotonic())
         return proc
 
@@ -118,11 +115,11 @@ class SwarmFlight:
     def start(self):
         """Start the recorder (awaited until it records; the scenario goes into the recording
         for ``zeppelin-swarm plot``), then every agent's three nodes."""
-        sc, py = self.sc, sys.executable
+        sc = self.sc
         attached = self.logs / SCENARIO_ATTACHMENT
         attached.write_text(Path(self.path).read_text())
-        self._spawn('recorder', [py, '-m', 'zeppelin_swarm.cli', 'record', '-o', str(self.mcap),
-                                 '--attach', str(attached)], self._env())
+        self._spawn('recorder', module_command('zeppelin_swarm.cli', 'record', '-o', self.mcap,
+                                               '--attach', attached), self._env())
         self._wait(lambda: 'recording to' in self.output('recorder'), 60, 'the recorder')
         self.epoch = time.time()
         rate = f'rate_hz:={float(sc.control_rate)}'
@@ -136,9 +133,9 @@ class SwarmFlight:
                     params.append(rate)
                 params += self.extra[node]
                 args = [a for p in params for a in ('-p', p)]
-                self._spawn(f'{node}_uav{i}', [py, '-m', f'zeppelin_swarm.nodes.{node}',
-                                               '--ros-args', '-r', f'__ns:=/uav{i}', *args],
-                            self._env(drop=node == 'planner'))
+                self._spawn(f'{node}_uav{i}', module_command(
+                    f'zeppelin_swarm.nodes.{node}', '--ros-args', '-r', f'__ns:=/uav{i}', *args),
+                    self._env(drop=node == 'planner'))
         return self
 
     def check_running(self):
@@ -232,7 +229,7 @@ class SwarmFlight:
 
     def stop(self, timeout=20.0):
         """SIGINT every node (then the recorder, so it drains last); SIGKILL after ``timeout``.
-        Returns ``{label: exit status}`` (``'killed'`` when it had to be)."""
+        Returns ``{label: exit status}`` (see :func:`zeppelin_swarm.processes.stop_all`)."""
         now = time.monotonic()
         for label, p in self.procs.items():
             cpu = _cpu_seconds(p.popen.pid)
@@ -243,18 +240,10 @@ class SwarmFlight:
                                               now - self.wall_start)
         codes = {}
         for group in ([k for k in self.procs if k != 'recorder'], ['recorder']):
+            group = [k for k in group if k in self.procs]
+            codes.update(zip(group, stop_all([self.procs[k].popen for k in group], timeout)))
             for label in group:
-                if self.procs[label].popen.poll() is None:
-                    self.procs[label].popen.send_signal(signal.SIGINT)
-            for label in group:
-                p = self.procs[label]
-                try:
-                    codes[label] = p.popen.wait(timeout=timeout)
-                except subprocess.TimeoutExpired:
-                    p.popen.kill()
-                    p.popen.wait()
-                    codes[label] = 'killed'
-                p.fh.close()
+                self.procs[label].fh.close()
         self.procs.clear()
         return codes
 
@@ -289,12 +278,13 @@ def swarm_main(argv):
     """Fly a kind: mission scenario as separate processes over DDS; record, score and plot it."""
     ap = argparse.ArgumentParser(prog='zeppelin-swarm swarm', description=swarm_main.__doc__)
     ap.add_argument('file', help='mission scenario YAML')
-    ap.add_argument('--out', default='results', help='output folder (default: results)')
-    ap.add_argument('--domain', type=int, default=int(os.environ.get('ROS_DOMAIN_ID', '0') or 0),
-                    help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or 0)')
-    ap.add_argument('--drop-rate', type=float, default=0.0,
+    ap.add_argument('--out', metavar='DIR', default='results',
+                    help='output folder (default: results)')
+    ap.add_argument('--domain', metavar='N', type=int,
+                    help='ROS_DOMAIN_ID 0..232 of the flight (default: $ROS_DOMAIN_ID or 0)')
+    ap.add_argument('--drop-rate', metavar='R', type=float, default=0.0,
                     help='fraction of peer protocol messages each planner drops (test hook)')
-    ap.add_argument('--time-limit', type=float, help='seconds of flight at most '
+    ap.add_argument('--time-limit', metavar='S', type=float, help='seconds of flight at most '
                     '(default: the scenario\'s sim.duration)')
     ap.add_argument('--json', metavar='FILE.json', help='write the metrics there (always '
                     'printed as one JSON line too)')
@@ -302,7 +292,11 @@ def swarm_main(argv):
     opts = ap.parse_args(argv)
     if not 0.0 <= opts.drop_rate <= 1.0:
         ap.error(f'--drop-rate: expected a number in [0, 1], got {opts.drop_rate}')
-    flight = SwarmFlight(opts.file, opts.out, opts.domain, drop_rate=opts.drop_rate)
+    try:
+        domain = domain_id(None if opts.domain is None else {'ROS_DOMAIN_ID': str(opts.domain)})
+    except ValueError as exc:
+        ap.error(f'--domain: {exc}')
+    flight = SwarmFlight(opts.file, opts.out, domain, drop_rate=opts.drop_rate)
     interrupted = False
     try:
         with flight:

@@ -1,0 +1,99 @@
+"""Child processes of the package's tools, benchmarks and tests (nodes, the recorder, echo).
+
+One way to start them and one way to stop them, as ``CONVENTIONS`` asks of multi-process work:
+
+- :func:`start` runs a command (never through a shell) in its own session
+  (``start_new_session=True``: a Ctrl-C in the parent's terminal reaches the parent only, which
+  stops its children itself), stdin from ``/dev/null``, stdout and stderr into one log.
+- :func:`stop` / :func:`stop_all` send SIGINT (what Ctrl-C sends; a node's ``spin`` returns and
+  the process exits 0), wait, and SIGKILL what has not exited after ``timeout`` seconds
+  (:func:`wait_or_kill`, also for a process signalled some other way). The caller asserts or
+  reports the status.
+- :func:`node_env` is the environment of a node process on a loopback DDS domain.
+
+Example::
+
+    from zeppelin_swarm import processes
+
+    proc = processes.start(processes.module_command('zeppelin_swarm.nodes.plant', '--ros-args'),
+                           processes.node_env(42), log=open('plant.log', 'wb'))
+    ...
+    assert processes.stop(proc) == 0
+"""
+import signal
+import subprocess
+import sys
+
+from .ros.discovery import localhost_env
+
+__all__ = ['module_command', 'node_env', 'start', 'stop', 'stop_all', 'wait_or_kill']
+
+
+def module_command(module, *args):
+    """``[sys.executable, '-m', module, *args]``: run ``module`` with this interpreter."""
+    return [sys.executable, '-m', module, *map(str, args)]
+
+
+def node_env(domain_id, base=None):
+    """Environment of a process on ``domain_id`` with loopback discovery and the DDS backend.
+
+    A copy of ``base`` (default ``os.environ``) through
+    :func:`~zeppelin_swarm.ros.discovery.localhost_env` (``ROS_DOMAIN_ID``,
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``PYTHONUNBUFFERED=1``, no ``CYCLONEDDS_URI``),
+    with ``ZEPPELIN_BACKEND=dds`` and no ``ROS_STATIC_PEERS``.
+    """
+    env = localhost_env(domain_id, base)
+    env['ZEPPELIN_BACKEND'] = 'dds'
+    env.pop('ROS_STATIC_PEERS', None)
+    return env
+
+
+def start(cmd, env, log=None, cwd=None, **popen):
+    """Start ``cmd`` (a list) in a new session; returns the :class:`subprocess.Popen`.
+
+    Parameters
+    ----------
+    cmd : list of str
+        The program and its arguments (no shell).
+    env : dict
+        Its environment (e.g. :func:`node_env`).
+    log : file object, optional
+        Opened for writing (binary); gets stdout and stderr. Default: both discarded.
+    cwd : str or Path, optional
+        Working directory.
+    **popen
+        Further :class:`subprocess.Popen` arguments (they override the defaults above).
+    """
+    kwargs = dict(env=env, cwd=cwd, stdin=subprocess.DEVNULL,
+                  stdout=subprocess.DEVNULL if log is None else log,
+                  stderr=subprocess.STDOUT if log is not None else subprocess.DEVNULL,
+                  start_new_session=True)
+    kwargs.update(popen)
+    return subprocess.Popen(list(map(str, cmd)), **kwargs)
+
+
+def wait_or_kill(proc, timeout=10.0):
+    """Wait up to ``timeout`` seconds for ``proc`` to exit (it has been told to stop), then
+    SIGKILL it. Returns the return code, or ``'killed (no exit within T s)'``."""
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return f'killed (no exit within {timeout:g} s)'
+
+
+def stop_all(procs, timeout=10.0):
+    """SIGINT every running process of ``procs`` first, then :func:`wait_or_kill` each in turn
+    (so they shut down in parallel). Returns the exit statuses in the order of ``procs``."""
+    procs = list(procs)
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    return [wait_or_kill(proc, timeout) for proc in procs]
+
+
+def stop(proc, timeout=10.0):
+    """SIGINT ``proc`` (when running), wait, SIGKILL after ``timeout``; returns its exit status
+    (see :func:`wait_or_kill`)."""
+    return stop_all([proc], timeout)[0]
