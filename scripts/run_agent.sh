@@ -28,17 +28,6 @@ if [ "${1:-}" = "--link" ]; then
 fi
 NODES=(follower "$VEHICLE")
 
-# The command that starts node $1 (ros2 run, the console script, or python -m as a last resort).
-node_cmd() {
-    if command -v ros2 >/dev/null 2>&1; then
-        echo ros2 run zeppelin_swarm "$1"
-    elif [ -x "$ROOT/.venv/bin/$1" ]; then
-        echo "$ROOT/.venv/bin/$1"
-    else
-        echo python3 -m "zeppelin_swarm.nodes.$1"
-    fi
-}
-
 declare -A extra=([follower]="" [plant]="" [bridge]="")
 [ "$VEHICLE" = bridge ] && extra[bridge]=" -p link:=$LINK"
 for arg in "$@"; do
@@ -50,23 +39,12 @@ for arg in "$@"; do
 done
 
 set -m   # each node in its own process group: Ctrl-C reaches this script, which forwards it
-pids=()
+source "$ROOT/scripts/_nodes.sh"
 for n in "${NODES[@]}"; do
     # shellcheck disable=SC2086  # word splitting of the command and the -p list is intended
-    $(node_cmd "$n") --ros-args -r __ns:=/uav"$ID" --params-file "$PARAMS_FILE" \
-        -p agent_id:="$ID" ${extra[$n]} &
-    pids+=($!)
+    start_child $(node_cmd "$n") --ros-args -r __ns:=/uav"$ID" --params-file "$PARAMS_FILE" \
+        -p agent_id:="$ID" ${extra[$n]}
 done
-stop() { for p in "${pids[@]}"; do kill -INT -- "-$p" 2>/dev/null || kill -INT "$p" 2>/dev/null || true; done; }
-trap stop INT TERM
 status=0
-for p in "${pids[@]}"; do
-    while true; do
-        set +e; wait "$p"; rc=$?; set -e
-        # wait returns >128 when interrupted by a trapped signal while the child still runs
-        if kill -0 "$p" 2>/dev/null; then continue; fi
-        break
-    done
-    [ "$rc" -eq 0 ] || status=$rc
-done
+wait_children || status=$?
 exit "$status"

@@ -29,29 +29,15 @@ for arg in "$@"; do
         *) agent_args+=("$arg") ;;
     esac
 done
-if command -v ros2 >/dev/null 2>&1; then leader_cmd=(ros2 run zeppelin_swarm leader)
-elif [ -x "$ROOT/.venv/bin/leader" ]; then leader_cmd=("$ROOT/.venv/bin/leader")
-else leader_cmd=("$PY" -m zeppelin_swarm.nodes.leader); fi
-
 set -m   # each child in its own process group; this script forwards Ctrl-C to all of them
-pids=()
-"${leader_cmd[@]}" --ros-args --params-file "$PARAMS_FILE" -p scenario:="$SCENARIO" \
-    "${leader_args[@]}" &
-pids+=($!)
+source "$ROOT/scripts/_nodes.sh"
+# shellcheck disable=SC2046  # word splitting of the command is intended
+start_child $(node_cmd leader) --ros-args --params-file "$PARAMS_FILE" -p scenario:="$SCENARIO" \
+    "${leader_args[@]}"
 for id in $ids; do
-    "$ROOT/scripts/run_agent.sh" "$id" scenario:="$SCENARIO" "${agent_args[@]}" &
-    pids+=($!)
+    start_child "$ROOT/scripts/run_agent.sh" "$id" scenario:="$SCENARIO" "${agent_args[@]}"
 done
 echo "run_swarm: leader and agents $(echo $ids) started (ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}); Ctrl-C stops them" >&2
-stop() { for p in "${pids[@]}"; do kill -INT -- "-$p" 2>/dev/null || kill -INT "$p" 2>/dev/null || true; done; }
-trap stop INT TERM
 status=0
-for p in "${pids[@]}"; do
-    while true; do
-        set +e; wait "$p"; rc=$?; set -e
-        if kill -0 "$p" 2>/dev/null; then continue; fi
-        break
-    done
-    [ "$rc" -eq 0 ] || status=$rc
-done
+wait_children || status=$?
 exit "$status"

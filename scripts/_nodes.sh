@@ -1,0 +1,48 @@
+# Sourced by run_agent.sh and run_swarm.sh: how a node is started, and the children's stop.
+#
+# node_cmd NODE      prints the command that starts NODE: `ros2 run zeppelin_swarm NODE` with
+#                    ros2 on PATH, else the package's console script, else `$PY -m`
+#                    (PY default python3).
+# start_child CMD... runs CMD in the background in its own process group (the caller has
+#                    `set -m`) and appends its pid to the array `pids`; nothing once stopping.
+# wait_children      waits for every child; returns 0 when each exited 0 (else the last failing
+#                    status).
+# From the moment this file is sourced, SIGINT and SIGTERM (Ctrl-C) are forwarded to every
+# child's process group (each node then exits 0 by itself).
+
+node_cmd() {
+    if command -v ros2 >/dev/null 2>&1; then
+        echo ros2 run zeppelin_swarm "$1"
+    elif [ -x "$ROOT/.venv/bin/$1" ]; then
+        echo "$ROOT/.venv/bin/$1"
+    else
+        echo "${PY:-python3}" -m "zeppelin_swarm.nodes.$1"
+    fi
+}
+
+pids=() _stopping=''
+start_child() {
+    [ -z "$_stopping" ] || return 0
+    "$@" &
+    pids+=($!)
+}
+
+_stop_children() {
+    _stopping=1
+    for p in "${pids[@]}"; do kill -INT -- "-$p" 2>/dev/null || kill -INT "$p" 2>/dev/null || true; done
+}
+trap _stop_children INT TERM
+
+wait_children() {
+    local status=0 p rc
+    for p in "${pids[@]}"; do
+        while true; do
+            set +e; wait "$p"; rc=$?; set -e
+            # wait returns >128 when interrupted by a trapped signal while the child still runs
+            if kill -0 "$p" 2>/dev/null; then continue; fi
+            break
+        done
+        [ "$rc" -eq 0 ] || status=$rc
+    done
+    return "$status"
+}
