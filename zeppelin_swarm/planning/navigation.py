@@ -99,9 +99,9 @@ class NavigationFunction:
         # cell, so the inflation adds that half cell.
         margin = self.inflate + 0.5 * self.resolution if self.inflate > 0 else 0.0
         self.blocked = (clear < margin) | grid
-        extra = np.clip(clear - margin, 0.0, None)
+        extra = np.maximum(clear - margin, 0.0)
         self.obs_cost = (self.obs_weight * self.resolution
-                         * np.clip(1.0 - extra / self.obs_range, 0.0, None))
+                         * np.maximum(1.0 - extra / self.obs_range, 0.0))
         self._graph = self._build_graph()
         if self.target is not None:
             target, self.target = self.target, None
@@ -165,26 +165,40 @@ class NavigationFunction:
         out[inside] = self.values[tuple(cells[inside].T)]
         return out
 
+    def _tables(self):
+        """Lookup tables of :meth:`value`, rebuilt when :attr:`values` is replaced: the NF padded
+        by one cell repeating the edge (interpolation clamped to the grid) and padded by ``inf``
+        (outside the grid), flat, with their strides and the flat offsets of a cell's corners."""
+        if getattr(self, '_tables_of', None) is not self.values:
+            edge = np.pad(self.values, 1, mode='edge')
+            outside = np.pad(self.values, 1, constant_values=np.inf)
+            strides = np.array(edge.strides) // edge.itemsize
+            self._lookup = (edge.ravel(), outside.ravel(), strides, self._corners @ strides,
+                            np.array(self.shape))
+            self._tables_of = self.values
+        return self._lookup
+
     def value(self, points):
         """NF at continuous ``points`` (n, D), multilinear between cell centres.
 
         Where a surrounding cell is ``inf`` the value of the cell holding the point is used;
         ``inf`` outside the grid, in blocked cells or where the target cannot be reached.
+        One gather of the ``2**D`` corners of every point from the padded flat tables.
         """
         p = np.atleast_2d(np.asarray(points, float))
-        shape = np.array(self.shape)
-        f = (p - self.origin) / self.resolution - 0.5
+        edge, outside, strides, corners, shape = self._tables()
+        g = (p - self.origin) / self.resolution
+        f = g - 0.5
         base = np.floor(f)
         frac = f - base
-        base = base.astype(int)
-        corners = self._corners                                        # (2**D, D)
-        cells = np.clip(base[:, None, :] + corners[None], 0, shape - 1)   # (n, 2**D, D)
-        weight = np.prod(np.where(corners[None], frac[:, None, :], 1.0 - frac[:, None, :]),
-                         axis=2)
-        v = self.values.ravel()[np.ravel_multi_index(tuple(np.moveaxis(cells, 2, 0)), self.shape)]
+        low = (np.minimum(np.maximum(base, -1), shape - 1) + 1).astype(np.intp) @ strides
+        v = edge[corners[:, None] + low]                                   # (2**D, n)
+        weight = np.ones((1, len(p)))
+        for k in range(p.shape[1]):                # corner order of itertools.product
+            weight = (weight[:, None] * np.stack([1.0 - frac[:, k], frac[:, k]])).reshape(-1, len(p))
         with np.errstate(invalid='ignore'):
-            total = np.where(weight > 0, weight * v, 0.0).sum(axis=1)
-        own = self.cell_values(self.cell_of(p))
+            total = np.where(weight > 0, weight * v, 0.0).sum(axis=0)
+        own = outside[(np.minimum(np.maximum(np.floor(g), -1), shape) + 1).astype(np.intp) @ strides]
         return np.where(np.isfinite(total) & np.isfinite(own), total, own)
 
     def gradient(self, points):

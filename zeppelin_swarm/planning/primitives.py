@@ -10,7 +10,9 @@ import numpy as np
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 __all__ = ['JerkTrajectory', 'PrimitiveGenerator', 'clamp_boundary_state', 'knot_states',
-           'sample_pieces']
+           'sample_pieces', 'sample_positions']
+
+_REACHED = (Result.Working, Result.Finished)
 
 
 class JerkTrajectory:
@@ -86,7 +88,7 @@ class JerkTrajectory:
         t = min(max(float(t), 0.0), self.duration)
         p, v, a, _ = self.sample([t])
         ends = np.cumsum(self.durations)
-        durations = np.minimum(self.durations, np.clip(ends - t, 0.0, None))
+        durations = np.minimum(self.durations, np.maximum(ends - t, 0.0))
         keep = durations > 1e-12
         return JerkTrajectory(np.vstack([p, v, a]), durations[keep], self.jerks[keep])
 
@@ -127,7 +129,7 @@ def sample_pieces(knots, states, jerks, t):
     ``knots`` (..., D, K+1) and ``states`` (..., 3, D, K+1) from :func:`knot_states`,
     ``jerks`` (..., D, K). Returns p, v, a, j, each (..., D, T); zero jerk after the end.
     """
-    t = np.clip(t, 0.0, None)
+    t = np.maximum(t, 0.0)
     k = (knots[..., None, 1:] <= t[:, None]).sum(axis=-1)                      # (..., D, T)
     jp = np.concatenate([jerks, np.zeros(jerks.shape[:-1] + (1,))], axis=-1)
     j = np.take_along_axis(jp, k, axis=-1)
@@ -135,6 +137,42 @@ def sample_pieces(knots, states, jerks, t):
     p0, v0, a0 = (np.take_along_axis(states[..., r, :, :], k, axis=-1) for r in range(3))
     return (p0 + v0 * tau + a0 * tau ** 2 / 2 + j * tau ** 3 / 6,
             v0 + a0 * tau + j * tau ** 2 / 2, a0 + j * tau, j)
+
+
+def sample_positions(start, durations, jerks, t):
+    """Positions of many piecewise-constant-jerk primitives at common times, in one product.
+
+    With ``T_k`` the piece starts and ``dj_k = j_k - j_(k-1)`` the jerk steps (the jerk
+    returns to zero at the end), integrating (18) three times gives
+    ``p(t) = p0 + v0 t + a0 t^2 / 2 + sum_k dj_k max(0, t - T_k)^3 / 6``.
+
+    Parameters
+    ----------
+    start : ndarray, (3, D)
+        p, v, a at t = 0 shared by all primitives.
+    durations, jerks : ndarray, (P, D, K)
+        Pieces per primitive and axis (:meth:`PrimitiveGenerator.plan_batch`).
+    t : ndarray, (T,)
+        Times (s), >= 0.
+
+    Returns
+    -------
+    p : ndarray, (P, T, D)
+    ends : ndarray, (P,)
+        Duration of each primitive (its longest axis) (s).
+    """
+    t = np.asarray(t, float)
+    ends = np.cumsum(durations, axis=-1)
+    starts = ends - durations                                                  # T_k, (P, D, K)
+    steps = np.zeros(jerks.shape[:-1] + (jerks.shape[-1] + 1,))              # (P, D, K + 1)
+    steps[..., :-1] = jerks
+    steps[..., 1:] -= jerks
+    knots = np.concatenate([starts, ends[..., -1:]], axis=-1)
+    tau = np.maximum(t - knots[..., None], 0.0)                                 # (P, D, K+1, T)
+    cubes = tau * tau * tau
+    p = np.einsum('pdk,pdkt->ptd', steps, cubes) / 6.0
+    p += start[0] + t[:, None] * start[1] + (t * t / 2.0)[:, None] * start[2]
+    return p, ends[..., -1].max(axis=1)
 
 
 def clamp_boundary_state(v, a, v_max, a_max, j_max, terminal=True):
@@ -151,9 +189,10 @@ def clamp_boundary_state(v, a, v_max, a_max, j_max, terminal=True):
     """
     v, a = np.asarray(v, float), np.asarray(a, float)
     a_lim = np.minimum(a_max, np.sqrt(2.0 * j_max * v_max))
-    a2 = np.clip(a, -a_lim, a_lim)
+    a2 = np.minimum(np.maximum(a, -a_lim), a_lim)
     shift = a2 * np.abs(a2) / (2.0 * j_max) * (1.0 if terminal else -1.0)
-    v2 = np.clip(v, np.maximum(-v_max, -v_max + shift), np.minimum(v_max, v_max + shift))
+    v2 = np.minimum(np.maximum(v, np.maximum(-v_max, -v_max + shift)),
+                    np.minimum(v_max, v_max + shift))
     return v2, a2, bool(np.any(v2 != v) or np.any(a2 != a))
 
 
@@ -241,20 +280,23 @@ class PrimitiveGenerator:
         self.clamped += int(changed)
         inp, otg, traj, dim = self._inp, self._otg, self._traj, self.dimension
         inp.current_position, inp.current_velocity, inp.current_acceleration = start.tolist()
-        durations = np.zeros((len(targets), dim, 11))
-        jerks = np.zeros((len(targets), dim, 11))
-        for n, (pf, v, a) in enumerate(zip(targets[:, 0].tolist(), vf.tolist(), af.tolist())):
-            inp.control_interface = ControlInterface.Position
+        inp.control_interface = ControlInterface.Position
+        rest = [0.0] * dim
+        durations, jerks = [], []           # rows of 11 pieces per target and axis
+        for pf, v, a in zip(targets[:, 0].tolist(), vf.tolist(), af.tolist()):
             inp.target_position, inp.target_velocity, inp.target_acceleration = pf, v, a
             try:
-                ok = otg.calculate(inp, traj) in (Result.Working, Result.Finished)
+                ok = otg.calculate(inp, traj) in _REACHED
             except RuckigError:          # rare numerical failures (e.g. |v_f| at the limit)
                 ok = False
             if not ok:
                 inp.control_interface = ControlInterface.Velocity       # brake to rest
-                inp.target_velocity = inp.target_acceleration = [0.0] * dim
+                inp.target_velocity = inp.target_acceleration = rest
                 otg.calculate(inp, traj)
-            for k, prof in enumerate(traj.profiles[0]):
-                durations[n, k] = prof.brake.t + prof.t + prof.accel.t
-                jerks[n, k] = prof.brake.j + prof.j + prof.accel.j
-        return start, durations, jerks
+                inp.control_interface = ControlInterface.Position
+            for prof in traj.profiles[0]:
+                brake, accel = prof.brake, prof.accel
+                durations.append(brake.t + prof.t + accel.t)
+                jerks.append(brake.j + prof.j + accel.j)
+        shape = (len(targets), dim, 11)
+        return (start, np.array(durations).reshape(shape), np.array(jerks).reshape(shape))

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .primitives import JerkTrajectory, knot_states, sample_pieces
+from .primitives import JerkTrajectory, sample_positions
 
 __all__ = ['PSOPlanner', 'PSOResult', 'distance_to']
 
@@ -123,8 +123,29 @@ class PSOPlanner:
         dist = np.where(s <= a * a / j, s * np.sqrt(s / j), s * (s / a + a / j) / 2)
         return p + np.sign(v) * dist
 
+    def _constraints(self, region, peers, slots, track):
+        """Per-plan constants of :meth:`evaluate`: the region shrunk by ``agent_radius`` and the
+        slot offsets of every checked point, the peers stacked ``(Q, T, D)``, the track."""
+        r = self.agent_radius
+        if region is not None:
+            A, b = region
+            A = np.atleast_2d(np.asarray(A, float))
+            b_in = np.asarray(b, float).reshape(-1) - r * np.linalg.norm(A, axis=1)
+            if slots is None:                          # the point itself
+                along, at_stop = np.zeros((len(self.times), 1, self.dim)), np.zeros((1, self.dim))
+            else:
+                along, at_stop = (np.asarray(x_, float) for x_ in slots)
+                along = np.broadcast_to(along, (len(self.times),) + along.shape[-2:])
+            region = (A, b_in[:, None], along, at_stop)
+        peers = (np.stack([np.asarray(q, float) for q in peers]) if len(peers)
+                 else None)
+        track = None if track is None else np.asarray(track, float)
+        return region, peers, track
+
     def evaluate(self, start, x, progress, region=None, peers=(), slots=None, track=None):
-        """Cost (21) and constraint violation of decision vectors ``x`` (P, 2 D).
+        """Cost (21) and constraint violation of decision vectors ``x`` (P, 2 D), all particles
+        in one batch: one call to ``progress`` for every sample and end point, the region test
+        as one product of the slot points with ``A``.
 
         Parameters
         ----------
@@ -137,46 +158,46 @@ class PSOPlanner:
         -------
         cost, violation : ndarray, (P,)
         """
+        return self._evaluate(start, x, progress, self._constraints(region, peers, slots, track))
+
+    def _evaluate(self, start, x, progress, constants):
+        """:meth:`evaluate` with the constants of :meth:`_constraints`."""
+        region, peers, track = constants
         st, dur, jerk = self.gen.plan_batch(start, self._targets(x))
-        n = len(x)
-        knots, states = knot_states(np.broadcast_to(st, (n,) + st.shape), dur, jerk)
-        ends = knots[..., -1].max(axis=1)                                     # (P,)
-        pos = sample_pieces(knots, states, jerk, self.times)[0]               # (P, D, T)
-        pos = np.moveaxis(pos, 1, 2)                                          # (P, T, D)
-        end_pos = x[:, :self.dim]
-        stop = self.stop_points(end_pos, x[:, self.dim:])
-        flat = pos.reshape(-1, self.dim)
-        togo = progress(flat).reshape(n, -1)
-        togo_end = progress(end_pos)
+        n, D, T = len(x), self.dim, len(self.times)
+        pos, ends = sample_positions(st, dur, jerk, self.times)              # (P, T, D)
+        end_pos = x[:, :D]
+        flat = pos.reshape(-1, D)
+        togo = progress(np.concatenate([flat, end_pos]))
+        togo, togo_end = togo[:-n].reshape(n, T), togo[-n:]
         r = self.agent_radius
         # inside a region (obstacle-free by construction, IRIS) the clearance (24) holds with
         # the margin; without one it is checked against the map
-        viol = np.zeros(n) if region is not None else np.clip(
-            r - self.world.clearance(flat), 0.0, None).reshape(n, -1).sum(axis=1)
-        viol += np.clip(np.maximum(self.world.lo + r - flat, flat - self.world.hi + r), 0.0,
-                        None).sum(axis=1).reshape(n, -1).sum(axis=1)
-        if region is not None:
-            A, b = region
-            b_in = b - r * np.linalg.norm(A, axis=1)
-            if slots is None:                          # the point itself
-                along, at_stop = np.zeros((1, 1, self.dim)), np.zeros((1, self.dim))
-            else:
-                along, at_stop = (np.asarray(x_, float) for x_ in slots)
-            for pts in (pos[:, :, None, :] + along[None], stop[:, None, :] + at_stop[None]):
-                excess = np.clip(pts @ A.T - b_in, 0.0, None).max(axis=-1)
-                viol += excess.reshape(n, -1).sum(axis=1)
-        for peer in peers:
-            gap = np.linalg.norm(pos - np.asarray(peer)[None], axis=2)
-            viol += np.clip(self.separation - gap, 0.0, None).sum(axis=1)
+        out = np.maximum(self.world.lo + r - pos, pos - self.world.hi + r)
+        viol = np.maximum(out, 0.0).sum(axis=(1, 2))
+        if region is None:
+            viol += np.maximum(r - self.world.clearance(flat), 0.0).reshape(n, T).sum(axis=1)
+        else:
+            A, b_in, along, at_stop = region
+            stop = self.stop_points(end_pos, x[:, D:])
+            pts = np.concatenate([(pos[:, :, None, :] + along).reshape(n, -1, D),
+                                  stop[:, None, :] + at_stop], axis=1)        # (P, T K + L, D)
+            # faces along the first axis: the max over faces is then an elementwise maximum
+            excess = (A @ pts.reshape(-1, D).T - b_in).max(axis=0)
+            viol += np.maximum(excess, 0.0).reshape(n, -1).sum(axis=1)
+        if peers is not None:                                              # (25)
+            gap = np.linalg.norm(pos[:, None] - peers, axis=-1)            # (P, Q, T)
+            viol += np.maximum(self.separation - gap, 0.0).sum(axis=(1, 2))
         if track is not None:                          # follow a moving goal (a slot)
-            togo = togo + np.linalg.norm(pos - np.asarray(track)[None], axis=2)
-        unreachable = ~np.isfinite(togo).all(axis=1) | ~np.isfinite(togo_end)
-        big = np.nanmax(np.where(np.isfinite(togo), togo, np.nan), initial=0.0) + 10.0
-        togo = np.where(np.isfinite(togo), togo, big)
-        togo_end = np.where(np.isfinite(togo_end), togo_end, big)
+            togo = togo + np.linalg.norm(pos - track, axis=2)
+        finite, finite_end = np.isfinite(togo), np.isfinite(togo_end)
+        unreachable = ~finite.all(axis=1) | ~finite_end
+        big = togo[finite].max(initial=0.0) + 10.0
+        togo = np.where(finite, togo, big)
+        togo_end = np.where(finite_end, togo_end, big)
         w_end, w_path, w_jerk, w_time = self.w
         cost = (w_end * togo_end + w_path * togo.mean(axis=1)
-                + w_jerk * (jerk ** 2 * dur).sum(axis=(1, 2)) + w_time * ends)
+                + w_jerk * np.einsum('pdk,pdk->p', jerk * jerk, dur) + w_time * ends)
         viol = viol + unreachable
         self.evaluations += n
         return cost + INFEASIBLE * (viol > 0) + 10.0 * viol, viol
@@ -222,16 +243,17 @@ class PSOPlanner:
         if warm and self._warm is not None:
             x[1] = np.clip(self._warm, lo, hi)
         vel = (self.rng.random(x.shape) - 0.5) * span * 0.2
-        cost, viol = self.evaluate(start, x, progress, region, peers, slots, track)
+        consts = self._constraints(region, peers, slots, track)
+        cost, viol = self._evaluate(start, x, progress, consts)
         best_x, best_c, best_v = x.copy(), cost.copy(), viol.copy()
         g = int(np.argmin(best_c))
         for _ in range(self.iterations - 1):
             r1, r2 = self.rng.random(x.shape), self.rng.random(x.shape)
             vel = (self.inertia * vel + self.c_own * r1 * (best_x - x)
                    + self.c_swarm * r2 * (best_x[g] - x))
-            vel = np.clip(vel, -0.5 * span, 0.5 * span)
-            x = np.clip(x + vel, lo, hi)
-            cost, viol = self.evaluate(start, x, progress, region, peers, slots, track)
+            vel = np.minimum(np.maximum(vel, -0.5 * span), 0.5 * span)
+            x = np.minimum(np.maximum(x + vel, lo), hi)
+            cost, viol = self._evaluate(start, x, progress, consts)
             better = cost < best_c
             best_x[better], best_c[better], best_v[better] = x[better], cost[better], viol[better]
             g = int(np.argmin(best_c))
