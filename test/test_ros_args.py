@@ -1,4 +1,6 @@
 """``--ros-args``, parameter files, name resolution, QoS and discovery settings (no DDS traffic)."""
+import os
+
 import pytest
 
 from zeppelin_swarm.errors import ParameterError
@@ -147,3 +149,16 @@ def test_discovery_config_from_ros_env():
         discovery.domain_id({'ROS_DOMAIN_ID': 'x'})
     with pytest.raises(ValueError, match='ROS_AUTOMATIC_DISCOVERY_RANGE'):
         discovery.discovery_range({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LAN'})
+
+
+@pytest.mark.parametrize('node', ['leader', 'follower', 'plant', 'planner', 'bridge'])
+def test_node_help_prints_usage_and_exits_0(node):
+    """``NODE --help`` (no ``--ros-args``) describes the node instead of starting it."""
+    import subprocess
+    import sys
+    done = subprocess.run([sys.executable, '-m', f'zeppelin_swarm.nodes.{node}', '--help'],
+                          capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL,
+                          env=dict(os.environ, ZEPPELIN_BACKEND='dds'))
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith(f'usage: {node} [--ros-args') and 'Traceback' not in done.stderr
+    assert '``' not in done.stdout and f'{node}' in done.stdout.split('\n')[2]

@@ -53,17 +53,21 @@ def machine():
 
 
 def main(argv):
-    parser = argparse.ArgumentParser(prog='zeppelin-swarm bench', description=__doc__.split('\n')[0])
-    parser.add_argument('name', nargs='?', help='benchmark to run (see --list)')
+    parser = argparse.ArgumentParser(prog='zeppelin-swarm bench',
+                                     description='Run one benchmark and print its result as one '
+                                                 'JSON object.')
+    parser.add_argument('name', nargs='?', metavar='NAME', help='benchmark to run (see --list)')
     parser.add_argument('--list', action='store_true', help='name every benchmark and exit')
     parser.add_argument('--json', action='store_true',
                         help='accepted for symmetry; the output is always JSON')
     parser.add_argument('--quick', action='store_true',
                         help='fewer repetitions (used by the tests to check the command works)')
     opts = parser.parse_args(argv)
-    if opts.list or not opts.name:
+    if opts.list:
         print('\n'.join(BENCHES))
-        return 0 if opts.list else 2
+        return 0
+    if not opts.name:
+        parser.error('name a benchmark: ' + ', '.join(BENCHES))
     if opts.name not in BENCHES:
         print(f'zeppelin-swarm bench: unknown benchmark {opts.name!r}; one of: '
               + ', '.join(BENCHES), file=sys.stderr)

@@ -103,7 +103,7 @@ def _declare(node):
 
 
 def main(args=None):
-    node = node_api.create_node('bridge', args)
+    node = node_api.create_node('bridge', args, doc=__doc__)
     P = _declare(node)
     try:
         D, p, r = (read_limits(P['scenario'], P['agent_id']) if P['scenario']

@@ -192,7 +192,7 @@ class FollowerNode(FollowerOutput):
 
 
 def main(args=None):
-    node = node_api.create_node('follower', args)
+    node = node_api.create_node('follower', args, doc=__doc__)
     from .mission_mode import MissionFollower, is_mission
     prm = FollowerParams.declare(node)
     # A kind: mission scenario: track the planner's reference (mission_mode.py).

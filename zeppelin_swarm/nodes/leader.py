@@ -90,7 +90,7 @@ class Leader:
 
 
 def main(args=None):
-    node = node_api.create_node('leader', args)
+    node = node_api.create_node('leader', args, doc=__doc__)
     Leader(node)
     node_api.spin(node)
     return 0

@@ -473,7 +473,7 @@ class PlannerNode:
 
 
 def main(args=None):
-    node = node_api.create_node('planner', args)
+    node = node_api.create_node('planner', args, doc=__doc__)
     planner = PlannerNode(node)
     node_api.spin(node)
     planner.report()

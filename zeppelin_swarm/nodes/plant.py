@@ -171,7 +171,7 @@ def _save_setpoints(path, log):
 
 
 def main(args=None):
-    node = node_api.create_node('plant', args)
+    node = node_api.create_node('plant', args, doc=__doc__)
     url = node.declare('mavlink', '', 'MAVLink mode: a URL (e.g. udpout:127.0.0.1:14540) on '
                        'which this plant is the vehicle a bridge flies; "" = simulated plant '
                        'publishing state', kind='str')

@@ -23,7 +23,7 @@ def _time(cls, ns):
 
 
 def main(args=None):
-    node = node_api.create_node('echo', args)
+    node = node_api.create_node('echo', args, doc=__doc__)
     qos = node.declare('qos', 'default', 'QoS profile of ping and pong')
     Estimate = node.message_class('zeppelin_swarm_msgs/msg/LeaderEstimate')
     Header = node.message_class('std_msgs/msg/Header')

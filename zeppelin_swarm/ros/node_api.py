@@ -5,7 +5,7 @@ A node's ``main`` looks the same on both backends::
     from zeppelin_swarm.ros import node_api
 
     def main(args=None):
-        node = node_api.create_node('follower', args)
+        node = node_api.create_node('follower', args, doc=__doc__)
         rate = node.declare('rate_hz', 200.0, 'control loop rate [Hz]', lo=1.0, hi=2000.0)
         pub = node.publisher('command', 'zeppelin_swarm_msgs/msg/InputCommand')
         node.subscription('state', 'zeppelin_swarm_msgs/msg/AgentState', on_state, 'sensor')
@@ -19,6 +19,8 @@ or a malformed ``--ros-args`` prints one line and exits with status 2.
 """
 import importlib
 import os
+import re
+import sys
 
 from .base import ignore_stop_signals
 
@@ -44,8 +46,33 @@ def _backend():
                                    __package__)
 
 
-def create_node(name, argv=None):
-    """A node called ``name`` (before ``-r __node:=`` remapping) on the chosen backend."""
+def _plain(doc):
+    """``doc`` without reST markup (``x``, :class:`~a.b.C`), for a terminal."""
+    doc = re.sub(r':\w+:`~?([^`]*)`', lambda m: re.split(r'[.\s]', m.group(1).strip())[-1], doc)
+    return doc.replace('``', '')
+
+
+def _print_help(name, doc):
+    print(f'usage: {name} [--ros-args [-r __ns:=/uavN] [-p NAME:=VALUE ...] '
+          '[--params-file FILE] [--log-level LEVEL]]\n')
+    if doc:
+        print(_plain(doc).strip() + '\n')
+    print('Parameters are given after --ros-args as -p NAME:=VALUE or in a --params-file; a bad '
+          'or unknown one\nis reported in one line (exit status 2). Each node\'s parameters: '
+          'docs/nodes.md, docs/swarm.md\n(planner), docs/vehicles.md (bridge). SIGINT or SIGTERM '
+          'stops the node (exit status 0).')
+
+
+def create_node(name, argv=None, doc=None):
+    """A node called ``name`` (before ``-r __node:=`` remapping) on the chosen backend.
+
+    ``-h`` or ``--help`` before ``--ros-args`` prints a usage line and ``doc`` (the node
+    module's docstring) and exits with status 0.
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    if {'-h', '--help'} & set(args[:args.index('--ros-args')] if '--ros-args' in args else args):
+        _print_help(name, doc)
+        raise SystemExit(0)
     mod = _backend()
     return (mod.RclpyNode if backend_name() == 'rclpy' else mod.DdsNode)(name, argv)
 

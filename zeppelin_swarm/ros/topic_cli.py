@@ -169,7 +169,9 @@ def _hz(opts):
 
 
 def main(argv):
-    parser = argparse.ArgumentParser(prog='zeppelin-swarm topic', description=__doc__.split('\n')[0])
+    parser = argparse.ArgumentParser(prog='zeppelin-swarm topic',
+                                     description='List, echo and measure ROS 2 topics over DDS '
+                                                 'without ROS 2.')
     parser.add_argument('--domain', type=int, default=None,
                         help='DDS domain (default: ROS_DOMAIN_ID, else 0)')
     sub = parser.add_subparsers(dest='verb', required=True)
