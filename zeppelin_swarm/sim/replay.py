@@ -118,6 +118,11 @@ class RecordedMission:
             worst = max(worst, float(gaps.max()))
         return worst
 
+    def metrics(self):
+        """The ``zeppelin-swarm mission --json`` metrics (messages lost: unknown, None)."""
+        return mission_metrics(self.sc, self.log, self.reached, self.sent, None, self.sim_s,
+                               self.wall_s)
+
 def _open(path):
     try:
         return open(path, 'rb')
