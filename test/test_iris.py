@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from zeppelin_swarm.planning.iris import (MaxVolumeEllipsoid, SeedInObstacle, iris_region,
-                                          min_norm_point)
+from zeppelin_swarm.planning.iris import (MaxVolumeEllipsoid, SeedInObstacle, _wolfe, iris_region,
+                                          min_norm_point, min_norm_points)
 from zeppelin_swarm.planning.world import World, box_vertices
 
 
@@ -111,6 +111,19 @@ def test_min_norm_point_is_the_closest_point():
             assert res.status == 0
 
 
+def test_batched_nearest_points_equal_wolfe():
+    """The vectorised segment candidate (with Wolfe where it fails the optimality test) gives
+    Wolfe's point for every set, of mixed sizes, origin inside or outside, 2-D and 3-D."""
+    rng = np.random.default_rng(4)
+    for dim in (2, 3):
+        Ps = [rng.normal(size=(rng.integers(1, 9), dim)) + rng.normal(size=dim) * spread
+              for spread in (0.3, 2.0) for _ in range(100)]
+        X = min_norm_points(Ps)
+        W = np.array([_wolfe(P) for P in Ps])
+        assert np.max(np.abs(X - W)) < 1e-9
+        assert np.any(np.linalg.norm(W, axis=1) < 1e-9)        # some hulls hold the origin
+
+
 def cvxpy_ellipsoid(A, b, tol):
     """Reference: max log det C s.t. |C a_k| + a_k . d <= b_k, modelled in cvxpy (Clarabel)."""
     import cvxpy as cp
@@ -142,3 +155,47 @@ def test_direct_ellipsoid_equals_the_cvxpy_model(dim):
         C2, d2 = default.solve(A, b)
         assert abs(np.linalg.slogdet(C2)[1] - np.linalg.slogdet(C0)[1]) < 1e-7
         assert np.max(np.linalg.norm(A @ C2, axis=1) + A @ d2 - b) < 1e-7    # inscribed
+
+
+def test_region_cache_reuses_only_valid_regions():
+    """Exact hits return IRIS's own region; contained hits return a region that still holds the
+    new seed and required points and meets no seen obstacle; a new obstacle in sight, a point
+    outside the region or changed settings make IRIS run again."""
+    from zeppelin_swarm.planning.iris import RegionCache
+    world = World([0, 0], [6, 5], [box_vertices([2, 2], [3, 3]), box_vertices([4.5, 0.5], [5, 1.5])])
+    obstacles, bounds = world.obstacle_vertices, world.bounds
+    seed, req = np.array([1.0, 1.0]), np.array([[1.2, 1.0], [1.0, 1.3]])
+    kw = dict(sensing_radius=2.5, required=req, margin=0.1)
+    plain = RegionCache()
+    first = iris_region(seed, obstacles, bounds, cache=plain, **kw)
+    again = iris_region(seed.copy(), [V.copy() for V in obstacles], bounds, cache=plain, **kw)
+    assert again is first and (plain.hits_exact, plain.misses) == (1, 1)
+    fresh = iris_region(seed, obstacles, bounds, **kw)
+    assert np.array_equal(fresh.A, first.A) and np.array_equal(fresh.b, first.b)
+    moved = seed + [0.05, 0.02]
+    iris_region(moved, obstacles, bounds, cache=plain, **kw)           # not allowed: a miss
+    assert plain.misses == 2
+
+    cache = RegionCache(contained=True)
+    iris_region(seed, obstacles, bounds, cache=cache, **kw)
+    reused = iris_region(moved, obstacles, bounds, cache=cache, **{**kw, 'required': req + 0.05})
+    assert cache.hits_contained == 1
+    assert np.array_equal(reused.seed, moved) and reused.contains(moved)[0]
+    assert np.all(reused.contains(req + 0.05, 0.1))
+    assert not any(overlap(reused.A, reused.b, o) for o in world.obstacles)
+    # a required point the region does not hold (with the margin): IRIS again
+    from zeppelin_swarm.planning.iris import hull_distance
+    far = next(p[None] for p in np.array([[1.0, 4.8], [3.5, 0.2], [0.2, 4.8], [3.5, 4.8]])
+               if not reused.contains(p, 0.1)[0]
+               and all(hull_distance(V, np.vstack([moved, p])) >= 0.1 for V in obstacles))
+    iris_region(moved, obstacles, bounds, cache=cache, required=far, margin=0.1,
+                sensing_radius=2.5)
+    assert cache.misses == 2
+    # a newly seen obstacle (the sensing centre moved towards the second box): IRIS again
+    iris_region(moved, obstacles, bounds, cache=cache, **kw)       # box 2 unseen: a hit
+    assert cache.misses == 2
+    near_box = iris_region(moved, obstacles, bounds, cache=cache, sensing_centre=[4.0, 1.0], **kw)
+    assert cache.misses == 3 and not overlap(near_box.A, near_box.b, world.obstacles[1])
+    # other settings: IRIS again
+    iris_region(moved, obstacles, bounds, cache=cache, tolerance=0.05, **kw)
+    assert cache.misses == 4

@@ -39,7 +39,7 @@ def solve_conic(q, rows, cols, vals, h, cones, options=None):
     ----------
     q : ndarray (n,)
     rows, cols, vals : ndarrays (nnz,)
-        Entries of ``G`` (m, n); repeated entries are summed.
+        Entries of ``G`` (m, n), each (row, col) at most once.
     h : ndarray (m,)
     cones : list of clarabel cones (``NonnegativeConeT``, ``SecondOrderConeT``, ...)
         In row order, their sizes summing to m.
@@ -52,7 +52,20 @@ def solve_conic(q, rows, cols, vals, h, cones, options=None):
     x : ndarray (n,)
     """
     n, m = len(q), len(h)
-    G = sparse.csc_matrix((vals, (rows, cols)), shape=(m, n))
-    P = sparse.csc_matrix((n, n))
-    solution = clarabel.DefaultSolver(P, q, G, h, cones, options or _DEFAULT).solve()
+    order = np.lexsort((rows, cols))                   # CSC order: by column, then row
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cols, minlength=n), out=indptr[1:])
+    G = sparse.csc_matrix((np.asarray(vals, float)[order], np.asarray(rows)[order], indptr),
+                          shape=(m, n))
+    solution = clarabel.DefaultSolver(_zero(n), q, G, h, cones, options or _DEFAULT).solve()
     return solution.status, np.asarray(solution.x)
+
+
+_ZEROS = {}
+
+
+def _zero(n):
+    """The (n, n) zero P, built once per size."""
+    if n not in _ZEROS:
+        _ZEROS[n] = sparse.csc_matrix((n, n))
+    return _ZEROS[n]

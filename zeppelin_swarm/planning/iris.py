@@ -22,7 +22,7 @@ through the obstacle's point closest to their hull (Euclidean, normal to the gap
 such a plane may cut the ellipsoid, and when the next ellipsoid comes out smaller the previous
 polytope and ellipsoid are returned (both valid), so ``volumes`` is non-decreasing.
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import clarabel
 import numpy as np
@@ -31,8 +31,8 @@ from ..errors import ZeppelinError
 from .conic import SOLVED, settings, solve_conic
 from .intersection import Polytope, normalise
 
-__all__ = ['Region', 'SeedInObstacle', 'iris_region', 'min_norm_point', 'hull_distance',
-           'MaxVolumeEllipsoid']
+__all__ = ['Region', 'SeedInObstacle', 'iris_region', 'min_norm_point', 'min_norm_points',
+           'hull_distance', 'MaxVolumeEllipsoid', 'RegionCache']
 
 
 class SeedInObstacle(ZeppelinError):
@@ -75,8 +75,48 @@ class Region:
         return self.polytope.contains(points, margin)
 
 
-def min_norm_point(P, tol=1e-12, max_iter=200):
-    """The point of ``conv(P)`` closest to the origin, by Wolfe's algorithm (exact, finite).
+def min_norm_points(Ps, tol=1e-12):
+    """The point of each ``conv(P)`` closest to the origin (exact), for many small P at once.
+
+    The candidate is the nearest point over all segments between two points of P (vectorised
+    over every P): when the origin is outside conv(P) the nearest point lies on a boundary
+    segment, so the candidate is it whenever it passes the optimality test
+    ``min_p p . x >= x . x`` (to ``tol`` of the largest ``|p|^2``, the stopping rule of Wolfe's
+    algorithm). Where the test fails (the origin inside, or a nearest point inside a 3-D face)
+    :func:`min_norm_point` (Wolfe) decides.
+
+    Parameters
+    ----------
+    Ps : sequence of array_like (k_i, D)
+
+    Returns
+    -------
+    ndarray (n, D)
+    """
+    Ps = [np.asarray(P, dtype=float).reshape(-1, np.shape(P)[-1]) for P in Ps]
+    if not Ps:
+        return np.zeros((0, 0))
+    k = max(len(P) for P in Ps)
+    # pad by repeating the first point (the hull is unchanged)
+    X = np.stack([P if len(P) == k else np.vstack([P, np.repeat(P[:1], k - len(P), 0)])
+                  for P in Ps])                                   # (n, k, D)
+    i, j = np.triu_indices(k)
+    Pi, E = X[:, i], X[:, j] - X[:, i]                            # (n, s, D)
+    ee = np.einsum('nsd,nsd->ns', E, E)
+    t = np.clip(-np.einsum('nsd,nsd->ns', Pi, E) / np.where(ee > 0.0, ee, 1.0), 0.0, 1.0)
+    Y = Pi + t[..., None] * E
+    best = np.argmin(np.einsum('nsd,nsd->ns', Y, Y), axis=1)
+    x = Y[np.arange(len(Ps)), best]                               # (n, D)
+    xx = np.einsum('nd,nd->n', x, x)
+    scale = np.maximum(np.max(np.einsum('nkd,nkd->nk', X, X), axis=1), 1e-300)
+    ok = np.min(np.einsum('nkd,nd->nk', X, x), axis=1) >= xx - tol * scale
+    for m in np.flatnonzero(~ok):
+        x[m] = _wolfe(Ps[m], tol)
+    return x
+
+
+def min_norm_point(P, tol=1e-12):
+    """The point of ``conv(P)`` closest to the origin (exact; see :func:`min_norm_points`).
 
     Parameters
     ----------
@@ -87,9 +127,15 @@ def min_norm_point(P, tol=1e-12, max_iter=200):
     -------
     ndarray (D,)
     """
+    return min_norm_points([P], tol)[0]
+
+
+def _wolfe(P, tol=1e-12, max_iter=200):
+    """Wolfe's minimum-norm-point algorithm on the points ``P`` (k, D) (exact, finite)."""
     P = np.asarray(P, dtype=float)
-    scale = max(float(np.max(np.einsum('ij,ij->i', P, P))), 1e-300)
-    i0 = int(np.argmin(np.einsum('ij,ij->i', P, P)))
+    sq = np.einsum('ij,ij->i', P, P)
+    scale = max(float(np.max(sq)), 1e-300)
+    i0 = int(np.argmin(sq))
     S, lam = [i0], np.array([1.0])
     x = P[i0].copy()
     for _ in range(max_iter):
@@ -106,7 +152,13 @@ def min_norm_point(P, tol=1e-12, max_iter=200):
             kkt[:k, k] = kkt[k, :k] = 1.0
             rhs = np.zeros(k + 1)
             rhs[k] = 1.0
-            alpha = np.linalg.lstsq(kkt, rhs, rcond=None)[0][:k]
+            try:                                      # affinely independent S: regular
+                sol = np.linalg.solve(kkt, rhs)
+                if not np.allclose(kkt @ sol, rhs, rtol=0.0, atol=1e-10):
+                    raise np.linalg.LinAlgError
+            except np.linalg.LinAlgError:             # (nearly) dependent: least squares
+                sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
+            alpha = sol[:k]
             if np.all(alpha > tol):
                 lam, x = alpha, alpha @ Q
                 break
@@ -249,12 +301,13 @@ def _separating_planes(obstacles, C, d, keep, margin):
     # Order by the nearest whitened vertex (a cheap proxy of the distance; the order only
     # changes how many planes are needed, never whether they separate).
     proxy = [float(np.min(np.einsum('ij,ij->i', U, U))) for U in whitened]
+    nearest = min_norm_points(whitened)                       # all at once, exact
     rows, offs = [], []
     for k in np.argsort(proxy):
         V = obstacles[k]
         if rows and np.any(np.all(V @ np.array(rows).T >= np.array(offs), axis=0)):
             continue                                          # already excluded by one plane
-        u = min_norm_point(whitened[k])
+        u = nearest[k]
         a = Cinv.T @ u                                        # normal in world coordinates
         n = np.linalg.norm(a)
         a, off = a / max(n, 1e-300), a @ (C @ u + d) / max(n, 1e-300)
@@ -273,7 +326,7 @@ def _separating_planes(obstacles, C, d, keep, margin):
 
 def iris_region(seed, obstacles, bounds, *, sensing_radius=np.inf, sensing_centre=None,
                 max_iterations=20, tolerance=0.02, initial_radius=None, required=None,
-                margin=0.0):
+                margin=0.0, cache=None):
     """Compute an obstacle-free convex region containing ``seed`` (IRIS, Section 4.3).
 
     Parameters
@@ -301,6 +354,9 @@ def iris_region(seed, obstacles, bounds, *, sensing_radius=np.inf, sensing_centr
         are not moved for them.
     margin : float
         Clearance (m) of the required points from the obstacle faces (the seed needs none).
+    cache : RegionCache, optional
+        The caller's (one agent's) cache: its last region is returned instead of a new one when
+        it is still a valid answer (see :class:`RegionCache`).
 
     Returns
     -------
@@ -321,22 +377,36 @@ def iris_region(seed, obstacles, bounds, *, sensing_radius=np.inf, sensing_centr
     centre = seed if sensing_centre is None else np.asarray(sensing_centre, float).reshape(D)
     seen = []
     gap = np.inf
-    for V in obstacles:
-        V = np.asarray(V, dtype=float).reshape(-1, D)
-        dist_seed = np.linalg.norm(min_norm_point(V - seed))
-        dist_seen = dist_seed if sensing_centre is None else np.linalg.norm(
-            min_norm_point(V - centre))
+    obstacles = [np.asarray(V, dtype=float).reshape(-1, D) for V in obstacles]
+    to_seed = np.linalg.norm(min_norm_points([V - seed for V in obstacles]), axis=1)
+    to_centre = to_seed if sensing_centre is None else np.linalg.norm(
+        min_norm_points([V - centre for V in obstacles]), axis=1)
+    for V, dist_seed, dist_seen in zip(obstacles, to_seed, to_centre):
         if dist_seen < sensing_radius:
             if dist_seed <= 1e-9:
                 raise SeedInObstacle(f'the seed {seed.tolist()} lies inside an obstacle')
             seen.append(V)
             gap = min(gap, dist_seed)
     gap = min(gap, float(np.min(bb - Ab @ seed)))
-    C = np.eye(D) * (0.99 * gap if initial_radius is None else min(initial_radius, 0.99 * gap))
-    d = seed.copy()
     keep = seed[None] if required is None else np.vstack(
         [seed[None], np.asarray(required, float).reshape(-1, D)])
     margin = 0.0 if required is None else float(margin)
+    params = (max_iterations, tolerance, initial_radius)
+    if cache is not None:
+        region = cache.lookup(seed, seen, (Ab, bb), keep, margin, params)
+        if region is not None:
+            return region
+    region = _grow(seed, seen, Ab, bb, keep, margin, gap, *params)
+    if cache is not None:
+        cache.store(region, seen, (Ab, bb), keep, margin, params)
+    return region
+
+
+def _grow(seed, seen, Ab, bb, keep, margin, gap, max_iterations, tolerance, initial_radius):
+    """The IRIS iteration proper (see :func:`iris_region`), from the ball of radius ``gap``."""
+    D = seed.size
+    C = np.eye(D) * (0.99 * gap if initial_radius is None else min(initial_radius, 0.99 * gap))
+    d = seed.copy()
     solver = _ellipsoid_solver(D)
     volumes = []
     A, b = Ab, bb
@@ -356,3 +426,67 @@ def iris_region(seed, obstacles, bounds, *, sensing_radius=np.inf, sensing_centr
         if not seen or (len(volumes) > 1 and vol < (1.0 + tolerance) * volumes[-2]):
             break
     return Region(A=A, b=b, C=C, d=d, iterations=len(volumes), volumes=tuple(volumes), seed=seed)
+
+
+class RegionCache:
+    """One agent's last IRIS region, reused while it is still a valid answer.
+
+    :func:`iris_region` asks the cache first (``cache=`` argument). The last region is returned
+
+    * **exactly** when every input is bit-identical (seed, required points, margin, the seen
+      obstacles, the area, the iteration settings): IRIS is deterministic, so this is the region
+      it would compute; or
+    * **as still valid** (only with ``contained=True``) when the area and settings are the
+      same, every obstacle seen now was seen (bit-identical) when the region was computed — so
+      the region still contains no seen obstacle — and the region holds the new seed and the
+      new required points (those ``margin`` inside every obstacle face and inside the area).
+      The region then is not the one a fresh IRIS would grow around the new seed, but it has
+      every property :func:`iris_region` promises. Its ``seed`` is the new seed.
+
+    Otherwise IRIS runs and its region replaces the cached one.
+
+    Parameters
+    ----------
+    contained : bool
+        Allow the second kind of reuse.
+
+    Attributes
+    ----------
+    hits_exact, hits_contained, misses : int
+        Counters.
+    """
+
+    def __init__(self, contained=False):
+        self.contained = bool(contained)
+        self.hits_exact = self.hits_contained = self.misses = 0
+        self._last = None
+
+    def clear(self):
+        self._last = None
+
+    @staticmethod
+    def _key(arrays):
+        return tuple((a.shape, a.tobytes()) for a in arrays)
+
+    def lookup(self, seed, seen, bounds, keep, margin, params):
+        """The cached region if it may be returned for these inputs, else None (a miss)."""
+        last = self._last
+        if last is not None and last['area'] == (self._key(bounds), params):
+            obstacles = self._key(seen)
+            if (self._key([keep]), margin, obstacles) == last['inputs']:
+                self.hits_exact += 1
+                return last['region']
+            if self.contained and set(obstacles) <= last['seen']:
+                region, walls = last['region'], last['walls']
+                slack = region.b - keep @ region.A.T               # (k, m)
+                slack[1:, walls:] -= margin                        # required points: margin
+                if np.all(slack >= 0.0) and np.all(slack[0] > 0.0):
+                    self.hits_contained += 1
+                    return replace(region, seed=seed.copy())
+        self.misses += 1
+        return None
+
+    def store(self, region, seen, bounds, keep, margin, params):
+        obstacles = self._key(seen)
+        self._last = dict(region=region, area=(self._key(bounds), params), seen=set(obstacles),
+                          inputs=(self._key([keep]), margin, obstacles), walls=len(bounds[1]))
