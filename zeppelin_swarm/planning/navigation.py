@@ -8,6 +8,7 @@ occupancy grid (:func:`scipy.ndimage.distance_transform_edt`), the search is
 blocked; cells that cannot reach the target are ``inf``. A navigation function has no local
 minimum: from every finite cell a neighbour with a smaller value leads to the target.
 """
+import functools
 import itertools
 
 import numpy as np
@@ -27,6 +28,27 @@ def neighbour_offsets(dimension, connectivity=None):
     if connectivity == 2 * dimension:
         return offs[np.abs(offs).sum(axis=1) == 1]
     raise ValueError(f'connectivity must be {2 * dimension} or {len(offs)}, got {connectivity}')
+
+
+@functools.lru_cache(maxsize=8)
+def _grid_graph(padded_shape, connectivity, resolution):
+    """CSR structure of the grid graph on a padded grid: ``indptr``, the neighbour columns of
+    every inner cell (rows in increasing order, the padding rows empty) and the edge lengths
+    (m) in the same order. Shared read-only by every navigation function of that shape."""
+    dim = len(padded_shape)
+    offs = neighbour_offsets(dim, connectivity)                     # lexicographic order
+    strides = np.cumprod((1,) + padded_shape[:0:-1])[::-1]
+    inner = np.zeros(padded_shape, bool)
+    inner[(slice(1, -1),) * dim] = True
+    rows = np.flatnonzero(inner).astype(np.int32)
+    cols = (rows[:, None] + (offs @ strides).astype(np.int32)).ravel()
+    counts = np.zeros(inner.size, np.int64)
+    counts[rows] = len(offs)
+    indptr = np.concatenate([[0], np.cumsum(counts)])
+    length = np.tile(np.linalg.norm(offs, axis=1) * resolution, len(rows))
+    for a in (indptr, cols, length):
+        a.flags.writeable = False
+    return indptr, cols, length
 
 
 class NavigationFunction:
@@ -110,26 +132,20 @@ class NavigationFunction:
         return True
 
     def _build_graph(self):
-        """Sparse digraph with w(u -> v) = |u - v| + obsCost(v) between free cells.
+        """Sparse digraph with w(u -> v) = |u - v| + obsCost(v), ``inf`` into blocked cells.
 
-        Nodes are the cells of the grid padded by one blocked cell on every side (so no
-        bounds test is needed); built directly in CSR form, rows in increasing neighbour order.
+        Nodes are the cells of the grid padded by one blocked cell on every side (so no bounds
+        test is needed). The structure (every grid cell to all its neighbours, CSR) depends only
+        on the grid shape and connectivity and is shared (:func:`_grid_graph`); a map only
+        sets the weights.
         """
-        free = np.pad(~self.blocked, 1, constant_values=False)
-        cost = np.pad(self.obs_cost, 1).ravel()
-        offs = neighbour_offsets(free.ndim, self.connectivity)        # lexicographic order
-        strides = np.array(free.strides) // free.itemsize
-        rows = np.flatnonzero(free).astype(np.int32)
-        nbr = rows[:, None] + (offs @ strides).astype(np.int32)       # (F, m)
-        ok = free.ravel()[nbr]
-        cols = nbr[ok]
-        length = np.linalg.norm(offs, axis=1) * self.resolution
-        data = np.broadcast_to(length, nbr.shape)[ok] + cost[cols]
-        counts = np.zeros(free.size, np.int64)
-        counts[rows] = ok.sum(axis=1)
-        indptr = np.concatenate([[0], np.cumsum(counts)])
-        self._padded_shape = free.shape
-        return csr_matrix((data, cols, indptr), shape=(free.size, free.size))
+        enter = np.pad(np.where(self.blocked, np.inf, self.obs_cost), 1,
+                       constant_values=np.inf).ravel()              # obsCost(v), inf if blocked
+        self._padded_shape = tuple(n + 2 for n in self.shape)
+        indptr, cols, length = _grid_graph(self._padded_shape, self.connectivity, self.resolution)
+        data = np.take(enter, cols)
+        data += length
+        return csr_matrix((data, cols, indptr), shape=(enter.size, enter.size))
 
     def cell_of(self, points):
         """Integer cell indices ``(n, D)`` of ``points`` (n, D); may fall outside the grid."""
@@ -168,13 +184,15 @@ class NavigationFunction:
     def _tables(self):
         """Lookup tables of :meth:`value`, rebuilt when :attr:`values` is replaced: the NF padded
         by one cell repeating the edge (interpolation clamped to the grid) and padded by ``inf``
-        (outside the grid), flat, with their strides and the flat offsets of a cell's corners."""
+        (outside the grid), flat, with their strides and the flat offsets of a cell's corners;
+        the edge table holds 0 for ``inf`` and a separate mask marks those cells."""
         if getattr(self, '_tables_of', None) is not self.values:
             edge = np.pad(self.values, 1, mode='edge')
             outside = np.pad(self.values, 1, constant_values=np.inf)
             strides = np.array(edge.strides) // edge.itemsize
-            self._lookup = (edge.ravel(), outside.ravel(), strides, self._corners @ strides,
-                            np.array(self.shape))
+            finite = np.isfinite(edge)
+            self._lookup = (np.where(finite, edge, 0.0).ravel(), ~finite.ravel(), outside.ravel(),
+                            strides, self._corners @ strides, np.array(self.shape))
             self._tables_of = self.values
         return self._lookup
 
@@ -186,20 +204,21 @@ class NavigationFunction:
         One gather of the ``2**D`` corners of every point from the padded flat tables.
         """
         p = np.atleast_2d(np.asarray(points, float))
-        edge, outside, strides, corners, shape = self._tables()
+        edge, infinite, outside, strides, corners, shape = self._tables()
         g = (p - self.origin) / self.resolution
         f = g - 0.5
         base = np.floor(f)
         frac = f - base
         low = (np.minimum(np.maximum(base, -1), shape - 1) + 1).astype(np.intp) @ strides
-        v = edge[corners[:, None] + low]                                   # (2**D, n)
+        idx = corners[:, None] + low                                       # (2**D, n)
         weight = np.ones((1, len(p)))
         for k in range(p.shape[1]):                # corner order of itertools.product
             weight = (weight[:, None] * np.stack([1.0 - frac[:, k], frac[:, k]])).reshape(-1, len(p))
-        with np.errstate(invalid='ignore'):
-            total = np.where(weight > 0, weight * v, 0.0).sum(axis=0)
+        total = (weight * edge[idx]).sum(axis=0)
         own = outside[(np.minimum(np.maximum(np.floor(g), -1), shape) + 1).astype(np.intp) @ strides]
-        return np.where(np.isfinite(total) & np.isfinite(own), total, own)
+        # an inf corner with weight > 0 makes the interpolation infinite: the own cell's value
+        use_own = (infinite[idx] & (weight > 0)).any(axis=0) | ~np.isfinite(own)
+        return np.where(use_own, own, total)
 
     def gradient(self, points):
         """Central-difference gradient of :meth:`value` (n, D), zero where the NF is not finite."""

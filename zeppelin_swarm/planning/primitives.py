@@ -13,6 +13,7 @@ __all__ = ['JerkTrajectory', 'PrimitiveGenerator', 'clamp_boundary_state', 'knot
            'sample_pieces', 'sample_positions']
 
 _REACHED = (Result.Working, Result.Finished)
+_NONE = [0.0, 0.0]              # an empty brake or accel phase pair of ruckig's profiles
 
 
 class JerkTrajectory:
@@ -188,6 +189,9 @@ def clamp_boundary_state(v, a, v_max, a_max, j_max, terminal=True):
     changed : bool
     """
     v, a = np.asarray(v, float), np.asarray(a, float)
+    if not a.any():                     # at rest in acceleration (the PSO's terminal states)
+        v2 = np.minimum(np.maximum(v, -v_max), v_max)
+        return v2, a, bool((v2 != v).any())
     a_lim = np.minimum(a_max, np.sqrt(2.0 * j_max * v_max))
     a2 = np.minimum(np.maximum(a, -a_lim), a_lim)
     shift = a2 * np.abs(a2) / (2.0 * j_max) * (1.0 if terminal else -1.0)
@@ -221,6 +225,7 @@ class PrimitiveGenerator:
         self._inp.max_jerk = self.j_max.tolist()
         self._traj = Trajectory(self.dimension)
         self.clamped = 0            # how many boundary states had to be clamped so far
+        self._start_key = self._start_clamped = None    # last start of plan_batch, clamped
 
     def clamp(self, v, a, terminal=True):
         """Terminal or start (v, a) clamped into the reachable set (see clamp_boundary_state)."""
@@ -274,7 +279,12 @@ class PrimitiveGenerator:
         """
         start = np.array(start, float)
         targets = np.array(targets, float)
-        start[1], start[2] = self.clamp(start[1], start[2], terminal=False)
+        key = start.tobytes()
+        if key != self._start_key:      # the PSO plans many batches from one start
+            self._start_key = key
+            start[1], start[2] = self.clamp(start[1], start[2], terminal=False)
+            self._start_clamped = start
+        start = self._start_clamped.copy()
         vf, af, changed = clamp_boundary_state(targets[:, 1], targets[:, 2], self.v_max,
                                                self.a_max, self.j_max)
         self.clamped += int(changed)
@@ -294,9 +304,15 @@ class PrimitiveGenerator:
                 inp.target_velocity = inp.target_acceleration = rest
                 otg.calculate(inp, traj)
                 inp.control_interface = ControlInterface.Position
+            total = traj.duration
             for prof in traj.profiles[0]:
-                brake, accel = prof.brake, prof.accel
-                durations.append(brake.t + prof.t + accel.t)
-                jerks.append(brake.j + prof.j + accel.j)
+                t = prof.t
+                if abs(sum(t) - total) < 1e-12:       # no brake or accel phase (the rule)
+                    durations.append(_NONE + t + _NONE)
+                    jerks.append(_NONE + prof.j + _NONE)
+                else:
+                    brake, accel = prof.brake, prof.accel
+                    durations.append(brake.t + t + accel.t)
+                    jerks.append(brake.j + prof.j + accel.j)
         shape = (len(targets), dim, 11)
         return (start, np.array(durations).reshape(shape), np.array(jerks).reshape(shape))
