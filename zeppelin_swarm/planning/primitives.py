@@ -37,6 +37,7 @@ class JerkTrajectory:
         # per-axis piece arrays (D, m) share the pieces' durations
         self._d = np.broadcast_to(self.durations, (dim, len(self.durations)))
         self._knots, self._states = knot_states(self.start, self._d, self.jerks.T)
+        self._jerks_after = np.vstack([self.jerks, np.zeros((1, dim))])   # zero after the end
 
     @classmethod
     def from_axes(cls, start, durations, jerks):
@@ -76,9 +77,14 @@ class JerkTrajectory:
         Before 0 the start state is returned; after :attr:`duration` the motion continues
         with zero jerk.
         """
-        t = np.atleast_1d(np.asarray(t, float))
-        out = sample_pieces(self._knots, self._states, self.jerks.T, t)
-        return tuple(x.T for x in out)
+        t = np.maximum(np.atleast_1d(np.asarray(t, float)), 0.0)
+        knots = self._knots[0]                      # the axes share the pieces
+        k = np.searchsorted(knots[1:], t, side='right')                   # piece of each t
+        tau = (t - knots[k])[:, None]
+        p0, v0, a0 = self._states[..., k].transpose(0, 2, 1)              # (n, D) each
+        j = self._jerks_after[k]
+        return (p0 + v0 * tau + a0 * tau ** 2 / 2 + j * tau ** 3 / 6,
+                v0 + a0 * tau + j * tau ** 2 / 2, a0 + j * tau, j)
 
     def leader_state(self, t):
         """w(t) of (18): the blocks [p, v, a, j] concatenated, (4 D,)."""
