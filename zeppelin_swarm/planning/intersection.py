@@ -17,6 +17,7 @@ centre c, and a row is irredundant exactly when its polar point ``a_i / (b_i - a
 vertex of the convex hull of all polar points (polar duality). Flat or empty polytopes keep all
 their rows (nothing is dropped, so the set stays exact).
 """
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import clarabel
@@ -95,6 +96,9 @@ def _chebyshev_simplex(A, b):
 def remove_redundant(A, b, tol=1e-9):
     """Drop the rows of ``{A x <= b}`` that do not change the set (exact duplicates first).
 
+    Results are memoised on the exact input bytes (an LRU of :data:`MEMO_SIZE` entries): the
+    agents of Algorithm 2 merge the same rows again while their regions do not change.
+
     Parameters
     ----------
     A : array_like (m, D)
@@ -105,13 +109,35 @@ def remove_redundant(A, b, tol=1e-9):
 
     Returns
     -------
-    A, b : ndarrays
+    A, b : ndarrays (read-only)
         An irredundant description of the same set (unit-norm rows), in the input row order.
     """
+    A = np.array(A, dtype=float, ndmin=2)
+    b = np.asarray(b, dtype=float).reshape(-1)
+    key = (A.shape, A.tobytes(), b.tobytes(), float(tol))
+    hit = _MEMO.get(key)
+    if hit is not None:
+        _MEMO.move_to_end(key)
+        return hit
+    out = _irredundant(A, b, tol)
+    for x in out:
+        x.setflags(write=False)
+    _MEMO[key] = out
+    if len(_MEMO) > MEMO_SIZE:
+        _MEMO.popitem(last=False)
+    return out
+
+
+MEMO_SIZE = 256
+_MEMO = OrderedDict()
+
+
+def _irredundant(A, b, tol):
     A, b = normalise(A, b)
-    _, first = np.unique(np.round(np.hstack([A, b[:, None]]), _KEY_DECIMALS), axis=0,
-                         return_index=True)
-    first = np.sort(first)
+    keys = np.round(np.hstack([A, b[:, None]]), _KEY_DECIMALS)
+    order = np.lexsort(keys.T[::-1])                      # stable: first occurrences lead
+    same = np.all(keys[order[1:]] == keys[order[:-1]], axis=1)
+    first = np.sort(order[np.concatenate([[True], ~same])])
     A, b = A[first], b[first]
     D = A.shape[1]
     if len(A) <= D:

@@ -32,7 +32,7 @@ from .conic import SOLVED, settings, solve_conic
 from .intersection import Polytope, normalise
 
 __all__ = ['Region', 'SeedInObstacle', 'iris_region', 'min_norm_point', 'min_norm_points',
-           'hull_distance', 'MaxVolumeEllipsoid', 'RegionCache']
+           'stack_points', 'hull_distance', 'MaxVolumeEllipsoid', 'RegionCache']
 
 
 class SeedInObstacle(ZeppelinError):
@@ -87,32 +87,50 @@ def min_norm_points(Ps, tol=1e-12):
 
     Parameters
     ----------
-    Ps : sequence of array_like (k_i, D)
+    Ps : sequence of array_like (k_i, D), or ndarray (n, k, D)
+        The point sets (a 3-D array: n sets of k points, e.g. from :func:`stack_points`).
 
     Returns
     -------
     ndarray (n, D)
     """
-    Ps = [np.asarray(P, dtype=float).reshape(-1, np.shape(P)[-1]) for P in Ps]
-    if not Ps:
-        return np.zeros((0, 0))
-    k = max(len(P) for P in Ps)
-    # pad by repeating the first point (the hull is unchanged)
-    X = np.stack([P if len(P) == k else np.vstack([P, np.repeat(P[:1], k - len(P), 0)])
-                  for P in Ps])                                   # (n, k, D)
-    i, j = np.triu_indices(k)
+    X = Ps if isinstance(Ps, np.ndarray) and Ps.ndim == 3 else stack_points(Ps)
+    n, k, _ = X.shape
+    i, j = _pairs(k)
     Pi, E = X[:, i], X[:, j] - X[:, i]                            # (n, s, D)
     ee = np.einsum('nsd,nsd->ns', E, E)
     t = np.clip(-np.einsum('nsd,nsd->ns', Pi, E) / np.where(ee > 0.0, ee, 1.0), 0.0, 1.0)
     Y = Pi + t[..., None] * E
     best = np.argmin(np.einsum('nsd,nsd->ns', Y, Y), axis=1)
-    x = Y[np.arange(len(Ps)), best]                               # (n, D)
+    x = Y[np.arange(n), best]                                     # (n, D)
     xx = np.einsum('nd,nd->n', x, x)
     scale = np.maximum(np.max(np.einsum('nkd,nkd->nk', X, X), axis=1), 1e-300)
     ok = np.min(np.einsum('nkd,nd->nk', X, x), axis=1) >= xx - tol * scale
     for m in np.flatnonzero(~ok):
-        x[m] = _wolfe(Ps[m], tol)
+        x[m] = _wolfe(X[m], tol)
     return x
+
+
+def stack_points(Ps, dimension=None):
+    """Point sets ``(k_i, D)`` as one array ``(n, max k_i, D)``, each padded by repeating its
+    first point (which leaves its convex hull unchanged)."""
+    Ps = [np.asarray(P, dtype=float).reshape(-1, np.shape(P)[-1] if dimension is None
+                                              else dimension) for P in Ps]
+    if not Ps:
+        return np.zeros((0, 1, dimension or 0))
+    k = max(len(P) for P in Ps)
+    return np.stack([P if len(P) == k else np.vstack([P, np.repeat(P[:1], k - len(P), 0)])
+                     for P in Ps])
+
+
+_PAIRS = {}
+
+
+def _pairs(k):
+    """Index pairs i <= j of k points (cached per k)."""
+    if k not in _PAIRS:
+        _PAIRS[k] = np.triu_indices(k)
+    return _PAIRS[k]
 
 
 def min_norm_point(P, tol=1e-12):
@@ -290,24 +308,25 @@ def hull_distance(P, Q):
 
 
 def _separating_planes(obstacles, C, d, keep, margin):
-    """Step 1: unit-normal planes ``(A, b)`` that put every obstacle outside, nearest first.
+    """Step 1: unit-normal planes ``(A, b)`` that put every obstacle (``obstacles``: (n, k, D)
+    from :func:`stack_points`) outside, nearest first.
 
     A tangent plane that would leave a point of ``keep`` (k, D) closer than ``margin`` to it is
     replaced by the plane through the obstacle's point nearest to the hull of ``keep``
     (Euclidean), normal to the gap, which holds the whole hull.
     """
     Cinv = np.linalg.inv(C)
-    whitened = [(V - d) @ Cinv.T for V in obstacles]          # u = C^-1 (x - d)
+    whitened = (obstacles - d) @ Cinv.T                       # u = C^-1 (x - d), (n, k, D)
     # Order by the nearest whitened vertex (a cheap proxy of the distance; the order only
     # changes how many planes are needed, never whether they separate).
-    proxy = [float(np.min(np.einsum('ij,ij->i', U, U))) for U in whitened]
+    proxy = np.min(np.einsum('nkd,nkd->nk', whitened, whitened), axis=1)
     nearest = min_norm_points(whitened)                       # all at once, exact
+    excluded = np.zeros(len(obstacles), dtype=bool)           # wholly beyond one plane so far
     rows, offs = [], []
-    for k in np.argsort(proxy):
-        V = obstacles[k]
-        if rows and np.any(np.all(V @ np.array(rows).T >= np.array(offs), axis=0)):
+    for k in np.argsort(proxy, kind='stable'):
+        if excluded[k]:
             continue                                          # already excluded by one plane
-        u = nearest[k]
+        V, u = obstacles[k], nearest[k]
         a = Cinv.T @ u                                        # normal in world coordinates
         n = np.linalg.norm(a)
         a, off = a / max(n, 1e-300), a @ (C @ u + d) / max(n, 1e-300)
@@ -320,6 +339,7 @@ def _separating_planes(obstacles, C, d, keep, margin):
             off = float(np.min(V @ a))
         rows.append(a)
         offs.append(off)
+        excluded |= np.all(obstacles @ a >= off, axis=1)
     D = C.shape[0]
     return np.array(rows).reshape(-1, D), np.array(offs)
 
@@ -375,18 +395,15 @@ def iris_region(seed, obstacles, bounds, *, sensing_radius=np.inf, sensing_centr
     if np.any(Ab @ seed >= bb):
         raise SeedInObstacle(f'the seed {seed.tolist()} is not inside the area')
     centre = seed if sensing_centre is None else np.asarray(sensing_centre, float).reshape(D)
-    seen = []
-    gap = np.inf
-    obstacles = [np.asarray(V, dtype=float).reshape(-1, D) for V in obstacles]
-    to_seed = np.linalg.norm(min_norm_points([V - seed for V in obstacles]), axis=1)
+    X = stack_points(obstacles, D)
+    to_seed = np.linalg.norm(min_norm_points(X - seed), axis=1)
     to_centre = to_seed if sensing_centre is None else np.linalg.norm(
-        min_norm_points([V - centre for V in obstacles]), axis=1)
-    for V, dist_seed, dist_seen in zip(obstacles, to_seed, to_centre):
-        if dist_seen < sensing_radius:
-            if dist_seed <= 1e-9:
-                raise SeedInObstacle(f'the seed {seed.tolist()} lies inside an obstacle')
-            seen.append(V)
-            gap = min(gap, dist_seed)
+        min_norm_points(X - centre), axis=1)
+    in_sight = to_centre < sensing_radius
+    if np.any(to_seed[in_sight] <= 1e-9):
+        raise SeedInObstacle(f'the seed {seed.tolist()} lies inside an obstacle')
+    seen = X[in_sight]
+    gap = float(np.min(to_seed[in_sight], initial=np.inf))
     gap = min(gap, float(np.min(bb - Ab @ seed)))
     keep = seed[None] if required is None else np.vstack(
         [seed[None], np.asarray(required, float).reshape(-1, D)])
@@ -411,7 +428,7 @@ def _grow(seed, seen, Ab, bb, keep, margin, gap, max_iterations, tolerance, init
     volumes = []
     A, b = Ab, bb
     for _ in range(max_iterations):
-        if seen:
+        if len(seen):
             Ao, bo = _separating_planes(seen, C, d, keep, margin)
             A, b = np.vstack([Ab, Ao]), np.concatenate([bb, bo])
         Cn, dn = solver.solve(A, b)
@@ -423,7 +440,7 @@ def _grow(seed, seen, Ab, bb, keep, margin, gap, max_iterations, tolerance, init
             break
         C, d, prev = Cn, dn, (A, b)
         volumes.append(vol)
-        if not seen or (len(volumes) > 1 and vol < (1.0 + tolerance) * volumes[-2]):
+        if not len(seen) or (len(volumes) > 1 and vol < (1.0 + tolerance) * volumes[-2]):
             break
     return Region(A=A, b=b, C=C, d=d, iterations=len(volumes), volumes=tuple(volumes), seed=seed)
 
