@@ -1,15 +1,15 @@
 """Small conic programs solved directly with Clarabel (no modelling layer per call).
 
 Clarabel solves ``min q . x`` (here ``P = 0``) subject to ``G x + s = h``, ``s`` in a product of
-cones. The callers in :mod:`.iris` and :mod:`.intersection` assemble ``G`` from index triplets
-in numpy, which costs tens of microseconds where a modelling layer's canonicalisation costs
-milliseconds.
+cones. The callers in :mod:`.iris` and :mod:`.intersection` keep the sparsity pattern of ``G``
+per problem size (:class:`Pattern`) and fill in the values in numpy, which costs microseconds
+where a modelling layer's canonicalisation costs milliseconds.
 """
 import clarabel
 import numpy as np
 from scipy import sparse
 
-__all__ = ['solve_conic', 'settings', 'SOLVED', 'PRIMAL_INFEASIBLE', 'DUAL_INFEASIBLE']
+__all__ = ['Pattern', 'solve_conic', 'settings', 'SOLVED', 'PRIMAL_INFEASIBLE', 'DUAL_INFEASIBLE']
 
 SOLVED = (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved)
 PRIMAL_INFEASIBLE = (clarabel.SolverStatus.PrimalInfeasible,
@@ -32,14 +32,39 @@ def settings(tolerance=None):
 _DEFAULT = settings()
 
 
-def solve_conic(q, rows, cols, vals, h, cones, options=None):
-    """Solve ``min q . x`` s.t. ``G x + s = h``, ``s`` in ``cones``; ``G`` from COO triplets.
+class Pattern:
+    """The sparsity pattern of a constraint matrix ``G`` (m, n) given by COO positions, with its
+    CSC ordering computed once; :meth:`matrix` fills in the values of one problem.
+
+    Parameters
+    ----------
+    rows, cols : array_like of int (nnz,)
+        Positions of the entries, each (row, col) at most once.
+    shape : (m, n)
+    """
+
+    def __init__(self, rows, cols, shape):
+        rows, cols = np.asarray(rows, np.int64), np.asarray(cols, np.int64)
+        self.shape = tuple(shape)
+        self._order = np.lexsort((rows, cols))            # CSC order: by column, then row
+        self._indices = rows[self._order]
+        self._indptr = np.zeros(self.shape[1] + 1, dtype=np.int64)
+        np.cumsum(np.bincount(cols, minlength=self.shape[1]), out=self._indptr[1:])
+
+    def matrix(self, vals):
+        """``G`` as a CSC matrix from the values ``vals`` (nnz,) in the COO order given."""
+        return sparse.csc_matrix((np.asarray(vals, float)[self._order], self._indices,
+                                  self._indptr), shape=self.shape)
+
+
+def solve_conic(q, G, h, cones, options=None):
+    """Solve ``min q . x`` s.t. ``G x + s = h``, ``s`` in ``cones``.
 
     Parameters
     ----------
     q : ndarray (n,)
-    rows, cols, vals : ndarrays (nnz,)
-        Entries of ``G`` (m, n), each (row, col) at most once.
+    G : scipy.sparse.csc_matrix (m, n)
+        E.g. from :meth:`Pattern.matrix`.
     h : ndarray (m,)
     cones : list of clarabel cones (``NonnegativeConeT``, ``SecondOrderConeT``, ...)
         In row order, their sizes summing to m.
@@ -51,12 +76,7 @@ def solve_conic(q, rows, cols, vals, h, cones, options=None):
     status : clarabel.SolverStatus
     x : ndarray (n,)
     """
-    n, m = len(q), len(h)
-    order = np.lexsort((rows, cols))                   # CSC order: by column, then row
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(cols, minlength=n), out=indptr[1:])
-    G = sparse.csc_matrix((np.asarray(vals, float)[order], np.asarray(rows)[order], indptr),
-                          shape=(m, n))
+    n = len(q)
     solution = clarabel.DefaultSolver(_zero(n), q, G, h, cones, options or _DEFAULT).solve()
     return solution.status, np.asarray(solution.x)
 

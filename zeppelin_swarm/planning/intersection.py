@@ -25,12 +25,13 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, QhullError
 
-from .conic import DUAL_INFEASIBLE, PRIMAL_INFEASIBLE, SOLVED, solve_conic
+from .conic import DUAL_INFEASIBLE, PRIMAL_INFEASIBLE, SOLVED, Pattern, solve_conic
 
 __all__ = ['Polytope', 'normalise', 'remove_redundant', 'chebyshev', 'Intersector',
            'distributed_intersection']
 
 _KEY_DECIMALS = 9            # rows equal to 1e-9 after normalisation are the same hyperplane
+_LP_LAYOUTS = {}             # (rows, D) -> the Chebyshev LP's pattern, objective and cones
 
 
 def normalise(A, b):
@@ -64,13 +65,16 @@ def chebyshev(A, b):
     if m == 0:
         return np.zeros(D), np.inf
     # min -r  s.t.  A x + r <= b,  -r <= 0: Clarabel directly (rows m of A, then r >= 0)
-    q = np.zeros(D + 1)
-    q[-1] = -1.0
-    rows = np.concatenate([np.repeat(np.arange(m), D + 1), [m]])
-    cols = np.concatenate([np.tile(np.arange(D + 1), m), [D]])
+    if (m, D) not in _LP_LAYOUTS:
+        rows = np.concatenate([np.repeat(np.arange(m), D + 1), [m]])
+        cols = np.concatenate([np.tile(np.arange(D + 1), m), [D]])
+        q = np.zeros(D + 1)
+        q[-1] = -1.0
+        _LP_LAYOUTS[m, D] = (Pattern(rows, cols, (m + 1, D + 1)), q,
+                             [clarabel.NonnegativeConeT(m + 1)])
+    pattern, q, cones = _LP_LAYOUTS[m, D]
     vals = np.concatenate([np.hstack([A, np.ones((m, 1))]).reshape(-1), [-1.0]])
-    status, x = solve_conic(q, rows, cols, vals, np.append(b, 0.0),
-                            [clarabel.NonnegativeConeT(m + 1)])
+    status, x = solve_conic(q, pattern.matrix(vals), np.append(b, 0.0), cones)
     if status in PRIMAL_INFEASIBLE:
         return None, -np.inf
     if status in DUAL_INFEASIBLE:           # unbounded: some direction is free

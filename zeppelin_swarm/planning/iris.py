@@ -28,7 +28,7 @@ import clarabel
 import numpy as np
 
 from ..errors import ZeppelinError
-from .conic import SOLVED, settings, solve_conic
+from .conic import SOLVED, Pattern, settings, solve_conic
 from .intersection import Polytope, normalise
 
 __all__ = ['Region', 'SeedInObstacle', 'iris_region', 'min_norm_point', 'min_norm_points',
@@ -194,8 +194,8 @@ def _wolfe(P, tol=1e-12, max_iter=200):
 class MaxVolumeEllipsoid:
     """Maximum-volume ellipsoid ``{C u + d : |u| <= 1}`` inside ``{A x <= b}``, by Clarabel.
 
-    The conic program is assembled directly (sparse triplets in numpy, one Clarabel solve per
-    call; no modelling layer). Variables ``z = (c, d, extra)`` with ``c`` the upper triangle of
+    The conic program is assembled directly (the sparsity pattern kept per number of rows, the
+    values filled in numpy; one Clarabel solve per call; no modelling layer). Variables ``z = (c, d, extra)`` with ``c`` the upper triangle of
     the symmetric C. Every row k gives the second-order cone
     ``(b_k - a_k . d, C a_k)`` (i.e. ``|C a_k| + a_k . d <= b_k``, the ellipsoid inside the
     halfspace). The objective:
@@ -220,6 +220,7 @@ class MaxVolumeEllipsoid:
     def __init__(self, dimension, tolerance=None):
         D = self.dimension = int(dimension)
         self._options = settings(tolerance)
+        self._layouts = {}
         iu, ju = np.triu_indices(D)
         cidx = np.zeros((D, D), int)
         cidx[iu, ju] = cidx[ju, iu] = np.arange(len(iu))
@@ -266,26 +267,34 @@ class MaxVolumeEllipsoid:
             self._q = np.zeros(self._n)
             self._q[u] = -1.0
 
+    def _layout(self, m):
+        """Pattern, right-hand side template, rows of b and cones for m halfspaces (cached)."""
+        if m not in self._layouts:
+            D = self.dimension
+            block = (D + 1) * np.arange(m)
+            # row (D+1) k: b_k - a_k . d; rows (D+1) k + 1 + i: (C a_k)_i = sum_j C_ij a_kj
+            r_d = np.repeat(block, D)
+            c_d = np.tile(self._d, m)
+            r_c = np.repeat(block[:, None] + 1 + np.arange(D), D, axis=1).reshape(-1)
+            c_c = np.tile(self._cidx.reshape(-1), m)
+            rf, cf, _, hf, cones = self._fixed
+            off = (D + 1) * m
+            pattern = Pattern(np.concatenate([r_d, r_c, rf + off]),
+                              np.concatenate([c_d, c_c, cf]), (off + len(hf), self._n))
+            h = np.concatenate([np.zeros(off), hf])
+            self._layouts[m] = (pattern, h, block, [clarabel.SecondOrderConeT(D + 1)] * m + cones)
+        return self._layouts[m]
+
     def solve(self, A, b):
         """Return ``(C, d)`` for the polytope ``{A x <= b}`` (bounded, with an interior)."""
         A = np.asarray(A, float)
-        b = np.asarray(b, float)
         D, m = self.dimension, len(A)
-        block = (D + 1) * np.arange(m)
-        # row (D+1) k: b_k - a_k . d; rows (D+1) k + 1 + i: (C a_k)_i = sum_j C_ij a_kj
-        r_d = np.repeat(block, D)
-        c_d = np.tile(self._d, m)
-        r_c = np.repeat(block[:, None] + 1 + np.arange(D), D, axis=1).reshape(-1)
-        c_c = np.tile(self._cidx.reshape(-1), m)
-        v_c = -np.repeat(A[:, None, :], D, axis=1).reshape(-1)
-        rf, cf, vf, hf, cones = self._fixed
-        off = (D + 1) * m
-        h = np.zeros(off)
-        h[block] = b
-        status, z = solve_conic(
-            self._q, np.concatenate([r_d, r_c, rf + off]), np.concatenate([c_d, c_c, cf]),
-            np.concatenate([A.reshape(-1), v_c, vf]), np.concatenate([h, hf]),
-            [clarabel.SecondOrderConeT(D + 1)] * m + cones, self._options)
+        pattern, h, rows_b, cones = self._layout(m)
+        h = h.copy()
+        h[rows_b] = b
+        vals = np.concatenate([A.reshape(-1), -np.repeat(A[:, None, :], D, axis=1).reshape(-1),
+                               self._fixed[2]])
+        status, z = solve_conic(self._q, pattern.matrix(vals), h, cones, self._options)
         if status not in SOLVED:
             raise RuntimeError(f'max-volume ellipsoid: solver status {status}')
         return z[self._cidx], z[self._d]
