@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 from scipy.sparse.csgraph import shortest_path
 
+from zeppelin_swarm.planning import intersection
+
 from zeppelin_swarm.planning.intersection import (Intersector, Polytope, distributed_intersection,
                                                   remove_redundant)
 
@@ -105,6 +107,12 @@ def test_redundancy_removal_keeps_the_set(dim):
         b = np.concatenate([b, b[:5] * 2.0 + 0.0])
         Ar, br = remove_redundant(A, b)
         assert len(Ar) < len(A)
+        # an interior hint (inside, or outside: then ignored) gives the same rows
+        inside = Polytope(Ar, br).chebyshev()[0]
+        for hint in (inside + rng.uniform(-0.05, 0.05, dim), inside + 10.0):
+            intersection._MEMO.clear()                     # not the memoised answer
+            Ah, bh = remove_redundant(A, b, interior=hint)
+            assert np.allclose(Ah, Ar) and np.allclose(bh, br)
         assert same_set(Polytope(Ar, br), A, b, rng, dim)
         # every kept row is irredundant: dropping it changes the set
         for k in range(len(Ar)):
@@ -123,3 +131,15 @@ def test_empty_intersection_is_detected():
     P = Polytope(*box).intersect(Polytope(A1, b1))
     assert P.is_empty()
     assert not Polytope(*box).is_empty()
+
+
+def test_memo_returns_the_computed_rows():
+    rng = np.random.default_rng(5)
+    A, b = random_region(rng, 2, planes=20)
+    intersection._MEMO.clear()
+    first = remove_redundant(A, b)
+    again = remove_redundant(A.copy(), b.copy())
+    assert again[0] is first[0] and not first[0].flags.writeable
+    intersection._MEMO.clear()
+    fresh = remove_redundant(A, b)
+    assert np.array_equal(fresh[0], first[0]) and np.array_equal(fresh[1], first[1])

@@ -97,11 +97,10 @@ def _chebyshev_simplex(A, b):
     return res.x[:D], float(res.x[-1])
 
 
-def remove_redundant(A, b, tol=1e-9):
+def remove_redundant(A, b, tol=1e-9, interior=None):
     """Drop the rows of ``{A x <= b}`` that do not change the set (exact duplicates first).
 
-    Results are memoised on the exact input bytes (an LRU of :data:`MEMO_SIZE` entries): the
-    agents of Algorithm 2 merge the same rows again while their regions do not change.
+    Results are memoised on the exact input bytes (an LRU of :data:`MEMO_SIZE` entries).
 
     Parameters
     ----------
@@ -110,12 +109,28 @@ def remove_redundant(A, b, tol=1e-9):
     b : array_like (m,)
     tol : float
         Chebyshev radius below which the polytope counts as flat (rows then all kept).
+    interior : array_like (D,), optional
+        A point believed inside. When every row leaves it at least :data:`INTERIOR_SLACK` and
+        the polytope is bounded, it is the centre of the polar duality instead of the Chebyshev
+        centre (any strictly interior point gives the same irredundant rows), which saves the
+        LP; otherwise the LP runs as without it.
 
     Returns
     -------
     A, b : ndarrays (read-only)
         An irredundant description of the same set (unit-norm rows), in the input row order.
     """
+    return _reduced(A, b, tol, interior)[:2]
+
+
+MEMO_SIZE = 256
+INTERIOR_SLACK = 1e-3        # m: a hint this far inside every row replaces the Chebyshev LP
+_MEMO = OrderedDict()
+
+
+def _reduced(A, b, tol, interior=None):
+    """``(A, b, centre)``: :func:`remove_redundant`'s rows and the interior point it used
+    (None when none: flat, empty, unbounded or too few rows)."""
     A = np.array(A, dtype=float, ndmin=2)
     b = np.asarray(b, dtype=float).reshape(-1)
     key = (A.shape, A.tobytes(), b.tobytes(), float(tol))
@@ -123,20 +138,17 @@ def remove_redundant(A, b, tol=1e-9):
     if hit is not None:
         _MEMO.move_to_end(key)
         return hit
-    out = _irredundant(A, b, tol)
+    out = _irredundant(A, b, tol, interior)
     for x in out:
-        x.setflags(write=False)
+        if x is not None:
+            x.setflags(write=False)
     _MEMO[key] = out
     if len(_MEMO) > MEMO_SIZE:
         _MEMO.popitem(last=False)
     return out
 
 
-MEMO_SIZE = 256
-_MEMO = OrderedDict()
-
-
-def _irredundant(A, b, tol):
+def _irredundant(A, b, tol, interior):
     A, b = normalise(A, b)
     keys = np.round(np.hstack([A, b[:, None]]), _KEY_DECIMALS)
     order = np.lexsort(keys.T[::-1])                      # stable: first occurrences lead
@@ -145,18 +157,34 @@ def _irredundant(A, b, tol):
     A, b = A[first], b[first]
     D = A.shape[1]
     if len(A) <= D:
-        return A, b
+        return A, b, None
+    if interior is not None:
+        centre = np.asarray(interior, dtype=float).reshape(D)
+        slack = b - A @ centre
+        if np.min(slack) >= max(INTERIOR_SLACK, tol):
+            keep = _polar_vertices(A / slack[:, None], bounded=True)
+            if keep is not None:
+                return A[keep], b[keep], centre
     centre, radius = chebyshev(A, b)
     if centre is None or not np.isfinite(radius) or radius <= tol:
-        return A, b
-    slack = b - A @ centre                                # >= radius > 0
-    polar = A / slack[:, None]
+        return A, b, None
+    keep = _polar_vertices(A / (b - A @ centre)[:, None])   # slacks >= radius > 0
+    if keep is None:
+        return A, b, None
+    return A[keep], b[keep], centre
+
+
+def _polar_vertices(polar, bounded=False):
+    """Sorted indices of the polar points that are vertices of their hull (the irredundant
+    rows); None when qhull fails or, with ``bounded``, when the origin is not strictly inside
+    the hull (the polytope is unbounded)."""
     try:
         hull = ConvexHull(polar)
     except (QhullError, ValueError):
-        return A, b
-    keep = np.sort(hull.vertices)
-    return A[keep], b[keep]
+        return None
+    if bounded and not np.all(hull.equations[:, -1] < 0.0):
+        return None
+    return np.sort(hull.vertices)
 
 
 @dataclass(frozen=True)
@@ -213,16 +241,17 @@ class Intersector:
     """
 
     def __init__(self, A0, b0):
-        A, b = remove_redundant(A0, b0)
-        self._A, self._b = A, b
+        self._A, self._b, self._centre = _reduced(A0, b0, 1e-9)
         self._pending = []
         self._sent = set()
 
     def _settle(self):
+        # the last interior point, when still well inside the merged rows, spares the LP
         if self._pending:
-            self._A, self._b = remove_redundant(
+            self._A, self._b, centre = _reduced(
                 np.vstack([self._A] + [n for n, _ in self._pending]),
-                np.concatenate([self._b] + [o for _, o in self._pending]))
+                np.concatenate([self._b] + [o for _, o in self._pending]), 1e-9, self._centre)
+            self._centre = centre if centre is not None else self._centre
             self._pending = []
 
     @property
