@@ -43,7 +43,7 @@ def _reference_dijkstra(nf):
     dist = np.full(nf.shape, np.inf)
     tgt = nf._target_cell
     dist[tgt] = nf.obs_cost[tgt]
-    heap, offs = [(dist[tgt], tgt)], neighbour_offsets(len(nf.shape))
+    heap, offs = [(dist[tgt], tgt)], neighbour_offsets(len(nf.shape), nf.connectivity)
     done = np.zeros(nf.shape, bool)
     while heap:
         d, u = heapq.heappop(heap)
@@ -67,6 +67,31 @@ def test_matches_literal_algorithm_1_with_obstacles():
     res = 0.1
     nf = NavigationFunction(world.rasterise(res), res, world.lo, [2.85, 2.35], inflate=0.1)
     np.testing.assert_allclose(nf.values, _reference_dijkstra(nf), rtol=1e-12)
+
+
+def test_3d_connectivities_match_literal_algorithm_1_and_order():
+    """6/18/26-connected 3-D NFs are Algorithm 1 on their graphs (the grid graph structure is
+    shared between maps of one shape: a second map must not see the first one's weights);
+    more neighbours give shorter paths: NF_26 <= NF_18 <= NF_6."""
+    assert [len(neighbour_offsets(3, c)) for c in (6, 18, 26)] == [6, 18, 26]
+    with pytest.raises(ValueError):
+        neighbour_offsets(3, 10)
+    rng = np.random.default_rng(7)
+    res, target = 0.15, [2.8, 2.3, 1.3]
+    worlds = [_random_world(rng, 3, n_obs=5) for _ in range(2)]
+    values = {}
+    for conn in (6, 18, 26):
+        nf = NavigationFunction(worlds[0].rasterise(res), res, worlds[0].lo, target,
+                                inflate=0.1, connectivity=conn)
+        np.testing.assert_allclose(nf.values, _reference_dijkstra(nf), rtol=1e-12)
+        values[conn] = nf.values
+    nf.set_map(worlds[1].rasterise(res))
+    np.testing.assert_allclose(nf.values, _reference_dijkstra(nf), rtol=1e-12)
+    finite = np.isfinite(values[6])
+    assert finite.mean() > 0.3
+    assert np.all(values[26][finite] <= values[18][finite] + 1e-12)
+    assert np.all(values[18][finite] <= values[6][finite] + 1e-12)
+    assert np.any(values[26][finite] < values[18][finite] - 1e-6)
 
 
 @pytest.mark.parametrize('dim,seed', [(2, 0), (2, 1), (3, 2)])

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from zeppelin_swarm.planning.primitives import (JerkTrajectory, PrimitiveGenerator,
-                                                clamp_boundary_state, knot_states, sample_pieces)
+                                                clamp_boundary_state, knot_states, sample_pieces,
+                                                sample_positions)
 
 V, A, J = 2.0, 2.0, 1.0
 TOL = 1e-9
@@ -77,9 +78,12 @@ def test_batch_equals_single_and_after_is_a_tail():
     knots, states = knot_states(np.broadcast_to(s, (5, 3, 2)), d, j)
     t = np.linspace(0, 6, 50)
     p, v, a, jj = sample_pieces(knots, states, j, t)
+    pos, ends = sample_positions(s, d, j, t)              # the PSO's truncated-power form
     for n in range(5):
         single = gen.plan(start, targets[n])
         np.testing.assert_allclose(p[n].T, single.sample(t)[0], atol=1e-9)
+        np.testing.assert_allclose(pos[n], single.sample(t)[0], atol=1e-9)
+        np.testing.assert_allclose(ends[n], single.duration, atol=1e-12)
     tail = single.after(1.3)
     np.testing.assert_allclose(tail.sample([0.0, 0.7])[0], single.sample([1.3, 2.0])[0], atol=1e-12)
     np.testing.assert_allclose(tail.duration, single.duration - 1.3)

@@ -90,3 +90,30 @@ def test_warm_start_never_worse():
 def test_rng_is_required():
     with pytest.raises(TypeError):
         PSOPlanner(PrimitiveGenerator(2, V, A, J), U_MAP, rng=0)
+
+
+def test_batch_evaluation_keeps_particles_apart():
+    """All particles are evaluated in one batch; each one's violation, and a feasible one's
+    cost, are the ones it gets alone (region with slots, peers and a track all active). An
+    unreachable sample's stand-in cost-to-go is relative to the batch, so only violations are
+    compared for infeasible particles."""
+    world = World([0, 0], [6, 5], [box_vertices([2.0, 2.0], [2.6, 2.6])])
+    planner = _planner(world, seed=5)
+    nf = NavigationFunction(world.rasterise(0.05), 0.05, world.lo, [5.0, 4.0], inflate=0.1)
+    start = np.array([[1.0, 1.0], [0.4, 0.2], [0.1, 0.0]])
+    lo, hi = planner._bounds(start)
+    x = lo + np.random.default_rng(0).random((12, lo.size)) * (hi - lo)
+    T = len(planner.times)
+    region = (np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [0.6, 0.8]]),
+              np.array([2.5, 2.8, -0.3, -0.3, 2.9]))
+    slots = (np.tile([[0.0, 0.0], [0.3, 0.0], [0.0, 0.3]], (T, 1, 1)), np.zeros((2, 2)))
+    peers = [np.column_stack([np.linspace(2.0, 1.0, T), np.full(T, 1.2)])] * 2
+    track = np.column_stack([np.linspace(1.2, 2.0, T), np.linspace(1.1, 1.8, T)])
+    args = (nf.value, region, peers, slots, track)
+    cost, viol = planner.evaluate(start, x, *args)
+    assert 0 < np.count_nonzero(viol) < len(x)               # both kinds in the batch
+    for n in range(len(x)):
+        c1, v1 = planner.evaluate(start, x[n:n + 1], *args)
+        np.testing.assert_allclose(v1[0], viol[n], rtol=1e-12, atol=1e-12)
+        if viol[n] == 0:
+            np.testing.assert_allclose(c1[0], cost[n], rtol=1e-12)

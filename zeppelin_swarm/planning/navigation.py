@@ -21,13 +21,17 @@ __all__ = ['NavigationFunction', 'FormationNavigation', 'footprint_grid', 'neigh
 
 
 def neighbour_offsets(dimension, connectivity=None):
-    """Integer neighbour offsets ``(m, D)``: all ``3**D - 1`` (default) or the ``2 D`` axis ones."""
+    """Integer neighbour offsets ``(m, D)`` in lexicographic order: all ``3**D - 1`` (default),
+    the ``2 D`` axis ones, or in 3-D the 18 that change at most two coordinates."""
     offs = np.array([o for o in itertools.product((-1, 0, 1), repeat=dimension) if any(o)])
     if connectivity is None or connectivity == len(offs):
         return offs
-    if connectivity == 2 * dimension:
-        return offs[np.abs(offs).sum(axis=1) == 1]
-    raise ValueError(f'connectivity must be {2 * dimension} or {len(offs)}, got {connectivity}')
+    steps = np.abs(offs).sum(axis=1)
+    for most in range(1, dimension):
+        if connectivity == int((steps <= most).sum()):
+            return offs[steps <= most]
+    allowed = sorted({int((steps <= m).sum()) for m in range(1, dimension + 1)})
+    raise ValueError(f'connectivity must be one of {allowed}, got {connectivity}')
 
 
 @functools.lru_cache(maxsize=8)
@@ -75,7 +79,7 @@ class NavigationFunction:
     obs_range : float
         Clearance (m) beyond which ``obsCost`` is zero.
     connectivity : int, optional
-        8 or 4 in 2-D, 26 or 6 in 3-D (default 8 / 26).
+        8 or 4 in 2-D, 26, 18 or 6 in 3-D (default 8 / 26).
 
     Attributes
     ----------
