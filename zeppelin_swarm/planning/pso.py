@@ -11,6 +11,7 @@ the terminal stop point (see :meth:`PSOPlanner.stop_points`) inside the common c
 ``A x <= b``, with a formation's slots around each sample when given (the leader); and at
 least ``separation`` from every peer's planned positions at the same times (25).
 """
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,6 +97,7 @@ class PSOPlanner:
         self.dim = generator.dimension
         self._warm = None           # last best terminal (p_f, v_f), for warm starting
         self.evaluations = 0
+        self.seconds = 0.0          # wall time spent in plan() so far (s)
 
     # -- decision variables ------------------------------------------------------------------
     def _bounds(self, start):
@@ -232,6 +234,7 @@ class PSOPlanner:
         -------
         PSOResult
         """
+        tic = time.perf_counter()
         start = np.array(start, float)
         if region is not None:
             region = (np.atleast_2d(np.asarray(region[0], float)),
@@ -260,4 +263,5 @@ class PSOPlanner:
         self._warm = best_x[g].copy()
         terminal = self._targets(best_x[g:g + 1])[0]
         traj = self.gen.plan(start, terminal)
+        self.seconds += time.perf_counter() - tic
         return PSOResult(traj, float(best_c[g]), bool(best_v[g] == 0), traj.end, float(best_v[g]))
