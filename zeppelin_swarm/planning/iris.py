@@ -316,13 +316,14 @@ def hull_distance(P, Q):
     return float(np.linalg.norm(min_norm_point((P[:, None] - Q[None]).reshape(-1, P.shape[1]))))
 
 
-def _separating_planes(obstacles, C, d, keep, margin):
+def _separating_planes(obstacles, C, d, keep, margin, gaps):
     """Step 1: unit-normal planes ``(A, b)`` that put every obstacle (``obstacles``: (n, k, D)
     from :func:`stack_points`) outside, nearest first.
 
     A tangent plane that would leave a point of ``keep`` (k, D) closer than ``margin`` to it is
     replaced by the plane through the obstacle's point nearest to the hull of ``keep``
-    (Euclidean), normal to the gap, which holds the whole hull.
+    (Euclidean), normal to the gap, which holds the whole hull; ``gaps`` (dict, obstacle index
+    -> plane) keeps those planes across the iterations of one region.
     """
     Cinv = np.linalg.inv(C)
     whitened = (obstacles - d) @ Cinv.T                       # u = C^-1 (x - d), (n, k, D)
@@ -340,12 +341,13 @@ def _separating_planes(obstacles, C, d, keep, margin):
         n = np.linalg.norm(a)
         a, off = a / max(n, 1e-300), a @ (C @ u + d) / max(n, 1e-300)
         if n <= 1e-12 or np.any(keep @ a > off - margin):     # would cut a kept point off
-            gap = min_norm_point((V[:, None] - keep[None]).reshape(-1, V.shape[1]))
-            n = np.linalg.norm(gap)
-            if n <= 1e-12:
-                raise SeedInObstacle('a point the region must hold lies inside an obstacle')
-            a = gap / n
-            off = float(np.min(V @ a))
+            if k not in gaps:                                 # independent of the ellipsoid
+                gap = min_norm_point((V[:, None] - keep[None]).reshape(-1, V.shape[1]))
+                n = np.linalg.norm(gap)
+                if n <= 1e-12:
+                    raise SeedInObstacle('a point the region must hold lies inside an obstacle')
+                gaps[k] = (gap / n, float(np.min(V @ (gap / n))))
+            a, off = gaps[k]
         rows.append(a)
         offs.append(off)
         excluded |= np.all(obstacles @ a >= off, axis=1)
@@ -405,9 +407,11 @@ def iris_region(seed, obstacles, bounds, *, sensing_radius=np.inf, sensing_centr
         raise SeedInObstacle(f'the seed {seed.tolist()} is not inside the area')
     centre = seed if sensing_centre is None else np.asarray(sensing_centre, float).reshape(D)
     X = stack_points(obstacles, D)
-    to_seed = np.linalg.norm(min_norm_points(X - seed), axis=1)
-    to_centre = to_seed if sensing_centre is None else np.linalg.norm(
-        min_norm_points(X - centre), axis=1)
+    if sensing_centre is None:
+        to_seed = to_centre = np.linalg.norm(min_norm_points(X - seed), axis=1)
+    else:                                                     # both in one batch
+        to_seed, to_centre = np.linalg.norm(min_norm_points(
+            np.concatenate([X - seed, X - centre])), axis=1).reshape(2, -1)
     in_sight = to_centre < sensing_radius
     if np.any(to_seed[in_sight] <= 1e-9):
         raise SeedInObstacle(f'the seed {seed.tolist()} lies inside an obstacle')
@@ -434,13 +438,16 @@ def _grow(seed, seen, Ab, bb, keep, margin, gap, max_iterations, tolerance, init
     C = np.eye(D) * (0.99 * gap if initial_radius is None else min(initial_radius, 0.99 * gap))
     d = seed.copy()
     solver = _ellipsoid_solver(D)
-    volumes = []
+    volumes, gaps = [], {}
     A, b = Ab, bb
     for _ in range(max_iterations):
         if len(seen):
-            Ao, bo = _separating_planes(seen, C, d, keep, margin)
+            Ao, bo = _separating_planes(seen, C, d, keep, margin, gaps)
             A, b = np.vstack([Ab, Ao]), np.concatenate([bb, bo])
-        Cn, dn = solver.solve(A, b)
+        if volumes and np.array_equal(A, prev[0]) and np.array_equal(b, prev[1]):
+            Cn, dn = C, d              # the same polytope: the solver would return C, d again
+        else:
+            Cn, dn = solver.solve(A, b)
         vol = float(np.linalg.det(Cn))
         if volumes and vol < volumes[-1]:
             # Only a seed-keeping plane (see the module notes) can shrink the ellipsoid: keep
