@@ -11,10 +11,12 @@ __all__ = ['iris', 'navigation_function', 'planner_cycle', 'mission']
 def iris(opts):
     """One IRIS region on a 6 m x 5 m map with 20 random box obstacles (goal: <= 10 ms).
 
-    A fresh seeded map and free seed per sample; the first solve of each problem size (cvxpy
-    compilation) is done before timing.
+    A fresh seeded map and free seed per sample (the first few calls warm up imports and
+    caches). Also reported: one maximum-volume ellipsoid solve (Clarabel called directly) on
+    each final polytope, and one redundancy removal of it (Algorithm 2's step).
     """
-    from ..planning.iris import iris_region
+    from ..planning.intersection import _MEMO, remove_redundant
+    from ..planning.iris import MaxVolumeEllipsoid, iris_region
     from ..planning.world import World, box_vertices
     rng = np.random.default_rng(0)
     n = 20 if opts.quick else 200
@@ -27,17 +29,27 @@ def iris(opts):
         if world.clearance(seed)[0] > 0.05:
             cases.append((seed, world.obstacle_vertices, world.bounds))
     for case in cases[:5]:
-        iris_region(*case)                                   # warm-up: build the problems
-    samples, iterations, faces = [], [], []
+        iris_region(*case)                                   # warm-up
+    ellipsoid = MaxVolumeEllipsoid(2)
+    samples, solves, reductions, iterations, faces = [], [], [], [], []
     for case in cases:
         tic = time.perf_counter()
         region = iris_region(*case)
         samples.append(1e3 * (time.perf_counter() - tic))
         iterations.append(region.iterations)
         faces.append(len(region.b))
+        tic = time.perf_counter()
+        ellipsoid.solve(region.A, region.b)
+        solves.append(1e3 * (time.perf_counter() - tic))
+        _MEMO.clear()                                        # time the work, not the memo
+        tic = time.perf_counter()
+        remove_redundant(region.A, region.b)
+        reductions.append(1e3 * (time.perf_counter() - tic))
     return summarize('iris', 'ms', samples, obstacles=20, dimension=2, goal_ms=10.0,
                      iterations_mean=float(np.mean(iterations)),
-                     halfspaces_mean=float(np.mean(faces)))
+                     halfspaces_mean=float(np.mean(faces)),
+                     ellipsoid_solve_ms_median=float(np.median(solves)),
+                     remove_redundant_ms_median=float(np.median(reductions)))
 
 
 def navigation_function(opts):

@@ -331,17 +331,22 @@ def _separating_planes(obstacles, C, d, keep, margin, gaps):
     # changes how many planes are needed, never whether they separate).
     proxy = np.min(np.einsum('nkd,nkd->nk', whitened, whitened), axis=1)
     nearest = min_norm_points(whitened)                       # all at once, exact
+    # every obstacle's tangent plane at once: normal C^-T u, through C u + d, unit length
+    normals = nearest @ Cinv
+    norms = np.linalg.norm(normals, axis=1)
+    safe = np.maximum(norms, 1e-300)
+    offsets = np.einsum('nd,nd->n', normals, nearest @ C.T + d) / safe
+    normals = normals / safe[:, None]
+    cuts = (norms <= 1e-12) | np.any(keep @ normals.T > offsets - margin, axis=0)
     excluded = np.zeros(len(obstacles), dtype=bool)           # wholly beyond one plane so far
     rows, offs = [], []
     for k in np.argsort(proxy, kind='stable'):
         if excluded[k]:
             continue                                          # already excluded by one plane
-        V, u = obstacles[k], nearest[k]
-        a = Cinv.T @ u                                        # normal in world coordinates
-        n = np.linalg.norm(a)
-        a, off = a / max(n, 1e-300), a @ (C @ u + d) / max(n, 1e-300)
-        if n <= 1e-12 or np.any(keep @ a > off - margin):     # would cut a kept point off
+        a, off = normals[k], offsets[k]
+        if cuts[k]:                                           # would cut a kept point off
             if k not in gaps:                                 # independent of the ellipsoid
+                V = obstacles[k]
                 gap = min_norm_point((V[:, None] - keep[None]).reshape(-1, V.shape[1]))
                 n = np.linalg.norm(gap)
                 if n <= 1e-12:
