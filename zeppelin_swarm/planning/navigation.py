@@ -215,9 +215,8 @@ class NavigationFunction:
         frac = f - base
         low = (np.minimum(np.maximum(base, -1), shape - 1) + 1).astype(np.intp) @ strides
         idx = corners[:, None] + low                                       # (2**D, n)
-        weight = np.ones((1, len(p)))
-        for k in range(p.shape[1]):                # corner order of itertools.product
-            weight = (weight[:, None] * np.stack([1.0 - frac[:, k], frac[:, k]])).reshape(-1, len(p))
+        frac = frac.T                                                      # (D, n)
+        weight = np.where(self._corners[:, :, None], frac, 1.0 - frac).prod(axis=1)
         total = (weight * edge[idx]).sum(axis=0)
         own = outside[(np.minimum(np.maximum(np.floor(g), -1), shape) + 1).astype(np.intp) @ strides]
         # an inf corner with weight > 0 makes the interpolation infinite: the own cell's value

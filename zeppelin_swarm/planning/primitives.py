@@ -6,6 +6,8 @@ v/a/j limits, axes time-synchronised) exactly and in microseconds. Its per-axis 
 profiles are merged into one list of pieces of constant jerk vector, which is the virtual
 leader (18) with j_0 constant on each piece.
 """
+import itertools
+
 import numpy as np
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Trajectory
 
@@ -98,6 +100,12 @@ class JerkTrajectory:
         durations = np.minimum(self.durations, np.maximum(ends - t, 0.0))
         keep = durations > 1e-12
         return JerkTrajectory(np.vstack([p, v, a]), durations[keep], self.jerks[keep])
+
+
+def _array(rows, shape):
+    """Rows of Python floats as one float array of ``shape`` (one pass, no nested lists)."""
+    return np.fromiter(itertools.chain.from_iterable(rows), float,
+                       int(np.prod(shape))).reshape(shape)
 
 
 def knot_states(start, durations, jerks):
@@ -321,4 +329,4 @@ class PrimitiveGenerator:
                     durations.append(brake.t + t + accel.t)
                     jerks.append(brake.j + prof.j + accel.j)
         shape = (len(targets), dim, 11)
-        return (start, np.array(durations).reshape(shape), np.array(jerks).reshape(shape))
+        return start, _array(durations, shape), _array(jerks, shape)
