@@ -36,10 +36,21 @@ class JerkTrajectory:
         dim = self.start.shape[1]
         self.durations = np.asarray(durations, float).reshape(-1)
         self.jerks = np.asarray(jerks, float).reshape(-1, dim)
-        # per-axis piece arrays (D, m) share the pieces' durations
-        self._d = np.broadcast_to(self.durations, (dim, len(self.durations)))
-        self._knots, self._states = knot_states(self.start, self._d, self.jerks.T)
-        self._jerks_after = np.vstack([self.jerks, np.zeros((1, dim))])   # zero after the end
+        # states at the piece boundaries, (3, m + 1, D): (18) integrated in closed form (the
+        # expressions of knot_states, on pieces the axes share)
+        d, j = self.durations[:, None], self.jerks
+        self._knots = np.concatenate([[0.0], np.cumsum(self.durations)])
+        st = np.empty((3, len(d) + 1, dim))
+        st[:, 0] = self.start
+        p, v, a = st
+        np.cumsum(j * d, axis=0, out=a[1:])
+        a[1:] += self.start[2]
+        np.cumsum(a[:-1] * d + j * d ** 2 / 2, axis=0, out=v[1:])
+        v[1:] += self.start[1]
+        np.cumsum(v[:-1] * d + a[:-1] * d ** 2 / 2 + j * d ** 3 / 6, axis=0, out=p[1:])
+        p[1:] += self.start[0]
+        self._states = st
+        self._jerks_after = np.vstack([j, np.zeros((1, dim))])            # zero after the end
 
     @classmethod
     def from_axes(cls, start, durations, jerks):
@@ -66,7 +77,7 @@ class JerkTrajectory:
     @property
     def end(self):
         """(p, v, a) at the end, (3, D)."""
-        return self._states[..., -1] if len(self.durations) else self.start.copy()
+        return self._states[:, -1].copy()
 
     @property
     def segments(self):
@@ -80,10 +91,9 @@ class JerkTrajectory:
         with zero jerk.
         """
         t = np.maximum(np.atleast_1d(np.asarray(t, float)), 0.0)
-        knots = self._knots[0]                      # the axes share the pieces
-        k = np.searchsorted(knots[1:], t, side='right')                   # piece of each t
-        tau = (t - knots[k])[:, None]
-        p0, v0, a0 = self._states[..., k].transpose(0, 2, 1)              # (n, D) each
+        k = np.searchsorted(self._knots[1:], t, side='right')             # piece of each t
+        tau = (t - self._knots[k])[:, None]
+        p0, v0, a0 = self._states[:, k]                                   # (n, D) each
         j = self._jerks_after[k]
         return (p0 + v0 * tau + a0 * tau ** 2 / 2 + j * tau ** 3 / 6,
                 v0 + a0 * tau + j * tau ** 2 / 2, a0 + j * tau, j)
