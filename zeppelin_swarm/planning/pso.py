@@ -193,10 +193,12 @@ class PSOPlanner:
         if track is not None:                          # follow a moving goal (a slot)
             togo = togo + np.linalg.norm(pos - track, axis=2)
         finite, finite_end = np.isfinite(togo), np.isfinite(togo_end)
-        unreachable = ~finite.all(axis=1) | ~finite_end
-        big = togo[finite].max(initial=0.0) + 10.0
-        togo = np.where(finite, togo, big)
-        togo_end = np.where(finite_end, togo_end, big)
+        unreachable = 0.0
+        if not (finite.all() and finite_end.all()):    # unreachable points: a stand-in cost
+            unreachable = ~finite.all(axis=1) | ~finite_end
+            big = togo[finite].max(initial=0.0) + 10.0
+            togo = np.where(finite, togo, big)
+            togo_end = np.where(finite_end, togo_end, big)
         w_end, w_path, w_jerk, w_time = self.w
         cost = (w_end * togo_end + w_path * togo.mean(axis=1)
                 + w_jerk * np.einsum('pdk,pdk->p', jerk * jerk, dur) + w_time * ends)
