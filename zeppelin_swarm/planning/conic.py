@@ -57,7 +57,7 @@ class Pattern:
                                   self._indptr), shape=self.shape)
 
 
-def solve_conic(q, G, h, cones, options=None):
+def solve_conic(q, G, h, cones, options=None, slot=None):
     """Solve ``min q . x`` s.t. ``G x + s = h``, ``s`` in ``cones``.
 
     Parameters
@@ -70,6 +70,11 @@ def solve_conic(q, G, h, cones, options=None):
         In row order, their sizes summing to m.
     options : clarabel.DefaultSettings, optional
         From :func:`settings` (default: quiet, Clarabel's tolerances).
+    slot : dict, optional
+        Keeps a solver between calls with the same pattern: when Clarabel allows it the kept
+        solver is updated with the new data (``update``, as cvxpy does for a re-solved
+        problem) instead of built anew. Its answers then depend (within the tolerance) on the
+        problems solved before in that slot.
 
     Returns
     -------
@@ -77,7 +82,15 @@ def solve_conic(q, G, h, cones, options=None):
     x : ndarray (n,)
     """
     n = len(q)
-    solution = clarabel.DefaultSolver(_zero(n), q, G, h, cones, options or _DEFAULT).solve()
+    options = options or _DEFAULT
+    solver = None if slot is None else slot.get('solver')
+    if solver is not None and solver.is_data_update_allowed():
+        solver.update(P=_zero(n), q=q, A=G, b=h, settings=options)
+    else:
+        solver = clarabel.DefaultSolver(_zero(n), q, G, h, cones, options)
+        if slot is not None:
+            slot['solver'] = solver
+    solution = solver.solve()
     return solution.status, np.asarray(solution.x)
 
 

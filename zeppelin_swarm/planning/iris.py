@@ -194,19 +194,21 @@ def _wolfe(P, tol=1e-12, max_iter=200):
 class MaxVolumeEllipsoid:
     """Maximum-volume ellipsoid ``{C u + d : |u| <= 1}`` inside ``{A x <= b}``, by Clarabel.
 
-    The conic program is assembled directly (the sparsity pattern kept per number of rows, the
-    values filled in numpy; one Clarabel solve per call; no modelling layer). Variables ``z = (c, d, extra)`` with ``c`` the upper triangle of
-    the symmetric C. Every row k gives the second-order cone
-    ``(b_k - a_k . d, C a_k)`` (i.e. ``|C a_k| + a_k . d <= b_k``, the ellipsoid inside the
-    halfspace). The objective:
+    The conic program is handed to Clarabel directly: its sparsity pattern is kept per number of
+    halfspaces, the values are filled in with numpy, no modelling layer runs per call. Every row
+    k constrains ``|C a_k| + a_k . d <= b_k`` (the ellipsoid inside the halfspace):
 
-    * D = 2: ``max t`` with ``(c00 + c11, 2 c01, 2 t, c00 - c11)`` in a second-order cone, which
-      is ``det C >= t^2`` and C PSD (t is the geometric mean of the eigenvalues);
+    * D = 2: ``max t`` with ``(c00 + c11, 2 c01, 2 t, c00 - c11)`` in a second-order cone, i.e.
+      ``det C >= t^2`` and C PSD (t: the geometric mean of the eigenvalues). The layout is the
+      one cvxpy built for this model before (rows padded to a multiple of 8 with the inactive
+      ``0 . x <= 1``; an epigraph variable per row; the same variable and row order and the same
+      explicit zeros), so Clarabel returns bit-identical answers to that path, only without the
+      canonicalisation;
     * D >= 3: ``max sum_i u_i`` with ``[[C, Z], [Z^T, diag Z]]`` PSD (Z lower triangular) and
       ``(u_i, 1, Z_ii)`` in the exponential cone (``u_i <= log Z_ii``), which is
-      ``sum u_i <= log det C`` (Ben-Tal & Nemirovski's log-det representation).
+      ``sum u_i <= log det C`` (the usual log-det representation).
 
-    Both have the same maximiser as ``max log det C``.
+    Both have the optimum of ``max log det C``.
 
     Parameters
     ----------
@@ -218,86 +220,113 @@ class MaxVolumeEllipsoid:
     """
 
     def __init__(self, dimension, tolerance=None):
-        D = self.dimension = int(dimension)
+        self.dimension = int(dimension)
         self._options = settings(tolerance)
         self._layouts = {}
-        iu, ju = np.triu_indices(D)
-        cidx = np.zeros((D, D), int)
-        cidx[iu, ju] = cidx[ju, iu] = np.arange(len(iu))
-        self._cidx = cidx                                  # C_ij -> variable index
-        self._d = len(iu) + np.arange(D)                   # d -> variable indices
-        n0 = len(iu) + D
-        if D == 2:
-            t = n0
-            self._n = n0 + 1
-            r = np.array([0, 0, 1, 2, 3, 3])
-            c = np.array([cidx[0, 0], cidx[1, 1], cidx[0, 1], t, cidx[0, 0], cidx[1, 1]])
-            v = -np.array([1.0, 1.0, 2.0, 2.0, 1.0, -1.0])
-            self._fixed = (r, c, v, np.zeros(4), [clarabel.SecondOrderConeT(4)])
-            self._q = np.zeros(self._n)
-            self._q[t] = -1.0
-        else:
-            il, jl = np.tril_indices(D)
-            zidx = np.full((D, D), -1)
-            zidx[il, jl] = n0 + np.arange(len(il))         # Z lower triangular
-            u = n0 + len(il) + np.arange(D)
-            self._n = u[-1] + 1
-            # [[C, Z], [Z^T, diag Z]] as Clarabel's PSD triangle: the upper triangle by
-            # columns, off-diagonal entries scaled by sqrt 2.
-            M = np.full((2 * D, 2 * D), -1)
-            M[:D, :D] = cidx
-            M[:D, D:] = zidx
-            M[D:, :D] = zidx.T
-            M[np.arange(D, 2 * D), np.arange(D, 2 * D)] = zidx[np.arange(D), np.arange(D)]
-            pairs = [(i, j) for j in range(2 * D) for i in range(j + 1)]
-            ri, ci, vi = [], [], []
-            for k, (i, j) in enumerate(pairs):
-                if M[i, j] >= 0:
-                    ri.append(k)
-                    ci.append(M[i, j])
-                    vi.append(-1.0 if i == j else -np.sqrt(2.0))
-            npsd = len(pairs)
-            ri += [npsd + 3 * i + e for i in range(D) for e in (0, 2)]
-            ci += [x for i in range(D) for x in (u[i], zidx[i, i])]
-            vi += [-1.0] * (2 * D)
-            h = np.zeros(npsd + 3 * D)
-            h[npsd + 1::3] = 1.0
-            cones = [clarabel.PSDTriangleConeT(2 * D)] + [clarabel.ExponentialConeT()] * D
-            self._fixed = (np.array(ri), np.array(ci), np.array(vi), h, cones)
-            self._q = np.zeros(self._n)
-            self._q[u] = -1.0
-
-    def _layout(self, m):
-        """Pattern, right-hand side template, rows of b and cones for m halfspaces (cached)."""
-        if m not in self._layouts:
-            D = self.dimension
-            block = (D + 1) * np.arange(m)
-            # row (D+1) k: b_k - a_k . d; rows (D+1) k + 1 + i: (C a_k)_i = sum_j C_ij a_kj
-            r_d = np.repeat(block, D)
-            c_d = np.tile(self._d, m)
-            r_c = np.repeat(block[:, None] + 1 + np.arange(D), D, axis=1).reshape(-1)
-            c_c = np.tile(self._cidx.reshape(-1), m)
-            rf, cf, _, hf, cones = self._fixed
-            off = (D + 1) * m
-            pattern = Pattern(np.concatenate([r_d, r_c, rf + off]),
-                              np.concatenate([c_d, c_c, cf]), (off + len(hf), self._n))
-            h = np.concatenate([np.zeros(off), hf])
-            self._layouts[m] = (pattern, h, block, [clarabel.SecondOrderConeT(D + 1)] * m + cones)
-        return self._layouts[m]
 
     def solve(self, A, b):
         """Return ``(C, d)`` for the polytope ``{A x <= b}`` (bounded, with an interior)."""
         A = np.asarray(A, float)
-        D, m = self.dimension, len(A)
-        pattern, h, rows_b, cones = self._layout(m)
+        m = len(A)
+        rows = 8 * (-(-m // 8)) if self.dimension == 2 else m
+        if rows not in self._layouts:
+            build = self._layout_2d if self.dimension == 2 else self._layout_log_det
+            self._layouts[rows] = build(rows) + ({},)
+        q, pattern, h, rows_b, fill, pick_C, pick_d, cones, slot = self._layouts[rows]
+        Apad = np.zeros((rows, self.dimension))
+        bpad = np.ones(rows)
+        Apad[:m], bpad[:m] = A, b
         h = h.copy()
-        h[rows_b] = b
-        vals = np.concatenate([A.reshape(-1), -np.repeat(A[:, None, :], D, axis=1).reshape(-1),
-                               self._fixed[2]])
-        status, z = solve_conic(self._q, pattern.matrix(vals), h, cones, self._options)
+        h[rows_b] = bpad
+        status, z = solve_conic(q, pattern.matrix(fill(Apad)), h, cones, self._options, slot)
         if status not in SOLVED:
             raise RuntimeError(f'max-volume ellipsoid: solver status {status}')
-        return z[self._cidx], z[self._d]
+        C = z[pick_C]
+        return 0.5 * (C + C.T), z[pick_d]
+
+    @staticmethod
+    def _layout_2d(P):
+        """Variables ``(t, s_1..s_P, c00, c11, c01, d0, d1, w)``; rows: ``s_k + a_k . d <= b_k``
+        and ``w <= c00 + c11`` (nonnegative), ``(s_k, C a_k)`` (SOC 3 each),
+        ``(w, 2 c01, 2 t, c00 - c11)`` (SOC 4)."""
+        k = np.arange(P)
+        s, x0, x1, x2, d0, d1, w = 1 + k, P + 1, P + 2, P + 3, P + 4, P + 5, P + 6
+        soc = P + 1 + 3 * k                                   # first row of each row's cone
+        det = P + 1 + 3 * P
+        z = np.zeros(P, int)
+        # the halfspace-dependent entries first (6 per row, explicit even when 0) ...
+        r_var = np.concatenate([k, k, soc + 1, soc + 1, soc + 2, soc + 2])
+        c_var = np.concatenate([z + d0, z + d1, z + x0, z + x2, z + x2, z + x1])
+        # ... then the constant ones
+        r_fix = np.concatenate([k, soc, [P, P, P, det, det + 1, det + 2, det + 3, det + 3]])
+        c_fix = np.concatenate([s, s, [x0, x1, w, w, x2, 0, x0, x1]])
+        v_fix = np.concatenate([np.ones(P), -np.ones(P), [-1, -1, 1, -1, -2, -2, -1, 1]])
+        pattern = Pattern(np.concatenate([r_var, r_fix]), np.concatenate([c_var, c_fix]),
+                          (det + 4, P + 7))
+
+        def fill(A):
+            a0, a1 = A[:, 0], A[:, 1]
+            return np.concatenate([a0, a1, -a0, -a1, -a0, -a1, v_fix])
+
+        q = np.zeros(P + 7)
+        q[0] = -1.0
+        cones = ([clarabel.NonnegativeConeT(P + 1)] + [clarabel.SecondOrderConeT(3)] * P
+                 + [clarabel.SecondOrderConeT(4)])
+        pick_C = np.array([[x0, x2], [x2, x1]])
+        return q, pattern, np.zeros(det + 4), k, fill, pick_C, np.array([d0, d1]), cones
+
+    def _layout_log_det(self, m):
+        """Variables ``(c, d, Z, u)`` (c: C's upper triangle, Z: lower triangle); rows: the cone
+        ``(b_k - a_k . d, C a_k)`` per halfspace, then the PSD and exponential cones."""
+        D = self.dimension
+        iu, ju = np.triu_indices(D)
+        cidx = np.zeros((D, D), int)
+        cidx[iu, ju] = cidx[ju, iu] = np.arange(len(iu))
+        dvar = len(iu) + np.arange(D)
+        il, jl = np.tril_indices(D)
+        zidx = np.full((D, D), -1)
+        zidx[il, jl] = len(iu) + D + np.arange(len(il))
+        u = len(iu) + D + len(il) + np.arange(D)
+        n = u[-1] + 1
+        # [[C, Z], [Z^T, diag Z]] as Clarabel's PSD triangle: the upper triangle by columns,
+        # off-diagonal entries scaled by sqrt 2
+        M = np.full((2 * D, 2 * D), -1)
+        M[:D, :D] = cidx
+        M[:D, D:] = zidx
+        M[D:, :D] = zidx.T
+        M[np.arange(D, 2 * D), np.arange(D, 2 * D)] = zidx[np.arange(D), np.arange(D)]
+        pairs = [(i, j) for j in range(2 * D) for i in range(j + 1)]
+        cone_rows = (D + 1) * m
+        rf, cf, vf = [], [], []
+        for r, (i, j) in enumerate(pairs):
+            if M[i, j] >= 0:
+                rf.append(cone_rows + r)
+                cf.append(M[i, j])
+                vf.append(-1.0 if i == j else -np.sqrt(2.0))
+        exp0 = cone_rows + len(pairs)
+        for i in range(D):                                    # (u_i, 1, Z_ii)
+            rf += [exp0 + 3 * i, exp0 + 3 * i + 2]
+            cf += [u[i], zidx[i, i]]
+            vf += [-1.0, -1.0]
+        vf = np.array(vf)
+        block = (D + 1) * np.arange(m)
+        # row (D+1) k: b_k - a_k . d; rows (D+1) k + 1 + i: (C a_k)_i = sum_j C_ij a_kj
+        rows = np.concatenate([np.repeat(block, D),
+                               np.repeat(block[:, None] + 1 + np.arange(D), D, axis=1).ravel(),
+                               rf])
+        cols = np.concatenate([np.tile(dvar, m), np.tile(cidx.ravel(), m), cf])
+        pattern = Pattern(rows, cols, (exp0 + 3 * D, n))
+
+        def fill(A):
+            return np.concatenate([A.ravel(), -np.repeat(A[:, None, :], D, axis=1).ravel(), vf])
+
+        h = np.zeros(exp0 + 3 * D)
+        h[exp0 + 1::3] = 1.0
+        q = np.zeros(n)
+        q[u] = -1.0
+        cones = ([clarabel.SecondOrderConeT(D + 1)] * m + [clarabel.PSDTriangleConeT(2 * D)]
+                 + [clarabel.ExponentialConeT()] * D)
+        return q, pattern, h, block, fill, cidx, dvar, cones
 
 
 _ELLIPSOIDS = {}
