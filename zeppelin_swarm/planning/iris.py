@@ -478,10 +478,7 @@ def _grow(seed, seen, Ab, bb, keep, margin, gap, max_iterations, tolerance, init
         if len(seen):
             Ao, bo = _separating_planes(seen, C, d, keep, margin, gaps)
             A, b = np.vstack([Ab, Ao]), np.concatenate([bb, bo])
-        if volumes and np.array_equal(A, prev[0]) and np.array_equal(b, prev[1]):
-            Cn, dn = C, d              # the same polytope: the solver would return C, d again
-        else:
-            Cn, dn = solver.solve(A, b)
+        Cn, dn = solver.solve(A, b)
         vol = float(np.linalg.det(Cn))
         if volumes and vol < volumes[-1]:
             # Only a seed-keeping plane (see the module notes) can shrink the ellipsoid: keep
