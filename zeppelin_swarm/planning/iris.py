@@ -10,8 +10,8 @@ small ball at the seed, two steps alternate:
    the inflated ellipsoid. Obstacles are handled nearest first and skipped once an earlier
    plane already excludes them (IRIS's ordering heuristic, fewer faces).
 2. *Maximum-volume inscribed ellipsoid* of the polytope: ``max log det C`` subject to
-   ``|C a_k| + a_k . d <= b_k``; one cvxpy problem per row budget, built once with Parameters
-   (DPP) and solved with Clarabel; unused rows are padded with the inactive ``0 . x <= 1``.
+   ``|C a_k| + a_k . d <= b_k``, assembled directly for Clarabel (:class:`MaxVolumeEllipsoid`;
+   in 2-D in the layout of the cvxpy model used before, with its answers bit for bit).
 
 The loop stops when det C grows by less than ``tolerance`` (2 %). Because every ellipsoid is
 disjoint from every obstacle, the next planes never cut it and the volume is non-decreasing.
