@@ -199,3 +199,39 @@ def test_region_cache_reuses_only_valid_regions():
     # other settings: IRIS again
     iris_region(moved, obstacles, bounds, cache=cache, tolerance=0.05, **kw)
     assert cache.misses == 4
+
+
+def region_sequence(dim, seed):
+    """IRIS regions around several seeds of one random map, then Algorithm 2 on them (a ring):
+    every array produced, in order."""
+    from zeppelin_swarm.planning.intersection import distributed_intersection
+    rng = np.random.default_rng(seed)
+    world = random_world(rng, dim, 12)
+    regions = [iris_region(free_seed(rng, world), world.obstacle_vertices, world.bounds,
+                           sensing_radius=2.0) for _ in range(4)]
+    ring = {i: [(i - 1) % 4] for i in range(4)}
+    shared = distributed_intersection({i: (r.A, r.b) for i, r in enumerate(regions)}, ring, 3)
+    return ([a for r in regions for a in (r.A, r.b, r.C, r.d)]
+            + [a for i in range(4) for a in (shared[i].A, shared[i].b)])
+
+
+@pytest.mark.parametrize('dim', [2, 3])
+def test_regions_do_not_depend_on_earlier_solves(dim):
+    """A result is a function of its inputs only: the same sequence run again after unrelated
+    IRIS, ellipsoid and intersection solves (other sizes and data, which would change any
+    solver or hint kept across calls) gives the same arrays bit for bit, with the memo of
+    redundancy removal and without it."""
+    from zeppelin_swarm.planning import intersection
+    first = region_sequence(dim, 7)
+    region_sequence(dim, 8)                                      # unrelated work in between
+    rng = np.random.default_rng(9)
+    for m in (3 * dim, 9, 17):                                   # bounded: the box rows first
+        A = np.vstack([np.eye(dim), -np.eye(dim), rng.normal(size=(m - 2 * dim, dim))])
+        MaxVolumeEllipsoid(dim).solve(*intersection.normalise(A, rng.uniform(0.5, 2.0, m)))
+    again = region_sequence(dim, 7)
+    intersection._MEMO.clear()
+    region_sequence(dim, 8)
+    fresh = region_sequence(dim, 7)
+    assert len(first) == len(again) == len(fresh)
+    for x, y, z in zip(first, again, fresh):
+        assert x.shape == y.shape == z.shape and x.tobytes() == y.tobytes() == z.tobytes()

@@ -57,8 +57,14 @@ class Pattern:
                                   self._indptr), shape=self.shape)
 
 
-def solve_conic(q, G, h, cones, options=None, slot=None):
-    """Solve ``min q . x`` s.t. ``G x + s = h``, ``s`` in ``cones``.
+def solve_conic(q, G, h, cones, options=None):
+    """Solve ``min q . x`` s.t. ``G x + s = h``, ``s`` in ``cones``, with a fresh Clarabel solver.
+
+    No solver is kept between calls: a kept solver updated with new data (as cvxpy re-solves a
+    problem) answers within the tolerance but not bit for bit the same as a fresh one, and
+    which answer came depended on the problems solved before it in the process, so a mission's
+    outcome depended on what had run before it. Building the solver costs a few microseconds
+    for these sizes (the sparsity pattern is kept by the caller, :class:`Pattern`).
 
     Parameters
     ----------
@@ -70,27 +76,15 @@ def solve_conic(q, G, h, cones, options=None, slot=None):
         In row order, their sizes summing to m.
     options : clarabel.DefaultSettings, optional
         From :func:`settings` (default: quiet, Clarabel's tolerances).
-    slot : dict, optional
-        Keeps a solver between calls with the same pattern: when Clarabel allows it the kept
-        solver is updated with the new data (``update``, as cvxpy does for a re-solved
-        problem) instead of built anew. Its answers then depend (within the tolerance) on the
-        problems solved before in that slot.
 
     Returns
     -------
     status : clarabel.SolverStatus
     x : ndarray (n,)
+        A function of the arguments only.
     """
-    n = len(q)
-    options = options or _DEFAULT
-    solver = None if slot is None else slot.get('solver')
-    if solver is not None and solver.is_data_update_allowed():
-        solver.update(P=_zero(n), q=q, A=G, b=h, settings=options)
-    else:
-        solver = clarabel.DefaultSolver(_zero(n), q, G, h, cones, options)
-        if slot is not None:
-            slot['solver'] = solver
-    solution = solver.solve()
+    solution = clarabel.DefaultSolver(_zero(len(q)), q, G, h, cones,
+                                      options or _DEFAULT).solve()
     return solution.status, np.asarray(solution.x)
 
 

@@ -100,7 +100,8 @@ def _chebyshev_simplex(A, b):
 def remove_redundant(A, b, tol=1e-9, interior=None):
     """Drop the rows of ``{A x <= b}`` that do not change the set (exact duplicates first).
 
-    Results are memoised on the exact input bytes (an LRU of :data:`MEMO_SIZE` entries).
+    Results are memoised on the exact input bytes, ``interior`` included (an LRU of
+    :data:`MEMO_SIZE` entries), so an answer is a function of the arguments only.
 
     Parameters
     ----------
@@ -133,7 +134,10 @@ def _reduced(A, b, tol, interior=None):
     (None when none: flat, empty, unbounded or too few rows)."""
     A = np.array(A, dtype=float, ndmin=2)
     b = np.asarray(b, dtype=float).reshape(-1)
-    key = (A.shape, A.tobytes(), b.tobytes(), float(tol))
+    # the hint is part of the key: the interior point returned (the next round's hint) and,
+    # in degenerate cases, qhull's answer depend on it
+    key = (A.shape, A.tobytes(), b.tobytes(), float(tol),
+           None if interior is None else np.asarray(interior, float).tobytes())
     hit = _MEMO.get(key)
     if hit is not None:
         _MEMO.move_to_end(key)

@@ -10,8 +10,8 @@ small ball at the seed, two steps alternate:
    the inflated ellipsoid. Obstacles are handled nearest first and skipped once an earlier
    plane already excludes them (IRIS's ordering heuristic, fewer faces).
 2. *Maximum-volume inscribed ellipsoid* of the polytope: ``max log det C`` subject to
-   ``|C a_k| + a_k . d <= b_k``, assembled directly for Clarabel (:class:`MaxVolumeEllipsoid`;
-   in 2-D in the layout of the cvxpy model used before, with its answers bit for bit).
+   ``|C a_k| + a_k . d <= b_k``, assembled directly for Clarabel (:class:`MaxVolumeEllipsoid`),
+   a fresh solver per polytope, so a region is a function of its inputs only.
 
 The loop stops when det C grows by less than ``tolerance`` (2 %). Because every ellipsoid is
 disjoint from every obstacle, the next planes never cut it and the volume is non-decreasing.
@@ -202,8 +202,8 @@ class MaxVolumeEllipsoid:
       ``det C >= t^2`` and C PSD (t: the geometric mean of the eigenvalues). The layout is the
       one cvxpy built for this model before (rows padded to a multiple of 8 with the inactive
       ``0 . x <= 1``; an epigraph variable per row; the same variable and row order and the same
-      explicit zeros), so Clarabel returns bit-identical answers to that path, only without the
-      canonicalisation;
+      explicit zeros), each solved by a fresh Clarabel solver (no warm state: the answer is
+      a function of ``(A, b)`` alone);
     * D >= 3: ``max sum_i u_i`` with ``[[C, Z], [Z^T, diag Z]]`` PSD (Z lower triangular) and
       ``(u_i, 1, Z_ii)`` in the exponential cone (``u_i <= log Z_ii``), which is
       ``sum u_i <= log det C`` (the usual log-det representation).
@@ -231,14 +231,14 @@ class MaxVolumeEllipsoid:
         rows = 8 * (-(-m // 8)) if self.dimension == 2 else m
         if rows not in self._layouts:
             build = self._layout_2d if self.dimension == 2 else self._layout_log_det
-            self._layouts[rows] = build(rows) + ({},)
-        q, pattern, h, rows_b, fill, pick_C, pick_d, cones, slot = self._layouts[rows]
+            self._layouts[rows] = build(rows)
+        q, pattern, h, rows_b, fill, pick_C, pick_d, cones = self._layouts[rows]
         Apad = np.zeros((rows, self.dimension))
         bpad = np.ones(rows)
         Apad[:m], bpad[:m] = A, b
         h = h.copy()
         h[rows_b] = bpad
-        status, z = solve_conic(q, pattern.matrix(fill(Apad)), h, cones, self._options, slot)
+        status, z = solve_conic(q, pattern.matrix(fill(Apad)), h, cones, self._options)
         if status not in SOLVED:
             raise RuntimeError(f'max-volume ellipsoid: solver status {status}')
         C = z[pick_C]
