@@ -7,8 +7,11 @@ When the ``scenario`` parameter names a mission file,
 - the follower (:class:`MissionFollower`) tracks its planner's ``reference``
   (``zeppelin_swarm_msgs/msg/Reference``): observer (5) with the reference trajectory as its
   leader, law (6) on the shifted output (20) ``y_i - offset``, exactly as the mission simulator's
-  follower. A reference older than ``reference_timeout`` (or none yet, or mode HOLD) puts it in
-  hold: law (6) with a leader at rest where the hold began.
+  follower (the same :class:`~zeppelin_swarm.sim.mission.ReferenceTracker`; a HOLD reference is
+  tracked as the simulator does, to its stop). Until the first reference arrives it tracks
+  the leader every planner starts from (at rest); a reference older than ``reference_timeout``
+  puts it in hold: law (6) with a leader at rest where the hold began, and tracking resumes
+  from the vehicle's own state (``ReferenceTracker.restart``).
 
 Both build their design with :func:`zeppelin_swarm.sim.mission.agent_design`, the simulator's.
 """
@@ -18,10 +21,9 @@ import numpy as np
 
 from ..config import load_yaml
 from ..core.lowgain import rest_state
-from ..core.models import formation_shift
-from ..core.steppers import ConsensusLaw, Observer, hold_command
+from ..core.steppers import hold_command
 from ..errors import ZeppelinError
-from ..planning.cycle import Mode, trajectory_of
+from ..planning.cycle import Mode, ReferenceData
 from ..ros import convert
 from .common import TYPES, FollowerOutput, Latest, LoopClock, fail
 
@@ -80,10 +82,12 @@ def mission_design(node, path, agent_id):
 
 
 class MissionFollower(FollowerOutput):
-    """Follower of one agent in a mission: law (6) on (20) against the planner's reference."""
+    """Follower of one agent in a mission: law (6) on (20) against the planner's reference,
+    by the simulator's :class:`~zeppelin_swarm.sim.mission.ReferenceTracker` (a reference that
+    arrives after its ``start_time`` rewinds observer (5) to it, as if it had come on time)."""
 
     def __init__(self, node, params):
-        from ..sim.mission import agent_design, leader_start
+        from ..sim.mission import ReferenceTracker, leader_start
         self.node, self.params = node, params
         prm = params
         self.reference_timeout = node.declare(
@@ -91,21 +95,25 @@ class MissionFollower(FollowerOutput):
             'than this [s] (4 planner cycles by default)', lo=1e-3, hi=60.0)
         self.sc = sc = _load(node, prm.scenario, prm.agent_id)
         self.D = D = sc.dimension
-        S, _, self.design = agent_design(sc, prm.agent_id)
         self.dt = 1.0 / prm.rate_hz
-        self.observer, self.law = Observer(S, sc.mu, self.dt), ConsensusLaw(self.design)
         w0 = np.zeros((4, D))
         w0[0] = leader_start(sc)
-        self.eta, self.t_eta = w0.ravel(), None
+        self.tracker = ReferenceTracker(sc, prm.agent_id, self.dt, w0)
+        # until the first reference: the leader every planner starts from (at rest, w0), in
+        # the initial slot, so that a first reference arriving after its start_time rewinds
+        # (5) to it as every later one does (no restart of eta, no jump of law (6))
+        k = sc.ids.index(prm.agent_id)
+        self.tracker.set_reference(ReferenceData(
+            prm.agent_id, -1, Mode.FORMATION, sc.formation,
+            np.asarray(sc.formations[sc.formation].offsets, float)[k], 0.0, w0, ()))
+        self.design = d = self.tracker.design
+        self.t_eta = None
         self.clock = LoopClock(prm.rate_hz, prm.timing_file)
-        d = self.design
         self.state = Latest(node, 'state', TYPES['state'],
                             lambda m: convert.agent_state_from_msg(m, d.n, d.q), 'sensor')
         self.reference = Latest(node, 'reference', REFERENCE,
                                 lambda m: convert.reference_from_msg(m, D))
-        self._ref_seen, self._traj = None, None
-        self.w_rest, self.holds, self.hold_why = None, 0, None
-        self._no_offset = np.zeros(D)
+        self.w_rest, self.holds = None, 0
         self.cmd_cls = node.message_class(TYPES['command'])
         self.cmd_pub = node.publisher('command', TYPES['command'], 'default')
         node.timer(self.dt, self.clock.timed(self._step))
@@ -113,20 +121,16 @@ class MissionFollower(FollowerOutput):
                          f'{d.eps:g}, mu = {sc.mu:g}, {prm.rate_hz:g} Hz, tracks '
                          f'{self.reference.topic}')
 
-    def _leader_w(self, t):
-        """w(t) of the reference trajectory, or None when it says hold (or is stale/absent)."""
+    def _fresh_reference(self, t):
+        """Hand a newly received fresh reference to the tracker; why not tracking (or None)."""
+        if self.reference.value is None:
+            return None                      # the initial leader, at rest (see __init__)
         if not self.reference.fresh(t, self.reference_timeout):
-            return None, 'no fresh reference'
+            return 'no fresh reference'
         _, ref = self.reference.value
-        if ref.mode == Mode.HOLD:
-            return None, 'the planner says hold'
-        if ref is not self._ref_seen:
-            if self._ref_seen is not None:
-                # as the simulator's follower: a new slot offset moves the estimate with it,
-                # so the shifted output (20) and eta stay consistent (x~ of (7) does not jump)
-                self.eta[:self.D] += self._ref_seen.offset - ref.offset
-            self._ref_seen, self._traj = ref, trajectory_of(ref.start, ref.segments)
-        return self._traj.leader_state(t - ref.start_time), None
+        if ref is not self.tracker.reference:
+            self.tracker.set_reference(ref)
+        return None
 
     def _step(self):
         now = self.node.now()
@@ -135,11 +139,13 @@ class MissionFollower(FollowerOutput):
         steps = min(int(round((now - self.t_eta) / self.dt)), 50)
         if steps <= 0:
             return
+        why = self._fresh_reference(self.t_eta)
+        if why is None and self.w_rest is not None:   # back from a hold: from the vehicle on
+            self.tracker.restart(*self.state.value[1:3])
         for _ in range(steps):
+            if why is None:
+                self.tracker.step(self.t_eta)
             self.t_eta += self.dt
-            w, why = self._leader_w(self.t_eta)
-            if w is not None:
-                self.eta = self.observer.step(self.eta, (), w)
         self.t_eta = max(self.t_eta, now - self.dt)
         if not self.state.fresh(self.t_eta, self.params.state_timeout):
             self.node.warn_once('no-state', f'no fresh state on {self.state.topic}: no command '
@@ -147,20 +153,15 @@ class MissionFollower(FollowerOutput):
             return
         _, x, s, stale = self.state.value
         if stale:
-            w, why = None, 'the vehicle reports a stale state'
-        offset = (self._ref_seen.offset if w is not None and self._ref_seen is not None
-                  else self._no_offset)
-        if w is None:
+            why = 'the vehicle reports a stale state'
+        if why is not None:
             if self.w_rest is None:
-                self.w_rest, self.holds, self.hold_why = rest_state(self.design, x), \
-                    self.holds + 1, why
+                self.w_rest, self.holds = rest_state(self.design, x), self.holds + 1
                 self.node.logger.warn(f'hold: {why}: bringing the vehicle to rest')
             u, mode = hold_command(self.design, x, s, self.w_rest), self.cmd_cls.MODE_HOLD
         else:
             if self.w_rest is not None:
                 self.w_rest = None
-                self.eta = w.copy()
-                self.node.logger.info('reference back: tracking')
-            u = self.law.command(formation_shift(x, offset), s, self.eta)
-            mode = self.cmd_cls.MODE_TRACK
+                self.node.logger.info('reference: tracking')
+            u, mode = self.tracker.command(x, s), self.cmd_cls.MODE_TRACK
         self.publish_command(self.t_eta, u, mode)
