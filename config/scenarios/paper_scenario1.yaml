@@ -22,7 +22,9 @@ agents: [{id: 1, start: [0.5, 0.5]}, {id: 2, start: [1.1, 0.5]},
 graph: {edges: [[0, 1], [1, 2], [2, 3], [3, 4], [4, 1]]}
 control: {epsilon: 0.1, mu: 2.0, rate_hz: 200}
 # the virtual leader is planned well inside the vehicle limits (Assumption 4), so the low-gain
-# followers (eps = 0.1) keep authority to correct their tracking error
+# followers (eps = 0.1) keep authority to correct their tracking error; a_max/j_max this low make
+# the leader turn slowly, which keeps the followers' slot error (~0.1 m) from eating the clearance
+# (docs/planning.md, 'Safety margin': min clearance 0.12 -> 0.195 m in Scenario 1)
 planner: {rate_hz: 4, formation_rate_hz: 2, horizon_s: 2.0, particles: 20, iterations: 20, seed: 0,
-          leader_limits: {v_max: 0.6, a_max: 1.0, j_max: 0.6}}
+          leader_limits: {v_max: 0.6, a_max: 0.35, j_max: 0.22}}
 sim: {duration: 60.0, settle_s: 2.0}
