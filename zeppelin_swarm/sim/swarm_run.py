@@ -329,4 +329,10 @@ def swarm_main(argv):
           f'{metrics["min_obstacle_clearance"]:.3f} m, deadline misses '
           f'{metrics["deadline_misses"]}, exit codes ' + ('all 0' if not bad else str(bad)),
           file=sys.stderr)
-    return 0 if not bad and not interrupted else 1
+    flown = (metrics['reached_all_targets']
+             and metrics['min_inter_agent_distance'] >= metrics['separation_required']
+             and metrics['min_obstacle_clearance'] >= metrics['agent_radius'])
+    if not flown:
+        print('[swarm] mission not completed safely (targets, separation or clearance): exit 1',
+              file=sys.stderr)
+    return 0 if flown and not bad and not interrupted else 1
