@@ -193,5 +193,7 @@ def test_malformed_messages_are_dropped_counted_and_logged_once(rig):
         counts = re.search(r'rejected messages: \d+ \((.*)\)', out)
         assert counts, f'{node}: no rejected-messages report at exit'
         n = int(re.search(re.escape(f'{topic}: {reason}: ') + r'(\d+)', counts.group(1)).group(1))
-        # reliable topics deliver every copy; the best-effort state topic may lose some
-        assert 1 <= n <= REPEAT and (n == REPEAT or topic == '/uav1/state'), (topic, reason, n)
+        # every copy that reached the node is counted; a copy may be overwritten in the reader's
+        # keep-last history before it is taken (the follower's own commands share the topic at
+        # 200 Hz), so a reliable topic too may count fewer than REPEAT
+        assert 1 <= n <= REPEAT, (topic, reason, n)
