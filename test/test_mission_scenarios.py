@@ -102,3 +102,33 @@ def test_scenario2_square_line_square_through_the_corridor():
     first_line = min(t0 for t0, _, names in cycles if 'line' in names)
     assert first_line < entered
     assert metrics['reached_all_targets']
+
+
+def test_scenario2_leader_at_rest_inside_the_tracking_margin_moves_on():
+    """Seen in a multi-process flight: the leader came to rest past the corridor at
+    (4.79, 2.5) with the square's upper-right slot 0.149 m from the box's corner -- inside
+    the 0.15 m the leader keeps (agent radius + tracking margin) -- and every PSO plan from
+    there broke that margin at its first samples, so the swarm held for ever. The margin is
+    relaxed to what the start keeps (never below the agent radius): the swarm flies on."""
+    from zeppelin_swarm.planning.cycle import run_cycle, trajectory_of
+    from zeppelin_swarm.sim.mission import AgentPlanning, formation_navigation
+    sc = load_mission('config/scenarios/paper_scenario2.yaml')
+    nf = formation_navigation(sc)
+    nf.set_target(sc.targets[2])
+    planners = {i: AgentPlanning(sc, i, nf).planner for i in sc.ids}
+    lead = np.array([4.79, 2.5])
+    w = np.zeros((4, 2))
+    w[0] = lead
+    offsets = sc.formations['square'].offsets
+    for ap in planners.values():
+        ap._leader = (25.0, w, ())
+    states = {i: np.vstack([lead + offsets[k], np.zeros((2, 2))]) for k, i in enumerate(sc.ids)}
+    for c in range(4):
+        run_cycle(planners, 100 + c, 25.0 + 0.25 * c, states, sc.world.obstacle_vertices)
+        for ap in planners.values():
+            assert ap.mode == Mode.FORMATION, ap.hold_reason
+    t, w_l, segs = planners[1].leader
+    p = trajectory_of(w_l, segs).sample(np.linspace(0.0, 2.0, 41))[0]
+    slots = (p[:, None, :] + offsets).reshape(-1, 2)
+    assert sc.world.clearance(slots).min() >= sc.agent_radius
+    assert np.linalg.norm(p[-1] - lead) > 0.05          # it moves

@@ -117,3 +117,32 @@ def test_batch_evaluation_keeps_particles_apart():
         np.testing.assert_allclose(v1[0], viol[n], rtol=1e-12, atol=1e-12)
         if viol[n] == 0:
             np.testing.assert_allclose(c1[0], cost[n], rtol=1e-12)
+
+
+def test_a_start_inside_the_margin_may_move_out_never_below_min_radius():
+    """A formation at rest whose slots are 0.12 m from a region face, with a 0.15 m margin:
+    without ``min_radius`` every plan breaks the margin at its first samples (infeasible, the
+    leader would hold for ever); with ``min_radius`` = 0.1 the plan is feasible, no slot gets
+    closer to that face than the start did, and the other faces keep the full margin."""
+    world = World([0, 0], [6, 5], [])
+    region = (np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]),
+              np.array([2.0, 4.0, -0.5, -0.5]))
+    offsets = np.array([[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]])
+    start = np.array([[2.0 - 0.3 - 0.12, 2.0], [0.0, 0.0], [0.0, 0.0]])
+    T = 20
+    slots = (np.broadcast_to(offsets, (T, 4, 2)), offsets)
+    A_, b_ = region
+    for goal in ([1.0, 3.5], [5.0, 2.0]):           # away from the near face, and into it
+        strict = _planner(world, seed=3, samples=T, agent_radius=0.15).plan(
+            start, distance_to(goal), region=region, slots=slots)
+        assert not strict.feasible
+        relaxed_planner = _planner(world, seed=3, samples=T, agent_radius=0.15, min_radius=0.1)
+        relaxed = relaxed_planner.plan(start, distance_to(goal), region=region, slots=slots)
+        assert relaxed.feasible
+        p = relaxed.trajectory.sample(relaxed_planner.times)[0]
+        pts = (p[:, None, :] + offsets).reshape(-1, 2)
+        gap = b_ - pts @ A_.T                      # unit normals: distances to the faces
+        assert gap[:, 0].min() >= 0.12 - 1e-5      # the near face: no closer than the start
+        assert gap[:, 1:].min() >= 0.15 - 1e-9     # the others: the full margin
+    with pytest.raises(ValueError, match='min_radius'):
+        _planner(world, agent_radius=0.1, min_radius=0.2)

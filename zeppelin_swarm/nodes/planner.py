@@ -189,6 +189,7 @@ class PlannerNode:
         self.records = []
         self._pso_ms = deque(maxlen=8)      # wall ms of the last decided cycles' proposals
         self._rec = None
+        self._hold_reason = None
         self._last_pose = -math.inf
         node.timer(1.0 / prm.tick_hz, self.tick)
         node.logger.info(
@@ -389,6 +390,14 @@ class PlannerNode:
         self._pso_ms.append(rec['proposal_ms'])
         rec['cycle_ms'] = 1e3 * (self.mission_time() - self._start_of(self.cycle))
         rec.update(mode=ap.mode.name.lower(), formation=ap.formation or '', target=self.target)
+        if ap.hold_reason is not None:
+            rec['hold_reason'] = ap.hold_reason
+        if ap.hold_reason != self._hold_reason:      # log each change, not every cycle
+            if ap.hold_reason is not None:
+                self.node.logger.warn(f'cycle {self.cycle}: HOLD, {ap.hold_reason}')
+            else:
+                self.node.logger.info(f'cycle {self.cycle}: {ap.mode.name.lower()} again')
+            self._hold_reason = ap.hold_reason
         self.records.append(rec)
         self._publish_results()
         self.cycle = self.round = None

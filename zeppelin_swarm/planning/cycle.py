@@ -324,6 +324,7 @@ class AgentPlanner:
         self.rejected = 0
         self.postponed = 0           # switches put off: (25) or the region not met by the plans
         self.fallback = False
+        self.hold_reason = None      # why the last decided cycle is a HOLD (None: it is not)
         self.cycle = None
         self.reference: Optional[ReferenceData] = None
         self.plan: Optional[PlanData] = None
@@ -545,13 +546,22 @@ class AgentPlanner:
         else:
             mode = Mode.FORMATION
         self.formation = target
+        self.hold_reason = None
         if not feasible:
             mode = Mode.HOLD
+            self.hold_reason = (
+                'no region: the leader and the agent are both inside an obstacle'
+                if self.region is None else 'the common region is empty'
+                if self.common.is_empty() else 'no feasible leader plan from rest')
         self.plan = None
         if mode == Mode.TRANSITION and self.transition is not None:
             self._plan_switch()
         elif mode in (Mode.TRANSITION, Mode.INDIVIDUAL):
             mode = self._plan_own(mode)
+            if mode == Mode.HOLD:
+                self.hold_reason = ('own plan infeasible ('
+                                    + ('individual: no template fits' if target is None
+                                       else f'back to a {target} slot') + ')')
         self.mode = mode
         self.reference = self._reference(mode)
         self.timings['decide_ms'] = 1e3 * (time.perf_counter() - tic)

@@ -72,6 +72,13 @@ class PSOPlanner:
         Sample times in ``(0, T]``.
     agent_radius : float
         Clearance from obstacles and region faces (m).
+    min_radius : float, optional
+        The clearance from region faces that is never given up (m, <= ``agent_radius``).
+        When given and the start (its slots at the first sample) already lies closer than
+        ``agent_radius`` to a face, that face's margin is relaxed to what the start keeps, down
+        to ``min_radius``: a plan that gets no closer to it stays feasible, so a leader that came to
+        rest inside the margin (a region that changed under it) can move out of it instead of
+        holding for ever. Default: ``agent_radius`` (no relaxation).
     separation : float, optional
         Minimum distance to peers' planned positions (m), default ``2 * agent_radius``.
     w_end, w_path, w_jerk, w_time : float
@@ -82,7 +89,7 @@ class PSOPlanner:
     """
 
     def __init__(self, generator, world, rng, particles=20, iterations=20, horizon=2.0,
-                 samples=20, agent_radius=0.1, separation=None, w_end=1.0, w_path=1.0,
+                 samples=20, agent_radius=0.1, min_radius=None, separation=None, w_end=1.0, w_path=1.0,
                  w_jerk=0.01, w_time=0.01, inertia=0.6, c_own=1.5, c_swarm=1.5):
         if not isinstance(rng, np.random.Generator):
             raise TypeError('rng must be a numpy.random.Generator')
@@ -91,6 +98,10 @@ class PSOPlanner:
         self.horizon = float(horizon)
         self.times = np.linspace(0.0, self.horizon, int(samples) + 1)[1:]
         self.agent_radius = float(agent_radius)
+        self.min_radius = self.agent_radius if min_radius is None else float(min_radius)
+        if not 0.0 <= self.min_radius <= self.agent_radius:
+            raise ValueError(f'min_radius {self.min_radius} must be in [0, agent_radius '
+                             f'{self.agent_radius}]')
         self.separation = 2 * self.agent_radius if separation is None else float(separation)
         self.w = (w_end, w_path, w_jerk, w_time)
         self.inertia, self.c_own, self.c_swarm = inertia, c_own, c_swarm
@@ -125,20 +136,27 @@ class PSOPlanner:
         dist = np.where(s <= a * a / j, s * np.sqrt(s / j), s * (s / a + a / j) / 2)
         return p + np.sign(v) * dist
 
-    def _constraints(self, region, peers, slots, track):
-        """Per-plan constants of :meth:`evaluate`: the region shrunk by ``agent_radius`` and the
-        slot offsets of every checked point, the peers stacked ``(Q, T, D)``, the track."""
+    def _constraints(self, region, peers, slots, track, start=None):
+        """Per-plan constants of :meth:`evaluate`: the region shrunk by ``agent_radius`` (less
+        what the ``start`` lacks of it, down to ``min_radius``) and the slot offsets of every
+        checked point, the peers stacked ``(Q, T, D)``, the track."""
         r = self.agent_radius
         if region is not None:
             A, b = region
             A = np.atleast_2d(np.asarray(A, float))
-            b_in = np.asarray(b, float).reshape(-1) - r * np.linalg.norm(A, axis=1)
+            norms = np.linalg.norm(A, axis=1)
             if slots is None:                          # the point itself
                 along, at_stop = np.zeros((len(self.times), 1, self.dim)), np.zeros((1, self.dim))
             else:
                 along, at_stop = (np.asarray(x_, float) for x_ in slots)
                 along = np.broadcast_to(along, (len(self.times),) + along.shape[-2:])
-            region = (A, b_in[:, None], along, at_stop)
+            b = np.asarray(b, float).reshape(-1)
+            margin = np.full(len(b), r)
+            if start is not None and self.min_radius < r:
+                # per face, the margin the start's slots keep (m; unit normals)
+                kept = ((b[:, None] - A @ (start[0] + along[0]).T) / norms[:, None]).min(axis=1)
+                margin = np.clip(kept - 1e-6, self.min_radius, r)
+            region = (A, (b - margin * norms)[:, None], along, at_stop)
         peers = (np.stack([np.asarray(q, float) for q in peers]) if len(peers)
                  else None)
         track = None if track is None else np.asarray(track, float)
@@ -160,7 +178,8 @@ class PSOPlanner:
         -------
         cost, violation : ndarray, (P,)
         """
-        return self._evaluate(start, x, progress, self._constraints(region, peers, slots, track))
+        return self._evaluate(start, x, progress, self._constraints(region, peers, slots, track,
+                                                                      start))
 
     def _evaluate(self, start, x, progress, constants):
         """:meth:`evaluate` with the constants of :meth:`_constraints`."""
@@ -248,7 +267,7 @@ class PSOPlanner:
         if warm and self._warm is not None:
             x[1] = np.clip(self._warm, lo, hi)
         vel = (self.rng.random(x.shape) - 0.5) * span * 0.2
-        consts = self._constraints(region, peers, slots, track)
+        consts = self._constraints(region, peers, slots, track, start)
         cost, viol = self._evaluate(start, x, progress, consts)
         best_x, best_c, best_v = x.copy(), cost.copy(), viol.copy()
         g = int(np.argmin(best_c))

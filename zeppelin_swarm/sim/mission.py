@@ -311,9 +311,11 @@ class AgentPlanning:
         # Assumption 4: the leader's demand strictly inside the followers' limits
         self.leader_gen = PrimitiveGenerator(D, *sc.leader_limits)
         # the slots keep the agent radius plus the followers' tracking error from the faces
+        # a leader that came to rest inside that margin may move out of it (never below r)
         self.leader_pso = PSOPlanner(self.leader_gen, sc.world, rng,
                                      **dict(common, agent_radius=sc.agent_radius
-                                            + sc.tracking_margin))
+                                            + sc.tracking_margin,
+                                            min_radius=sc.agent_radius))
         k_own = sc.agent_fraction
         own = (k_own * sc.v_max, k_own * sc.a_max, k_own * sc.j_max)
         self.own_pso = PSOPlanner(PrimitiveGenerator(D, *own), sc.world, rng, **common)
