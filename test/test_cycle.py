@@ -157,6 +157,37 @@ def test_peer_missing_a_round_is_left_out():
     assert all(planners[i].leader == planners[1].leader for i in (2, 3))
 
 
+def test_payloads_a_round_late_still_reach_everyone_with_a_slack_round():
+    """Ring of diameter 3 with 4 rounds per phase (one slack round). Agent 1's round-0
+    hyperplanes reach 2 a round late (during round 1) and are merged there; agent 2's first
+    proposal (round 4), the least cost, never reaches 3 (it is forwarded in round 5). Every
+    agent still ends the cycle with the same common region -- the exact intersection of the
+    four own regions -- and the same leader."""
+    costs = {1: 5.0, 2: 0.5, 3: 3.0, 4: 4.0}
+    planners, _ = make(cost_of=costs.get, diameter=4)     # slack_rounds: 1
+    out = {i: ap.start_cycle(0, 0.0, on_slots(planners, 0.0)[i], WORLD.obstacle_vertices)
+           for i, ap in planners.items()}
+    late = None
+    for k in range(planners[1].rounds(0)):
+        for i, ap in planners.items():
+            for j in ap.in_neighbors:
+                if (k, j, i) == (0, 1, 2):
+                    late = out[j]
+                elif (k, j, i) != (4, 2, 3):
+                    ap.receive(k, j, out[j])
+        if k == 1:
+            assert planners[2].receive(0, 1, late)    # round 0's payload, during round 1
+        out = {i: ap.finish_round(k) for i, ap in planners.items()}
+    assert planners[2].merged_late == 1
+    assert {ap._best.agent_id for ap in planners.values()} == {2}
+    assert all(ap.leader == planners[1].leader for ap in planners.values())
+    pts = np.random.default_rng(1).uniform(WORLD.lo, WORLD.hi, (3000, 2))
+    own = np.all([ap.region.contains(pts) for ap in planners.values()], axis=0)
+    for ap in planners.values():
+        assert np.array_equal(ap.common.contains(pts), own)
+    assert not planners[2].receive(0, 1, late)         # the cycle is decided: refused
+
+
 def test_stale_or_foreign_payloads_are_refused():
     planners, _ = make()
     ap = planners[2]

@@ -44,7 +44,8 @@ def swarm(opts):
         scenario=scenario.name, agents=len(flight.sc.ids), cycles=len(cycles),
         rate_hz=flight.sc.planner_rate,
         deadline_misses=counts['deadline_misses'], left_out=counts['left_out'],
-        late_payloads=counts['late'], skipped_cycles=counts['skipped'],
+        late_payloads=counts['late'], merged_late=counts['merged_late'],
+        skipped_cycles=counts['skipped'], disagreements=counts['disagreements'],
         phases={k: {x: v[x] for x in ('n', 'median', 'p95', 'p99', 'max')}
                 for k, v in phases.items()},
         targets_reached=len(watch['reached']),

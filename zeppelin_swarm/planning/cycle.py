@@ -1,7 +1,8 @@
 """The framework cycle of Section 4.4 as a per-agent state machine fed by plain data.
 
 One :class:`AgentPlanner` per agent. A cycle starts at t0 and runs a fixed sequence of
-communication rounds with the in-neighbours (d = graph diameter):
+communication rounds with the in-neighbours (d rounds per phase: the graph diameter, plus
+slack rounds so that a payload late on the longest path still reaches everyone):
 
 ====================  ==========================================================================
 rounds                what is exchanged
@@ -272,7 +273,8 @@ class AgentPlanner:
     in_neighbors : iterable of int
         Agents whose payloads this one receives.
     diameter : int
-        d, the rounds per phase (graph diameter; >= 1).
+        d, the rounds per phase (>= 1): at least the graph diameter, so that every value
+        reaches every agent (Algorithm 2); more rounds leave slack for late payloads.
     formations : Formations
     settings : CycleSettings
     propose_leader : callable ``(t0, start (4, D), region: Polytope, formation, offsets) -> Plan``
@@ -322,10 +324,11 @@ class AgentPlanner:
         self._streak = [0] * len(formations)
         self.peer_plans = {}
         self.rejected = 0
+        self.merged_late = 0         # payloads of an earlier round of the phase, merged
         self.postponed = 0           # switches put off: (25) or the region not met by the plans
         self.fallback = False
         self.hold_reason = None      # why the last decided cycle is a HOLD (None: it is not)
-        self.cycle = None
+        self.cycle, self._round, self._heard = None, 0, set()
         self.reference: Optional[ReferenceData] = None
         self.plan: Optional[PlanData] = None
         self.timings = {}
@@ -438,10 +441,19 @@ class AgentPlanner:
         return region if region is not None else self._iris(own_p)
 
     def receive(self, round_, sender, payload):
-        """Take an in-neighbour's payload of round ``round_``; False (and counted) if refused."""
-        ok = (self.cycle is not None and round_ == self._round < self.rounds(self.cycle)
+        """Take an in-neighbour's payload of round ``round_``; False (and counted) if refused.
+
+        A payload of an earlier round of the current phase (it missed its deadline) is still
+        merged: every phase is monotone (hyperplanes only shrink the region, the best proposal
+        only gets better, a vote only clears fits), so it can only bring the agent closer to
+        what its peers decide; it does not count as heard in the current round.
+        """
+        cur = self._round
+        ok = (self.cycle is not None and 0 <= round_ <= cur < self.rounds(self.cycle)
+              and self.phase(round_) == self.phase(cur)
               and sender in self.in_neighbors
-              and sender not in self._heard and getattr(payload, 'cycle', None) == self.cycle
+              and not (round_ == cur and sender in self._heard)
+              and getattr(payload, 'cycle', None) == self.cycle
               and getattr(payload, 'round', None) == round_)
         kind = self.phase(round_) if ok else None
         if kind == 'hyperplanes' and isinstance(payload, HyperplanesData):
@@ -455,7 +467,10 @@ class AgentPlanner:
         else:
             self.rejected += 1
             return False
-        self._heard.add(sender)
+        if round_ == cur:
+            self._heard.add(sender)
+        else:
+            self.merged_late += 1
         return True
 
     def finish_round(self, k):
@@ -662,6 +677,11 @@ class AgentPlanner:
             start = np.vstack([self.plan.start, segs[0].jerk if segs else zero])
         return ReferenceData(self.agent_id, self.cycle, mode, self.heading or '', zero,
                              self.t0, start, segs)
+
+    @property
+    def agreed(self):
+        """The proposal the last decided cycle agreed on (:class:`ProposalData`)."""
+        return self._best
 
     @property
     def leader(self):

@@ -64,6 +64,7 @@ class MissionScenario:
     agent_fraction: float = 0.9
     tracking_margin: float = 0.05
     samples: int = 10
+    slack_rounds: int = 0            # rounds per phase beyond the graph diameter
     network: dict = field(default_factory=dict)
     duration: float = 60.0
     settle: float = 2.0
@@ -140,7 +141,7 @@ def parse_mission(doc: Section):
     control = doc.section('control', {}).check_keys(optional=('epsilon', 'mu', 'rate_hz'))
     planner = doc.section('planner', {}).check_keys(optional=(
         'rate_hz', 'formation_rate_hz', 'horizon_s', 'dt3_s', 'particles', 'iterations', 'seed',
-        'leader_limits', 'agent_fraction', 'tracking_margin', 'samples'))
+        'leader_limits', 'agent_fraction', 'tracking_margin', 'samples', 'slack_rounds'))
     network = doc.section('network', {}).check_keys(optional=('loss', 'delay_s', 'jitter_s',
                                                               'round_s', 'seed'))
     sim = doc.section('sim', {}).check_keys(optional=('duration', 'settle_s'))
@@ -169,6 +170,7 @@ def parse_mission(doc: Section):
         agent_fraction=planner.number('agent_fraction', 0.9, lo=0, lo_open=True, hi=1),
         tracking_margin=planner.number('tracking_margin', 0.05, lo=0),
         samples=planner.number('samples', 10, lo=2, integer=True),
+        slack_rounds=planner.number('slack_rounds', 0, lo=0, hi=10, integer=True),
         network=dict(loss=network.number('loss', 0.0, lo=0, hi=1),
                      delay_s=network.number('delay_s', 0.0, lo=0),
                      jitter_s=network.number('jitter_s', 0.0, lo=0),
@@ -327,7 +329,10 @@ class AgentPlanning:
                                  dt3=sc.dt3, horizon=sc.horizon, transition_limits=transition)
         w0 = np.zeros((4, D))
         w0[0] = leader_start(sc)
-        self.planner = AgentPlanner(self.id, k, self.in_neighbors, int(g.follower_diameter),
+        # d rounds per phase reach everyone on a lossless network (Algorithm 2); the slack
+        # lets a payload be a round late on the longest path and still reach everyone
+        rounds = int(g.follower_diameter) + sc.slack_rounds
+        self.planner = AgentPlanner(self.id, k, self.in_neighbors, rounds,
                                     sc.formations, settings, self.propose_leader,
                                     self.plan_agent, (0.0, w0), formation=sc.formation,
                                     lookahead=self.lookahead, reachable=self.nf.reachable)
@@ -488,7 +493,7 @@ class _Agent:
     """One agent: planner objects (:class:`AgentPlanning`, as in the planner node) and follower
     objects (:class:`ReferenceTracker`, as in the follower node)."""
 
-    def __init__(self, sc, k, nf, in_neighbors, diameter):
+    def __init__(self, sc, k, nf):
         D = sc.dimension
         self.id, self.sc, self.nf = sc.ids[k], sc, nf
         self.planning = AgentPlanning(sc, self.id, nf)
@@ -522,8 +527,7 @@ class MissionSim:
         self.nf = formation_navigation(sc)
         g = sc.graph
         in_nb = {i: [j for j in g.in_neighbors(i) if j != 0] for i in sc.ids}
-        d = int(g.follower_diameter)
-        self.agents = [_Agent(sc, k, self.nf, in_nb[i], d) for k, i in enumerate(sc.ids)]
+        self.agents = [_Agent(sc, k, self.nf) for k in range(N)]
         self.net = _Network(sc.network, in_nb)
         self.out_nb = {j: [i for i in sc.ids if j in in_nb[i]] for j in sc.ids}
         self.target_index = 0

@@ -37,15 +37,24 @@ __all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts', 'swarm_main']
 #: Resolved names of the peer protocol topics (what ``drop_rate`` drops).
 PEER_TOPICS = ('/uav*/hyperplanes', '/uav*/leader_proposal', '/uav*/formation_vote', '/uav*/plan')
 _NODES = ('plant', 'follower', 'planner')
-_COUNTS = ('deadline_misses', 'left_out', 'late', 'skipped')
+_COUNTS = ('deadline_misses', 'left_out', 'late', 'merged_late', 'skipped')
 
 
 def planner_counts(timing):
     """Totals over the planners of :meth:`SwarmFlight.timing`: ``deadline_misses``, ``left_out``
-    (peers left out of a round), ``late`` payloads, ``skipped`` cycles (None when no planner
-    wrote its timing file)."""
+    (peers left out of a round), ``late`` payloads (``merged_late`` of them still merged in a
+    later round of their phase), ``skipped`` cycles, and ``disagreements``: cycles that two
+    planners both decided with different agreed leaders (proposer, cost). None when no
+    planner wrote its timing file."""
     totals = [t['summary'].get('summary', {}) for t in timing.values()]
-    return {k: int(sum(s.get(k, 0) for s in totals)) if totals else None for k in _COUNTS}
+    out = {k: int(sum(s.get(k, 0) for s in totals)) if totals else None for k in _COUNTS}
+    agreed = {}
+    for t in timing.values():
+        for c in t['cycles']:
+            if 'agreed' in c:
+                agreed.setdefault(c['cycle'], set()).add(tuple(c['agreed']))
+    out['disagreements'] = sum(len(v) > 1 for v in agreed.values()) if totals else None
+    return out
 
 
 def _cpu_seconds(pid):
