@@ -21,7 +21,11 @@ formations:
 agents: [{id: 1, start: [0.5, 0.5]}, {id: 2, start: [1.1, 0.5]},
          {id: 3, start: [1.1, 1.1]}, {id: 4, start: [0.5, 1.1]}]
 graph: {edges: [[0, 1], [1, 2], [2, 3], [3, 4], [4, 1]]}
-control: {epsilon: 0.1, mu: 2.0, rate_hz: 200}
+# 100 Hz control (a Crazyflie's setpoint rate): the low-gain loop (eps = 0.1) is far slower, the
+# mission simulator flies both scenarios alike at 100 and 200 Hz (same targets and template
+# sequence; min clearance 0.195 / 0.195 m and 0.166 / 0.170 m), and 12 processes at 100 Hz
+# leave the planners CPU on 2 cores
+control: {epsilon: 0.1, mu: 2.0, rate_hz: 100}
 # the virtual leader is planned well inside the vehicle limits (Assumption 4), so the low-gain
 # followers (eps = 0.1) keep authority to correct their tracking error; a_max/j_max this low make
 # the leader turn slowly, which keeps the followers' slot error (~0.1 m) from eating the clearance

@@ -87,13 +87,15 @@ class Latest:
     reader returning a tuple whose first item is the stamp (s).
 
     A malformed sample is handed to ``node.reject`` (counted, first one logged) and the previous
-    sample stays; a sample stamped older than the one held is ignored.
+    sample stays; a sample stamped older than the one held is ignored. ``wake=False`` for a
+    topic only a timer reads: its samples are taken just before the timer runs (see
+    ``node.subscription``).
     """
 
-    def __init__(self, node, topic, type_name, parse, qos='default'):
+    def __init__(self, node, topic, type_name, parse, qos='default', wake=True):
         self.node, self.parse = node, parse
         self.value, self.t = None, -math.inf
-        self.sub = node.subscription(topic, type_name, self._receive, qos)
+        self.sub = node.subscription(topic, type_name, self._receive, qos, wake=wake)
         self.topic = self.sub.topic
 
     def _receive(self, msg):

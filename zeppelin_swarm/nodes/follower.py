@@ -93,14 +93,15 @@ class FollowerNode(FollowerOutput):
         self.clock = LoopClock(prm.rate_hz, prm.timing_file)
 
         self.state = Latest(node, 'state', TYPES['state'],
-                            lambda m: convert.agent_state_from_msg(m, d.n, d.q), 'sensor')
+                            lambda m: convert.agent_state_from_msg(m, d.n, d.q), 'sensor',
+                            wake=False)
         estimate = lambda m: convert.leader_estimate_from_msg(m, s_dim)  # noqa: E731
         self.neighbors = {j: Latest(node, prm.peer_topic.format(id=j), TYPES['leader_estimate'],
-                                    estimate) for j in sc.graph.in_neighbors(i)}
+                                    estimate, wake=False) for j in sc.graph.in_neighbors(i)}
         self.leader = None
         if sc.graph.hears_leader(i):
             self.leader = Latest(node, prm.leader_topic, TYPES['leader_state'],
-                                 lambda m: convert.leader_state_from_msg(m, s_dim))
+                                 lambda m: convert.leader_state_from_msg(m, s_dim), wake=False)
         self.fresh = {j: False for j in self.neighbors}
         self.t_leader = -math.inf          # newest leader sample the estimate rests on
         self.w_rest = None                 # hold target (None: tracking)

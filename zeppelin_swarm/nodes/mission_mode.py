@@ -110,9 +110,10 @@ class MissionFollower(FollowerOutput):
         self.t_eta = None
         self.clock = LoopClock(prm.rate_hz, prm.timing_file)
         self.state = Latest(node, 'state', TYPES['state'],
-                            lambda m: convert.agent_state_from_msg(m, d.n, d.q), 'sensor')
+                            lambda m: convert.agent_state_from_msg(m, d.n, d.q), 'sensor',
+                            wake=False)
         self.reference = Latest(node, 'reference', REFERENCE,
-                                lambda m: convert.reference_from_msg(m, D))
+                                lambda m: convert.reference_from_msg(m, D), wake=False)
         self.w_rest, self.holds = None, 0
         self.cmd_cls = node.message_class(TYPES['command'])
         self.cmd_pub = node.publisher('command', TYPES['command'], 'default')

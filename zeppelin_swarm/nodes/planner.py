@@ -158,7 +158,8 @@ class PlannerNode:
         i = prm.agent_id
 
         self.state = Latest(node, 'state', TYPES['state'],
-                            lambda m: convert.agent_state_from_msg(m, 2 * D, D), 'sensor')
+                            lambda m: convert.agent_state_from_msg(m, 2 * D, D), 'sensor',
+                            wake=False)
         self.pub = {k: node.publisher(k, t) for k, t in TYPES.items() if k != 'state'}
         readers = dict(
             hyperplanes=lambda m: convert.hyperplanes_from_msg(m, D),
@@ -185,7 +186,8 @@ class PlannerNode:
         self.deadline = math.inf
         self.buffer = {}             # (cycle, round) -> {sender: payload}
         self.target = 0
-        self.counts = dict(cycles=0, deadline_misses=0, left_out=0, late=0, skipped=0)
+        self.counts = dict(cycles=0, deadline_misses=0, left_out=0, late=0, merged_late=0,
+                           skipped=0)
         self.records = []
         self._pso_ms = deque(maxlen=8)      # wall ms of the last decided cycles' proposals
         self._rec = None
@@ -194,7 +196,7 @@ class PlannerNode:
         node.timer(1.0 / prm.tick_hz, self.tick)
         node.logger.info(
             f'planner {i} of {prm.scenario}: {sc.planner_rate:g} Hz cycle, votes every '
-            f'{ap.settings.formation_every} cycles, d = {ap.d}, hears '
+            f'{ap.settings.formation_every} cycles, {ap.d} rounds per phase, hears '
             f'{sorted(ap.in_neighbors)}, epoch {prm.epoch:.3f}')
 
     # -- clock ---------------------------------------------------------------------------------
@@ -219,6 +221,12 @@ class PlannerNode:
             self._pump()
         elif self.cycle is None or key > (self.cycle, self.round):
             self.buffer.setdefault(key, {})[sender] = payload
+        elif (key[0] == self.cycle and 0 <= key[1] < self.round
+              and self.ap.phase(key[1]) == self.ap.phase(self.round)):
+            # late for its round, not for its phase: merged (the phases are monotone)
+            self.counts['late'] += 1
+            if self.ap.receive(key[1], sender, payload):
+                self.counts['merged_late'] += 1
         else:
             self.counts['late'] += 1
             self.node.logger.debug(f'late payload from {sender}: cycle {key[0]} round {key[1]} '
@@ -307,11 +315,11 @@ class PlannerNode:
 
     def _slot_end(self, k):
         """End of round k's slot after t0 [s]: ``cycle_budget`` of the period shared by the
-        rounds, with extra weight where peers compute first (round 0 after IRIS: 2, round d
-        after the PSO: 3)."""
+        rounds, weighted by what peers compute before they send: IRIS before round 0 (3), the
+        PSO before round d (6), a forward of what arrived before every other round (1)."""
         ap = self.ap
         weights = np.ones(ap.rounds(self.cycle))
-        weights[0], weights[ap.d] = 2.0, 3.0
+        weights[0], weights[ap.d] = 3.0, 6.0
         return self.params.cycle_budget * self.period * weights[:k + 1].sum() / weights.sum()
 
     def _publish_payload(self, k, out):
@@ -389,7 +397,8 @@ class PlannerNode:
         rec.update({k: float(v) for k, v in ap.timings.items()})
         self._pso_ms.append(rec['proposal_ms'])
         rec['cycle_ms'] = 1e3 * (self.mission_time() - self._start_of(self.cycle))
-        rec.update(mode=ap.mode.name.lower(), formation=ap.formation or '', target=self.target)
+        rec.update(mode=ap.mode.name.lower(), formation=ap.formation or '', target=self.target,
+                   agreed=[ap.agreed.agent_id, ap.agreed.cost])
         if ap.hold_reason is not None:
             rec['hold_reason'] = ap.hold_reason
         if ap.hold_reason != self._hold_reason:      # log each change, not every cycle

@@ -67,11 +67,12 @@ class PlantNode:
         self.x, self.s = spec.x0.copy(), spec.s0.copy()
         self.t = None                      # plant time: the time at which (x, s) holds
         self.command = Latest(node, 'command', TYPES['command'],
-                              lambda m: convert.command_from_msg(m, d.q))
+                              lambda m: convert.command_from_msg(m, d.q), wake=False)
         self.leader = None
         if self.stepper.has_w:
             self.leader = Latest(node, prm.leader_topic, TYPES['leader_state'],
-                                 lambda m: convert.leader_state_from_msg(m, d.S.shape[0]))
+                                 lambda m: convert.leader_state_from_msg(m, d.S.shape[0]),
+                                 wake=False)
             self.propagate = Propagator(d.S)
         self.commanded = self.published = False
         self.cls = node.message_class(TYPES['state'])

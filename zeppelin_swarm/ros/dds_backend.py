@@ -141,7 +141,8 @@ class _Context:
         self.stop = self.closed = True
         for sub in self.subscriptions:
             try:
-                self.waitset.detach(sub.condition)
+                if sub.wakes:
+                    self.waitset.detach(sub.condition)
             except Exception:       # noqa: BLE001 - best effort during teardown
                 pass
         self.subscriptions.clear()
@@ -209,9 +210,15 @@ class Publisher:
 
 
 class Subscription:
-    """A typed reader; every sample taken is passed to ``callback(msg)`` by :func:`spin`."""
+    """A typed reader; every sample taken is passed to ``callback(msg)`` by :func:`spin`.
 
-    def __init__(self, node, topic, type_name, callback, qos):
+    ``wake=False``: the reader is not in the wait set, so an arriving sample does not wake
+    the process; its samples are taken at the next wake-up for any other reason (a timer, a
+    woken subscription), before the timers run. For topics a periodic loop only reads the
+    newest of (a controller's state, a plant's command): one wake-up per tick instead of two.
+    """
+
+    def __init__(self, node, topic, type_name, callback, qos, wake=True):
         self.topic, self.type_name, self.qos = topic, type_name, profile(qos).name
         self.msg_class = struct_class(type_name)
         self.node, self.callback = node, callback
@@ -221,7 +228,9 @@ class Subscription:
         self.gid = self._reader.guid.bytes
         self.condition = ReadCondition(self._reader, _ANY)
         self._drop = node._drop.applies(topic)
-        ctx.waitset.attach(self.condition)
+        self.wakes = bool(wake)
+        if self.wakes:
+            ctx.waitset.attach(self.condition)
         ctx.subscriptions.append(self)
 
     def take_all(self):
@@ -289,8 +298,8 @@ class DdsNode(NodeBase):
         self._ctx.announce()
         return pub
 
-    def subscription(self, topic, type_name, callback, qos='default'):
-        sub = Subscription(self, self.resolve(topic), type_name, callback, qos)
+    def subscription(self, topic, type_name, callback, qos='default', wake=True):
+        sub = Subscription(self, self.resolve(topic), type_name, callback, qos, wake)
         self.subscriptions.append(sub)
         self._ctx.announce()
         return sub
@@ -317,7 +326,8 @@ class DdsNode(NodeBase):
         for sub in self.subscriptions:
             if sub in ctx.subscriptions:
                 ctx.subscriptions.remove(sub)
-                ctx.waitset.detach(sub.condition)
+                if sub.wakes:
+                    ctx.waitset.detach(sub.condition)
         ctx.nodes.remove(self)
         if ctx.nodes:
             for ent in [s._reader for s in self.subscriptions] + [p._writer for p in self.publishers]:

@@ -127,7 +127,9 @@ class RclpyNode(OnceMixin):
     def publisher(self, topic, type_name, qos='default'):
         return _Publisher(self._node, topic, type_name, qos)
 
-    def subscription(self, topic, type_name, callback, qos='default'):
+    def subscription(self, topic, type_name, callback, qos='default', wake=True):
+        # rclpy's executor runs every callback when its sample arrives: ``wake`` (a DDS
+        # backend saving) changes nothing the node can observe but the time it runs
         return _Subscription(self._node, topic, type_name, callback, qos)
 
     def timer(self, period_s, callback):

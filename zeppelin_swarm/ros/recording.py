@@ -11,7 +11,9 @@ What the file holds (the MCAP ``ros2`` profile, as ``rosbag2_storage_mcap`` of J
   ``offered_qos_profiles`` (the publishers' QoS in rosbag2's YAML, metadata version 8 as Jazzy
   writes it) and ``topic_type_hash`` (``RIHS01_...``);
 - one Message per sample: the CDR bytes exactly as received (with the 4-byte encapsulation
-  header), ``log_time`` = receive time (ns since the epoch), ``publish_time`` = the message's
+  header), ``log_time`` = the DDS source timestamp (ns since the epoch: when the publisher wrote
+  it; samples are taken in batches, so the recorder's own clock would be up to 50 ms late;
+  the drain time when the source stamp is missing or ahead of it), ``publish_time`` = the message's
   ``header.stamp`` when its first field is a ``std_msgs/Header`` with a stamp set, else the DDS
   source timestamp (what rosbag2 stores), ``sequence`` = per-channel count;
 - a Metadata record ``rosbag2`` with ``serialized_metadata`` (the bag metadata YAML), so
@@ -48,7 +50,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import yaml
-from cyclonedds.core import GuardCondition, InstanceState, Policy, Qos, ReadCondition, \
+from cyclonedds.core import GuardCondition, InstanceState, Policy, Qos, \
     SampleState, ViewState, WaitSet
 from cyclonedds.sub import DataReader
 from cyclonedds.util import duration
@@ -66,6 +68,10 @@ __all__ = ['Recorder', 'full_definition', 'record_main']
 _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 _TAKE_MAX = 256
 _DEPTH = 1000                           # reader history: room for bursts between two drains
+# Samples are taken in batches every _DRAIN_S s, not one wake-up per sample (~1,000 samples/s
+# in a 4-agent flight; a wake-up costs ~0.2 ms CPU on this VM): the recorder's CPU share falls
+# from ~0.2 to a few % of a core.
+_DRAIN_S = 0.05
 _RMW_INF = {'sec': 9223372036, 'nsec': 854775807}   # RMW_DURATION_INFINITE as rosbag2 writes it
 _SEPARATOR = '=' * 80 + '\n'
 _HEADER = 'std_msgs/msg/Header'
@@ -150,7 +156,6 @@ class _Topic:
     type_name: str                     # pkg/msg/Name
     offers: dict = field(default_factory=dict)     # writer key -> _Offer
     reader: object = None
-    condition: object = None
     qos: tuple = None                  # (reliable, transient_local) of the reader
     channel: int = None
     count: int = 0
@@ -295,7 +300,7 @@ class Recorder:
     # -- the loop ---------------------------------------------------------------------------
     def _loop(self, until=None):
         while not self._stop.is_set():
-            self._waitset.wait(duration(milliseconds=100))
+            self._waitset.wait(duration(seconds=_DRAIN_S))
             self._guard.set(False)
             self._discover()
             for t in list(self.topics.values()):
@@ -359,8 +364,6 @@ class Recorder:
                   Policy.Userdata(user_data(topic.type_name)))
         dds_topic = self.node._ctx.topic('rt' + topic.name, topic.type_name)
         topic.reader = DataReader(self._participant, dds_topic, qos=qos)
-        topic.condition = ReadCondition(topic.reader, _ANY)
-        self._waitset.attach(topic.condition)
         topic.qos = want
         if topic.channel is None:
             with self._lock:
@@ -373,9 +376,8 @@ class Recorder:
     def _drop_reader(self, topic):
         if topic.reader is None:
             return
-        self._waitset.detach(topic.condition)
         topic.reader.__del__()
-        topic.reader = topic.condition = None
+        topic.reader = None
 
     def _schema(self, type_name):
         if type_name not in self._schemas:
@@ -395,9 +397,9 @@ class Recorder:
                 for data, info in samples:
                     if not info.valid_data:
                         continue
-                    published = (_stamp_ns(data) if topic.stamped else 0) or \
-                        max(info.source_timestamp, 0)
-                    self._writer.add_message(channel_id=topic.channel, log_time=now,
+                    sent = info.source_timestamp if 0 < info.source_timestamp <= now else now
+                    published = (_stamp_ns(data) if topic.stamped else 0) or sent
+                    self._writer.add_message(channel_id=topic.channel, log_time=sent,
                                              publish_time=published, data=bytes(data),
                                              sequence=topic.count)
                     topic.count += 1
