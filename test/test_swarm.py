@@ -55,22 +55,11 @@ def _no_collision(m):
 LEADER_SPREAD = 0.05
 LEADER_SPREAD_LOSSY = 0.1
 
-# Known failure, kept running so its figures stay visible (docs/swarm.md, "Status"): on this
-# 2-core machine the 12-process flight misses planner deadlines (a few to hundreds per flight,
-# depending on load), and a missed cycle leaves followers on the previous reference or in hold,
-# so clearance/targets are not reliably met. The in-process simulator passes the same checks
-# (test_mission_scenarios.py). strict=False: an XPASS is reported, not an error.
-FLIGHT_XFAIL = pytest.mark.xfail(
-    strict=False,
-    reason='multi-process flight misses 4 Hz planner deadlines on 2 cores (docs/swarm.md, Status)')
-
-
 @pytest.fixture(scope='module')
 def flight1(tmp_path_factory):
     return _fly(SC1, tmp_path_factory.mktemp('scenario1'), 70)
 
 
-@FLIGHT_XFAIL
 def test_scenario1_as_12_processes(flight1):
     m = flight1['metrics']
     assert all(code == 0 for code in flight1['codes'].values()), flight1['codes']
@@ -82,14 +71,12 @@ def test_scenario1_as_12_processes(flight1):
     assert m['messages']['sent'] > 0
 
 
-@FLIGHT_XFAIL
 def test_scenario1_no_missed_cycle_deadline(flight1):
     """The issue's goal: 0 deadline misses at 4 Hz with 4 agents on 2 cores (separate from the
     safety assertions above, so a loaded machine shows which one fails)."""
     assert flight1['counts']['deadline_misses'] == 0, flight1['counts']
 
 
-@FLIGHT_XFAIL
 def test_flight_agrees_with_the_simulator(flight1):
     """Same outcome in processes over DDS and in one process: every target reached, the same
     formation sequence, and obstacle clearance / inter-agent distance within 0.1 m (the
@@ -102,7 +89,6 @@ def test_flight_agrees_with_the_simulator(flight1):
         assert abs(sim[key] - fl[key]) <= 0.1, (key, sim[key], fl[key])
 
 
-@FLIGHT_XFAIL
 def test_scenario1_with_20_percent_of_peer_messages_dropped(tmp_path):
     res = _fly(SC1, tmp_path, 72, drop_rate=0.2, drop_seed=3)
     m = res['metrics']
@@ -113,7 +99,6 @@ def test_scenario1_with_20_percent_of_peer_messages_dropped(tmp_path):
     assert res['counts']['left_out'] > 0             # the drops did happen and were survived
 
 
-@FLIGHT_XFAIL
 @pytest.mark.slow
 def test_scenario2_square_line_square(tmp_path):
     res = _fly(SC2, tmp_path, 74)

@@ -168,6 +168,10 @@ class CycleSettings:
         with the leader's limits they must stay inside the vehicles' (Assumption 4).
     separation_margin : float
         Constraint (25) of a switch: slots stay ``2 agent_radius + separation_margin`` apart (m).
+    slot_margin : float
+        A switch starts only if its moving slots keep ``agent_radius + slot_margin`` from the
+        common region's faces over the horizon (m): the room the followers' tracking error
+        needs, as the leader's PSO keeps it for the slots (the scenario's tracking margin).
     """
     dimension: int
     bounds: tuple
@@ -181,6 +185,7 @@ class CycleSettings:
     upgrade_hold: int = 2
     transition_limits: tuple = (0.5, 0.5, 0.3)
     separation_margin: float = 0.02
+    slot_margin: float = 0.0
 
 
 def _segments(pieces):
@@ -606,7 +611,8 @@ class AgentPlanner:
         times = self.t0 + np.linspace(0.0, s.horizon, 21)
         lead = trajectory_of(self._leader[1], self._leader[2]).sample(times - self._leader[0])[0]
         slots = lead[:, None, :] + trans.offsets(times)
-        inside = self.common.contains(slots.reshape(-1, s.dimension), s.agent_radius).all()
+        inside = self.common.contains(slots.reshape(-1, s.dimension),
+                                      s.agent_radius + s.slot_margin).all()
         current_fits = self._fits is not None and self._fits[self.formations.index(self.formation)]
         if not safe or (not inside and current_fits):
             self.postponed += 1

@@ -326,7 +326,8 @@ class AgentPlanning:
         settings = CycleSettings(dimension=D, bounds=sc.world.bounds,
                                  agent_radius=sc.agent_radius, sensing_radius=sc.sensing_radius,
                                  formation_every=int(round(sc.planner_rate / sc.formation_rate)),
-                                 dt3=sc.dt3, horizon=sc.horizon, transition_limits=transition)
+                                 dt3=sc.dt3, horizon=sc.horizon, transition_limits=transition,
+                                 slot_margin=sc.tracking_margin)
         w0 = np.zeros((4, D))
         w0[0] = leader_start(sc)
         # d rounds per phase reach everyone on a lossless network (Algorithm 2); the slack
