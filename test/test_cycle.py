@@ -188,6 +188,23 @@ def test_payloads_a_round_late_still_reach_everyone_with_a_slack_round():
     assert not planners[2].receive(0, 1, late)         # the cycle is decided: refused
 
 
+def test_after_a_hold_an_agent_off_its_slot_flies_back_by_its_own_mpc():
+    """A HOLD may stop an agent anywhere; law (6) alone would then fly it straight at its slot,
+    through whatever lies between. The next formation cycle is a TRANSITION (own MPC back to
+    the slot) until the agent is settled, as after individual flight."""
+    planners, calls = make()
+    fly(planners, 2)
+    assert all(ap.mode == Mode.FORMATION for ap in planners.values())
+    for ap in planners.values():
+        ap.mode = Mode.HOLD
+    states = on_slots(planners, 0.5)
+    states[2] = states[2] + np.array([[0.0, 0.5], [0.0, 0.0], [0.0, 0.0]])   # 0.5 m off
+    run_cycle(planners, 2, 0.5, states, WORLD.obstacle_vertices)
+    assert planners[2].mode == Mode.TRANSITION and planners[2].plan is not None
+    assert len(calls) == 1                            # only agent 2 plans its way back
+    assert all(planners[i].mode == Mode.FORMATION for i in (1, 3, 4))
+
+
 def test_stale_or_foreign_payloads_are_refused():
     planners, _ = make()
     ap = planners[2]

@@ -132,3 +132,24 @@ def test_scenario2_leader_at_rest_inside_the_tracking_margin_moves_on():
     slots = (p[:, None, :] + offsets).reshape(-1, 2)
     assert sc.world.clearance(slots).min() >= sc.agent_radius
     assert np.linalg.norm(p[-1] - lead) > 0.05          # it moves
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3, 4])
+def test_scenario1_with_20_percent_loss_and_a_slack_round_stays_safe(seed):
+    """20 % of the peer payloads lost (seeded): with one slack round per phase the swarm keeps
+    the square to every target, never closer than 2 r to a peer or r to an obstacle, within
+    the limits. (Without the slack round seed 1 fell to individual flight at 22.5 s and an
+    agent braked into an obstacle: clearance -0.07 m.)"""
+    import dataclasses
+    from zeppelin_swarm.sim.mission import MissionSim
+    sc = load_mission('config/scenarios/paper_scenario1.yaml')
+    sc = dataclasses.replace(sc, slack_rounds=1,
+                             network=dict(sc.network, loss=0.2, seed=seed))
+    sim = MissionSim(sc)
+    metrics = sim.run()
+    log = sim.log
+    P, V, A, J = (np.array(log[k]) for k in ('p', 'v', 'a', 'j'))
+    assert sim.net.lost > 0.15 * sim.net.sent
+    check_safe_and_limits(sc, P, V, A, J)
+    assert metrics['reached_all_targets'], metrics['targets_reached_at_s']
+    assert all(m == int(Mode.FORMATION) for _, modes, _ in log['cycles'] for m in modes)

@@ -14,10 +14,11 @@ d .. 2d-1             :class:`ProposalData`: each agent's PSO leader proposal, t
                       (step 5), only on formation cycles (``cycle % formation_every == 0``)
 ====================  ==========================================================================
 
-After the last round the agent holds a :class:`ReferenceData` (what its follower tracks) and, in
-the transition and individual modes, its own MPC plan :class:`PlanData` to publish for the peers'
-inter-agent constraint (25). The mission simulator (in-process network) and the planner node
-(DDS topics, round deadlines) drive it the same way::
+After the last round the agent holds a :class:`ReferenceData` (what its follower tracks) and its
+own plan :class:`PlanData` to publish for the peers' inter-agent constraint (25): the MPC plan in
+the transition and individual modes, its slot along the agreed leader in formation. The mission
+simulator (in-process network) and the planner node (DDS topics, round deadlines) drive it the
+same way::
 
     out = ap.start_cycle(cycle, t0, own_pva, obstacles)
     for k in range(ap.rounds(cycle)):
@@ -557,9 +558,12 @@ class AgentPlanner:
             mode = Mode.TRANSITION
         elif target is None:
             mode = Mode.INDIVIDUAL
-        elif self.formation is None or self.mode == Mode.INDIVIDUAL or (
-                self.mode == Mode.TRANSITION and not self._settled(target)):
-            mode = Mode.TRANSITION                   # back to a slot by the own MPC
+        elif self.formation is None or (self.mode != Mode.FORMATION
+                                        and not self._settled(target)):
+            # back to a slot by the own MPC -- from INDIVIDUAL, from a HOLD (which may have
+            # stopped the agent anywhere) or still on the way: law (6) alone would fly the
+            # agent straight at its slot, through whatever lies between
+            mode = Mode.TRANSITION
         elif target != self.formation:
             mode = self._start_switch(target)
             target = self.formation        # flown until the switch (if started) ends
@@ -582,6 +586,8 @@ class AgentPlanner:
                 self.hold_reason = ('own plan infeasible ('
                                     + ('individual: no template fits' if target is None
                                        else f'back to a {target} slot') + ')')
+        elif mode == Mode.FORMATION:
+            self._plan_slot()
         self.mode = mode
         self.reference = self._reference(mode)
         self.timings['decide_ms'] = 1e3 * (time.perf_counter() - tic)
@@ -629,6 +635,16 @@ class AgentPlanner:
                                             self.transition.offset_trajectory(self.slot))])
         self.plan = PlanData(self.agent_id, self.cycle, self.t0, start[:3].copy(), segments)
         self._switch_start = start
+
+    def _plan_slot(self):
+        """The own plan in FORMATION: the slot ``leader + Δp_i`` from t0, published like the
+        other modes' plans so that a peer flying its own MPC (individual, or back to a slot
+        after a disagreement or a lost vote) keeps (25) from this agent too."""
+        t_l, w_l, segs = self._leader
+        start, segments = sum_of(self.t0, [(t_l, trajectory_of(w_l, segs))])
+        start = start[:3].copy()
+        start[0] = start[0] + self._offset(self.formation)
+        self.plan = PlanData(self.agent_id, self.cycle, self.t0, start, segments)
 
     def _settled(self, name):
         w = self.w0
