@@ -4,6 +4,7 @@ Node 0 is the leader, nodes 1..N the followers. An edge ``[j, i]`` means followe
 ``j`` (``(j, i) in E``, so ``a_ij = 1``).
 """
 from collections import deque
+from functools import cached_property
 
 import numpy as np
 
@@ -98,6 +99,12 @@ class Graph:
         """(N+1, N+1) hop counts of the shortest directed path from row to column (inf if none)."""
         return self._dist
 
+    @cached_property
+    def laplacian_abscissa(self):
+        """``min Re lambda(L_ff)``, > 0 under Assumption 1 (computed once: a dense eigenvalue
+        problem of size N, seconds for 1,000 followers)."""
+        return float(np.min(np.linalg.eigvals(self.L_ff).real))
+
     @property
     def diameter(self):
         """d: the longest of the shortest directed paths between ordered pairs that are joined.
@@ -155,8 +162,7 @@ def observer_abscissa(S, graph, mu):
     of the observer error is its negative), from the spectra of S and L_ff without forming the
     Kronecker product: eig = {lambda_S - mu lambda_L}."""
     lam_s = np.linalg.eigvals(np.asarray(S, dtype=float))
-    lam_l = np.linalg.eigvals(graph.L_ff)
-    return float(np.max(lam_s.real) - mu * np.min(lam_l.real))
+    return float(np.max(lam_s.real) - mu * graph.laplacian_abscissa)
 
 
 def check_mu(S, graph, mu):
@@ -170,8 +176,8 @@ def check_mu(S, graph, mu):
     graph.check_leader_reachable()
     alpha = observer_abscissa(S, graph, mu)
     if not alpha < 0:
-        lam_min = np.min(np.linalg.eigvals(graph.L_ff).real)
-        need = max(0.0, np.max(np.linalg.eigvals(np.asarray(S, float)).real)) / lam_min
+        need = max(0.0, np.max(np.linalg.eigvals(np.asarray(S, float)).real)) \
+            / graph.laplacian_abscissa
         raise AssumptionError(
             f'observer (5): I_N (x) S - mu L_ff (x) I_s is not Hurwitz for mu = {mu:g} '
             f'(largest real part {alpha:.4g}); mu must exceed {need:.4g}')
@@ -187,5 +193,4 @@ def choose_mu(S, graph, rate=1.0):
     """
     graph.check_leader_reachable()
     a = float(np.max(np.linalg.eigvals(np.asarray(S, dtype=float)).real))
-    lam = float(np.min(np.linalg.eigvals(graph.L_ff).real))
-    return (max(a, 0.0) + float(rate)) / lam
+    return (max(a, 0.0) + float(rate)) / graph.laplacian_abscissa
