@@ -146,6 +146,28 @@ def test_no_feasible_proposal_holds():
     assert all(r.mode == Mode.HOLD and not r.segments for _, refs in log for r in refs.values())
 
 
+def test_a_hold_without_a_plan_brakes_at_the_agents_limits():
+    """No feasible leader (nothing to fly): with a ``brake`` the HOLD reference is the
+    time-optimal stop from the agent's own moving state -- it starts there (continuous), ends
+    at rest and keeps the limits -- and is published as the agent's plan for (25)."""
+    from zeppelin_swarm.planning.primitives import PrimitiveGenerator
+    gen = PrimitiveGenerator(2, 1.8, 1.8, 0.9)
+    planners, _ = make(feasible=False)
+    for ap in planners.values():
+        ap._brake = lambda start: gen.brake(start).segments
+    log = fly(planners, 1)
+    states = on_slots(planners, 0.0)                    # moving at SPEED along +x
+    for i, ref in log[0][1].items():
+        assert ref.mode == Mode.HOLD and ref.segments
+        traj = trajectory_of(ref.start, ref.segments)
+        np.testing.assert_allclose(ref.start[:3], states[i], atol=1e-12)
+        p, v, a, j = traj.sample(np.linspace(0.0, traj.duration + 1.0, 400))
+        np.testing.assert_allclose(v[-1], 0.0, atol=1e-9)
+        np.testing.assert_allclose(a[-1], 0.0, atol=1e-9)
+        assert np.abs(a).max() <= 1.8 + 1e-9 and np.abs(j).max() <= 0.9 + 1e-9
+        assert planners[i].plan is not None and planners[i].plan.segments == ref.segments
+
+
 def test_peer_missing_a_round_is_left_out():
     costs = {1: 5.0, 2: 4.0, 3: 3.0, 4: 0.5}
     complete = {i: [j for j in RING if j != i] for i in RING}      # d = 1

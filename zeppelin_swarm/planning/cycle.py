@@ -305,19 +305,24 @@ class AgentPlanner:
         Whether the template can still travel from a point to the current target (e.g. its
         navigation function is finite there); a template that cannot does not fit (step 5), so
         the swarm switches before a passage too narrow for it, not in front of it.
+    brake : callable ``(start (3, D)) -> segments``, optional
+        The agent's time-optimal stop at its own limits. A HOLD with no plan of its own (no
+        region, or no leader) then tracks this brake and publishes it for (25); without it the
+        HOLD reference is rest where the hold began, which the low-gain law (6) approaches
+        slowly (an agent at 0.6 m/s overshoots it).
     """
 
     def __init__(self, agent_id, slot, in_neighbors, diameter, formations, settings,
                  propose_leader: Callable, plan_agent: Callable, leader_start,
                  formation: Optional[str] = None, lookahead: Optional[Callable] = None,
-                 reachable: Optional[Callable] = None):
+                 reachable: Optional[Callable] = None, brake: Optional[Callable] = None):
         self.agent_id, self.slot = int(agent_id), int(slot)
         self.in_neighbors = frozenset(int(j) for j in in_neighbors)
         self.d = max(1, int(diameter))
         self.formations: Formations = formations
         self.settings: CycleSettings = settings
         self._propose, self._plan_agent = propose_leader, plan_agent
-        self._lookahead, self._reachable = lookahead, reachable
+        self._lookahead, self._reachable, self._brake = lookahead, reachable, brake
         t, w = leader_start
         w = np.zeros((4, settings.dimension)) + np.asarray(w, float).reshape(4, -1)
         self._leader = (float(t), w, ())
@@ -588,6 +593,11 @@ class AgentPlanner:
                                        else f'back to a {target} slot') + ')')
         elif mode == Mode.FORMATION:
             self._plan_slot()
+        if mode == Mode.HOLD and self.plan is None and self._brake is not None:
+            segments = _segments(self._brake(self.own))
+            if segments:
+                self.plan = PlanData(self.agent_id, self.cycle, self.t0, self.own.copy(),
+                                     segments)
         self.mode = mode
         self.reference = self._reference(mode)
         self.timings['decide_ms'] = 1e3 * (time.perf_counter() - tic)

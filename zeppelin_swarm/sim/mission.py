@@ -336,7 +336,8 @@ class AgentPlanning:
         self.planner = AgentPlanner(self.id, k, self.in_neighbors, rounds,
                                     sc.formations, settings, self.propose_leader,
                                     self.plan_agent, (0.0, w0), formation=sc.formation,
-                                    lookahead=self.lookahead, reachable=self.nf.reachable)
+                                    lookahead=self.lookahead, reachable=self.nf.reachable,
+                                    brake=lambda start: self.own_pso.gen.brake(start).segments)
 
     # planner callables (cycle.AgentPlanner) ------------------------------------------------
     def propose_leader(self, t0, start, region, formation, offsets):
