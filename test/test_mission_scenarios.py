@@ -153,3 +153,37 @@ def test_scenario1_with_20_percent_loss_and_a_slack_round_stays_safe(seed):
     check_safe_and_limits(sc, P, V, A, J)
     assert metrics['reached_all_targets'], metrics['targets_reached_at_s']
     assert all(m == int(Mode.FORMATION) for _, modes, _ in log['cycles'] for m in modes)
+
+
+def test_an_infeasible_leader_proposal_falls_back_on_the_agreed_plan_then_brakes():
+    """Nothing feasible: the proposal is the rest of the agreed leader plan (whose samples and
+    stop point were checked in its region) braking where its primitive ends -- not a brake
+    from w(t0) straight along the current velocity, which nothing checked."""
+    from zeppelin_swarm.planning.cycle import Segment, trajectory_of
+    from zeppelin_swarm.planning.intersection import Polytope
+    from zeppelin_swarm.sim.mission import AgentPlanning
+    sc = load_mission('config/scenarios/paper_scenario1.yaml')
+    ap = AgentPlanning(sc, 1)
+    gen = ap.leader_gen
+    w = np.zeros((4, 2))
+    w[0] = [1.0, 1.0]
+    agreed = gen.plan(w[:3], np.array([[2.0, 1.5], [0.5, 0.2], [0.0, 0.0]]))   # moving on
+    t_l = 10.0
+    ap.planner._leader = (t_l, w, tuple(Segment(d, j) for d, j in agreed.segments))
+    t0 = t_l + 0.5
+    start = np.vstack([x[0] for x in agreed.sample([0.5])])
+    tiny = Polytope(np.vstack([np.eye(2), -np.eye(2)]), np.array([0.1, 0.1, 0.1, 0.1]))
+    plan = ap.propose_leader(t0, start, tiny, 'square', ap.planner.offsets_at)
+    assert not plan.feasible
+    fallback = trajectory_of(start, tuple(
+        s if isinstance(s, Segment) else Segment(float(s[0]), np.asarray(s[1]))
+        for s in plan.segments))
+    left = agreed.duration - 0.5
+    ts = np.linspace(0.0, left, 25)
+    np.testing.assert_allclose(fallback.sample(ts)[0], agreed.sample(ts + 0.5)[0], atol=1e-9)
+    p, v, a, j = fallback.sample(np.linspace(0.0, fallback.duration + 1.0, 300))
+    np.testing.assert_allclose(v[-1], 0.0, atol=1e-9)
+    np.testing.assert_allclose(a[-1], 0.0, atol=1e-9)
+    lim = sc.leader_limits
+    assert np.abs(v).max() <= lim[0] + 1e-9 and np.abs(a).max() <= lim[1] + 1e-9
+    assert np.abs(j).max() <= lim[2] + 1e-9

@@ -19,7 +19,7 @@ from ..core.lowgain import design_follower
 from ..core.models import formation_shift, uav_follower, uav_leader
 from ..core.steppers import ConsensusLaw, Observer, Plant, sigma_p, sigma_r
 from ..errors import ScenarioError
-from ..planning.cycle import AgentPlanner, CycleSettings, Mode, Plan, trajectory_of
+from ..planning.cycle import AgentPlanner, CycleSettings, Mode, Plan, sum_of, trajectory_of
 from ..planning.formations import Formations, Template
 from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
@@ -342,8 +342,15 @@ class AgentPlanning:
     # planner callables (cycle.AgentPlanner) ------------------------------------------------
     def propose_leader(self, t0, start, region, formation, offsets):
         """Step 3: PSO for the virtual leader inside the common region with the formation's
-        slots (moving in a switch) around every sample, on the template's navigation function;
-        when nothing is feasible, the stop at the leader's limits."""
+        slots (moving in a switch) around every sample, on the template's navigation function.
+
+        When nothing is feasible: the rest of the agreed leader plan, braking at the leader's
+        limits where its primitive ends -- the plan whose samples and stop point were checked
+        inside its region (the PSO's terminal condition), so following it is the receding
+        horizon's recursively feasible fallback. (A brake from w(t0) straight along the
+        current velocity is checked against nothing: in Scenario 1's 1.2 m passage it carried
+        the square out of the region, no template fitted, and agents braked into a box.)
+        """
         pso = self.leader_pso
         along = offsets(t0 + pso.times)
         at_stop = np.vstack([along[-1], offsets([np.inf])[0]])
@@ -351,7 +358,16 @@ class AgentPlanning:
                        slots=(along, at_stop))
         if res.feasible:
             return Plan(res.cost, True, res.trajectory.segments)
-        return Plan(res.cost, False, self.leader_gen.brake(start[:3]).segments)
+        return Plan(res.cost, False, self._agreed_then_brake(t0, start))
+
+    def _agreed_then_brake(self, t0, start):
+        """Segments from t0 of the agreed leader plan followed by the brake from its end."""
+        t_l, w_l, segs = self.planner.leader
+        tail = trajectory_of(w_l, segs)
+        left = tail.duration - (t0 - t_l)
+        pieces = sum_of(t0, [(t_l, tail)])[1] if left > 1e-9 else ()   # Segments from t0
+        end = trajectory_of(start, pieces).end
+        return tuple(pieces) + tuple(self.leader_gen.brake(end).segments)
 
     def lookahead(self, t0, w0, formation):
         """Points 0.5, 1 and 1.5 m down the template's navigation function from the leader."""
