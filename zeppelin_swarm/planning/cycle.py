@@ -650,8 +650,7 @@ class AgentPlanner:
         """The own plan in FORMATION: the slot ``leader + Δp_i`` from t0, published like the
         other modes' plans so that a peer flying its own MPC (individual, or back to a slot
         after a disagreement or a lost vote) keeps (25) from this agent too."""
-        t_l, w_l, segs = self._leader
-        start, segments = sum_of(self.t0, [(t_l, trajectory_of(w_l, segs))])
+        start, segments = self.leader_from(self.t0)
         start = start[:3].copy()
         start[0] = start[0] + self._offset(self.formation)
         self.plan = PlanData(self.agent_id, self.cycle, self.t0, start, segments)
@@ -719,6 +718,12 @@ class AgentPlanner:
     def leader(self):
         """The agreed virtual-leader trajectory ``(start_time, start (4, D), segments)``."""
         return self._leader
+
+    def leader_from(self, t):
+        """The agreed leader trajectory cut at time ``t``: ``(start (4, D), segments)``
+        (no segments once its pieces are over)."""
+        t_l, w_l, segs = self._leader
+        return sum_of(t, [(t_l, trajectory_of(w_l, segs))])
 
 
 def run_cycle(planners, cycle, t0, states, obstacles, deliver=None):

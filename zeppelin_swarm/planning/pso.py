@@ -76,9 +76,9 @@ class PSOPlanner:
         The clearance from region faces that is never given up (m, <= ``agent_radius``).
         When given and the start (its slots at the first sample) already lies closer than
         ``agent_radius`` to a face, that face's margin is relaxed to what the start keeps, down
-        to ``min_radius``: a plan that gets no closer to it stays feasible, so a leader that came to
-        rest inside the margin (a region that changed under it) can move out of it instead of
-        holding for ever. Default: ``agent_radius`` (no relaxation).
+        to ``min_radius``: a plan that gets no closer to it stays feasible, so a leader that
+        came to rest inside the margin (a region that changed under it) can move out of it
+        instead of holding for ever. Default: ``agent_radius`` (no relaxation).
     separation : float, optional
         Minimum distance to peers' planned positions (m), default ``2 * agent_radius``.
     w_end, w_path, w_jerk, w_time : float
@@ -89,8 +89,8 @@ class PSOPlanner:
     """
 
     def __init__(self, generator, world, rng, particles=20, iterations=20, horizon=2.0,
-                 samples=20, agent_radius=0.1, min_radius=None, separation=None, w_end=1.0, w_path=1.0,
-                 w_jerk=0.01, w_time=0.01, inertia=0.6, c_own=1.5, c_swarm=1.5):
+                 samples=20, agent_radius=0.1, min_radius=None, separation=None, w_end=1.0,
+                 w_path=1.0, w_jerk=0.01, w_time=0.01, inertia=0.6, c_own=1.5, c_swarm=1.5):
         if not isinstance(rng, np.random.Generator):
             raise TypeError('rng must be a numpy.random.Generator')
         self.gen, self.world, self.rng = generator, world, rng

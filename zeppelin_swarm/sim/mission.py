@@ -19,7 +19,7 @@ from ..core.lowgain import design_follower
 from ..core.models import formation_shift, uav_follower, uav_leader
 from ..core.steppers import ConsensusLaw, Observer, Plant, sigma_p, sigma_r
 from ..errors import ScenarioError
-from ..planning.cycle import AgentPlanner, CycleSettings, Mode, Plan, sum_of, trajectory_of
+from ..planning.cycle import AgentPlanner, CycleSettings, Mode, Plan, trajectory_of
 from ..planning.formations import Formations, Template
 from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
@@ -362,12 +362,8 @@ class AgentPlanning:
 
     def _agreed_then_brake(self, t0, start):
         """Segments from t0 of the agreed leader plan followed by the brake from its end."""
-        t_l, w_l, segs = self.planner.leader
-        tail = trajectory_of(w_l, segs)
-        left = tail.duration - (t0 - t_l)
-        pieces = sum_of(t0, [(t_l, tail)])[1] if left > 1e-9 else ()   # Segments from t0
-        end = trajectory_of(start, pieces).end
-        return tuple(pieces) + tuple(self.leader_gen.brake(end).segments)
+        _, pieces = self.planner.leader_from(t0)
+        return pieces + tuple(self.leader_gen.brake(trajectory_of(start, pieces).end).segments)
 
     def lookahead(self, t0, w0, formation):
         """Points 0.5, 1 and 1.5 m down the template's navigation function from the leader."""
