@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from zeppelin_swarm.planning.pso import PSOPlanner
 from zeppelin_swarm.planning.primitives import (JerkTrajectory, PrimitiveGenerator,
                                                 clamp_boundary_state, knot_states, sample_pieces,
                                                 sample_positions)
@@ -89,3 +90,32 @@ def test_batch_equals_single_and_after_is_a_tail():
     np.testing.assert_allclose(tail.duration, single.duration - 1.3)
     merged = JerkTrajectory.from_axes(s, d[0], j[0])
     assert all(dur > 0 for dur, _ in merged.segments)
+
+
+@pytest.mark.parametrize('dim', [2, 3])
+def test_brake_stops_every_axis_at_its_own_stop_distance(dim):
+    """The brake is time-optimal per axis (not time-synchronised): from ``a = 0`` each axis
+    stops where the PSO's stop-point formula says, at rest, within the limits."""
+    rng = np.random.default_rng(30 + dim)
+    gen = PrimitiveGenerator(dim, 0.6, 0.35, 0.22)
+    pso = PSOPlanner(gen, None, rng)
+    for _ in range(20):
+        start = np.vstack([rng.uniform(-3, 3, dim), rng.uniform(-0.6, 0.6, dim), np.zeros(dim)])
+        stop = gen.brake(start)
+        np.testing.assert_allclose(stop.end[0], pso.stop_points(start[:1], start[1:2])[0],
+                                   atol=1e-9)
+        np.testing.assert_allclose(stop.end[1:], 0.0, atol=1e-9)
+        dense = stop.sample(np.linspace(0.0, stop.duration, 300))
+        assert np.all(np.abs(dense[2]) <= 0.35 + 1e-9) and np.all(np.abs(dense[3]) <= 0.22 + 1e-9)
+
+
+def test_sample_positions_at_per_primitive_times():
+    rng = np.random.default_rng(11)
+    gen = PrimitiveGenerator(2, V, A, J)
+    start = _random_state(rng, 2, 0.3)
+    s, d, j = gen.plan_batch(start, np.array([_random_state(rng, 2) for _ in range(4)]))
+    t = rng.uniform(0.0, 8.0, (4, 6))
+    pos, _ = sample_positions(s, d, j, t)
+    for n in range(4):
+        np.testing.assert_allclose(pos[n], sample_positions(s, d[n:n + 1], j[n:n + 1], t[n])[0][0],
+                                   atol=1e-12)

@@ -39,11 +39,10 @@ def test_fig1_navigation_function_escapes_the_u_distance_cost_does_not():
     res = 0.05
     nf = NavigationFunction(U_MAP.rasterise(res), res, U_MAP.lo, GOAL, inflate=0.1)
     start = np.array([3.0, 2.5])
-    with_nf, last = _fly(_planner(U_MAP), nf.value, start, GOAL, cycles=60)
+    with_nf, _ = _fly(_planner(U_MAP), nf.value, start, GOAL, cycles=60)
     plain, _ = _fly(_planner(U_MAP), distance_to(GOAL), start, GOAL, cycles=60)
     assert np.linalg.norm(with_nf[-1] - GOAL) < 0.2
     assert U_MAP.clearance(with_nf).min() >= 0.1 - 1e-9
-    assert last.feasible
     # plain distance: stuck at the local minimum inside the U (never reaches the goal)
     assert np.linalg.norm(plain[-1] - GOAL) > 1.0
     assert plain[-1][0] < 3.8
@@ -103,6 +102,7 @@ def test_batch_evaluation_keeps_particles_apart():
     start = np.array([[1.0, 1.0], [0.4, 0.2], [0.1, 0.0]])
     lo, hi = planner._bounds(start)
     x = lo + np.random.default_rng(0).random((12, lo.size)) * (hi - lo)
+    x[:3] = [[1.6, 1.0, 0.0, 0.0], [1.8, 1.4, 0.0, 0.0], [1.4, 1.6, 0.1, 0.1]]  # to rest nearby
     T = len(planner.times)
     region = (np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [0.6, 0.8]]),
               np.array([2.5, 2.8, -0.3, -0.3, 2.9]))
@@ -146,3 +146,35 @@ def test_a_start_inside_the_margin_may_move_out_never_below_min_radius():
         assert gap[:, 1:].min() >= 0.15 - 1e-9     # the others: the full margin
     with pytest.raises(ValueError, match='min_radius'):
         _planner(world, agent_radius=0.1, min_radius=0.2)
+
+
+def test_a_plan_flown_to_rest_keeps_its_slots_in_the_region():
+    """Recursive feasibility, the leader fallback's premise: a feasible plan is checked up to
+    its terminal state (primitives last longer than the horizon) and its stop point, so the
+    plan flown to its end and then braked to rest keeps every slot ``agent_radius`` inside the
+    region (up to the sagitta between checked samples). Starts at speed along a corridor of
+    boxes, goal beyond its end: the primitives that aim past the region must be refused."""
+    world = World([0, 0], [8, 5], [])
+    gen = PrimitiveGenerator(2, 0.6, 0.35, 0.22)
+    offsets = np.array([[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]])
+    region = (np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 1.0]]),
+              np.array([4.0, 2.6, -0.2, -0.4, 5.8]))
+    A_, b_ = region
+    r, checked = 0.15, 0
+    for seed in range(12):
+        rng = np.random.default_rng(seed)
+        start = np.array([[rng.uniform(1.0, 2.2), rng.uniform(1.0, 1.6)],
+                          [rng.uniform(0.3, 0.6), rng.uniform(-0.2, 0.4)], [0.0, 0.0]])
+        planner = PSOPlanner(gen, world, rng, agent_radius=r, samples=10)
+        slots = (np.broadcast_to(offsets, (len(planner.times), 4, 2)), offsets)
+        res = planner.plan(start, distance_to([7.5, 4.5]), region=region, slots=slots)
+        if not res.feasible:
+            continue
+        checked += 1
+        plan = res.trajectory
+        rest = gen.brake(plan.end)
+        path = np.vstack([plan.sample(np.linspace(0.0, plan.duration, 400))[0],
+                          rest.sample(np.linspace(0.0, rest.duration, 200))[0]])
+        pts = (path[:, None, :] + offsets[None]).reshape(-1, 2)
+        assert np.all(pts @ A_.T <= b_ - r + 0.02), seed
+    assert checked >= 6

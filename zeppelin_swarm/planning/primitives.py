@@ -9,7 +9,8 @@ leader (18) with j_0 constant on each piece.
 import itertools
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Trajectory
+from ruckig import (ControlInterface, InputParameter, Result, Ruckig, RuckigError,
+                    Synchronization, Trajectory)
 
 __all__ = ['JerkTrajectory', 'PrimitiveGenerator', 'clamp_boundary_state', 'knot_states',
            'sample_pieces', 'sample_positions']
@@ -177,8 +178,8 @@ def sample_positions(start, durations, jerks, t):
         p, v, a at t = 0 shared by all primitives.
     durations, jerks : ndarray, (P, D, K)
         Pieces per primitive and axis (:meth:`PrimitiveGenerator.plan_batch`).
-    t : ndarray, (T,)
-        Times (s), >= 0.
+    t : ndarray, (T,) or (P, T)
+        Times (s), >= 0: common to all primitives, or per primitive.
 
     Returns
     -------
@@ -193,10 +194,11 @@ def sample_positions(start, durations, jerks, t):
     steps[..., :-1] = jerks
     steps[..., 1:] -= jerks
     knots = np.concatenate([starts, ends[..., -1:]], axis=-1)
-    tau = np.maximum(t - knots[..., None], 0.0)                                 # (P, D, K+1, T)
+    tt = t[:, None, None, :] if t.ndim == 2 else t                             # (P, 1, 1, T)
+    tau = np.maximum(tt - knots[..., None], 0.0)                                # (P, D, K+1, T)
     cubes = tau * tau * tau
     p = np.einsum('pdk,pdkt->ptd', steps, cubes) / 6.0
-    p += start[0] + t[:, None] * start[1] + (t * t / 2.0)[:, None] * start[2]
+    p += start[0] + t[..., None] * start[1] + (t * t / 2.0)[..., None] * start[2]
     return p, ends[..., -1].max(axis=1)
 
 
@@ -269,19 +271,24 @@ class PrimitiveGenerator:
 
     def brake(self, start):
         """Time-optimal jerk-limited stop from ``start`` (rows p, v, a): zero velocity and
-        acceleration as soon as the limits allow (ruckig's velocity interface), a
+        acceleration as soon as the limits allow (ruckig's velocity interface), every axis on
+        its own (not time-synchronised: a slow axis stretched to a fast one's duration would
+        travel farther than the per-axis stop distance the PSO checks,
+        :meth:`~zeppelin_swarm.planning.pso.PSOPlanner.stop_points`); a
         :class:`JerkTrajectory` whose :attr:`~JerkTrajectory.end` is the rest point."""
         start = np.array(start, float)
         start[1], start[2] = self.clamp(start[1], start[2], terminal=False)
         inp, dim = self._inp, self.dimension
         inp.current_position, inp.current_velocity, inp.current_acceleration = start.tolist()
         inp.control_interface = ControlInterface.Velocity
+        inp.synchronization = Synchronization.No
         inp.target_velocity = inp.target_acceleration = [0.0] * dim
         self._otg.calculate(inp, self._traj)
         prof = self._traj.profiles[0]
         durations = np.array([[p.brake.t + p.t + p.accel.t for p in prof]]).reshape(dim, -1)
         jerks = np.array([[p.brake.j + p.j + p.accel.j for p in prof]]).reshape(dim, -1)
         inp.control_interface = ControlInterface.Position
+        inp.synchronization = Synchronization.Time
         return JerkTrajectory.from_axes(start, durations, jerks)
 
     def plan_batch(self, start, targets):

@@ -6,8 +6,9 @@ cost (21) is the cost-to-go (the navigation function of Algorithm 1, or any call
 samples and at the end of the primitive, plus jerk (smoothness) and duration (time) terms.
 Constraints are penalties large enough that any feasible particle beats every infeasible one:
 samples at least ``agent_radius`` clear of every obstacle (24) (implied by the region when one
-is given: IRIS regions are obstacle-free) and inside the area; samples and
-the terminal stop point (see :meth:`PSOPlanner.stop_points`) inside the common convex region
+is given: IRIS regions are obstacle-free) and inside the area; samples,
+the rest of the primitive past the horizon and its terminal stop point (see
+:meth:`PSOPlanner.stop_points`) inside the common convex region
 ``A x <= b``, with a formation's slots around each sample when given (the leader); and at
 least ``separation`` from every peer's planned positions at the same times (25).
 """
@@ -70,6 +71,10 @@ class PSOPlanner:
         Planning horizon T of (21) (s); the samples cover ``[0, T]``.
     samples : int
         Sample times in ``(0, T]``.
+    tail_samples : int
+        With a region: samples of a primitive that lasts beyond T, evenly in ``(T, end]``; they
+        (with the slots at their end-of-horizon and final offsets) and the stop point must lie
+        in the region too, so the whole plan a fallback may fly was checked.
     agent_radius : float
         Clearance from obstacles and region faces (m).
     min_radius : float, optional
@@ -89,7 +94,8 @@ class PSOPlanner:
     """
 
     def __init__(self, generator, world, rng, particles=20, iterations=20, horizon=2.0,
-                 samples=20, agent_radius=0.1, min_radius=None, separation=None, w_end=1.0,
+                 samples=20, tail_samples=8, agent_radius=0.1, min_radius=None,
+                 separation=None, w_end=1.0,
                  w_path=1.0, w_jerk=0.01, w_time=0.01, inertia=0.6, c_own=1.5, c_swarm=1.5):
         if not isinstance(rng, np.random.Generator):
             raise TypeError('rng must be a numpy.random.Generator')
@@ -97,6 +103,7 @@ class PSOPlanner:
         self.particles, self.iterations = int(particles), int(iterations)
         self.horizon = float(horizon)
         self.times = np.linspace(0.0, self.horizon, int(samples) + 1)[1:]
+        self._tail = np.linspace(0.0, 1.0, int(tail_samples) + 1)[1:]
         self.agent_radius = float(agent_radius)
         self.min_radius = self.agent_radius if min_radius is None else float(min_radius)
         if not 0.0 <= self.min_radius <= self.agent_radius:
@@ -200,9 +207,16 @@ class PSOPlanner:
             viol += np.maximum(r - self.world.clearance(flat), 0.0).reshape(n, T).sum(axis=1)
         else:
             A, b_in, along, at_stop = region
-            stop = self.stop_points(end_pos, x[:, D:])
+            # the primitive past the horizon up to its terminal state, and its stop point, in
+            # the region too (slots at their end-of-horizon and final offsets): a fallback
+            # flies them (the agreed plan, then the brake) when later cycles find nothing
+            past = np.maximum(ends - self.horizon, 0.0)
+            tail, _ = sample_positions(st, dur, jerk, self.horizon + past[:, None] * self._tail)
+            tail = np.concatenate([np.where((past > 0)[:, None, None], tail, pos[:, -1:]),
+                                   self.stop_points(end_pos, x[:, D:])[:, None, :]], axis=1)
             pts = np.concatenate([(pos[:, :, None, :] + along).reshape(n, -1, D),
-                                  stop[:, None, :] + at_stop], axis=1)        # (P, T K + L, D)
+                                  (tail[:, :, None, :] + at_stop).reshape(n, -1, D)],
+                                 axis=1)                            # (P, T K + (M + 1) L, D)
             # faces along the first axis: the max over faces is then an elementwise maximum
             excess = (A @ pts.reshape(-1, D).T - b_in).max(axis=0)
             viol += np.maximum(excess, 0.0).reshape(n, -1).sum(axis=1)
