@@ -135,16 +135,17 @@ def test_scenario2_leader_at_rest_inside_the_tracking_margin_moves_on():
 
 
 @pytest.mark.parametrize('seed', [1, 2, 3, 4])
-def test_scenario1_with_20_percent_loss_and_a_slack_round_stays_safe(seed):
-    """20 % of the peer payloads lost (seeded): with one slack round per phase the swarm keeps
-    the square to every target, never closer than 2 r to a peer or r to an obstacle, within
-    the limits. (Without the slack round seed 1 fell to individual flight at 22.5 s and an
-    agent braked into an obstacle: clearance -0.07 m.)"""
+def test_scenario1_with_20_percent_loss_stays_safe(seed):
+    """20 % of the peer payloads lost (seeded), the scenario as shipped (no slack round): the
+    swarm keeps the square to every target, never closer than 2 r to a peer or r to an
+    obstacle, within the limits. (Before the PSO checked its primitives past the horizon,
+    seed 1 grazed a box at 0.027 m: ten cycles of fallback flew an agreed plan whose unchecked
+    tail passed 0.114 m from it, and the followers' slot error did the rest.)"""
     import dataclasses
     from zeppelin_swarm.sim.mission import MissionSim
     sc = load_mission('config/scenarios/paper_scenario1.yaml')
-    sc = dataclasses.replace(sc, slack_rounds=1,
-                             network=dict(sc.network, loss=0.2, seed=seed))
+    assert sc.slack_rounds == 0
+    sc = dataclasses.replace(sc, network=dict(sc.network, loss=0.2, seed=seed))
     sim = MissionSim(sc)
     metrics = sim.run()
     log = sim.log

@@ -90,12 +90,9 @@ def test_flight_agrees_with_the_simulator(flight1):
 
 
 def test_scenario1_with_20_percent_of_peer_messages_dropped(tmp_path):
-    """Scenario 1 configured for a lossy link: one slack round per phase (docs/swarm.md) makes
-    up a payload lost on the ring's longest path with the next round's forward."""
-    lossy = tmp_path / 'scenario1_lossy.yaml'
-    lossy.write_text(SC1.read_text().replace('j_max: 0.22}}', 'j_max: 0.22}, slack_rounds: 1}'))
-    assert load_mission(lossy).slack_rounds == 1
-    res = _fly(lossy, tmp_path, 72, drop_rate=0.2, drop_seed=3)
+    """Scenario 1 as shipped (no slack round), 20 % of the peer messages dropped by the DDS
+    backend's drop option."""
+    res = _fly(SC1, tmp_path, 72, drop_rate=0.2, drop_seed=3)
     m = res['metrics']
     assert all(code == 0 for code in res['codes'].values()), res['codes']
     assert m['reached_all_targets'], m['targets_reached_at_s']

@@ -23,12 +23,15 @@ agents: [{id: 1, start: [0.5, 0.5]}, {id: 2, start: [1.1, 0.5]},
 graph: {edges: [[0, 1], [1, 2], [2, 3], [3, 4], [4, 1]]}
 # 100 Hz control (a Crazyflie's setpoint rate): the low-gain loop (eps = 0.1) is far slower, the
 # mission simulator flies both scenarios alike at 100 and 200 Hz (same targets and template
-# sequence; min clearance 0.195 / 0.195 m and 0.166 / 0.170 m), and 12 processes at 100 Hz
-# leave the planners CPU on 2 cores
-control: {epsilon: 0.1, mu: 2.0, rate_hz: 100}
+# sequence; min clearance 0.220 / 0.219 m and 0.232 / 0.231 m), and 12 processes at 100 Hz
+# leave the planners CPU on 2 cores.
+# mu, the gain of observer (5) (fed the reference directly: any mu > 0 is Hurwitz), sets the
+# slot error, not eps: Scenario 2's p95 slot error is 0.116 m at mu = 2 (eps 0.03-0.1 alike,
+# eps 0.3 worse), 0.044 m at 4, 0.022 m at 8 -- inside the 5 cm tracking margin below
+control: {epsilon: 0.1, mu: 8.0, rate_hz: 100}
 # the virtual leader is planned well inside the vehicle limits (Assumption 4), so the low-gain
 # followers (eps = 0.1) keep authority to correct their tracking error; a_max/j_max this low make
-# the leader turn slowly, which keeps the followers' slot error (~0.1 m) from eating the clearance
+# the leader turn slowly
 # (docs/planning.md, 'Safety margin': min clearance 0.12 -> 0.195 m in Scenario 1)
 planner: {rate_hz: 4, formation_rate_hz: 2, horizon_s: 2.0, particles: 20, iterations: 20, seed: 0,
           leader_limits: {v_max: 0.6, a_max: 0.35, j_max: 0.22}}

@@ -157,6 +157,7 @@ class PSOPlanner:
             else:
                 along, at_stop = (np.asarray(x_, float) for x_ in slots)
                 along = np.broadcast_to(along, (len(self.times),) + along.shape[-2:])
+                at_stop = np.unique(at_stop, axis=0)    # outside a switch: the same slots twice
             b = np.asarray(b, float).reshape(-1)
             margin = np.full(len(b), r)
             if start is not None and self.min_radius < r:

@@ -158,7 +158,7 @@ def parse_mission(doc: Section):
                                                        lo_open=True),
         formations=formations, formation=formation, ids=ids, starts=starts, graph=graph,
         epsilon=control.number('epsilon', 0.1, lo=0, lo_open=True, hi=1.0),
-        mu=control.number('mu', 2.0, lo=0, lo_open=True),
+        mu=control.number('mu', 8.0, lo=0, lo_open=True),
         control_rate=control.number('rate_hz', 200.0, lo=0, lo_open=True),
         planner_rate=rate, formation_rate=frate,
         horizon=planner.number('horizon_s', 2.0, lo=0, lo_open=True),
