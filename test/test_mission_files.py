@@ -59,3 +59,10 @@ def test_region_command_contains_seed_and_no_obstacle(tmp_path):
     grid = np.stack(np.meshgrid(np.linspace(0, 6, 121), np.linspace(0, 5, 101)), -1).reshape(-1, 2)
     inside = np.all(grid @ A.T <= b, axis=1)
     assert inside.any() and not world.in_obstacle(grid[inside]).any()
+
+
+def test_formation_sequence_merges_a_switch_with_the_formation_after_it():
+    from zeppelin_swarm.sim.mission import formation_sequence
+    timeline = [[0.0, 'square', 'formation'], [4.5, 'line', 'transition'],
+                [7.0, 'line', 'formation'], [9.0, '', 'individual'], [13.0, 'square', 'transition']]
+    assert formation_sequence(timeline) == ['square', 'line', 'individual', 'square']

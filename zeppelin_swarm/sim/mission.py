@@ -27,7 +27,7 @@ from ..planning.pso import PSOPlanner, distance_to
 from ..planning.world import Obstacle, World, box_vertices
 
 __all__ = ['MissionScenario', 'load_mission', 'parse_mission', 'MissionSim', 'mission_metrics',
-           'run_mission',
+           'run_mission', 'formation_sequence',
            'AgentPlanning', 'ReferenceTracker', 'agent_design', 'navigation_function',
            'formation_navigation', 'leader_start']
 
@@ -699,6 +699,17 @@ def mission_metrics(sc, log, reached, sent, lost, sim_s, wall_s):
         'messages': {'sent': sent, 'lost': lost},
         'sim_time_s': float(sim_s), 'wall_time_s': float(wall_s),
     }
+
+
+def formation_sequence(timeline):
+    """The templates of a ``formation_timeline`` in the order flown, repeats merged (a switch
+    and the formation after it are one entry; no template: ``'individual'``)."""
+    out = []
+    for _, name, _ in timeline:
+        name = name or 'individual'
+        if not out or out[-1] != name:
+            out.append(name)
+    return out
 
 
 def run_mission(scenario):

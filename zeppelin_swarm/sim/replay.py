@@ -45,7 +45,8 @@ from ..errors import ScenarioError
 from ..planning.cycle import Mode, trajectory_of
 from ..planning.intersection import Polytope
 from ..ros import convert
-from .mission import leader_start, load_mission, mission_metrics, parse_mission
+from .mission import (formation_sequence, leader_start, load_mission, mission_metrics,
+                      parse_mission)
 from .mission_cli import plot_mission
 
 __all__ = ['RecordedMission', 'read_recording', 'recording_metrics', 'targets_reached',
@@ -344,5 +345,5 @@ def plot_main(argv):
     print(f'{out}: {len(rec.log["t"])} samples of {len(rec.sc.ids)} agents, '
           f'{len(rec.log["regions"])} cycles; reached all targets: '
           f'{metrics["reached_all_targets"]}, formations: '
-          + ' -> '.join(e[1] or e[2] for e in metrics['formation_timeline']))
+          + ' -> '.join(formation_sequence(metrics['formation_timeline'])))
     return 0

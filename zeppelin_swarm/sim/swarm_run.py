@@ -29,7 +29,7 @@ import numpy as np
 from ..planning.cycle import Mode
 from ..processes import module_command, node_env, start, stop_all
 from ..ros.discovery import domain_id
-from .mission import load_mission
+from .mission import formation_sequence, load_mission
 from .replay import SCENARIO_ATTACHMENT, read_recording, targets_reached
 
 __all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts', 'swarm_main']
@@ -332,7 +332,7 @@ def swarm_main(argv):
     bad = {k: v for k, v in codes.items() if v != 0}
     print(f'[swarm] targets {len(rec.reached)}/{len(flight.sc.targets)} '
           f'(mission time {metrics["mission_time_s"]}), formations '
-          f'{" -> ".join(e[1] or "none" for e in metrics["formation_timeline"])}, '
+          f'{" -> ".join(formation_sequence(metrics["formation_timeline"]))}, '
           f'min distance {metrics["min_inter_agent_distance"]:.3f} m (need '
           f'{metrics["separation_required"]:.2f}), min clearance '
           f'{metrics["min_obstacle_clearance"]:.3f} m, deadline misses '
