@@ -67,7 +67,9 @@ def test_scenario1_keeps_the_square_and_reaches_every_target():
         assert set(names) == {'square'} and set(modes) == {int(Mode.FORMATION)}, \
             f'at t={t0}: modes {modes}, templates {names}'
     errs = [e for _, _, e in slot_errors(sc, sim, P, lead)]
-    assert max(errs) < 0.3, 'the square was not kept (slot error)'
+    # the room the leader keeps for the followers' tracking error covers it (observer (5) at
+    # mu = 8; at mu = 2 the slot error reached 0.1 m, twice the margin)
+    assert max(errs) <= sc.tracking_margin, 'slot error beyond the tracking margin'
     assert metrics['reached_all_targets']
 
 
@@ -85,7 +87,7 @@ def test_scenario2_square_line_square_through_the_corridor():
     assert all(set(modes) <= {int(Mode.FORMATION), int(Mode.TRANSITION)}
                for _, modes, _ in cycles)
     errs = [e for _, _, e in slot_errors(sc, sim, P, lead)]
-    assert max(errs) < 0.3, 'a template was not kept (slot error)'
+    assert max(errs) <= sc.tracking_margin, 'slot error beyond the tracking margin'
     # the switch to the line is decided before any agent reaches the corridor (the wall's x
     # range, between its two halves), and in the corridor every agent heads for the line
     wall_lo = sc.world.obstacles[0].vertices.min(0)
