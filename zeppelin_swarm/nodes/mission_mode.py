@@ -8,10 +8,11 @@ When the ``scenario`` parameter names a mission file,
   (``zeppelin_swarm_msgs/msg/Reference``): observer (5) with the reference trajectory as its
   leader, law (6) on the shifted output (20) ``y_i - offset``, exactly as the mission simulator's
   follower (the same :class:`~zeppelin_swarm.sim.mission.ReferenceTracker`; a HOLD reference is
-  tracked as the simulator does, to its stop). Until the first reference arrives it tracks
-  the leader every planner starts from (at rest); a reference older than ``reference_timeout``
-  puts it in hold: law (6) with a leader at rest where the hold began, and tracking resumes
-  from the vehicle's own state (``ReferenceTracker.restart``).
+  tracked as the simulator does, to its stop). Until the first reference arrives it holds the
+  vehicle where it is, and a reference older than ``reference_timeout`` puts it in hold: law
+  (6) with a leader at rest where the hold began; tracking starts (resumes) from the vehicle's
+  own state (``ReferenceTracker.restart``), so a follower restarted mid-flight takes the
+  vehicle over where it is.
 
 Both build their design with :func:`zeppelin_swarm.sim.mission.agent_design`, the simulator's.
 """
@@ -23,13 +24,13 @@ from ..config import load_yaml
 from ..core.lowgain import rest_state
 from ..core.steppers import hold_command
 from ..errors import ZeppelinError
-from ..planning.cycle import Mode, ReferenceData
 from ..ros import convert
 from .common import TYPES, FollowerOutput, Latest, LoopClock, fail
 
 __all__ = ['is_mission', 'mission_design', 'MissionFollower', 'REFERENCE']
 
 REFERENCE = 'zeppelin_swarm_msgs/msg/Reference'
+WAITING = 'no reference yet'
 
 
 def is_mission(path):
@@ -98,14 +99,10 @@ class MissionFollower(FollowerOutput):
         self.dt = 1.0 / prm.rate_hz
         w0 = np.zeros((4, D))
         w0[0] = leader_start(sc)
+        # until the first reference the vehicle is held where it is (a follower started, or
+        # restarted, while its vehicle is away from the initial slot must not fly it there);
+        # the first reference is then tracked from the vehicle's own state, as after a hold
         self.tracker = ReferenceTracker(sc, prm.agent_id, self.dt, w0)
-        # until the first reference: the leader every planner starts from (at rest, w0), in
-        # the initial slot, so that a first reference arriving after its start_time rewinds
-        # (5) to it as every later one does (no restart of eta, no jump of law (6))
-        k = sc.ids.index(prm.agent_id)
-        self.tracker.set_reference(ReferenceData(
-            prm.agent_id, -1, Mode.FORMATION, sc.formation,
-            np.asarray(sc.formations[sc.formation].offsets, float)[k], 0.0, w0, ()))
         self.design = d = self.tracker.design
         self.t_eta = None
         self.clock = LoopClock(prm.rate_hz, prm.timing_file)
@@ -125,7 +122,7 @@ class MissionFollower(FollowerOutput):
     def _fresh_reference(self, t):
         """Hand a newly received fresh reference to the tracker; why not tracking (or None)."""
         if self.reference.value is None:
-            return None                      # the initial leader, at rest (see __init__)
+            return WAITING
         if not self.reference.fresh(t, self.reference_timeout):
             return 'no fresh reference'
         _, ref = self.reference.value
@@ -157,8 +154,13 @@ class MissionFollower(FollowerOutput):
             why = 'the vehicle reports a stale state'
         if why is not None:
             if self.w_rest is None:
-                self.w_rest, self.holds = rest_state(self.design, x), self.holds + 1
-                self.node.logger.warn(f'hold: {why}: bringing the vehicle to rest')
+                self.w_rest = rest_state(self.design, x)
+                if why == WAITING:
+                    self.node.logger.info(f'{why} on {self.reference.topic}: holding the '
+                                          'vehicle where it is')
+                else:
+                    self.holds += 1
+                    self.node.logger.warn(f'hold: {why}: bringing the vehicle to rest')
             u, mode = hold_command(self.design, x, s, self.w_rest), self.cmd_cls.MODE_HOLD
         else:
             if self.w_rest is not None:

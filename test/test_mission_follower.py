@@ -1,0 +1,114 @@
+"""The follower in mission mode as a process (plant + follower of Scenario 1's agent 1), the test
+playing the planner on ``/uav1/reference`` (ROS_DOMAIN_ID 36).
+
+- Before any reference the follower holds the vehicle where it is.
+- A reference (a jerk-limited leader move of 0.9 m, agent 1's square slot around it) is tracked
+  to its end.
+- The follower is stopped and started again while the vehicle is 0.9 m from its initial slot:
+  the restarted follower holds the vehicle there (it used to track the initial leader until a
+  reference came, flying the vehicle back towards its start), and when references come again
+  it tracks from where the vehicle is.
+"""
+import time
+
+import numpy as np
+import pytest
+
+from procs import ROOT, Probe, Swarm
+from zeppelin_swarm.planning.cycle import Mode, ReferenceData, Segment
+from zeppelin_swarm.planning.primitives import PrimitiveGenerator
+from zeppelin_swarm.ros import convert
+from zeppelin_swarm.sim.mission import leader_start, load_mission
+
+pytestmark = pytest.mark.multiprocess
+
+DOMAIN = 36
+SCENARIO = ROOT / 'config' / 'scenarios' / 'paper_scenario1.yaml'
+STATE, COMMAND = 'zeppelin_swarm_msgs/msg/AgentState', 'zeppelin_swarm_msgs/msg/InputCommand'
+REFERENCE = 'zeppelin_swarm_msgs/msg/Reference'
+MOVE = np.array([0.8, 0.4])          # where the test's leader goes [m]
+TRACK, HOLD = 0, 1                   # InputCommand.MODE_TRACK, MODE_HOLD
+
+
+def _position(probe, after=0.0):
+    rows = [(convert.time_of(m.header.stamp), m.state[:2]) for _, m in
+            probe.samples['/uav1/state'] if convert.time_of(m.header.stamp) >= after]
+    return np.array([p for _, p in rows])
+
+
+def _modes(probe, after):
+    return {m.mode for _, m in probe.samples['/uav1/command']
+            if convert.time_of(m.header.stamp) >= after}
+
+
+def _publish_for(probe, pub, ref, seconds, swarm):
+    """Publish ``ref`` at 4 Hz (as a planner does) for ``seconds``, recording meanwhile."""
+    node = probe.node
+    end = time.time() + seconds
+    while time.time() < end:
+        pub.publish(convert.reference_msg(node.message_class, convert.header(node, time.time()),
+                                          ref))
+        probe.spin_for(0.25, swarm)
+
+
+def test_restarted_follower_takes_the_vehicle_over_where_it_is(tmp_path):
+    sc = load_mission(SCENARIO)
+    slot = np.asarray(sc.formations['square'].offsets, float)[0]
+    start = np.asarray(sc.starts[0], float)
+    probe = Probe(DOMAIN)
+    for topic, kind, qos in (('/uav1/state', STATE, 'sensor'),
+                             ('/uav1/command', COMMAND, 'default')):
+        probe.record(topic, kind, qos)
+    pub = probe.publisher('/uav1/reference', REFERENCE)
+    swarm = Swarm(DOMAIN, tmp_path)
+    try:
+        args = ('-r', '__ns:=/uav1', '-p', f'scenario:={SCENARIO}', '-p', 'agent_id:=1')
+        swarm.start('plant', 'plant', *args)
+        swarm.start('follower', 'follower', *args)
+        probe.spin_until(lambda: len(probe.samples['/uav1/command']) > 20
+                         and pub.subscription_count() > 0, 90,
+                         'the follower commanding and hearing the test reference', swarm)
+        t_wait = time.time()
+        probe.spin_for(1.0, swarm)
+        assert _modes(probe, t_wait) == {HOLD}, 'no reference yet: hold'
+        assert np.abs(_position(probe, t_wait) - start).max() < 1e-3
+
+        # the test's leader: from rest at the initial leader to rest 0.9 m away
+        w0 = np.zeros((4, 2))
+        w0[0] = leader_start(sc)
+        end = np.zeros((3, 2))
+        end[0] = w0[0] + MOVE
+        move = PrimitiveGenerator(2, *sc.leader_limits).plan(w0[:3], end)
+        t0 = time.time() + 0.3
+        segments = tuple(Segment(float(d), np.asarray(j, float)) for d, j in move.segments)
+        ref = ReferenceData(1, 0, Mode.FORMATION, 'square', slot, t0, w0, segments)
+        _publish_for(probe, pub, ref, move.duration + 4.0, swarm)
+        goal = end[0] + slot
+        p = _position(probe, time.time() - 0.5)
+        assert np.linalg.norm(p - goal, axis=1).max() < 0.05, p[-1]
+
+        # the follower goes away and comes back with no reference about
+        assert swarm.stop(['follower']) == {'follower': 0}
+        swarm.start('follower', 'follower', *args)
+        follower = swarm.procs['follower']
+        probe.spin_until(lambda: 'no reference yet' in follower.output(), 60,
+                         'the restarted follower waiting for a reference', swarm)
+        t_back = time.time()
+        probe.spin_for(3.0, swarm)
+        p = _position(probe, t_back)
+        assert _modes(probe, t_back) == {HOLD}
+        assert np.linalg.norm(p - goal, axis=1).max() < 0.05, 'the vehicle was flown away'
+
+        # references again: tracked from where the vehicle is (no jump, no excursion)
+        t_ref = time.time()
+        at_rest = ReferenceData(1, 1, Mode.FORMATION, 'square', slot, t_ref,
+                                np.vstack([end, np.zeros((1, 2))]), ())
+        _publish_for(probe, pub, at_rest, 2.0, swarm)
+        assert _modes(probe, t_ref + 0.5) == {TRACK}
+        p = _position(probe, t_ref)
+        assert np.linalg.norm(p - goal, axis=1).max() < 0.05
+        assert 'reference: tracking' in follower.output()
+    finally:
+        codes = swarm.stop()
+        probe.close()
+    assert all(rc == 0 for rc in codes.values()), codes
