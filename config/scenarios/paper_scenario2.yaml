@@ -23,7 +23,7 @@ agents: [{id: 1, start: [0.5, 0.5]}, {id: 2, start: [1.1, 0.5]},
 graph: {edges: [[0, 1], [1, 2], [2, 3], [3, 4], [4, 1]]}
 # 100 Hz control (a Crazyflie's setpoint rate): the low-gain loop (eps = 0.1) is far slower, the
 # mission simulator flies both scenarios alike at 100 and 200 Hz (same targets and template
-# sequence; min clearance 0.220 / 0.219 m and 0.232 / 0.231 m), and 12 processes at 100 Hz
+# sequence; min clearance 0.207 / 0.207 m and 0.231 / 0.230 m), and 12 processes at 100 Hz
 # leave the planners CPU on 2 cores.
 # mu, the gain of observer (5) (fed the reference directly: any mu > 0 is Hurwitz), sets the
 # slot error, not eps: Scenario 2's p95 slot error is 0.116 m at mu = 2 (eps 0.03-0.1 alike,
