@@ -95,8 +95,8 @@ class PSOPlanner:
 
     def __init__(self, generator, world, rng, particles=20, iterations=20, horizon=2.0,
                  samples=20, tail_samples=8, agent_radius=0.1, min_radius=None,
-                 separation=None, w_end=1.0,
-                 w_path=1.0, w_jerk=0.01, w_time=0.01, inertia=0.6, c_own=1.5, c_swarm=1.5):
+                 separation=None, w_end=1.0, w_path=1.0, w_jerk=0.01, w_time=0.01,
+                 inertia=0.6, c_own=1.5, c_swarm=1.5):
         if not isinstance(rng, np.random.Generator):
             raise TypeError('rng must be a numpy.random.Generator')
         self.gen, self.world, self.rng = generator, world, rng
