@@ -223,10 +223,10 @@ class PlannerNode:
             self.buffer.setdefault(key, {})[sender] = payload
         elif (key[0] == self.cycle and 0 <= key[1] < self.round
               and self.ap.phase(key[1]) == self.ap.phase(self.round)):
-            # late for its round, not for its phase: merged (the phases are monotone)
+            # late for its round, not for its phase: merged (the phases are monotone; the
+            # cycle counts the merges, ap.merged_late)
             self.counts['late'] += 1
-            if self.ap.receive(key[1], sender, payload):
-                self.counts['merged_late'] += 1
+            self.ap.receive(key[1], sender, payload)
         else:
             self.counts['late'] += 1
             self.node.logger.debug(f'late payload from {sender}: cycle {key[0]} round {key[1]} '
@@ -479,11 +479,13 @@ class PlannerNode:
 
     def report(self):
         """The exit line, and the timing file (one JSON object per cycle)."""
+        self.counts['merged_late'] = self.ap.merged_late
         if self.params.timing_file:
             with open(self.params.timing_file, 'w') as fh:
                 for rec in self.records:
                     fh.write(json.dumps(rec) + '\n')
-                fh.write(json.dumps(dict(summary=self.counts, first_cycle=self.first_cycle, rejected_by_cycle=self.ap.rejected,
+                fh.write(json.dumps(dict(summary=self.counts, first_cycle=self.first_cycle,
+                                         rejected_by_cycle=self.ap.rejected,
                                          rejected=self.node.rejected_count())) + '\n')
         self.node.logger.info(f'planner {self.ap.agent_id}: {self.counts}; targets reached '
                               f'{self.target}/{len(self.sc.targets)}; '
