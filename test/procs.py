@@ -108,6 +108,12 @@ class Swarm:
         self.stop()
 
 
+def by_stamp(row):
+    """Sort key of a (stamp, sample) row: the stamp alone, since two samples may share one (a
+    follower republishes its state between two vehicle measurements) and samples do not compare."""
+    return row[0]
+
+
 def wait_until(condition, timeout, what, swarm=None, poll=0.01):
     """Poll ``condition()`` until true; fail naming ``what`` after ``timeout`` seconds.
 

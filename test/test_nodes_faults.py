@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from procs import ROOT, Probe, Swarm
+from procs import ROOT, Probe, Swarm, by_stamp
 from zeppelin_swarm.core.latency import Propagator
 from zeppelin_swarm.ros import convert
 from zeppelin_swarm.sim import consensus
@@ -69,8 +69,9 @@ def leader_now(rig):
 def estimate_error(rig, t_from):
     """|eta_1 - w| of follower 1's estimates stamped after t_from."""
     probe, out = rig['probe'], []
-    leader = sorted((convert.time_of(m.header.stamp), np.array(m.w)) for _, m in
-                    probe.samples['/leader_state'] if np.all(np.isfinite(m.w)) and len(m.w) == 2)
+    leader = sorted(((convert.time_of(m.header.stamp), np.array(m.w)) for _, m in
+                     probe.samples['/leader_state'] if np.all(np.isfinite(m.w)) and len(m.w) == 2),
+                    key=by_stamp)
     stamps = np.array([r[0] for r in leader])
     for _, m in probe.samples['/uav1/leader_estimate']:
         t = convert.time_of(m.header.stamp)

@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from procs import ROOT, Probe, Swarm
+from procs import ROOT, Probe, Swarm, by_stamp
 from zeppelin_swarm.core.latency import Propagator
 from zeppelin_swarm.ros import convert
 from zeppelin_swarm.ros.qos import QosProfile
@@ -59,7 +59,8 @@ def fleet(tmp_path_factory, design):
 # -- reading the probe's samples ---------------------------------------------------------------
 def states(probe, i, t_from=-np.inf, t_to=np.inf):
     """Stamps (K,), x (K, n), s (K, q), y (K, m) of follower i's state samples in [t_from, t_to]."""
-    rows = sorted((convert.time_of(m.header.stamp), m) for _, m in probe.samples[f'/uav{i}/state'])
+    rows = sorted(((convert.time_of(m.header.stamp), m) for _, m in probe.samples[f'/uav{i}/state']),
+                  key=by_stamp)
     rows = [(t, m) for t, m in rows if t_from <= t <= t_to]
     t = np.array([r[0] for r in rows])
     return (t, np.array([r[1].state for r in rows]), np.array([r[1].actuator for r in rows]),
@@ -68,8 +69,8 @@ def states(probe, i, t_from=-np.inf, t_to=np.inf):
 
 def leader_output(probe, S, Q, t):
     """y_0 = -Q w at the times t (the newest leader sample before each, brought by e^{S tau})."""
-    rows = sorted((convert.time_of(m.header.stamp), np.array(m.w)) for _, m in
-                  probe.samples['/leader_state'])
+    rows = sorted(((convert.time_of(m.header.stamp), np.array(m.w)) for _, m in
+                   probe.samples['/leader_state']), key=by_stamp)
     stamps = np.array([r[0] for r in rows])
     prop = Propagator(S, horizon=1.0)
     k = np.clip(np.searchsorted(stamps, t, side='right') - 1, 0, len(rows) - 1)
