@@ -190,3 +190,29 @@ def test_an_infeasible_leader_proposal_falls_back_on_the_agreed_plan_then_brakes
     lim = sc.leader_limits
     assert np.abs(v).max() <= lim[0] + 1e-9 and np.abs(a).max() <= lim[1] + 1e-9
     assert np.abs(j).max() <= lim[2] + 1e-9
+
+
+def test_a_dead_planner_goes_silent_and_its_follower_holds():
+    """The simulator's planner-death fault (``MissionSim(planner_dies=...)``), as the nodes
+    behave when a planner process dies: from its next cycle it sends and receives nothing,
+    its follower tracks the last reference for ``reference_timeout``, then holds -- the
+    vehicle comes to rest near where the hold began -- and the others fly on without it.
+    (What this does to separation is measured in docs/swarm.md, "Status": it is not safe.)"""
+    from zeppelin_swarm.sim.mission import MissionSim
+    sc = load_mission('config/scenarios/paper_scenario1.yaml')
+    sim = MissionSim(sc, planner_dies=(3, 20.0), reference_timeout=1.0)
+    metrics = sim.run()
+    dead = sim.agents[2]
+    t, P, V = np.array(sim.log['t']), np.array(sim.log['p']), np.array(sim.log['v'])
+    assert dead.planner.cycle == int(round(20.0 * sc.planner_rate)) - 1   # its last cycle
+    assert 20.0 - 0.25 < dead.hold_from <= 21.0
+    held = t >= dead.hold_from
+    at_hold = P[np.argmax(held), 2]
+    assert np.abs(V[held, 2]).max() <= sc.v_max
+    # a low-gain hold (Theorem 1 with a leader at rest): it overshoots the rest point by its
+    # braking travel (0.4 m from 0.3 m/s here) and comes back towards it, slowly
+    away = np.linalg.norm(P[held, 2] - at_hold, axis=1)
+    assert 0.1 < away.max() < 0.5 and away[-1] < 0.25 * away.max(), 'no hold: it does not come back'
+    # the survivors' cycles went on without it and the leader reached every target
+    assert sim.head is not dead.planner and sim.head.cycle > dead.planner.cycle + 20
+    assert len(metrics['targets_reached_at_s']) == len(sc.targets)

@@ -15,9 +15,9 @@ import numpy as np
 
 from ..config import Section, load_yaml
 from ..core.graph import Graph
-from ..core.lowgain import design_follower
+from ..core.lowgain import design_follower, rest_state
 from ..core.models import formation_shift, uav_follower, uav_leader
-from ..core.steppers import ConsensusLaw, Observer, Plant, sigma_p, sigma_r
+from ..core.steppers import ConsensusLaw, Observer, Plant, hold_command, sigma_p, sigma_r
 from ..errors import ScenarioError
 from ..planning.cycle import AgentPlanner, CycleSettings, Mode, Plan, trajectory_of
 from ..planning.formations import Formations, Template
@@ -517,11 +517,19 @@ class _Agent:
         self.plant = Plant.from_design(self.follower.design, dt)
         self.x = np.concatenate([sc.starts[k], np.zeros(D)])
         self.s = np.zeros(D)
+        self.hold_from, self.w_rest = np.inf, None    # a dead planner's follower holds then
 
     def control_step(self, t):
-        """One control tick: observer (5) fed by the reference, law (6) on (20), plant (19)."""
-        self.follower.step(t)
-        u = self.follower.command(self.x, self.s)
+        """One control tick: observer (5) fed by the reference, law (6) on (20), plant (19);
+        from ``hold_from`` on, the follower node's hold (a stale reference): law (6) with a
+        leader at rest where the hold began."""
+        if t >= self.hold_from:
+            if self.w_rest is None:
+                self.w_rest = rest_state(self.follower.design, self.x)
+            u = hold_command(self.follower.design, self.x, self.s, self.w_rest)
+        else:
+            self.follower.step(t)
+            u = self.follower.command(self.x, self.s)
         jerk = sigma_r(u, self.sc.j_max)
         self.x, self.s = self.plant.step(self.x, self.s, u)
         return jerk
@@ -533,15 +541,25 @@ class MissionSim:
     Parameters
     ----------
     scenario : MissionScenario
+    planner_dies : (int, float), optional
+        ``(agent_id, t)``: that agent's planner process dies at t (s): from its next cycle it
+        sends and receives nothing, and its follower tracks the last reference it got for
+        ``reference_timeout`` more seconds, then holds, as the follower node does.
+    reference_timeout : float
+        The follower node's ``reference_timeout`` parameter (s).
     """
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, planner_dies=None, reference_timeout=1.0):
         sc = self.sc = scenario
         D, N = sc.dimension, len(sc.ids)
         self.nf = formation_navigation(sc)
         g = sc.graph
         in_nb = {i: [j for j in g.in_neighbors(i) if j != 0] for i in sc.ids}
         self.agents = [_Agent(sc, k, self.nf) for k in range(N)]
+        self.dies = (None, np.inf) if planner_dies is None else (int(planner_dies[0]),
+                                                                   float(planner_dies[1]))
+        self.reference_timeout = float(reference_timeout)
+        self.head = self.agents[0].planner          # a running agent's planner, for the logs
         self.net = _Network(sc.network, in_nb)
         self.out_nb = {j: [i for i in sc.ids if j in in_nb[i]] for j in sc.ids}
         self.target_index = 0
@@ -551,40 +569,50 @@ class MissionSim:
 
     # planner cycle ----------------------------------------------------------------------------
     def planner_cycle(self, cycle, t0):
-        """One cycle for every agent, round by round over the simulated network."""
+        """One cycle for every agent whose planner runs, round by round over the simulated
+        network."""
         agents = {a.id: a for a in self.agents}
         obstacles = self.sc.world.obstacle_vertices
-        outbox, spent = {}, {}
-        for a in self.agents:
+        dead, t_dies = self.dies
+        if t0 >= t_dies and dead in agents:            # that planner is gone from now on
+            gone = agents.pop(dead)
+            # the follower node holds once its newest reference (stamped at its cycle's t0)
+            # is older than reference_timeout
+            gone.hold_from = min(gone.hold_from,
+                                 gone.follower.reference.start_time + self.reference_timeout)
+        running = [a for a in self.agents if a.id in agents]
+        outbox, spent = {j: None for j in self.sc.ids}, {}
+        for a in running:
             tic = time.perf_counter()
             pva = np.vstack([a.x.reshape(2, -1), sigma_p(a.s, self.sc.a_max)])
             outbox[a.id] = a.planner.start_cycle(cycle, t0, pva, obstacles)
             spent[a.id] = time.perf_counter() - tic
-        for k in range(self.agents[0].planner.rounds(cycle)):
-            for a in self.agents:
+        for k in range(running[0].planner.rounds(cycle)):
+            for a in running:
                 tic = time.perf_counter()
                 for j in a.planner.in_neighbors:
                     if outbox[j] is not None and self.net.delivered():
                         a.planner.receive(k, j, outbox[j])
                 spent[a.id] += time.perf_counter() - tic
-            new = {}
-            for a in self.agents:
+            new = dict.fromkeys(self.sc.ids)
+            for a in running:
                 tic = time.perf_counter()
                 new[a.id] = a.planner.finish_round(k)
                 spent[a.id] += time.perf_counter() - tic
             outbox = new
-        for a in self.agents:                        # plans go to every peer (constraint (25))
+        for a in running:                            # plans go to every peer (constraint (25))
             if a.planner.plan is not None:
-                for b in self.agents:
+                for b in running:
                     if b is not a and self.net.delivered():
                         b.planner.receive_plan(a.id, a.planner.plan)
             a.follower.set_reference(a.planner.reference)
         self.log['cycle_ms'] += [1e3 * spent[i] for i in agents]
-        return self.agents[0].planner
+        self.head = running[0].planner
+        return self.head
 
     def _advance_target(self, t):
         """Next target once the agreed virtual leader is within target_radius of the current."""
-        lead = self.agents[0].planner.leader
+        lead = self.head.leader
         p = trajectory_of(lead[1], lead[2]).sample([t - lead[0]])[0][0]
         if self.target_index < len(self.sc.targets) and \
                 np.linalg.norm(p - self.sc.targets[self.target_index]) <= self.sc.target_radius:
@@ -642,7 +670,7 @@ class MissionSim:
         L['v'].append([a.x[D:].copy() for a in self.agents])
         L['a'].append([sigma_p(a.s, self.sc.a_max) for a in self.agents])
         L['j'].append(jerks)
-        lead = self.agents[0].planner.leader
+        lead = self.head.leader
         L['leader'].append(trajectory_of(lead[1], lead[2]).sample([t - lead[0]])[0][0])
 
     def metrics(self):
