@@ -66,3 +66,13 @@ def test_formation_sequence_merges_a_switch_with_the_formation_after_it():
     timeline = [[0.0, 'square', 'formation'], [4.5, 'line', 'transition'],
                 [7.0, 'line', 'formation'], [9.0, '', 'individual'], [13.0, 'square', 'transition']]
     assert formation_sequence(timeline) == ['square', 'line', 'individual', 'square']
+
+
+@pytest.mark.parametrize('arg', ['3', '3@x', '9@5', '2@-1'])
+def test_bad_planner_fault_exits_2(arg):
+    """``mission --planner-dies`` names the option and what it expects; exit 2, no traceback."""
+    path = ROOT / 'config/scenarios/paper_scenario1.yaml'
+    proc = subprocess.run([sys.executable, '-m', 'zeppelin_swarm.cli', 'mission', str(path),
+                           '--planner-dies', arg], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and '--planner-dies: expected' in proc.stderr
+    assert 'Traceback' not in proc.stderr

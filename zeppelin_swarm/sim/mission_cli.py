@@ -5,7 +5,7 @@ import json
 import numpy as np
 
 from ..planning.iris import iris_region
-from .mission import load_mission, run_mission
+from .mission import MissionSim, load_mission
 
 __all__ = ['mission_main', 'region_main']
 
@@ -16,9 +16,23 @@ def mission_main(argv):
     ap.add_argument('file', help='mission scenario YAML')
     ap.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
     ap.add_argument('--plot', metavar='FILE.png', help='draw regions, slots, trajectories, modes')
+    ap.add_argument('--planner-dies', metavar='ID@T',
+                    help='fault: agent ID\'s planner dies at T s (its follower holds after the '
+                         'follower node\'s reference_timeout, 1 s); the metrics include it')
     opts = ap.parse_args(argv)
     scenario = load_mission(opts.file)
-    metrics, sim = run_mission(scenario)
+    dies = None
+    if opts.planner_dies is not None:
+        try:
+            who, at = opts.planner_dies.split('@')
+            dies = (int(who), float(at))
+        except ValueError:
+            ap.error(f'--planner-dies: expected ID@T (e.g. 3@12.5), got {opts.planner_dies!r}')
+        if dies[0] not in scenario.ids or not dies[1] >= 0:
+            ap.error(f'--planner-dies: expected an agent id in {scenario.ids} and T >= 0, '
+                     f'got {opts.planner_dies!r}')
+    sim = MissionSim(scenario, planner_dies=dies)
+    metrics = sim.run()
     if opts.json:
         print(json.dumps(metrics))
     else:
