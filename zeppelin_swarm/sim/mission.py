@@ -571,17 +571,15 @@ class MissionSim:
     def planner_cycle(self, cycle, t0):
         """One cycle for every agent whose planner runs, round by round over the simulated
         network."""
-        agents = {a.id: a for a in self.agents}
         obstacles = self.sc.world.obstacle_vertices
         dead, t_dies = self.dies
-        if t0 >= t_dies and dead in agents:            # that planner is gone from now on
-            gone = agents.pop(dead)
+        running = [a for a in self.agents if a.id != dead or t0 < t_dies]
+        if len(running) < len(self.agents):           # that planner is gone from now on
+            gone = self.agents[self.sc.ids.index(dead)]
             # the follower node holds once its newest reference (stamped at its cycle's t0)
             # is older than reference_timeout
-            gone.hold_from = min(gone.hold_from,
-                                 gone.follower.reference.start_time + self.reference_timeout)
-        running = [a for a in self.agents if a.id in agents]
-        outbox, spent = {j: None for j in self.sc.ids}, {}
+            gone.hold_from = gone.follower.reference.start_time + self.reference_timeout
+        outbox, spent = dict.fromkeys(self.sc.ids), {}
         for a in running:
             tic = time.perf_counter()
             pva = np.vstack([a.x.reshape(2, -1), sigma_p(a.s, self.sc.a_max)])
@@ -606,7 +604,7 @@ class MissionSim:
                     if b is not a and self.net.delivered():
                         b.planner.receive_plan(a.id, a.planner.plan)
             a.follower.set_reference(a.planner.reference)
-        self.log['cycle_ms'] += [1e3 * spent[i] for i in agents]
+        self.log['cycle_ms'] += [1e3 * spent[a.id] for a in running]
         self.head = running[0].planner
         return self.head
 
