@@ -22,7 +22,9 @@ SPEED = 1.0
 def cruise(cost_of):
     """A leader proposer flying +x at SPEED (zero jerk); cost chosen per agent."""
     def propose(agent_id):
-        def f(t0, start, region, formation, offsets):
+        def f(t0, start, region, formation, offsets, stop=False):
+            if stop:                                  # a stand-in brake: decelerate along x
+                return Plan(99.0, True, ((0.5, np.array([-4.0, 0.0])),))   # costlier
             return Plan(cost_of(agent_id), True, ((2.0, np.zeros(2)),))
         return f
     return propose
@@ -33,10 +35,12 @@ def ahead(t0, w0, formation):
     return w0[0] + np.outer([0.5, 1.0, 1.5], [1.0, 0.0])
 
 
-def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hold=2):
+def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hold=2,
+         peer_timeout=np.inf):
     settings = CycleSettings(dimension=2, bounds=WORLD.bounds, agent_radius=0.1,
                              sensing_radius=2.0, formation_every=2, dt3=0.5, horizon=1.0,
-                             upgrade_hold=upgrade_hold, transition_limits=(2.0, 4.0, 8.0))
+                             upgrade_hold=upgrade_hold, transition_limits=(2.0, 4.0, 8.0),
+                             peer_timeout=peer_timeout)
     calls = []
 
     def plan_agent(t0, start, goal, region, peers):
@@ -240,3 +244,32 @@ def test_stale_or_foreign_payloads_are_refused():
     assert ap.rejected == 3
     with pytest.raises(ValueError):
         ap.finish_round(2)
+
+
+def test_a_silent_peer_stops_the_swarm_until_it_is_heard_again():
+    """A peer heard from in no cycle for more than ``peer_timeout`` is lost: the agent that
+    finds it proposes a stop, the stop wins the agreement over every cheaper proposal, and the
+    whole swarm flies the stop; once the peer is heard again the swarm plans normally."""
+    costs = {1: 3.0, 2: 1.0, 3: 2.0, 4: 4.0}
+    planners, _ = make(cost_of=costs.get, peer_timeout=0.6)
+    fly(planners, 3)                                   # cycles 0-2, t0 = 0 .. 0.5
+    assert not any(ap.lost or ap.stopped for ap in planners.values())
+    silent = planners.pop(3)                           # agent 3's planner stops
+    for c in range(3, 8):                              # t0 = 0.75 .. 1.75
+        t0 = 0.25 * c
+        run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices)
+        heard_for = t0 - 0.5                           # 3 last heard in the cycle at 0.5
+        assert planners[4].lost == ({3} if heard_for > 0.6 else set())
+        stopped = {i: ap.stopped for i, ap in planners.items()}
+        assert set(stopped.values()) == {heard_for > 0.6}, (t0, stopped)
+        if heard_for > 0.6:                            # 4's stop beat 2's cheaper proposal
+            assert {ap.agreed.agent_id for ap in planners.values()} == {4}
+            assert all(ap.agreed.stop and ap.leader == planners[1].leader
+                       for ap in planners.values())
+    planners[3] = silent                               # it is back
+    fly_from = 8
+    for c in (fly_from, fly_from + 1):
+        t0 = 0.25 * c
+        run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices)
+    assert not any(ap.lost or ap.stopped for ap in planners.values())
+    assert {ap.agreed.agent_id for ap in planners.values()} == {2}

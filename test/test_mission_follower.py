@@ -8,6 +8,9 @@ playing the planner on ``/uav1/reference`` (ROS_DOMAIN_ID 36).
   the restarted follower holds the vehicle there (it used to track the initial leader until a
   reference came, flying the vehicle back towards its start), and when references come again
   it tracks from where the vehicle is.
+- The references stop in the middle of a move (the planner died): after ``reference_timeout``
+  the follower brakes the last reference at the leader's limits, and the vehicle comes to rest
+  where that brake ends (as the peers' slots do when their planners stop the swarm).
 """
 import time
 
@@ -18,7 +21,8 @@ from procs import ROOT, Probe, Swarm
 from zeppelin_swarm.planning.cycle import Mode, ReferenceData, Segment
 from zeppelin_swarm.planning.primitives import PrimitiveGenerator
 from zeppelin_swarm.ros import convert
-from zeppelin_swarm.sim.mission import leader_start, load_mission
+from zeppelin_swarm.planning.cycle import trajectory_of
+from zeppelin_swarm.sim.mission import leader_start, load_mission, reference_timeout_of
 
 pytestmark = pytest.mark.multiprocess
 
@@ -108,6 +112,27 @@ def test_restarted_follower_takes_the_vehicle_over_where_it_is(tmp_path):
         p = _position(probe, t_ref)
         assert np.linalg.norm(p - goal, axis=1).max() < 0.05
         assert 'reference: tracking' in follower.output()
+
+        # a move back whose references stop after 1 s: the slot is braked, not flown to the end
+        back = PrimitiveGenerator(2, *sc.leader_limits).plan(end, w0[:3])
+        t_move = time.time() + 0.3
+        ref = ReferenceData(1, 2, Mode.FORMATION, 'square', slot, t_move,
+                            np.vstack([end, np.zeros((1, 2))]),
+                            tuple(Segment(float(d), np.asarray(j, float))
+                                  for d, j in back.segments))
+        _publish_for(probe, pub, ref, 1.0, swarm)
+        t_last = time.time() - 0.25                  # stamp of the last reference sent
+        probe.spin_until(lambda: 'braking the last one' in follower.output(), 10,
+                         'the follower braking the stale reference', swarm)
+        probe.spin_for(6.0, swarm)
+        t_brake = t_last + reference_timeout_of(sc)
+        w = np.vstack([x[0] for x in trajectory_of(ref.start, ref.segments).sample(
+            [t_brake - t_move])])
+        rest = PrimitiveGenerator(2, *sc.leader_limits).brake(w[:3]).end[0] + slot
+        p = _position(probe, time.time() - 1.0)
+        assert np.linalg.norm(p - rest, axis=1).max() < 0.05, (p[-1], rest)
+        assert np.linalg.norm(p[-1] - (w0[0] + slot)) > 0.2, 'flew the move to its end'
+        assert _modes(probe, time.time() - 1.0) == {HOLD}
     finally:
         codes = swarm.stop()
         probe.close()

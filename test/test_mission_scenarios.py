@@ -192,27 +192,40 @@ def test_an_infeasible_leader_proposal_falls_back_on_the_agreed_plan_then_brakes
     assert np.abs(j).max() <= lim[2] + 1e-9
 
 
-def test_a_dead_planner_goes_silent_and_its_follower_holds():
-    """The simulator's planner-death fault (``MissionSim(planner_dies=...)``), as the nodes
-    behave when a planner process dies: from its next cycle it sends and receives nothing,
-    its follower tracks the last reference for ``reference_timeout``, then holds -- the
-    vehicle comes to rest near where the hold began -- and the others fly on without it.
-    (What this does to separation is measured in docs/swarm.md, "Status": it is not safe.)"""
-    from zeppelin_swarm.sim.mission import MissionSim
-    sc = load_mission('config/scenarios/paper_scenario1.yaml')
-    sim = MissionSim(sc, planner_dies=(3, 20.0), reference_timeout=1.0)
-    metrics = sim.run()
-    dead = sim.agents[2]
+def survivors_stop_clear_of(sc, sim, dead):
+    """Positions (T, N, D), times; asserts no two vehicles closer than 2 r after the death
+    and every vehicle at rest at the end."""
     t, P, V = np.array(sim.log['t']), np.array(sim.log['p']), np.array(sim.log['v'])
-    assert dead.planner.cycle == int(round(20.0 * sc.planner_rate)) - 1   # its last cycle
-    assert 20.0 - 0.25 < dead.hold_from <= 21.0
-    held = t >= dead.hold_from
-    at_hold = P[np.argmax(held), 2]
-    assert np.abs(V[held, 2]).max() <= sc.v_max
-    # a low-gain hold (Theorem 1 with a leader at rest): it overshoots the rest point by its
-    # braking travel (0.4 m from 0.3 m/s here) and comes back towards it, slowly
-    away = np.linalg.norm(P[held, 2] - at_hold, axis=1)
-    assert 0.1 < away.max() < 0.5 and away[-1] < 0.25 * away.max(), 'no hold: it does not come back'
-    # the survivors' cycles went on without it and the leader reached every target
-    assert sim.head is not dead.planner and sim.head.cycle > dead.planner.cycle + 20
-    assert len(metrics['targets_reached_at_s']) == len(sc.targets)
+    N = P.shape[1]
+    gaps = np.linalg.norm(P[:, :, None] - P[:, None], axis=3)
+    gaps[:, np.arange(N), np.arange(N)] = np.inf
+    assert gaps.min() >= 2 * sc.agent_radius, f'{gaps.min():.3f} m apart'
+    assert sc.world.clearance(P.reshape(-1, sc.dimension)).min() >= sc.agent_radius
+    assert np.linalg.norm(V[-1], axis=1).max() < 1e-3, 'not every vehicle came to rest'
+    return t, P
+
+
+def test_a_dead_planner_stops_the_swarm_and_its_vehicle_brakes_on_its_slot():
+    """A planner dies (``MissionSim(planner_dies=...)``, as the nodes behave: from its next
+    cycle it sends and receives nothing; its follower tracks the last reference for
+    ``reference_timeout`` = ``peer_timeout`` + one cycle, then brakes it at the leader's
+    limits). The survivors find it lost after ``peer_timeout``, agree on a stop and come to
+    rest in formation; nobody comes within 2 r. Scenario 2, agent 1 at 16 s: before the stop
+    rule the survivors flew on and came to 0.048 m of the orphaned vehicle. (Measured over 20
+    deaths, docs/swarm.md: 2 still come below 2 r.)"""
+    from zeppelin_swarm.sim.mission import MissionSim
+    sc = load_mission('config/scenarios/paper_scenario2.yaml')
+    sim = MissionSim(sc, planner_dies=(1, 16.0))
+    metrics = sim.run()
+    dead = sim.agents[0]
+    assert dead.planner.cycle == int(round(16.0 * sc.planner_rate)) - 1   # its last cycle
+    survivors = [a.planner for a in sim.agents[1:]]
+    assert all(p.lost == {1} and p.stopped for p in survivors)
+    assert sim.head is survivors[0] and len(metrics['targets_reached_at_s']) < len(sc.targets)
+    survivors_stop_clear_of(sc, sim, dead)
+    # the orphaned vehicle came to rest near its slot of the plan it was last given
+    t, P = np.array(sim.log['t']), np.array(sim.log['p'])
+    ref = dead.follower.reference
+    assert ref.start_time == pytest.approx(15.75 + sim.reference_timeout, abs=0.01)
+    rest = dead.follower.traj.end[0] + ref.offset
+    assert np.linalg.norm(P[-1, 0] - rest) < 0.05

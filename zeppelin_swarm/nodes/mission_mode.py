@@ -9,10 +9,11 @@ When the ``scenario`` parameter names a mission file,
   leader, law (6) on the shifted output (20) ``y_i - offset``, exactly as the mission simulator's
   follower (the same :class:`~zeppelin_swarm.sim.mission.ReferenceTracker`; a HOLD reference is
   tracked as the simulator does, to its stop). Until the first reference arrives it holds the
-  vehicle where it is, and a reference older than ``reference_timeout`` puts it in hold: law
-  (6) with a leader at rest where the hold began; tracking starts (resumes) from the vehicle's
-  own state (``ReferenceTracker.restart``), so a follower restarted mid-flight takes the
-  vehicle over where it is.
+  vehicle where it is (law (6) with a leader at rest there), and tracking then starts from the
+  vehicle's own state (``ReferenceTracker.restart``), so a follower restarted mid-flight takes
+  the vehicle over where it is. A reference older than ``reference_timeout`` (its planner
+  died) is braked (``ReferenceTracker.brake``): the slot comes to rest at the leader's limits,
+  as the peers' slots do when their planners stop the swarm for the lost one.
 
 Both build their design with :func:`zeppelin_swarm.sim.mission.agent_design`, the simulator's.
 """
@@ -91,10 +92,13 @@ class MissionFollower(FollowerOutput):
         from ..sim.mission import ReferenceTracker, leader_start
         self.node, self.params = node, params
         prm = params
-        self.reference_timeout = node.declare(
-            'reference_timeout', 1.0, 'mission mode: hold when the newest reference is older '
-            'than this [s] (4 planner cycles by default)', lo=1e-3, hi=60.0)
+        from ..sim.mission import reference_timeout_of
         self.sc = sc = _load(node, prm.scenario, prm.agent_id)
+        self.reference_timeout = node.declare(
+            'reference_timeout', reference_timeout_of(sc), 'mission mode: brake the last '
+            'reference when the newest is older than this [s] (default: the mission file\'s '
+            'planner.peer_timeout_s plus one planner period, when the peers stop the swarm)',
+            lo=1e-3, hi=60.0)
         self.D = D = sc.dimension
         self.dt = 1.0 / prm.rate_hz
         w0 = np.zeros((4, D))
@@ -111,7 +115,7 @@ class MissionFollower(FollowerOutput):
                             wake=False)
         self.reference = Latest(node, 'reference', REFERENCE,
                                 lambda m: convert.reference_from_msg(m, D), wake=False)
-        self.w_rest, self.holds = None, 0
+        self.w_rest, self.holds, self.braking = None, 0, False
         self.cmd_cls = node.message_class(TYPES['command'])
         self.cmd_pub = node.publisher('command', TYPES['command'], 'default')
         node.timer(self.dt, self.clock.timed(self._step))
@@ -124,7 +128,17 @@ class MissionFollower(FollowerOutput):
         if self.reference.value is None:
             return WAITING
         if not self.reference.fresh(t, self.reference_timeout):
-            return 'no fresh reference'
+            if self.tracker.reference is None or self.w_rest is not None:
+                return 'no fresh reference'
+            if not self.braking:                     # its planner died: brake the slot
+                self.tracker.brake(t)
+                self.braking, self.holds = True, self.holds + 1
+                self.node.logger.warn(f'no fresh reference on {self.reference.topic}: braking '
+                                      'the last one at the leader\'s limits')
+            return None
+        if self.braking:
+            self.braking = False
+            self.node.logger.info('reference: tracking')
         _, ref = self.reference.value
         if ref is not self.tracker.reference:
             self.tracker.set_reference(ref)
@@ -166,5 +180,6 @@ class MissionFollower(FollowerOutput):
             if self.w_rest is not None:
                 self.w_rest = None
                 self.node.logger.info('reference: tracking')
-            u, mode = self.tracker.command(x, s), self.cmd_cls.MODE_TRACK
+            u = self.tracker.command(x, s)
+            mode = self.cmd_cls.MODE_HOLD if self.braking else self.cmd_cls.MODE_TRACK
         self.publish_command(self.t_eta, u, mode)

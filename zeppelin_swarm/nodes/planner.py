@@ -187,11 +187,12 @@ class PlannerNode:
         self.buffer = {}             # (cycle, round) -> {sender: payload}
         self.target = 0
         self.counts = dict(cycles=0, deadline_misses=0, left_out=0, late=0, merged_late=0,
-                           skipped=0)
+                           skipped=0, stopped=0)
         self.records = []
         self._pso_ms = deque(maxlen=8)      # wall ms of the last decided cycles' proposals
         self._rec = None
         self._hold_reason = None
+        self._lost = frozenset()
         self._last_pose = -math.inf
         node.timer(1.0 / prm.tick_hz, self.tick)
         node.logger.info(
@@ -407,6 +408,18 @@ class PlannerNode:
             else:
                 self.node.logger.info(f'cycle {self.cycle}: {ap.mode.name.lower()} again')
             self._hold_reason = ap.hold_reason
+        if ap.lost != self._lost:                    # a peer lost or back: log the change
+            gone, back = sorted(ap.lost - self._lost), sorted(self._lost - ap.lost)
+            if gone:
+                self.node.logger.warn(
+                    f'cycle {self.cycle}: peer(s) {gone} lost (nothing heard for '
+                    f'{ap.settings.peer_timeout:g} s): proposing a stop of the swarm')
+            if back:
+                self.node.logger.info(f'cycle {self.cycle}: peer(s) {back} heard again')
+            self._lost = ap.lost
+        if ap.stopped:
+            rec['stopped'] = True
+            self.counts['stopped'] += 1
         self.records.append(rec)
         self._publish_results()
         self.cycle = self.round = None

@@ -93,10 +93,12 @@ class ProposalData:
     feasible: bool
     start: np.ndarray            # (4, D): w(t0) of (18), rows p, v, a, j
     segments: tuple              # of Segment
+    stop: bool = False           # a swarm-wide stop: the proposer has lost a peer
 
     def key(self):
-        """Order of agreement: feasible first, then least cost, then least proposer id."""
-        return (not self.feasible, self.cost, self.agent_id)
+        """Order of agreement: a stop first, then feasible, then least cost, then least
+        proposer id."""
+        return (not self.stop, not self.feasible, self.cost, self.agent_id)
 
 
 @dataclass(frozen=True)
@@ -173,6 +175,12 @@ class CycleSettings:
         A switch starts only if its moving slots keep ``agent_radius + slot_margin`` from the
         common region's faces over the horizon (m): the room the followers' tracking error
         needs, as the leader's PSO keeps it for the slots (the scenario's tracking margin).
+    peer_timeout : float
+        A peer heard from (any payload or plan) in none of the cycles of the last
+        ``peer_timeout`` s is *lost*: its vehicle no longer follows the swarm's plan, and
+        formation flight, which trusts every slot to be flown, would run into it. The agent
+        then proposes a stop, which wins the agreement, so the whole swarm comes to rest in
+        formation until the peer is heard again (s; ``inf``: never).
     """
     dimension: int
     bounds: tuple
@@ -187,6 +195,7 @@ class CycleSettings:
     transition_limits: tuple = (0.5, 0.5, 0.3)
     separation_margin: float = 0.02
     slot_margin: float = 0.0
+    peer_timeout: float = np.inf
 
 
 def _segments(pieces):
@@ -287,7 +296,9 @@ class AgentPlanner:
         The PSO leader planner (step 3). ``formation`` is the template the swarm flies or
         switches to (None: individual), ``offsets(times (T,)) -> (T, K, D)`` the slot offsets
         around the leader at absolute times (a transition's moving offsets; ``times = inf``
-        gives the final ones): the leader must keep them inside ``region``.
+        gives the final ones): the leader must keep them inside ``region``. Called with
+        ``stop=True`` when a peer is lost (``settings.peer_timeout``): the leader must then
+        come to rest, inside ``region``, as soon as it can.
     plan_agent : callable ``(t0, start (3, D), goal (3, D), region: Polytope | None,
         peer_plans: dict[int, PlanData]) -> Plan``
         The agent's own MPC (individual mode and the way back to a slot).
@@ -310,14 +321,23 @@ class AgentPlanner:
         region, or no leader) then tracks this brake and publishes it for (25); without it the
         HOLD reference is rest where the hold began, which the low-gain law (6) approaches
         slowly (an agent at 0.6 m/s overshoots it).
+    peers : iterable of int, optional
+        Every other agent of the swarm (default: the in-neighbours): the ones whose loss
+        (nothing heard for ``settings.peer_timeout``) stops the swarm.
     """
 
     def __init__(self, agent_id, slot, in_neighbors, diameter, formations, settings,
                  propose_leader: Callable, plan_agent: Callable, leader_start,
                  formation: Optional[str] = None, lookahead: Optional[Callable] = None,
-                 reachable: Optional[Callable] = None, brake: Optional[Callable] = None):
+                 reachable: Optional[Callable] = None, brake: Optional[Callable] = None,
+                 peers=None):
         self.agent_id, self.slot = int(agent_id), int(slot)
         self.in_neighbors = frozenset(int(j) for j in in_neighbors)
+        self.peers = (self.in_neighbors if peers is None
+                      else frozenset(int(j) for j in peers) - {self.agent_id})
+        self._last_heard = {}        # peer -> t0 of the cycle it was last heard in (s)
+        self.lost = frozenset()      # peers this agent found lost at its last proposal
+        self.stopped = False         # the last decided cycle agreed on a stop
         self.d = max(1, int(diameter))
         self.formations: Formations = formations
         self.settings: CycleSettings = settings
@@ -377,6 +397,8 @@ class AgentPlanner:
         s = self.settings
         tic = time.perf_counter()
         self.cycle, self.t0, self._round = int(cycle), float(t0), 0
+        for j in self.peers:                 # the first cycle starts every peer's clock
+            self._last_heard.setdefault(j, self.t0)
         self.own = np.asarray(own_pva, float).reshape(3, s.dimension)
         self._obstacles = [np.asarray(V, float).reshape(-1, s.dimension) for V in obstacles]
         self._heard = set()
@@ -460,6 +482,7 @@ class AgentPlanner:
         what its peers decide; it does not count as heard in the current round.
         """
         cur = self._round
+        self._alive(sender)
         ok = (self.cycle is not None and 0 <= round_ <= cur < self.rounds(self.cycle)
               and self.phase(round_) == self.phase(cur)
               and sender in self.in_neighbors
@@ -507,21 +530,36 @@ class AgentPlanner:
     def receive_plan(self, sender, plan):
         """Store a peer's latest :class:`PlanData` (for constraint (25)); False if older."""
         old = self.peer_plans.get(sender)
+        self._alive(sender)
         if sender == self.agent_id or (old is not None and old.cycle > plan.cycle):
             return False
         self.peer_plans[sender] = plan
         return True
+
+    def _alive(self, sender):
+        """Anything from ``sender`` (even refused or stale) shows its planner runs."""
+        if self.cycle is not None and sender in self.peers:
+            self._last_heard[sender] = self.t0
+
+    def lost_peers(self):
+        """Peers not heard from for more than ``settings.peer_timeout`` (s) before t0."""
+        timeout = self.settings.peer_timeout
+        return frozenset(j for j, t in self._last_heard.items() if self.t0 - t > timeout)
 
     # -- steps -------------------------------------------------------------------------------
     def _propose_own(self):
         """Steps 2-3: the common region is final; PSO proposal for the leader from w(t0)."""
         tic = time.perf_counter()
         self.common = self._intersector.polytope
+        self.lost = self.lost_peers()
+        stop = {'stop': True} if self.lost else {}
         plan = Plan(np.inf, False, ())
         if self.region is not None and not self.common.is_empty():
-            plan = self._propose(self.t0, self.w0, self.common, self.heading, self.offsets_at)
+            plan = self._propose(self.t0, self.w0, self.common, self.heading, self.offsets_at,
+                                 **stop)
         self._best = ProposalData(self.agent_id, self.cycle, self.d, float(plan.cost),
-                                  bool(plan.feasible), self.w0, _segments(plan.segments))
+                                  bool(plan.feasible), self.w0, _segments(plan.segments),
+                                  bool(self.lost))
         self.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
 
     def _leader_after_agreement(self):
@@ -552,11 +590,14 @@ class AgentPlanner:
         s, tic = self.settings, time.perf_counter()
         feasible = (self._best.feasible or bool(self._best.segments)) and self.region is not None
         self.fallback = feasible and not self._best.feasible
+        self.stopped = self._best.stop
         self._leader = self._leader_after_agreement()
         target = self.formation
         if self._fits is not None:
             self._streak = [n + 1 if ok else 0 for n, ok in zip(self._streak, self._fits)]
-            if self.transition is None:              # a switch runs to its end
+            # a switch runs to its end; none starts in a stop (the lost peer's vehicle may
+            # stand anywhere near its slot)
+            if self.transition is None and not self.stopped:
                 target = choose(self.formations, self.formation, self._fits, self._streak,
                                 s.upgrade_hold)
         if self.transition is not None:

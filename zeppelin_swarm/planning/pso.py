@@ -118,10 +118,11 @@ class PSOPlanner:
         self.seconds = 0.0          # wall time spent in plan() so far (s)
 
     # -- decision variables ------------------------------------------------------------------
-    def _bounds(self, start):
+    def _bounds(self, start, at_rest=False):
         reach = self.gen.v_max * self.horizon
-        lo = np.concatenate([np.maximum(start[0] - reach, self.world.lo), -self.gen.v_max])
-        hi = np.concatenate([np.minimum(start[0] + reach, self.world.hi), self.gen.v_max])
+        v_max = 0.0 * self.gen.v_max if at_rest else self.gen.v_max
+        lo = np.concatenate([np.maximum(start[0] - reach, self.world.lo), -v_max])
+        hi = np.concatenate([np.minimum(start[0] + reach, self.world.hi), v_max])
         return lo, hi
 
     def _targets(self, x):
@@ -241,7 +242,8 @@ class PSOPlanner:
         return cost + INFEASIBLE * (viol > 0) + 10.0 * viol, viol
 
     # -- search ------------------------------------------------------------------------------
-    def plan(self, start, progress, region=None, peers=(), warm=True, slots=None, track=None):
+    def plan(self, start, progress, region=None, peers=(), warm=True, slots=None, track=None,
+             at_rest=False):
         """Best terminal boundary state from ``start`` by PSO.
 
         Parameters
@@ -265,6 +267,8 @@ class PSOPlanner:
         track : array_like (T, D), optional
             Positions to follow at ``t0 + self.times`` (a transition's moving slot): their
             distance is added to the cost-to-go at every sample.
+        at_rest : bool
+            Terminal states at rest only (v_f = 0): a stop.
 
         Returns
         -------
@@ -275,7 +279,7 @@ class PSOPlanner:
         if region is not None:
             region = (np.atleast_2d(np.asarray(region[0], float)),
                       np.asarray(region[1], float).reshape(-1))
-        lo, hi = self._bounds(start)
+        lo, hi = self._bounds(start, at_rest)
         span = hi - lo
         x = lo + self.rng.random((self.particles, lo.size)) * span
         x[0] = np.concatenate([self.gen.brake(start).end[0], np.zeros(self.dim)])   # stop

@@ -159,7 +159,7 @@ def proposal_msg(mc, hdr, data):
     """``LeaderProposal`` of a :class:`ProposalData` (cost inf is sent as inf: infeasible)."""
     return mc('zeppelin_swarm_msgs/msg/LeaderProposal')(
         header=hdr, agent_id=int(data.agent_id), cycle=int(data.cycle), round=int(data.round),
-        cost=float(data.cost), feasible=bool(data.feasible),
+        cost=float(data.cost), feasible=bool(data.feasible), stop=bool(data.stop),
         start=np.asarray(data.start, float).ravel().tolist(),
         segments=_segments_msg(mc, data.segments))
 
@@ -172,7 +172,7 @@ def proposal_from_msg(msg, D):
         raise BadMessage('cost: expected a finite number for a feasible proposal')
     return ProposalData(int(msg.agent_id), int(msg.cycle), int(msg.round), cost,
                         bool(msg.feasible), _blocks(msg.start, 'start', 4, D),
-                        _segments_from(msg.segments, D))
+                        _segments_from(msg.segments, D), bool(msg.stop))
 
 
 def vote_msg(mc, hdr, data):

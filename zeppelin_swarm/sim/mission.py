@@ -9,17 +9,18 @@ optional seeded loss and delay. Everything random comes from the scenario's seed
 """
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..config import Section, load_yaml
 from ..core.graph import Graph
-from ..core.lowgain import design_follower, rest_state
+from ..core.lowgain import design_follower
 from ..core.models import formation_shift, uav_follower, uav_leader
-from ..core.steppers import ConsensusLaw, Observer, Plant, hold_command, sigma_p, sigma_r
+from ..core.steppers import ConsensusLaw, Observer, Plant, sigma_p, sigma_r
 from ..errors import ScenarioError
-from ..planning.cycle import AgentPlanner, CycleSettings, Mode, Plan, trajectory_of
+from ..planning.cycle import (AgentPlanner, CycleSettings, Mode, Plan, _segments,
+                              trajectory_of)
 from ..planning.formations import Formations, Template
 from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
@@ -29,7 +30,7 @@ from ..planning.world import Obstacle, World, box_vertices
 __all__ = ['MissionScenario', 'load_mission', 'parse_mission', 'MissionSim', 'mission_metrics',
            'run_mission', 'formation_sequence',
            'AgentPlanning', 'ReferenceTracker', 'agent_design', 'navigation_function',
-           'formation_navigation', 'leader_start']
+           'formation_navigation', 'leader_start', 'reference_timeout_of']
 
 
 @dataclass
@@ -65,6 +66,7 @@ class MissionScenario:
     tracking_margin: float = 0.05
     samples: int = 10
     slack_rounds: int = 0            # rounds per phase beyond the graph diameter
+    peer_timeout: float = 1.0        # s without a word from a peer: lost, the swarm stops
     network: dict = field(default_factory=dict)
     duration: float = 60.0
     settle: float = 2.0
@@ -141,7 +143,8 @@ def parse_mission(doc: Section):
     control = doc.section('control', {}).check_keys(optional=('epsilon', 'mu', 'rate_hz'))
     planner = doc.section('planner', {}).check_keys(optional=(
         'rate_hz', 'formation_rate_hz', 'horizon_s', 'dt3_s', 'particles', 'iterations', 'seed',
-        'leader_limits', 'agent_fraction', 'tracking_margin', 'samples', 'slack_rounds'))
+        'leader_limits', 'agent_fraction', 'tracking_margin', 'samples', 'slack_rounds',
+        'peer_timeout_s'))
     network = doc.section('network', {}).check_keys(optional=('loss', 'delay_s', 'jitter_s',
                                                               'round_s', 'seed'))
     sim = doc.section('sim', {}).check_keys(optional=('duration', 'settle_s'))
@@ -151,6 +154,7 @@ def parse_mission(doc: Section):
         raise planner.error('formation_rate_hz', f'expected rate_hz / formation_rate_hz to be an '
                                                  f'integer, got {rate} / {frate}')
     target_radius = doc.number('target_radius', 0.2, lo=0, lo_open=True)
+    peer_timeout = planner.number('peer_timeout_s', 1.0, lo=2.0 / rate)
     scenario = MissionScenario(
         source=doc.source, world=world, resolution=res, targets=None,
         target_radius=target_radius, v_max=v_max, a_max=a_max, j_max=j_max,
@@ -171,6 +175,7 @@ def parse_mission(doc: Section):
         tracking_margin=planner.number('tracking_margin', 0.05, lo=0),
         samples=planner.number('samples', 10, lo=2, integer=True),
         slack_rounds=planner.number('slack_rounds', 0, lo=0, hi=10, integer=True),
+        peer_timeout=peer_timeout,
         network=dict(loss=network.number('loss', 0.0, lo=0, hi=1),
                      delay_s=network.number('delay_s', 0.0, lo=0),
                      jitter_s=network.number('jitter_s', 0.0, lo=0),
@@ -327,7 +332,7 @@ class AgentPlanning:
                                  agent_radius=sc.agent_radius, sensing_radius=sc.sensing_radius,
                                  formation_every=int(round(sc.planner_rate / sc.formation_rate)),
                                  dt3=sc.dt3, horizon=sc.horizon, transition_limits=transition,
-                                 slot_margin=sc.tracking_margin)
+                                 slot_margin=sc.tracking_margin, peer_timeout=sc.peer_timeout)
         w0 = np.zeros((4, D))
         w0[0] = leader_start(sc)
         # d rounds per phase reach everyone on a lossless network (Algorithm 2); the slack
@@ -337,12 +342,17 @@ class AgentPlanning:
                                     sc.formations, settings, self.propose_leader,
                                     self.plan_agent, (0.0, w0), formation=sc.formation,
                                     lookahead=self.lookahead, reachable=self.nf.reachable,
-                                    brake=lambda start: self.own_pso.gen.brake(start).segments)
+                                    brake=lambda start: self.own_pso.gen.brake(start).segments,
+                                    peers=sc.ids)
 
     # planner callables (cycle.AgentPlanner) ------------------------------------------------
-    def propose_leader(self, t0, start, region, formation, offsets):
+    def propose_leader(self, t0, start, region, formation, offsets, stop=False):
         """Step 3: PSO for the virtual leader inside the common region with the formation's
         slots (moving in a switch) around every sample, on the template's navigation function.
+        A ``stop`` (a peer is lost) comes to rest instead: terminal states at rest, the
+        cost-to-go the distance to where the leader's brake from w(t0) stops, so the plan is
+        that brake when it keeps the slots in the region and the nearest stop that does when
+        it does not.
 
         When nothing is feasible: the rest of the agreed leader plan, braking at the leader's
         limits where its primitive ends -- the plan whose samples and stop point were checked
@@ -354,8 +364,10 @@ class AgentPlanning:
         pso = self.leader_pso
         along = offsets(t0 + pso.times)
         at_stop = np.vstack([along[-1], offsets([np.inf])[0]])
-        res = pso.plan(start[:3], self.nf[formation].value, region=(region.A, region.b),
-                       slots=(along, at_stop))
+        progress = (distance_to(self.leader_gen.brake(start[:3]).end[0]) if stop
+                    else self.nf[formation].value)
+        res = pso.plan(start[:3], progress, region=(region.A, region.b),
+                       slots=(along, at_stop), at_rest=stop)
         if res.feasible:
             return Plan(res.cost, True, res.trajectory.segments)
         return Plan(res.cost, False, self._agreed_then_brake(t0, start))
@@ -451,6 +463,7 @@ class ReferenceTracker:
         self.eta = np.asarray(eta0, float).ravel().copy()
         self.reference = self.traj = None
         self._past = deque(maxlen=int(np.ceil(memory / dt)) + 1)    # (t, eta before step t)
+        self._leader_limits, self._stop_gen = sc.leader_limits, None
 
     def set_reference(self, ref):
         """Take a new :class:`~zeppelin_swarm.planning.cycle.ReferenceData`: the estimate moves
@@ -477,6 +490,21 @@ class ReferenceTracker:
             w[0] = ref.start[0]
             return w.ravel()
         return self.traj.leader_state(t - ref.start_time)
+
+    def brake(self, t):
+        """The reference has gone stale (its planner died): from ``t`` on, track the
+        reference's own state at ``t`` brought to rest at the leader's limits. A planner that
+        loses a peer stops the swarm with the leader's brake (``peer_timeout`` after it last
+        heard the peer; ``reference_timeout_of`` is that plus one cycle), so the orphaned
+        vehicle's slot brakes alike, at about the same time, instead of stopping on its own."""
+        ref = self.reference
+        if ref.mode == Mode.HOLD and not ref.segments:
+            return                                    # already at rest
+        w = np.vstack([x[0] for x in self.traj.sample([t - ref.start_time])])
+        if self._stop_gen is None:
+            self._stop_gen = PrimitiveGenerator(self.D, *self._leader_limits)
+        segments = _segments(self._stop_gen.brake(w[:3]).segments)
+        self.set_reference(replace(ref, start_time=t, start=w, segments=segments))
 
     def step(self, t):
         """Observer (5) from t to t + dt, fed w(t)."""
@@ -517,19 +545,17 @@ class _Agent:
         self.plant = Plant.from_design(self.follower.design, dt)
         self.x = np.concatenate([sc.starts[k], np.zeros(D)])
         self.s = np.zeros(D)
-        self.hold_from, self.w_rest = np.inf, None    # a dead planner's follower holds then
+        self.brake_at = np.inf        # a dead planner's follower brakes its reference then
 
     def control_step(self, t):
         """One control tick: observer (5) fed by the reference, law (6) on (20), plant (19);
-        from ``hold_from`` on, the follower node's hold (a stale reference): law (6) with a
-        leader at rest where the hold began."""
-        if t >= self.hold_from:
-            if self.w_rest is None:
-                self.w_rest = rest_state(self.follower.design, self.x)
-            u = hold_command(self.follower.design, self.x, self.s, self.w_rest)
-        else:
-            self.follower.step(t)
-            u = self.follower.command(self.x, self.s)
+        at ``brake_at`` the follower node's reaction to a stale reference
+        (:meth:`ReferenceTracker.brake`)."""
+        if t >= self.brake_at:
+            self.follower.brake(t)
+            self.brake_at = np.inf
+        self.follower.step(t)
+        u = self.follower.command(self.x, self.s)
         jerk = sigma_r(u, self.sc.j_max)
         self.x, self.s = self.plant.step(self.x, self.s, u)
         return jerk
@@ -544,12 +570,13 @@ class MissionSim:
     planner_dies : (int, float), optional
         ``(agent_id, t)``: that agent's planner process dies at t (s): from its next cycle it
         sends and receives nothing, and its follower tracks the last reference it got for
-        ``reference_timeout`` more seconds, then holds, as the follower node does.
-    reference_timeout : float
-        The follower node's ``reference_timeout`` parameter (s).
+        ``reference_timeout`` more seconds, then brakes it, as the follower node does.
+    reference_timeout : float, optional
+        The follower node's ``reference_timeout`` parameter (s); default, as there: the
+        scenario's ``peer_timeout`` plus one planner period.
     """
 
-    def __init__(self, scenario, planner_dies=None, reference_timeout=1.0):
+    def __init__(self, scenario, planner_dies=None, reference_timeout=None):
         sc = self.sc = scenario
         D, N = sc.dimension, len(sc.ids)
         self.nf = formation_navigation(sc)
@@ -558,8 +585,10 @@ class MissionSim:
         self.agents = [_Agent(sc, k, self.nf) for k in range(N)]
         self.dies = (None, np.inf) if planner_dies is None else (int(planner_dies[0]),
                                                                    float(planner_dies[1]))
-        self.reference_timeout = float(reference_timeout)
+        self.reference_timeout = (reference_timeout_of(sc) if reference_timeout is None
+                                  else float(reference_timeout))
         self.head = self.agents[0].planner          # a running agent's planner, for the logs
+        self.orphan = None                          # the agent whose planner died
         self.net = _Network(sc.network, in_nb)
         self.out_nb = {j: [i for i in sc.ids if j in in_nb[i]] for j in sc.ids}
         self.target_index = 0
@@ -574,11 +603,12 @@ class MissionSim:
         obstacles = self.sc.world.obstacle_vertices
         dead, t_dies = self.dies
         running = [a for a in self.agents if a.id != dead or t0 < t_dies]
-        if len(running) < len(self.agents):           # that planner is gone from now on
-            gone = self.agents[self.sc.ids.index(dead)]
-            # the follower node holds once its newest reference (stamped at its cycle's t0)
+        if len(running) < len(self.agents) and self.orphan is None:   # it has just died
+            self.orphan = self.agents[self.sc.ids.index(dead)]
+            # the follower node brakes once its newest reference (stamped at its cycle's t0)
             # is older than reference_timeout
-            gone.hold_from = gone.follower.reference.start_time + self.reference_timeout
+            self.orphan.brake_at = (self.orphan.follower.reference.start_time
+                                    + self.reference_timeout)
         outbox, spent = dict.fromkeys(self.sc.ids), {}
         for a in running:
             tic = time.perf_counter()
@@ -736,6 +766,12 @@ def formation_sequence(timeline):
         if not out or out[-1] != name:
             out.append(name)
     return out
+
+
+def reference_timeout_of(sc):
+    """The follower's default ``reference_timeout`` (s): the peers' ``peer_timeout`` plus one
+    planner period, when they stop the swarm for a planner that went silent."""
+    return sc.peer_timeout + 1.0 / sc.planner_rate
 
 
 def run_mission(scenario):

@@ -17,8 +17,9 @@ def mission_main(argv):
     ap.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
     ap.add_argument('--plot', metavar='FILE.png', help='draw regions, slots, trajectories, modes')
     ap.add_argument('--planner-dies', metavar='ID@T',
-                    help='fault: agent ID\'s planner dies at T s (its follower holds after the '
-                         'follower node\'s reference_timeout, 1 s); the metrics include it')
+                    help='fault: agent ID\'s planner dies at T s (its follower brakes its last '
+                         'reference after the follower node\'s reference_timeout); the metrics '
+                         'include it')
     opts = ap.parse_args(argv)
     scenario = load_mission(opts.file)
     dies = None
