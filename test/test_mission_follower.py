@@ -113,14 +113,14 @@ def test_restarted_follower_takes_the_vehicle_over_where_it_is(tmp_path):
         assert np.linalg.norm(p - goal, axis=1).max() < 0.05
         assert 'reference: tracking' in follower.output()
 
-        # a move back whose references stop after 1 s: the slot is braked, not flown to the end
+        # a move back whose references stop after 0.5 s: the slot is braked, not flown to the end
         back = PrimitiveGenerator(2, *sc.leader_limits).plan(end, w0[:3])
         t_move = time.time() + 0.3
         ref = ReferenceData(1, 2, Mode.FORMATION, 'square', slot, t_move,
                             np.vstack([end, np.zeros((1, 2))]),
                             tuple(Segment(float(d), np.asarray(j, float))
                                   for d, j in back.segments))
-        _publish_for(probe, pub, ref, 1.0, swarm)
+        _publish_for(probe, pub, ref, 0.5, swarm)
         t_last = time.time() - 0.25                  # stamp of the last reference sent
         probe.spin_until(lambda: 'braking the last one' in follower.output(), 10,
                          'the follower braking the stale reference', swarm)
@@ -131,7 +131,8 @@ def test_restarted_follower_takes_the_vehicle_over_where_it_is(tmp_path):
         rest = PrimitiveGenerator(2, *sc.leader_limits).brake(w[:3]).end[0] + slot
         p = _position(probe, time.time() - 1.0)
         assert np.linalg.norm(p - rest, axis=1).max() < 0.05, (p[-1], rest)
-        assert np.linalg.norm(p[-1] - (w0[0] + slot)) > 0.2, 'flew the move to its end'
+        assert np.linalg.norm(rest - (w0[0] + slot)) > 0.1   # the brake ends short of the move
+        assert np.linalg.norm(p[-1] - (w0[0] + slot)) > 0.1, 'flew the move to its end'
         assert _modes(probe, time.time() - 1.0) == {HOLD}
     finally:
         codes = swarm.stop()

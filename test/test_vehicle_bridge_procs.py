@@ -90,7 +90,9 @@ def test_bridge_flies_the_standin_and_fails_safe(tmp_path):
                 vehicle.send_signal(signal.SIGCONT)
             wait_until(lambda: (probe.spin(0.02), not probe.states[-1][1].stale)[1], 10,
                        'fresh state after the vehicle is back', swarm)
-            assert 'heartbeat lost' in swarm.procs['bridge'].output()
+            # the log line may come after the stale state it explains
+            wait_until(lambda: 'heartbeat lost' in swarm.procs['bridge'].output(), 10,
+                       'the bridge logging the heartbeat loss', swarm)
             codes = swarm.stop()
         assert codes == {'bridge': 0}
     finally:
