@@ -5,6 +5,7 @@ import pytest
 from zeppelin_swarm.planning.cycle import (AgentPlanner, CycleSettings, Mode, Plan, ProposalData,
                                            run_cycle, trajectory_of)
 from zeppelin_swarm.planning.formations import Formations, Template
+from zeppelin_swarm.planning.primitives import PrimitiveGenerator
 from zeppelin_swarm.planning.world import World, box_vertices
 
 SQUARE = Template('square', np.array([[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]]))
@@ -17,14 +18,15 @@ WORLD = World([0, -2], [12, 2], [box_vertices([4, -2], [8, -0.35]),
                                  box_vertices([4, 0.35], [8, 2])])
 RING = {1: [4], 2: [1], 3: [2], 4: [3]}          # directed ring 1 -> 2 -> 3 -> 4 -> 1, d = 3
 SPEED = 1.0
+BRAKE = PrimitiveGenerator(2, 2.0, 4.0, 8.0)
 
 
 def cruise(cost_of):
     """A leader proposer flying +x at SPEED (zero jerk); cost chosen per agent."""
     def propose(agent_id):
         def f(t0, start, region, formation, offsets, stop=False):
-            if stop:                                  # a stand-in brake: decelerate along x
-                return Plan(99.0, True, ((0.5, np.array([-4.0, 0.0])),))   # costlier
+            if stop:                 # a brake to rest (and costlier than any cruise)
+                return Plan(99.0, True, BRAKE.brake(start[:3]).segments)
             return Plan(cost_of(agent_id), True, ((2.0, np.zeros(2)),))
         return f
     return propose
@@ -36,11 +38,11 @@ def ahead(t0, w0, formation):
 
 
 def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hold=2,
-         peer_timeout=np.inf):
+         peer_timeout=np.inf, peer_dead=np.inf):
     settings = CycleSettings(dimension=2, bounds=WORLD.bounds, agent_radius=0.1,
                              sensing_radius=2.0, formation_every=2, dt3=0.5, horizon=1.0,
                              upgrade_hold=upgrade_hold, transition_limits=(2.0, 4.0, 8.0),
-                             peer_timeout=peer_timeout)
+                             peer_timeout=peer_timeout, peer_dead=peer_dead)
     calls = []
 
     def plan_agent(t0, start, goal, region, peers):
@@ -251,7 +253,7 @@ def test_a_silent_peer_stops_the_swarm_until_it_is_heard_again():
     finds it proposes a stop, the stop wins the agreement over every cheaper proposal, and the
     whole swarm flies the stop; once the peer is heard again the swarm plans normally."""
     costs = {1: 3.0, 2: 1.0, 3: 2.0, 4: 4.0}
-    planners, _ = make(cost_of=costs.get, peer_timeout=0.6)
+    planners, _ = make(cost_of=costs.get, peer_timeout=0.6, peer_dead=1.5)
     fly(planners, 3)                                   # cycles 0-2, t0 = 0 .. 0.5
     assert not any(ap.lost or ap.stopped for ap in planners.values())
     silent = planners.pop(3)                           # agent 3's planner stops
@@ -273,3 +275,28 @@ def test_a_silent_peer_stops_the_swarm_until_it_is_heard_again():
         run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices)
     assert not any(ap.lost or ap.stopped for ap in planners.values())
     assert {ap.agreed.agent_id for ap in planners.values()} == {2}
+
+
+def test_a_peer_lost_for_longer_than_peer_dead_keeps_the_swarm_stopped():
+    """Back after more than ``peer_dead`` (resumed from a stall, with a plan the swarm has
+    left): the stop stays, and the returning agent, which hears its peers again at once, takes
+    it from their proposals and holds."""
+    costs = {1: 3.0, 2: 1.0, 3: 2.0, 4: 4.0}
+    planners, _ = make(cost_of=costs.get, peer_timeout=0.6, peer_dead=1.5)
+    fly(planners, 3)
+    silent = planners.pop(3)
+    for c in range(3, 12):                             # 3 quiet from 0.5 to 2.75 s
+        t0 = 0.25 * c
+        run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices)
+    assert planners[4].dead == {3}
+    planners[3] = silent
+    for c in range(12, 16):
+        t0 = 0.25 * c
+        run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices)
+        assert all(ap.stopped for ap in planners.values())
+    assert planners[4].lost == {3} and not planners[3].lost
+    assert {ap.agreed.agent_id for ap in planners.values()} == {4}
+    # the returning agent knows it was away: its out-of-date leader is never proposed as a
+    # feasible plan, and it holds where its vehicle is
+    assert planners[3].stale and planners[3].mode == Mode.HOLD
+    assert not planners[3]._best.feasible or planners[3]._best.agent_id != 3

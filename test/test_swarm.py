@@ -9,8 +9,10 @@ recording with the mission simulator's own metrics. These are the heaviest tests
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from zeppelin_swarm.sim.mission import load_mission, run_mission
@@ -99,6 +101,47 @@ def test_scenario1_with_20_percent_of_peer_messages_dropped(tmp_path):
     _no_collision(m)
     assert res['spread'] <= LEADER_SPREAD_LOSSY, (res['spread'], res['counts'])
     assert res['counts']['left_out'] > 0             # the drops did happen and were survived
+
+
+def test_a_planner_stalled_mid_flight_stops_the_swarm_for_good(tmp_path):
+    """Agent 3's planner process is frozen (SIGSTOP) 6 s into Scenario 1 and resumed 8 s later.
+    Its peers find it lost after 1 s and stop the swarm; its follower brakes the stale
+    reference; after 3 s the loss is for good, so the resumed planner (whose plan the swarm has
+    left) does not restart the mission. Nobody collides, every vehicle ends at rest."""
+    import signal
+    import threading
+    flight = SwarmFlight(SC1, tmp_path, 75, log=lambda text: None)
+    log3 = tmp_path / 'logs' / 'planner_uav3.log'
+
+    def stall():
+        end = time.monotonic() + 180
+        while time.monotonic() < end and not (log3.exists() and 'first cycle' in
+                                              log3.read_text(errors='replace')):
+            time.sleep(0.1)
+        time.sleep(6.0)
+        pid = flight.procs['planner_uav3'].popen.pid
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(8.0)
+        os.kill(pid, signal.SIGCONT)
+    with flight:
+        flight.start()
+        staller = threading.Thread(target=stall, daemon=True)
+        staller.start()
+        flight.fly(time_limit=24.0)
+        staller.join(timeout=1.0)
+        logs = {k: flight.output(k) for k in flight.procs}
+        codes = flight.stop()
+    assert all(code == 0 for code in codes.values()), codes
+    for i in (1, 2, 4):
+        assert 'peer(s) [3] lost (nothing heard' in logs[f'planner_uav{i}']
+        assert 'the swarm stays stopped' in logs[f'planner_uav{i}']
+    assert 'braking the last one' in logs['follower_uav3']
+    rec = read_recording(flight.mcap)
+    m = rec.metrics()
+    assert not m['reached_all_targets']
+    _no_collision(m)
+    t, V = np.array(rec.log['t']), np.array(rec.log['v'])
+    assert np.linalg.norm(V[t >= t[-1] - 2.0], axis=2).max() < 0.02, 'not at rest'
 
 
 @pytest.mark.slow

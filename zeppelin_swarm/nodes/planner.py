@@ -192,7 +192,7 @@ class PlannerNode:
         self._pso_ms = deque(maxlen=8)      # wall ms of the last decided cycles' proposals
         self._rec = None
         self._hold_reason = None
-        self._lost = frozenset()
+        self._lost = self._dead = frozenset()
         self._last_pose = -math.inf
         node.timer(1.0 / prm.tick_hz, self.tick)
         node.logger.info(
@@ -417,6 +417,11 @@ class PlannerNode:
             if back:
                 self.node.logger.info(f'cycle {self.cycle}: peer(s) {back} heard again')
             self._lost = ap.lost
+        if ap.dead != self._dead:
+            self.node.logger.error(
+                f'cycle {self.cycle}: peer(s) {sorted(ap.dead - self._dead)} lost for more '
+                f'than {ap.settings.peer_dead:g} s: the swarm stays stopped; land it')
+            self._dead = ap.dead
         if ap.stopped:
             rec['stopped'] = True
             self.counts['stopped'] += 1

@@ -181,6 +181,11 @@ class CycleSettings:
         formation flight, which trusts every slot to be flown, would run into it. The agent
         then proposes a stop, which wins the agreement, so the whole swarm comes to rest in
         formation until the peer is heard again (s; ``inf``: never).
+    peer_dead : float
+        A peer lost for longer than this (s) is *dead* for good: the stop stays even when it
+        is heard again, since a planner that comes back after that long (restarted, or
+        resumed after a stall) holds a plan its peers have long left and cannot rejoin safely
+        (``inf``: never). Land the swarm then.
     """
     dimension: int
     bounds: tuple
@@ -196,6 +201,7 @@ class CycleSettings:
     separation_margin: float = 0.02
     slot_margin: float = 0.0
     peer_timeout: float = np.inf
+    peer_dead: float = np.inf
 
 
 def _segments(pieces):
@@ -337,6 +343,9 @@ class AgentPlanner:
                       else frozenset(int(j) for j in peers) - {self.agent_id})
         self._last_heard = {}        # peer -> t0 of the cycle it was last heard in (s)
         self.lost = frozenset()      # peers this agent found lost at its last proposal
+        self.dead = frozenset()      # peers lost for longer than settings.peer_dead: for good
+        self.stale = False           # this planner itself was silent longer than peer_dead
+        self._t_decided = None       # t0 of the last cycle this agent decided
         self.stopped = False         # the last decided cycle agreed on a stop
         self.d = max(1, int(diameter))
         self.formations: Formations = formations
@@ -399,6 +408,8 @@ class AgentPlanner:
         self.cycle, self.t0, self._round = int(cycle), float(t0), 0
         for j in self.peers:                 # the first cycle starts every peer's clock
             self._last_heard.setdefault(j, self.t0)
+        if self._t_decided is not None and self.t0 - self._t_decided > self.settings.peer_dead:
+            self.stale = True                # stalled: its peers have found it dead
         self.own = np.asarray(own_pva, float).reshape(3, s.dimension)
         self._obstacles = [np.asarray(V, float).reshape(-1, s.dimension) for V in obstacles]
         self._heard = set()
@@ -409,8 +420,10 @@ class AgentPlanner:
         # The region is seeded at the virtual leader (the swarm's reference point, known alike
         # to all, so the regions overlap) and holds the footprint and the path ahead; at the
         # agent itself when the leader is blocked.
-        self.region = self._seeded_region(self.w0, self.own[0])
-        if self.region is not None:
+        self.region = None if self.stale else self._seeded_region(self.w0, self.own[0])
+        if self.stale:         # no region of its own (its leader is out of date): the bounds
+            self._intersector = Intersector(*s.bounds)      # only, which shrink no peer's
+        elif self.region is not None:
             self._intersector = Intersector(self.region.A, self.region.b)
         else:                                      # nowhere to stand: an empty set, HOLD later
             eye = np.eye(s.dimension)
@@ -542,9 +555,11 @@ class AgentPlanner:
             self._last_heard[sender] = self.t0
 
     def lost_peers(self):
-        """Peers not heard from for more than ``settings.peer_timeout`` (s) before t0."""
-        timeout = self.settings.peer_timeout
-        return frozenset(j for j, t in self._last_heard.items() if self.t0 - t > timeout)
+        """Peers not heard from for more than ``settings.peer_timeout`` (s) before t0, and the
+        dead ones (lost for more than ``settings.peer_dead`` once: they stay lost)."""
+        s, quiet = self.settings, {j: self.t0 - t for j, t in self._last_heard.items()}
+        self.dead = self.dead | {j for j, q in quiet.items() if q > s.peer_dead}
+        return frozenset(j for j, q in quiet.items() if q > s.peer_timeout) | self.dead
 
     # -- steps -------------------------------------------------------------------------------
     def _propose_own(self):
@@ -554,12 +569,14 @@ class AgentPlanner:
         self.lost = self.lost_peers()
         stop = {'stop': True} if self.lost else {}
         plan = Plan(np.inf, False, ())
-        if self.region is not None and not self.common.is_empty():
+        # a stale planner's leader is long out of date: it proposes a stop that any peer's
+        # feasible stop beats
+        if not self.stale and self.region is not None and not self.common.is_empty():
             plan = self._propose(self.t0, self.w0, self.common, self.heading, self.offsets_at,
                                  **stop)
         self._best = ProposalData(self.agent_id, self.cycle, self.d, float(plan.cost),
                                   bool(plan.feasible), self.w0, _segments(plan.segments),
-                                  bool(self.lost))
+                                  bool(self.lost) or self.stale)
         self.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
 
     def _leader_after_agreement(self):
@@ -623,6 +640,15 @@ class AgentPlanner:
                 'no region: the leader and the agent are both inside an obstacle'
                 if self.region is None else 'the common region is empty'
                 if self.common.is_empty() else 'no feasible leader plan from rest')
+        if self.stale:
+            mode = Mode.HOLD
+            self.hold_reason = ('this planner was silent for longer than peer_dead: holding '
+                                'where the vehicle is (land the swarm)')
+        elif self.stopped and self.transition is None and mode != Mode.FORMATION:
+            # in a stop only the slots brake: no own-MPC flight back to a slot past a vehicle
+            # that may stand anywhere
+            mode = Mode.HOLD
+            self.hold_reason = 'the swarm is stopped for a lost peer'
         self.plan = None
         if mode == Mode.TRANSITION and self.transition is not None:
             self._plan_switch()
@@ -640,6 +666,7 @@ class AgentPlanner:
                 self.plan = PlanData(self.agent_id, self.cycle, self.t0, self.own.copy(),
                                      segments)
         self.mode = mode
+        self._t_decided = self.t0
         self.reference = self._reference(mode)
         self.timings['decide_ms'] = 1e3 * (time.perf_counter() - tic)
 

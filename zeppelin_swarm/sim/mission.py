@@ -67,6 +67,7 @@ class MissionScenario:
     samples: int = 10
     slack_rounds: int = 0            # rounds per phase beyond the graph diameter
     peer_timeout: float = 1.0        # s without a word from a peer: lost, the swarm stops
+    peer_dead: float = 3.0           # s lost: dead, the swarm stays stopped
     network: dict = field(default_factory=dict)
     duration: float = 60.0
     settle: float = 2.0
@@ -144,7 +145,7 @@ def parse_mission(doc: Section):
     planner = doc.section('planner', {}).check_keys(optional=(
         'rate_hz', 'formation_rate_hz', 'horizon_s', 'dt3_s', 'particles', 'iterations', 'seed',
         'leader_limits', 'agent_fraction', 'tracking_margin', 'samples', 'slack_rounds',
-        'peer_timeout_s'))
+        'peer_timeout_s', 'peer_dead_s'))
     network = doc.section('network', {}).check_keys(optional=('loss', 'delay_s', 'jitter_s',
                                                               'round_s', 'seed'))
     sim = doc.section('sim', {}).check_keys(optional=('duration', 'settle_s'))
@@ -155,6 +156,7 @@ def parse_mission(doc: Section):
                                                  f'integer, got {rate} / {frate}')
     target_radius = doc.number('target_radius', 0.2, lo=0, lo_open=True)
     peer_timeout = planner.number('peer_timeout_s', 1.0, lo=2.0 / rate)
+    peer_dead = planner.number('peer_dead_s', 3.0, lo=peer_timeout)
     scenario = MissionScenario(
         source=doc.source, world=world, resolution=res, targets=None,
         target_radius=target_radius, v_max=v_max, a_max=a_max, j_max=j_max,
@@ -175,7 +177,7 @@ def parse_mission(doc: Section):
         tracking_margin=planner.number('tracking_margin', 0.05, lo=0),
         samples=planner.number('samples', 10, lo=2, integer=True),
         slack_rounds=planner.number('slack_rounds', 0, lo=0, hi=10, integer=True),
-        peer_timeout=peer_timeout,
+        peer_timeout=peer_timeout, peer_dead=peer_dead,
         network=dict(loss=network.number('loss', 0.0, lo=0, hi=1),
                      delay_s=network.number('delay_s', 0.0, lo=0),
                      jitter_s=network.number('jitter_s', 0.0, lo=0),
@@ -332,7 +334,8 @@ class AgentPlanning:
                                  agent_radius=sc.agent_radius, sensing_radius=sc.sensing_radius,
                                  formation_every=int(round(sc.planner_rate / sc.formation_rate)),
                                  dt3=sc.dt3, horizon=sc.horizon, transition_limits=transition,
-                                 slot_margin=sc.tracking_margin, peer_timeout=sc.peer_timeout)
+                                 slot_margin=sc.tracking_margin, peer_timeout=sc.peer_timeout,
+                                 peer_dead=sc.peer_dead)
         w0 = np.zeros((4, D))
         w0[0] = leader_start(sc)
         # d rounds per phase reach everyone on a lossless network (Algorithm 2); the slack
