@@ -374,7 +374,7 @@ class PlannerNode:
         decided cycle left it, so the previously agreed leader (and reference) stays in force.
         The follower keeps tracking that reference -- continuous, planned over the horizon
         inside the common region it was agreed in, ending in a state the leader can brake
-        from -- and holds once it is older than its ``reference_timeout``. Peers that did
+        from -- and brakes it once it is older than its ``reference_timeout``. Peers that did
         decide fly the new leader, which starts from the same agreed ``w(t0)``, so the two
         differ only by what the new jerk pieces add within a cycle (mm), and the next cycle
         every agent hears puts them back on one leader.
