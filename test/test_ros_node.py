@@ -137,8 +137,11 @@ def test_discovery_info_gids_and_type_hash(side, tmp_path):
         ctx = node._ctx
         reader = DataReader(ctx.participant, ctx.topic(
             'ros_discovery_info', 'rmw_dds_common/msg/ParticipantEntitiesInfo'),
+            # ROS 2 types are unkeyed (one instance for every writer): with a depth of 1 the
+            # echo's and our own latched samples overwrite each other when both arrive
+            # before a take, and neither is sent again
             qos=Qos(Policy.Reliability.Reliable(10**9), Policy.Durability.TransientLocal,
-                    Policy.History.KeepLast(1)))
+                    Policy.History.KeepLast(32)))
         (echo_reader,) = [ping._writer.get_matched_subscription_data(h)
                           for h in ping._writer.get_matched_subscriptions()]
         (echo_writer,) = [pong._reader.get_matched_publication_data(h)
