@@ -37,11 +37,12 @@ __all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts', 'swarm_main']
 #: Resolved names of the peer protocol topics (what ``drop_rate`` drops).
 PEER_TOPICS = ('/uav*/hyperplanes', '/uav*/leader_proposal', '/uav*/formation_vote', '/uav*/plan')
 _NODES = ('plant', 'follower', 'planner')
-_COUNTS = ('deadline_misses', 'left_out', 'late', 'merged_late', 'skipped', 'stopped')
+_COUNTS = ('cycles', 'deadline_misses', 'left_out', 'late', 'merged_late', 'skipped', 'stopped')
 
 
 def planner_counts(timing):
-    """Totals over the planners of :meth:`SwarmFlight.timing`: ``deadline_misses``, ``left_out``
+    """Totals over the planners of :meth:`SwarmFlight.timing`: agent-``cycles``,
+    ``deadline_misses``, ``left_out``
     (peers left out of a round), ``late`` payloads (``merged_late`` of them still merged in a
     later round of their phase), ``skipped`` cycles, ``stopped`` ones (agreed on a stop for a
     lost peer), and ``disagreements``: cycles that two
