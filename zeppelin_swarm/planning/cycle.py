@@ -55,7 +55,7 @@ from .primitives import JerkTrajectory, PrimitiveGenerator
 
 __all__ = ['Mode', 'Segment', 'HyperplanesData', 'ProposalData', 'VoteData', 'PlanData',
            'ReferenceData', 'Plan', 'CycleSettings', 'Transition', 'AgentPlanner',
-           'trajectory_of', 'sum_of', 'run_cycle']
+           'trajectory_of', 'as_segments', 'sum_of', 'run_cycle']
 
 
 class Mode(enum.IntEnum):
@@ -204,7 +204,7 @@ class CycleSettings:
     peer_dead: float = np.inf
 
 
-def _segments(pieces):
+def as_segments(pieces):
     """Normalise a list of ``(duration, jerk)`` pairs or :class:`Segment` s to a tuple."""
     return tuple(p if isinstance(p, Segment) else Segment(float(p[0]), np.asarray(p[1], float))
                  for p in pieces)
@@ -554,19 +554,20 @@ class AgentPlanner:
         if self.cycle is not None and sender in self.peers:
             self._last_heard[sender] = self.t0
 
-    def lost_peers(self):
-        """Peers not heard from for more than ``settings.peer_timeout`` (s) before t0, and the
-        dead ones (lost for more than ``settings.peer_dead`` once: they stay lost)."""
+    def _find_lost(self):
+        """Step of the cycle (at the proposal): ``lost`` = the peers not heard from for more
+        than ``settings.peer_timeout`` (s) before t0, and the ``dead`` ones (lost for more than
+        ``settings.peer_dead`` once: they stay lost)."""
         s, quiet = self.settings, {j: self.t0 - t for j, t in self._last_heard.items()}
         self.dead = self.dead | {j for j, q in quiet.items() if q > s.peer_dead}
-        return frozenset(j for j, q in quiet.items() if q > s.peer_timeout) | self.dead
+        self.lost = frozenset(j for j, q in quiet.items() if q > s.peer_timeout) | self.dead
 
     # -- steps -------------------------------------------------------------------------------
     def _propose_own(self):
         """Steps 2-3: the common region is final; PSO proposal for the leader from w(t0)."""
         tic = time.perf_counter()
         self.common = self._intersector.polytope
-        self.lost = self.lost_peers()
+        self._find_lost()
         stop = {'stop': True} if self.lost else {}
         plan = Plan(np.inf, False, ())
         # a stale planner's leader is long out of date: it proposes a stop that any peer's
@@ -575,7 +576,7 @@ class AgentPlanner:
             plan = self._propose(self.t0, self.w0, self.common, self.heading, self.offsets_at,
                                  **stop)
         self._best = ProposalData(self.agent_id, self.cycle, self.d, float(plan.cost),
-                                  bool(plan.feasible), self.w0, _segments(plan.segments),
+                                  bool(plan.feasible), self.w0, as_segments(plan.segments),
                                   bool(self.lost) or self.stale)
         self.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
 
@@ -661,7 +662,7 @@ class AgentPlanner:
         elif mode == Mode.FORMATION:
             self._plan_slot()
         if mode == Mode.HOLD and self.plan is None and self._brake is not None:
-            segments = _segments(self._brake(self.own))
+            segments = as_segments(self._brake(self.own))
             if segments:
                 self.plan = PlanData(self.agent_id, self.cycle, self.t0, self.own.copy(),
                                      segments)
@@ -745,7 +746,7 @@ class AgentPlanner:
             return Mode.HOLD
         # an infeasible plan with segments is the agent's stop (HOLD), published for (25)
         self.plan = PlanData(self.agent_id, self.cycle, self.t0, self.own.copy(),
-                             _segments(plan.segments))
+                             as_segments(plan.segments))
         return mode if plan.feasible else Mode.HOLD
 
     def _own_position_region(self):

@@ -19,7 +19,7 @@ from ..core.lowgain import design_follower
 from ..core.models import formation_shift, uav_follower, uav_leader
 from ..core.steppers import ConsensusLaw, Observer, Plant, sigma_p, sigma_r
 from ..errors import ScenarioError
-from ..planning.cycle import (AgentPlanner, CycleSettings, Mode, Plan, _segments,
+from ..planning.cycle import (AgentPlanner, CycleSettings, Mode, Plan, as_segments,
                               trajectory_of)
 from ..planning.formations import Formations, Template
 from ..planning.navigation import FormationNavigation, NavigationFunction
@@ -506,7 +506,7 @@ class ReferenceTracker:
         w = np.vstack([x[0] for x in self.traj.sample([t - ref.start_time])])
         if self._stop_gen is None:
             self._stop_gen = PrimitiveGenerator(self.D, *self._leader_limits)
-        segments = _segments(self._stop_gen.brake(w[:3]).segments)
+        segments = as_segments(self._stop_gen.brake(w[:3]).segments)
         self.set_reference(replace(ref, start_time=t, start=w, segments=segments))
 
     def step(self, t):
