@@ -114,6 +114,14 @@ def by_stamp(row):
     return row[0]
 
 
+def assert_covers(t, t_from, t_to, min_samples, what, slack=1.5):
+    """Best-effort samples stamped ``t`` (sorted) cover most of ``[t_from, t_to]``: more than
+    ``min_samples`` and no more than ``slack`` s missing at either end (a CPU-starved probe
+    may miss some; CI runs on a busy host saw the last 0.6-1.2 s go missing)."""
+    assert t.size > min_samples and t[0] - t_from < slack and t_to - t[-1] < slack, (
+        f'{what}: {t.size} state samples do not cover the tail')
+
+
 def wait_until(condition, timeout, what, swarm=None, poll=0.01):
     """Poll ``condition()`` until true; fail naming ``what`` after ``timeout`` seconds.
 

@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from procs import ROOT, Probe, Swarm, by_stamp
+from procs import ROOT, Probe, Swarm, assert_covers, by_stamp
 from zeppelin_swarm.core.latency import Propagator
 from zeppelin_swarm.ros import convert
 from zeppelin_swarm.ros.qos import QosProfile
@@ -117,8 +117,7 @@ def test_swarm_converges_to_the_simulated_tail_error(fleet, design):
     tail_from, tail_to = t_start + sc.duration - sc.tail, t_start + sc.duration
     for i in range(1, N + 1):
         t, _, _, y = states(probe, i, tail_from, tail_to)
-        assert t.size > 50 and t[0] - tail_from < 0.5 and tail_to - t[-1] < 0.5, (
-            f'follower {i}: {t.size} state samples do not cover the tail')
+        assert_covers(t, tail_from, tail_to, 50, f'follower {i}')
         e = np.linalg.norm(y - leader_output(probe, sc.S, sc.Q, t), axis=1)
         tail_proc = float(e.max())
         tail_sim = sim.per_follower[i - 1]['tail_error_max']

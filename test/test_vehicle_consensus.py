@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from procs import ROOT, Probe, Swarm
+from procs import ROOT, Probe, Swarm, assert_covers
 from test_nodes_swarm import last_mode_is, leader_output, modes, states
 from zeppelin_swarm.sim import consensus
 
@@ -107,10 +107,7 @@ def test_swarm_converges_to_the_simulated_tail_error(fleet, design, simulated):
     tail_from, tail_to = t_start + sc.duration - sc.tail, t_start + sc.duration
     for i in range(1, N + 1):
         t, _, _, y = states(probe, i, tail_from, tail_to)
-        # best-effort samples a CPU-starved probe may miss: ask that they cover most of the
-        # tail (a CI run on a busy host saw the last 1.2 s of one follower's go missing)
-        assert t.size > 0.2 * sc.tail * TELEMETRY_HZ and t[0] - tail_from < 1.5 and \
-            tail_to - t[-1] < 1.5, f'follower {i}: {t.size} state samples do not cover the tail'
+        assert_covers(t, tail_from, tail_to, 0.2 * sc.tail * TELEMETRY_HZ, f'follower {i}')
         e = np.linalg.norm(y - leader_output(probe, sc.S, sc.Q, t), axis=1)
         tail_proc, tail_sim = float(e.max()), simulated.per_follower[i - 1]['tail_error_max']
         print(f'follower {i}: tail error {tail_proc:.3g} (bridges + MAVLink stand-ins; rms '
