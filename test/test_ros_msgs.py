@@ -26,7 +26,8 @@ STD = sorted(f'{p.parent.parent.name}/msg/{p.stem}' for p in
 ALL = [f'zeppelin_swarm_msgs/msg/{n}' for n in OUR] + STD
 
 # IDL element type that rosidl uses for each .msg primitive (as cyclonedds annotations name it).
-IDL_NAME = {'bool': bool, 'byte': 'byte', 'char': 'uint8', 'int8': 'int8', 'uint8': 'uint8',
+# Every one-byte integer is an octet ('byte'): see test_ros_octets.py for why.
+IDL_NAME = {'bool': bool, 'byte': 'byte', 'char': 'byte', 'int8': 'byte', 'uint8': 'byte',
             'int16': 'int16', 'uint16': 'uint16', 'int32': 'int32', 'uint32': 'uint32',
             'int64': 'int64', 'uint64': 'uint64', 'float32': 'float32', 'float64': 'float64',
             'string': str}

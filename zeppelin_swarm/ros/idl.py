@@ -3,9 +3,18 @@
 ``pkg/msg/Name`` becomes an :class:`cyclonedds.idl.IdlStruct` named ``pkg::msg::dds_::Name_``
 (final extensibility, no keys), with the fields in ``.msg`` order and the IDL types rosidl
 generates for them (``ROS2_WIRE.md``): ``float64[]`` → ``sequence<double>``, ``T[N]`` → array,
-``T[<=N]`` → bounded sequence, ``string<=N`` → bounded string, ``char``/``uint8`` → octet-sized
-unsigned, nested messages by their own struct. The binding then serialises them as XCDR1 with the
-``00 01 00 00`` header, the layout ``rmw_cyclonedds_cpp`` uses.
+``T[<=N]`` → bounded sequence, ``string<=N`` → bounded string, nested messages by their own
+struct. The binding then serialises them as XCDR1 with the ``00 01 00 00`` header, the layout
+``rmw_cyclonedds_cpp`` uses.
+
+Every one-byte integer (``uint8``, ``char``, ``byte`` and ``int8``) is declared ``octet``
+(``types.byte``): the same single byte on the wire, but the only one-byte member whose XTypes
+type object Cyclone DDS 0.10.5 (ROS 2 Jazzy) survives. A type object with a ``uint8`` or ``int8``
+member, sent in a type-lookup reply (``cyclonedds typeof``/``subscribe``, or two processes
+defining one type name differently), makes every Jazzy process on the domain segfault
+(``ROS2_WIRE.md``, "HAZARD"). ``int8`` keeps its sign in Python: its members are read and written
+with a signed one-byte code (:func:`_signed_octets`), so ``-5`` goes out as ``0xfb`` and comes
+back as ``-5``.
 
 Constants become class attributes (``InputCommand_.MODE_HOLD``); every field has the ROS default
 (zero, empty, or the ``.msg`` default), so classes are built with keyword fields like rclpy's.
@@ -15,18 +24,22 @@ import functools
 
 from cyclonedds.idl import IdlMeta, IdlStruct
 from cyclonedds.idl import types as t
+from cyclonedds.idl._machinery import (ByteArrayMachine, PlainCdrV2ArrayOfPrimitiveMachine,
+                                       PlainCdrV2SequenceOfPrimitiveMachine, PrimitiveMachine,
+                                       StructMachine)
 
 from .msgdefs import load_spec, split_type_name
 
 __all__ = ['dds_type_name', 'struct_class', 'idl_type']
 
 _PRIM = {
-    'bool': bool, 'byte': t.byte, 'char': t.uint8, 'int8': t.int8, 'uint8': t.uint8,
+    'bool': bool, 'byte': t.byte, 'char': t.byte, 'int8': t.byte, 'uint8': t.byte,
     'int16': t.int16, 'uint16': t.uint16, 'int32': t.int32, 'uint32': t.uint32,
     'int64': t.int64, 'uint64': t.uint64, 'float32': t.float32, 'float64': t.float64,
     'string': str,
 }
 _ZERO = {'bool': False, 'string': '', 'float32': 0.0, 'float64': 0.0}
+_UNSIGNED_OCTETS = ('uint8', 'char', 'byte')
 
 
 def dds_type_name(type_name):
@@ -61,7 +74,7 @@ def _default_factory(field):
         return list if ft.array else cls
     zero = field.default if field.default is not None else _ZERO.get(ft.base, 0)
     if ft.array == 'fixed':
-        if ft.base in ('uint8', 'char', 'byte') and field.default is None:
+        if ft.base in _UNSIGNED_OCTETS and field.default is None:
             return lambda: bytes(ft.size)       # what the binding decodes octet arrays to
         value = zero if isinstance(zero, list) else [zero] * ft.size
         return lambda: list(value)
@@ -84,4 +97,36 @@ def struct_class(type_name):
         namespace[c.name] = c.value
     namespace['__ros_type__'] = spec.type_name
     namespace['__doc__'] = f'{spec.type_name} (from {spec.path})'
-    return dataclasses.dataclass(IdlMeta(cls_name, (IdlStruct,), namespace))
+    cls = dataclasses.dataclass(IdlMeta(cls_name, (IdlStruct,), namespace))
+    signed = [f for f in spec.fields if f.type.base == 'int8']
+    if signed:
+        _signed_octets(cls, signed)
+    return cls
+
+
+def _signed_octets(cls, fields):
+    """Read and write the ``int8`` ``fields`` of ``cls`` (declared octet) as signed bytes.
+
+    The binding picks a struct code per member from its annotation (``B`` for octet); this
+    swaps in the signed code ``b`` for those members (scalars, sequences, fixed arrays), in
+    every serialisation machine of the class. The annotations, and so the XTypes type object
+    peers see, stay octet. Nested structs have their own machines, so each class is patched
+    where it is built.
+    """
+    cls.__idl__.populate()
+    for machine in {id(m): m for m in (cls.__idl__.v1_machine, cls.__idl__.v2_machine)}.values():
+        if not isinstance(machine, StructMachine):
+            raise TypeError(f'{cls.__ros_type__}: int8 members need a final struct')
+        for f in fields:
+            old = machine.members_machines[f.name]
+            if isinstance(old, PrimitiveMachine):
+                new = PrimitiveMachine(t.byte)
+                new.code = 'b'
+            elif isinstance(old, PlainCdrV2SequenceOfPrimitiveMachine):
+                new = PlainCdrV2SequenceOfPrimitiveMachine(t.int8, old.max_length)
+            elif isinstance(old, ByteArrayMachine):
+                new = PlainCdrV2ArrayOfPrimitiveMachine(t.int8, old.size)
+            else:
+                raise TypeError(f'{cls.__ros_type__}.{f.name}: int8 in a '
+                                f'{type(old).__name__} is not supported by the DDS backend')
+            machine.members_machines[f.name] = new
