@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from zeppelin_swarm.config import Section
+from zeppelin_swarm.agent.design import Design
+from zeppelin_swarm.scenario.consensus import Scenario, load_scenario, parse_scenario
 from zeppelin_swarm.sim import consensus as cs
 
 SCENARIOS = Path(__file__).resolve().parents[1] / 'config' / 'scenarios'
@@ -25,8 +27,8 @@ def _uav_doc(followers, edges, eps=0.1, duration=60.0, dt=0.002, p=2.0, **contro
 
 @pytest.fixture(scope='module', params=['uav_chain', 'hetero4', 'hetero_disturbance'])
 def shipped(request):
-    sc = cs.load_scenario(SCENARIOS / f'{request.param}.yaml')
-    return cs.simulate(cs.design(sc))
+    sc = load_scenario(SCENARIOS / f'{request.param}.yaml')
+    return cs.simulate(cs.designed(sc))
 
 
 def test_shipped_scenarios_converge(shipped):
@@ -54,7 +56,7 @@ def test_actuator_limits_hold(shipped):
 def test_rate_bound_from_state_differences():
     """Independent of the metrics: finite differences of s never exceed r, and the rate
     saturation is really active in this run (so the bound is not vacuous)."""
-    des = cs.design(cs.parse_scenario(_uav_doc([dict(x0=[-3.0, 0.0])], [[0, 1]], duration=20,
+    des = cs.designed(parse_scenario(_uav_doc([dict(x0=[-3.0, 0.0])], [[0, 1]], duration=20,
                                                dt=0.001, )))
     res = cs.simulate(des, keep_states=True)
     ds = np.diff(res.s[:, 0]) / np.diff(res.t)
@@ -68,7 +70,7 @@ def test_lyapunov_V_decreases_unsaturated():
     observer converged (eta_i(0) = w(0))."""
     doc = _uav_doc([dict(x0=[0.2, 0.5], s0=[0.0], eta0=[0, 0.5, 0, 0])], [[0, 1]], eps=0.3,
                    duration=20, dt=0.001)
-    res = cs.simulate(cs.design(cs.parse_scenario(doc)), keep_states=True)
+    res = cs.simulate(cs.designed(parse_scenario(doc)), keep_states=True)
     f = res.per_follower[0]
     assert f['position_saturation_fraction'] == 0 and f['rate_saturation_fraction'] == 0
     d = res.design.followers[0]
@@ -84,10 +86,10 @@ def test_semi_global_far_follower_needs_auto_eps():
     """A follower 40 m away diverges with eps = 0.1 but converges with the eps of auto."""
     far = [dict(x0=[-0.5, 0.0]), dict(x0=[-40.0, 0.0])]
     edges = [[0, 1], [1, 2]]
-    res = cs.simulate(cs.design(cs.parse_scenario(_uav_doc(far, edges, duration=200, p=4.0))))
+    res = cs.simulate(cs.designed(parse_scenario(_uav_doc(far, edges, duration=200, p=4.0))))
     assert not res.converged
     assert res.per_follower[1]['tail_error_max'] > 1.0
-    sc = cs.parse_scenario(_uav_doc(far, edges, eps='auto', duration=200, p=4.0,
+    sc = parse_scenario(_uav_doc(far, edges, eps='auto', duration=200, p=4.0,
                                     epsilon_grid=[0.1, 0.05, 0.03, 0.02]))
     tuned = cs.tune(sc)
     assert tuned.eps < 0.1
@@ -97,7 +99,7 @@ def test_semi_global_far_follower_needs_auto_eps():
 
 
 def test_auto_keeps_large_eps_when_it_works():
-    sc = cs.parse_scenario(_uav_doc([dict(x0=[0.5, 0.0])], [[0, 1]], eps='auto', duration=40,
+    sc = parse_scenario(_uav_doc([dict(x0=[0.5, 0.0])], [[0, 1]], eps='auto', duration=40,
                                     epsilon_grid=[1.0, 0.3, 0.1]))
     tuned = cs.tune(sc)
     assert tuned.eps == 1.0 and len(tuned.steps) == 1 and tuned.design.eps == 1.0
@@ -105,7 +107,7 @@ def test_auto_keeps_large_eps_when_it_works():
 
 def test_tuning_corners_and_replicas():
     doc = _uav_doc([dict(x0=[0.5, 0.0]), dict(x0=[0.0, 0.1])], [[0, 1], [1, 2]])
-    sc = cs.parse_scenario(doc)
+    sc = parse_scenario(doc)
     big = cs.replicate(sc, np.array([[0, 0, 0, 0], [1, 1, 1, 1.0]]), np.zeros((2, 2)))
     assert big.N == 4 and sorted(big.graph.edges) == [(0, 1), (0, 3), (1, 2), (3, 4)]
     assert np.allclose(big.followers[2].x0, [1, 1])
@@ -114,7 +116,7 @@ def test_tuning_corners_and_replicas():
 def test_assumption4_warning_carries_margin():
     doc = _uav_doc([dict(x0=[0.0, 0.0])], [[0, 1]], duration=5)
     doc.data['leader']['w0'] = [0, 0, 2.5, 0]            # leader accelerates beyond p = 2
-    des = cs.design(cs.parse_scenario(doc))
+    des = cs.designed(parse_scenario(doc))
     assert len(des.warnings) == 1
     assert 'follower 1' in des.warnings[0] and 'Assumption 4' in des.warnings[0]
     assert 'margin p - |Gamma w| = -0.5' in des.warnings[0]
@@ -123,10 +125,10 @@ def test_assumption4_warning_carries_margin():
 def test_vectorised_matches_per_follower_objects():
     """The stacked simulator and a loop of per-follower node objects give the same run."""
     from zeppelin_swarm.core.steppers import ConsensusLaw, Observer, Plant
-    sc = cs.load_scenario(SCENARIOS / 'hetero4.yaml')
-    des = cs.design(sc)
-    short = cs.Scenario(**{**sc.__dict__, 'duration': 0.5, 'record_dt': 0.5})
-    res = cs.simulate(cs.Design(short, des.followers, des.eps, des.mu), keep_states=True)
+    sc = load_scenario(SCENARIOS / 'hetero4.yaml')
+    des = cs.designed(sc)
+    short = Scenario(**{**sc.__dict__, 'duration': 0.5, 'record_dt': 0.5})
+    res = cs.simulate(Design(short, des.followers, des.eps, des.mu), keep_states=True)
     obs = Observer(sc.S, des.mu, sc.dt)
     laws = [ConsensusLaw(d) for d in des.followers]
     plants = [Plant.from_design(d, sc.dt) for d in des.followers]
@@ -145,16 +147,16 @@ def test_vectorised_matches_per_follower_objects():
 
 def _study(name):
     if name == 'hetero4x2':             # 4 blocks of 2 followers, not in id order
-        sc = cs.load_scenario(SCENARIOS / 'hetero4.yaml')
+        sc = load_scenario(SCENARIOS / 'hetero4.yaml')
         x0 = np.concatenate([f.x0 for f in sc.followers])
         s0 = np.concatenate([f.s0 for f in sc.followers])
         return cs.replicate(sc, [x0, -2 * x0], [s0, s0 + 0.3])
     if name == 'mixed':                 # a block of 2 identical followers + 2 one-of-a-kind
-        return cs.parse_scenario(_uav_doc(
+        return parse_scenario(_uav_doc(
             [dict(x0=[-3.0, 0.0]), dict(x0=[1.0, 0.5]), dict(x0=[2.0, 0.0], position_limit=3.0),
              dict(x0=[0.5, -1.0], rate_limit=2.0)], [[0, 1], [1, 2], [0, 3], [2, 4], [3, 4]],
             dt=0.001))
-    return cs.load_scenario(SCENARIOS / f'{name}.yaml')
+    return load_scenario(SCENARIOS / f'{name}.yaml')
 
 
 @pytest.mark.parametrize('name', ['uav_chain', 'hetero4', 'hetero_disturbance', 'hetero4x2',
@@ -165,11 +167,11 @@ def test_fused_simulator_equals_unfused_steps(name):
     through the saturated start, across chunk boundaries; its per-step metrics are those of
     the reference trajectories."""
     sc = _study(name)
-    des = cs.design(sc)
+    des = cs.designed(sc)
     steps = 2000
-    short = cs.Scenario(**{**sc.__dict__, 'duration': steps * sc.dt, 'record_dt': sc.dt,
+    short = Scenario(**{**sc.__dict__, 'duration': steps * sc.dt, 'record_dt': sc.dt,
                            'tail': 500 * sc.dt})
-    des = cs.Design(short, des.followers, des.eps, des.mu)
+    des = Design(short, des.followers, des.eps, des.mu)
     res = cs.simulate(des, keep_states=True, chunk=97)
     x, s, eta, w = (np.array(a) for a in zip(*itertools.islice(cs.reference_steps(des),
                                                                  steps + 1)))

@@ -47,7 +47,7 @@ def test_bad_file_one_line_exit_2(tmp_path, name, doc, key):
 def test_region_command_contains_seed_and_no_obstacle(tmp_path):
     import json
     import numpy as np
-    from zeppelin_swarm.sim.mission import load_mission
+    from zeppelin_swarm.scenario.mission import load_mission
     path = ROOT / 'config/scenarios/paper_scenario2.yaml'
     out = subprocess.run([sys.executable, '-m', 'zeppelin_swarm.cli', 'region', str(path),
                           '--at', '1.5,2.5', '--json'], capture_output=True, text=True, timeout=120)

@@ -18,11 +18,12 @@ import numpy as np
 import pytest
 
 from procs import ROOT, Probe, Swarm
-from zeppelin_swarm.planning.cycle import Mode, ReferenceData, Segment
+from zeppelin_swarm.planning.protocol import Mode, ReferenceData, Segment
 from zeppelin_swarm.planning.primitives import PrimitiveGenerator
 from zeppelin_swarm.ros import convert
 from zeppelin_swarm.planning.cycle import trajectory_of
-from zeppelin_swarm.sim.mission import leader_start, load_mission, reference_timeout_of
+from zeppelin_swarm.agent.tracking import reference_timeout_of
+from zeppelin_swarm.scenario.mission import leader_start, load_mission
 
 pytestmark = pytest.mark.multiprocess
 

@@ -7,8 +7,9 @@ agent's mode and template per planner cycle), not on its summary flags.
 import numpy as np
 import pytest
 
-from zeppelin_swarm.planning.cycle import Mode
-from zeppelin_swarm.sim.mission import load_mission, run_mission
+from zeppelin_swarm.planning.protocol import Mode
+from zeppelin_swarm.scenario.mission import load_mission
+from zeppelin_swarm.sim.mission import run_mission
 
 pytestmark = pytest.mark.slow
 
@@ -113,7 +114,7 @@ def test_scenario2_leader_at_rest_inside_the_tracking_margin_moves_on():
     there broke that margin at its first samples, so the swarm held for ever. The margin is
     relaxed to what the start keeps (never below the agent radius): the swarm flies on."""
     from zeppelin_swarm.planning.cycle import run_cycle, trajectory_of
-    from zeppelin_swarm.sim.mission import AgentPlanning, formation_navigation
+    from zeppelin_swarm.agent.planning import AgentPlanning, formation_navigation
     sc = load_mission('config/scenarios/paper_scenario2.yaml')
     nf = formation_navigation(sc)
     nf.set_target(sc.targets[2])
@@ -162,9 +163,10 @@ def test_an_infeasible_leader_proposal_falls_back_on_the_agreed_plan_then_brakes
     """Nothing feasible: the proposal is the rest of the agreed leader plan (whose samples and
     stop point were checked in its region) braking where its primitive ends -- not a brake
     from w(t0) straight along the current velocity, which nothing checked."""
-    from zeppelin_swarm.planning.cycle import Segment, trajectory_of
+    from zeppelin_swarm.planning.cycle import trajectory_of
+    from zeppelin_swarm.planning.protocol import Segment
     from zeppelin_swarm.planning.intersection import Polytope
-    from zeppelin_swarm.sim.mission import AgentPlanning
+    from zeppelin_swarm.agent.planning import AgentPlanning
     sc = load_mission('config/scenarios/paper_scenario1.yaml')
     ap = AgentPlanning(sc, 1)
     gen = ap.leader_gen

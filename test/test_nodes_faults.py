@@ -18,7 +18,8 @@ import pytest
 from procs import ROOT, Probe, Swarm, by_stamp
 from zeppelin_swarm.core.latency import Propagator
 from zeppelin_swarm.ros import convert
-from zeppelin_swarm.sim import consensus
+from zeppelin_swarm.agent.design import design
+from zeppelin_swarm.scenario.consensus import load_scenario
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
 
@@ -33,7 +34,7 @@ REPEAT = 5                       # copies of every malformed message
 
 @pytest.fixture(scope='module')
 def rig(tmp_path_factory):
-    sc = consensus.load_scenario(SCENARIO)
+    sc = load_scenario(SCENARIO)
     assert sc.graph.in_neighbors(1) == [3] and sc.graph.hears_leader(1)
     probe = Probe(DOMAIN)
     for topic, kind, qos in (('/uav1/leader_estimate', 'estimate', 'default'),
@@ -116,7 +117,7 @@ def test_plant_without_commands_winds_its_actuator_down(rig):
     """Follower stopped: after ``command_timeout`` the plant takes zero input, its actuator goes
     to zero no faster than r and stays there; a restarted follower takes over again."""
     probe, swarm = rig['probe'], rig['swarm']
-    d = consensus.design(rig['sc']).followers[0]
+    d = design(rig['sc']).followers[0]
     assert swarm.stop(['follower']) == {'follower': 0}
     plant = swarm.procs['plant']
     probe.spin_until(lambda: 'zero input' in plant.output(), 10, 'the plant zeroing its input',

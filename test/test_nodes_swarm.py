@@ -14,6 +14,8 @@ from procs import ROOT, Probe, Swarm, assert_covers, by_stamp
 from zeppelin_swarm.core.latency import Propagator
 from zeppelin_swarm.ros import convert
 from zeppelin_swarm.ros.qos import QosProfile
+from zeppelin_swarm.agent.design import design as design_of
+from zeppelin_swarm.scenario.consensus import load_scenario
 from zeppelin_swarm.sim import consensus
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
@@ -32,7 +34,7 @@ RESUME_S = 6.0           # and tracking again once the leader is back
 
 @pytest.fixture(scope='module')
 def design():
-    return consensus.design(consensus.load_scenario(SCENARIO))
+    return design_of(load_scenario(SCENARIO))
 
 
 @pytest.fixture(scope='module')

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from zeppelin_swarm.planning.cycle import (HyperplanesData, Mode, PlanData, ProposalData,
-                                           ReferenceData, Segment, VoteData)
+from zeppelin_swarm.planning.protocol import (HyperplanesData, Mode, PlanData, ProposalData,
+                                              ReferenceData, Segment, VoteData)
 from zeppelin_swarm.ros import convert
 from zeppelin_swarm.ros.idl import struct_class
 

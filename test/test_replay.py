@@ -18,13 +18,13 @@ pytest.importorskip('cyclonedds')
 
 from mcap.writer import Writer  # noqa: E402
 
-from zeppelin_swarm.planning.cycle import HyperplanesData, Mode, ProposalData, \
-    ReferenceData, Segment  # noqa: E402
+from zeppelin_swarm.planning.protocol import (HyperplanesData, Mode, ProposalData,  # noqa: E402
+                                              ReferenceData, Segment)
 from zeppelin_swarm.ros import convert  # noqa: E402
 from zeppelin_swarm.ros.idl import struct_class  # noqa: E402
 from zeppelin_swarm.ros.recording import full_definition  # noqa: E402
-from zeppelin_swarm.sim.mission import leader_start, load_mission  # noqa: E402
-from zeppelin_swarm.sim.replay import SCENARIO_ATTACHMENT, read_recording  # noqa: E402
+from zeppelin_swarm.scenario.mission import leader_start, load_mission  # noqa: E402
+from zeppelin_swarm.tools.replay import SCENARIO_ATTACHMENT, read_recording  # noqa: E402
 
 from procs import ROOT  # noqa: E402
 

@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from zeppelin_swarm.sim.mission import load_mission, run_mission
-from zeppelin_swarm.sim.replay import read_recording
-from zeppelin_swarm.sim.swarm_run import SwarmFlight, planner_counts
+from zeppelin_swarm.scenario.mission import load_mission
+from zeppelin_swarm.sim.mission import run_mission
+from zeppelin_swarm.tools.replay import read_recording
+from zeppelin_swarm.tools.swarm_run import SwarmFlight, planner_counts
 
 pytestmark = pytest.mark.multiprocess
 

@@ -15,6 +15,8 @@ import pytest
 
 from procs import ROOT, Probe, Swarm, assert_covers
 from test_nodes_swarm import last_mode_is, leader_output, modes, states
+from zeppelin_swarm.agent.design import design as design_of
+from zeppelin_swarm.scenario.consensus import load_scenario
 from zeppelin_swarm.sim import consensus
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
@@ -34,7 +36,7 @@ TOLERANCE = 0.05
 
 @pytest.fixture(scope='module')
 def design():
-    return consensus.design(consensus.load_scenario(SCENARIO))
+    return design_of(load_scenario(SCENARIO))
 
 
 @pytest.fixture(scope='module')

@@ -12,23 +12,23 @@ from .errors import ZeppelinError
 __all__ = ['main', 'COMMANDS']
 
 COMMANDS = {
-    'simulate': ('zeppelin_swarm.sim.consensus_cli:simulate_main',
+    'simulate': ('zeppelin_swarm.tools.consensus_cli:simulate_main',
                  'run a kind: consensus scenario in-process (Sections 2-3)'),
-    'tune': ('zeppelin_swarm.sim.consensus_cli:tune_main',
+    'tune': ('zeppelin_swarm.tools.consensus_cli:tune_main',
              'choose epsilon for a consensus scenario and print the search'),
-    'mission': ('zeppelin_swarm.sim.mission_cli:mission_main',
+    'mission': ('zeppelin_swarm.tools.mission_cli:mission_main',
                 'fly a kind: mission scenario in one process (Section 4)'),
-    'region': ('zeppelin_swarm.sim.mission_cli:region_main',
+    'region': ('zeppelin_swarm.tools.mission_cli:region_main',
                'compute one IRIS region of a mission map from a seed point'),
     'topic': ('zeppelin_swarm.ros.topic_cli:main',
               'list, echo and measure topics over DDS without ROS 2'),
     'record': ('zeppelin_swarm.ros.recording:record_main',
                'record topics to an MCAP file'),
-    'plot': ('zeppelin_swarm.sim.replay:plot_main',
+    'plot': ('zeppelin_swarm.tools.replay:plot_main',
              'draw a mission recording (MCAP)'),
-    'swarm': ('zeppelin_swarm.sim.swarm_run:swarm_main',
+    'swarm': ('zeppelin_swarm.tools.swarm_run:swarm_main',
               'fly a mission as separate processes over DDS; record, score and plot it'),
-    'bench': ('zeppelin_swarm.bench:main', 'run a benchmark and print JSON'),
+    'bench': ('zeppelin_swarm.tools.bench:main', 'run a benchmark and print JSON'),
 }
 
 

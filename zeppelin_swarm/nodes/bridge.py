@@ -21,6 +21,7 @@ import time
 from ..errors import ParameterError, ZeppelinError
 from ..ros import convert, node_api
 from ..ros.base import exit_on_parameter_error
+from ..scenario.consensus import load_scenario
 from ..vehicles.bridge_loop import BridgeConfig, BridgeLoop, uav_axes
 
 __all__ = ['main', 'read_limits', 'make_link']
@@ -31,7 +32,6 @@ COMMAND = 'zeppelin_swarm_msgs/msg/InputCommand'
 
 def read_limits(scenario_path, agent_id):
     """(D, p, r) of follower ``agent_id`` of a consensus scenario, which must be a UAV (19)."""
-    from ..sim.consensus import load_scenario
     scen = load_scenario(scenario_path)
     spec = next((f for f in scen.followers if f.id == agent_id), None)
     if spec is None:

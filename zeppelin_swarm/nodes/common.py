@@ -8,12 +8,14 @@ import time
 
 import numpy as np
 
+from .. import scenario
+from ..agent.design import agent_model, design
 from ..errors import ZeppelinError
 from ..ros import convert
 from ..ros.base import exit_on_parameter_error
 
-__all__ = ['TYPES', 'declare_scenario', 'declare_agent_id', 'load_design', 'Latest', 'LoopClock',
-           'FollowerOutput', 'fail', 'rejected_summary']
+__all__ = ['TYPES', 'declare_scenario', 'declare_agent_id', 'load_scenario_file', 'load_design',
+           'load_agent_model', 'Latest', 'LoopClock', 'FollowerOutput', 'fail', 'rejected_summary']
 
 #: ROS type names of the topics the consensus nodes exchange.
 TYPES = dict(
@@ -51,26 +53,49 @@ def declare_agent_id(node):
     return agent_id
 
 
-def load_design(node, path, agent_id=None):
-    """Parse and design the scenario at ``path`` (the simulator's own parser and design).
-
-    Returns the :class:`zeppelin_swarm.sim.consensus.Design`; exits 2 with one line when the
-    file is bad, an assumption fails, or ``agent_id`` is not one of its followers.
-    """
-    from ..sim import consensus
-    from .mission_mode import is_mission, mission_design
-    if is_mission(path):                     # Section 4/5 flight (docs/swarm.md)
-        return mission_design(node, path, agent_id)
+def load_scenario_file(node, path, kinds=None):
+    """The scenario at ``path`` (:func:`zeppelin_swarm.scenario.load`, only ``kinds`` accepted);
+    exits 2 with one line naming the file and key when it is bad."""
     try:
-        des = consensus.design(consensus.load_scenario(path))
+        return scenario.load(path, kinds)
     except ZeppelinError as exc:
         fail(node, exc)
-    if agent_id is not None and not 1 <= agent_id <= des.scenario.N:
+
+
+def load_design(node, path, agent_id=None):
+    """Parse and design the consensus scenario at ``path`` (the simulator's own parser and
+    design, :func:`zeppelin_swarm.agent.design.design`).
+
+    Returns the :class:`zeppelin_swarm.agent.design.Design`; exits 2 with one line when the
+    file is bad, an assumption fails, or ``agent_id`` is not one of its followers.
+    """
+    sc = load_scenario_file(node, path, ('consensus',))
+    try:
+        des = design(sc)
+    except ZeppelinError as exc:
+        fail(node, exc)
+    if agent_id is not None and not 1 <= agent_id <= sc.N:
         fail(node, ZeppelinError(f'agent_id: {agent_id} is not a follower of {path} '
-                                 f'(ids 1..{des.scenario.N})'))
+                                 f'(ids 1..{sc.N})'))
     for text in des.warnings:
         node.logger.warn(text)
     return des
+
+
+def load_agent_model(node, path, agent_id):
+    """Agent ``agent_id`` of the consensus or mission scenario at ``path`` as a vehicle
+    (:class:`zeppelin_swarm.agent.design.AgentModel`); exits 2 with one line when the file is
+    bad, an assumption fails or the agent is not in it."""
+    sc = load_scenario_file(node, path)
+    try:
+        model = agent_model(sc, agent_id)
+    except ZeppelinError as exc:
+        fail(node, exc)
+    except ValueError as exc:
+        fail(node, ZeppelinError(f'agent_id: {exc}'))
+    for text in model.warnings:
+        node.logger.warn(text)
+    return model
 
 
 def rejected_summary(node):

@@ -27,8 +27,10 @@ from ..core.latency import Propagator
 from ..core.lowgain import rest_state
 from ..core.steppers import ConsensusLaw, Observer, hold_command
 from ..ros import convert, node_api
+from ..scenario import kind_of
 from .common import (TYPES, FollowerOutput, Latest, LoopClock, declare_agent_id, declare_scenario,
                      load_design)
+from .mission_mode import MissionFollower
 
 __all__ = ['FollowerParams', 'FollowerNode', 'main']
 
@@ -194,10 +196,10 @@ class FollowerNode(FollowerOutput):
 
 def main(args=None):
     node = node_api.create_node('follower', args, doc=__doc__)
-    from .mission_mode import MissionFollower, is_mission
     prm = FollowerParams.declare(node)
     # A kind: mission scenario: track the planner's reference (mission_mode.py).
-    follower = MissionFollower(node, prm) if is_mission(prm.scenario) else FollowerNode(node)
+    mission = kind_of(prm.scenario) == 'mission'
+    follower = MissionFollower(node, prm) if mission else FollowerNode(node)
     node_api.spin(node)
     follower.report()
     return 0

@@ -1,13 +1,13 @@
-"""Mission mode of the follower and plant nodes: a ``kind: mission`` scenario (Section 4/5).
+"""Mission mode of the follower node: a ``kind: mission`` scenario (Section 4/5).
 
-When the ``scenario`` parameter names a mission file,
+When the ``scenario`` parameter names a mission file (the plant then flies model (19) from the
+agent's ``start`` at rest, with p = a_max, r = j_max:
+:func:`zeppelin_swarm.agent.design.agent_model`),
 
-- the plant flies model (19) from the agent's ``start`` at rest, with p = a_max, r = j_max
-  (:func:`mission_design` gives it the same view of the file a consensus scenario gives);
 - the follower (:class:`MissionFollower`) tracks its planner's ``reference``
   (``zeppelin_swarm_msgs/msg/Reference``): observer (5) with the reference trajectory as its
   leader, law (6) on the shifted output (20) ``y_i - offset``, exactly as the mission simulator's
-  follower (the same :class:`~zeppelin_swarm.sim.mission.ReferenceTracker`; a HOLD reference is
+  follower (the same :class:`~zeppelin_swarm.agent.tracking.ReferenceTracker`; a HOLD reference is
   tracked as the simulator does, to its stop). Until the first reference arrives it holds the
   vehicle where it is (law (6) with a leader at rest there), and tracking then starts from the
   vehicle's own state (``ReferenceTracker.restart``), so a follower restarted mid-flight takes
@@ -15,84 +15,40 @@ When the ``scenario`` parameter names a mission file,
   died) is braked (``ReferenceTracker.brake``): the slot comes to rest at the leader's limits,
   as the peers' slots do when their planners stop the swarm for the lost one.
 
-Both build their design with :func:`zeppelin_swarm.sim.mission.agent_design`, the simulator's.
+It builds its design with :func:`zeppelin_swarm.agent.design.agent_design`, as the simulator does.
 """
-from dataclasses import dataclass
-
 import numpy as np
 
-from ..config import load_yaml
+from ..agent.tracking import ReferenceTracker, reference_timeout_of
 from ..core.lowgain import rest_state
 from ..core.steppers import hold_command
 from ..errors import ZeppelinError
 from ..ros import convert
-from .common import TYPES, FollowerOutput, Latest, LoopClock, fail
+from ..scenario.mission import leader_start
+from .common import TYPES, FollowerOutput, Latest, LoopClock, fail, load_scenario_file
 
-__all__ = ['is_mission', 'mission_design', 'MissionFollower', 'REFERENCE']
+__all__ = ['MissionFollower', 'REFERENCE']
 
 REFERENCE = 'zeppelin_swarm_msgs/msg/Reference'
 WAITING = 'no reference yet'
 
 
-def is_mission(path):
-    """True when the scenario file says ``kind: mission`` (unreadable files: False, so the
-    consensus parser reports the problem)."""
-    try:
-        return load_yaml(path).string('kind', '') == 'mission'
-    except (ZeppelinError, OSError):
-        return False
-
-
 def _load(node, path, agent_id):
-    from ..sim.mission import load_mission
-    try:
-        sc = load_mission(path)
-    except ZeppelinError as exc:
-        fail(node, exc)
+    sc = load_scenario_file(node, path, ('mission',))
     if agent_id not in sc.ids:
         fail(node, ZeppelinError(f'agent_id: {agent_id} is not an agent of {path} '
                                  f'(ids {sc.ids})'))
     return sc
 
 
-@dataclass(frozen=True)
-class _Spec:
-    x0: np.ndarray
-    s0: np.ndarray
-
-
-@dataclass(frozen=True)
-class _View:
-    """The fields of :class:`zeppelin_swarm.sim.consensus.Design` the plant reads."""
-    scenario: object
-    followers: tuple
-    mission: object
-
-
-def mission_design(node, path, agent_id):
-    """A consensus-``Design``-shaped view of agent ``agent_id`` of a mission file (for the
-    plant: ``followers[i-1]`` its FollowerDesign, ``scenario.followers[i-1]`` its x0, s0)."""
-    from types import SimpleNamespace
-    from ..sim.mission import agent_design
-    sc = _load(node, path, agent_id)
-    D, N = sc.dimension, len(sc.ids)
-    designs, specs = [], []
-    for k, i in enumerate(sc.ids):
-        designs.append(agent_design(sc, i)[2] if i == agent_id else None)
-        specs.append(_Spec(np.concatenate([sc.starts[k], np.zeros(D)]), np.zeros(D)))
-    return _View(SimpleNamespace(followers=tuple(specs), N=N), tuple(designs), sc)
-
-
 class MissionFollower(FollowerOutput):
     """Follower of one agent in a mission: law (6) on (20) against the planner's reference,
-    by the simulator's :class:`~zeppelin_swarm.sim.mission.ReferenceTracker` (a reference that
+    by the simulator's :class:`~zeppelin_swarm.agent.tracking.ReferenceTracker` (a reference that
     arrives after its ``start_time`` rewinds observer (5) to it, as if it had come on time)."""
 
     def __init__(self, node, params):
-        from ..sim.mission import ReferenceTracker, leader_start
         self.node, self.params = node, params
         prm = params
-        from ..sim.mission import reference_timeout_of
         self.sc = sc = _load(node, prm.scenario, prm.agent_id)
         self.reference_timeout = node.declare(
             'reference_timeout', reference_timeout_of(sc), 'mission mode: brake the last '

@@ -1,6 +1,6 @@
 """``planner`` node: the Section 4.4 cycle of one agent over DDS topics, around
 :class:`~zeppelin_swarm.planning.cycle.AgentPlanner` (built by
-:class:`~zeppelin_swarm.sim.mission.AgentPlanning`, exactly as the mission simulator builds it).
+:class:`~zeppelin_swarm.agent.planning.AgentPlanning`, exactly as the mission simulator builds it).
 
 Cycle c starts at ``epoch + c / rate_hz`` on the shared clock (every process of the swarm is
 given the same ``epoch``), so all agents agree on cycle numbers without talking. Within a cycle
@@ -34,11 +34,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..agent.planning import AgentPlanning
 from ..core.steppers import sigma_p
 from ..errors import ZeppelinError
 from ..planning.cycle import trajectory_of
 from ..planning.formations import slot_positions
 from ..ros import convert, node_api
+from ..scenario.mission import load_mission
 from .common import Latest, declare_agent_id, fail, rejected_summary
 
 __all__ = ['PlannerParams', 'PlannerNode', 'TYPES', 'region_vertices', 'main']
@@ -139,7 +141,6 @@ class PlannerNode:
     """State and wiring of one agent's planner."""
 
     def __init__(self, node):
-        from ..sim.mission import AgentPlanning, load_mission
         self.node = node
         self.params = prm = PlannerParams.declare(node)
         try:

@@ -17,7 +17,7 @@ import numpy as np
 from ..core.latency import Propagator
 from ..core.steppers import Plant as PlantStepper
 from ..ros import convert, node_api
-from .common import (TYPES, Latest, declare_agent_id, declare_scenario, fail, load_design,
+from .common import (TYPES, Latest, declare_agent_id, declare_scenario, fail, load_agent_model,
                      rejected_summary)
 
 __all__ = ['PlantParams', 'PlantNode', 'main']
@@ -59,9 +59,8 @@ class PlantNode:
     def __init__(self, node):
         self.node = node
         self.params = prm = PlantParams.declare(node)
-        des = load_design(node, prm.scenario, prm.agent_id)
-        self.design = d = des.followers[prm.agent_id - 1]
-        spec = des.scenario.followers[prm.agent_id - 1]
+        spec = load_agent_model(node, prm.scenario, prm.agent_id)
+        self.design = d = spec.design
         self.dt = 1.0 / prm.rate_hz
         self.stepper = PlantStepper.from_design(d, self.dt)
         self.x, self.s = spec.x0.copy(), spec.s0.copy()
@@ -138,9 +137,9 @@ def mavlink_mode(node, url):
     setpoint_log = node.declare('mavlink_setpoint_log', '', 'MAVLink mode: at exit, write every '
                                 'setpoint received to this .npz file (t, p, v, a ENU, seq, '
                                 'time_boot_ms) ("" = none)', kind='str')
-    spec = load_design(node, prm.scenario, prm.agent_id).scenario.followers[prm.agent_id - 1]
+    spec = load_agent_model(node, prm.scenario, prm.agent_id)
     try:
-        D = uav_axes(spec, f'follower {prm.agent_id} of {prm.scenario}')
+        D = uav_axes(spec.design, f'follower {prm.agent_id} of {prm.scenario}')
         p0, v0 = np.array(hold, float), np.zeros(3)
         p0[:D], v0[:D] = spec.x0[:D], spec.x0[D:]
         vehicle = StandinVehicle(url, p0, v0, system_id=1, autopilot=autopilot,

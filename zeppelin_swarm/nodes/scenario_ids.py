@@ -5,6 +5,7 @@ line naming the problem and exits 2.
 import sys
 
 from ..errors import ZeppelinError
+from ..scenario.consensus import load_scenario
 
 __all__ = ['main']
 
@@ -14,7 +15,6 @@ def main(argv=None):
     if len(argv) != 1:
         print('usage: python -m zeppelin_swarm.nodes.scenario_ids SCENARIO', file=sys.stderr)
         return 2
-    from ..sim.consensus import load_scenario
     try:
         scenario = load_scenario(argv[0])
     except ZeppelinError as exc:

@@ -41,7 +41,6 @@ flight from INDIVIDUAL back to a slot, until within ``settle_tol``), INDIVIDUAL 
 towards the agent's slot of the top template, when no template fits), HOLD (no feasible leader
 or plan: come to rest).
 """
-import enum
 import time
 from dataclasses import dataclass, replace
 from typing import Callable, Optional
@@ -52,94 +51,10 @@ from .formations import Formations, choose, slot_positions
 from .intersection import Intersector, Polytope
 from .iris import SeedInObstacle, hull_distance, iris_region
 from .primitives import JerkTrajectory, PrimitiveGenerator
+from .protocol import (HyperplanesData, Mode, Plan, PlanData, ProposalData, ReferenceData,
+                       Segment, VoteData, as_segments)
 
-__all__ = ['Mode', 'Segment', 'HyperplanesData', 'ProposalData', 'VoteData', 'PlanData',
-           'ReferenceData', 'Plan', 'CycleSettings', 'Transition', 'AgentPlanner',
-           'trajectory_of', 'as_segments', 'sum_of', 'run_cycle']
-
-
-class Mode(enum.IntEnum):
-    """Reference modes, equal to the ``MODE_*`` constants of ``Reference.msg``."""
-    FORMATION = 0
-    TRANSITION = 1
-    INDIVIDUAL = 2
-    HOLD = 3
-
-
-@dataclass(frozen=True)
-class Segment:
-    """``JerkSegment``: a piece of constant jerk (m/s^3, ``(D,)``) lasting ``duration`` s."""
-    duration: float
-    jerk: np.ndarray
-
-
-@dataclass(frozen=True)
-class HyperplanesData:
-    """``Hyperplanes``: rows ``normals @ x <= offsets`` new since the sender's last round."""
-    agent_id: int
-    cycle: int
-    round: int
-    normals: np.ndarray          # (k, D)
-    offsets: np.ndarray          # (k,)
-
-
-@dataclass(frozen=True)
-class ProposalData:
-    """``LeaderProposal``: a virtual-leader trajectory; ``agent_id`` is the proposer."""
-    agent_id: int
-    cycle: int
-    round: int
-    cost: float
-    feasible: bool
-    start: np.ndarray            # (4, D): w(t0) of (18), rows p, v, a, j
-    segments: tuple              # of Segment
-    stop: bool = False           # a swarm-wide stop: the proposer has lost a peer
-
-    def key(self):
-        """Order of agreement: a stop first, then feasible, then least cost, then least
-        proposer id."""
-        return (not self.stop, not self.feasible, self.cost, self.agent_id)
-
-
-@dataclass(frozen=True)
-class VoteData:
-    """``FormationVote``: which templates fit (priority order), as seen by the sender."""
-    agent_id: int
-    cycle: int
-    round: int
-    current: str
-    fits: tuple
-
-
-@dataclass(frozen=True)
-class PlanData:
-    """``PlannedTrajectory``: an agent's own MPC plan from ``start_time`` (s)."""
-    agent_id: int
-    cycle: int
-    start_time: float
-    start: np.ndarray            # (3, D): p, v, a
-    segments: tuple
-
-
-@dataclass(frozen=True)
-class ReferenceData:
-    """``Reference``: what the agent's follower tracks from ``start_time`` on."""
-    agent_id: int
-    cycle: int
-    mode: Mode
-    formation: str
-    offset: np.ndarray           # (D,) Δp_i^f of (20); zero outside FORMATION
-    start_time: float
-    start: np.ndarray            # (4, D): p, v, a, j
-    segments: tuple
-
-
-@dataclass(frozen=True)
-class Plan:
-    """What the planner callables return: cost, feasibility and the jerk pieces."""
-    cost: float
-    feasible: bool
-    segments: tuple
+__all__ = ['CycleSettings', 'Transition', 'AgentPlanner', 'trajectory_of', 'sum_of', 'run_cycle']
 
 
 @dataclass(frozen=True)
@@ -202,12 +117,6 @@ class CycleSettings:
     slot_margin: float = 0.0
     peer_timeout: float = np.inf
     peer_dead: float = np.inf
-
-
-def as_segments(pieces):
-    """Normalise a list of ``(duration, jerk)`` pairs or :class:`Segment` s to a tuple."""
-    return tuple(p if isinstance(p, Segment) else Segment(float(p[0]), np.asarray(p[1], float))
-                 for p in pieces)
 
 
 def trajectory_of(start, segments):

@@ -14,6 +14,9 @@ import math
 
 import numpy as np
 
+from ..planning.protocol import (HyperplanesData, Mode, PlanData, ProposalData, ReferenceData,
+                                 Segment, VoteData)
+
 __all__ = ['BadMessage', 'time_of', 'checked_vector', 'header',
            'agent_state_msg', 'agent_state_from_msg', 'command_msg', 'command_from_msg',
            'leader_state_msg', 'leader_state_from_msg', 'leader_estimate_msg',
@@ -125,7 +128,6 @@ def _segments_msg(mc, segments):
 
 
 def _segments_from(msg_segments, D):
-    from ..planning.cycle import Segment
     out = []
     for k, seg in enumerate(msg_segments):
         dur = float(seg.duration)
@@ -136,7 +138,7 @@ def _segments_from(msg_segments, D):
 
 
 def hyperplanes_msg(mc, hdr, data):
-    """``Hyperplanes`` of a :class:`~zeppelin_swarm.planning.cycle.HyperplanesData`."""
+    """``Hyperplanes`` of a :class:`~zeppelin_swarm.planning.protocol.HyperplanesData`."""
     normals = np.asarray(data.normals, float)
     return mc('zeppelin_swarm_msgs/msg/Hyperplanes')(
         header=hdr, agent_id=int(data.agent_id), cycle=int(data.cycle), round=int(data.round),
@@ -146,7 +148,6 @@ def hyperplanes_msg(mc, hdr, data):
 
 def hyperplanes_from_msg(msg, D):
     """:class:`HyperplanesData` of a ``Hyperplanes`` for dimension D."""
-    from ..planning.cycle import HyperplanesData
     if msg.dimension != D:
         raise BadMessage(f'dimension: {msg.dimension}, expected {D}')
     k = len(msg.offsets)
@@ -166,7 +167,6 @@ def proposal_msg(mc, hdr, data):
 
 def proposal_from_msg(msg, D):
     """:class:`ProposalData` of a ``LeaderProposal`` (a feasible one must have a finite cost)."""
-    from ..planning.cycle import ProposalData
     cost = float(msg.cost)
     if math.isnan(cost) or (msg.feasible and not math.isfinite(cost)):
         raise BadMessage('cost: expected a finite number for a feasible proposal')
@@ -184,7 +184,6 @@ def vote_msg(mc, hdr, data):
 
 def vote_from_msg(msg, n_templates):
     """:class:`VoteData` of a ``FormationVote`` over ``n_templates`` templates."""
-    from ..planning.cycle import VoteData
     if len(msg.fits) != n_templates:
         raise BadMessage(f'fits: {len(msg.fits)} values, expected {n_templates}')
     return VoteData(int(msg.agent_id), int(msg.cycle), int(msg.round), str(msg.current),
@@ -202,7 +201,6 @@ def plan_msg(mc, hdr, data, epoch=0.0):
 
 def plan_from_msg(msg, D, epoch=0.0):
     """:class:`PlanData` of a ``PlannedTrajectory`` (start_time in seconds after ``epoch``)."""
-    from ..planning.cycle import PlanData
     return PlanData(int(msg.agent_id), int(msg.cycle), time_of(msg.start_time) - epoch,
                     _blocks(msg.start, 'start', 3, D), _segments_from(msg.segments, D))
 
@@ -219,7 +217,6 @@ def reference_msg(mc, hdr, data, epoch=0.0):
 
 def reference_from_msg(msg, D, epoch=0.0):
     """``(t, ReferenceData)`` of a ``Reference``; t its stamp, start_time after ``epoch``."""
-    from ..planning.cycle import Mode, ReferenceData
     if msg.mode not in tuple(Mode):
         raise BadMessage(f'mode: {msg.mode}, expected one of {[int(m) for m in Mode]}')
     return _stamp_of(msg), ReferenceData(

@@ -12,7 +12,7 @@ import os
 import sys
 import time
 
-from .. import processes
+from ... import processes
 from . import summarize
 
 __all__ = ['dds_latency', 'control_loop']
@@ -40,7 +40,7 @@ def _ns(t):
 
 def dds_latency(opts):
     """Publish → callback latency in µs (p50 goal ≤ 200 µs, p99 goal ≤ 1 ms)."""
-    from ..ros import node_api
+    from ...ros import node_api
 
     n, warmup, gap_s = (300, 30, 0.002) if opts.quick else (5000, 200, 0.002)
     env = _join_domain(int(os.environ.get('ZEPPELIN_BENCH_DOMAIN', _BENCH_DOMAIN)))
@@ -111,8 +111,8 @@ def _loop_run(rate_hz, seconds, scenario, workdir):
     """
     import numpy as np
 
-    from ..ros import node_api
-    from ..sim.consensus import load_scenario
+    from ...ros import node_api
+    from ...scenario.consensus import load_scenario
 
     N = load_scenario(scenario).N
     env = _join_domain(_LOOP_DOMAIN)

@@ -5,7 +5,9 @@ import json
 import numpy as np
 
 from ..planning.iris import iris_region
-from .mission import MissionSim, load_mission
+from ..scenario.mission import load_mission
+from ..sim.mission import MissionSim
+from .plots import draw_map, draw_polytope, plot_mission
 
 __all__ = ['mission_main', 'region_main']
 
@@ -69,8 +71,8 @@ def region_main(argv):
         matplotlib.use('Agg')
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(figsize=(6, 5))
-        _draw_map(ax, world)
-        _draw_polytope(ax, region.A, region.b, world)
+        draw_map(ax, world)
+        draw_polytope(ax, region.A, region.b, world)
         u = np.linspace(0, 2 * np.pi, 100)
         ell = region.C @ np.vstack([np.cos(u), np.sin(u)]) + region.d[:, None]
         ax.plot(*ell, 'b-', lw=1)
@@ -78,75 +80,3 @@ def region_main(argv):
         fig.savefig(opts.plot, dpi=120)
         plt.close(fig)
     return 0
-
-
-def _draw_map(ax, world):
-    for obs in world.obstacles:
-        v = obs.vertices[:, :2]
-        ax.fill(v[:, 0], v[:, 1], color='0.6')
-    ax.set_xlim(world.lo[0], world.hi[0])
-    ax.set_ylim(world.lo[1], world.hi[1])
-    ax.set_aspect('equal')
-
-
-def _draw_polytope(ax, A, b, world, **kw):
-    """Fill the 2-D polytope A x <= b (vertices from pairwise face intersections)."""
-    pts = []
-    for i in range(len(A)):
-        for j in range(i + 1, len(A)):
-            M = A[[i, j], :2]
-            if abs(np.linalg.det(M)) < 1e-12:
-                continue
-            x = np.linalg.solve(M, b[[i, j]])
-            if np.all(A[:, :2] @ x <= b + 1e-9):
-                pts.append(x)
-    if len(pts) >= 3:
-        pts = np.array(pts)
-        c = pts.mean(axis=0)
-        pts = pts[np.argsort(np.arctan2(pts[:, 1] - c[1], pts[:, 0] - c[0]))]
-        ax.fill(pts[:, 0], pts[:, 1], color=kw.get('color', '#c9b3e6'), alpha=kw.get('alpha', 0.5),
-                lw=0)
-
-
-def plot_mission(sim, path, snapshots=6):
-    """Figs. 3-4: (a) snapshots of the common region, agents and target slots; (b) agent and
-    virtual-leader trajectories; (c) formation and mode over time."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    world = sim.sc.world
-    fig, axes = plt.subplots(1, 3, figsize=(17, 5))
-    ax = axes[0]
-    _draw_map(ax, world)
-    regions = sim.log['regions']
-    for t, region, agents, slots in regions[::max(1, len(regions) // snapshots)]:
-        if region is not None and world.dimension == 2:
-            _draw_polytope(ax, region.A, region.b, world, alpha=0.25)
-        ax.plot(agents[:, 0], agents[:, 1], 'r.', ms=6)
-        ax.plot(slots[:, 0], slots[:, 1], 'b*', ms=6)
-    ax.plot(*sim.sc.targets[:, :2].T, 'gx', ms=10)
-    ax.set_title('(a) common regions, agents (red), target slots (blue)')
-    ax = axes[1]
-    _draw_map(ax, world)
-    P = np.array(sim.log['p'])
-    for k in range(P.shape[1]):
-        ax.plot(P[:, k, 0], P[:, k, 1], 'r-', lw=0.8)
-    lead = np.array(sim.log['leader'])
-    ax.plot(lead[:, 0], lead[:, 1], 'b-', lw=1.2)
-    ax.set_title('(b) agents (red) and virtual leader (blue)')
-    ax = axes[2]
-    tl = sim.log['timeline']
-    names = list(sim.sc.formations.names) + ['']
-    modes = ['formation', 'transition', 'individual', 'hold']
-    ts = [e[0] for e in tl] + [sim.sim_s]
-    ax.step(ts, [names.index(e[1]) for e in tl] + [names.index(tl[-1][1])], where='post',
-            label='formation')
-    ax.step(ts, [len(names) + 1 + modes.index(e[2]) for e in tl]
-            + [len(names) + 1 + modes.index(tl[-1][2])], where='post', label='mode')
-    ax.set_yticks(range(len(names) + 1 + len(modes)))
-    ax.set_yticklabels([n or 'none' for n in names] + [''] + modes)
-    ax.set_xlabel('t (s)')
-    ax.set_title('(c) formation and mode')
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)

@@ -26,10 +26,11 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ..planning.cycle import Mode
+from ..planning.protocol import Mode
 from ..processes import module_command, node_env, start, stop_all
 from ..ros.discovery import domain_id
-from .mission import formation_sequence, load_mission
+from ..scenario.mission import load_mission
+from ..sim.mission import formation_sequence
 from .replay import SCENARIO_ATTACHMENT, read_recording, targets_reached
 
 __all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts', 'swarm_main']
@@ -329,7 +330,7 @@ def swarm_main(argv):
     if opts.json:
         Path(opts.json).write_text(json.dumps(metrics, indent=1) + '\n')
     if opts.plot:
-        from .mission_cli import plot_mission
+        from .plots import plot_mission
         plot_mission(rec, opts.plot)
     bad = {k: v for k, v in codes.items() if v != 0}
     print(f'[swarm] targets {len(rec.reached)}/{len(flight.sc.targets)} '

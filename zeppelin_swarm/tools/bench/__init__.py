@@ -16,16 +16,16 @@ import numpy as np
 __all__ = ['BENCHES', 'summarize', 'machine', 'main']
 
 BENCHES = {
-    'follower-tick': 'zeppelin_swarm.bench.core:follower_tick',
-    'simulate': 'zeppelin_swarm.bench.core:simulate',
-    'dds-latency': 'zeppelin_swarm.bench.middleware:dds_latency',
-    'control-loop': 'zeppelin_swarm.bench.middleware:control_loop',
-    'navigation-function': 'zeppelin_swarm.bench.planning:navigation_function',
-    'iris': 'zeppelin_swarm.bench.planning:iris',
-    'planner-cycle': 'zeppelin_swarm.bench.planning:planner_cycle',
-    'mission': 'zeppelin_swarm.bench.planning:mission',
-    'swarm': 'zeppelin_swarm.bench.swarm:swarm',
-    'bridge': 'zeppelin_swarm.bench.vehicle:bridge',
+    'follower-tick': 'zeppelin_swarm.tools.bench.core:follower_tick',
+    'simulate': 'zeppelin_swarm.tools.bench.core:simulate',
+    'dds-latency': 'zeppelin_swarm.tools.bench.middleware:dds_latency',
+    'control-loop': 'zeppelin_swarm.tools.bench.middleware:control_loop',
+    'navigation-function': 'zeppelin_swarm.tools.bench.planning:navigation_function',
+    'iris': 'zeppelin_swarm.tools.bench.planning:iris',
+    'planner-cycle': 'zeppelin_swarm.tools.bench.planning:planner_cycle',
+    'mission': 'zeppelin_swarm.tools.bench.planning:mission',
+    'swarm': 'zeppelin_swarm.tools.bench.swarm:swarm',
+    'bridge': 'zeppelin_swarm.tools.bench.vehicle:bridge',
 }
 
 
@@ -72,7 +72,7 @@ def main(argv):
         print(f'zeppelin-swarm bench: unknown benchmark {opts.name!r}; one of: '
               + ', '.join(BENCHES), file=sys.stderr)
         return 2
-    from ..cli import load
+    from ...cli import load
     result = load(BENCHES[opts.name])(opts)
     result['machine'] = machine()
     print(json.dumps(result))

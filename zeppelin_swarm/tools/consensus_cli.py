@@ -3,7 +3,9 @@ import argparse
 import json
 import sys
 
-from . import consensus
+from ..scenario.consensus import load_scenario
+from ..sim import consensus
+from .plots import plot_consensus
 
 __all__ = ['simulate_main', 'tune_main']
 
@@ -26,12 +28,12 @@ def simulate_main(argv):
     parser.add_argument('--plot', metavar='FILE.png', help='draw errors, actuator and observer')
     parser.add_argument('--epsilon', type=float, help='override control.epsilon')
     opts = parser.parse_args(argv)
-    scenario = consensus.load_scenario(opts.scenario)
-    des = consensus.design(scenario, opts.epsilon)
+    scenario = load_scenario(opts.scenario)
+    des = consensus.designed(scenario, opts.epsilon)
     _warn('simulate', des.warnings)
     result = consensus.simulate(des)
     if opts.plot:
-        consensus.plot(result, opts.plot)
+        plot_consensus(result, opts.plot)
     out = consensus.metrics(result)
     if opts.json:
         print(json.dumps(out))
@@ -51,7 +53,7 @@ def tune_main(argv):
     parser = _parser('tune', 'choose epsilon for a consensus scenario and print the search')
     parser.add_argument('--json', action='store_true', help='print the search as JSON')
     opts = parser.parse_args(argv)
-    result = consensus.tune(consensus.load_scenario(opts.scenario))
+    result = consensus.tune(load_scenario(opts.scenario))
     report = consensus.tune_report(result)
     if opts.json:
         print(json.dumps(report))

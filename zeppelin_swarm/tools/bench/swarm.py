@@ -1,6 +1,6 @@
 """``bench swarm``: the planner cycle in the multi-process flight (4 agents, 13 processes).
 
-Flies Scenario 2 (``--quick``: Scenario 1 for 8 s) with :class:`~zeppelin_swarm.sim.swarm_run.
+Flies Scenario 2 (``--quick``: Scenario 1 for 8 s) with :class:`~zeppelin_swarm.tools.swarm_run.
 SwarmFlight` and reads the planners' timing files: the wall time of each phase of every cycle
 (regions = IRIS, rounds = time spent waiting in the communication rounds, pso = the leader
 proposal, formation = the decision incl. the own MPC), the whole cycle (cycle start to
@@ -21,7 +21,7 @@ _PHASES = dict(regions='iris_ms', rounds='wait_ms', pso='proposal_ms', formation
 
 
 def swarm(opts):
-    from ..sim.swarm_run import SwarmFlight, planner_counts
+    from ..swarm_run import SwarmFlight, planner_counts
     quick = getattr(opts, 'quick', False)
     scenario = ROOT / 'config/scenarios' / ('paper_scenario1.yaml' if quick
                                             else 'paper_scenario2.yaml')

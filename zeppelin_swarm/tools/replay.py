@@ -4,7 +4,7 @@ The MCAP file of ``zeppelin-swarm record`` (or of ``./scripts/demo.sh``) holds, 
 ``/uav<id>``: ``state`` (AgentState), ``command`` (InputCommand), ``reference`` (Reference),
 ``hyperplanes`` and ``leader_proposal`` of every cycle. :func:`read_recording` turns them into
 the ``log`` that :class:`~zeppelin_swarm.sim.mission.MissionSim` keeps while it flies, so that
-the simulator's own :func:`~zeppelin_swarm.sim.mission_cli.plot_mission` and
+the simulator's own :func:`~zeppelin_swarm.tools.plots.plot_mission` and
 :func:`~zeppelin_swarm.sim.mission.mission_metrics` draw and measure the recorded flight (the
 one reader of recordings: ``zeppelin-swarm plot`` and ``zeppelin-swarm swarm`` both use it):
 
@@ -42,12 +42,13 @@ from mcap_ros2.decoder import DecoderFactory
 from ..config import Section
 from ..core.steppers import sigma_p, sigma_r
 from ..errors import ScenarioError
-from ..planning.cycle import Mode, trajectory_of
+from ..planning.cycle import trajectory_of
 from ..planning.intersection import Polytope
+from ..planning.protocol import Mode
 from ..ros import convert
-from .mission import (formation_sequence, leader_start, load_mission, mission_metrics,
-                      parse_mission)
-from .mission_cli import plot_mission
+from ..scenario.mission import leader_start, load_mission, parse_mission
+from ..sim.mission import formation_sequence, mission_metrics
+from .plots import plot_mission
 
 __all__ = ['RecordedMission', 'read_recording', 'recording_metrics', 'targets_reached',
            'plot_main', 'SCENARIO_ATTACHMENT']
@@ -74,7 +75,7 @@ def targets_reached(times, positions, targets, radius):
 class RecordedMission:
     """A recorded flight: ``sc``, ``log`` (keys ``t``, ``p``, ``v``, ``a``, ``j``, ``leader``,
     ``regions``, ``timeline``, ``cycle_ms``, as the simulator keeps them) and ``sim_s`` are what
-    :func:`~zeppelin_swarm.sim.mission_cli.plot_mission` draws; :meth:`metrics` measures it.
+    :func:`~zeppelin_swarm.tools.plots.plot_mission` draws; :meth:`metrics` measures it.
 
     ``reached`` are the target times [s], ``sent`` the peer protocol messages recorded,
     ``wall_s`` the recording's span [s], ``epoch`` (ROS s) the planners' epoch, ``origin``

@@ -5,11 +5,13 @@ import time
 import numpy as np
 
 from . import summarize
-from ..config import Section
-from ..core.lowgain import design_follower
-from ..core.models import uav_follower, uav_leader, uav_leader_state
-from ..core.steppers import ConsensusLaw, Observer
-from ..sim import consensus as cs
+from ...config import Section
+from ...core.lowgain import design_follower
+from ...core.models import uav_follower, uav_leader, uav_leader_state
+from ...core.steppers import ConsensusLaw, Observer
+from ...agent.design import design
+from ...scenario.consensus import parse_scenario
+from ...sim import consensus as cs
 
 __all__ = ['follower_tick', 'simulate', 'uav_study']
 
@@ -61,12 +63,12 @@ def uav_study(n_followers, duration, dt, rng, axes=3, mean_in_degree=2.0):
                actuator=dict(position_limit=2.0, rate_limit=1.0),
                control=dict(epsilon=0.1, mu=2.0),
                sim=dict(duration=duration, dt=dt, tail=min(5.0, duration)))
-    return cs.parse_scenario(Section(doc, f'<bench uav{N}>'))
+    return parse_scenario(Section(doc, f'<bench uav{N}>'))
 
 
 def _run(sc):
     t0 = time.perf_counter()
-    des = cs.design(sc)
+    des = design(sc)
     t1 = time.perf_counter()
     res = cs.simulate(des)
     t2 = time.perf_counter()

@@ -1,0 +1,152 @@
+"""The planning half of one mission agent: its navigation functions, its PSO planners and its
+:class:`~zeppelin_swarm.planning.cycle.AgentPlanner`, composed from a mission scenario the same
+way for the mission simulator and the planner node (one per process there).
+"""
+import numpy as np
+
+from ..planning.cycle import AgentPlanner, CycleSettings, trajectory_of
+from ..planning.navigation import FormationNavigation, NavigationFunction
+from ..planning.primitives import PrimitiveGenerator
+from ..planning.protocol import Plan
+from ..planning.pso import PSOPlanner, distance_to
+from ..scenario.mission import leader_start
+
+__all__ = ['AgentPlanning', 'formation_navigation', 'navigation_function']
+
+
+class AgentPlanning:
+    """The planning half of agent ``agent_id``: its PSO wrappers and its AgentPlanner.
+
+    Built the same way by the mission simulator and the planner node (one per process there),
+    so that both fly the same planners.
+
+    Parameters
+    ----------
+    sc : MissionScenario
+    agent_id : int
+        1..N.
+    nf : FormationNavigation, optional
+        Algorithm 1 for the agent and every template (the leader PSO's cost is the flown
+        template's; ``nf.set_target`` aims them all); built from the scenario (aimed at the
+        first target) when not given.
+    """
+
+    def __init__(self, sc, agent_id, nf=None):
+        D = sc.dimension
+        self.id, self.sc = int(agent_id), sc
+        k = sc.ids.index(self.id)
+        self.nf = nf if nf is not None else formation_navigation(sc)
+        g = sc.graph
+        self.in_neighbors = [j for j in g.in_neighbors(self.id) if j != 0]
+        rng = np.random.default_rng([sc.seed, self.id])
+        # 10 samples over the 2 s horizon: 0.12 m apart at the leader's 0.6 m/s, inside a
+        # convex region the path between two samples leaves their chord by < 1 cm
+        common = dict(particles=sc.particles, iterations=sc.iterations, horizon=sc.horizon,
+                      samples=sc.samples, agent_radius=sc.agent_radius)
+        # Assumption 4: the leader's demand strictly inside the followers' limits
+        self.leader_gen = PrimitiveGenerator(D, *sc.leader_limits)
+        # the slots keep the agent radius plus the followers' tracking error from the faces
+        # a leader that came to rest inside that margin may move out of it (never below r)
+        self.leader_pso = PSOPlanner(self.leader_gen, sc.world, rng,
+                                     **dict(common, agent_radius=sc.agent_radius
+                                            + sc.tracking_margin,
+                                            min_radius=sc.agent_radius))
+        k_own = sc.agent_fraction
+        own = (k_own * sc.v_max, k_own * sc.a_max, k_own * sc.j_max)
+        self.own_pso = PSOPlanner(PrimitiveGenerator(D, *own), sc.world, rng, **common)
+        # a switch moves the slot offsets with what the leader leaves of the own limits
+        transition = tuple(o - l for o, l in zip(own, sc.leader_limits))
+        settings = CycleSettings(dimension=D, bounds=sc.world.bounds,
+                                 agent_radius=sc.agent_radius, sensing_radius=sc.sensing_radius,
+                                 formation_every=int(round(sc.planner_rate / sc.formation_rate)),
+                                 dt3=sc.dt3, horizon=sc.horizon, transition_limits=transition,
+                                 slot_margin=sc.tracking_margin, peer_timeout=sc.peer_timeout,
+                                 peer_dead=sc.peer_dead)
+        w0 = np.zeros((4, D))
+        w0[0] = leader_start(sc)
+        # d rounds per phase reach everyone on a lossless network (Algorithm 2); the slack
+        # lets a payload be a round late on the longest path and still reach everyone
+        rounds = int(g.follower_diameter) + sc.slack_rounds
+        self.planner = AgentPlanner(self.id, k, self.in_neighbors, rounds,
+                                    sc.formations, settings, self.propose_leader,
+                                    self.plan_agent, (0.0, w0), formation=sc.formation,
+                                    lookahead=self.lookahead, reachable=self.nf.reachable,
+                                    brake=lambda start: self.own_pso.gen.brake(start).segments,
+                                    peers=sc.ids)
+
+    # planner callables (cycle.AgentPlanner) ------------------------------------------------
+    def propose_leader(self, t0, start, region, formation, offsets, stop=False):
+        """Step 3: PSO for the virtual leader inside the common region with the formation's
+        slots (moving in a switch) around every sample, on the template's navigation function.
+        A ``stop`` (a peer is lost) comes to rest instead: terminal states at rest, the
+        cost-to-go the distance to where the leader's brake from w(t0) stops, so the plan is
+        that brake when it keeps the slots in the region and the nearest stop that does when
+        it does not.
+
+        When nothing is feasible: the rest of the agreed leader plan, braking at the leader's
+        limits where its primitive ends -- the plan whose samples and stop point were checked
+        inside its region (the PSO's terminal condition), so following it is the receding
+        horizon's recursively feasible fallback. (A brake from w(t0) straight along the
+        current velocity is checked against nothing: in Scenario 1's 1.2 m passage it carried
+        the square out of the region, no template fitted, and agents braked into a box.)
+        """
+        pso = self.leader_pso
+        along = offsets(t0 + pso.times)
+        at_stop = np.vstack([along[-1], offsets([np.inf])[0]])
+        progress = (distance_to(self.leader_gen.brake(start[:3]).end[0]) if stop
+                    else self.nf[formation].value)
+        res = pso.plan(start[:3], progress, region=(region.A, region.b),
+                       slots=(along, at_stop), at_rest=stop)
+        if res.feasible:
+            return Plan(res.cost, True, res.trajectory.segments)
+        return Plan(res.cost, False, self._agreed_then_brake(t0, start))
+
+    def _agreed_then_brake(self, t0, start):
+        """Segments from t0 of the agreed leader plan followed by the brake from its end."""
+        _, pieces = self.planner.leader_from(t0)
+        return pieces + tuple(self.leader_gen.brake(trajectory_of(start, pieces).end).segments)
+
+    def lookahead(self, t0, w0, formation):
+        """Points 0.5, 1 and 1.5 m down the template's navigation function from the leader."""
+        nf = self.nf[formation]
+        steps = int(np.ceil(1.5 / nf.resolution)) + 2
+        cells = nf.descend(w0[0], max_steps=steps)
+        pts = nf.origin + (cells + 0.5) * nf.resolution
+        dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        if dist[-1] < 0.5:
+            return pts[:0]
+        picks = [int(np.searchsorted(dist, x)) for x in (0.5, 1.0, 1.5) if x <= dist[-1]]
+        return pts[sorted(set(picks))]
+
+    def plan_agent(self, t0, start, goal, region, peer_plans):
+        """The own MPC of an individual flight (and the way back to a slot): PSO towards
+        ``goal`` following the slot it belongs to along the agreed leader trajectory, clear of
+        the peers' plans (25); when nothing is feasible, the stop at the agent's limits (a
+        HOLD)."""
+        times = t0 + self.own_pso.times
+        peers = [trajectory_of(p.start, p.segments).sample(times - p.start_time)[0]
+                 for p in peer_plans.values()]
+        t_l, w_l, segs = self.planner.leader
+        lead = trajectory_of(w_l, segs)
+        offset = goal[0] - lead.sample([t0 + self.sc.horizon - t_l])[0][0]
+        track = lead.sample(times - t_l)[0] + offset
+        reg = None if region is None else (region.A, region.b)
+        res = self.own_pso.plan(start, self.nf.point.value, region=reg, peers=peers,
+                                track=track)
+        if res.feasible:
+            return Plan(res.cost, True, res.trajectory.segments)
+        return Plan(res.cost, False, self.own_pso.gen.brake(start).segments)
+
+
+def formation_navigation(sc):
+    """Algorithm 1 for the agent and for every template (its footprint's configuration space),
+    inflated by the agent radius, aimed at targets[0]."""
+    return FormationNavigation(sc.world.rasterise(sc.resolution), sc.resolution, sc.world.lo,
+                               {t.name: t.offsets for t in sc.formations.templates},
+                               sc.targets[0], inflate=sc.agent_radius)
+
+
+def navigation_function(sc):
+    """Algorithm 1 on the scenario map, inflated by the agent radius, aimed at targets[0]."""
+    return NavigationFunction(sc.world.rasterise(sc.resolution), sc.resolution, sc.world.lo,
+                              sc.targets[0], inflate=sc.agent_radius)

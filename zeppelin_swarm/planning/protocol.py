@@ -1,0 +1,107 @@
+"""The plain-data messages of the Section 4.4 protocol, numpy only.
+
+Each dataclass mirrors one ``.msg`` of ``msg_defs/`` field for field (arrays ``(4, D)`` /
+``(3, D)`` are the ``[p, v, a, j]`` / ``[p, v, a]`` blocks of the message's flat ``start``;
+times are float seconds). :mod:`zeppelin_swarm.planning.cycle` produces and consumes them;
+:mod:`zeppelin_swarm.ros.convert` turns them into messages and back. Nothing here imports a
+solver, so the middleware can use these types without loading cvxpy or Clarabel.
+"""
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ['Mode', 'Segment', 'HyperplanesData', 'ProposalData', 'VoteData', 'PlanData',
+           'ReferenceData', 'Plan', 'as_segments']
+
+
+class Mode(enum.IntEnum):
+    """Reference modes, equal to the ``MODE_*`` constants of ``Reference.msg``."""
+    FORMATION = 0
+    TRANSITION = 1
+    INDIVIDUAL = 2
+    HOLD = 3
+
+
+@dataclass(frozen=True)
+class Segment:
+    """``JerkSegment``: a piece of constant jerk (m/s^3, ``(D,)``) lasting ``duration`` s."""
+    duration: float
+    jerk: np.ndarray
+
+
+@dataclass(frozen=True)
+class HyperplanesData:
+    """``Hyperplanes``: rows ``normals @ x <= offsets`` new since the sender's last round."""
+    agent_id: int
+    cycle: int
+    round: int
+    normals: np.ndarray          # (k, D)
+    offsets: np.ndarray          # (k,)
+
+
+@dataclass(frozen=True)
+class ProposalData:
+    """``LeaderProposal``: a virtual-leader trajectory; ``agent_id`` is the proposer."""
+    agent_id: int
+    cycle: int
+    round: int
+    cost: float
+    feasible: bool
+    start: np.ndarray            # (4, D): w(t0) of (18), rows p, v, a, j
+    segments: tuple              # of Segment
+    stop: bool = False           # a swarm-wide stop: the proposer has lost a peer
+
+    def key(self):
+        """Order of agreement: a stop first, then feasible, then least cost, then least
+        proposer id."""
+        return (not self.stop, not self.feasible, self.cost, self.agent_id)
+
+
+@dataclass(frozen=True)
+class VoteData:
+    """``FormationVote``: which templates fit (priority order), as seen by the sender."""
+    agent_id: int
+    cycle: int
+    round: int
+    current: str
+    fits: tuple
+
+
+@dataclass(frozen=True)
+class PlanData:
+    """``PlannedTrajectory``: an agent's own MPC plan from ``start_time`` (s)."""
+    agent_id: int
+    cycle: int
+    start_time: float
+    start: np.ndarray            # (3, D): p, v, a
+    segments: tuple
+
+
+@dataclass(frozen=True)
+class ReferenceData:
+    """``Reference``: what the agent's follower tracks from ``start_time`` on."""
+    agent_id: int
+    cycle: int
+    mode: Mode
+    formation: str
+    offset: np.ndarray           # (D,) Δp_i^f of (20); zero outside FORMATION
+    start_time: float
+    start: np.ndarray            # (4, D): p, v, a, j
+    segments: tuple
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What the planner callables return: cost, feasibility and the jerk pieces."""
+    cost: float
+    feasible: bool
+    segments: tuple
+
+
+
+def as_segments(pieces):
+    """Normalise a list of ``(duration, jerk)`` pairs or :class:`Segment` s to a tuple."""
+    return tuple(p if isinstance(p, Segment) else Segment(float(p[0]), np.asarray(p[1], float))
+                 for p in pieces)
+
