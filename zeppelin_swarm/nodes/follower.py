@@ -80,9 +80,9 @@ class FollowerParams:
 class FollowerNode(FollowerOutput):
     """State and wiring of one follower."""
 
-    def __init__(self, node):
+    def __init__(self, node, params):
         self.node = node
-        self.params = prm = FollowerParams.declare(node)
+        self.params = prm = params
         des = load_design(node, prm.scenario, prm.agent_id)
         sc, i = des.scenario, prm.agent_id
         self.design = d = des.followers[i - 1]
@@ -199,7 +199,7 @@ def main(args=None):
     prm = FollowerParams.declare(node)
     # A kind: mission scenario: track the planner's reference (mission_mode.py).
     mission = kind_of(prm.scenario) == 'mission'
-    follower = MissionFollower(node, prm) if mission else FollowerNode(node)
+    follower = MissionFollower(node, prm) if mission else FollowerNode(node, prm)
     node_api.spin(node)
     follower.report()
     return 0

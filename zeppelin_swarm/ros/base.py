@@ -158,8 +158,13 @@ class NodeBase(OnceMixin):
         """Declare parameter ``name`` and return its value (override or default).
 
         Exits with status 2 (one line on stderr) when the given value has the wrong type or is
-        out of ``[lo, hi]``, or when a required parameter (``default=None``) is not given.
+        out of ``[lo, hi]``, when a required parameter (``default=None``) is not given, or when
+        ``name`` is declared already (rclpy's ``ParameterAlreadyDeclaredException``, worded as
+        rclpy words it).
         """
+        if name in self.parameters:
+            exit_on_parameter_error(self.fqn, ParameterError(
+                f'parameter {name!r}: Parameter(s) already declared: [{name!r}]'))
         kind = kind_of(name, default, kind)
         value, source = default, ''
         for ov in self._overrides:
