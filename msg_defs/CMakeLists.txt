@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FormationVote.msg"
   "msg/PlannedTrajectory.msg"
   "msg/Reference.msg"
+  "msg/MissionStart.msg"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

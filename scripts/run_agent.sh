@@ -1,24 +1,39 @@
 #!/usr/bin/env bash
-# Start one agent: its follower and its plant, each a separate OS process, in namespace /uavID.
+# Start one agent, each node a separate OS process in namespace /uavID: its vehicle (the
+# simulated plant, or a bridge to a real one), its follower and, for a kind: mission file, its
+# planner.
 #
-#   scripts/run_agent.sh ID [--link plant|MAVLINK_URL|CRAZYFLIE_URI] [name:=value | node:name:=value ...]
+#   scripts/run_agent.sh ID SCENARIO [--link plant|MAVLINK_URL|CRAZYFLIE_URI] [name:=value | node:name:=value ...]
 #
-# --link chooses the vehicle: plant (default, the simulated plant), a MAVLink URL such as
-# udpin:0.0.0.0:14540 or a Crazyflie URI such as radio://0/80/2M/E7E7E7E701; with a link the
-# bridge node replaces the plant (bridge:name:=value goes to it only; docs/vehicles.md).
+# SCENARIO is a consensus or mission file (the form `scenario:=FILE` among the arguments also
+# works). --link chooses the vehicle: plant (default, the simulated plant), a MAVLink URL such
+# as udpin:0.0.0.0:14540 or a Crazyflie URI such as radio://0/80/2M/E7E7E7E701; with a link the
+# bridge node replaces the plant (docs/vehicles.md).
 #
-# name:=value goes to both nodes as `-p name:=value`; follower:name:=value or plant:name:=value
-# to that node only. Parameters come first from $ZEPPELIN_PARAMS (default config/swarm.yaml),
-# then agent_id:=ID, then the arguments. With `ros2` on PATH the nodes start with
-# `ros2 run zeppelin_swarm <node>`, otherwise with the package's console scripts.
-# Ctrl-C (SIGINT) or SIGTERM stops both nodes cleanly; the exit status is 0 when both exit 0.
+# name:=value goes to every node as `-p name:=value`; follower:, plant:, bridge: or
+# planner:name:=value to that node only. Parameters come first from $ZEPPELIN_PARAMS (default
+# config/swarm.yaml), then agent_id:=ID and scenario:=SCENARIO (and, for a mission, the
+# mission's control.rate_hz as the follower's and plant's rate_hz), then the arguments. With
+# `ros2` on PATH the nodes start with `ros2 run zeppelin_swarm <node>`, otherwise with the
+# package's console scripts. $ZEPPELIN_BACKEND (dds or rclpy) chooses the middleware of the
+# nodes (default: rclpy when it imports).
+#
+# The planners of a mission agree on its start on the latched topic /mission_start (docs/nodes.md,
+# "Mission start"): agents started by hand, on one machine or many, in any order, fly together
+# once every agent runs.
+# Ctrl-C (SIGINT) or SIGTERM stops every node cleanly; the exit status is 0 when all exit 0.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+usage="usage: $0 ID SCENARIO [--link plant|URL|URI] [name:=value | follower:name:=value | plant:name:=value | planner:name:=value ...]"
 if [ $# -lt 1 ] || ! [[ "$1" =~ ^[1-9][0-9]*$ ]]; then
-    echo "usage: $0 ID [name:=value | follower:name:=value | plant:name:=value ...]" >&2
+    echo "$usage" >&2
     exit 2
 fi
 ID=$1; shift
+SCENARIO=""
+if [ $# -ge 1 ] && [ "${1#--}" = "$1" ] && [ "${1%%:=*}" = "$1" ]; then
+    SCENARIO=$1; shift
+fi
 PARAMS_FILE="${ZEPPELIN_PARAMS:-$ROOT/config/swarm.yaml}"
 VEHICLE=plant LINK=plant
 if [ "${1:-}" = "--link" ]; then
@@ -26,15 +41,37 @@ if [ "${1:-}" = "--link" ]; then
     LINK=$2; shift 2
     [ "$LINK" = plant ] || VEHICLE=bridge
 fi
-NODES=(follower "$VEHICLE")
-
-declare -A extra=([follower]="" [plant]="" [bridge]="")
-[ "$VEHICLE" = bridge ] && extra[bridge]=" -p link:=$LINK"
+args=()
 for arg in "$@"; do
     case "$arg" in
-        follower:*|plant:*|bridge:*) extra[${arg%%:*}]+=" -p ${arg#*:}" ;;
-        *:=*) for n in "${NODES[@]}"; do extra[$n]+=" -p $arg"; done ;;
+        scenario:=*) SCENARIO=${arg#scenario:=} ;;
+        *:=*) args+=("$arg") ;;
         *) echo "$0: expected name:=value or node:name:=value, got '$arg'" >&2; exit 2 ;;
+    esac
+done
+[ -n "$SCENARIO" ] || { echo "$0: no SCENARIO given"$'\n'"$usage" >&2; exit 2; }
+
+# The scenario's kind, control rate and agent ids (its parser reports a bad file, exit 2).
+PY="$ROOT/.venv/bin/python"; [ -x "$PY" ] || PY=python3
+desc=$("$PY" -m zeppelin_swarm.nodes.scenario_ids --describe "$SCENARIO") || exit 2
+read -r KIND RATE IDS <<<"$desc"
+if ! [[ " $IDS " == *" $ID "* ]]; then
+    echo "$0: agent $ID is not in $SCENARIO (agents: $IDS)" >&2
+    exit 2
+fi
+NODES=("$VEHICLE" follower)
+[ "$KIND" = mission ] && NODES+=(planner)
+
+declare -A extra=([follower]="" [plant]="" [bridge]="" [planner]="")
+[ "$VEHICLE" = bridge ] && extra[bridge]=" -p link:=$LINK"
+if [ "$KIND" = mission ]; then
+    extra[follower]+=" -p rate_hz:=$RATE"
+    extra[plant]+=" -p rate_hz:=$RATE"
+fi
+for arg in "${args[@]}"; do
+    case "$arg" in
+        follower:*|plant:*|bridge:*|planner:*) extra[${arg%%:*}]+=" -p ${arg#*:}" ;;
+        *) for n in "${NODES[@]}"; do extra[$n]+=" -p $arg"; done ;;
     esac
 done
 
@@ -43,7 +80,7 @@ source "$ROOT/scripts/_nodes.sh"
 for n in "${NODES[@]}"; do
     # shellcheck disable=SC2086  # word splitting of the command and the -p list is intended
     start_child $(node_cmd "$n") --ros-args -r __ns:=/uav"$ID" --params-file "$PARAMS_FILE" \
-        -p agent_id:="$ID" ${extra[$n]}
+        -p agent_id:="$ID" -p scenario:="$SCENARIO" ${extra[$n]}
 done
 status=0
 wait_children || status=$?

@@ -21,7 +21,8 @@ import time
 from ..errors import ParameterError, ZeppelinError
 from ..ros import convert, node_api
 from ..ros.base import exit_on_parameter_error
-from ..scenario.consensus import load_scenario
+from .. import scenario
+from ..agent.design import agent_model
 from ..vehicles.bridge_loop import BridgeConfig, BridgeLoop, uav_axes
 
 __all__ = ['main', 'read_limits', 'make_link']
@@ -31,12 +32,16 @@ COMMAND = 'zeppelin_swarm_msgs/msg/InputCommand'
 
 
 def read_limits(scenario_path, agent_id):
-    """(D, p, r) of follower ``agent_id`` of a consensus scenario, which must be a UAV (19)."""
-    scen = load_scenario(scenario_path)
-    spec = next((f for f in scen.followers if f.id == agent_id), None)
-    if spec is None:
-        raise ParameterError(f'agent_id: {scenario_path} has no follower {agent_id}')
-    return uav_axes(spec, f'follower {agent_id} of {scenario_path}'), spec.p, spec.r
+    """(D, p, r) of agent ``agent_id`` of a consensus or mission scenario, which must be a UAV
+    (19): a consensus follower's own limits, a mission agent's a_max and j_max over the
+    mission's D axes (the design the follower flies, :func:`~zeppelin_swarm.agent.design.
+    agent_model`)."""
+    try:
+        model = agent_model(scenario.load(scenario_path), agent_id)
+    except ValueError as exc:
+        raise ParameterError(f'agent_id: {exc}') from None
+    d = model.design
+    return uav_axes(d, f'agent {agent_id} of {scenario_path}'), d.p, d.r
 
 
 def make_link(node, link, P):
@@ -61,8 +66,9 @@ def _declare(node):
         agent_id=d('agent_id', 1, 'id of this agent (AgentState.agent_id)', lo=1),
         link=d('link', 'udpin:0.0.0.0:14540', 'vehicle link: a MAVLink URL (udpin:, udpout:, tcp:, '
                'serial:DEV:BAUD) or a Crazyflie URI (radio://0/80/2M/E7E7E7E701)'),
-        scenario=d('scenario', '', 'consensus scenario to take axes, position_limit and '
-                   'rate_limit of this agent from ("" = the parameters below)'),
+        scenario=d('scenario', '', 'consensus or mission scenario to take axes, '
+                   'position_limit and rate_limit of this agent from (a mission: its D, a_max '
+                   'and j_max; "" = the parameters below)'),
         axes=d('axes', 3, 'D of model (19): model axes are the first D ENU axes', lo=1, hi=3),
         position_limit=d('position_limit', 2.0, 'p of (2): acceleration limit [m/s^2]',
                          lo=1e-6, hi=100.0),

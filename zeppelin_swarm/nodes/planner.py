@@ -2,8 +2,13 @@
 :class:`~zeppelin_swarm.planning.cycle.AgentPlanner` (built by
 :class:`~zeppelin_swarm.agent.planning.AgentPlanning`, exactly as the mission simulator builds it).
 
-Cycle c starts at ``epoch + c / rate_hz`` on the shared clock (every process of the swarm is
-given the same ``epoch``), so all agents agree on cycle numbers without talking. Within a cycle
+Cycle c starts at ``epoch + c / rate_hz`` on the shared clock, so all agents agree on cycle
+numbers without talking once they agree on ``epoch``. It is either given (``-p epoch:=T``, the
+same T for every planner) or agreed on the latched topic ``/mission_start``
+(``zeppelin_swarm_msgs/MissionStart``): every planner sends its own start time there, and the
+swarm flies by the earliest of them once every agent's is in, or by an operator's start
+(``agent_id`` 0) when one is sent (:func:`~zeppelin_swarm.planning.protocol.agreed_epoch`). So
+agents started by hand, on one machine or many, in any order, fly together. Within a cycle
 the rounds (Algorithm 2 hyperplanes, leader proposals, formation votes on every
 ``formation_every``-th cycle) each carry their cycle and round numbers; a round closes when every
 in-neighbour's payload has arrived or at its deadline, whichever comes first (the deadline: the
@@ -14,9 +19,9 @@ still undecided when the next one is due is a *deadline miss*: it is abandoned (
 logged; no late PSO, no decision on partial information), the previously agreed reference stays
 in force, and the new cycle starts on time.
 
-Subscribes: own ``state`` (sensor QoS); ``/uav<j>/hyperplanes``, ``/uav<j>/leader_proposal``,
+Subscribes: ``/mission_start`` (latched); own ``state`` (sensor QoS); ``/uav<j>/hyperplanes``, ``/uav<j>/leader_proposal``,
 ``/uav<j>/formation_vote`` of its in-neighbours j and ``/uav<j>/plan`` of every other agent.
-Publishes: ``reference`` (what the follower tracks), ``hyperplanes``, ``leader_proposal``,
+Publishes: its start on ``/mission_start`` (latched); ``reference`` (what the follower tracks), ``hyperplanes``, ``leader_proposal``,
 ``formation_vote``, ``plan``; for people ``pose`` (geometry_msgs/PoseStamped), ``plan_path`` and
 ``leader_path`` (nav_msgs/Path), ``markers`` (visualization_msgs/MarkerArray: common region, own
 region, formation slots, targets).
@@ -31,6 +36,7 @@ import sys
 import time
 from collections import deque
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -38,6 +44,7 @@ from ..agent.planning import AgentPlanning
 from ..core.steppers import sigma_p
 from ..errors import ZeppelinError
 from ..planning.cycle import trajectory_of
+from ..planning.protocol import StartData, agreed_epoch
 from ..planning.formations import slot_positions
 from ..ros import convert, node_api
 from ..scenario.mission import load_mission
@@ -58,6 +65,8 @@ TYPES = dict(
     leader_path='nav_msgs/msg/Path',
     markers='visualization_msgs/msg/MarkerArray',
 )
+START_TYPE = 'zeppelin_swarm_msgs/msg/MissionStart'
+
 _PHASE_TOPIC = dict(hyperplanes='hyperplanes', proposal='leader_proposal', vote='formation_vote')
 
 
@@ -67,6 +76,7 @@ class PlannerParams:
     scenario: str
     agent_id: int
     epoch: float
+    start_topic: str
     round_timeout: float
     cycle_budget: float
     state_timeout: float
@@ -86,9 +96,13 @@ class PlannerParams:
                                   'that every planner, follower and plant of the swarm reads',
                                   kind='str'),
             agent_id=declare_agent_id(node),
-            epoch=node.declare('epoch', None, 'shared clock epoch [s, ROS time]: cycle c '
+            epoch=node.declare('epoch', 0.0, 'shared clock epoch [s, ROS time]: cycle c '
                                'starts at epoch + c / rate_hz; the same value for every agent '
-                               '(e.g. the launch time)', kind='float'),
+                               '(e.g. the launch time); 0: agreed on start_topic (the '
+                               'earliest agent start, or an operator\'s)', lo=0.0),
+            start_topic=node.declare('start_topic', '/mission_start', 'latched topic of '
+                                     'MissionStart messages on which the agents agree on the '
+                                     'epoch', kind='str'),
             round_timeout=node.declare('round_timeout', 0.01, 'a round waits at least this '
                                        'long [s] after it opened for missing in-neighbours',
                                        lo=1e-3, hi=5.0),
@@ -154,7 +168,6 @@ class PlannerNode:
         self.planning = AgentPlanning(sc, prm.agent_id)
         self.ap = ap = self.planning.planner
         self.period = 1.0 / sc.planner_rate
-        self.epoch = prm.epoch
         self.mc = mc = node.message_class
         i = prm.agent_id
 
@@ -195,11 +208,51 @@ class PlannerNode:
         self._hold_reason = None
         self._lost = self._dead = frozenset()
         self._last_pose = -math.inf
+        # the mission start: own proposal sent latched, everyone's collected (agreed_epoch)
+        self.mission = Path(prm.scenario).stem
+        self.epoch = None
+        self.starts = [StartData(i, self.mission, prm.epoch if prm.epoch > 0 else node.now())]
+        self.start_pub = node.publisher(prm.start_topic, START_TYPE, 'gathered')
+        self.start_pub.publish(convert.start_msg(mc, self._header(), self.starts[0]))
+        self.start_sub = node.subscription(prm.start_topic, START_TYPE, self._on_start,
+                                           'gathered')
+        self._agree()
         node.timer(1.0 / prm.tick_hz, self.tick)
         node.logger.info(
             f'planner {i} of {prm.scenario}: {sc.planner_rate:g} Hz cycle, votes every '
             f'{ap.settings.formation_every} cycles, {ap.d} rounds per phase, hears '
-            f'{sorted(ap.in_neighbors)}, epoch {prm.epoch:.3f}')
+            f'{sorted(ap.in_neighbors)}, epoch '
+            + (f'{prm.epoch:.3f} (given)' if prm.epoch > 0 else f'agreed on {prm.start_topic}'))
+
+    # -- the mission start -----------------------------------------------------------------------
+    def _on_start(self, msg):
+        try:
+            start = convert.start_from_msg(msg)
+        except convert.BadMessage as exc:
+            self.node.reject(self.start_sub.topic, str(exc))
+            return
+        if start.mission != self.mission:
+            self.node.warn_once(('mission', start.mission), f'{self.start_sub.topic}: ignoring '
+                                f'the start of mission {start.mission!r} (flying '
+                                f'{self.mission!r})')
+            return
+        if start not in self.starts:
+            self.starts.append(start)
+            self._agree()
+
+    def _agree(self):
+        """Fix the epoch from the starts received, until the first cycle is chosen."""
+        epoch = agreed_epoch(self.starts, self.sc.ids)
+        if epoch is None or epoch == self.epoch:
+            return
+        if self.next_cycle is not None:
+            self.node.warn_once('late-start', f'{self.start_sub.topic}: a start (epoch '
+                                f'{epoch:.3f}) came after cycling began on epoch '
+                                f'{self.epoch:.3f}; ignored')
+            return
+        self.epoch = epoch
+        self.node.logger.info(f'mission start agreed: epoch {epoch:.3f} (from '
+                              f'{len(self.starts)} start(s) on {self.start_sub.topic})')
 
     # -- clock ---------------------------------------------------------------------------------
     def mission_time(self, now=None):
@@ -235,6 +288,8 @@ class PlannerNode:
                                    f'(now cycle {self.cycle} round {self.round})')
 
     def _on_plan(self, sender, msg, topic):
+        if self.epoch is None:          # a peer already cycling; its next plan will do
+            return
         try:
             plan = convert.plan_from_msg(msg, self.D, self.epoch)
         except convert.BadMessage as exc:
@@ -245,9 +300,9 @@ class PlannerNode:
     # -- the cycle -------------------------------------------------------------------------------
     def tick(self):
         now = self.node.now()
-        t = self.mission_time(now)
         if self.next_cycle is None and not self._ready(now):
             return
+        t = self.mission_time(now)
         if t >= self._start_of(self.next_cycle):
             if self.cycle is not None:
                 self._miss()
@@ -272,11 +327,16 @@ class PlannerNode:
                          if sub.publisher_count() == 0})
         if self.state.value is None:
             absent.insert(0, self.state.topic)
+        if self.epoch is None:
+            missing = sorted(set(self.sc.ids) - {s.agent_id for s in self.starts})
+            absent.append(f'{self.start_sub.topic} (starts of agents {missing})')
         late = now - self._t_created > prm.ready_timeout
         if absent and not late:
             return False
         if absent:
             self.node.logger.warn(f'starting without {absent} after {prm.ready_timeout:g} s')
+        if self.epoch is None:          # late: the earliest start heard
+            self.epoch = min(s.epoch for s in self.starts)
         t = self.mission_time(now) + prm.start_delay
         self.next_cycle = max(0, math.ceil(t / self.period - 1e-9))
         self.first_cycle = self.next_cycle
@@ -504,6 +564,7 @@ class PlannerNode:
                 for rec in self.records:
                     fh.write(json.dumps(rec) + '\n')
                 fh.write(json.dumps(dict(summary=self.counts, first_cycle=self.first_cycle,
+                                         epoch=self.epoch,
                                          rejected_by_cycle=self.ap.rejected,
                                          rejected=self.node.rejected_count())) + '\n')
         self.node.logger.info(f'planner {self.ap.agent_id}: {self.counts}; targets reached '

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ['Mode', 'Segment', 'HyperplanesData', 'ProposalData', 'VoteData', 'PlanData',
-           'ReferenceData', 'Plan', 'as_segments']
+           'ReferenceData', 'StartData', 'OPERATOR', 'agreed_epoch', 'Plan', 'as_segments']
 
 
 class Mode(enum.IntEnum):
@@ -89,6 +89,38 @@ class ReferenceData:
     start_time: float
     start: np.ndarray            # (4, D): p, v, a, j
     segments: tuple
+
+
+#: ``agent_id`` of a :class:`StartData` sent by an operator (a start service), not an agent.
+OPERATOR = 0
+
+
+@dataclass(frozen=True)
+class StartData:
+    """``MissionStart``: ``agent_id``'s epoch (ROS time, s) for the mission ``mission``."""
+    agent_id: int
+    mission: str
+    epoch: float
+
+
+def agreed_epoch(starts, agents):
+    """The epoch a swarm flies by, from the :class:`StartData` received (own one included).
+
+    The earliest operator epoch (``agent_id`` :data:`OPERATOR`) when there is one; else the
+    earliest of the agents' own proposals once every agent in ``agents`` has sent one; else
+    None (keep waiting). Every agent that has received the same set of starts computes the same
+    epoch, whatever the order they came in; starts from ids outside ``agents`` are ignored.
+    """
+    operator = [s.epoch for s in starts if s.agent_id == OPERATOR]
+    if operator:
+        return min(operator)
+    proposals = {}
+    for s in starts:
+        if s.agent_id in agents:
+            proposals[s.agent_id] = min(s.epoch, proposals.get(s.agent_id, s.epoch))
+    if set(agents) - set(proposals):
+        return None
+    return min(proposals.values())
 
 
 @dataclass(frozen=True)

@@ -15,14 +15,15 @@ import math
 import numpy as np
 
 from ..planning.protocol import (HyperplanesData, Mode, PlanData, ProposalData, ReferenceData,
-                                 Segment, VoteData)
+                                 Segment, StartData, VoteData)
 
 __all__ = ['BadMessage', 'time_of', 'checked_vector', 'header',
            'agent_state_msg', 'agent_state_from_msg', 'command_msg', 'command_from_msg',
            'leader_state_msg', 'leader_state_from_msg', 'leader_estimate_msg',
            'leader_estimate_from_msg', 'hyperplanes_msg', 'hyperplanes_from_msg', 'proposal_msg',
            'proposal_from_msg', 'vote_msg', 'vote_from_msg', 'plan_msg', 'plan_from_msg',
-           'reference_msg', 'reference_from_msg', 'pose_stamped_msg', 'path_msg', 'path_points',
+           'reference_msg', 'reference_from_msg', 'start_msg', 'start_from_msg',
+           'pose_stamped_msg', 'path_msg', 'path_points',
            'marker_msg', 'marker_array_msg']
 
 
@@ -223,6 +224,21 @@ def reference_from_msg(msg, D, epoch=0.0):
         int(msg.agent_id), int(msg.cycle), Mode(msg.mode), str(msg.formation),
         checked_vector(msg.offset, 'offset', D), time_of(msg.start_time) - epoch,
         _blocks(msg.start, 'start', 4, D), _segments_from(msg.segments, D))
+
+
+def start_msg(mc, hdr, data):
+    """``MissionStart`` of a :class:`StartData` (epoch: ROS time, s)."""
+    return mc('zeppelin_swarm_msgs/msg/MissionStart')(
+        header=hdr, agent_id=int(data.agent_id), mission=str(data.mission),
+        epoch=_time_msg(mc, data.epoch))
+
+
+def start_from_msg(msg):
+    """:class:`StartData` of a ``MissionStart`` (the epoch must be set)."""
+    epoch = time_of(msg.epoch)
+    if not (math.isfinite(epoch) and epoch > 0):
+        raise BadMessage('epoch: not set')
+    return StartData(int(msg.agent_id), str(msg.mission), epoch)
 
 
 # -- standard types for people (RViz, Foxglove) ----------------------------------------------

@@ -8,7 +8,14 @@ name          reliability  durability       history     ROS 2 equivalent
 ``sensor``    best effort  volatile         keep last 5   ``qos_profile_sensor_data``
 ``latched``   reliable     transient local  keep last 1   latched topic (late joiners get the
                                                         last sample)
+``gathered``  reliable     transient local  keep last 64  a latched topic that many nodes
+                                                        publish once each (``/mission_start``)
 ============  ===========  ===============  ==========  =====================================
+
+``gathered`` is ``latched`` with a deeper history: a topic without keys is one instance, so a
+keep-last-1 reader that joins late and is handed the last sample of N writers at once keeps
+only one of them. Its writers and readers match ``latched`` ones both ways (depth is not a
+matching policy); a reader of a gathered topic should use ``gathered``.
 
 Peer protocol messages use ``default``; high-rate vehicle state uses ``sensor``; a subscriber
 must use the same profile as the publisher (a reliable reader does not match a best-effort writer,
@@ -31,6 +38,7 @@ PROFILES = {
     'default': QosProfile('default', reliable=True, transient_local=False, depth=10),
     'sensor': QosProfile('sensor', reliable=False, transient_local=False, depth=5),
     'latched': QosProfile('latched', reliable=True, transient_local=True, depth=1),
+    'gathered': QosProfile('gathered', reliable=True, transient_local=True, depth=64),
 }
 
 

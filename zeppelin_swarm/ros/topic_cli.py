@@ -184,7 +184,7 @@ def main(argv):
         p.add_argument('topic', help='topic name, e.g. /uav1/state')
         p.add_argument('--type', help="message type, e.g. zeppelin_swarm_msgs/msg/AgentState "
                                       '(default: the publishers\')')
-        p.add_argument('--qos', choices=('default', 'sensor', 'latched'),
+        p.add_argument('--qos', choices=('default', 'sensor', 'latched', 'gathered'),
                        help="reader QoS (default: one matching the publishers')")
         p.add_argument('--wait', type=float, default=5.0,
                        help='seconds to wait for a publisher (default 5)')
