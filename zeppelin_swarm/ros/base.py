@@ -1,6 +1,7 @@
 """What both backends' nodes share: logger, once-only warnings, bad-message counting, and
 (for the DDS backend) ``--ros-args`` handling, declared parameters and name resolution.
 """
+import math
 import signal
 import sys
 import threading
@@ -11,7 +12,7 @@ from . import rosargs
 from .params import check_value, kind_of
 
 __all__ = ['Logger', 'OnceMixin', 'NodeBase', 'exit_on_parameter_error', 'declared',
-           'ignore_stop_signals']
+           'checked_set', 'ignore_stop_signals', 'time_parts']
 
 _LEVELS = {name: i for i, name in enumerate(rosargs.LOG_LEVELS)}
 
@@ -86,6 +87,17 @@ class OnceMixin:
         return sum(n for (t, _), n in self.rejected.items() if topic in (None, t))
 
 
+def time_parts(t):
+    """``(sec, nanosec)`` of a ``builtin_interfaces/Time`` for ``t`` seconds (float), the
+    fraction rounded to the nanosecond on its own (``t * 1e9`` as one float would lose
+    ~100 ns at today's epoch)."""
+    sec = math.floor(t)
+    nanosec = int(round((t - sec) * 1e9))
+    if nanosec >= 10**9:
+        sec, nanosec = sec + 1, nanosec - 10**9
+    return int(sec), nanosec
+
+
 def exit_on_parameter_error(where, exc, logger=None):
     """Print a ParameterError as one line and leave with status 2 (``SystemExit(2)``)."""
     print(f'{where}: error: {exc}', file=sys.stderr, flush=True)
@@ -116,6 +128,22 @@ def declared(node, name, value, kind, description, lo, hi, read_only, source='')
     node.parameters[name] = dict(value=value, description=description, lo=lo, hi=hi,
                                  read_only=read_only, kind=kind)
     return value
+
+
+def checked_set(node, name, value):
+    """``(ok, reason, value)`` of setting declared parameter ``name`` of ``node`` to ``value``
+    at run time (either backend), by the rules rclpy applies to ``ros2 param set``: the name
+    must be declared, not read-only, and the value of the declared type and in range."""
+    p = node.parameters.get(name)
+    if p is None:
+        return False, f'parameter {name!r} is not declared', None
+    if p['read_only']:
+        return False, f'parameter {name!r} is read-only', None
+    try:
+        value = check_value(node.fqn, name, value, p['kind'], p['lo'], p['hi'])
+    except ParameterError as exc:
+        return False, str(exc), None
+    return True, '', value
 
 
 class NodeBase(OnceMixin):
@@ -174,6 +202,14 @@ class NodeBase(OnceMixin):
             value = list(value)
         return declared(self, name, value, kind, description, lo, hi, read_only, source)
 
+    def set_parameter(self, name, value):
+        """Set a declared parameter at run time; ``(True, '')``, or ``(False, reason)`` when
+        rclpy would refuse it too (undeclared, read-only, wrong type, out of range)."""
+        ok, reason, value = checked_set(self, name, value)
+        if ok:
+            self.parameters[name]['value'] = value
+        return ok, reason
+
     def check_overrides(self):
         """Exit 2 when ``-p`` or a node-specific params-file section sets an undeclared name.
 
@@ -194,9 +230,12 @@ class NodeBase(OnceMixin):
 
     def stamp(self, t=None):
         """A ``builtin_interfaces/msg/Time`` of ``t`` (seconds; default now)."""
-        ns = time.time_ns() if t is None else int(round(t * 1e9))
-        return self.message_class('builtin_interfaces/msg/Time')(sec=ns // 10**9,
-                                                                 nanosec=ns % 10**9)
+        if t is None:
+            ns = time.time_ns()
+            sec, nanosec = ns // 10**9, ns % 10**9
+        else:
+            sec, nanosec = time_parts(t)
+        return self.message_class('builtin_interfaces/msg/Time')(sec=sec, nanosec=nanosec)
 
     def message_class(self, type_name):
         raise NotImplementedError

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..planning.protocol import (HyperplanesData, Mode, PlanData, ProposalData, ReferenceData,
                                  Segment, StartData, VoteData)
+from .base import time_parts
 
 __all__ = ['BadMessage', 'time_of', 'checked_vector', 'header',
            'agent_state_msg', 'agent_state_from_msg', 'command_msg', 'command_from_msg',
@@ -114,8 +115,8 @@ def leader_estimate_from_msg(msg, s):
 # Payload times are mission seconds (from the shared clock epoch); message times are ROS time:
 # ``epoch + t``. ``mc`` is ``node.message_class``.
 def _time_msg(mc, t):
-    ns = int(round(t * 1e9))
-    return mc('builtin_interfaces/msg/Time')(sec=ns // 10**9, nanosec=ns % 10**9)
+    sec, nanosec = time_parts(t)
+    return mc('builtin_interfaces/msg/Time')(sec=sec, nanosec=nanosec)
 
 
 def _blocks(values, name, rows, D):

@@ -49,14 +49,14 @@ def _dds_qos(qos, type_name, writer):
         Policy.Reliability.Reliable(duration(infinite=True)) if p.reliable
         else Policy.Reliability.BestEffort,
         Policy.Durability.TransientLocal if p.transient_local else Policy.Durability.Volatile,
-        Policy.History.KeepLast(p.depth),
+        Policy.History.KeepLast(p.history(writer)),
         Policy.DataRepresentation(use_cdrv0_representation=True),
         Policy.Userdata(user_data(type_name)),
     ]
     if writer:
         policies.append(Policy.WriterDataLifecycle(autodispose=False))
         if p.transient_local:
-            policies.append(Policy.DurabilityService(0, Policy.History.KeepLast(p.depth),
+            policies.append(Policy.DurabilityService(0, Policy.History.KeepLast(p.history(True)),
                                                      -1, -1, -1))
     return Qos(*policies)
 

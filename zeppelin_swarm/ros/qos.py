@@ -9,7 +9,7 @@ name          reliability  durability       history     ROS 2 equivalent
 ``latched``   reliable     transient local  keep last 1   latched topic (late joiners get the
                                                         last sample)
 ``gathered``  reliable     transient local  keep last 64  a latched topic that many nodes
-                                                        publish once each (``/mission_start``)
+                                         (writers 1)    publish once each (``/mission_start``)
 ============  ===========  ===============  ==========  =====================================
 
 ``gathered`` is ``latched`` with a deeper history: a topic without keys is one instance, so a
@@ -28,17 +28,25 @@ __all__ = ['QosProfile', 'PROFILES', 'profile']
 
 @dataclass(frozen=True)
 class QosProfile:
+    """A QoS profile; ``depth`` is the history of readers, and of writers unless
+    ``writer_depth`` is given."""
     name: str
     reliable: bool
     transient_local: bool
     depth: int
+    writer_depth: int | None = None
+
+    def history(self, writer):
+        """The keep-last depth of a writer (``writer=True``) or a reader."""
+        return self.writer_depth if writer and self.writer_depth is not None else self.depth
 
 
 PROFILES = {
     'default': QosProfile('default', reliable=True, transient_local=False, depth=10),
     'sensor': QosProfile('sensor', reliable=False, transient_local=False, depth=5),
     'latched': QosProfile('latched', reliable=True, transient_local=True, depth=1),
-    'gathered': QosProfile('gathered', reliable=True, transient_local=True, depth=64),
+    'gathered': QosProfile('gathered', reliable=True, transient_local=True, depth=64,
+                           writer_depth=1),
 }
 
 

@@ -11,6 +11,7 @@ import math
 import sys
 
 import rclpy
+import rclpy.exceptions
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
@@ -20,7 +21,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..errors import ParameterError
 from . import rosargs
-from .base import OnceMixin, declared, exit_on_parameter_error, ignore_stop_signals
+from .base import (OnceMixin, checked_set, declared, exit_on_parameter_error, ignore_stop_signals,
+                   time_parts)
 from .messages import message_class
 from .params import kind_of
 from .qos import profile
@@ -34,18 +36,27 @@ _PARAM_TYPE = {'bool': Parameter.Type.BOOL, 'int': Parameter.Type.INTEGER,
 _INT_LIMIT = 2**63 - 1
 
 
-def _rclpy_qos(qos):
+def _rclpy_qos(qos, writer):
     p = profile(qos)
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=p.depth,
+        history=HistoryPolicy.KEEP_LAST, depth=p.history(writer),
         reliability=ReliabilityPolicy.RELIABLE if p.reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if p.transient_local
                     else DurabilityPolicy.VOLATILE))
 
 
+def _name_error(exc):
+    """rclpy's name exceptions (InvalidTopicNameException ...) as the node API's ValueError."""
+    return ValueError(str(exc).strip().splitlines()[0] if str(exc).strip() else repr(exc))
+
+
 class _Publisher:
     def __init__(self, node, topic, type_name, qos):
-        self._pub = node.create_publisher(message_class(type_name), topic, _rclpy_qos(qos))
+        try:
+            self._pub = node.create_publisher(message_class(type_name), topic,
+                                              _rclpy_qos(qos, writer=True))
+        except rclpy.exceptions.NameValidationException as exc:
+            raise _name_error(exc) from None
         self.topic, self.type_name = self._pub.topic_name, type_name
 
     def publish(self, msg):
@@ -58,26 +69,39 @@ class _Publisher:
 class _Subscription:
     def __init__(self, node, topic, type_name, callback, qos):
         self._node = node
-        self._sub = node.create_subscription(message_class(type_name), topic, callback,
-                                             _rclpy_qos(qos))
+        try:
+            self._sub = node.create_subscription(message_class(type_name), topic, callback,
+                                                 _rclpy_qos(qos, writer=False))
+        except rclpy.exceptions.NameValidationException as exc:
+            raise _name_error(exc) from None
         self.topic, self.type_name = self._sub.topic_name, type_name
 
     def publisher_count(self):
         return self._node.count_publishers(self.topic)
 
 
+_live = []      # RclpyNodes of this process not yet destroyed (the last one shuts rclpy down)
+
+
 class RclpyNode(OnceMixin):
-    """A ROS 2 node on rclpy. Build it with :func:`zeppelin_swarm.ros.node_api.create_node`."""
+    """A ROS 2 node on rclpy. Build it with :func:`zeppelin_swarm.ros.node_api.create_node`.
+
+    Each node takes its own ``--ros-args`` (``cli_args``, global arguments not used), so that
+    several nodes of one process are named, remapped and parameterised independently, as on
+    the DDS backend; rclpy is initialised by the first node (with that node's arguments, for
+    the log level) and shut down when the last one is destroyed.
+    """
 
     backend = 'rclpy'
 
     def __init__(self, name, argv=None):
         args = sys.argv if argv is None else [sys.argv[0]] + list(argv)
+        self._node = None
         try:
             self._args = rosargs.parse_ros_args(args[1:])
             if not rclpy.ok():
                 rclpy.init(args=args)
-            self._node = _RosNode(name)
+            self._node = _RosNode(name, cli_args=list(args[1:]), use_global_arguments=False)
         except ParameterError as exc:
             exit_on_parameter_error(name, exc)
         except Exception as exc:   # noqa: BLE001 - rcl reports bad --ros-args as RCLError
@@ -88,13 +112,17 @@ class RclpyNode(OnceMixin):
         self.parameters = {}
         self._stop = False
         self._once_state()
+        _live.append(self)
 
     @property
     def user_args(self):
         return list(self._args.user_args)
 
     def resolve(self, topic):
-        return self._node.resolve_topic_name(topic)
+        try:
+            return self._node.resolve_topic_name(topic)
+        except (rclpy.exceptions.NameValidationException, RuntimeError) as exc:
+            raise _name_error(exc) from None
 
     def declare(self, name, default, description='', lo=None, hi=None, read_only=True,
                 kind=None):
@@ -115,6 +143,18 @@ class RclpyNode(OnceMixin):
         except Exception as exc:   # noqa: BLE001 - rclpy's Invalid*/Uninitialized exceptions
             exit_on_parameter_error(self.fqn, ParameterError(f'parameter {name!r}: {exc}'))
         return declared(self, name, value, kind, description, lo, hi, read_only)
+
+    def set_parameter(self, name, value):
+        """As :meth:`.base.NodeBase.set_parameter`: checked by the node API's rules, then by
+        rclpy (its descriptor: read-only, ranges)."""
+        ok, reason, value = checked_set(self, name, value)
+        if not ok:
+            return ok, reason
+        result = self._node.set_parameters([Parameter(name, value=value)])[0]
+        if not result.successful:
+            return False, f'parameter {name!r}: {result.reason}'
+        self.parameters[name]['value'] = value
+        return True, ''
 
     def check_overrides(self):
         unknown = sorted({ov.name for ov in self._args.overrides(self.name, self.fqn)
@@ -144,8 +184,8 @@ class RclpyNode(OnceMixin):
     def stamp(self, t=None):
         if t is None:
             return self._node.get_clock().now().to_msg()
-        ns = int(round(t * 1e9))
-        return Time(sec=ns // 10**9, nanosec=ns % 10**9)
+        sec, nanosec = time_parts(t)
+        return Time(sec=sec, nanosec=nanosec)
 
     def request_shutdown(self):
         self._stop = True
@@ -154,7 +194,9 @@ class RclpyNode(OnceMixin):
         if self._node is not None:
             self._node.destroy_node()
             self._node = None
-            rclpy.try_shutdown()
+            _live.remove(self)
+            if not _live:
+                rclpy.try_shutdown()
 
 
 def spin_once(node, timeout_s=0.1):
