@@ -1,11 +1,16 @@
 """ament_python package zeppelin_swarm (also a plain pip package for machines without ROS 2)."""
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 package_name = 'zeppelin_swarm'
 
 NODES = ['leader', 'follower', 'plant', 'planner', 'bridge']
+# The dependencies, listed once in requirements.txt (a ROS 2 user pip-installs that file).
+REQUIRES = [line.strip() for line in
+            (Path(__file__).resolve().parent / 'requirements.txt').read_text().splitlines()
+            if line.strip() and not line.lstrip().startswith('#')]
 
 setup(
     name=package_name,
@@ -22,23 +27,7 @@ setup(
         ('share/' + package_name + '/msg_defs/msg', glob('msg_defs/msg/*.msg')),
     ],
     python_requires='>=3.10',
-    install_requires=[
-        'setuptools',
-        'numpy>=1.26',
-        'scipy>=1.11',
-        'pyyaml>=6.0',
-        'matplotlib>=3.8',
-        'cyclonedds==11.0.1',
-        'ruckig>=0.12',
-        'cvxpy>=1.5',
-        'clarabel>=0.9',
-        'osqp>=0.6.5',
-        'pymavlink>=2.4.40',
-        'pyserial>=3.5',            # pymavlink's serial links (bridge link:=serial:DEV:BAUD)
-        'cflib>=0.1.25',
-        'mcap>=1.1',
-        'mcap-ros2-support>=0.5',
-    ],
+    install_requires=REQUIRES,
     extras_require={'test': ['pytest>=8', 'pytest-timeout>=2.2']},
     zip_safe=False,      # the .msg files are read from the installed tree
     maintainer='zeppelin_swarm developers',

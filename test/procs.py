@@ -16,7 +16,7 @@ from zeppelin_swarm import processes
 from zeppelin_swarm.processes import node_env
 from zeppelin_swarm.ros import node_api
 
-__all__ = ['ROOT', 'node_env', 'NodeProcess', 'Swarm', 'Probe', 'wait_until']
+__all__ = ['ROOT', 'node_env', 'NodeProcess', 'Swarm', 'Probe', 'wait_until', 'jazzy_missing']
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -147,14 +147,17 @@ class Probe:
     ``os.environ`` for the lifetime of the probe and restored by :meth:`close`.
     """
 
-    def __init__(self, domain_id, name='probe'):
+    def __init__(self, domain_id, name='probe', cyclonedds_uri=None):
         keys = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
                 'CYCLONEDDS_URI', 'ZEPPELIN_BACKEND')
         self._saved = {k: os.environ.get(k) for k in keys}
         for key, value in self._saved.items():
             os.environ.pop(key, None)
-        os.environ.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-                          ZEPPELIN_BACKEND='dds')
+        os.environ.update(ROS_DOMAIN_ID=str(domain_id), ZEPPELIN_BACKEND='dds')
+        if cyclonedds_uri:          # the discovery config of rclpy processes on the domain
+            os.environ['CYCLONEDDS_URI'] = cyclonedds_uri
+        else:
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         self.node = node_api.create_node(name, ['--ros-args'])
         self.samples = {}
 
@@ -191,3 +194,21 @@ class Probe:
                 os.environ.pop(key, None)
             else:
                 os.environ[key] = value
+
+
+def jazzy_missing(tools=()):
+    """Why tests needing a real ROS 2 Jazzy cannot run in this process (None when they can):
+    rclpy and a generated message package must import (with the numpy they were built with),
+    and every command of ``tools`` (e.g. ``ros2``, ``colcon``) must be on PATH."""
+    import shutil
+    try:
+        import rclpy  # noqa: F401
+        import std_msgs.msg  # noqa: F401
+    except Exception as exc:    # noqa: BLE001 - ImportError, or a numpy ABI mismatch
+        first = (str(exc).strip().splitlines() or [''])[0][:120]
+        return (f'no usable rclpy here ({type(exc).__name__}: {first}): run with the Python of '
+                'a sourced ROS 2 Jazzy, e.g. source /root/ros2_jazzy/env.sh (README, Jazzy)')
+    for tool in tools:
+        if shutil.which(tool) is None:
+            return f'{tool} is not on PATH: source a ROS 2 Jazzy (README, Jazzy section)'
+    return None

@@ -9,7 +9,6 @@ rclpy half (marker ``jazzy``) needs rclpy and skips with the reason where it can
 then ``./scripts/test.sh test/test_backend_conformance.py``. Nodes run in this process (ROS_DOMAIN_ID
 140) except the stop-signal cases (141, a child process per backend).
 """
-import importlib.util
 import os
 import signal
 import subprocess
@@ -21,14 +20,12 @@ import pytest
 
 from zeppelin_swarm.ros import discovery, node_api
 
-from procs import ROOT
+from procs import ROOT, jazzy_missing
 
 DOMAIN = 140
-HAVE_RCLPY = importlib.util.find_spec('rclpy') is not None
-NO_RCLPY = ('rclpy cannot be imported here (no ROS 2 Jazzy): source a Jazzy install, e.g. '
-            '/root/ros2_jazzy/env.sh, to run the rclpy half')
+NO_RCLPY = jazzy_missing()
 BACKENDS = ['dds', pytest.param('rclpy', marks=[pytest.mark.jazzy, pytest.mark.skipif(
-    not HAVE_RCLPY, reason=NO_RCLPY)])]
+    NO_RCLPY is not None, reason=f'the rclpy half: {NO_RCLPY}')])]
 HEADER = 'std_msgs/msg/Header'
 
 

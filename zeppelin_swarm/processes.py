@@ -20,6 +20,7 @@ Example::
     ...
     assert processes.stop(proc) == 0
 """
+import os
 import signal
 import subprocess
 import sys
@@ -34,17 +35,26 @@ def module_command(module, *args):
     return [sys.executable, '-m', module, *map(str, args)]
 
 
-def node_env(domain_id, base=None):
-    """Environment of a process on ``domain_id`` with loopback discovery and the DDS backend.
+def node_env(domain_id, base=None, backend='dds'):
+    """Environment of a process on ``domain_id`` with loopback discovery and ``backend``.
 
     A copy of ``base`` (default ``os.environ``) through
     :func:`~zeppelin_swarm.ros.discovery.localhost_env` (``ROS_DOMAIN_ID``,
     ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``PYTHONUNBUFFERED=1``, no ``CYCLONEDDS_URI``),
-    with ``ZEPPELIN_BACKEND=dds`` and no ``ROS_STATIC_PEERS``.
+    with ``ZEPPELIN_BACKEND=backend`` (``dds`` or ``rclpy``) and no ``ROS_STATIC_PEERS``. With
+    ``backend='rclpy'`` a ``CYCLONEDDS_URI`` of ``base`` is kept (and then rules discovery for
+    every process, the DDS-backend ones too): rmw_cyclonedds_cpp is configured through it.
     """
+    if backend not in ('dds', 'rclpy'):
+        raise ValueError(f'backend: expected dds or rclpy, got {backend!r}')
+    base = dict(os.environ if base is None else base)
+    uri = base.get('CYCLONEDDS_URI', '').strip() if backend == 'rclpy' else ''
     env = localhost_env(domain_id, base)
-    env['ZEPPELIN_BACKEND'] = 'dds'
+    env['ZEPPELIN_BACKEND'] = backend
     env.pop('ROS_STATIC_PEERS', None)
+    if uri:
+        env['CYCLONEDDS_URI'] = uri
+        env.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
     return env
 
 

@@ -23,7 +23,7 @@ from ..errors import ParameterError
 from . import rosargs
 from .base import (OnceMixin, checked_set, declared, exit_on_parameter_error, ignore_stop_signals,
                    time_parts)
-from .messages import message_class
+from .messages import message_class as _message_class
 from .params import kind_of
 from .qos import profile
 
@@ -43,6 +43,18 @@ def _rclpy_qos(qos, writer):
         reliability=ReliabilityPolicy.RELIABLE if p.reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if p.transient_local
                     else DurabilityPolicy.VOLATILE))
+
+
+def message_class(type_name):
+    """The rclpy class of ``type_name``; a package that is not built (not sourced) is a
+    configuration error: one line saying what to build, exit status 2."""
+    try:
+        return _message_class(type_name)
+    except ModuleNotFoundError as exc:
+        exit_on_parameter_error(type_name, ParameterError(
+            f'{exc.name} cannot be imported: build and source the workspace '
+            '(colcon build --base-paths src src/zeppelin_swarm/msg_defs; source '
+            'install/setup.bash; README, "On a ROS 2 Jazzy machine")'))
 
 
 def _name_error(exc):

@@ -16,6 +16,7 @@ statuses and CPU share per process.
 ``zeppelin-swarm swarm FILE [--out DIR] [--domain N] [--drop-rate R] [--json] [--plot PNG]``.
 """
 import argparse
+import importlib.util
 import json
 import os
 import sys
@@ -86,10 +87,21 @@ class SwarmFlight:
         Extra ``name:=value`` parameters.
     log : callable
         Where progress lines go (default: print to stdout).
+    backend : str or dict
+        ``dds`` or ``rclpy``: the middleware of the node processes
+        (:func:`~zeppelin_swarm.processes.node_env`), or ``{agent id: backend}`` for a mixed
+        swarm. The recorder and the watcher of this process are DDS either way; with rclpy
+        anywhere a ``CYCLONEDDS_URI`` in the environment configures every process's discovery.
+    scripts : str or Path or None
+        None: every node is started here as ``python -m zeppelin_swarm.nodes.<node>`` with the
+        given ``epoch``. A source tree: each agent is started by its ``scripts/run_agent.sh ID
+        SCENARIO`` (with ``ros2`` on PATH: ``ros2 run``), as a user starts it by hand, and the
+        planners agree on the start themselves (``/mission_start``).
     """
 
     def __init__(self, scenario, out_dir, domain_id, drop_rate=0.0, drop_seed=0,
-                 planner_args=(), follower_args=(), plant_args=(), log=None):
+                 planner_args=(), follower_args=(), plant_args=(), log=None, backend='dds',
+                 scripts=None):
         self.path = str(scenario)
         self.sc = load_mission(self.path)
         self.out = Path(out_dir)
@@ -100,14 +112,19 @@ class SwarmFlight:
         self.extra = dict(planner=list(planner_args), follower=list(follower_args),
                           plant=list(plant_args))
         self.log = log or (lambda text: print(text, flush=True))
+        self.backends = (dict(backend) if isinstance(backend, dict)
+                         else {i: backend for i in self.sc.ids})
+        self.scripts = None if scripts is None else Path(scripts)
         self.procs = {}
         self.epoch = None
         self.cpu, self.cpu_window, self.cpu_flying = {}, {}, {}
         self.wall_start = None
 
     # -- processes ---------------------------------------------------------------------------
-    def _env(self, drop=False):
-        env = node_env(self.domain_id)
+    def _env(self, drop=False, agent=None):
+        rclpy_somewhere = 'rclpy' in self.backends.values()
+        env = node_env(self.domain_id, backend='rclpy' if rclpy_somewhere else 'dds')
+        env['ZEPPELIN_BACKEND'] = self.backends[agent] if agent is not None else 'dds'
         for key in ('ZEPPELIN_DROP_RATE', 'ZEPPELIN_DROP_TOPICS', 'ZEPPELIN_DROP_SEED'):
             env.pop(key, None)
         if drop and self.drop_rate > 0:
@@ -134,6 +151,8 @@ class SwarmFlight:
                                                '--attach', attached), self._env())
         self._wait(lambda: 'recording to' in self.output('recorder'), 60, 'the recorder')
         self.epoch = time.time()
+        if self.scripts is not None:
+            return self._start_scripts()
         rate = f'rate_hz:={float(sc.control_rate)}'
         for i in sc.ids:
             for node in _NODES:
@@ -147,7 +166,18 @@ class SwarmFlight:
                 args = [a for p in params for a in ('-p', p)]
                 self._spawn(f'{node}_uav{i}', module_command(
                     f'zeppelin_swarm.nodes.{node}', '--ros-args', '-r', f'__ns:=/uav{i}', *args),
-                    self._env(drop=node == 'planner'))
+                    self._env(drop=node == 'planner', agent=i))
+        return self
+
+    def _start_scripts(self):
+        """Each agent by ``scripts/run_agent.sh ID SCENARIO``: one script per agent, which
+        starts and stops its nodes (the labels are ``agent_uav<i>``)."""
+        extra = [f'{node}:{arg}' for node, args in self.extra.items() for arg in args]
+        for i in self.sc.ids:
+            self._spawn(f'agent_uav{i}', [
+                str(self.scripts / 'scripts' / 'run_agent.sh'), str(i), self.path,
+                f'planner:timing_file:={self.logs / f"planner_uav{i}.jsonl"}', *extra],
+                self._env(drop=True, agent=i))
         return self
 
     def check_running(self):
@@ -177,8 +207,13 @@ class SwarmFlight:
         limit = sc.duration if time_limit is None else time_limit
         saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                 'CYCLONEDDS_URI', 'ZEPPELIN_BACKEND')}
-        os.environ.update({k: v for k, v in self._env().items() if k in saved})
-        os.environ.pop('CYCLONEDDS_URI', None)
+        env = self._env()
+        env['ZEPPELIN_BACKEND'] = 'dds'         # the watcher: this process's own DDS node
+        for k in saved:
+            if k in env:
+                os.environ[k] = env[k]
+            else:
+                os.environ.pop(k, None)
         node = node_api.create_node('swarm_watch', ['--ros-args'])
         lead, refs = [], {}
 
@@ -301,6 +336,9 @@ def swarm_main(argv):
     ap.add_argument('--json', metavar='FILE.json', help='write the metrics there (always '
                     'printed as one JSON line too)')
     ap.add_argument('--plot', metavar='FILE.png', help='draw the flight from the recording')
+    ap.add_argument('--backend', choices=('rclpy', 'dds'), help='middleware of the node '
+                    'processes (default: rclpy when it imports, as on a sourced ROS 2 Jazzy, '
+                    'else dds); the recorder and the watcher are DDS either way')
     opts = ap.parse_args(argv)
     if not 0.0 <= opts.drop_rate <= 1.0:
         ap.error(f'--drop-rate: expected a number in [0, 1], got {opts.drop_rate}')
@@ -308,7 +346,8 @@ def swarm_main(argv):
         domain = domain_id(None if opts.domain is None else {'ROS_DOMAIN_ID': str(opts.domain)})
     except ValueError as exc:
         ap.error(f'--domain: {exc}')
-    flight = SwarmFlight(opts.file, opts.out, domain, drop_rate=opts.drop_rate)
+    backend = opts.backend or ('rclpy' if importlib.util.find_spec('rclpy') else 'dds')
+    flight = SwarmFlight(opts.file, opts.out, domain, drop_rate=opts.drop_rate, backend=backend)
     interrupted = False
     try:
         with flight:

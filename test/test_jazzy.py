@@ -1,0 +1,196 @@
+"""On a real ROS 2 Jazzy: the workspace built with colcon as the README says, and flown with
+``ros2 run`` from the shell scripts.
+
+(a) the consensus study (hetero4.yaml) with every node on rclpy, started by
+``scripts/run_swarm.sh``; (b) Scenario 2 with every node on rclpy, each agent started by its
+``scripts/run_agent.sh ID SCENARIO`` (the planners agree on the start on ``/mission_start``);
+(c) Scenario 2 as a mixed swarm, agents 1 and 3 on rclpy and 2 and 4 on the DDS backend. Each
+asserts what the DDS-backend tests assert (test_nodes_swarm.py, test_swarm.py), plus that
+``ros2 node list`` shows every node and that the rclpy ones really are rclpy (they serve
+``<node>/get_parameters``; the DDS backend has no parameter services).
+
+Needs rclpy, ``ros2`` and ``colcon`` (``source /root/ros2_jazzy/env.sh`` and
+``export CYCLONEDDS_URI=file:///root/ros2_jazzy/interop/cyclonedds_lo.xml`` here), the Python
+dependencies installed into the Python that runs ROS (README), and is run with that Python:
+``python3 -m pytest test/test_jazzy.py``. Skips with the reason elsewhere (CI). Domains 142-144.
+"""
+import os
+import shutil
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from procs import ROOT, Probe, assert_covers, jazzy_missing
+from zeppelin_swarm import processes
+from zeppelin_swarm.agent.design import design as design_of
+from zeppelin_swarm.scenario.consensus import load_scenario
+from zeppelin_swarm.sim import consensus
+
+
+MISSING = jazzy_missing(('ros2', 'colcon'))
+pytestmark = [pytest.mark.jazzy, pytest.mark.multiprocess, pytest.mark.slow,
+              pytest.mark.skipif(MISSING is not None, reason=MISSING or '')]
+
+URI = os.environ.get('CYCLONEDDS_URI', '')
+#: The README's build command: colcon does not look for a package inside another, so the
+#: interface package msg_defs/ is given as a base path of its own.
+COLCON = ['colcon', 'build', '--base-paths', 'src', 'src/zeppelin_swarm/msg_defs']
+
+
+def _copy_tree(dest):
+    """The source tree as a clone has it (tracked and new files, not what git ignores)."""
+    files = subprocess.run(['git', 'ls-files', '-co', '--exclude-standard', '-z'], cwd=ROOT,
+                           capture_output=True, check=True).stdout.decode().split('\0')
+    for rel in filter(None, files):
+        src = ROOT / rel
+        if src.is_file() and not rel.startswith('results/'):
+            (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dest / rel)
+
+
+@pytest.fixture(scope='module')
+def workspace(tmp_path_factory):
+    """``~/ws`` of the README: src/zeppelin_swarm, built with colcon, and the environment of a
+    shell that sourced ``install/setup.bash``."""
+    ws = tmp_path_factory.mktemp('ws')
+    src = ws / 'src' / 'zeppelin_swarm'
+    _copy_tree(src)
+    with open(ws / 'colcon.log', 'w') as log:
+        res = subprocess.run(COLCON, cwd=ws, stdout=log, stderr=subprocess.STDOUT, timeout=1800)
+    assert res.returncode == 0, (ws / 'colcon.log').read_text()[-4000:]
+    out = subprocess.run(['bash', '-c', 'source install/setup.bash && env -0'], cwd=ws,
+                         capture_output=True, check=True).stdout.decode()
+    env = dict(line.split('=', 1) for line in out.split('\0') if '=' in line)
+    for key in ('ZEPPELIN_BACKEND', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'PYTHONPATH_EXTRA'):
+        env.pop(key, None)
+    return dict(ws=ws, src=src, env=env)
+
+
+def _env(workspace, domain):
+    env = dict(workspace['env'], ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
+    if URI:
+        env['CYCLONEDDS_URI'] = URI
+    else:
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    return env
+
+
+def _ros2(env, *args, timeout=120):
+    res = subprocess.run(['ros2', *args], env=env, capture_output=True, text=True,
+                         timeout=timeout)
+    assert res.returncode == 0, (args, res.stdout, res.stderr)
+    return res.stdout.split()
+
+
+def _assert_graph(env, rclpy_nodes, dds_nodes=()):
+    """``ros2 node list`` shows every node; the rclpy ones serve their parameter services."""
+    want = set(rclpy_nodes) | set(dds_nodes)
+    end = time.monotonic() + 60
+    while True:
+        listed = set(_ros2(env, 'node', 'list', '--no-daemon'))
+        if want <= listed or time.monotonic() > end:
+            break
+    assert want <= listed, f'ros2 node list lacks {sorted(want - listed)}: {sorted(listed)}'
+    services = set(_ros2(env, 'service', 'list', '--no-daemon'))
+    for n in rclpy_nodes:
+        assert f'{n}/get_parameters' in services, f'{n} is not an rclpy node'
+    for n in dds_nodes:
+        assert f'{n}/get_parameters' not in services, f'{n} is not a DDS-backend node'
+    return listed
+
+
+# -- (a) the consensus study --------------------------------------------------------------------
+def test_consensus_study_every_node_on_rclpy(workspace, tmp_path):
+    """hetero4.yaml by run_swarm.sh, all 9 nodes ``ros2 run`` on rclpy: every follower tracks,
+    its tail error equals the simulator's within the scenario tolerance (as
+    test_nodes_swarm.py), ``ros2 node list`` shows all 9, one SIGINT stops all, exit 0."""
+    from test_nodes_swarm import SENSOR_DEEP, T, last_mode_is, leader_output, states
+    domain = 142
+    scenario = workspace['src'] / 'config' / 'scenarios' / 'hetero4.yaml'
+    des = design_of(load_scenario(scenario))
+    sc, N = des.scenario, des.scenario.N
+    probe = Probe(domain, cyclonedds_uri=URI)
+    for i in range(1, N + 1):
+        probe.record(f'/uav{i}/state', T['state'], SENSOR_DEEP)
+        probe.record(f'/uav{i}/command', T['command'])
+    probe.record('/leader_state', T['leader'])
+    env = _env(workspace, domain)
+    log_path = tmp_path / 'run_swarm.log'
+    script = processes.start([workspace['src'] / 'scripts' / 'run_swarm.sh', scenario], env,
+                             open(log_path, 'w'), cwd=workspace['src'])
+    try:
+        probe.spin_until(lambda: last_mode_is(probe, N, 0) or script.poll() is not None, 240,
+                         'every follower tracking the leader')
+        assert script.poll() is None, log_path.read_text()[-4000:]
+        t_start = time.time()
+        nodes = ['/leader'] + [f'/uav{i}/{n}' for i in range(1, N + 1)
+                               for n in ('follower', 'plant')]
+        _assert_graph(env, nodes)
+        probe.spin_for(max(0.0, sc.duration - (time.time() - t_start)))
+        sim = consensus.simulate(des)
+        tail_from, tail_to = t_start + sc.duration - sc.tail, t_start + sc.duration
+        for i in range(1, N + 1):
+            t, _, _, y = states(probe, i, tail_from, tail_to)
+            assert_covers(t, tail_from, tail_to, 50, f'follower {i}')
+            e = float(np.linalg.norm(y - leader_output(probe, sc.S, sc.Q, t), axis=1).max())
+            tail_sim = sim.per_follower[i - 1]['tail_error_max']
+            print(f'follower {i}: tail error {e:.3g} (rclpy processes), {tail_sim:.3g} (simulator)')
+            assert abs(e - tail_sim) <= sc.tolerance, (i, e, tail_sim)
+    finally:
+        rc = processes.stop(script, timeout=60)
+        probe.close()
+    out = log_path.read_text()
+    assert rc == 0, out[-4000:]
+    assert 'Traceback' not in out and out.count('loop:') == N, out[-4000:]
+
+
+# -- (b), (c) Scenario 2 ------------------------------------------------------------------------
+def _fly_scenario2(workspace, tmp_path, domain, backend):
+    from test_swarm import LEADER_SPREAD, _no_collision, _sequence
+    from zeppelin_swarm.tools.replay import read_recording
+    from zeppelin_swarm.tools.swarm_run import SwarmFlight, planner_counts
+    path = workspace['src'] / 'config' / 'scenarios' / 'paper_scenario2.yaml'
+    saved = dict(os.environ)
+    os.environ.clear()
+    os.environ.update(workspace['env'])            # what the agents' scripts inherit
+    if URI:
+        os.environ['CYCLONEDDS_URI'] = URI
+    try:
+        with SwarmFlight(path, tmp_path, domain, backend=backend, scripts=workspace['src'],
+                         log=print) as flight:
+            flight.start()
+            flight.fly()
+            ids = flight.sc.ids
+            rclpy_ids = [i for i in ids if flight.backends[i] == 'rclpy']
+            nodes = lambda which: [f'/uav{i}/{n}' for i in which  # noqa: E731
+                                   for n in ('plant', 'follower', 'planner')]
+            _assert_graph(_env(workspace, domain), nodes(rclpy_ids),
+                          nodes([i for i in ids if i not in rclpy_ids]))
+            codes = flight.stop()
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+    rec = read_recording(flight.mcap)
+    m, counts = rec.metrics(), planner_counts(flight.timing())
+    print(f'{backend}: targets {m["targets_reached_at_s"]}, formations '
+          f'{_sequence(m["formation_timeline"])}, min distance {m["min_inter_agent_distance"]:.3f}'
+          f', min clearance {m["min_obstacle_clearance"]:.3f}, {counts}, spread '
+          f'{rec.leader_spread():.4f}')
+    assert all(code == 0 for code in codes.values()), codes
+    assert m['reached_all_targets'], m['targets_reached_at_s']
+    _no_collision(m)
+    assert rec.leader_spread() <= LEADER_SPREAD, (rec.leader_spread(), counts)
+    assert counts['cycles'] > 0 and counts['deadline_misses'] <= 0.05 * counts['cycles'], counts
+    logs = '\n'.join(flight.output(k) for k in codes)
+    assert 'Traceback' not in logs and 'mission start agreed' in logs
+    return m
+
+
+def test_scenario2_every_node_on_rclpy(workspace, tmp_path):
+    _fly_scenario2(workspace, tmp_path, 143, 'rclpy')
+
+
+def test_scenario2_mixed_rclpy_and_dds(workspace, tmp_path):
+    _fly_scenario2(workspace, tmp_path, 144, {1: 'rclpy', 2: 'dds', 3: 'rclpy', 4: 'dds'})
