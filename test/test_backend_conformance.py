@@ -91,25 +91,18 @@ def test_override_of_the_wrong_type_exits_2(make, capsys, value, kind, needle):
     exits_2(capsys, lambda: node.declare('x', default, 'a value', kind=kind), "'x'", needle)
 
 
-@pytest.mark.parametrize('value, ok', [('1.0', True), ('2000.0', True), ('0.999', False),
-                                       ('2000.5', False)])
-def test_float_range_is_inclusive(make, capsys, value, ok):
-    node = make('conf_frange', '-p', f'rate_hz:={value}')
-    declare = lambda: node.declare('rate_hz', 200.0, 'rate [Hz]', lo=1.0, hi=2000.0)  # noqa: E731
+@pytest.mark.parametrize('default, lo, hi, value, ok', [
+    (200.0, 1.0, 2000.0, '1.0', True), (200.0, 1.0, 2000.0, '2000.0', True),
+    (200.0, 1.0, 2000.0, '0.999', False), (200.0, 1.0, 2000.0, '2000.5', False),
+    (5, 1, 255, '1', True), (5, 1, 255, '255', True), (5, 1, 255, '0', False),
+    (5, 1, 255, '256', False)])
+def test_ranges_are_inclusive(make, capsys, default, lo, hi, value, ok):
+    node = make('conf_range', '-p', f'x:={value}')
+    declare = lambda: node.declare('x', default, 'ranged', lo=lo, hi=hi)  # noqa: E731
     if ok:
-        assert declare() == float(value)
+        assert declare() == type(default)(value)
     else:
-        exits_2(capsys, declare, "'rate_hz'", 'out of range')
-
-
-@pytest.mark.parametrize('value, ok', [('1', True), ('255', True), ('0', False), ('256', False)])
-def test_int_range_is_inclusive(make, capsys, value, ok):
-    node = make('conf_irange', '-p', f'n:={value}')
-    declare = lambda: node.declare('n', 5, 'count', lo=1, hi=255)  # noqa: E731
-    if ok:
-        assert declare() == int(value)
-    else:
-        exits_2(capsys, declare, "'n'", 'out of range')
+        exits_2(capsys, declare, "'x'", 'out of range')
 
 
 def test_required_parameter(make, capsys):

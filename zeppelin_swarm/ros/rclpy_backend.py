@@ -55,6 +55,11 @@ def message_class(type_name):
             f'{exc.name} cannot be imported: build and source the workspace '
             '(colcon build --base-paths src src/zeppelin_swarm/msg_defs; source '
             'install/setup.bash; README, "On a ROS 2 Jazzy machine")'))
+    except ImportError as exc:      # e.g. message modules built against another numpy
+        first = (str(exc).strip().splitlines() or [''])[0]
+        exit_on_parameter_error(type_name, ParameterError(
+            f'cannot be imported ({first}): run the nodes with the Python ROS was built with, '
+            'with its numpy (README, "On a ROS 2 Jazzy machine"), or set ZEPPELIN_BACKEND=dds'))
 
 
 def _name_error(exc):
