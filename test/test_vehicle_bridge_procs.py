@@ -108,3 +108,45 @@ def test_bench_bridge_quick_runs():
     result = json.loads(out.stdout)
     assert result['name'] == 'bridge' and result['flips_seen'] == result['flips'] > 0
     assert result['setpoint_rate_hz'] >= 50.0           # the issue's floor, not a timing race
+
+
+def test_bridge_flies_a_mission_agent_with_the_mission_limits(tmp_path):
+    """A bridge given a kind: mission file takes D (2 for Scenario 2), a_max (p) and j_max (r)
+    from it: state carries the D axes, a command of another length is dropped, and a jerk
+    command beyond j_max ramps the actuator at no more than r (domain 145, UDP 47290)."""
+    from zeppelin_swarm.scenario import load
+    path = ROOT / 'config/scenarios/paper_scenario2.yaml'
+    sc = load(path)
+    domain, port = 145, 47290
+    vehicle = start_standin(domain, port, tmp_path)
+    probe = Probe(domain)
+    try:
+        with Swarm(domain, tmp_path) as swarm:
+            swarm.start('bridge', 'bridge', '-r', '__ns:=/uav1', '-p', f'link:=udpin:127.0.0.1:{port}',
+                        '-p', f'scenario:={path}', '-p', 'agent_id:=1',
+                        '-p', 'arm_on_start:=true', '-p', 'offboard_on_start:=true',
+                        '-p', 'prestream_s:=0.3')
+            wait_until(lambda: (probe.spin(0.02), any(not m.stale for _, m in probe.states))[1],
+                       30, 'a fresh state from the bridge', swarm)
+            out = swarm.procs['bridge'].output()
+            assert f'D={sc.dimension}, p={sc.a_max}, r={sc.j_max}' in out, out
+            wait_until(lambda: (probe.spin(0.05), 'link up' in swarm.procs['bridge'].output())[1],
+                       10, 'the link', swarm)
+            probe.spin(2.0)
+            probe.spin(0.3, u=[0.0, 0.0, 0.0])              # wrong length for D = 2: dropped
+            n0 = len(probe.states)
+            probe.spin(1.0, u=[5.0 * sc.j_max, 0.0])        # beyond r: sigma_r caps the ramp
+            seen = [m for _, m in probe.states[n0:]]
+            assert all(len(m.state) == 2 * sc.dimension and len(m.actuator) == sc.dimension
+                       for m in seen)
+            s = np.array([m.actuator[0] for m in seen])
+            assert s.max() <= sc.j_max * 1.0 + 0.05          # s <= r * 1 s
+            assert s.max() > 0.8 * sc.j_max * 0.9            # and it ramped at (about) r
+            probe.spin(0.3, u=[0.0, 0.0])
+            codes = swarm.stop()
+            assert codes == {'bridge': 0}
+            log = (tmp_path / 'bridge.log').read_text()
+            assert 'dropping a bad message on /uav1/command: input: 3 values, expected 2' in log, log
+    finally:
+        probe.close()
+        assert processes.stop(vehicle) == 0
