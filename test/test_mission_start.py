@@ -97,3 +97,34 @@ def test_bridge_limits_of_a_mission_agent():
         assert read_limits(path, i) == (sc.dimension, sc.a_max, sc.j_max)
     with pytest.raises(ParameterError, match='agent_id'):
         read_limits(path, max(sc.ids) + 1)
+
+
+@pytest.mark.multiprocess
+@pytest.mark.slow
+def test_planners_started_one_by_one_agree_on_one_epoch(tmp_path):
+    """Scenario 2's four planners as processes, started one after another (each once the
+    previous one runs), no orchestrator and no epoch given: each logs the same agreed epoch,
+    reached from all four starts, the last one from the latched starts of the first three.
+    (No plants: nobody cycles; the agreement comes before that. Domain 146.)"""
+    import re
+    from procs import Swarm, wait_until
+    path = ROOT / 'config/scenarios/paper_scenario2.yaml'
+    agreed = re.compile(r'mission start agreed: epoch ([0-9.]+) \(from (\d+) start')
+    with Swarm(146, tmp_path) as swarm:
+        for i in (3, 1, 4, 2):
+            swarm.start(f'planner{i}', 'planner', '-r', f'__ns:=/uav{i}', '-p', f'scenario:={path}')
+            wait_until(lambda: 'epoch agreed on /mission_start' in swarm.procs[f'planner{i}'].output(),
+                       120, f'planner {i} running', swarm)
+        wait_until(lambda: all(agreed.search(p.output()) for p in swarm.procs.values()), 60,
+                   'every planner agreeing on the start', swarm)
+        found = {k: agreed.search(p.output()).groups() for k, p in swarm.procs.items()}
+        first = re.search(r'\[([0-9.]+)\] \[uav3\.planner\]: planner 3 of',
+                          swarm.procs['planner3'].output())
+        codes = swarm.stop()
+    assert set(codes.values()) == {0}, codes
+    assert len({epoch for epoch, _ in found.values()}) == 1, found
+    assert all(n == '4' for _, n in found.values()), found
+    # the earliest start wins: planner 3's, taken just before it logged that it runs (the
+    # others started after that line)
+    epoch, t3 = float(found['planner3'][0]), float(first.group(1))
+    assert t3 - 5.0 < epoch <= t3, (epoch, t3)
