@@ -12,7 +12,7 @@ from . import rosargs
 from .params import check_value, kind_of
 
 __all__ = ['Logger', 'OnceMixin', 'NodeBase', 'exit_on_parameter_error', 'declared',
-           'checked_set', 'ignore_stop_signals', 'time_parts']
+           'checked_set', 'checked_override', 'node_names', 'ignore_stop_signals', 'time_parts']
 
 _LEVELS = {name: i for i, name in enumerate(rosargs.LOG_LEVELS)}
 
@@ -146,19 +146,45 @@ def checked_set(node, name, value):
     return True, '', value
 
 
+def node_names(args, name):
+    """``(name, namespace, fqn)`` of node ``name`` after the ``__node``/``__ns`` rules of the
+    parsed ``--ros-args`` ``args``; a ParameterError naming an invalid node name or namespace."""
+    node = args.node_remap(name, '__node', args.node_remap(name, '__name', name))
+    rosargs.validate_fqn('/' + node, 'node name')
+    ns = args.node_remap(name, '__ns', '/')
+    namespace = rosargs.validate_fqn('/' + ns.strip('/') if ns.strip('/') else '/', 'namespace')
+    return node, namespace, rosargs._join(namespace, node)
+
+
+def override_of(overrides, name, default):
+    """``(value, source)`` of the last of ``overrides`` (rosargs Override list) setting
+    ``name``, else ``(default, '')``; tuples become lists."""
+    value, source = default, ''
+    for ov in overrides:
+        if ov.name == name:
+            value, source = ov.value, ov.source
+    return (list(value) if isinstance(value, tuple) else value), source
+
+
+def checked_override(node, name, default, kind, lo, hi):
+    """The value of ``-p``/params-file override of ``name`` checked by the node API's rules
+    (exit 2 with one line when it is bad), or ``default`` when none is given."""
+    value, source = override_of(node._args.overrides(node.name, node.fqn), name, default)
+    if value is None:
+        return None
+    try:
+        return check_value(node.fqn, name, value, kind, lo, hi, source)
+    except ParameterError as exc:
+        exit_on_parameter_error(node.fqn, exc)
+
+
 class NodeBase(OnceMixin):
     """Name, namespace, parameters and logger from ``--ros-args`` (rcl semantics)."""
 
     def __init__(self, name, argv=None):
         try:
             self._args = rosargs.parse_ros_args(sys.argv[1:] if argv is None else argv)
-            self.name = self._args.node_remap(name, '__node', self._args.node_remap(
-                name, '__name', name))
-            rosargs.validate_fqn('/' + self.name, 'node name')
-            ns = self._args.node_remap(name, '__ns', '/')
-            self.namespace = rosargs.validate_fqn('/' + ns.strip('/') if ns.strip('/') else '/',
-                                                  'namespace')
-            self.fqn = rosargs._join(self.namespace, self.name)
+            self.name, self.namespace, self.fqn = node_names(self._args, name)
             self._overrides = self._args.overrides(self.name, self.fqn)
             self._remaps = self._args.topic_remaps(self.name, self.namespace)
         except ParameterError as exc:
@@ -194,12 +220,7 @@ class NodeBase(OnceMixin):
             exit_on_parameter_error(self.fqn, ParameterError(
                 f'parameter {name!r}: Parameter(s) already declared: [{name!r}]'))
         kind = kind_of(name, default, kind)
-        value, source = default, ''
-        for ov in self._overrides:
-            if ov.name == name:
-                value, source = ov.value, ov.source
-        if isinstance(value, tuple):
-            value = list(value)
+        value, source = override_of(self._overrides, name, default)
         return declared(self, name, value, kind, description, lo, hi, read_only, source)
 
     def set_parameter(self, name, value):

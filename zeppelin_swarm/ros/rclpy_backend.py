@@ -21,8 +21,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..errors import ParameterError
 from . import rosargs
-from .base import (OnceMixin, checked_set, declared, exit_on_parameter_error, ignore_stop_signals,
-                   time_parts)
+from .base import (OnceMixin, checked_override, checked_set, declared, exit_on_parameter_error,
+                   ignore_stop_signals, node_names, time_parts)
 from .messages import message_class as _message_class
 from .params import kind_of
 from .qos import profile
@@ -116,6 +116,7 @@ class RclpyNode(OnceMixin):
         self._node = None
         try:
             self._args = rosargs.parse_ros_args(args[1:])
+            node_names(self._args, name)        # the DDS backend's one-line errors first
             if not rclpy.ok():
                 rclpy.init(args=args)
             self._node = _RosNode(name, cli_args=list(args[1:]), use_global_arguments=False)
@@ -144,6 +145,9 @@ class RclpyNode(OnceMixin):
     def declare(self, name, default, description='', lo=None, hi=None, read_only=True,
                 kind=None):
         kind = kind_of(name, default, kind)
+        # (a second declaration is refused by rclpy itself: ParameterAlreadyDeclaredException)
+        # the override checked by the same rules (and words) as on the DDS backend first
+        checked_override(self, name, default, kind, lo, hi)
         desc = ParameterDescriptor(description=description, read_only=read_only)
         if kind == 'float' and (lo is not None or hi is not None):
             desc.floating_point_range = [FloatingPointRange(
@@ -190,6 +194,8 @@ class RclpyNode(OnceMixin):
         return _Subscription(self._node, topic, type_name, callback, qos)
 
     def timer(self, period_s, callback):
+        if not period_s > 0:            # rclpy takes 0 (fires on every spin): the API does not
+            raise ValueError(f'timer period must be > 0 s, got {period_s}')
         return self._node.create_timer(period_s, callback)
 
     def message_class(self, type_name):
