@@ -13,11 +13,15 @@ Needs rclpy, ``ros2`` and ``colcon`` (``source /root/ros2_jazzy/env.sh`` and
 ``export CYCLONEDDS_URI=file:///root/ros2_jazzy/interop/cyclonedds_lo.xml`` here), the Python
 dependencies installed into the Python that runs ROS (README), and is run with that Python:
 ``python3 -m pytest test/test_jazzy.py``. Skips with the reason elsewhere (CI). Domains 142-144.
+The colcon build of the interface package takes minutes (16 on a loaded 2-core host):
+``ZEPPELIN_JAZZY_WS=DIR`` reuses a workspace built before by the same command (the source tree is
+copied in again and only the Python package rebuilt).
 """
 import os
 import shutil
 import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -54,11 +58,15 @@ def _copy_tree(dest):
 def workspace(tmp_path_factory):
     """``~/ws`` of the README: src/zeppelin_swarm, built with colcon, and the environment of a
     shell that sourced ``install/setup.bash``."""
-    ws = tmp_path_factory.mktemp('ws')
+    given = os.environ.get('ZEPPELIN_JAZZY_WS')
+    ws = Path(given) if given else tmp_path_factory.mktemp('ws')
     src = ws / 'src' / 'zeppelin_swarm'
     _copy_tree(src)
+    cmd = COLCON
+    if given:       # a workspace built before: only the Python package is rebuilt from this tree
+        cmd = COLCON + ['--packages-select', 'zeppelin_swarm']
     with open(ws / 'colcon.log', 'w') as log:
-        res = subprocess.run(COLCON, cwd=ws, stdout=log, stderr=subprocess.STDOUT, timeout=1800)
+        res = subprocess.run(cmd, cwd=ws, stdout=log, stderr=subprocess.STDOUT, timeout=3600)
     assert res.returncode == 0, (ws / 'colcon.log').read_text()[-4000:]
     out = subprocess.run(['bash', '-c', 'source install/setup.bash && env -0'], cwd=ws,
                          capture_output=True, check=True).stdout.decode()
