@@ -97,11 +97,16 @@ def _assert_graph(env, rclpy_nodes, dds_nodes=()):
     want = set(rclpy_nodes) | set(dds_nodes)
     end = time.monotonic() + 60
     while True:
-        listed = set(_ros2(env, 'node', 'list', '--no-daemon'))
+        listed = set(_ros2(env, 'node', 'list', '--no-daemon', '--spin-time', '3'))
         if want <= listed or time.monotonic() > end:
             break
     assert want <= listed, f'ros2 node list lacks {sorted(want - listed)}: {sorted(listed)}'
-    services = set(_ros2(env, 'service', 'list', '--no-daemon'))
+    want_srv = {f'{n}/get_parameters' for n in rclpy_nodes}
+    end = time.monotonic() + 60
+    while True:         # discovery of a CLI process is slow on a loaded host: poll
+        services = set(_ros2(env, 'service', 'list', '--no-daemon', '--spin-time', '3'))
+        if want_srv <= services or time.monotonic() > end:
+            break
     for n in rclpy_nodes:
         assert f'{n}/get_parameters' in services, f'{n} is not an rclpy node'
     for n in dds_nodes:

@@ -14,7 +14,7 @@ import rclpy
 import rclpy.exceptions
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node as _RosNode
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -98,6 +98,13 @@ class _Subscription:
 
 
 _live = []      # RclpyNodes of this process not yet destroyed (the last one shuts rclpy down)
+_executor = []  # the process's one SingleThreadedExecutor (all its nodes), made by the first
+
+
+def _the_executor():
+    if not _executor:
+        _executor.append(SingleThreadedExecutor())
+    return _executor[0]
 
 
 class RclpyNode(OnceMixin):
@@ -131,6 +138,10 @@ class RclpyNode(OnceMixin):
         self._stop = False
         self._once_state()
         _live.append(self)
+        # one executor kept for the process, as the DDS backend's one wait set: rclpy.spin_once
+        # adds and removes the node on every call, rebuilding the wait set each time (measured
+        # on the Jazzy install: follower ticks of ~10 ms instead of < 1 ms)
+        _the_executor().add_node(self._node)
 
     @property
     def user_args(self):
@@ -215,15 +226,19 @@ class RclpyNode(OnceMixin):
 
     def destroy(self):
         if self._node is not None:
+            _the_executor().remove_node(self._node)
             self._node.destroy_node()
             self._node = None
             _live.remove(self)
             if not _live:
+                _executor.pop().shutdown(timeout_sec=0.0)
                 rclpy.try_shutdown()
 
 
 def spin_once(node, timeout_s=0.1):
-    rclpy.spin_once(node._node, timeout_sec=timeout_s)
+    """Run a ready callback of any node of the process (one executor, as the DDS backend's one
+    wait set), waiting up to ``timeout_s`` for it; False once shut down."""
+    _the_executor().spin_once(timeout_sec=timeout_s)
     return rclpy.ok() and not node._stop
 
 
