@@ -125,14 +125,14 @@ def test_hold_command_brings_vehicle_to_rest_within_limits():
     d = _uav_design(3, eps=0.3)
     plant = steppers.Plant.from_design(d, 0.005)
     x, s = np.array([1.0, 2.0, 3.0, 1.5, -1.0, 0.5]), np.array([0.5, 0.0, -0.3])
-    w_rest = lowgain.rest_state(d, x)
-    assert np.allclose(w_rest, uav_leader_state(x[:3]))
+    target = lowgain.hold_target(d, x)
+    assert np.allclose(target.x, np.r_[x[:3], 0, 0, 0]) and np.allclose(target.s, 0)
     for _ in range(int(80 / 0.005)):
-        u = steppers.hold_command(d, x, s, w_rest)
+        u = steppers.hold_command(d, x, s, target)
         assert np.all(np.abs(u) <= d.r)
         x, s = plant.step(x, s, u)
     assert np.linalg.norm(x[3:]) < 1e-3 and np.linalg.norm(s) < 1e-3      # at rest
-    assert np.linalg.norm(x[:3] - w_rest[:3]) < 1e-2                       # where it began
+    assert np.linalg.norm(x[:3] - target.y) < 1e-2                        # where it began
 
 
 def test_formation_shift_20():

@@ -12,7 +12,8 @@ from ..errors import AssumptionError
 
 __all__ = ['FollowerDesign', 'design_follower', 'solve_are', 'are_residual', 'solve_regulator',
            'regulator_residual', 'check_stabilizable', 'check_follower_spectrum',
-           'check_leader_spectrum', 'leader_demand', 'demand_margins', 'rest_state',
+           'check_leader_spectrum', 'leader_demand', 'demand_margins', 'HOLD_MARGIN',
+           'HoldTarget', 'hold_regulator', 'hold_target',
            'RESIDUAL_TOL']
 
 RESIDUAL_TOL = 1e-8
@@ -217,15 +218,66 @@ def demand_margins(H, q, w_traj, p, r):
     return float(np.min(p - z[:, :q])), float(np.min(r - z[:, q:]))
 
 
-def rest_state(design, x):
-    """A leader state at rest at the follower's current output: the ``w`` with ``S w = 0``
-    closest (least squares) to ``-Q w = C x``. Used by :func:`~zeppelin_swarm.core.steppers.
-    hold_command`; for the UAV models (18)-(19) it is ``[p, 0, 0, 0]`` with p the position."""
-    null = sla.null_space(design.S)
-    if null.shape[1] == 0:
-        return np.zeros(design.S.shape[0])
-    coef = np.linalg.lstsq(-design.Q @ null, design.C @ np.asarray(x, float), rcond=None)[0]
-    return null @ coef
+HOLD_MARGIN = 0.9
+"""A hold keeps its equilibrium actuator within this fraction of ``p`` (Assumption 4, strictly)."""
+
+
+@dataclass(frozen=True, eq=False)
+class HoldTarget:
+    """Where a follower in hold mode settles: output ``y`` at the equilibrium ``(x, s)``.
+
+    ``A x + B s = 0`` (plant (2) at rest with sigma_p(s) = s), ``C x = y``; ``moved`` when
+    ``y`` is not the output where the hold began, because keeping that one needs an actuator
+    beyond ``HOLD_MARGIN p`` (the nearest output on the ray to 0 that needs no more).
+    """
+    y: np.ndarray
+    x: np.ndarray
+    s: np.ndarray
+    y_began: np.ndarray
+    moved: bool = False
+
+
+def hold_regulator(design):
+    """(Pi0, Gamma0): the regulator equations (3) for a constant leader ``y_0 = y``.
+
+    With ``S = 0`` (m x m), ``Q = -I`` and no disturbance, (3) reads ``A Pi0 + B Gamma0 = 0``,
+    ``C Pi0 = I``: for any output value y, ``x = Pi0 y``, ``s = Gamma0 y`` is an equilibrium of
+    (2) with output y (minimum-norm solution when not unique).
+
+    Raises
+    ------
+    AssumptionError
+        The follower cannot keep its output at an arbitrary constant value (a transmission zero
+        at s = 0): it has no hold mode.
+    """
+    d = design
+    m = d.C.shape[0]
+    try:
+        return solve_regulator(d.A, d.B, d.C, np.zeros((d.n, m)), np.zeros((m, m)),
+                               -np.eye(m), d.id)
+    except AssumptionError:
+        raise AssumptionError(
+            f'follower {d.id}: no hold mode: no equilibrium A x + B s = 0 keeps the output C x '
+            'at a given value (A Pi0 + B Gamma0 = 0, C Pi0 = I, the regulator equations (3) for '
+            'a constant leader, have no solution), so this model cannot stop where it is') from None
+
+
+def hold_target(design, x, regulator=None):
+    """The :class:`HoldTarget` of a follower whose hold begins at plant state ``x``.
+
+    The output is kept where it is, ``y = C x``, at the equilibrium ``(Pi0 y, Gamma0 y)`` of
+    :func:`hold_regulator` (passed as ``regulator`` to avoid re-solving); when that needs
+    ``|Gamma0 y|_inf > HOLD_MARGIN p`` (an oscillator held far from its spring's rest), ``y``
+    is scaled toward 0 until it does not, and ``moved`` is set.
+    """
+    d = design
+    Pi0, Gamma0 = hold_regulator(d) if regulator is None else regulator
+    y0 = d.C @ np.asarray(x, float)
+    y = y0.copy()
+    need = float(np.abs(Gamma0 @ y).max()) if Gamma0.size else 0.0
+    if need > HOLD_MARGIN * d.p:
+        y = y * (HOLD_MARGIN * d.p / need)
+    return HoldTarget(y=y, x=Pi0 @ y, s=Gamma0 @ y, y_began=y0, moved=bool(need > HOLD_MARGIN * d.p))
 
 
 @dataclass(frozen=True, eq=False)

@@ -227,33 +227,37 @@ class ConsensusLaw:
         return self.Keta @ eta_i.ravel() - self.Kx @ x_i - self.ks * s_i
 
 
-def hold_command(design, x, s, w_rest=None):
-    """Bring a follower to rest within its actuator limits: law (6) with ``eta`` a leader
-    state at rest.
+def hold_command(design, x, s, target=None):
+    """Hold mode: keep the follower's output where it is, within its actuator limits.
+
+    Law (6) for a constant leader at the hold target: ``u = sigma_r(-(B^T P (x - x*) +
+    (s - s*)) / eps^2)`` with ``(x*, s*)`` the equilibrium of
+    :func:`~zeppelin_swarm.core.lowgain.hold_target` (``A x* + B s* = 0``, ``C x* = y*``, the
+    output where the hold began). The closed loop is that of Theorem 1 with a constant leader
+    (``Gamma S w = 0``), so it brings ``x -> x*``, ``s -> s*`` while ``sigma_p`` and
+    ``sigma_r`` keep the actuator inside ``p`` and ``r``.
 
     Parameters
     ----------
     design : FollowerDesign
     x, s : (n,), (q,) arrays
         Current plant and actuator state.
-    w_rest : (s,) array, optional
-        The rest state; default :func:`~zeppelin_swarm.core.lowgain.rest_state` at ``x`` (for
-        the UAV: the current position, zero velocity, acceleration and jerk). A node should
-        compute it once when the hold begins and pass it on every tick, so that the vehicle
-        settles where the hold began instead of drifting with it.
+    target : HoldTarget, optional
+        Default: the hold target at ``x``. A node computes it once when the hold begins and
+        passes it on every tick, so that the vehicle settles where the hold began instead of
+        drifting with it.
 
     Returns
     -------
     u : (q,) array
-        The command, already inside ``[-r, r]``; the closed loop is (2) with (6) for a constant
-        leader, so by Theorem 1 it brings ``x -> Pi w_rest`` and ``s -> Gamma w_rest`` (zero for
-        the UAV) while ``sigma_p`` and ``sigma_r`` keep the actuator inside ``p`` and ``r``.
+        The command, already inside ``[-r, r]``.
     """
-    from .lowgain import rest_state
-    if w_rest is None:
-        w_rest = rest_state(design, x)
-    return sigma_r(ConsensusLaw(design).command(np.asarray(x, float), np.asarray(s, float),
-                                                np.asarray(w_rest, float)), design.r)
+    from .lowgain import hold_target
+    if target is None:
+        target = hold_target(design, x)
+    d = design
+    u = -(d.B.T @ d.P @ (np.asarray(x, float) - target.x) + (np.asarray(s, float) - target.s))
+    return sigma_r(u / d.eps ** 2, d.r)
 
 
 def _block_diag(blocks, sparse):

@@ -13,9 +13,13 @@ they come), steps observer (5) and publishes ``leader_estimate`` and the ``comma
 
 The estimate carries the stamp of the newest leader sample it rests on, taken over the leader
 (if heard) and the fresh in-neighbours. When that is older than ``leader_timeout`` the follower
-has lost every path to the leader: it enters hold mode (``MODE_HOLD``), law (6) with a leader at
-rest where the hold began (:func:`~zeppelin_swarm.core.steppers.hold_command`), which brings the
-vehicle to rest inside its actuator limits; it resumes tracking as soon as a path returns.
+has lost every path to the leader: it enters hold mode (``MODE_HOLD``), law (6) toward the
+equilibrium that keeps its own output where the hold began
+(:func:`~zeppelin_swarm.core.lowgain.hold_target`, :func:`~zeppelin_swarm.core.steppers.
+hold_command`), which stops the vehicle there inside its actuator limits, whatever its model
+(double integrator, oscillator, chain); it resumes tracking as soon as a path returns. A model
+that has no such equilibrium (:func:`~zeppelin_swarm.core.lowgain.hold_regulator`) is refused
+at start (exit status 2).
 """
 import math
 import sys
@@ -24,11 +28,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.latency import Propagator
-from ..core.lowgain import rest_state
+from ..core.lowgain import hold_regulator, hold_target
+from ..errors import AssumptionError
 from ..core.steppers import ConsensusLaw, Observer, hold_command
 from ..ros import convert, node_api
 from .common import (TYPES, FollowerOutput, Latest, LoopClock, declare_agent_id, declare_scenario,
-                     load_design)
+                     fail, load_design)
 
 __all__ = ['FollowerParams', 'FollowerNode', 'main']
 
@@ -84,6 +89,10 @@ class FollowerNode(FollowerOutput):
         des = load_design(node, prm.scenario, prm.agent_id)
         sc, i = des.scenario, prm.agent_id
         self.design = d = des.followers[i - 1]
+        try:
+            self.hold_reg = hold_regulator(d)
+        except AssumptionError as exc:
+            fail(node, exc)
         s_dim = sc.S.shape[0]
         self.dt = 1.0 / prm.rate_hz
         self.observer = Observer(sc.S, des.mu, self.dt)
@@ -104,7 +113,7 @@ class FollowerNode(FollowerOutput):
                                  lambda m: convert.leader_state_from_msg(m, s_dim), wake=False)
         self.fresh = {j: False for j in self.neighbors}
         self.t_leader = -math.inf          # newest leader sample the estimate rests on
-        self.w_rest = None                 # hold target (None: tracking)
+        self.hold = None                   # HoldTarget (None: tracking)
         self.holds = 0
 
         self.cmd_cls = node.message_class(TYPES['command'])
@@ -175,18 +184,22 @@ class FollowerNode(FollowerOutput):
             return
         _, x, s, stale = self.state.value
         hold = not path or stale
-        if hold and self.w_rest is None:
-            self.w_rest = rest_state(self.design, x)
+        if hold and self.hold is None:
+            self.hold = hold_target(self.design, x, self.hold_reg)
             self.holds += 1
+            at = np.array2string(self.hold.y, precision=3)
             self.node.logger.warn('hold: ' + ('no path to the leader (newest leader sample '
                                   f'{self.t_eta - self.t_leader:.3f} s old)' if not path else
                                   'the vehicle reports a stale state')
-                                  + ': bringing the vehicle to rest')
-        elif not hold and self.w_rest is not None:
-            self.w_rest = None
+                                  + f': stopping with the output at {at}' + (
+                                      f' (began at {np.array2string(self.hold.y_began, precision=3)};'
+                                      ' holding that needs an actuator beyond the position limit)'
+                                      if self.hold.moved else ''))
+        elif not hold and self.hold is not None:
+            self.hold = None
             self.node.logger.info('leader path back: tracking')
         if hold:
-            u, mode = hold_command(self.design, x, s, self.w_rest), self.cmd_cls.MODE_HOLD
+            u, mode = hold_command(self.design, x, s, self.hold), self.cmd_cls.MODE_HOLD
         else:
             u, mode = self.law.command(x, s, self.eta), self.cmd_cls.MODE_TRACK
         self.publish_command(self.t_eta, u, mode)

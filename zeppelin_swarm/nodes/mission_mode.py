@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import load_yaml
-from ..core.lowgain import rest_state
+from ..core.lowgain import hold_target
 from ..core.steppers import hold_command
 from ..errors import ZeppelinError
 from ..ros import convert
@@ -168,7 +168,7 @@ class MissionFollower(FollowerOutput):
             why = 'the vehicle reports a stale state'
         if why is not None:
             if self.w_rest is None:
-                self.w_rest = rest_state(self.design, x)
+                self.w_rest = hold_target(self.design, x)
                 if why == WAITING:
                     self.node.logger.info(f'{why} on {self.reference.topic}: holding the '
                                           'vehicle where it is')

@@ -5,6 +5,7 @@ A ``kind: consensus`` scenario (DESIGN.md, docs/consensus.md) is parsed by
 :func:`simulate`, vectorised over followers with the stacked steppers of
 :mod:`zeppelin_swarm.core.steppers` -- the same matrices the follower node uses.
 """
+import time
 from dataclasses import dataclass, field, replace
 
 from scipy.linalg import block_diag
@@ -21,7 +22,7 @@ from ..errors import AssumptionError
 
 __all__ = ['FollowerSpec', 'Scenario', 'Design', 'SimResult', 'load_scenario',
            'parse_scenario', 'design', 'simulate', 'reference_steps', 'metrics', 'plot',
-           'replicate', 'tune', 'tune_report']
+           'replicate', 'initial_corners', 'tune', 'tune_report', 'certificate_text']
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,6 +64,11 @@ class Scenario:
     epsilon_grid: tuple = ()
     observer_rate: float = 1.0
     record_dt: float = None
+    epsilon_refine: bool = False
+    epsilon_rtol: float = 0.05
+    divergence_factor: float = 10.0
+    copies: int = 1               # followers are ``copies`` copies of a base network
+    base_graph: Graph = None      # ... whose graph this is (see :func:`replicate`)
 
     @property
     def N(self):
@@ -147,7 +153,11 @@ def parse_scenario(doc):
         raise gsec.error('edges', str(exc)) from None
 
     ctl = doc.section('control', {})
-    ctl.check_keys([], ['epsilon', 'mu', 'initial_set', 'epsilon_grid', 'observer_rate'])
+    ctl.check_keys([], ['epsilon', 'mu', 'initial_set', 'epsilon_grid', 'observer_rate',
+                        'epsilon_refine', 'epsilon_rtol'])
+    refine = ctl.raw('epsilon_refine', False)
+    if not isinstance(refine, bool):
+        raise ctl.error('epsilon_refine', f'expected true or false, got {refine!r}')
     eps = _number_or_auto(ctl, 'epsilon', 0.1, hi=1.0)
     mu = _number_or_auto(ctl, 'mu', 'auto')
     grid = ()
@@ -164,7 +174,7 @@ def parse_scenario(doc):
                     seed=box.number('seed', default=0, lo=0, integer=True))
 
     sim = doc.section('sim', {})
-    sim.check_keys([], ['duration', 'dt', 'tail', 'tolerance', 'record_dt'])
+    sim.check_keys([], ['duration', 'dt', 'tail', 'tolerance', 'record_dt', 'divergence_factor'])
     duration = sim.number('duration', default=60.0, lo=0, lo_open=True)
     dt = sim.number('dt', default=1e-3, lo=0, lo_open=True, hi=duration)
     tail = sim.number('tail', default=min(5.0, duration), lo=0, lo_open=True, hi=duration)
@@ -174,7 +184,10 @@ def parse_scenario(doc):
         tail=tail, tolerance=sim.number('tolerance', default=1e-2, lo=0, lo_open=True),
         initial_set=init, epsilon_grid=grid,
         observer_rate=ctl.number('observer_rate', default=1.0, lo=0, lo_open=True),
-        record_dt=sim.number('record_dt', default=max(dt, duration / 2000), lo=dt))
+        record_dt=sim.number('record_dt', default=max(dt, duration / 2000), lo=dt),
+        epsilon_refine=refine,
+        epsilon_rtol=ctl.number('epsilon_rtol', default=0.05, lo=0, lo_open=True, hi=1.0),
+        divergence_factor=sim.number('divergence_factor', default=10.0, lo=1, lo_open=True))
 
 
 def _number_or_auto(sec, key, default, hi=None):
@@ -260,6 +273,9 @@ class SimResult:
     per_follower: list
     channels: list
     converged: bool
+    verdict: object = None        # tuning.Verdict: why converged is what it is
+    t_end: float = None           # s: where the run ended (< duration when stopped)
+    stopped: str = None           # the reason ``stop`` gave, when it ended the run early
     x: np.ndarray = None
     s: np.ndarray = None
     x_tilde: np.ndarray = None
@@ -330,7 +346,7 @@ class _BlockRun:
         return a.transpose(0, 2, 1).reshape(len(a), -1)
 
 
-def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
+def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False, stop=None):
     """Run the closed loop (1), (2), (5), (6) of ``des`` (a :class:`Design`) for the duration.
 
     The followers are stepped in blocks of one design
@@ -349,6 +365,14 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
         states, between 16 and 256 steps.
     keep_states : bool
         Also record x, s and x_tilde = x - Pi w at the sample times (for V of the proof).
+    stop : callable, optional
+        ``stop(t, errors)`` is called at the end of every chunk with the time t (s) and
+        |e_i(t)| of every follower ((N,) array, id order); a true return value (a short reason,
+        e.g. ``'diverged'``) ends the run there (``SimResult.stopped``, ``t_end``).
+
+    When the scenario is ``copies`` copies of a base network (:func:`replicate`), the observer
+    network (5), which does not depend on the followers' states, runs once for the base network
+    and its estimates are copied to every copy once per chunk.
 
     Returns
     -------
@@ -367,13 +391,22 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
     order = np.concatenate([members for members, _, _ in plan])
     x_order = np.concatenate([np.arange(xs[k].start, xs[k].stop) for k in order])
     q_order = np.concatenate([np.arange(qs[k].start, qs[k].stop) for k in order])
-    obs = NetworkObserver(sc.S, des.mu, dt, sc.graph, order)
+    K = sc.copies if sc.base_graph is not None else 1
+    if K > 1:                       # one observer network for all copies (same graph, eta0)
+        Nb = N // K
+        obs = NetworkObserver(sc.S, des.mu, dt, sc.base_graph)
+        rowmap = np.r_[order % Nb, Nb]
+    else:
+        obs = NetworkObserver(sc.S, des.mu, dt, sc.graph, order)
     if chunk is None:
         floats = (N + 1) * s_dim + x.size + 3 * s.size
         chunk = int(np.clip(2 ** 17 // floats, 16, 256))
 
     H = np.empty((chunk + 1, N + 1, s_dim))     # estimates (block order), the leader last
     H[0, :N], H[0, N] = eta[order], sc.w0
+    Hb = H if K == 1 else np.empty((chunk + 1, Nb + 1, s_dim))      # the observer's rows
+    if K > 1:
+        Hb[0, :Nb], Hb[0, Nb] = eta[:Nb], sc.w0
     runs, jobs = [], [[] for _ in range(chunk)]
     first = xfirst = qfirst = 0
     for members, row_designs, cols in plan:
@@ -396,8 +429,12 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
             eta_j = H[j, pos].T if cols > 1 else H[j, pos].reshape(-1, 1)
             jobs[j].append((blk.advance, blk.bind(Z[j], eta_j, Z[j + 1], U[j], H[j, N])))
         first, xfirst, qfirst = first + k, xfirst + cols * blk.n, qfirst + cols * blk.q
-    for j in range(chunk):
-        jobs[j].append((obs.step, (H[j], H[j + 1])))
+    obs_jobs = [(H[j], H[j + 1]) if K == 1 else (Hb[j], Hb[j + 1]) for j in range(chunk)]
+
+    def follower_order(a, where):                  # block order -> follower order (last axis)
+        if np.array_equal(where, np.arange(where.size)):
+            return a
+        return a.take(np.argsort(where), axis=-1)
 
     n_rec = steps // every + 1
     rec = dict(t=np.empty(n_rec), error=np.empty((n_rec, N)), actuator=np.empty((n_rec, s.size)),
@@ -454,25 +491,39 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
 
     record(0, 0, 0)
     k0 = T = 0
+    stopped = None
     while k0 < steps:
         if k0:
             H[0] = H[T]
+            if K > 1:
+                Hb[0] = Hb[T]
             for r in runs:
                 r.Z[0] = r.Z[T]
         T = min(chunk, steps - k0)
+        for j in range(T):                     # the observer does not depend on the followers
+            obs.step(*obs_jobs[j])
+        if K > 1:
+            np.take(Hb[:T + 1], rowmap, axis=1, out=H[:T + 1])
         for j in range(T):
             for step, args in jobs[j]:
                 step(*args)
         flush(k0, T)
         k0 += T
+        if stop is not None and k0 < steps:
+            for r in runs:
+                final[r.members] = r.errors(r.Z[T:T + 1, r.blk.x], H[T:T + 1, N])[0]
+            stopped = stop(k0 * dt, follower_order(final, order)) or None
+            if stopped:
+                break
     for r in runs:
         final[r.members] = r.errors(r.Z[T:T + 1, r.blk.x], H[T:T + 1, N])[0]
     np.maximum(tail_max, final, out=tail_max)
-
-    def follower_order(a, where):                  # block order -> follower order (last axis)
-        if np.array_equal(where, np.arange(where.size)):
-            return a
-        return a.take(np.argsort(where), axis=-1)
+    done = k0
+    n_done = done // every + 1
+    for key in rec:
+        rec[key] = rec[key][:n_done]
+    if keep_states:
+        w_rec = w_rec[:n_done]
 
     for key in ('error',):
         rec[key] = follower_order(rec[key], order)
@@ -486,12 +537,14 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False):
                                             max_rate))
 
     per = [dict(id=d.id, tail_error_max=float(tail_max[k]), final_error=float(final[k]),
-                position_saturation_fraction=float(psat_count[k] / steps),
-                rate_saturation_fraction=float(rsat_count[k] / steps),
+                position_saturation_fraction=float(psat_count[k] / done),
+                rate_saturation_fraction=float(rsat_count[k] / done),
                 max_abs_actuator=float(max_act[k]), max_abs_rate=float(max_rate[k]))
            for k, d in enumerate(fd)]
-    converged = bool(np.all(np.isfinite(tail_max)) and np.all(tail_max < sc.tolerance))
-    return SimResult(design=des, per_follower=per, channels=qs, converged=converged, **rec)
+    verdict = (tuning.Verdict('stopped', stopped, done * dt) if stopped else
+               tuning.tail_verdict(rec['t'], rec['error'], tail_max, sc.tolerance, sc.tail))
+    return SimResult(design=des, per_follower=per, channels=qs, converged=verdict.converged,
+                     verdict=verdict, t_end=done * dt, stopped=stopped, **rec)
 
 
 def reference_steps(des):
@@ -521,26 +574,52 @@ def reference_steps(des):
 def replicate(scenario, x0s, s0s):
     """K disjoint copies of the scenario's network, copy c starting from ``x0s[c], s0s[c]``.
 
-    The copies share the leader, so one stacked run simulates every corner of the initial set
-    at once (follower ``i`` of copy ``c`` gets id ``c N + i``).
+    The copies share the leader and start from the scenario's observer states, so one stacked
+    run simulates every corner of the initial set at once (follower ``i`` of copy ``c`` gets id
+    ``c N + i``) and :func:`simulate` runs the observer network once for all of them.
     """
     sc, N = scenario, scenario.N
     followers, edges = [], []
+    xo = _offsets([f.A.shape[0] for f in sc.followers])
+    so = _offsets([f.B.shape[1] for f in sc.followers])
     for c, (x0, s0) in enumerate(zip(x0s, s0s)):
-        xo, so = _offsets([f.A.shape[0] for f in sc.followers]), _offsets(
-            [f.B.shape[1] for f in sc.followers])
         for f, xsl, ssl in zip(sc.followers, xo, so):
             followers.append(FollowerSpec(**{**f.__dict__, 'id': c * N + f.id,
                                              'x0': x0[xsl], 's0': s0[ssl]}))
         edges += [(j + c * N if j else 0, i + c * N) for j, i in sc.graph.edges]
     return Scenario(**{**sc.__dict__, 'followers': tuple(followers),
-                       'graph': Graph(edges, len(followers))})
+                       'graph': Graph(edges, len(followers)), 'copies': len(x0s),
+                       'base_graph': sc.graph})
 
 
-def tune(scenario, grid=None):
+def initial_corners(scenario):
+    """The corners of ``control.initial_set`` around the scenario's x0, s0: ``(x0s, s0s)``,
+    (K, n total) and (K, q total) (just the scenario's start without an initial set)."""
+    sc = scenario
+    box = sc.initial_set or dict(x=0.0, s=0.0, max_corners=1, seed=0)
+    rng = np.random.default_rng(box['seed'])
+    x0 = np.concatenate([f.x0 for f in sc.followers])
+    s0 = np.concatenate([f.s0 for f in sc.followers])
+    half = np.concatenate([np.full(x0.size, box['x']), np.full(s0.size, box['s'])])
+    corners = tuning.box_corners(np.concatenate([x0, s0]), half, box['max_corners'], rng)
+    return corners[:, :x0.size], corners[:, x0.size:]
+
+
+def _initial_errors(sc):
+    return np.array([np.linalg.norm(f.C @ f.x0 + sc.Q @ sc.w0) for f in sc.followers])
+
+
+def tune(scenario, grid=None, refine=None, rtol=None):
     """``control: {epsilon: auto}``: the largest eps of the grid for which the closed loop
-    converges from every corner of the initial set and the low-gain condition of the proof,
-    ``|B_i^T P_i(eps) x~_i| <= delta_p`` once the observer has converged, holds.
+    converges from every corner of the initial set (:func:`~zeppelin_swarm.core.tuning.
+    tail_verdict`; a flight past the divergence bound stops there,
+    :class:`~zeppelin_swarm.core.tuning.DivergenceWatch`), refined by bisection when
+    ``control.epsilon_refine`` (or ``refine``) is true.
+
+    Every eps tried carries, when it converged, the low-gain certificate of the proof
+    (:func:`~zeppelin_swarm.core.tuning.low_gain_certificate`) of its worst follower and
+    corner: whether ``|B_i^T P_i x~_i| <= delta_p`` holds with the observer converged, and from
+    what time on. It is reported, not used to accept or reject.
 
     Returns
     -------
@@ -549,53 +628,73 @@ def tune(scenario, grid=None):
     """
     sc = scenario
     grid = grid or sc.epsilon_grid or tuning.epsilon_grid()
-    box = sc.initial_set or dict(x=0.0, s=0.0, max_corners=1, seed=0)
-    rng = np.random.default_rng(box['seed'])
-    x0 = np.concatenate([f.x0 for f in sc.followers])
-    s0 = np.concatenate([f.s0 for f in sc.followers])
-    half = np.concatenate([np.full(x0.size, box['x']), np.full(s0.size, box['s'])])
-    corners = tuning.box_corners(np.concatenate([x0, s0]), half, box['max_corners'], rng)
-    big = replicate(sc, corners[:, :x0.size], corners[:, x0.size:])
-    N = sc.N
+    refine = sc.epsilon_refine if refine is None else refine
+    x0s, s0s = initial_corners(sc)
+    big = replicate(sc, x0s, s0s)
+    N, e0 = sc.N, _initial_errors(big)
+
+    def who(k):
+        return f'follower {k % N + 1} from corner {k // N}'
 
     def evaluate(eps):
+        t0 = time.perf_counter()
         des = design(big, eps)
-        res = simulate(des, keep_states=True)
+        watch = tuning.DivergenceWatch(e0, sc.divergence_factor)
+        res = simulate(des, keep_states=True, stop=watch)
+        v = watch.verdict if res.stopped else res.verdict
         tails = np.array([f['tail_error_max'] for f in res.per_follower])
-        worst = int(np.argmax(np.where(np.isfinite(tails), tails, np.inf)))
-        info = dict(tail_error_max=float(tails[worst]) if np.isfinite(tails[worst]) else None,
-                    corners=len(corners))
-        if not res.converged:
-            return tuning.TuneStep(eps, False, f'follower {worst % N + 1} from corner '
-                                   f'{worst // N} does not converge: tail error '
-                                   f'{tails[worst]:.3g} >= tolerance {sc.tolerance:g}', info)
-        conv = np.flatnonzero(res.observer_error < sc.tolerance)
-        start = conv[0] if conv.size else len(res.t)
-        xs = _offsets([d.n for d in des.followers])
-        excess = [tuning.low_gain_excess(d.B.T @ d.P, res.x_tilde[start:, sl], m[0])
-                  for d, sl, m in zip(des.followers, xs, des.margins)]
-        k = int(np.argmax(excess))
-        info['low_gain_excess'] = excess[k]
-        if excess[k] > 0:
-            return tuning.TuneStep(eps, False, f'follower {k % N + 1} from corner {k // N}: '
-                                   f'|B^T P x~| exceeds delta_p = {des.margins[k][0]:.3g} by '
-                                   f'{excess[k]:.3g} after the observer converged '
-                                   f'(t >= {res.t[min(start, len(res.t) - 1)]:.3g} s)', info)
-        info['design'] = design(sc, eps)
-        return tuning.TuneStep(eps, True, '', info)
+        info = dict(verdict=v.kind, t_end=res.t_end, corners=len(x0s),
+                    tail_error_max=(float(tails[v.follower]) if res.stopped is None
+                                    and np.isfinite(tails[v.follower]) else None),
+                    **{k: val for k, val in v.details.items() if k != 'tail_error_max'})
+        cert = None
+        if v.converged:
+            xs = _offsets([d.n for d in des.followers])
+            certs = [tuning.low_gain_certificate(res.t, res.x_tilde[:, sl] @ (d.B.T @ d.P).T,
+                                                 res.observer_error, m[0], sc.tolerance)
+                     for d, sl, m in zip(des.followers, xs, des.margins)]
+            k = max(range(len(certs)), key=lambda j: (not certs[j]['holds'],
+                                                     certs[j]['t_from'] or 0.0))
+            cert = dict(certs[k], follower=k % N + 1, corner=k // N,
+                        delta_p=float(des.margins[k][0]))
+            info['design'] = design(sc, eps)
+        return tuning.TuneStep(eps, v.converged, f'{who(v.follower)}: {v.reason}', info, v,
+                               cert, time.perf_counter() - t0)
 
-    return tuning.search(grid, evaluate)
+    return tuning.search(grid, evaluate, refine=refine,
+                         rtol=sc.epsilon_rtol if rtol is None else rtol)
+
+
+def certificate_text(cert):
+    """One line for a :func:`tune` certificate."""
+    if cert is None:
+        return 'no certificate (did not converge)'
+    who = f"follower {cert['follower']} from corner {cert['corner']}"
+    if cert['holds']:
+        late = (f", {cert['t_from'] - cert['t_observer']:.3g} s after the observer converged"
+                if cert['t_observer'] is not None and cert['t_from'] > cert['t_observer'] else '')
+        return (f"low-gain condition |B^T P x~| <= delta_p = {cert['delta_p']:.3g} holds from "
+                f"t = {cert['t_from']:.3g} s on (worst: {who}{late})")
+    return (f"low-gain condition does not hold by the end of the run (worst: {who}, "
+            f"|B^T P x~| - delta_p up to {cert['excess_last']:.3g})")
 
 
 def tune_report(result):
     """The search as a JSON-able dict (what ``zeppelin-swarm tune`` prints)."""
     larger = result.rejected_larger
-    return dict(epsilon=result.eps,
+
+    def step(s):
+        return dict(eps=s.eps, ok=s.ok, converged=s.ok, refine=s.refine, reason=s.reason,
+                    seconds=s.seconds, certificate=s.certificate,
+                    **{k: v for k, v in s.details.items() if k != 'design'})
+
+    chosen = result.chosen
+    return dict(epsilon=result.eps, certificate=chosen.certificate,
+                certificate_text=certificate_text(chosen.certificate),
                 next_larger=None if larger is None else dict(eps=larger.eps,
                                                              reason=larger.reason),
-                steps=[dict(eps=s.eps, ok=s.ok, reason=s.reason,
-                            **{k: v for k, v in s.details.items() if k != 'design'})
-                       for s in result.steps])
+                seconds=sum(s.seconds for s in result.steps),
+                steps=[step(s) for s in result.steps])
 
 
 def metrics(result):

@@ -50,16 +50,28 @@ def tune_main(argv):
     """Choose eps for a scenario's initial set and print the search."""
     parser = _parser('tune', 'choose epsilon for a consensus scenario and print the search')
     parser.add_argument('--json', action='store_true', help='print the search as JSON')
+    parser.add_argument('--refine', action='store_true',
+                        help='bisect to the largest eps (as control.epsilon_refine: true)')
     opts = parser.parse_args(argv)
-    result = consensus.tune(consensus.load_scenario(opts.scenario))
+    result = consensus.tune(consensus.load_scenario(opts.scenario),
+                            refine=True if opts.refine else None)
     report = consensus.tune_report(result)
     if opts.json:
         print(json.dumps(report))
         return 0
     for step in report['steps']:
-        print(f"eps = {step['eps']:<10.4g} {'ok' if step['ok'] else 'fails: ' + step['reason']}")
-    print(f"chosen eps = {report['epsilon']:g}")
+        tail = step['tail_error_max']
+        head = (f"eps = {step['eps']:<10.4g}{' (bisection)' if step['refine'] else ''} "
+                f"{'converged' if step['ok'] else 'not converged (' + step['verdict'] + ')'}"
+                f"  tail error {'-' if tail is None else f'{tail:.3g}'}"
+                f"  {step['seconds']:.1f} s")
+        print(head)
+        print(f"    {step['reason']}")
+        if step['ok']:
+            print(f"    {consensus.certificate_text(step['certificate'])}")
+    print(f"chosen eps = {report['epsilon']:g}: {report['certificate_text']}")
     if report['next_larger']:
         print(f"next larger eps = {report['next_larger']['eps']:g} failed: "
               f"{report['next_larger']['reason']}")
+    print(f"search took {report['seconds']:.1f} s")
     return 0
