@@ -17,6 +17,13 @@ What "works" means is defined here once (docs/consensus.md, "Converged and diver
 * otherwise the run is **not converged** (``slow`` when the error was still shrinking,
   ``growing`` when it grew over the tail, ``bounded`` otherwise).
 
+A flight is stopped early as converged only on a proof (:class:`LinearRegion`): with the
+observer converged and no saturation active, the sampled closed loop is linear; when its state
+lies in an invariant ellipsoid of that linear loop inside the region where neither saturation
+can become active, and the ellipsoid's error bound (plus the discretisation floor) is below
+``tolerance * NOISE_FLOOR``, the flight stays linear, its error stays below that bound and so
+the converged criterion holds at the end of the stated duration.
+
 The low-gain condition of the proof of Theorem 1 (``|B_i^T P_i x~_i|_inf <= delta_p`` once the
 observer has converged, ``x~_i = x_i - Pi_i w``, ``delta_p = p - sup |Gamma_i w|_inf`` of
 Assumption 4) is sufficient, not necessary, and the proof needs it only from some time T on;
@@ -27,11 +34,13 @@ from dataclasses import dataclass, field
 from itertools import product
 
 import numpy as np
+import scipy.linalg as sla
 
 from ..errors import AssumptionError
+from .steppers import law_gains, plant_transition
 
 __all__ = ['GROWTH', 'NOISE_FLOOR', 'epsilon_grid', 'box_corners', 'Verdict', 'tail_verdict',
-           'DivergenceWatch', 'low_gain_certificate', 'TuneStep', 'TuneResult', 'search',
+           'DivergenceWatch', 'LinearRegion', 'FlightWatch', 'low_gain_certificate', 'TuneStep', 'TuneResult', 'search',
            'no_eps_message']
 
 #: Tail growth that counts as growing: max |e| over the tail's second half vs its first half.
@@ -195,7 +204,7 @@ class DivergenceWatch:
         self.bound = float(factor) * max(1.0, float(np.max(self.e0)))
         self.verdict = None
 
-    def __call__(self, t, errors):
+    def __call__(self, t, errors, states=None):
         errors = np.asarray(errors, float)
         over = ~(errors <= self.bound)                  # NaN counts as over
         if not over.any():
@@ -208,6 +217,132 @@ class DivergenceWatch:
                                dict(error=e, initial_error=float(self.e0[k]),
                                     bound=self.bound, t_diverged=float(t)))
         return 'diverged'
+
+
+class LinearRegion:
+    """Proof that a flight of one follower has converged: the unsaturated loop's invariant set.
+
+    With the observer converged (``eta_i = w``) and neither saturation active, a step of the
+    simulator (law (6), the actuator held over the step, plant (2) integrated exactly) is the
+    linear map ``z+ = F z + F_w w`` on ``z = [x; s]``, with ``w+ = e^{S dt} w``. When F is
+    Schur stable, ``z~ = z - T w`` with ``T e^{S dt} = F T + F_w`` (a Sylvester equation, the
+    sampled regulator manifold) obeys ``z~+ = F z~``, and ``V = z~^T X z~`` with
+    ``F^T X F - X = -I`` decreases. Along the leader's orbit the actuator ``s = e_j^T (z~ + T w)``
+    and the command ``u = L (z~ + T w) + K_eta w`` stay inside p and r for every z~ of the
+    ellipsoid ``V <= c`` (c from the row margins over the orbit), so a flight inside it never
+    saturates again and its error ``e = C x~ + (C T_x + Q) w`` stays below
+    ``|C| sqrt(V / lambda_min(X)) + floor``.
+
+    Parameters
+    ----------
+    design : FollowerDesign
+    dt : float
+        Step, s.
+    w_traj : (K, s) array
+        The leader's states over the rest of the run (sampled; bounds get a 2 % margin).
+
+    Attributes
+    ----------
+    ok : bool
+        False when no certificate exists (F not Schur stable, e.g. ``dt >= 2 eps^2``, or no
+        margin left along the orbit); then :meth:`converged` is always False.
+    """
+
+    def __init__(self, design, dt, w_traj):
+        d = design
+        n, q = d.n, d.q
+        Kx, Keta, ks = law_gains(d)
+        Ad, G0, G1, Gw = plant_transition(d.A, d.B, d.W, d.S, dt)
+        G1 = G1 / dt
+        F = np.block([[Ad - dt * G1 @ Kx, G0 - dt * ks * G1], [-dt * Kx, (1 - dt * ks) * np.eye(q)]])
+        Fw = np.vstack([dt * G1 @ Keta + Gw, dt * Keta])
+        self.ok = bool(np.abs(np.linalg.eigvals(F)).max() < 1 - 1e-9)
+        if not self.ok:
+            return
+        E = sla.expm(np.asarray(d.S, float) * dt)
+        self.T = sla.solve_sylvester(-F, E, Fw)
+        X = sla.solve_discrete_lyapunov(F.T, np.eye(n + q))
+        X = 0.5 * (X + X.T)
+        L = np.hstack([-Kx, -ks * np.eye(q)])
+        w_traj = np.asarray(w_traj, float)
+        rows = np.vstack([np.eye(n + q)[n:], L])                      # s_j and u_j
+        lim = np.concatenate([np.full(q, d.p), np.full(q, d.r)])
+        orbit = np.abs(w_traj @ np.vstack([self.T[n:], L @ self.T + Keta]).T).max(axis=0)
+        margin = lim - 1.02 * orbit
+        if np.any(margin <= 0):
+            self.ok = False
+            return
+        Xinv = np.linalg.inv(X)
+        self.c = float(np.min(margin ** 2 / np.einsum('ij,jk,ik->i', rows, Xinv, rows)))
+        self.X = X
+        C = np.asarray(d.C, float)
+        self.err_gain = float(np.linalg.norm(C, 2) / np.sqrt(np.linalg.eigvalsh(X).min()))
+        self.floor = 1.02 * float(np.linalg.norm(w_traj @ (C @ self.T[:n] + d.Q).T,
+                                                 axis=1).max())
+        self.n = n
+
+    def converged(self, x, s, w, bound):
+        """Whether each flight (rows of ``x`` (K, n), ``s`` (K, q), leader state ``w`` (s,)) is
+        inside the invariant set with every future error below ``bound``."""
+        if not self.ok:
+            return np.zeros(len(x), bool)
+        z = np.hstack([x, s]) - self.T @ w
+        V = np.einsum('ki,ij,kj->k', z, self.X, z)
+        return (V <= self.c / 4) & (self.err_gain * np.sqrt(V) + self.floor < bound)
+
+
+class FlightWatch(DivergenceWatch):
+    """The early-stop rule of a stacked run of K copies of an N-follower network: diverged as
+    :class:`DivergenceWatch`; converged when, with the observer error below ``observer_tol``,
+    every follower of every copy is inside its :class:`LinearRegion` with every future error
+    below ``tolerance * NOISE_FLOOR`` (so :func:`tail_verdict` would say converged at the end).
+
+    Parameters
+    ----------
+    initial_errors, factor
+        As :class:`DivergenceWatch`.
+    regions : sequence of LinearRegion
+        One per follower of the base network.
+    sizes : sequence of (n_i, q_i)
+        Their state and channel counts.
+    tolerance : float
+    observer_tol : float
+        Largest observer error max_i |eta_i - w| treated as converged (default 1e-9 x
+        tolerance: its effect on the ellipsoid is then negligible against the c/4 margin).
+    """
+
+    def __init__(self, initial_errors, factor, regions, sizes, tolerance, observer_tol=None):
+        super().__init__(initial_errors, factor)
+        self.regions, self.tol = list(regions), float(tolerance)
+        self.observer_tol = 1e-9 * tolerance if observer_tol is None else observer_tol
+        nx = np.cumsum([0] + [n for n, _ in sizes])
+        nq = np.cumsum([0] + [q for _, q in sizes])
+        self.xs = [slice(a, b) for a, b in zip(nx[:-1], nx[1:])]
+        self.qs = [slice(a, b) for a, b in zip(nq[:-1], nq[1:])]
+        self.nx, self.nq = int(nx[-1]), int(nq[-1])
+        self.usable = all(r.ok for r in self.regions)
+
+    def __call__(self, t, errors, states=None):
+        why = super().__call__(t, errors)
+        if why or not self.usable or states is None:
+            return why
+        bound = self.tol * NOISE_FLOOR
+        if not np.max(errors) < bound:
+            return None
+        x, s, obs_err, w = states()
+        if not obs_err <= self.observer_tol:
+            return None
+        X, Sx = x.reshape(-1, self.nx), s.reshape(-1, self.nq)
+        if all(r.converged(X[:, xs], Sx[:, qs], w, bound).all()
+               for r, xs, qs in zip(self.regions, self.xs, self.qs)):
+            k = int(np.argmax(errors))
+            self.verdict = Verdict('converged', f'converged: at t = {t:.3g} s every flight is '
+                                   'inside the invariant set of its unsaturated linear loop, so '
+                                   f'every error stays below {bound:.3g} (largest now '
+                                   f'{errors[k]:.3g}); stopped early', float(t), k,
+                                   dict(stopped_early=True, error_now=float(errors[k])))
+            return 'converged'
+        return None
 
 
 def low_gain_certificate(t, BtPx, observer_error, delta_p, tolerance):

@@ -22,7 +22,8 @@ from ..errors import AssumptionError
 
 __all__ = ['FollowerSpec', 'Scenario', 'Design', 'SimResult', 'load_scenario',
            'parse_scenario', 'design', 'simulate', 'reference_steps', 'metrics', 'plot',
-           'replicate', 'initial_corners', 'tune', 'tune_report', 'certificate_text']
+           'replicate', 'initial_corners', 'flight_watch', 'leader_trajectory', 'tune',
+           'tune_report', 'certificate_text']
 
 
 @dataclass(frozen=True, eq=False)
@@ -208,6 +209,18 @@ class Design:
     margins: tuple = field(default=())     # (delta_p, delta_r) of Assumption 4 per follower
 
 
+def leader_trajectory(scenario):
+    """The leader state (1) every ``record_dt`` over the run, (K, s)."""
+    sc = scenario
+    E = Observer(sc.S, 1.0, sc.record_dt).E
+    steps = int(round(sc.duration / sc.record_dt)) + 1
+    w_traj = np.empty((steps, sc.S.shape[0]))
+    w_traj[0] = sc.w0
+    for k in range(1, steps):
+        w_traj[k] = E @ w_traj[k - 1]
+    return w_traj
+
+
 def design(scenario, eps=None):
     """Check Assumptions 1-4 and design every follower at ``eps`` (default: the scenario's).
 
@@ -234,12 +247,7 @@ def design(scenario, eps=None):
     mu = choose_mu(sc.S, sc.graph, sc.observer_rate) if sc.mu == 'auto' else sc.mu
     check_mu(sc.S, sc.graph, mu)
     warnings, margins = [], []
-    obs = Observer(sc.S, mu, sc.record_dt)
-    steps = int(round(sc.duration / sc.record_dt)) + 1
-    w_traj = np.empty((steps, sc.S.shape[0]))
-    w_traj[0] = sc.w0
-    for k in range(1, steps):
-        w_traj[k] = obs.E @ w_traj[k - 1]
+    w_traj = leader_trajectory(sc)
     for d, H in zip(designs, demands):
         dp, dr = lowgain.demand_margins(H, d.q, w_traj, d.p, d.r)
         margins.append((dp, dr))
@@ -366,9 +374,10 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False, st
     keep_states : bool
         Also record x, s and x_tilde = x - Pi w at the sample times (for V of the proof).
     stop : callable, optional
-        ``stop(t, errors)`` is called at the end of every chunk with the time t (s) and
-        |e_i(t)| of every follower ((N,) array, id order); a true return value (a short reason,
-        e.g. ``'diverged'``) ends the run there (``SimResult.stopped``, ``t_end``).
+        ``stop(t, errors, states)`` is called at the end of every chunk with the time t (s),
+        |e_i(t)| of every follower ((N,) array, id order) and a callable returning
+        ``(x, s, observer_error, w)`` now (stacked, id order); a true return value (a short
+        reason, e.g. ``'diverged'``) ends the run there (``SimResult.stopped``, ``t_end``).
 
     When the scenario is ``copies`` copies of a base network (:func:`replicate`), the observer
     network (5), which does not depend on the followers' states, runs once for the base network
@@ -489,6 +498,15 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False, st
         if j0 <= T:
             record(k0, j0, j0 + (T - j0) // every * every)
 
+    def states(j):
+        """x, s (follower order), max_i |eta_i - w| and w at state j of the chunk."""
+        xb, sb = np.empty(x.size), np.empty(s.size)
+        for r in runs:
+            xb[x_order[r.x_pos]] = r.stacked(r.Z[j:j + 1, r.blk.x])[0]
+            sb[q_order[r.q_pos]] = r.stacked(r.Z[j:j + 1, r.blk.s])[0]
+        e = H[j, :N] - H[j, N]
+        return xb, sb, float(np.sqrt((e * e).sum(axis=1)).max()), H[j, N].copy()
+
     record(0, 0, 0)
     k0 = T = 0
     stopped = None
@@ -512,7 +530,7 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False, st
         if stop is not None and k0 < steps:
             for r in runs:
                 final[r.members] = r.errors(r.Z[T:T + 1, r.blk.x], H[T:T + 1, N])[0]
-            stopped = stop(k0 * dt, follower_order(final, order)) or None
+            stopped = stop(k0 * dt, follower_order(final, order), lambda: states(T)) or None
             if stopped:
                 break
     for r in runs:
@@ -605,8 +623,16 @@ def initial_corners(scenario):
     return corners[:, :x0.size], corners[:, x0.size:]
 
 
-def _initial_errors(sc):
-    return np.array([np.linalg.norm(f.C @ f.x0 + sc.Q @ sc.w0) for f in sc.followers])
+def flight_watch(des):
+    """The early-stop rule (:class:`~zeppelin_swarm.core.tuning.FlightWatch`: diverged, or
+    converged by proof) for a run of ``des``, whose scenario may be :func:`replicate` copies."""
+    sc = des.scenario
+    base = des.followers[:sc.N // (sc.copies if sc.base_graph is not None else 1)]
+    e0 = [np.linalg.norm(f.C @ f.x0 + sc.Q @ sc.w0) for f in sc.followers]
+    w_traj = leader_trajectory(sc)
+    return tuning.FlightWatch(e0, sc.divergence_factor,
+                              [tuning.LinearRegion(d, sc.dt, w_traj) for d in base],
+                              [(d.n, d.q) for d in base], sc.tolerance)
 
 
 def tune(scenario, grid=None, refine=None, rtol=None):
@@ -631,7 +657,7 @@ def tune(scenario, grid=None, refine=None, rtol=None):
     refine = sc.epsilon_refine if refine is None else refine
     x0s, s0s = initial_corners(sc)
     big = replicate(sc, x0s, s0s)
-    N, e0 = sc.N, _initial_errors(big)
+    N = sc.N
 
     def who(k):
         return f'follower {k % N + 1} from corner {k // N}'
@@ -639,14 +665,15 @@ def tune(scenario, grid=None, refine=None, rtol=None):
     def evaluate(eps):
         t0 = time.perf_counter()
         des = design(big, eps)
-        watch = tuning.DivergenceWatch(e0, sc.divergence_factor)
+        watch = flight_watch(des)
         res = simulate(des, keep_states=True, stop=watch)
         v = watch.verdict if res.stopped else res.verdict
         tails = np.array([f['tail_error_max'] for f in res.per_follower])
         info = dict(verdict=v.kind, t_end=res.t_end, corners=len(x0s),
                     tail_error_max=(float(tails[v.follower]) if res.stopped is None
                                     and np.isfinite(tails[v.follower]) else None),
-                    **{k: val for k, val in v.details.items() if k != 'tail_error_max'})
+                    **{k: val for k, val in v.details.items()
+                       if k not in ('tail_error_max', 't_end')})
         cert = None
         if v.converged:
             xs = _offsets([d.n for d in des.followers])
