@@ -7,6 +7,8 @@ import pytest
 from zeppelin_swarm.config import Section
 from zeppelin_swarm.core import tuning
 from zeppelin_swarm.errors import AssumptionError
+from zeppelin_swarm.agent.design import design
+from zeppelin_swarm.scenario.consensus import parse_scenario
 from zeppelin_swarm.sim import consensus as cs
 
 OSC = dict(S=[[0, 0.5], [-0.5, 0]], Q=[[-1, 0]], w0=[1.0, 0.0])
@@ -22,7 +24,7 @@ def _far(x0, grid, duration=120.0, dt=0.004, edges=((0, 1),), **control):
                actuator=dict(position_limit=0.5, rate_limit=0.3),
                control=dict(epsilon='auto', mu=1.0, epsilon_grid=list(grid), **control),
                sim=dict(duration=duration, dt=dt, tail=5.0))
-    return cs.parse_scenario(Section(doc, 'test'))
+    return parse_scenario(Section(doc, 'test'))
 
 
 def test_tail_verdict_definitions():
@@ -76,7 +78,7 @@ def test_early_stops_never_change_the_verdict(seed):
     for _ in range(2):
         sc = _far(rng.uniform(-16, -2, 2), [1.0], duration=100.0, edges=((0, 1), (1, 2)))
         eps = float(rng.choice([0.5, 0.1, 0.05]))
-        des = cs.design(sc, eps)
+        des = design(sc, eps)
         watch = cs.flight_watch(des)
         early = cs.simulate(des, stop=watch)
         full = cs.simulate(des)

@@ -11,6 +11,8 @@ import pytest
 from zeppelin_swarm.config import Section
 from zeppelin_swarm.core import lowgain, tuning
 from zeppelin_swarm.errors import AssumptionError
+from zeppelin_swarm.agent.design import design
+from zeppelin_swarm.scenario.consensus import parse_scenario
 from zeppelin_swarm.sim import consensus as cs
 
 
@@ -79,7 +81,7 @@ def generated_case(seed, n_followers=3, duration=80.0, dt=0.008):
                             initial_set=dict(x=float(rng.uniform(0.1, 0.5)), max_corners=4,
                                              seed=int(seed))),
                sim=dict(duration=duration, dt=dt, tail=5.0, tolerance=0.01))
-    return cs.parse_scenario(Section(doc, f'generated seed {seed}'))
+    return parse_scenario(Section(doc, f'generated seed {seed}'))
 
 
 def _independent(sc, eps):
@@ -88,7 +90,7 @@ def _independent(sc, eps):
     judged by the converged criterion on that corner's followers."""
     x0s, s0s = cs.initial_corners(sc)
     big = replace(cs.replicate(sc, x0s, s0s), copies=1, base_graph=None)
-    res = cs.simulate(cs.design(big, eps))
+    res = cs.simulate(design(big, eps))
     tails = np.array([f['tail_error_max'] for f in res.per_follower])
     return [tuning.tail_verdict(res.t, res.error[:, c * sc.N:(c + 1) * sc.N],
                                 tails[c * sc.N:(c + 1) * sc.N], sc.tolerance, sc.tail).converged
