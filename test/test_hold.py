@@ -78,3 +78,27 @@ def test_model_without_hold_is_refused_with_a_clear_message():
     d = _design([[0, 1], [-1, 0]], [[0], [1]], [[0, 1]], 1.0)
     with pytest.raises(AssumptionError, match='follower 1: no hold mode'):
         lowgain.hold_regulator(d)
+
+
+def test_follower_node_refuses_a_model_without_hold_at_start(tmp_path):
+    """The node exits 2 with one line naming the follower, before it ever commands."""
+    import subprocess
+    import sys
+
+    from procs import ROOT, node_env
+    f = tmp_path / 'velocity_output.yaml'
+    f.write_text('kind: consensus\n'
+                 'leader: {S: [[0, 0.5], [-0.5, 0]], Q: [[-1, 0]], w0: [1.0, 0.0]}\n'
+                 'followers:\n'
+                 '  - {id: 1, A: [[0, 1], [-1, 0]], B: [[0], [1]], C: [[0, 1]], x0: [0.0, 0.0]}\n'
+                 'graph: {edges: [[0, 1]]}\n'
+                 'actuator: {position_limit: 2.0}\n'
+                 'control: {epsilon: 0.3}\n')
+    res = subprocess.run([sys.executable, '-m', 'zeppelin_swarm.nodes.follower', '--ros-args',
+                          '-r', '__ns:=/uav1', '-p', f'scenario:={f}', '-p', 'agent_id:=1'],
+                         env=node_env(170), cwd=ROOT, capture_output=True, text=True, timeout=60,
+                         stdin=subprocess.DEVNULL)
+    assert res.returncode == 2, res.stderr
+    errors = [ln for ln in res.stderr.splitlines() if 'error' in ln.lower()]
+    assert len(errors) == 1 and 'follower 1: no hold mode' in errors[0], res.stderr
+    assert 'Traceback' not in res.stderr

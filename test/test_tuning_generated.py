@@ -8,10 +8,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from zeppelin_swarm.agent.design import design
 from zeppelin_swarm.config import Section
 from zeppelin_swarm.core import lowgain, tuning
 from zeppelin_swarm.errors import AssumptionError
-from zeppelin_swarm.agent.design import design
 from zeppelin_swarm.scenario.consensus import parse_scenario
 from zeppelin_swarm.sim import consensus as cs
 
