@@ -48,6 +48,9 @@ def test_tune_prints_search(tmp_path):
     data = json.loads(out.stdout)
     assert data['steps'][-1]['ok'] and data['epsilon'] == data['steps'][-1]['eps']
     assert all(not s['ok'] and s['reason'] for s in data['steps'][:-1])
+    assert all(s['seconds'] > 0 and s['verdict'] for s in data['steps'])
+    assert data['certificate'] == data['steps'][-1]['certificate']
+    assert isinstance(data['certificate']['holds'], bool) and data['certificate_text']
 
 
 BAD = [

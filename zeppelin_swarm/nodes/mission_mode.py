@@ -71,7 +71,7 @@ class MissionFollower(FollowerOutput):
                             wake=False)
         self.reference = Latest(node, 'reference', REFERENCE,
                                 lambda m: convert.reference_from_msg(m, D), wake=False)
-        self.w_rest, self.holds, self.braking = None, 0, False
+        self.hold_at, self.holds, self.braking = None, 0, False
         self.cmd_cls = node.message_class(TYPES['command'])
         self.cmd_pub = node.publisher('command', TYPES['command'], 'default')
         node.timer(self.dt, self.clock.timed(self._step))
@@ -84,7 +84,7 @@ class MissionFollower(FollowerOutput):
         if self.reference.value is None:
             return WAITING
         if not self.reference.fresh(t, self.reference_timeout):
-            if self.tracker.reference is None or self.w_rest is not None:
+            if self.tracker.reference is None or self.hold_at is not None:
                 return 'no fresh reference'
             if not self.braking:                     # its planner died: brake the slot
                 self.tracker.brake(t)
@@ -108,7 +108,7 @@ class MissionFollower(FollowerOutput):
         if steps <= 0:
             return
         why = self._fresh_reference(self.t_eta)
-        if why is None and self.w_rest is not None:   # back from a hold: from the vehicle on
+        if why is None and self.hold_at is not None:   # back from a hold: from the vehicle on
             self.tracker.restart(*self.state.value[1:3])
         for _ in range(steps):
             if why is None:
@@ -123,18 +123,18 @@ class MissionFollower(FollowerOutput):
         if stale:
             why = 'the vehicle reports a stale state'
         if why is not None:
-            if self.w_rest is None:
-                self.w_rest = hold_target(self.design, x)
+            if self.hold_at is None:
+                self.hold_at = hold_target(self.design, x)
                 if why == WAITING:
                     self.node.logger.info(f'{why} on {self.reference.topic}: holding the '
                                           'vehicle where it is')
                 else:
                     self.holds += 1
                     self.node.logger.warn(f'hold: {why}: bringing the vehicle to rest')
-            u, mode = hold_command(self.design, x, s, self.w_rest), self.cmd_cls.MODE_HOLD
+            u, mode = hold_command(self.design, x, s, self.hold_at), self.cmd_cls.MODE_HOLD
         else:
-            if self.w_rest is not None:
-                self.w_rest = None
+            if self.hold_at is not None:
+                self.hold_at = None
                 self.node.logger.info('reference: tracking')
             u = self.tracker.command(x, s)
             mode = self.cmd_cls.MODE_HOLD if self.braking else self.cmd_cls.MODE_TRACK

@@ -452,7 +452,8 @@ def tune(scenario, grid=None, refine=None, rtol=None):
             k = max(range(len(certs)), key=lambda j: (not certs[j]['holds'],
                                                      certs[j]['t_from'] or 0.0))
             cert = dict(certs[k], follower=k % N + 1, corner=k // N,
-                        delta_p=float(des.margins[k][0]))
+                        delta_p=float(des.margins[k][0]), t_end=res.t_end,
+                        stopped_early=res.stopped is not None)
             info['design'] = design(sc, eps)
         return tuning.TuneStep(eps, v.converged, f'{who(v.follower)}: {v.reason}', info, v,
                                cert, time.perf_counter() - t0)
@@ -469,8 +470,10 @@ def certificate_text(cert):
     if cert['holds']:
         late = (f", {cert['t_from'] - cert['t_observer']:.3g} s after the observer converged"
                 if cert['t_observer'] is not None and cert['t_from'] > cert['t_observer'] else '')
+        until = (f" to the early stop at t = {cert['t_end']:.3g} s" if cert.get('stopped_early')
+                 else '')
         return (f"low-gain condition |B^T P x~| <= delta_p = {cert['delta_p']:.3g} holds from "
-                f"t = {cert['t_from']:.3g} s on (worst: {who}{late})")
+                f"t = {cert['t_from']:.3g} s on{until} (worst: {who}{late})")
     return (f"low-gain condition does not hold by the end of the run (worst: {who}, "
             f"|B^T P x~| - delta_p up to {cert['excess_last']:.3g})")
 

@@ -62,10 +62,12 @@ def tune_main(argv):
         return 0
     for step in report['steps']:
         tail = step['tail_error_max']
+        error = (f"tail error {tail:.3g}" if tail is not None else
+                 f"|e| {step['error_now']:.3g} at t = {step['t_end']:.3g} s (stopped early)"
+                 if 'error_now' in step else f"stopped at t = {step['t_end']:.3g} s")
         head = (f"eps = {step['eps']:<10.4g}{' (bisection)' if step['refine'] else ''} "
                 f"{'converged' if step['ok'] else 'not converged (' + step['verdict'] + ')'}"
-                f"  tail error {'-' if tail is None else f'{tail:.3g}'}"
-                f"  {step['seconds']:.1f} s")
+                f"  {error}  {step['seconds']:.1f} s")
         print(head)
         print(f"    {step['reason']}")
         if step['ok']:
