@@ -83,6 +83,7 @@ def test_early_stops_never_change_the_verdict(seed):
         early = cs.simulate(des, stop=watch)
         full = cs.simulate(des)
         stops.append(early.stopped)
+        assert early.converged == full.converged
         if early.stopped == 'converged':
             assert full.converged
             after = full.t > early.t_end

@@ -328,8 +328,10 @@ def simulate(des, x0=None, s0=None, eta0=None, chunk=None, keep_states=False, st
                 rate_saturation_fraction=float(rsat_count[k] / done),
                 max_abs_actuator=float(max_act[k]), max_abs_rate=float(max_rate[k]))
            for k, d in enumerate(fd)]
-    verdict = (tuning.Verdict('stopped', stopped, done * dt) if stopped else
-               tuning.tail_verdict(rec['t'], rec['error'], tail_max, sc.tolerance, sc.tail))
+    if stopped:         # the rule's own verdict when it has one (FlightWatch: diverged, converged)
+        verdict = getattr(stop, 'verdict', None) or tuning.Verdict('stopped', stopped, done * dt)
+    else:
+        verdict = tuning.tail_verdict(rec['t'], rec['error'], tail_max, sc.tolerance, sc.tail)
     return SimResult(design=des, per_follower=per, channels=qs, converged=verdict.converged,
                      verdict=verdict, t_end=done * dt, stopped=stopped, **rec)
 
