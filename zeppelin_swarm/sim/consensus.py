@@ -17,6 +17,7 @@ from ..core import tuning
 from ..core.graph import Graph, observer_abscissa
 from ..core.steppers import (FollowerBlock, NetworkObserver, StackedLaw, StackedObserver,
                              StackedPlant)
+from ..errors import AssumptionError
 from ..scenario.consensus import FollowerSpec, Scenario
 
 __all__ = ['SimResult', 'designed', 'simulate', 'reference_steps', 'metrics', 'replicate',
@@ -460,8 +461,11 @@ def tune(scenario, grid=None, refine=None, rtol=None):
         return tuning.TuneStep(eps, v.converged, f'{who(v.follower)}: {v.reason}', info, v,
                                cert, time.perf_counter() - t0)
 
-    return tuning.search(grid, evaluate, refine=refine,
-                         rtol=sc.epsilon_rtol if rtol is None else rtol)
+    try:
+        return tuning.search(grid, evaluate, refine=refine,
+                             rtol=sc.epsilon_rtol if rtol is None else rtol)
+    except AssumptionError as exc:                 # name the file and the key it concerns
+        raise AssumptionError(f'{sc.source}: control.epsilon: {exc}') from None
 
 
 def certificate_text(cert):
