@@ -39,7 +39,8 @@ setup(
         'mcap>=1.1',
         'mcap-ros2-support>=0.5',
     ],
-    extras_require={'test': ['pytest>=8', 'pytest-timeout>=2.2']},
+    # import-linter: test/test_layers.py checks the layer contracts of .importlinter with it
+    extras_require={'test': ['pytest>=8', 'pytest-timeout>=2.2', 'import-linter>=2.1']},
     zip_safe=False,      # the .msg files are read from the installed tree
     maintainer='zeppelin_swarm developers',
     maintainer_email='dev@zeppelin-swarm.invalid',

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from zeppelin_swarm.planning.cycle import AgentPlanner, CycleSettings, run_cycle, trajectory_of
+from zeppelin_swarm.agent.rounds import run_cycle
+from zeppelin_swarm.planning.cycle import AgentPlanner, CycleSettings, trajectory_of
 from zeppelin_swarm.planning.protocol import Mode, Plan, ProposalData
 from zeppelin_swarm.planning.formations import Formations, Template
 from zeppelin_swarm.planning.primitives import PrimitiveGenerator

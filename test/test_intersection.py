@@ -143,3 +143,19 @@ def test_memo_returns_the_computed_rows():
     intersection._MEMO.clear()
     fresh = remove_redundant(A, b)
     assert np.array_equal(fresh[0], first[0]) and np.array_equal(fresh[1], first[1])
+
+
+def test_polygon_vertices_are_the_corners_counter_clockwise():
+    """The drawing helper (planner markers, plots): a box and a triangle cut from it give their
+    corners, each on two faces and inside all, in counter-clockwise order; empty gives none."""
+    from zeppelin_swarm.planning.intersection import polygon_vertices
+    A = np.array([[1.0, 0], [-1, 0], [0, 1], [0, -1], [1, 1]]) / np.array([[1], [1], [1], [1],
+                                                                          [np.sqrt(2)]])
+    b = np.array([2.0, 0.0, 1.0, 0.0, 2.5 / np.sqrt(2)])
+    v = polygon_vertices(A, b)
+    assert len(v) == 5 and np.all(A @ v.T <= b[:, None] + 1e-9)
+    assert np.all(np.sum(np.abs(A @ v.T - b[:, None]) < 1e-9, axis=0) == 2)
+    e, f = np.roll(v, -1, 0) - v, np.roll(v, -2, 0) - np.roll(v, -1, 0)
+    turn = e[:, 0] * f[:, 1] - e[:, 1] * f[:, 0]
+    assert np.all(turn > 0)
+    assert polygon_vertices(A[:2], b[:2]).shape == (0, 2)

@@ -21,6 +21,7 @@ from procs import ROOT, Probe, Swarm
 from zeppelin_swarm.planning.protocol import Mode, ReferenceData, Segment
 from zeppelin_swarm.planning.primitives import PrimitiveGenerator
 from zeppelin_swarm.ros import convert
+from zeppelin_swarm.ros.topics import TYPES
 from zeppelin_swarm.planning.cycle import trajectory_of
 from zeppelin_swarm.agent.tracking import reference_timeout_of
 from zeppelin_swarm.scenario.mission import leader_start, load_mission
@@ -29,8 +30,7 @@ pytestmark = pytest.mark.multiprocess
 
 DOMAIN = 36
 SCENARIO = ROOT / 'config' / 'scenarios' / 'paper_scenario1.yaml'
-STATE, COMMAND = 'zeppelin_swarm_msgs/msg/AgentState', 'zeppelin_swarm_msgs/msg/InputCommand'
-REFERENCE = 'zeppelin_swarm_msgs/msg/Reference'
+STATE, COMMAND, REFERENCE = TYPES['state'], TYPES['command'], TYPES['reference']
 MOVE = np.array([0.8, 0.4])          # where the test's leader goes [m]
 TRACK, HOLD = 0, 1                   # InputCommand.MODE_TRACK, MODE_HOLD
 

@@ -113,7 +113,8 @@ def test_scenario2_leader_at_rest_inside_the_tracking_margin_moves_on():
     the 0.15 m the leader keeps (agent radius + tracking margin) -- and every PSO plan from
     there broke that margin at its first samples, so the swarm held for ever. The margin is
     relaxed to what the start keeps (never below the agent radius): the swarm flies on."""
-    from zeppelin_swarm.planning.cycle import run_cycle, trajectory_of
+    from zeppelin_swarm.agent.rounds import run_cycle
+    from zeppelin_swarm.planning.cycle import trajectory_of
     from zeppelin_swarm.agent.planning import AgentPlanning, formation_navigation
     sc = load_mission('config/scenarios/paper_scenario2.yaml')
     nf = formation_navigation(sc)

@@ -16,12 +16,12 @@ import pytest
 
 from procs import ROOT, Probe, node_env, wait_until
 from zeppelin_swarm import processes
+from zeppelin_swarm.ros.topics import TYPES
 
 pytestmark = [pytest.mark.multiprocess]
 
 SCENARIO = ROOT / 'config' / 'scenarios' / 'uav4.yaml'
-STATE = 'zeppelin_swarm_msgs/msg/AgentState'
-COMMAND = 'zeppelin_swarm_msgs/msg/InputCommand'
+STATE, COMMAND = TYPES['state'], TYPES['command']
 # Runs argv[1:] with SIGINT ignored, as `cmd &` in a non-interactive shell does.
 IGNORING_SIGINT = ('import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); '
                    'os.execv(sys.argv[1], sys.argv[1:])')

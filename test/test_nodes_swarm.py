@@ -1,8 +1,10 @@
 """The consensus swarm as 9 OS processes (leader, 4 followers, 4 plants) on hetero4.yaml.
 
-One swarm is started for the module and exercised in order: convergence against the in-process
-simulator, saturation bounds on the wire, hold mode when the leader goes away and resumption when
-it comes back, and a clean SIGINT exit of every process. Everything is measured from the test's
+One swarm is flown for the module, the whole experiment in its fixture (so that no test depends
+on another's order): tracking for the scenario's duration, then the leader stopped (hold) and
+restarted (resume), then SIGINT to every process. The tests check convergence against the
+in-process simulator, saturation bounds on the wire, the hold and the resumption, and the clean
+exit. Everything is measured from the test's
 own DDS subscriber (the probe), never from inside a node.
 """
 import time
@@ -10,10 +12,11 @@ import time
 import numpy as np
 import pytest
 
-from procs import ROOT, Probe, Swarm, assert_covers, by_stamp
+from procs import ROOT, Probe, Swarm, by_stamp, check_samples, report_figures
 from zeppelin_swarm.core.latency import Propagator
 from zeppelin_swarm.ros import convert
 from zeppelin_swarm.ros.qos import QosProfile
+from zeppelin_swarm.ros.topics import TYPES
 from zeppelin_swarm.agent.design import design as design_of
 from zeppelin_swarm.scenario.consensus import load_scenario
 from zeppelin_swarm.sim import consensus
@@ -22,8 +25,7 @@ pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
 
 DOMAIN = 31
 SCENARIO = ROOT / 'config' / 'scenarios' / 'hetero4.yaml'
-T = dict(state='zeppelin_swarm_msgs/msg/AgentState', command='zeppelin_swarm_msgs/msg/InputCommand',
-         leader='zeppelin_swarm_msgs/msg/LeaderState')
+T = dict(state=TYPES['state'], command=TYPES['command'], leader=TYPES['leader_state'])
 PLANT_HZ = 400.0         # the plant's default rate
 #: best effort like the plants' sensor-data writers, but a deep reader history so that a probe
 #: starved of CPU on a loaded machine loses fewer samples between two takes
@@ -39,7 +41,7 @@ def design():
 
 @pytest.fixture(scope='module')
 def fleet(tmp_path_factory, design):
-    """The running swarm, its probe, and the leader epoch (shared by a restarted leader)."""
+    """The flight: the swarm, its probe, and the times of its phases (see the module doc)."""
     probe = Probe(DOMAIN)
     N = design.scenario.N
     for i in range(1, N + 1):
@@ -53,9 +55,42 @@ def fleet(tmp_path_factory, design):
     for i in range(1, N + 1):
         for node in ('plant', 'follower'):
             swarm.start(f'{node}{i}', node, '-r', f'__ns:=/uav{i}', '-p', f'scenario:={SCENARIO}')
-    yield dict(swarm=swarm, probe=probe, N=N, leader_args=leader_args)
-    swarm.stop()
+    try:
+        times = _fly(swarm, probe, N, design.scenario, leader_args)
+    except BaseException:
+        swarm.stop()
+        probe.close()
+        raise
+    codes = swarm.stop()
+    yield dict(swarm=swarm, probe=probe, N=N, codes=codes, **times)
     probe.close()
+
+
+def _fly(swarm, probe, N, sc, leader_args):
+    """Track for ``sc.duration``; stop the leader and watch the hold for HOLD_S; restart it and
+    watch the resumption for RESUME_S. Returns the phase times (wall clock, s)."""
+    MODE_TRACK, MODE_HOLD = 0, 1
+    probe.spin_until(lambda: last_mode_is(probe, N, MODE_TRACK), 90,
+                     'every follower tracking the leader (first MODE_TRACK command)', swarm)
+    t_start = time.time()
+    probe.spin_for(sc.duration, swarm)
+    t_lost = time.time()
+    leader = swarm.procs['leader']
+    leader.interrupt()                               # the probe keeps recording meanwhile
+    probe.spin_until(lambda: not leader.alive(), 15, 'the leader exiting on SIGINT')
+    leader_code = swarm.stop(['leader'])
+    probe.spin_until(lambda: last_mode_is(probe, N, MODE_HOLD), 10,
+                     'every follower in MODE_HOLD after the leader stopped', swarm)
+    t_hold = time.time()
+    probe.spin_for(HOLD_S, swarm)
+    swarm.start('leader', 'leader', *leader_args)
+    t_back = time.time()
+    probe.spin_until(lambda: last_mode_is(probe, N, MODE_TRACK), 30,
+                     'every follower tracking again after the leader came back', swarm)
+    t_track = time.time()
+    probe.spin_for(RESUME_S, swarm)
+    return dict(t_start=t_start, t_lost=t_lost, leader_code=leader_code, t_hold=t_hold,
+                t_back=t_back, t_track=t_track)
 
 
 # -- reading the probe's samples ---------------------------------------------------------------
@@ -79,9 +114,9 @@ def leader_output(probe, S, Q, t):
     return np.array([-Q @ prop(rows[kk][1], tt - rows[kk][0]) for kk, tt in zip(k, t)])
 
 
-def modes(probe, i, t_from=-np.inf):
+def modes(probe, i, t_from=-np.inf, t_to=np.inf):
     return [m.mode for _, m in probe.samples[f'/uav{i}/command']
-            if convert.time_of(m.header.stamp) >= t_from]
+            if t_from <= convert.time_of(m.header.stamp) <= t_to]
 
 
 def last_mode_is(probe, N, mode):
@@ -98,7 +133,7 @@ def speeds(probe, i, t_from, t_to):
     return np.linalg.norm(np.diff(x, axis=0)[ok], axis=1) / dt[ok]
 
 
-# -- the tests, in order -----------------------------------------------------------------------
+# -- the tests (any order: they read the recorded flight) ------------------------------------
 def test_swarm_converges_to_the_simulated_tail_error(fleet, design):
     """y_i - y_0 measured on the wire ends within the scenario tolerance of the simulator's.
 
@@ -109,24 +144,23 @@ def test_swarm_converges_to_the_simulated_tail_error(fleet, design):
     compensated by e^{S tau}, and the processes start from a held rest instead of all at t = 0
     (that transient has died out long before the tail).
     """
-    probe, swarm, N, sc = fleet['probe'], fleet['swarm'], fleet['N'], design.scenario
+    probe, N, sc, t_start = fleet['probe'], fleet['N'], design.scenario, fleet['t_start']
     MODE_TRACK = 0
-    probe.spin_until(lambda: last_mode_is(probe, N, MODE_TRACK), 90,
-                     'every follower tracking the leader (first MODE_TRACK command)', swarm)
-    t_start = time.time()
-    probe.spin_for(sc.duration, swarm)
     sim = consensus.simulate(design)
     tail_from, tail_to = t_start + sc.duration - sc.tail, t_start + sc.duration
+    coverage = {}
     for i in range(1, N + 1):
         t, _, _, y = states(probe, i, tail_from, tail_to)
-        assert_covers(t, tail_from, tail_to, 50, f'follower {i}')
+        coverage[i] = check_samples(t, tail_from, tail_to, 50, f'follower {i}')
         e = np.linalg.norm(y - leader_output(probe, sc.S, sc.Q, t), axis=1)
         tail_proc = float(e.max())
         tail_sim = sim.per_follower[i - 1]['tail_error_max']
         print(f'follower {i}: tail error {tail_proc:.3g} (processes), {tail_sim:.3g} (simulator)')
         assert abs(tail_proc - tail_sim) <= sc.tolerance, (
             f'follower {i}: tail error {tail_proc:.4g} over the wire, {tail_sim:.4g} simulated')
-        assert MODE_TRACK in modes(probe, i, tail_from) and 1 not in modes(probe, i, tail_from)
+        tail = modes(probe, i, tail_from, tail_to)
+        assert MODE_TRACK in tail and 1 not in tail
+    report_figures('test_nodes_swarm: tail sample coverage', followers=coverage)
 
 
 def test_saturation_bounds_hold_on_the_wire(fleet, design):
@@ -161,17 +195,11 @@ def test_saturation_bounds_hold_on_the_wire(fleet, design):
 def test_hold_without_leader_and_resume(fleet, design):
     """Leader gone: every follower holds and its vehicle comes to rest within the actuator limits;
     leader back (same epoch, same trajectory): every follower tracks again and the error falls."""
-    probe, swarm, N, sc = fleet['probe'], fleet['swarm'], fleet['N'], design.scenario
-    MODE_TRACK, MODE_HOLD = 0, 1
-    t_lost = time.time()
-    leader = swarm.procs['leader']
-    leader.interrupt()                               # the probe keeps recording meanwhile
-    probe.spin_until(lambda: not leader.alive(), 15, 'the leader exiting on SIGINT')
-    assert swarm.stop(['leader']) == {'leader': 0}
-    probe.spin_until(lambda: last_mode_is(probe, N, MODE_HOLD), 10,
-                     'every follower in MODE_HOLD after the leader stopped', swarm)
-    t_hold = time.time()
-    probe.spin_for(HOLD_S, swarm)
+    probe, N, sc = fleet['probe'], fleet['N'], design.scenario
+    MODE_HOLD = 1
+    t_lost, t_hold, t_back, t_track = (fleet[k] for k in ('t_lost', 't_hold', 't_back',
+                                                           't_track'))
+    assert fleet['leader_code'] == {'leader': 0}
     for i in range(1, N + 1):
         d = design.followers[i - 1]
         start = speeds(probe, i, t_lost - 1.0, t_hold + 0.5).max()
@@ -182,13 +210,6 @@ def test_hold_without_leader_and_resume(fleet, design):
         held = [np.array(m.input) for _, m in probe.samples[f'/uav{i}/command']
                 if m.mode == MODE_HOLD and convert.time_of(m.header.stamp) >= t_hold]
         assert held and max(np.abs(u).max() for u in held) <= d.r * (1 + 1e-12)
-
-    swarm.start('leader', 'leader', *fleet['leader_args'])
-    t_back = time.time()
-    probe.spin_until(lambda: last_mode_is(probe, N, MODE_TRACK), 30,
-                     'every follower tracking again after the leader came back', swarm)
-    t_track = time.time()
-    probe.spin_for(RESUME_S, swarm)
     for i in range(1, N + 1):
         def error(t0, t1):
             t, _, _, y = states(probe, i, t0, t1)
@@ -197,10 +218,10 @@ def test_hold_without_leader_and_resume(fleet, design):
         late = error(t_track + RESUME_S - 1.0, t_track + RESUME_S)
         print(f'follower {i}: mean error {early:.3g} on resuming, {late:.3g} {RESUME_S:g} s later')
         assert late < early, f'follower {i}: error {early:.3g} -> {late:.3g} after resuming'
-        assert 1 not in modes(probe, i, t_track + 0.5)
+        assert 1 not in modes(probe, i, t_track + 0.5, t_track + RESUME_S)
 
 
 def test_every_process_exits_0_on_sigint(fleet):
-    codes = fleet['swarm'].stop()
+    codes = fleet['codes']
     assert len(codes) == 2 * fleet['N'] + 1
     assert codes == {label: 0 for label in codes}, codes

@@ -13,9 +13,10 @@ import time
 import numpy as np
 import pytest
 
-from procs import ROOT, Probe, Swarm, assert_covers
+from procs import ROOT, Probe, Swarm, check_samples, report_figures
 from test_nodes_swarm import last_mode_is, leader_output, modes, states
 from zeppelin_swarm.agent.design import design as design_of
+from zeppelin_swarm.ros.topics import TYPES
 from zeppelin_swarm.scenario.consensus import load_scenario
 from zeppelin_swarm.sim import consensus
 
@@ -24,8 +25,7 @@ pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
 DOMAIN = 57
 PORT0 = 47400
 SCENARIO = ROOT / 'config' / 'scenarios' / 'uav4.yaml'
-T = dict(state='zeppelin_swarm_msgs/msg/AgentState', command='zeppelin_swarm_msgs/msg/InputCommand',
-         leader='zeppelin_swarm_msgs/msg/LeaderState')
+T = dict(state=TYPES['state'], command=TYPES['command'], leader=TYPES['leader_state'])
 SETPOINT_HZ = 100.0      # the bridge's default setpoint rate
 TELEMETRY_HZ = 100.0     # LOCAL_POSITION_NED rate the bridges ask for
 HOLD = (0.0, 0.0, 1.0)   # the bridge's and stand-in's default hold_position (axes beyond D = 1)
@@ -47,8 +47,11 @@ def simulated(design):
 
 @pytest.fixture(scope='module')
 def fleet(tmp_path_factory, design, simulated):
-    """All 13 processes started at once; yields when every bridge has engaged its vehicle and
-    every follower tracks the leader."""
+    """The whole flight, run once for the module so that no test depends on another's order:
+    all 13 processes started at once; once every bridge has engaged its vehicle and every
+    follower tracks the leader, the scenario's duration is flown (from ``t_start``), then every
+    process is stopped with SIGINT (``codes``; the vehicles write their setpoint logs then).
+    The tests read what the probe recorded."""
     log_dir = tmp_path_factory.mktemp('vehicle_swarm')
     probe = Probe(DOMAIN)
     N = design.scenario.N
@@ -75,13 +78,14 @@ def fleet(tmp_path_factory, design, simulated):
                                      for i in range(1, N + 1)) and last_mode_is(probe, N, 0),
                          180, 'every bridge engaging its vehicle and every follower tracking '
                          '(MODE_TRACK)', swarm)
+        t_start = time.time()
+        probe.spin_for(design.scenario.duration, swarm)
     except BaseException:
         swarm.stop()
         probe.close()
         raise
-    yield dict(swarm=swarm, probe=probe, N=N, log_dir=log_dir)
-    if swarm.procs:
-        swarm.stop()
+    codes = swarm.stop()
+    yield dict(swarm=swarm, probe=probe, N=N, log_dir=log_dir, t_start=t_start, codes=codes)
     probe.close()
 
 
@@ -103,26 +107,29 @@ def test_swarm_converges_to_the_simulated_tail_error(fleet, design, simulated):
     t = 7-8 s: a swarm that has not converged, or flies the model at the wrong speed (the bridge
     before its references ran in real time: 0.6), fails.
     """
-    probe, swarm, N, sc = fleet['probe'], fleet['swarm'], fleet['N'], design.scenario
-    t_start = time.time()
-    probe.spin_for(sc.duration, swarm)
+    probe, N, sc, t_start = fleet['probe'], fleet['N'], design.scenario, fleet['t_start']
     tail_from, tail_to = t_start + sc.duration - sc.tail, t_start + sc.duration
+    coverage = {}
     for i in range(1, N + 1):
         t, _, _, y = states(probe, i, tail_from, tail_to)
-        assert_covers(t, tail_from, tail_to, 0.2 * sc.tail * TELEMETRY_HZ, f'follower {i}')
+        coverage[i] = check_samples(t, tail_from, tail_to, 0.2 * sc.tail * TELEMETRY_HZ,
+                                    f'follower {i}')
         e = np.linalg.norm(y - leader_output(probe, sc.S, sc.Q, t), axis=1)
         tail_proc, tail_sim = float(e.max()), simulated.per_follower[i - 1]['tail_error_max']
         print(f'follower {i}: tail error {tail_proc:.3g} (bridges + MAVLink stand-ins; rms '
               f'{np.sqrt(np.mean(e ** 2)):.3g}), {tail_sim:.3g} (simulator)')
         assert abs(tail_proc - tail_sim) <= TOLERANCE, (
             f'follower {i}: tail error {tail_proc:.4g} through the vehicles, {tail_sim:.4g} simulated')
-        assert 0 in modes(probe, i, tail_from) and 1 not in modes(probe, i, tail_from)
-        stale = [m.stale for t_rx, m in probe.samples[f'/uav{i}/state'] if t_rx >= t_start]
+        tail = modes(probe, i, tail_from, tail_to)
+        assert 0 in tail and 1 not in tail
+        stale = [m.stale for t_rx, m in probe.samples[f'/uav{i}/state']
+                 if t_start <= t_rx <= tail_to]
         assert stale and not any(stale), f'follower {i}: stale states while flying'
+    report_figures('test_vehicle_consensus: tail sample coverage', followers=coverage)
 
 
 def test_every_process_exits_0_on_sigint(fleet):
-    codes = fleet['swarm'].stop()
+    codes = fleet['codes']
     assert len(codes) == 3 * fleet['N'] + 1
     assert codes == {label: 0 for label in codes}, codes
 

@@ -6,13 +6,30 @@ for the leader, and for an estimate once the observers agree). A full matrix exp
 message costs a few hundred microseconds for the 12-state UAV leader (18); :class:`Propagator`
 splits ``tau = k h + r`` with ``0 <= r < h`` and uses a cached ``e^{S k h}`` times a short Taylor
 series of ``e^{S r}`` applied to the vector (one stacked matrix-vector product).
+
+Late ticks: a fixed-``dt`` loop that wakes late catches up the steps it owes, at most
+``CATCH_UP_S`` of them (:func:`catch_up`); the one policy of the follower, plant and bridge loops.
 """
 import math
 
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ['Propagator']
+__all__ = ['Propagator', 'CATCH_UP_S', 'catch_up']
+
+#: Longest stretch [s] a control loop catches up in one tick after a stall (the follower's 50
+#: steps at its default 200 Hz); beyond it the lost time is skipped, not replayed. Loops that
+#: integrate a vehicle's motion (the plant's physics, the bridge's references) catch up twice
+#: as long (``2 * CATCH_UP_S``), so a short stall does not lose motion.
+CATCH_UP_S = 0.25
+
+
+def catch_up(t, now, dt, limit=CATCH_UP_S):
+    """Steps of ``dt`` [s] that take a loop from its time ``t`` to ``now`` [s], at most ``limit``
+    [s] of them: ``(steps, skipped)``, ``skipped`` True when more were due (the loop then
+    decides how to skip the rest)."""
+    steps, most = int(round((now - t) / dt)), int(round(limit / dt))
+    return (steps, False) if steps <= most else (most, True)
 
 
 class Propagator:

@@ -17,10 +17,15 @@ Discretisation (fixed step ``dt``)
   state ramps exactly, ``s+ = s + dt sigma_r(u)``; ``sigma_p(s)`` is interpolated linearly over
   the step (exact unless it reaches the limit inside the step) and ``W w`` follows ``e^{S t}``
   exactly.
+
+Length (~500 lines): each stepper comes as a per-follower and a stacked variant built from
+the same precomputed matrices; they stay side by side so that the two cannot drift apart.
 """
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
+
+from .lowgain import rest_state
 
 __all__ = ['sigma_p', 'sigma_r', 'propagate', 'observer_transition', 'law_gains',
            'plant_transition', 'dynamics', 'Observer', 'StackedObserver', 'ConsensusLaw',
@@ -249,7 +254,6 @@ def hold_command(design, x, s, w_rest=None):
         leader, so by Theorem 1 it brings ``x -> Pi w_rest`` and ``s -> Gamma w_rest`` (zero for
         the UAV) while ``sigma_p`` and ``sigma_r`` keep the actuator inside ``p`` and ``r``.
     """
-    from .lowgain import rest_state
     if w_rest is None:
         w_rest = rest_state(design, x)
     return sigma_r(ConsensusLaw(design).command(np.asarray(x, float), np.asarray(s, float),

@@ -21,13 +21,13 @@ import time
 from ..errors import ParameterError, ZeppelinError
 from ..ros import convert, node_api
 from ..ros.base import exit_on_parameter_error
+from ..ros.topics import TYPES
 from ..scenario.consensus import load_scenario
 from ..vehicles.bridge_loop import BridgeConfig, BridgeLoop, uav_axes
 
 __all__ = ['main', 'read_limits', 'make_link']
 
-STATE = 'zeppelin_swarm_msgs/msg/AgentState'
-COMMAND = 'zeppelin_swarm_msgs/msg/InputCommand'
+STATE, COMMAND = TYPES['state'], TYPES['command']
 
 
 def read_limits(scenario_path, agent_id):
@@ -41,12 +41,14 @@ def read_limits(scenario_path, agent_id):
 
 def make_link(node, link, P):
     """A MavlinkLink or CrazyflieLink for the ``link`` parameter."""
+    # lazy: cflib or pymavlink, whichever link the vehicle needs (each heavy, neither needed
+    # by the other kind of vehicle)
     from ..vehicles.crazyflie_link import CrazyflieLink, is_crazyflie_uri
     if is_crazyflie_uri(link):
         return CrazyflieLink(link, log_rate_hz=P['telemetry_rate_hz'],
                              stale_timeout=P['heartbeat_timeout'], stamp_clock=node.now,
                              log=node.logger)
-    from ..vehicles.mavlink_link import MavlinkLink, load_signing_key
+    from ..vehicles.mavlink_link import MavlinkLink, load_signing_key  # lazy: pymavlink
     key = load_signing_key(P['signing_key_file']) if P['signing_key_file'] else None
     return MavlinkLink(link, target_system=P['target_system'],
                        target_component=P['target_component'], autopilot=P['autopilot'],

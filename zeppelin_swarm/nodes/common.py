@@ -13,17 +13,11 @@ from ..agent.design import agent_model, design
 from ..errors import ZeppelinError
 from ..ros import convert
 from ..ros.base import exit_on_parameter_error
+from ..ros.topics import TYPES
 
 __all__ = ['TYPES', 'declare_scenario', 'declare_agent_id', 'load_scenario_file', 'load_design',
            'load_agent_model', 'Latest', 'LoopClock', 'FollowerOutput', 'fail', 'rejected_summary']
 
-#: ROS type names of the topics the consensus nodes exchange.
-TYPES = dict(
-    state='zeppelin_swarm_msgs/msg/AgentState',
-    command='zeppelin_swarm_msgs/msg/InputCommand',
-    leader_state='zeppelin_swarm_msgs/msg/LeaderState',
-    leader_estimate='zeppelin_swarm_msgs/msg/LeaderEstimate',
-)
 
 _UAV_NS = re.compile(r'^/uav([1-9][0-9]*)$')
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.latency import Propagator
+from ..core.latency import Propagator, catch_up
 from ..core.lowgain import rest_state
 from ..core.steppers import ConsensusLaw, Observer, hold_command
 from ..ros import convert, node_api
@@ -34,8 +34,6 @@ from .mission_mode import MissionFollower
 
 __all__ = ['FollowerParams', 'FollowerNode', 'main']
 
-#: Most observer steps taken in one tick to catch up a late tick (beyond: the time is skipped).
-MAX_CATCH_UP_STEPS = 50
 
 
 @dataclass(frozen=True)
@@ -146,8 +144,8 @@ class FollowerNode(FollowerOutput):
         now = self.node.now()
         if self.t_eta is None:
             self.t_eta = now - self.dt
-        steps = int(round((now - self.t_eta) / self.dt))
-        if steps > MAX_CATCH_UP_STEPS:
+        steps, skipped = catch_up(self.t_eta, now, self.dt)
+        if skipped:                # beyond CATCH_UP_S: carry eta across the gap by e^{S tau}
             self.eta = self.propagate(self.eta, now - self.dt - self.t_eta)
             self.t_eta, steps = now - self.dt, 1
         if steps == 0:

@@ -12,6 +12,7 @@ import numpy as np
 from ..core.latency import Propagator
 from ..core.models import uav_blocks, uav_leader
 from ..errors import ZeppelinError
+from ..planning.primitives import JerkTrajectory
 from ..ros import convert, node_api
 from .common import TYPES, declare_scenario, fail, load_design
 
@@ -62,7 +63,6 @@ class Leader:
                          f'{prm.rate_hz:g} Hz on {self.pub.topic}')
 
     def _jerk_trajectory(self, sc):
-        from ..planning.primitives import JerkTrajectory
         D = sc.S.shape[0] // 4
         if sc.S.shape[0] % 4 or not np.array_equal(sc.S, uav_leader(D)[0]):
             fail(self.node, ZeppelinError('jerk_segments: the scenario leader is not the UAV '

@@ -20,6 +20,7 @@ It builds its design with :func:`zeppelin_swarm.agent.design.agent_design`, as t
 import numpy as np
 
 from ..agent.tracking import ReferenceTracker, reference_timeout_of
+from ..core.latency import catch_up
 from ..core.lowgain import rest_state
 from ..core.steppers import hold_command
 from ..errors import ZeppelinError
@@ -29,7 +30,7 @@ from .common import TYPES, FollowerOutput, Latest, LoopClock, fail, load_scenari
 
 __all__ = ['MissionFollower', 'REFERENCE']
 
-REFERENCE = 'zeppelin_swarm_msgs/msg/Reference'
+REFERENCE = TYPES['reference']
 WAITING = 'no reference yet'
 
 
@@ -104,7 +105,7 @@ class MissionFollower(FollowerOutput):
         now = self.node.now()
         if self.t_eta is None:
             self.t_eta = now - self.dt
-        steps = min(int(round((now - self.t_eta) / self.dt)), 50)
+        steps, _ = catch_up(self.t_eta, now, self.dt)     # beyond: skipped below
         if steps <= 0:
             return
         why = self._fresh_reference(self.t_eta)

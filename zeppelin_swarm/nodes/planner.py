@@ -35,29 +35,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..agent.planning import AgentPlanning
+from ..agent.rounds import RoundScheduler
+from ..agent.targets import TargetSequence, leader_position
 from ..core.steppers import sigma_p
 from ..errors import ZeppelinError
 from ..planning.cycle import trajectory_of
 from ..planning.formations import slot_positions
+from ..planning.intersection import polygon_vertices
 from ..ros import convert, node_api
+from ..ros.topics import TYPES
 from ..scenario.mission import load_mission
 from .common import Latest, declare_agent_id, fail, rejected_summary
 
-__all__ = ['PlannerParams', 'PlannerNode', 'TYPES', 'region_vertices', 'main']
+__all__ = ['PlannerParams', 'PlannerNode', 'PUBLISHES', 'main']
 
-#: ROS type names of the planner's topics (relative names; peers' under /uav<j>/).
-TYPES = dict(
-    state='zeppelin_swarm_msgs/msg/AgentState',
-    reference='zeppelin_swarm_msgs/msg/Reference',
-    hyperplanes='zeppelin_swarm_msgs/msg/Hyperplanes',
-    leader_proposal='zeppelin_swarm_msgs/msg/LeaderProposal',
-    formation_vote='zeppelin_swarm_msgs/msg/FormationVote',
-    plan='zeppelin_swarm_msgs/msg/PlannedTrajectory',
-    pose='geometry_msgs/msg/PoseStamped',
-    plan_path='nav_msgs/msg/Path',
-    leader_path='nav_msgs/msg/Path',
-    markers='visualization_msgs/msg/MarkerArray',
-)
+#: The planner's own topics (relative; peers' under /uav<j>/); types in ``ros.topics.TYPES``.
+PUBLISHES = ('reference', 'hyperplanes', 'leader_proposal', 'formation_vote', 'plan', 'pose',
+             'plan_path', 'leader_path', 'markers')
 _PHASE_TOPIC = dict(hyperplanes='hyperplanes', proposal='leader_proposal', vote='formation_vote')
 
 
@@ -119,24 +113,6 @@ class PlannerParams:
             frame_id=node.declare('frame_id', 'world', 'frame_id of every header', kind='str'))
 
 
-def region_vertices(A, b):
-    """Vertices (k, 2), counter-clockwise, of a bounded 2-D polytope ``A x <= b`` (empty: (0, 2))."""
-    A, b = np.asarray(A, float), np.asarray(b, float)
-    pts = []
-    for i in range(len(A)):
-        for j in range(i + 1, len(A)):
-            M = A[[i, j], :2]
-            if abs(np.linalg.det(M)) > 1e-12:
-                x = np.linalg.solve(M, b[[i, j]])
-                if np.all(A[:, :2] @ x <= b + 1e-9):
-                    pts.append(x)
-    if len(pts) < 3:
-        return np.zeros((0, 2))
-    pts = np.array(pts)
-    c = pts.mean(axis=0)
-    return pts[np.argsort(np.arctan2(pts[:, 1] - c[1], pts[:, 0] - c[0]))]
-
-
 class PlannerNode:
     """State and wiring of one agent's planner."""
 
@@ -161,7 +137,7 @@ class PlannerNode:
         self.state = Latest(node, 'state', TYPES['state'],
                             lambda m: convert.agent_state_from_msg(m, 2 * D, D), 'sensor',
                             wake=False)
-        self.pub = {k: node.publisher(k, t) for k, t in TYPES.items() if k != 'state'}
+        self.pub = {k: node.publisher(k, TYPES[k]) for k in PUBLISHES}
         readers = dict(
             hyperplanes=lambda m: convert.hyperplanes_from_msg(m, D),
             proposal=lambda m: convert.proposal_from_msg(m, D),
@@ -181,12 +157,10 @@ class PlannerNode:
                 self.plan_subs.append(node.subscription(
                     topic, TYPES['plan'], lambda m, j=j, topic=topic: self._on_plan(j, m, topic)))
 
-        self.cycle = None            # cycle in progress (None: idle between cycles)
-        self.round = None
+        # the rounds: buffering, late merges, deadlines on the ROS clock (agent.rounds)
+        self.rounds = RoundScheduler(ap, clock=node.now, deadline=self._round_deadline)
         self.next_cycle = self.first_cycle = self._t_created = None
-        self.deadline = math.inf
-        self.buffer = {}             # (cycle, round) -> {sender: payload}
-        self.target = 0
+        self.targets = TargetSequence(sc.targets, sc.target_radius)
         self.counts = dict(cycles=0, deadline_misses=0, left_out=0, late=0, merged_late=0,
                            skipped=0, stopped=0)
         self.records = []
@@ -216,23 +190,15 @@ class PlannerNode:
         except convert.BadMessage as exc:
             self.node.reject(topic, str(exc))
             return
-        key = (payload.cycle, payload.round)
-        if self.cycle is not None and key == (self.cycle, self.round):
-            if not self.ap.receive(self.round, sender, payload):
-                self.node.reject(topic, 'refused by the cycle (wrong phase, duplicate or size)')
+        status = self.rounds.receive(sender, payload)
+        if status == 'refused':
+            self.node.reject(topic, 'refused by the cycle (wrong phase, duplicate or size)')
+        if status in ('taken', 'refused'):
             self._pump()
-        elif self.cycle is None or key > (self.cycle, self.round):
-            self.buffer.setdefault(key, {})[sender] = payload
-        elif (key[0] == self.cycle and 0 <= key[1] < self.round
-              and self.ap.phase(key[1]) == self.ap.phase(self.round)):
-            # late for its round, not for its phase: merged (the phases are monotone; the
-            # cycle counts the merges, ap.merged_late)
-            self.counts['late'] += 1
-            self.ap.receive(key[1], sender, payload)
-        else:
-            self.counts['late'] += 1
-            self.node.logger.debug(f'late payload from {sender}: cycle {key[0]} round {key[1]} '
-                                   f'(now cycle {self.cycle} round {self.round})')
+        elif status == 'late':
+            self.node.logger.debug(f'late payload from {sender}: cycle {payload.cycle} round '
+                                   f'{payload.round} (now cycle {self.rounds.cycle} round '
+                                   f'{self.rounds.round})')
 
     def _on_plan(self, sender, msg, topic):
         try:
@@ -249,11 +215,11 @@ class PlannerNode:
         if self.next_cycle is None and not self._ready(now):
             return
         if t >= self._start_of(self.next_cycle):
-            if self.cycle is not None:
+            if self.rounds.busy:
                 self._miss()
             self._start(self.next_cycle, now)
             self.next_cycle = max(self.next_cycle + 1, math.floor(t / self.period) + 1)
-        if self.cycle is not None:
+        if self.rounds.busy:
             self._pump()
         if now - self._last_pose >= 1.0 / self.params.pose_hz and self.state.value is not None:
             self._last_pose = now
@@ -296,31 +262,30 @@ class PlannerNode:
             return
         t0 = self._start_of(c)
         self._advance_target(t0)
-        self.buffer = {k: v for k, v in self.buffer.items() if k[0] >= c}
-        tic = time.perf_counter()
-        out = self.ap.start_cycle(c, t0, self._pva(), self.sc.world.obstacle_vertices)
+        out = self.rounds.start(c, t0, self._pva(), self.sc.world.obstacle_vertices)
         self._rec = dict(cycle=c, lag_ms=1e3 * (self.mission_time(now) - t0), wait_ms=0.0,
                          left_out=[], miss=False)
-        self.cycle, self.round = c, None
         self.counts['cycles'] += 1
-        self._open(0, out, tic)
+        self._publish(0, out)
 
-    def _open(self, k, out, tic):
-        """Publish this agent's round-k payload and take what peers already sent for it."""
+    def _publish(self, k, out):
+        """Publish this agent's round-k payload (the round is open: what peers already sent
+        for it was taken by the scheduler)."""
         self._publish_payload(k, out)
-        self.round = k
         self._round_opened = time.perf_counter()
-        self.deadline = max(self.node.now() + self.params.round_timeout,
-                            self.epoch + self._start_of(self.cycle) + self._slot_end(k))
-        for sender, payload in sorted(self.buffer.pop((self.cycle, k), {}).items()):
-            self.ap.receive(k, sender, payload)
 
-    def _slot_end(self, k):
+    def _round_deadline(self, cycle, k, opened):
+        """When round k of ``cycle`` (opened at ``opened``, ROS time) closes with in-neighbours
+        missing: the end of its slot, at least ``round_timeout`` after it opened."""
+        return max(opened + self.params.round_timeout,
+                   self.epoch + self._start_of(cycle) + self._slot_end(cycle, k))
+
+    def _slot_end(self, cycle, k):
         """End of round k's slot after t0 [s]: ``cycle_budget`` of the period shared by the
         rounds, weighted by what peers compute before they send: IRIS before round 0 (3), the
         PSO before round d (6), a forward of what arrived before every other round (1)."""
         ap = self.ap
-        weights = np.ones(ap.rounds(self.cycle))
+        weights = np.ones(ap.rounds(cycle))
         weights[0], weights[ap.d] = 3.0, 6.0
         return self.params.cycle_budget * self.period * weights[:k + 1].sum() / weights.sum()
 
@@ -337,27 +302,25 @@ class PlannerNode:
 
     def _pump(self):
         """Close rounds that are complete (or past their deadline)."""
-        while self.cycle is not None:
+        rounds = self.rounds
+        while rounds.due():
+            c, k = rounds.cycle, rounds.round
             missing = self.ap.missing()
-            if missing and self.node.now() < self.deadline:
-                return
-            k = self.round
             self._rec['wait_ms'] += 1e3 * (time.perf_counter() - self._round_opened)
             if missing:
                 self.counts['left_out'] += len(missing)
                 self._rec['left_out'].append([k, sorted(missing)])
-                self.node.logger.info(f'cycle {self.cycle} round {k} ({self.ap.phase(k)}): '
+                self.node.logger.info(f'cycle {c} round {k} ({self.ap.phase(k)}): '
                                       f'{sorted(missing)} missed the deadline, left out')
             if k == self.ap.d - 1 and self._pso_too_late():
                 self._pso_ms.popleft()      # the estimate ages out: a later cycle tries again
                 self._miss('its PSO would end after the next cycle start')
                 return
-            tic = time.perf_counter()
-            out = self.ap.finish_round(k)
+            out = rounds.close()
             if out is None:
-                self._decided()
+                self._decided(c)
             else:
-                self._open(k + 1, out, tic)
+                self._publish(k + 1, out)
 
     def _pso_too_late(self):
         """Whether the PSO, which closing the last hyperplane round starts, would end (at the
@@ -365,7 +328,7 @@ class PlannerNode:
         a miss anyway, and abandoning it now leaves the CPU to the peers and the followers."""
         if not self._pso_ms:
             return False
-        left = self.epoch + self._start_of(self.cycle + 1) - self.node.now()
+        left = self.epoch + self._start_of(self.rounds.cycle + 1) - self.node.now()
         return 1e-3 * float(np.median(self._pso_ms)) > left
 
     def _miss(self, why='undecided at the next cycle start'):
@@ -385,42 +348,42 @@ class PlannerNode:
         rec.update({k: float(v) for k, v in self.ap.timings.items()})
         if 'proposal_ms' in rec:
             self._pso_ms.append(rec['proposal_ms'])
-        rec.update(miss=True, round=self.round, mode=self.ap.mode.name.lower(),
-                   formation=self.ap.formation or '', target=self.target)
+        rec.update(miss=True, round=self.rounds.round, mode=self.ap.mode.name.lower(),
+                   formation=self.ap.formation or '', target=self.targets.index)
         self.records.append(rec)
-        self.node.logger.warn(f'cycle {self.cycle} missed its deadline ({why}, round '
-                              f'{self.round} of {self.ap.rounds(self.cycle)}): abandoned, the '
-                              'previous reference stays in force')
-        self.cycle = self.round = None
-        self.deadline = math.inf
+        c, k = self.rounds.cycle, self.rounds.round
+        self.node.logger.warn(f'cycle {c} missed its deadline ({why}, round {k} of '
+                              f'{self.ap.rounds(c)}): abandoned, the previous reference stays '
+                              'in force')
+        self.rounds.abandon()
 
-    def _decided(self):
+    def _decided(self, cycle):
         ap, rec = self.ap, self._rec
         rec.update({k: float(v) for k, v in ap.timings.items()})
         self._pso_ms.append(rec['proposal_ms'])
-        rec['cycle_ms'] = 1e3 * (self.mission_time() - self._start_of(self.cycle))
-        rec.update(mode=ap.mode.name.lower(), formation=ap.formation or '', target=self.target,
-                   agreed=[ap.agreed.agent_id, ap.agreed.cost])
+        rec['cycle_ms'] = 1e3 * (self.mission_time() - self._start_of(cycle))
+        rec.update(mode=ap.mode.name.lower(), formation=ap.formation or '',
+                   target=self.targets.index, agreed=[ap.agreed.agent_id, ap.agreed.cost])
         if ap.hold_reason is not None:
             rec['hold_reason'] = ap.hold_reason
         if ap.hold_reason != self._hold_reason:      # log each change, not every cycle
             if ap.hold_reason is not None:
-                self.node.logger.warn(f'cycle {self.cycle}: HOLD, {ap.hold_reason}')
+                self.node.logger.warn(f'cycle {cycle}: HOLD, {ap.hold_reason}')
             else:
-                self.node.logger.info(f'cycle {self.cycle}: {ap.mode.name.lower()} again')
+                self.node.logger.info(f'cycle {cycle}: {ap.mode.name.lower()} again')
             self._hold_reason = ap.hold_reason
         if ap.lost != self._lost:                    # a peer lost or back: log the change
             gone, back = sorted(ap.lost - self._lost), sorted(self._lost - ap.lost)
             if gone:
                 self.node.logger.warn(
-                    f'cycle {self.cycle}: peer(s) {gone} lost (nothing heard for '
+                    f'cycle {cycle}: peer(s) {gone} lost (nothing heard for '
                     f'{ap.settings.peer_timeout:g} s): proposing a stop of the swarm')
             if back:
-                self.node.logger.info(f'cycle {self.cycle}: peer(s) {back} heard again')
+                self.node.logger.info(f'cycle {cycle}: peer(s) {back} heard again')
             self._lost = ap.lost
         if ap.dead != self._dead:
             self.node.logger.error(
-                f'cycle {self.cycle}: peer(s) {sorted(ap.dead - self._dead)} lost for more '
+                f'cycle {cycle}: peer(s) {sorted(ap.dead - self._dead)} lost for more '
                 f'than {ap.settings.peer_dead:g} s: the swarm stays stopped; land it')
             self._dead = ap.dead
         if ap.stopped:
@@ -428,8 +391,6 @@ class PlannerNode:
             self.counts['stopped'] += 1
         self.records.append(rec)
         self._publish_results()
-        self.cycle = self.round = None
-        self.deadline = math.inf
 
     # -- outputs -----------------------------------------------------------------------------
     def _header(self, t=None):
@@ -467,13 +428,12 @@ class PlannerNode:
                                       (0.55, 0.35, 0.8, 0.9)),
                                      ('own_region', ap.region, (0.3, 0.6, 0.9, 0.5))):
                 if poly is not None:
-                    v = region_vertices(poly.A, poly.b)
+                    v = polygon_vertices(poly.A, poly.b)
                     if len(v):
                         markers.append(convert.marker_msg(mc, hdr, name, i, 'line_strip',
                                                           np.vstack([v, v[:1]]), 0.02, rgba))
         if ap.formation:
-            t, w, segs = ap.leader
-            p = trajectory_of(w, segs).sample([self._start_of(ap.cycle) - t])[0][0]
+            p = leader_position(ap.leader, self._start_of(ap.cycle))
             slots = slot_positions(self.sc.formations[ap.formation].offsets, p)
             markers.append(convert.marker_msg(mc, hdr, 'slots', i, 'sphere_list', slots,
                                               2 * self.sc.agent_radius, (0.2, 0.4, 1.0, 0.6)))
@@ -483,22 +443,17 @@ class PlannerNode:
 
     def _advance_target(self, t0):
         """Next target once the agreed leader is within target_radius (as the simulator)."""
-        sc = self.sc
-        if self.target >= len(sc.targets):
-            return
-        t, w, segs = self.ap.leader
-        p = trajectory_of(w, segs).sample([t0 - t])[0][0]
-        if np.linalg.norm(p - sc.targets[self.target]) <= sc.target_radius:
-            self.node.logger.info(f'target {self.target} reached at t = {t0:.2f} s')
-            self.target += 1
-            if self.target < len(sc.targets):
-                self.planning.nf.set_target(sc.targets[self.target])
+        seq = self.targets
+        if seq.update(t0, leader_position(self.ap.leader, t0)):
+            self.node.logger.info(f'target {seq.index - 1} reached at t = {t0:.2f} s')
+            if not seq.done:
+                self.planning.nf.set_target(seq.current)
             else:
                 self.node.logger.info('last target reached: the mission is complete')
 
     def report(self):
         """The exit line, and the timing file (one JSON object per cycle)."""
-        self.counts['merged_late'] = self.ap.merged_late
+        self.counts['late'], self.counts['merged_late'] = self.rounds.late, self.ap.merged_late
         if self.params.timing_file:
             with open(self.params.timing_file, 'w') as fh:
                 for rec in self.records:
@@ -507,7 +462,7 @@ class PlannerNode:
                                          rejected_by_cycle=self.ap.rejected,
                                          rejected=self.node.rejected_count())) + '\n')
         self.node.logger.info(f'planner {self.ap.agent_id}: {self.counts}; targets reached '
-                              f'{self.target}/{len(self.sc.targets)}; '
+                              f'{self.targets.index}/{len(self.sc.targets)}; '
                               + rejected_summary(self.node))
 
 

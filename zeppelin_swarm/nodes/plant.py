@@ -14,16 +14,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.latency import Propagator
+from ..core.latency import CATCH_UP_S, Propagator, catch_up
 from ..core.steppers import Plant as PlantStepper
+from ..errors import ZeppelinError
 from ..ros import convert, node_api
 from .common import (TYPES, Latest, declare_agent_id, declare_scenario, fail, load_agent_model,
                      rejected_summary)
 
 __all__ = ['PlantParams', 'PlantNode', 'main']
 
-#: Longest stretch (s) the plant catches up after a stall; beyond it the lost time is skipped.
-MAX_CATCH_UP = 0.5
 
 
 @dataclass(frozen=True)
@@ -100,8 +99,8 @@ class PlantNode:
         now = self.node.now()
         if self.t is None:
             self.t = now
-        steps = int(round((now - self.t) / self.dt))
-        if steps * self.dt > MAX_CATCH_UP:
+        steps, skipped = catch_up(self.t, now, self.dt, 2 * CATCH_UP_S)
+        if skipped:
             self.node.logger.warn(f'stalled {now - self.t:.3f} s: skipping the lost time')
             self.t, steps = now - self.dt, 1
         if steps == 0 and self.published:
@@ -123,7 +122,7 @@ class PlantNode:
 def mavlink_mode(node, url):
     """Run a MAVLink stand-in vehicle (:mod:`zeppelin_swarm.vehicles.standin_vehicle`) starting
     at this follower's x0 instead of publishing ``state``; the ``bridge`` does that."""
-    from ..errors import ZeppelinError
+    # lazy: pymavlink, which only the MAVLink mode of the plant needs
     from ..vehicles.bridge_loop import uav_axes
     from ..vehicles.mavlink_link import load_signing_key
     from ..vehicles.standin_vehicle import StandinVehicle

@@ -40,6 +40,10 @@ these plans before a switch starts; becomes FORMATION when ``s`` reaches 1; also
 flight from INDIVIDUAL back to a slot, until within ``settle_tol``), INDIVIDUAL (own MPC plan
 towards the agent's slot of the top template, when no template fits), HOLD (no feasible leader
 or plan: come to rest).
+
+Length (~700 lines): :class:`AgentPlanner` is one state machine whose steps share its
+per-cycle state; splitting it waits for that state to move into an object of its own
+(issue 12, item 5), which the safety work on this file (issue 11) has to land first.
 """
 import time
 from dataclasses import dataclass, replace
@@ -52,9 +56,9 @@ from .intersection import Intersector, Polytope
 from .iris import SeedInObstacle, hull_distance, iris_region
 from .primitives import JerkTrajectory, PrimitiveGenerator
 from .protocol import (HyperplanesData, Mode, Plan, PlanData, ProposalData, ReferenceData,
-                       Segment, VoteData, as_segments)
+                       Segment, VoteData, agreed_proposal, as_segments)
 
-__all__ = ['CycleSettings', 'Transition', 'AgentPlanner', 'trajectory_of', 'sum_of', 'run_cycle']
+__all__ = ['CycleSettings', 'Transition', 'AgentPlanner', 'trajectory_of', 'sum_of']
 
 
 @dataclass(frozen=True)
@@ -415,7 +419,7 @@ class AgentPlanner:
         if kind == 'hyperplanes' and isinstance(payload, HyperplanesData):
             self._intersector.merge(payload.normals, payload.offsets)
         elif kind == 'proposal' and isinstance(payload, ProposalData):
-            if payload.key() < self._best.key():
+            if agreed_proposal((self._best, payload)) is not self._best:   # strictly better
                 self._best = payload
         elif kind == 'vote' and isinstance(payload, VoteData) and \
                 len(payload.fits) == len(self._fits):
@@ -491,7 +495,7 @@ class AgentPlanner:
 
     def _leader_after_agreement(self):
         best = self._best
-        if best.feasible or best.segments:
+        if best.adopted:
             return (self.t0, best.start, best.segments)
         return self._leader
 
@@ -515,7 +519,7 @@ class AgentPlanner:
 
     def _decide(self):
         s, tic = self.settings, time.perf_counter()
-        feasible = (self._best.feasible or bool(self._best.segments)) and self.region is not None
+        feasible = self._best.adopted and self.region is not None
         self.fallback = feasible and not self._best.feasible
         self.stopped = self._best.stop
         self._leader = self._leader_after_agreement()
@@ -702,42 +706,3 @@ class AgentPlanner:
         (no segments once its pieces are over)."""
         t_l, w_l, segs = self._leader
         return sum_of(t, [(t_l, trajectory_of(w_l, segs))])
-
-
-def run_cycle(planners, cycle, t0, states, obstacles, deliver=None):
-    """Drive one cycle of every agent in one process (a lossless or lossy ideal network).
-
-    Parameters
-    ----------
-    planners : dict[int, AgentPlanner]
-    cycle : int
-    t0 : float
-    states : dict[int, array_like (3, D)]
-        Each agent's measured ``[p, v, a]``.
-    obstacles : sequence or dict[int, sequence]
-        Obstacle vertex arrays (the same for all, or per agent).
-    deliver : callable ``(round, sender, receiver) -> bool``, optional
-        False drops that payload (message loss); default: everything arrives.
-
-    Returns
-    -------
-    dict[int, ReferenceData]
-    """
-    out = {i: ap.start_cycle(cycle, t0, states[i],
-                             obstacles[i] if isinstance(obstacles, dict) else obstacles)
-           for i, ap in planners.items()}
-    rounds = {ap.rounds(cycle) for ap in planners.values()}
-    if len(rounds) != 1:
-        raise ValueError(f'agents disagree on the rounds of cycle {cycle}: {sorted(rounds)}')
-    for k in range(rounds.pop()):
-        for i, ap in planners.items():
-            for j in sorted(ap.in_neighbors):
-                if j in out and out[j] is not None and (deliver is None or deliver(k, j, i)):
-                    ap.receive(k, j, out[j])
-        out = {i: ap.finish_round(k) for i, ap in planners.items()}
-    for i, ap in planners.items():
-        if ap.plan is not None:
-            for j, peer in planners.items():
-                if i in peer.in_neighbors:
-                    peer.receive_plan(i, ap.plan)
-    return {i: ap.reference for i, ap in planners.items()}

@@ -28,7 +28,7 @@ from scipy.spatial import ConvexHull, QhullError
 from .conic import DUAL_INFEASIBLE, PRIMAL_INFEASIBLE, SOLVED, Pattern, solve_conic
 
 __all__ = ['Polytope', 'normalise', 'remove_redundant', 'chebyshev', 'Intersector',
-           'distributed_intersection']
+           'distributed_intersection', 'polygon_vertices']
 
 _KEY_DECIMALS = 9            # rows equal to 1e-9 after normalisation are the same hyperplane
 _LP_LAYOUTS = {}             # (rows, D) -> the Chebyshev LP's pattern, objective and cones
@@ -305,3 +305,22 @@ def distributed_intersection(regions, in_neighbors, rounds):
                 if j in sent:
                     a.merge(*sent[j])
     return {i: a.polytope for i, a in agents.items()}
+
+
+def polygon_vertices(A, b):
+    """Vertices (k, 2), counter-clockwise, of a bounded 2-D polytope ``A x <= b`` (first two
+    coordinates; empty: (0, 2)), from the pairwise intersections of its faces (for drawing)."""
+    A, b = np.asarray(A, float), np.asarray(b, float)
+    pts = []
+    for i in range(len(A)):
+        for j in range(i + 1, len(A)):
+            M = A[[i, j], :2]
+            if abs(np.linalg.det(M)) > 1e-12:
+                x = np.linalg.solve(M, b[[i, j]])
+                if np.all(A[:, :2] @ x <= b + 1e-9):
+                    pts.append(x)
+    if len(pts) < 3:
+        return np.zeros((0, 2))
+    pts = np.array(pts)
+    c = pts.mean(axis=0)
+    return pts[np.argsort(np.arctan2(pts[:, 1] - c[1], pts[:, 0] - c[0]))]

@@ -21,6 +21,10 @@ points (a formation's footprint, a path ahead): should a tangent plane cut one o
 through the obstacle's point closest to their hull (Euclidean, normal to the gap) replaces it;
 such a plane may cut the ellipsoid, and when the next ellipsoid comes out smaller the previous
 polytope and ellipsoid are returned (both valid), so ``volumes`` is non-decreasing.
+
+Length (~560 lines): IRIS is two alternating optimisations (the separating hyperplanes of
+the nearest points, the maximum-volume ellipsoid) plus the region cache that skips them;
+they share the region type and its tolerances, so they stay in one module.
 """
 from dataclasses import dataclass, field, replace
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ['Mode', 'Segment', 'HyperplanesData', 'ProposalData', 'VoteData', 'PlanData',
-           'ReferenceData', 'Plan', 'as_segments']
+           'ReferenceData', 'Plan', 'as_segments', 'agreed_proposal', 'majority_mode']
 
 
 class Mode(enum.IntEnum):
@@ -56,6 +56,12 @@ class ProposalData:
         """Order of agreement: a stop first, then feasible, then least cost, then least
         proposer id."""
         return (not self.stop, not self.feasible, self.cost, self.agent_id)
+
+    @property
+    def adopted(self):
+        """Whether an agreed proposal becomes the leader: a feasible one, or an infeasible one
+        that carries a fallback (segments); otherwise the previous leader stays."""
+        return self.feasible or bool(self.segments)
 
 
 @dataclass(frozen=True)
@@ -105,3 +111,14 @@ def as_segments(pieces):
     return tuple(p if isinstance(p, Segment) else Segment(float(p[0]), np.asarray(p[1], float))
                  for p in pieces)
 
+
+def agreed_proposal(proposals):
+    """The proposal the agreement picks among ``proposals`` (least
+    :meth:`ProposalData.key`), or None when there are none."""
+    return min(proposals, key=ProposalData.key, default=None)
+
+
+def majority_mode(modes):
+    """The :class:`Mode` most agents are in (a tie: the lowest value, the most nominal)."""
+    modes = list(modes)
+    return Mode(max(set(modes), key=lambda m: (modes.count(m), -int(m))))

@@ -19,7 +19,7 @@ def message_class(type_name):
     if backend_name() == 'rclpy':
         package, name = split_type_name(type_name)
         return getattr(importlib.import_module(f'{package}.msg'), name)
-    from .idl import struct_class
+    from .idl import struct_class      # lazy: cyclonedds, which the rclpy backend never needs
     return struct_class(type_name)
 
 

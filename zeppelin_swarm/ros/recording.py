@@ -59,6 +59,7 @@ from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
 from ..errors import ParameterError
+from .dds_backend import DdsNode
 from .graph import INFINITE_NS, GraphReader
 from .msgdefs import MsgDefinitionError, find_msg_file, load_spec, ros_type_of_dds, split_type_name
 from .typehash import type_hash, user_data
@@ -218,7 +219,6 @@ class Recorder:
                                  f'({exc.strerror or exc})') from None
         self._writer = Writer(self._file, compression=CompressionType.ZSTD)
         self._writer.start(profile=Profile.ROS2, library=_library())
-        from .dds_backend import DdsNode
         self.node = DdsNode(self._node_name, self._argv)
         participant = self.node._ctx.participant
         self._participant = participant

@@ -12,6 +12,7 @@ import os
 import sys
 import time
 
+from . import rosargs
 from .msgdefs import load_spec, ros_type_of_dds
 
 __all__ = ['main', 'to_yaml', 'choose_qos']
@@ -74,6 +75,7 @@ def to_yaml(msg, type_name, indent=''):
 def _node(opts):
     if opts.domain is not None:
         os.environ['ROS_DOMAIN_ID'] = str(opts.domain)
+    # lazy: cyclonedds, loaded only by the verbs that talk DDS, after ROS_DOMAIN_ID is set
     from .dds_backend import DdsNode
     from .graph import GraphReader
     node = DdsNode('zeppelin_swarm_topic', [])
@@ -81,7 +83,7 @@ def _node(opts):
 
 
 def _discover(node, graph, seconds, done=lambda eps: False):
-    from . import dds_backend
+    from . import dds_backend           # lazy: cyclonedds (see _node)
     deadline = time.monotonic() + seconds
     while True:
         eps = graph.poll()
@@ -116,7 +118,7 @@ def _list(opts):
 
 def _subscribe(opts, callback):
     """Resolve the topic's type and QoS from its writers, subscribe, spin until done."""
-    from . import dds_backend, rosargs
+    from . import dds_backend           # lazy: cyclonedds (see _node)
     topic = rosargs.resolve_name(opts.topic, '/', '/zeppelin_swarm_topic')
     node, graph = _node(opts)
     try:

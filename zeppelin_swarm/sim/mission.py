@@ -13,12 +13,13 @@ import time
 import numpy as np
 
 from ..agent.planning import AgentPlanning, formation_navigation
+from ..agent.rounds import RoundScheduler, run_cycle
+from ..agent.targets import TargetSequence, leader_position
 from ..agent.tracking import ReferenceTracker, reference_timeout_of
 from ..core.steppers import Plant, sigma_p, sigma_r
-from ..planning.cycle import trajectory_of
-from ..planning.protocol import Mode
+from ..planning.protocol import majority_mode
 
-__all__ = ['MissionSim', 'mission_metrics', 'run_mission', 'formation_sequence']
+__all__ = ['MissionSim', 'mission_metrics', 'run_mission', 'formation_sequence', 'log_timeline']
 
 
 # -- simulation --------------------------------------------------------------------------------
@@ -51,6 +52,7 @@ class _Agent:
         self.id, self.sc, self.nf = sc.ids[k], sc, nf
         self.planning = AgentPlanning(sc, self.id, nf)
         self.planner = self.planning.planner
+        self.rounds = RoundScheduler(self.planner)      # closed in lock step by run_cycle
         dt = 1.0 / sc.control_rate
         self.follower = ReferenceTracker(sc, self.id, dt, self.planner.leader[1])
         self.plant = Plant.from_design(self.follower.design, dt)
@@ -102,15 +104,14 @@ class MissionSim:
         self.orphan = None                          # the agent whose planner died
         self.net = _Network(sc.network, in_nb)
         self.out_nb = {j: [i for i in sc.ids if j in in_nb[i]] for j in sc.ids}
-        self.target_index = 0
+        self.targets = TargetSequence(sc.targets, sc.target_radius)
         self.log = dict(t=[], p=[], v=[], a=[], j=[], leader=[], regions=[], timeline=[],
                         cycle_ms=[], slots=[], cycles=[])
-        self.reached = []
 
     # planner cycle ----------------------------------------------------------------------------
     def planner_cycle(self, cycle, t0):
         """One cycle for every agent whose planner runs, round by round over the simulated
-        network."""
+        network (:func:`~zeppelin_swarm.agent.rounds.run_cycle`)."""
         obstacles = self.sc.world.obstacle_vertices
         dead, t_dies = self.dies
         running = [a for a in self.agents if a.id != dead or t0 < t_dies]
@@ -120,30 +121,14 @@ class MissionSim:
             # is older than reference_timeout
             self.orphan.brake_at = (self.orphan.follower.reference.start_time
                                     + self.reference_timeout)
-        outbox, spent = dict.fromkeys(self.sc.ids), {}
+        spent = {}
+        states = {a.id: np.vstack([a.x.reshape(2, -1), sigma_p(a.s, self.sc.a_max)])
+                  for a in running}
+        run_cycle({a.id: a.rounds for a in running}, cycle, t0, states, obstacles,
+                  deliver=lambda k, j, i: self.net.delivered(),
+                  deliver_plan=lambda i, j: self.net.delivered(),
+                  clock=time.perf_counter, spent=spent)
         for a in running:
-            tic = time.perf_counter()
-            pva = np.vstack([a.x.reshape(2, -1), sigma_p(a.s, self.sc.a_max)])
-            outbox[a.id] = a.planner.start_cycle(cycle, t0, pva, obstacles)
-            spent[a.id] = time.perf_counter() - tic
-        for k in range(running[0].planner.rounds(cycle)):
-            for a in running:
-                tic = time.perf_counter()
-                for j in a.planner.in_neighbors:
-                    if outbox[j] is not None and self.net.delivered():
-                        a.planner.receive(k, j, outbox[j])
-                spent[a.id] += time.perf_counter() - tic
-            new = dict.fromkeys(self.sc.ids)
-            for a in running:
-                tic = time.perf_counter()
-                new[a.id] = a.planner.finish_round(k)
-                spent[a.id] += time.perf_counter() - tic
-            outbox = new
-        for a in running:                            # plans go to every peer (constraint (25))
-            if a.planner.plan is not None:
-                for b in running:
-                    if b is not a and self.net.delivered():
-                        b.planner.receive_plan(a.id, a.planner.plan)
             a.follower.set_reference(a.planner.reference)
         self.log['cycle_ms'] += [1e3 * spent[a.id] for a in running]
         self.head = running[0].planner
@@ -151,14 +136,9 @@ class MissionSim:
 
     def _advance_target(self, t):
         """Next target once the agreed virtual leader is within target_radius of the current."""
-        lead = self.head.leader
-        p = trajectory_of(lead[1], lead[2]).sample([t - lead[0]])[0][0]
-        if self.target_index < len(self.sc.targets) and \
-                np.linalg.norm(p - self.sc.targets[self.target_index]) <= self.sc.target_radius:
-            self.reached.append(t)
-            self.target_index += 1
-            if self.target_index < len(self.sc.targets):
-                self.nf.set_target(self.sc.targets[self.target_index])
+        p = leader_position(self.head.leader, t)
+        if self.targets.update(t, p) and not self.targets.done:
+            self.nf.set_target(self.targets.current)
         return p
 
     def run(self):
@@ -173,7 +153,7 @@ class MissionSim:
             t = n * dt
             if n % per_cycle == 0:
                 lead_p = self._advance_target(t)
-                if end_at is None and self.target_index >= len(sc.targets):
+                if end_at is None and self.targets.done:
                     end_at = t + sc.settle
                 if end_at is not None and t >= end_at:
                     break
@@ -192,10 +172,7 @@ class MissionSim:
         # the template flown or, in a switch, switched to
         self.log['cycles'].append((t, [int(m) for m in modes],
                                    [a.planner.heading or '' for a in self.agents]))
-        mode = max(set(modes), key=lambda m: (modes.count(m), -int(m)))
-        entry = [round(t, 3), head.heading or '', Mode(mode).name.lower()]
-        if not self.log['timeline'] or self.log['timeline'][-1][1:] != entry[1:]:
-            self.log['timeline'].append(entry)
+        log_timeline(self.log['timeline'], t, head.heading, modes)
         region = getattr(head, 'common', None)
         offsets = head.offsets_at([t])[0]            # the slots (moving in a switch)
         self.log['regions'].append((t, region, np.array([a.x[:self.sc.dimension] for a in self.agents]),
@@ -209,11 +186,10 @@ class MissionSim:
         L['v'].append([a.x[D:].copy() for a in self.agents])
         L['a'].append([sigma_p(a.s, self.sc.a_max) for a in self.agents])
         L['j'].append(jerks)
-        lead = self.head.leader
-        L['leader'].append(trajectory_of(lead[1], lead[2]).sample([t - lead[0]])[0][0])
+        L['leader'].append(leader_position(self.head.leader, t))
 
     def metrics(self):
-        return mission_metrics(self.sc, self.log, self.reached, self.net.sent, self.net.lost,
+        return mission_metrics(self.sc, self.log, self.targets.reached, self.net.sent, self.net.lost,
                                self.sim_s, self.wall_s)
 
 
@@ -268,15 +244,26 @@ def mission_metrics(sc, log, reached, sent, lost, sim_s, wall_s):
     }
 
 
-def formation_sequence(timeline):
+def formation_sequence(timeline, individual='individual'):
     """The templates of a ``formation_timeline`` in the order flown, repeats merged (a switch
-    and the formation after it are one entry; no template: ``'individual'``)."""
+    and the formation after it are one entry; no template: ``individual``, or left out when
+    that is None)."""
     out = []
     for _, name, _ in timeline:
-        name = name or 'individual'
-        if not out or out[-1] != name:
+        name = name or individual
+        if name is not None and (not out or out[-1] != name):
             out.append(name)
     return out
+
+
+def log_timeline(timeline, t, heading, modes):
+    """Append to a ``formation_timeline`` the entry ``[t, template, mode]`` of a cycle at ``t``
+    [s] (``heading``: the template flown or switched to; ``modes``: every agent's
+    :class:`~zeppelin_swarm.planning.protocol.Mode`, of which the majority counts), unless it
+    repeats the last entry. The simulator's log and the replay of a recording both use it."""
+    entry = [round(t, 3), heading or '', majority_mode(modes).name.lower()]
+    if not timeline or timeline[-1][1:] != entry[1:]:
+        timeline.append(entry)
 
 
 def run_mission(scenario):

@@ -7,6 +7,7 @@ commands which draw nothing never load).
 import numpy as np
 
 from ..core.graph import observer_abscissa
+from ..planning.intersection import polygon_vertices
 
 __all__ = ['plot_consensus', 'plot_mission', 'draw_map', 'draw_polytope']
 
@@ -22,19 +23,8 @@ def draw_map(ax, world):
 
 def draw_polytope(ax, A, b, world, **kw):
     """Fill the 2-D polytope A x <= b (vertices from pairwise face intersections)."""
-    pts = []
-    for i in range(len(A)):
-        for j in range(i + 1, len(A)):
-            M = A[[i, j], :2]
-            if abs(np.linalg.det(M)) < 1e-12:
-                continue
-            x = np.linalg.solve(M, b[[i, j]])
-            if np.all(A[:, :2] @ x <= b + 1e-9):
-                pts.append(x)
+    pts = polygon_vertices(A, b)
     if len(pts) >= 3:
-        pts = np.array(pts)
-        c = pts.mean(axis=0)
-        pts = pts[np.argsort(np.arctan2(pts[:, 1] - c[1], pts[:, 0] - c[0]))]
         ax.fill(pts[:, 0], pts[:, 1], color=kw.get('color', '#c9b3e6'), alpha=kw.get('alpha', 0.5),
                 lw=0)
 

@@ -24,7 +24,7 @@ one reader of recordings: ``zeppelin-swarm plot`` and ``zeppelin-swarm swarm`` b
 - ``planner_cycle_ms`` is, per agent and cycle, the time from the cycle's opening to its
   ``reference`` (compute and communication rounds); targets count as reached as in the
   simulator, when the agreed leader is within ``target_radius`` at a cycle start
-  (:func:`targets_reached`).
+  (:func:`zeppelin_swarm.agent.targets.targets_reached`).
 
 Reading the file needs only ``mcap`` and ``mcap-ros2-support`` (no DDS).
 """
@@ -39,36 +39,25 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from ..agent.targets import leader_position, targets_reached
 from ..config import Section
 from ..core.steppers import sigma_p, sigma_r
 from ..errors import ScenarioError
 from ..planning.cycle import trajectory_of
 from ..planning.intersection import Polytope
-from ..planning.protocol import Mode
+from ..planning.protocol import Mode, agreed_proposal
 from ..ros import convert
 from ..scenario.mission import leader_start, load_mission, parse_mission
-from ..sim.mission import formation_sequence, mission_metrics
+from ..sim.mission import formation_sequence, log_timeline, mission_metrics
 from .plots import plot_mission
 
-__all__ = ['RecordedMission', 'read_recording', 'recording_metrics', 'targets_reached',
+__all__ = ['RecordedMission', 'read_recording', 'recording_metrics',
            'plot_main', 'SCENARIO_ATTACHMENT']
 
 #: Name of the attachment holding the mission scenario (``zeppelin-swarm record --attach``).
 SCENARIO_ATTACHMENT = 'scenario.yaml'
 _TOPICS = ('state', 'command', 'reference', 'hyperplanes', 'leader_proposal')
 _PEER = ('hyperplanes', 'leader_proposal', 'formation_vote', 'plan')
-
-
-def targets_reached(times, positions, targets, radius):
-    """Times at which the leader reaches each target in order: the simulator's rule, the next
-    target counts once the leader position (D,) [m] is within ``radius`` of it at a cycle start."""
-    reached, k = [], 0
-    for t, p in zip(times, positions):
-        if k < len(targets) and np.linalg.norm(np.asarray(p)[:targets.shape[1]] - targets[k]) \
-                <= radius:
-            reached.append(float(t))
-            k += 1
-    return reached
 
 
 @dataclass
@@ -275,22 +264,19 @@ def read_recording(path, scenario=None, namespace='/uav{id}'):
     starts, at_start = [], []                 # each cycle's opening time and leader position
     for c in cycles:
         t0 = (c - first_cycle) / rate
-        p_lead = trajectory_of(leader[1], leader[2]).sample([t0 - leader[0]])[0][0]
+        p_lead = leader_position(leader, t0)
         starts.append(t0)
         at_start.append(p_lead)
-        best = min(proposals.get(c, []), key=lambda p: p.key(), default=None)
-        if best is not None and (best.feasible or best.segments):
+        best = agreed_proposal(proposals.get(c, []))
+        if best is not None and best.adopted:
             leader = (t0, best.start, best.segments)
         leaders.append(leader)
         decided = refs.get(c, {})
         log['cycle_ms'] += [1e3 * (t - t0) for t, _ in decided.values()]
         if decided:
             head = decided[min(decided)][1]
-            modes = [r.mode for _, r in decided.values()]
-            mode = max(set(modes), key=lambda m: (modes.count(m), -int(m)))
-            entry = [round(t0, 3), head.formation or '', Mode(mode).name.lower()]
-            if not log['timeline'] or log['timeline'][-1][1:] != entry[1:]:
-                log['timeline'].append(entry)
+            log_timeline(log['timeline'], t0, head.formation,
+                         [r.mode for _, r in decided.values()])
             offsets = (sc.formations[head.formation].offsets if head.formation
                        else np.zeros((len(ids), D)))
             region = None

@@ -28,10 +28,15 @@ import numpy as np
 
 from ..planning.protocol import Mode
 from ..processes import module_command, node_env, start, stop_all
+from ..ros import node_api
+from ..ros.convert import path_points, reference_from_msg
 from ..ros.discovery import domain_id
+from ..ros.topics import TYPES
 from ..scenario.mission import load_mission
 from ..sim.mission import formation_sequence
-from .replay import SCENARIO_ATTACHMENT, read_recording, targets_reached
+from ..agent.targets import targets_reached
+from .replay import SCENARIO_ATTACHMENT, read_recording
+from .plots import plot_mission
 
 __all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts', 'swarm_main']
 
@@ -171,8 +176,6 @@ class SwarmFlight:
 
         Returns the watcher's view: ``{'reached': [t...], 'first_cycle_time': ..., ...}``.
         """
-        from ..ros import node_api
-        from ..ros.convert import path_points, reference_from_msg
         sc = self.sc
         limit = sc.duration if time_limit is None else time_limit
         saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
@@ -193,9 +196,9 @@ class SwarmFlight:
             except ValueError:
                 pass
         head = sc.ids[0]
-        node.subscription(f'/uav{head}/leader_path', 'nav_msgs/msg/Path', on_path)
+        node.subscription(f'/uav{head}/leader_path', TYPES['leader_path'], on_path)
         for i in sc.ids:
-            node.subscription(f'/uav{i}/reference', 'zeppelin_swarm_msgs/msg/Reference',
+            node.subscription(f'/uav{i}/reference', TYPES['reference'],
                               lambda m, i=i: on_ref(m, i))
         try:
             end = time.monotonic() + ready_timeout
@@ -330,7 +333,6 @@ def swarm_main(argv):
     if opts.json:
         Path(opts.json).write_text(json.dumps(metrics, indent=1) + '\n')
     if opts.plot:
-        from .plots import plot_mission
         plot_mission(rec, opts.plot)
     bad = {k: v for k, v in codes.items() if v != 0}
     print(f'[swarm] targets {len(rec.reached)}/{len(flight.sc.targets)} '

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.latency import CATCH_UP_S, catch_up
 from ..core.models import uav_follower
 from ..errors import ParameterError
 from .actuator import SetpointGenerator, brake_command
@@ -32,8 +33,9 @@ from .mavlink_link import Engager
 
 __all__ = ['BridgeConfig', 'BridgeState', 'BridgeLoop', 'uav_axes', 'MAX_CATCH_UP']
 
-#: Longest stretch [s] the references catch up after a late tick; beyond it the time is skipped.
-MAX_CATCH_UP = 0.5
+#: Longest stretch [s] the references catch up after a late tick; beyond it the time is skipped
+#: (the motion loops' policy of :mod:`zeppelin_swarm.core.latency`).
+MAX_CATCH_UP = 2 * CATCH_UP_S
 
 
 def uav_axes(spec, who):
@@ -142,8 +144,8 @@ class BridgeLoop:
             gen.reset(tel.position, tel.velocity)
         if engaged and self.t_ref is not None:
             dt = self.cfg.dt
-            steps = int(round((now - self.t_ref) / dt))
-            if steps * dt > MAX_CATCH_UP:
+            steps, skipped = catch_up(self.t_ref, now, dt, MAX_CATCH_UP)
+            if skipped:
                 self.skipped += 1
                 self.t_ref, steps = now - dt, 1
             for _ in range(steps):

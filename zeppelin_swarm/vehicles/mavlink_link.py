@@ -19,6 +19,10 @@ URLs are pymavlink's: ``udpin:HOST:PORT`` (listen; replies go to whoever spoke l
 Signing (MAVLink 2, 32-byte secret key): when a key is configured every outgoing frame is signed
 and every incoming frame that is unsigned or carries a wrong signature is dropped and counted
 (``counts['rejected_unsigned']``, ``counts['rejected_bad_signature']``).
+
+Length (~580 lines): the vehicle link and the stand-in vehicle share one I/O core (reader
+thread, signing, heartbeats, clock sync); keeping them together keeps one definition of
+each MAVLink convention.
 """
 import hashlib
 import logging

@@ -21,7 +21,7 @@ import numpy as np
 
 from . import frames
 from .mavlink_link import (AUTOPILOTS, MavlinkEndpoint, _ARDUCOPTER_GUIDED,
-                           _PX4_CUSTOM_MAIN_MODE_OFFBOARD, mavutil)
+                           _PX4_CUSTOM_MAIN_MODE_OFFBOARD, load_signing_key, mavutil)
 from ..errors import ParameterError
 
 __all__ = ['TrackingDynamics', 'StandinVehicle', 'serve', 'main']
@@ -307,7 +307,6 @@ def main(argv=None):
     import argparse
     import logging
     import sys
-    from .mavlink_link import load_signing_key
     parser = argparse.ArgumentParser(prog='standin_vehicle', description=main.__doc__.split('\n')[0])
     parser.add_argument('--link', required=True, help='MAVLink URL, e.g. udpout:127.0.0.1:14540')
     parser.add_argument('--position', type=float, nargs=3, default=[0.0, 0.0, 1.0],

@@ -13,6 +13,8 @@ import sys
 
 import numpy as np
 
+from ...cli import load
+
 __all__ = ['BENCHES', 'summarize', 'machine', 'main']
 
 BENCHES = {
@@ -72,7 +74,6 @@ def main(argv):
         print(f'zeppelin-swarm bench: unknown benchmark {opts.name!r}; one of: '
               + ', '.join(BENCHES), file=sys.stderr)
         return 2
-    from ...cli import load
     result = load(BENCHES[opts.name])(opts)
     result['machine'] = machine()
     print(json.dumps(result))

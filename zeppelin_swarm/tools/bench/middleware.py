@@ -13,6 +13,9 @@ import sys
 import time
 
 from ... import processes
+from ...ros import node_api
+from ...ros.topics import TYPES
+from ...scenario.consensus import load_scenario
 from . import summarize
 
 __all__ = ['dds_latency', 'control_loop']
@@ -40,7 +43,6 @@ def _ns(t):
 
 def dds_latency(opts):
     """Publish → callback latency in µs (p50 goal ≤ 200 µs, p99 goal ≤ 1 ms)."""
-    from ...ros import node_api
 
     n, warmup, gap_s = (300, 30, 0.002) if opts.quick else (5000, 200, 0.002)
     env = _join_domain(int(os.environ.get('ZEPPELIN_BENCH_DOMAIN', _BENCH_DOMAIN)))
@@ -111,8 +113,6 @@ def _loop_run(rate_hz, seconds, scenario, workdir):
     """
     import numpy as np
 
-    from ...ros import node_api
-    from ...scenario.consensus import load_scenario
 
     N = load_scenario(scenario).N
     env = _join_domain(_LOOP_DOMAIN)
@@ -132,7 +132,7 @@ def _loop_run(rate_hz, seconds, scenario, workdir):
     node = node_api.create_node('control_loop_probe', ['--ros-args'])
     seen = set()
     for i in range(1, N + 1):
-        node.subscription(f'/uav{i}/command', 'zeppelin_swarm_msgs/msg/InputCommand',
+        node.subscription(f'/uav{i}/command', TYPES['command'],
                           lambda m, i=i: seen.add(i))
     try:
         deadline = time.monotonic() + 120.0

@@ -3,6 +3,13 @@ import time
 
 import numpy as np
 
+from ...planning.intersection import _MEMO, remove_redundant
+from ...planning.iris import MaxVolumeEllipsoid, iris_region
+from ...planning.navigation import NavigationFunction
+from ...planning.world import World, box_vertices
+from ...scenario.mission import load_mission
+from ...sim.mission import MissionSim, run_mission
+
 from . import summarize
 
 __all__ = ['iris', 'navigation_function', 'planner_cycle', 'mission']
@@ -15,9 +22,6 @@ def iris(opts):
     caches). Also reported: one maximum-volume ellipsoid solve (Clarabel called directly) on
     each final polytope, and one redundancy removal of it (Algorithm 2's step).
     """
-    from ...planning.intersection import _MEMO, remove_redundant
-    from ...planning.iris import MaxVolumeEllipsoid, iris_region
-    from ...planning.world import World, box_vertices
     rng = np.random.default_rng(0)
     n = 20 if opts.quick else 200
     cases = []
@@ -58,7 +62,6 @@ def navigation_function(opts):
     boxes, a fresh map object and target per sample (goals: 5 ms and 250 ms). The grid graph
     structure is shared per grid shape, so it is built once before timing (a map change only
     sets the weights)."""
-    from ...planning.navigation import NavigationFunction
     rng = np.random.default_rng(0)
     out = {}
     cases = (((120, 100), None, 10 if opts.quick else 50),
@@ -94,8 +97,6 @@ def planner_cycle(opts):
     20 x 20 + formation test), timed per agent while the swarm flies the mission in-process
     (goal p95 <= 25 ms); ``pso_ms_mean`` is the PSO's part (leader proposal and own MPC, with
     its navigation-function lookups) per agent cycle."""
-    from ...scenario.mission import load_mission
-    from ...sim.mission import MissionSim
     sc = load_mission(_scenario('paper_scenario2.yaml'))
     sc.duration = 4.0 if opts.quick else 30.0
     sim = MissionSim(sc)
@@ -112,8 +113,6 @@ def planner_cycle(opts):
 def mission(opts):
     """The whole Scenario 2 in one process (4 agents): real-time factor sim time / wall time
     (goal >= 5)."""
-    from ...scenario.mission import load_mission
-    from ...sim.mission import run_mission
     sc = load_mission(_scenario('paper_scenario2.yaml'))
     if opts.quick:
         sc.duration = 3.0

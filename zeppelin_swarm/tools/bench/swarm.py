@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..swarm_run import SwarmFlight, planner_counts
+
 from . import summarize
 
 __all__ = ['swarm']
@@ -21,7 +23,6 @@ _PHASES = dict(regions='iris_ms', rounds='wait_ms', pso='proposal_ms', formation
 
 
 def swarm(opts):
-    from ..swarm_run import SwarmFlight, planner_counts
     quick = getattr(opts, 'quick', False)
     scenario = ROOT / 'config/scenarios' / ('paper_scenario1.yaml' if quick
                                             else 'paper_scenario2.yaml')

@@ -12,6 +12,10 @@ import time
 
 import numpy as np
 
+from ... import processes
+from ...ros import node_api
+from ...vehicles.standin_vehicle import StandinVehicle
+
 from . import summarize
 
 __all__ = ['bridge']
@@ -20,9 +24,6 @@ _PORT, _DOMAIN, _RATE_HZ, _FLIP_S = 47950, 69, 100.0, 0.05
 
 
 def bridge(opts):
-    from ... import processes
-    from ...ros import node_api
-    from ...vehicles.standin_vehicle import StandinVehicle
     flips = 40 if opts.quick else 400
     env = processes.node_env(_DOMAIN)
     os.environ.update(env)

@@ -1,0 +1,24 @@
+"""The swarm's topics: the ROS type name of each (relative) topic name, written once.
+
+Nodes, tools and tests look the type of a topic up here (``TYPES['state']``) rather than spell
+``zeppelin_swarm_msgs/msg/AgentState`` themselves; the types are those of ``msg_defs/`` and of
+the standard interfaces the DDS backend ships.
+"""
+__all__ = ['TYPES']
+
+#: relative topic name -> ROS type name (agents' topics under ``/uavN/``, the leader's at root).
+TYPES = dict(
+    state='zeppelin_swarm_msgs/msg/AgentState',
+    command='zeppelin_swarm_msgs/msg/InputCommand',
+    leader_state='zeppelin_swarm_msgs/msg/LeaderState',
+    leader_estimate='zeppelin_swarm_msgs/msg/LeaderEstimate',
+    reference='zeppelin_swarm_msgs/msg/Reference',
+    hyperplanes='zeppelin_swarm_msgs/msg/Hyperplanes',
+    leader_proposal='zeppelin_swarm_msgs/msg/LeaderProposal',
+    formation_vote='zeppelin_swarm_msgs/msg/FormationVote',
+    plan='zeppelin_swarm_msgs/msg/PlannedTrajectory',
+    pose='geometry_msgs/msg/PoseStamped',
+    plan_path='nav_msgs/msg/Path',
+    leader_path='nav_msgs/msg/Path',
+    markers='visualization_msgs/msg/MarkerArray',
+)
