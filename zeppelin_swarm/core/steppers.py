@@ -17,10 +17,15 @@ Discretisation (fixed step ``dt``)
   state ramps exactly, ``s+ = s + dt sigma_r(u)``; ``sigma_p(s)`` is interpolated linearly over
   the step (exact unless it reaches the limit inside the step) and ``W w`` follows ``e^{S t}``
   exactly.
+
+Length (~500 lines): each stepper comes as a per-follower and a stacked variant built from
+the same precomputed matrices; they stay side by side so that the two cannot drift apart.
 """
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
+
+from .lowgain import hold_target
 
 __all__ = ['sigma_p', 'sigma_r', 'propagate', 'observer_transition', 'law_gains',
            'plant_transition', 'dynamics', 'Observer', 'StackedObserver', 'ConsensusLaw',
@@ -252,7 +257,6 @@ def hold_command(design, x, s, target=None):
     u : (q,) array
         The command, already inside ``[-r, r]``.
     """
-    from .lowgain import hold_target
     if target is None:
         target = hold_target(design, x)
     d = design

@@ -27,10 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.latency import Propagator
+from ..core.latency import Propagator, catch_up
 from ..core.lowgain import hold_regulator, hold_target
-from ..errors import AssumptionError
 from ..core.steppers import ConsensusLaw, Observer, hold_command
+from ..errors import AssumptionError
 from ..ros import convert, node_api
 from ..scenario import kind_of
 from .common import (TYPES, FollowerOutput, Latest, LoopClock, declare_agent_id, declare_scenario,
@@ -39,8 +39,6 @@ from .mission_mode import MissionFollower
 
 __all__ = ['FollowerParams', 'FollowerNode', 'main']
 
-#: Most observer steps taken in one tick to catch up a late tick (beyond: the time is skipped).
-MAX_CATCH_UP_STEPS = 50
 
 
 @dataclass(frozen=True)
@@ -155,8 +153,8 @@ class FollowerNode(FollowerOutput):
         now = self.node.now()
         if self.t_eta is None:
             self.t_eta = now - self.dt
-        steps = int(round((now - self.t_eta) / self.dt))
-        if steps > MAX_CATCH_UP_STEPS:
+        steps, skipped = catch_up(self.t_eta, now, self.dt)
+        if skipped:                # beyond CATCH_UP_S: carry eta across the gap by e^{S tau}
             self.eta = self.propagate(self.eta, now - self.dt - self.t_eta)
             self.t_eta, steps = now - self.dt, 1
         if steps == 0:
