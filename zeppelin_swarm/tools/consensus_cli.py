@@ -29,12 +29,21 @@ def simulate_main(argv):
     parser.add_argument('--epsilon', type=float, help='override control.epsilon')
     opts = parser.parse_args(argv)
     scenario = load_scenario(opts.scenario)
-    des = consensus.designed(scenario, opts.epsilon)
+    search = None
+    if opts.epsilon is None and scenario.epsilon == 'auto':
+        search = consensus.tune(scenario)
+        des = search.design
+        print(f'zeppelin-swarm simulate: epsilon: auto chose eps = {search.eps:g}; '
+              f'{consensus.certificate_text(search.chosen.certificate)}', file=sys.stderr)
+    else:
+        des = consensus.designed(scenario, opts.epsilon)
     _warn('simulate', des.warnings)
     result = consensus.simulate(des)
     if opts.plot:
         plot_consensus(result, opts.plot)
     out = consensus.metrics(result)
+    if search is not None:
+        out['epsilon_search'] = dict(epsilon=search.eps, certificate=search.chosen.certificate)
     if opts.json:
         print(json.dumps(out))
     else:
