@@ -41,6 +41,15 @@ def _position(probe, after=0.0):
     return np.array([p for _, p in rows])
 
 
+def _final(probe, seconds, ended):
+    """Positions of the last ``seconds`` of state samples the probe took (a CPU-starved probe
+    may lag wall time; how far is not what the test judges), which must be stamped after
+    ``ended`` (s, the end of what the vehicle was asked to do)."""
+    newest = max(convert.time_of(m.header.stamp) for _, m in probe.samples['/uav1/state'])
+    assert newest > ended, f'no state sample after {ended:.2f} (newest {newest:.2f})'
+    return _position(probe, newest - seconds)
+
+
 def _modes(probe, after):
     return {m.mode for _, m in probe.samples['/uav1/command']
             if convert.time_of(m.header.stamp) >= after}
@@ -89,7 +98,7 @@ def test_restarted_follower_takes_the_vehicle_over_where_it_is(tmp_path):
         ref = ReferenceData(1, 0, Mode.FORMATION, 'square', slot, t0, w0, segments)
         _publish_for(probe, pub, ref, move.duration + 4.0, swarm)
         goal = end[0] + slot
-        p = _position(probe, time.time() - 0.5)
+        p = _final(probe, 0.5, t0 + move.duration)
         assert np.linalg.norm(p - goal, axis=1).max() < 0.05, p[-1]
 
         # the follower goes away and comes back with no reference about
@@ -129,8 +138,9 @@ def test_restarted_follower_takes_the_vehicle_over_where_it_is(tmp_path):
         t_brake = t_last + reference_timeout_of(sc)
         w = np.vstack([x[0] for x in trajectory_of(ref.start, ref.segments).sample(
             [t_brake - t_move])])
-        rest = PrimitiveGenerator(2, *sc.leader_limits).brake(w[:3]).end[0] + slot
-        p = _position(probe, time.time() - 1.0)
+        stop = PrimitiveGenerator(2, *sc.leader_limits).brake(w[:3])
+        rest = stop.end[0] + slot
+        p = _final(probe, 1.0, t_brake + stop.duration + 1.0)
         assert np.linalg.norm(p - rest, axis=1).max() < 0.05, (p[-1], rest)
         assert np.linalg.norm(rest - (w0[0] + slot)) > 0.1   # the brake ends short of the move
         assert np.linalg.norm(p[-1] - (w0[0] + slot)) > 0.1, 'flew the move to its end'

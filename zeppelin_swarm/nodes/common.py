@@ -13,9 +13,8 @@ from ..agent.design import agent_model, design
 from ..errors import ZeppelinError
 from ..ros import convert
 from ..ros.base import exit_on_parameter_error
-from ..ros.topics import TYPES
 
-__all__ = ['TYPES', 'declare_scenario', 'declare_agent_id', 'load_scenario_file', 'load_design',
+__all__ = ['declare_scenario', 'declare_agent_id', 'load_scenario_file', 'load_design',
            'load_agent_model', 'Latest', 'LoopClock', 'FollowerOutput', 'fail', 'rejected_summary']
 
 

@@ -21,19 +21,17 @@ import math
 import sys
 from dataclasses import dataclass
 
-import numpy as np
-
 from ..core.latency import Propagator, catch_up
 from ..core.lowgain import rest_state
 from ..core.steppers import ConsensusLaw, Observer, hold_command
 from ..ros import convert, node_api
 from ..scenario import kind_of
-from .common import (TYPES, FollowerOutput, Latest, LoopClock, declare_agent_id, declare_scenario,
+from ..ros.topics import TYPES
+from .common import (FollowerOutput, Latest, LoopClock, declare_agent_id, declare_scenario,
                      load_design)
 from .mission_mode import MissionFollower
 
 __all__ = ['FollowerParams', 'FollowerNode', 'main']
-
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,8 @@ from ..core.models import uav_blocks, uav_leader
 from ..errors import ZeppelinError
 from ..planning.primitives import JerkTrajectory
 from ..ros import convert, node_api
-from .common import TYPES, declare_scenario, fail, load_design
+from ..ros.topics import TYPES
+from .common import declare_scenario, fail, load_design
 
 __all__ = ['LeaderParams', 'Leader', 'main']
 

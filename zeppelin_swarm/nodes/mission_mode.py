@@ -26,7 +26,8 @@ from ..core.steppers import hold_command
 from ..errors import ZeppelinError
 from ..ros import convert
 from ..scenario.mission import leader_start
-from .common import TYPES, FollowerOutput, Latest, LoopClock, fail, load_scenario_file
+from ..ros.topics import TYPES
+from .common import FollowerOutput, Latest, LoopClock, fail, load_scenario_file
 
 __all__ = ['MissionFollower', 'REFERENCE']
 

@@ -18,11 +18,11 @@ from ..core.latency import CATCH_UP_S, Propagator, catch_up
 from ..core.steppers import Plant as PlantStepper
 from ..errors import ZeppelinError
 from ..ros import convert, node_api
-from .common import (TYPES, Latest, declare_agent_id, declare_scenario, fail, load_agent_model,
+from ..ros.topics import TYPES
+from .common import (Latest, declare_agent_id, declare_scenario, fail, load_agent_model,
                      rejected_summary)
 
 __all__ = ['PlantParams', 'PlantNode', 'main']
-
 
 
 @dataclass(frozen=True)

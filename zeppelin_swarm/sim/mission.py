@@ -54,8 +54,8 @@ class _Agent:
         self.planner = self.planning.planner
         self.rounds = RoundScheduler(self.planner)      # closed in lock step by run_cycle
         dt = 1.0 / sc.control_rate
-        self.follower = ReferenceTracker(sc, self.id, dt, self.planner.leader[1])
-        self.plant = Plant.from_design(self.follower.design, dt)
+        self.tracker = ReferenceTracker(sc, self.id, dt, self.planner.leader[1])
+        self.plant = Plant.from_design(self.tracker.design, dt)
         self.x = np.concatenate([sc.starts[k], np.zeros(D)])
         self.s = np.zeros(D)
         self.brake_at = np.inf        # a dead planner's follower brakes its reference then
@@ -65,10 +65,10 @@ class _Agent:
         at ``brake_at`` the follower node's reaction to a stale reference
         (:meth:`ReferenceTracker.brake`)."""
         if t >= self.brake_at:
-            self.follower.brake(t)
+            self.tracker.brake(t)
             self.brake_at = np.inf
-        self.follower.step(t)
-        u = self.follower.command(self.x, self.s)
+        self.tracker.step(t)
+        u = self.tracker.command(self.x, self.s)
         jerk = sigma_r(u, self.sc.j_max)
         self.x, self.s = self.plant.step(self.x, self.s, u)
         return jerk
@@ -119,7 +119,7 @@ class MissionSim:
             self.orphan = self.agents[self.sc.ids.index(dead)]
             # the follower node brakes once its newest reference (stamped at its cycle's t0)
             # is older than reference_timeout
-            self.orphan.brake_at = (self.orphan.follower.reference.start_time
+            self.orphan.brake_at = (self.orphan.tracker.reference.start_time
                                     + self.reference_timeout)
         spent = {}
         states = {a.id: np.vstack([a.x.reshape(2, -1), sigma_p(a.s, self.sc.a_max)])
@@ -129,7 +129,7 @@ class MissionSim:
                   deliver_plan=lambda i, j: self.net.delivered(),
                   clock=time.perf_counter, spent=spent)
         for a in running:
-            a.follower.set_reference(a.planner.reference)
+            a.tracker.set_reference(a.planner.reference)
         self.log['cycle_ms'] += [1e3 * spent[a.id] for a in running]
         self.head = running[0].planner
         return self.head
