@@ -33,12 +33,12 @@ from ..core.steppers import ConsensusLaw, Observer, hold_command
 from ..errors import AssumptionError
 from ..ros import convert, node_api
 from ..scenario import kind_of
-from .common import (TYPES, FollowerOutput, Latest, LoopClock, declare_agent_id, declare_scenario,
-                     fail, load_design)
+from ..ros.topics import TYPES
+from .common import (FollowerOutput, Latest, LoopClock, declare_agent_id, declare_scenario, fail,
+                     load_design)
 from .mission_mode import MissionFollower
 
 __all__ = ['FollowerParams', 'FollowerNode', 'main']
-
 
 
 @dataclass(frozen=True)
