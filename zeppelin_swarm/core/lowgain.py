@@ -277,7 +277,8 @@ def hold_target(design, x, regulator=None):
     need = float(np.abs(Gamma0 @ y).max()) if Gamma0.size else 0.0
     if need > HOLD_MARGIN * d.p:
         y = y * (HOLD_MARGIN * d.p / need)
-    return HoldTarget(y=y, x=Pi0 @ y, s=Gamma0 @ y, y_began=y0, moved=bool(need > HOLD_MARGIN * d.p))
+    return HoldTarget(y=y, x=Pi0 @ y, s=Gamma0 @ y, y_began=y0,
+                      moved=bool(need > HOLD_MARGIN * d.p))
 
 
 @dataclass(frozen=True, eq=False)

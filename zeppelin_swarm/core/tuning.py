@@ -40,8 +40,8 @@ from ..errors import AssumptionError
 from .steppers import law_gains, plant_transition
 
 __all__ = ['GROWTH', 'NOISE_FLOOR', 'epsilon_grid', 'box_corners', 'Verdict', 'tail_verdict',
-           'DivergenceWatch', 'LinearRegion', 'FlightWatch', 'low_gain_certificate', 'TuneStep', 'TuneResult', 'search',
-           'no_eps_message']
+           'DivergenceWatch', 'LinearRegion', 'FlightWatch', 'low_gain_certificate', 'TuneStep',
+           'TuneResult', 'search', 'no_eps_message']
 
 #: Tail growth that counts as growing: max |e| over the tail's second half vs its first half.
 GROWTH = 2.0
@@ -254,7 +254,8 @@ class LinearRegion:
         Kx, Keta, ks = law_gains(d)
         Ad, G0, G1, Gw = plant_transition(d.A, d.B, d.W, d.S, dt)
         G1 = G1 / dt
-        F = np.block([[Ad - dt * G1 @ Kx, G0 - dt * ks * G1], [-dt * Kx, (1 - dt * ks) * np.eye(q)]])
+        F = np.block([[Ad - dt * G1 @ Kx, G0 - dt * ks * G1],
+                      [-dt * Kx, (1 - dt * ks) * np.eye(q)]])
         Fw = np.vstack([dt * G1 @ Keta + Gw, dt * Keta])
         self.ok = bool(np.abs(np.linalg.eigvals(F)).max() < 1 - 1e-9)
         if not self.ok:

@@ -187,14 +187,14 @@ class FollowerNode(FollowerOutput):
         if hold and self.hold is None:
             self.hold = hold_target(self.design, x, self.hold_reg)
             self.holds += 1
-            at = np.array2string(self.hold.y, precision=3)
+            at, began = (np.array2string(y, precision=3) for y in (self.hold.y,
+                                                                    self.hold.y_began))
             self.node.logger.warn('hold: ' + ('no path to the leader (newest leader sample '
                                   f'{self.t_eta - self.t_leader:.3f} s old)' if not path else
                                   'the vehicle reports a stale state')
                                   + f': stopping with the output at {at}' + (
-                                      f' (began at {np.array2string(self.hold.y_began, precision=3)};'
-                                      ' holding that needs an actuator beyond the position limit)'
-                                      if self.hold.moved else ''))
+                                      f' (began at {began}; holding that needs an actuator '
+                                      'beyond the position limit)' if self.hold.moved else ''))
         elif not hold and self.hold is not None:
             self.hold = None
             self.node.logger.info('leader path back: tracking')
