@@ -56,6 +56,11 @@ class Scenario:
     epsilon_grid: tuple = ()
     observer_rate: float = 1.0
     record_dt: float = None
+    epsilon_refine: bool = False  # epsilon: auto bisects to epsilon_rtol (relative)
+    epsilon_rtol: float = 0.05
+    divergence_factor: float = 10.0   # diverged: |e_i| > this x max(1, max |e_i(0)|)
+    copies: int = 1               # followers are ``copies`` copies of a base network ...
+    base_graph: Graph = None      # ... whose graph this is (set by sim.consensus.replicate)
 
     @property
     def N(self):
@@ -142,7 +147,11 @@ def parse_scenario(doc):
         raise gsec.error('edges', str(exc)) from None
 
     ctl = doc.section('control', {})
-    ctl.check_keys([], ['epsilon', 'mu', 'initial_set', 'epsilon_grid', 'observer_rate'])
+    ctl.check_keys([], ['epsilon', 'mu', 'initial_set', 'epsilon_grid', 'observer_rate',
+                        'epsilon_refine', 'epsilon_rtol'])
+    refine = ctl.raw('epsilon_refine', False)
+    if not isinstance(refine, bool):
+        raise ctl.error('epsilon_refine', f'expected true or false, got {refine!r}')
     eps = _number_or_auto(ctl, 'epsilon', 0.1, hi=1.0)
     mu = _number_or_auto(ctl, 'mu', 'auto')
     grid = ()
@@ -159,7 +168,7 @@ def parse_scenario(doc):
                     seed=box.number('seed', default=0, lo=0, integer=True))
 
     sim = doc.section('sim', {})
-    sim.check_keys([], ['duration', 'dt', 'tail', 'tolerance', 'record_dt'])
+    sim.check_keys([], ['duration', 'dt', 'tail', 'tolerance', 'record_dt', 'divergence_factor'])
     duration = sim.number('duration', default=60.0, lo=0, lo_open=True)
     dt = sim.number('dt', default=1e-3, lo=0, lo_open=True, hi=duration)
     tail = sim.number('tail', default=min(5.0, duration), lo=0, lo_open=True, hi=duration)
@@ -169,7 +178,10 @@ def parse_scenario(doc):
         tail=tail, tolerance=sim.number('tolerance', default=1e-2, lo=0, lo_open=True),
         initial_set=init, epsilon_grid=grid,
         observer_rate=ctl.number('observer_rate', default=1.0, lo=0, lo_open=True),
-        record_dt=sim.number('record_dt', default=max(dt, duration / 2000), lo=dt))
+        record_dt=sim.number('record_dt', default=max(dt, duration / 2000), lo=dt),
+        epsilon_refine=refine,
+        epsilon_rtol=ctl.number('epsilon_rtol', default=0.05, lo=0, lo_open=True, hi=1.0),
+        divergence_factor=sim.number('divergence_factor', default=10.0, lo=1, lo_open=True))
 
 
 def _number_or_auto(sec, key, default, hi=None):
