@@ -12,7 +12,7 @@ setup(
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
     # Standard ROS 2 interface definitions the DDS backend parses (std_msgs/Header, ...).
-    package_data={'zeppelin_swarm.ros': ['interfaces/*/msg/*.msg']},
+    package_data={'zeppelin_swarm.ros': ['interfaces/*/msg/*.msg', 'interfaces/*/srv/*.srv']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -20,6 +20,7 @@ setup(
         ('share/' + package_name + '/config/scenarios', glob('config/scenarios/*.yaml')),
         # The DDS backend derives its types from these .msg files (the only definition).
         ('share/' + package_name + '/msg_defs/msg', glob('msg_defs/msg/*.msg')),
+        ('share/' + package_name + '/msg_defs/srv', glob('msg_defs/srv/*.srv')),
     ],
     python_requires='>=3.10',
     install_requires=[

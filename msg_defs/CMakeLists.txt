@@ -5,6 +5,7 @@ find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(builtin_interfaces REQUIRED)
+find_package(geometry_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/AgentState.msg"
@@ -17,7 +18,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FormationVote.msg"
   "msg/PlannedTrajectory.msg"
   "msg/Reference.msg"
-  DEPENDENCIES std_msgs builtin_interfaces
+  "srv/Takeoff.srv"
+  "srv/Land.srv"
+  "srv/GoTo.srv"
+  DEPENDENCIES std_msgs builtin_interfaces geometry_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -97,8 +97,11 @@ class _Context:
         gid = self._gid_cls
         nodes = [self._node_info_cls(
             node_namespace=n.namespace, node_name=n.name,
-            reader_gid_seq=[gid(data=s.gid) for s in n.subscriptions],
-            writer_gid_seq=[gid(data=p.gid) for p in n.publishers]) for n in self.nodes]
+            reader_gid_seq=[gid(data=s.gid) for s in n.subscriptions]
+            + [gid(data=g) for e in n.services + n.clients for g in e.reader_gids],
+            writer_gid_seq=[gid(data=p.gid) for p in n.publishers]
+            + [gid(data=g) for e in n.services + n.clients for g in e.writer_gids])
+            for n in self.nodes]
         self._info_writer.write(self._info_cls(gid=gid(data=self.gid),
                                                node_entities_info_seq=nodes))
 
@@ -288,6 +291,7 @@ class DdsNode(NodeBase):
         self._ctx = _context()
         self._drop = _DropFilter(self.fqn)
         self.publishers, self.subscriptions, self.timers = [], [], []
+        self.services, self.clients = [], []
         self._ctx.nodes.append(self)
         self._ctx.announce()
 
@@ -303,6 +307,23 @@ class DdsNode(NodeBase):
         self.subscriptions.append(sub)
         self._ctx.announce()
         return sub
+
+    def service(self, name, srv_type, handler):
+        """Serve ``name`` (``pkg/srv/Name``): ``handler(request, response) -> response``
+        (plain or ``async``) runs in the spinning thread (:mod:`.dds_services`)."""
+        from .dds_services import Service
+        srv = Service(self, name, srv_type, handler)
+        self.services.append(srv)
+        self._ctx.announce()
+        return srv
+
+    def client(self, name, srv_type):
+        """A client of service ``name`` (:class:`.dds_services.Client`)."""
+        from .dds_services import Client
+        cli = Client(self, name, srv_type)
+        self.clients.append(cli)
+        self._ctx.announce()
+        return cli
 
     def timer(self, period_s, callback):
         t = Timer(self._ctx, period_s, callback)
@@ -329,6 +350,8 @@ class DdsNode(NodeBase):
                 if sub.wakes:
                     ctx.waitset.detach(sub.condition)
         ctx.nodes.remove(self)
+        for endpoint in self.services + self.clients:
+            endpoint.close()
         if ctx.nodes:
             for ent in [s._reader for s in self.subscriptions] + [p._writer for p in self.publishers]:
                 ent.__del__()
@@ -364,10 +387,12 @@ def spin(node, until=None):
             previous[sig] = signal.signal(sig, handler)
     try:
         node.check_overrides()
+        ctx.spinning = True         # a blocking service call inside a callback is refused
         while ctx.spin_once(0.5 if until is None else 0.05):
             if until is not None and until():
                 break
     finally:
+        ctx.spinning = False
         if signalled:
             ignore_stop_signals()
         else:

@@ -18,7 +18,10 @@ from cyclonedds.idl import types as t
 
 from .msgdefs import load_spec, split_type_name
 
-__all__ = ['dds_type_name', 'struct_class', 'idl_type']
+__all__ = ['dds_type_name', 'struct_class', 'idl_type', 'service_wire_class', 'PLACEHOLDER']
+
+#: The one member rosidl gives a message (or service half) without fields; an octet, value 0.
+PLACEHOLDER = 'structure_needs_at_least_one_member'
 
 _PRIM = {
     'bool': bool, 'byte': t.byte, 'char': t.uint8, 'int8': t.int8, 'uint8': t.uint8,
@@ -30,7 +33,12 @@ _ZERO = {'bool': False, 'string': '', 'float32': 0.0, 'float64': 0.0}
 
 
 def dds_type_name(type_name):
-    """``'pkg/msg/Name'`` → ``'pkg::msg::dds_::Name_'`` (the DDS type name ROS 2 uses)."""
+    """``'pkg/msg/Name'`` → ``'pkg::msg::dds_::Name_'`` (the DDS type name ROS 2 uses);
+    a service half ``'pkg/srv/Name_Request'`` → ``'pkg::srv::dds_::Name_Request_'``."""
+    parts = type_name.split('/')
+    if len(parts) == 3 and parts[1] == 'srv':
+        load_spec(type_name)                # checks the name (and that the half exists)
+        return f'{parts[0]}::srv::dds_::{parts[2]}_'
     package, name = split_type_name(type_name)
     return f'{package}::msg::dds_::{name}_'
 
@@ -74,12 +82,35 @@ def _default_factory(field):
 @functools.lru_cache(maxsize=None)
 def struct_class(type_name):
     """The IdlStruct class of ``type_name`` (built once from its ``.msg``, nested types first)."""
-    spec = load_spec(type_name)
+    return _build(load_spec(type_name))
+
+
+@functools.lru_cache(maxsize=None)
+def service_wire_class(half_type):
+    """The sample type of one half of a service on the wire (``ROS2_WIRE.md``, "Services").
+
+    ``half_type`` is ``pkg/srv/Name_Request`` or ``pkg/srv/Name_Response``. The struct is named
+    like the half (``pkg::srv::dds_::Name_Request_``) and is flat and final: ``client_guid``
+    (uint64) and ``seq`` (int64) — rmw_cyclonedds's ``cdds_request_header_t``, first in the CDR
+    body — then the half's fields in ``.srv`` order, or the one octet
+    ``structure_needs_at_least_one_member`` when the half has none.
+    """
+    return _build(load_spec(half_type), head=(('client_guid', t.uint64), ('seq', t.int64)))
+
+
+def _build(spec, head=()):
     cls_name = spec.name + '_'
-    namespace = IdlMeta.__prepare__(cls_name, (IdlStruct,), typename=dds_type_name(type_name))
+    namespace = IdlMeta.__prepare__(cls_name, (IdlStruct,), typename=dds_type_name(spec.type_name))
+    for name, annotation in head:
+        namespace['__annotations__'][name] = annotation
+        namespace[name] = 0
     for f in spec.fields:
         namespace['__annotations__'][f.name] = idl_type(f.type)
         namespace[f.name] = dataclasses.field(default_factory=_default_factory(f))
+    if not spec.fields:
+        # octet (types.byte), never types.uint8: ROS2_WIRE.md "HAZARD"
+        namespace['__annotations__'][PLACEHOLDER] = t.byte
+        namespace[PLACEHOLDER] = 0
     for c in spec.constants:
         namespace[c.name] = c.value
     namespace['__ros_type__'] = spec.type_name

@@ -13,6 +13,11 @@ Where definitions are found (first hit wins):
   ``zeppelin_swarm/ros/interfaces/<pkg>/msg/<Name>.msg`` shipped with this package;
 - any directory listed in ``ZEPPELIN_MSG_PATH`` (``:``-separated) holding ``<pkg>/msg/<Name>.msg``.
 
+Services (``pkg/srv/Name``) are found the same way with ``srv`` for ``msg`` (``msg_defs/srv``,
+``interfaces/std_srvs/srv``); a ``.srv`` file is a request and a response definition split by a
+``---`` line, and each half is a message of its own, ``pkg/srv/Name_Request`` and
+``pkg/srv/Name_Response``, as rosidl generates them: :func:`load_spec` reads those names too.
+
 Grammar (the subset of the ROS 2 interface definition used by ROS 2 message files)::
 
     # comment
@@ -29,7 +34,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = ['PRIMITIVES', 'FieldType', 'Field', 'Constant', 'MsgSpec', 'MsgDefinitionError',
-           'split_type_name', 'ros_type_of_dds', 'find_msg_file', 'load_spec', 'parse_msg',
+           'split_type_name', 'split_service_name', 'ros_type_of_dds', 'find_msg_file',
+           'find_srv_file', 'load_spec', 'load_service', 'ServiceSpec', 'parse_msg',
            'dependencies']
 
 #: ROS 2 primitive type names (rosidl_adapter) → their size in bytes (None for strings).
@@ -125,12 +131,23 @@ class MsgSpec:
         return self.type_name.split('/')[-1]
 
 
+@dataclass(frozen=True)
+class ServiceSpec:
+    """A parsed service ``pkg/srv/Name``: its ``request`` and ``response`` :class:`MsgSpec`
+    (type names ``pkg/srv/Name_Request`` / ``pkg/srv/Name_Response``)."""
+    type_name: str
+    request: MsgSpec
+    response: MsgSpec
+    path: str = ''
+
+
 def ros_type_of_dds(dds_type):
     """``'pkg::msg::dds_::Name_'`` → ``'pkg/msg/Name'`` (the inverse of
     :func:`~zeppelin_swarm.ros.idl.dds_type_name`); None for a DDS type of another form."""
     parts = dds_type.split('::')
-    if len(parts) == 4 and parts[1:3] == ['msg', 'dds_'] and parts[3].endswith('_'):
-        return f'{parts[0]}/msg/{parts[3][:-1]}'
+    if (len(parts) == 4 and parts[1] in ('msg', 'srv') and parts[2] == 'dds_'
+            and parts[3].endswith('_')):
+        return f'{parts[0]}/{parts[1]}/{parts[3][:-1]}'
     return None
 
 
@@ -145,17 +162,29 @@ def split_type_name(type_name):
     return parts[0], parts[2]
 
 
-def _search_dirs(package):
-    """Directories that may hold ``<Name>.msg`` of ``package``, in search order."""
+def split_service_name(type_name):
+    """``'pkg/srv/Name'`` or ``'pkg/Name'`` → ``('pkg', 'Name')``; anything else is an error."""
+    parts = type_name.split('/')
+    if len(parts) == 2:
+        parts = [parts[0], 'srv', parts[1]]
+    if len(parts) != 3 or parts[1] != 'srv' or not all(parts):
+        raise MsgDefinitionError(f'{type_name!r}: expected a service type name like '
+                                 "'std_srvs/srv/Trigger'")
+    return parts[0], parts[2]
+
+
+def _search_dirs(package, kind='msg'):
+    """Directories that may hold ``<Name>.msg`` (``kind='srv'``: ``<Name>.srv``) of ``package``,
+    in search order."""
     dirs = []
     for entry in filter(None, os.environ.get('ZEPPELIN_MSG_PATH', '').split(os.pathsep)):
-        dirs.append(Path(entry) / package / 'msg')
+        dirs.append(Path(entry) / package / kind)
     if package == _PACKAGE:
-        dirs.append(_HERE.parents[1] / 'msg_defs' / 'msg')
+        dirs.append(_HERE.parents[1] / 'msg_defs' / kind)
         for prefix in dict.fromkeys((sys.prefix, sys.base_prefix, os.environ.get('AMENT_PREFIX', ''))):
             if prefix:
-                dirs.append(Path(prefix) / 'share' / 'zeppelin_swarm' / 'msg_defs' / 'msg')
-    dirs.append(_HERE / 'interfaces' / package / 'msg')
+                dirs.append(Path(prefix) / 'share' / 'zeppelin_swarm' / 'msg_defs' / kind)
+    dirs.append(_HERE / 'interfaces' / package / kind)
     return dirs
 
 
@@ -176,9 +205,51 @@ def find_msg_file(type_name):
     raise MsgDefinitionError(f'{type_name}: no {name}.msg in ' + ', '.join(map(str, dirs)))
 
 
+def find_srv_file(type_name):
+    """Path of the ``.srv`` file defining service ``type_name`` (``pkg/srv/Name``)."""
+    package, name = split_service_name(type_name)
+    dirs = _search_dirs(package, 'srv')
+    for d in dirs:
+        path = d / f'{name}.srv'
+        if path.is_file():
+            return path
+    raise MsgDefinitionError(f'{type_name}: no {name}.srv in ' + ', '.join(map(str, dirs)))
+
+
+@functools.lru_cache(maxsize=None)
+def load_service(type_name):
+    """Parse the ``.srv`` file of service ``type_name`` (cached) into a :class:`ServiceSpec`."""
+    package, name = split_service_name(type_name)
+    path = find_srv_file(type_name)
+    lines = path.read_text().splitlines()
+    cut = [i for i, line in enumerate(lines) if _strip_comment(line).strip() == '---']
+    if len(cut) != 1:
+        raise MsgDefinitionError(f'{path}: expected one "---" line between the request and the '
+                                 f'response, found {len(cut)}')
+    halves = []
+    for suffix, text in (('Request', lines[:cut[0]]),
+                         ('Response', [''] * (cut[0] + 1) + lines[cut[0] + 1:])):
+        # parsed as a message of the package (nested names resolve there), then renamed
+        spec = parse_msg('\n'.join(text), f'{package}/msg/{name}_{suffix}', str(path))
+        halves.append(MsgSpec(f'{package}/srv/{name}_{suffix}', spec.fields, spec.constants,
+                              str(path)))
+    return ServiceSpec(f'{package}/srv/{name}', halves[0], halves[1], str(path))
+
+
 @functools.lru_cache(maxsize=None)
 def load_spec(type_name):
-    """Parse the ``.msg`` file of ``type_name`` (cached). Type names are normalised."""
+    """Parse the ``.msg`` file of ``type_name`` (cached). Type names are normalised.
+
+    ``pkg/srv/Name_Request`` and ``pkg/srv/Name_Response`` are the halves of ``Name.srv``.
+    """
+    parts = type_name.split('/')
+    if len(parts) == 3 and parts[1] == 'srv':
+        for suffix in ('_Request', '_Response'):
+            if parts[2].endswith(suffix) and len(parts[2]) > len(suffix):
+                srv = load_service(f'{parts[0]}/srv/{parts[2][:-len(suffix)]}')
+                return srv.request if suffix == '_Request' else srv.response
+        raise MsgDefinitionError(f'{type_name!r}: a service half is pkg/srv/Name_Request or '
+                                 'pkg/srv/Name_Response')
     package, name = split_type_name(type_name)
     path = find_msg_file(type_name)
     return parse_msg(path.read_text(), f'{package}/msg/{name}', str(path))

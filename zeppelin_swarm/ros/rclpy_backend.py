@@ -24,6 +24,7 @@ from .base import OnceMixin, declared, exit_on_parameter_error, ignore_stop_sign
 from .messages import message_class
 from .params import kind_of
 from .qos import profile
+from .services import ServiceTimeout, guarded, service_classes, srv_class
 
 __all__ = ['RclpyNode', 'spin', 'spin_once']
 
@@ -64,6 +65,37 @@ class _Subscription:
 
     def publisher_count(self):
         return self._node.count_publishers(self.topic)
+
+
+class _Client:
+    """rclpy's client with the node API's ``call`` (spins until the reply; scripts only)."""
+
+    def __init__(self, node, name, srv_type):
+        from rclpy.callback_groups import ReentrantCallbackGroup
+        self._node = node
+        self.Request, self.Response = service_classes(srv_type)
+        # reentrant: an async service handler awaiting this client's future must not hold the
+        # group the reply is delivered in
+        self._cli = node.create_client(srv_class(srv_type), name,
+                                       callback_group=ReentrantCallbackGroup())
+        self.name, self.srv_type = self._cli.srv_name, srv_type
+
+    def service_is_ready(self):
+        return self._cli.service_is_ready()
+
+    def wait_for_service(self, timeout_s=None):
+        return self._cli.wait_for_service(timeout_sec=timeout_s)
+
+    def call_async(self, request):
+        return self._cli.call_async(request)
+
+    def call(self, request, timeout_s=5.0):
+        future = self._cli.call_async(request)
+        rclpy.spin_until_future_complete(self._node, future, timeout_sec=timeout_s)
+        if not future.done():
+            self._cli.remove_pending_request(future)
+            raise ServiceTimeout(f'{self.name}: no reply within {timeout_s:g} s')
+        return future.result()
 
 
 class RclpyNode(OnceMixin):
@@ -131,6 +163,14 @@ class RclpyNode(OnceMixin):
         # rclpy's executor runs every callback when its sample arrives: ``wake`` (a DDS
         # backend saving) changes nothing the node can observe but the time it runs
         return _Subscription(self._node, topic, type_name, callback, qos)
+
+    def service(self, name, srv_type, handler):
+        """rclpy's service; ``handler`` as on the DDS backend (guarded, plain or async)."""
+        return self._node.create_service(srv_class(srv_type), name,
+                                         guarded(self, self.resolve(name), handler))
+
+    def client(self, name, srv_type):
+        return _Client(self._node, name, srv_type)
 
     def timer(self, period_s, callback):
         return self._node.create_timer(period_s, callback)

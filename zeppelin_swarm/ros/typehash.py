@@ -12,12 +12,15 @@ with ``", "`` / ``": "`` separators, ASCII only, keys in that order. Type ids ar
 in the IDL that rosidl hashes, ``byte`` is ``octet``.
 
 The hash goes in every endpoint's USER_DATA as ``typehash=RIHS01_<hex>;`` (``ROS2_WIRE.md``).
+A service's endpoints carry the hash of their half, ``pkg/srv/Name_Request`` or
+``pkg/srv/Name_Response``: each is hashed as the message it is (type name ``pkg/srv/Name_...``),
+not the hash of ``pkg/srv/Name`` (which also covers the event message).
 """
 import functools
 import hashlib
 import json
 
-from .msgdefs import load_spec, split_type_name
+from .msgdefs import load_spec
 
 __all__ = ['type_description', 'type_hash', 'user_data']
 
@@ -56,8 +59,7 @@ def _individual(type_name):
 
 def type_description(type_name):
     """The hashed form of the type description of ``type_name`` (a dict, JSON key order)."""
-    package, name = split_type_name(type_name)
-    top = _individual(f'{package}/msg/{name}')
+    top = _individual(load_spec(type_name).type_name)
     refs, todo = {}, [f['type']['nested_type_name'] for f in top['fields']]
     while todo:
         nested = todo.pop()
