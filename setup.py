@@ -5,7 +5,7 @@ from setuptools import find_packages, setup
 
 package_name = 'zeppelin_swarm'
 
-NODES = ['leader', 'follower', 'plant', 'planner', 'bridge']
+NODES = ['leader', 'follower', 'plant', 'planner', 'bridge', 'ops']
 
 setup(
     name=package_name,

@@ -18,6 +18,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FormationVote.msg"
   "msg/PlannedTrajectory.msg"
   "msg/Reference.msg"
+  "msg/OpsState.msg"
   "srv/Takeoff.srv"
   "srv/Land.srv"
   "srv/GoTo.srv"

@@ -42,6 +42,7 @@ from ..planning.formations import slot_positions
 from ..ros import convert, node_api
 from ..scenario.mission import load_mission
 from .common import Latest, declare_agent_id, fail, rejected_summary
+from .vehicle_ops import MISSION_PAUSED, MISSION_START
 
 __all__ = ['PlannerParams', 'PlannerNode', 'TYPES', 'region_vertices', 'main']
 
@@ -66,6 +67,7 @@ class PlannerParams:
     """Parameters of the planner node (read once at start)."""
     scenario: str
     agent_id: int
+    wait_for_start: bool
     epoch: float
     round_timeout: float
     cycle_budget: float
@@ -86,9 +88,14 @@ class PlannerParams:
                                   'that every planner, follower and plant of the swarm reads',
                                   kind='str'),
             agent_id=declare_agent_id(node),
-            epoch=node.declare('epoch', None, 'shared clock epoch [s, ROS time]: cycle c '
-                               'starts at epoch + c / rate_hz; the same value for every agent '
-                               '(e.g. the launch time)', kind='float'),
+            wait_for_start=(wait := node.declare(
+                'wait_for_start', False, 'wait for the mission start: take the epoch from the '
+                'first sample on /mission_start (builtin_interfaces/msg/Time, latched; '
+                'published by the /all/start service) instead of the epoch parameter')),
+            epoch=node.declare('epoch', 0.0 if wait else None, 'shared clock epoch [s, ROS '
+                               'time]: cycle c starts at epoch + c / rate_hz; the same value for '
+                               'every agent (e.g. the launch time); ignored with wait_for_start',
+                               kind='float'),
             round_timeout=node.declare('round_timeout', 0.01, 'a round waits at least this '
                                        'long [s] after it opened for missing in-neighbours',
                                        lo=1e-3, hi=5.0),
@@ -154,7 +161,13 @@ class PlannerNode:
         self.planning = AgentPlanning(sc, prm.agent_id)
         self.ap = ap = self.planning.planner
         self.period = 1.0 / sc.planner_rate
-        self.epoch = prm.epoch
+        self.epoch = None if prm.wait_for_start else prm.epoch
+        if prm.wait_for_start:
+            node.subscription(MISSION_START, 'builtin_interfaces/msg/Time', self._on_start,
+                              'latched')
+        # pause / resume / abort of the mission (docs/operations.md): while paused this agent
+        # proposes a stop, which wins the agreement (as for a lost peer)
+        node.subscription(MISSION_PAUSED, 'std_msgs/msg/Bool', self._on_paused, 'latched')
         self.mc = mc = node.message_class
         i = prm.agent_id
 
@@ -199,7 +212,20 @@ class PlannerNode:
         node.logger.info(
             f'planner {i} of {prm.scenario}: {sc.planner_rate:g} Hz cycle, votes every '
             f'{ap.settings.formation_every} cycles, {ap.d} rounds per phase, hears '
-            f'{sorted(ap.in_neighbors)}, epoch {prm.epoch:.3f}')
+            f'{sorted(ap.in_neighbors)}, '
+            + ('waiting for ' + MISSION_START if self.epoch is None else f'epoch {prm.epoch:.3f}'))
+
+    def _on_start(self, msg):
+        if self.epoch is None:
+            self.epoch = convert.time_of(msg)
+            self.node.logger.info(f'mission start: epoch {self.epoch:.3f} (in '
+                                  f'{self.epoch - self.node.now():.2f} s)')
+
+    def _on_paused(self, msg):
+        if bool(msg.data) != self.ap.paused:
+            self.ap.paused = bool(msg.data)
+            self.node.logger.info('mission paused: proposing a stop' if msg.data else
+                                  'mission resumed')
 
     # -- clock ---------------------------------------------------------------------------------
     def mission_time(self, now=None):
@@ -245,6 +271,8 @@ class PlannerNode:
     # -- the cycle -------------------------------------------------------------------------------
     def tick(self):
         now = self.node.now()
+        if self.epoch is None:          # wait_for_start: no /mission_start yet
+            return
         t = self.mission_time(now)
         if self.next_cycle is None and not self._ready(now):
             return

@@ -8,8 +8,17 @@ where they are damped (bringing it to rest is the follower's hold mode). Publish
 (sensor-data QoS) stamped with the time at which it holds. The plant's own time advances in
 whole steps locked to the ROS clock, so a late tick is caught up with several steps instead of
 stretching time.
+
+Operations (``docs/operations.md``): the plant is the vehicle side of its agent and serves
+``takeoff``, ``land`` and ``emergency_stop`` and publishes ``ops_state`` (latched)
+(:mod:`~zeppelin_swarm.nodes.vehicle_ops`). With ``on_ground:=true`` it starts idle on the
+ground: the follower's commands move it only once it has taken off (held at rest while on the
+ground and climbing; its height follows the take-off primitive, an ideal vertical loop), and
+after landing it rests on the ground again. An emergency stop freezes the simulated vehicle
+where it is (a real one would drop) and ignores every command from then on.
 """
 import sys
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,7 +27,8 @@ from ..core.latency import Propagator
 from ..core.steppers import Plant as PlantStepper
 from ..ros import convert, node_api
 from .common import (TYPES, Latest, declare_agent_id, declare_scenario, fail, load_agent_model,
-                     rejected_summary)
+                     load_scenario_file, rejected_summary)
+from .vehicle_ops import OpsServer, declare_ops
 
 __all__ = ['PlantParams', 'PlantNode', 'main']
 
@@ -76,10 +86,23 @@ class PlantNode:
         self.commanded = self.published = False
         self.cls = node.message_class(TYPES['state'])
         self.pub = node.publisher('state', TYPES['state'], 'sensor')
+        sc = load_scenario_file(node, prm.scenario)
+        limits, on_ground, height = declare_ops(
+            node, (sc.v_max, sc.a_max, sc.j_max) if sc.kind == 'mission' else (1.0, d.p, d.r))
+        self.ops = OpsServer(node, prm.agent_id, limits, on_ground, height,
+                             on_stop=self._rest, frame_id=prm.frame_id)
         node.timer(self.dt, self.tick)
         node.logger.info(f'plant {prm.agent_id} of {prm.scenario}: n = {d.n}, q = {d.q}, '
                          f'p = {d.p:g}, r = {d.r:g}, {prm.rate_hz:g} Hz, x0 = '
                          f'{np.round(self.x, 4).tolist()}')
+
+    def _rest(self):
+        """At rest where it is (emergency stop, on the ground, climbing): a UAV model (19),
+        x = [p, v], has its velocity zeroed; any other model keeps its state, frozen."""
+        d = self.design
+        if d.n == 2 * d.q:
+            self.x[d.q:] = 0.0
+        self.s[:] = 0.0
 
     def _input(self, now):
         fresh = self.command.fresh(now, self.params.command_timeout)
@@ -107,7 +130,12 @@ class PlantNode:
         if steps == 0 and self.published:
             return
         self.published = True
+        self.ops.step(time.monotonic())
         u = self._input(now)
+        if not self.ops.ops.horizontal:     # on the ground, climbing, or stopped: at rest
+            self._rest()
+            self.t += steps * self.dt
+            steps = 0
         for _ in range(steps):
             # no fresh command: wind the actuator down to zero (sigma_r limits the rate)
             u_k = -self.s / self.dt if u is None else u

@@ -252,6 +252,7 @@ class AgentPlanner:
                       else frozenset(int(j) for j in peers) - {self.agent_id})
         self._last_heard = {}        # peer -> t0 of the cycle it was last heard in (s)
         self.lost = frozenset()      # peers this agent found lost at its last proposal
+        self.paused = False          # the mission is paused: propose a stop (wins, as for lost)
         self.dead = frozenset()      # peers lost for longer than settings.peer_dead: for good
         self.stale = False           # this planner itself was silent longer than peer_dead
         self._t_decided = None       # t0 of the last cycle this agent decided
@@ -477,7 +478,7 @@ class AgentPlanner:
         tic = time.perf_counter()
         self.common = self._intersector.polytope
         self._find_lost()
-        stop = {'stop': True} if self.lost else {}
+        stop = {'stop': True} if self.lost or self.paused else {}
         plan = Plan(np.inf, False, ())
         # a stale planner's leader is long out of date: it proposes a stop that any peer's
         # feasible stop beats
@@ -486,7 +487,7 @@ class AgentPlanner:
                                  **stop)
         self._best = ProposalData(self.agent_id, self.cycle, self.d, float(plan.cost),
                                   bool(plan.feasible), self.w0, as_segments(plan.segments),
-                                  bool(self.lost) or self.stale)
+                                  bool(self.lost) or self.stale or self.paused)
         self.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
 
     def _leader_after_agreement(self):
@@ -558,7 +559,8 @@ class AgentPlanner:
             # in a stop only the slots brake: no own-MPC flight back to a slot past a vehicle
             # that may stand anywhere
             mode = Mode.HOLD
-            self.hold_reason = 'the swarm is stopped for a lost peer'
+            self.hold_reason = ('the swarm is stopped for a lost peer' if self.lost
+                                else 'the swarm is stopped (the mission is paused)')
         self.plan = None
         if mode == Mode.TRANSITION and self.transition is not None:
             self._plan_switch()

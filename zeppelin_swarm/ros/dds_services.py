@@ -248,6 +248,8 @@ class Future:
         return self._result
 
     def set_result(self, value):
+        if self._done:
+            return                      # e.g. a reply after a timeout that resolved it
         self._result, self._done = value, True
         callbacks, self._callbacks = self._callbacks, []
         for fn in callbacks:
