@@ -23,6 +23,7 @@ from ..ros import convert, node_api
 from ..ros.base import exit_on_parameter_error
 from ..scenario.consensus import load_scenario
 from ..vehicles.bridge_loop import BridgeConfig, BridgeLoop, uav_axes
+from .vehicle_ops import OpsServer, declare_ops
 
 __all__ = ['main', 'read_limits', 'make_link']
 
@@ -117,6 +118,24 @@ def main(args=None):
                        arm=P['arm_on_start'], offboard=P['offboard_on_start'],
                        prestream_s=P['prestream_s'], command_timeout=P['command_timeout'])
     loop = BridgeLoop(cfg, link)
+    limits, on_ground, height = declare_ops(node, (1.0, p, r))
+    if on_ground and D >= 3:
+        exit_on_parameter_error(node.fqn, ParameterError(
+            'on_ground: take-off and landing fly the vertical axis beyond the model; this '
+            f'agent has D = {D}'))
+    # ENU z of the ground: where the vehicle stands at its first telemetry (on_ground), or
+    # start_height below the held altitude (a vehicle that starts flying)
+    ground = [None if on_ground else P['hold_position'][2] - height]
+
+    def measured_height():
+        tel = link.telemetry
+        return math.nan if tel is None or ground[0] is None else tel.position[2] - ground[0]
+
+    ops = OpsServer(node, P['agent_id'], limits, on_ground, height, on_arm=loop.set_armed,
+                    on_stop=loop.emergency_stop, frame_id=P['frame_id'],
+                    height_of=measured_height,
+                    vertical=None if D < 3 else f'the model flies all {D} axes (the vertical '
+                    'is the follower\'s)')
     State = node.message_class(STATE)
     pub = node.publisher('state', STATE, 'sensor')
     command_topic = node.resolve('command')
@@ -132,7 +151,13 @@ def main(args=None):
     engaged = [False]
 
     def tick():
-        st = loop.step(time.monotonic())
+        now = time.monotonic()
+        if D < 3:                   # the vertical axis follows the take-off/landing primitive
+            if ground[0] is None and link.telemetry is not None:
+                ground[0] = float(link.telemetry.position[2])
+            if ground[0] is not None:
+                loop.hold[2] = ground[0] + ops.step(now)[0]
+        st = loop.step(now)
         if st is None:
             return
         if st.engaged != engaged[0]:

@@ -50,12 +50,14 @@ class OpsServer:
     """Services and latched state of one vehicle's :class:`VehicleOps`."""
 
     def __init__(self, node, agent_id, limits, on_ground, height, on_arm=None, on_stop=None,
-                 rate_hz=10.0, frame_id='world'):
+                 rate_hz=10.0, frame_id='world', height_of=None, vertical=None):
         self.node, self.agent_id, self.frame_id = node, agent_id, frame_id
         self.ops = VehicleOps(limits, ground=0.0, z0=0.0 if on_ground else height)
         if not on_ground:
             self.ops.state, self.ops.message = OpsState.FLYING, f'flying at {height:g} m (started so)'
         self.on_arm, self.on_stop = on_arm, on_stop
+        self.height_of = height_of      # measured height [m] (a real vehicle), else the primitive
+        self.vertical = vertical        # why take-off/landing cannot fly this vehicle (or None)
         self.stopped_at = None          # time.time() of the emergency stop
         self.cls = node.message_class(OPS_STATE)
         self.pub = node.publisher('ops_state', OPS_STATE, 'latched')
@@ -76,6 +78,8 @@ class OpsServer:
         return response
 
     def _takeoff(self, request, response):
+        if self.vertical:
+            return self._answer(response, False, f'take-off refused: {self.vertical}')
         if not self._selected(request.agent_mask):
             return self._answer(response, False, f'not in agent_mask {request.agent_mask:#x}')
         was_armed = self.ops.armed
@@ -88,6 +92,8 @@ class OpsServer:
         return self._answer(response, ok, text)
 
     def _land(self, request, response):
+        if self.vertical:
+            return self._answer(response, False, f'landing refused: {self.vertical}')
         if not self._selected(request.agent_mask):
             return self._answer(response, False, f'not in agent_mask {request.agent_mask:#x}')
         ok, text = self.ops.land(time.monotonic(), request.duration)
@@ -97,14 +103,16 @@ class OpsServer:
         return self._answer(response, ok, text)
 
     def _estop(self, request, response):
+        """Every request applies the stop again (a lost force-disarm is sent once more) and
+        republishes STOPPED stamped with the time it was applied."""
         first = self.ops.state != OpsState.STOPPED
         ok, text = self.ops.emergency_stop(time.monotonic())
+        if self.on_stop:
+            self.on_stop()
+        self.stopped_at = time.time()
         if first:
-            if self.on_stop:
-                self.on_stop()
-            self.stopped_at = time.time()
             self.node.logger.warn(f'EMERGENCY STOP: {text}')
-            self.publish(time.monotonic(), stamp=self.stopped_at)
+        self.publish(time.monotonic(), stamp=self.stopped_at)
         return self._answer(response, ok, text)
 
     def step(self, t):
@@ -127,4 +135,5 @@ class OpsServer:
             header=convert.header(self.node, time.time() if stamp is None else stamp,
                                   self.frame_id),
             agent_id=self.agent_id, state=int(self.ops.state), armed=self.ops.armed,
-            height=float(self.ops.height), message=self.ops.message))
+            height=float(self.ops.height if self.height_of is None else self.height_of()),
+            message=self.ops.message))

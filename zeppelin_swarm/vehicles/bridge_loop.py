@@ -117,6 +117,19 @@ class BridgeLoop:
         self.brakes = 0
         self.t_ref = None          # time [s, monotonic] at which the references hold
         self.skipped = 0           # stalls longer than MAX_CATCH_UP
+        self.stopped = False       # emergency stop: no setpoint, no request from now on
+
+    def emergency_stop(self):
+        """Cut the setpoints at once and force the vehicle to disarm (``link.force_disarm``)."""
+        self.stopped = True
+        self.engager.arm = self.engager.offboard = False
+        self.link.force_disarm()
+
+    def set_armed(self, arm):
+        """Take-off / landed: let the engage sequence arm (and switch the mode), or disarm."""
+        self.engager.arm = self.engager.offboard = bool(arm)
+        if not arm:
+            self.link.request_arm(False)
 
     def command(self, u, t):
         """Store the newest jerk command ``u`` (D,) received at ``t`` [s, monotonic]."""
@@ -135,6 +148,10 @@ class BridgeLoop:
         stale = link.is_stale(now)
         if tel is None:
             return None
+        if self.stopped:            # emergency stop: setpoints cut, telemetry still reported
+            new, self.last_seq = tel.seq != self.last_seq, tel.seq
+            return BridgeState(tel.stamp, np.concatenate([tel.position[:D], tel.velocity[:D]]),
+                               gen.s.copy(), tel.position[:D].copy(), stale, new, False)
         engaged = bool(link.armed and link.in_offboard)
         if not engaged:
             gen.reset(tel.position, tel.velocity, np.zeros(D))

@@ -168,6 +168,13 @@ class CrazyflieLink:
         self._cf.supervisor.send_arming_request(arm)
         self.armed = arm
 
+    def force_disarm(self):
+        """Emergency stop: cflib's stop setpoint (motors off) and the supervisor's emergency
+        stop (the firmware locks until rebooted)."""
+        self._cf.commander.send_stop_setpoint()
+        self._cf.supervisor.send_emergency_stop()
+        self.armed = False
+
     def send_setpoint(self, position, velocity, acceleration, yaw=0.0, t=None):
         """Send one full-state setpoint.
 

@@ -392,6 +392,10 @@ class Engager:
         return actions
 
 
+#: param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces the disarm (PX4, ArduPilot)
+FORCE_DISARM = 21196.0
+
+
 class MavlinkLink(MavlinkEndpoint):
     """Companion-computer side of the link: setpoints out, telemetry in, heartbeat failsafe.
 
@@ -476,6 +480,11 @@ class MavlinkLink(MavlinkEndpoint):
     def request_arm(self, arm=True):
         """MAV_CMD_COMPONENT_ARM_DISARM."""
         self._command(self.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0)
+
+    def force_disarm(self):
+        """Emergency stop: MAV_CMD_COMPONENT_ARM_DISARM with param1 0 and param2 21196, the
+        magic number with which PX4 and ArduPilot disarm at once, also in flight."""
+        self._command(self.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE_DISARM)
 
     def request_offboard(self):
         """MAV_CMD_DO_SET_MODE to OFFBOARD (PX4) or GUIDED (ArduPilot copter)."""

@@ -9,6 +9,10 @@ when setpoints stop for ``setpoint_timeout`` (0.5 s, like PX4's offboard loss) i
 (PX4: leaves OFFBOARD for AUTO.LOITER, so the companion must ask again). With a signing key it
 signs everything and drops unsigned or wrongly signed input.
 
+Arming: like the autopilots it refuses a plain disarm in the air (more than ``AIRBORNE_M`` above
+the height it started at, its ground) and disarms at once on the emergency force-disarm
+(MAV_CMD_COMPONENT_ARM_DISARM, param2 = 21196), recording when (``forced_disarm_at``).
+
 Dynamics (:class:`TrackingDynamics`): a point mass ``p'' = a`` per axis, with
 ``a = sat_amax(a_sp + kv (v_sp - v) + kp (p_sp - p))``, integrated exactly for piecewise constant
 ``a`` at the physics rate. With a consistent setpoint stream (p_sp' = v_sp, v_sp' = a_sp) the
@@ -20,7 +24,7 @@ import time
 import numpy as np
 
 from . import frames
-from .mavlink_link import (AUTOPILOTS, MavlinkEndpoint, _ARDUCOPTER_GUIDED,
+from .mavlink_link import (AUTOPILOTS, FORCE_DISARM, MavlinkEndpoint, _ARDUCOPTER_GUIDED,
                            _PX4_CUSTOM_MAIN_MODE_OFFBOARD, mavutil)
 from ..errors import ParameterError
 
@@ -29,6 +33,10 @@ __all__ = ['TrackingDynamics', 'StandinVehicle', 'serve', 'main']
 _PX4_AUTO, _PX4_AUTO_LOITER = 4, 3        # PX4 hold: main mode AUTO, sub mode LOITER
 _PX4_POSCTL = 3                           # PX4 main mode at power-up of the stand-in
 _ARDUCOPTER_LOITER = 5
+
+
+#: above its start height by more than this [m] the stand-in refuses a plain disarm (in flight)
+AIRBORNE_M = 0.2
 
 
 class TrackingDynamics:
@@ -108,6 +116,8 @@ class StandinVehicle(MavlinkEndpoint):
         self.setpoint_timeout = float(setpoint_timeout)
         self.dynamics = TrackingDynamics(p0, v0, 1.0 / physics_hz, kp, kv, a_max)
         self.armed = False
+        self.ground = float(p0[2])              # the vehicle starts on its ground (ENU z)
+        self.forced_disarm_at = None            # clock() of a force disarm (emergency stop)
         self.custom_mode = (_PX4_POSCTL << 16) if autopilot == 'px4' else 0
         self.holding = False
         self.setpoint = None                    # (p, v, a) ENU of the newest setpoint
@@ -177,7 +187,21 @@ class StandinVehicle(MavlinkEndpoint):
         ml = self.mavlink
         result = ml.MAV_RESULT_ACCEPTED
         if msg.command == ml.MAV_CMD_COMPONENT_ARM_DISARM:
-            self.armed = msg.param1 > 0.5
+            arm, forced = msg.param1 > 0.5, msg.param2 == FORCE_DISARM
+            airborne = self.dynamics.p[2] - self.ground > AIRBORNE_M
+            if not arm and forced:
+                self.forced_disarm_at = self.clock()
+                self.log.warning(f'stand-in: FORCE DISARM (param2 {FORCE_DISARM:g}) at height '
+                              f'{self.dynamics.p[2] - self.ground:.2f} m')
+                self.armed = False
+            elif not arm and self.armed and airborne:
+                result = ml.MAV_RESULT_DENIED           # as the autopilots: no disarm in flight
+                self.log.warning('stand-in: disarm refused: in the air')
+            else:
+                if arm != self.armed:
+                    self.log.info(f'stand-in: {"armed" if arm else "disarmed"} at height '
+                                  f'{self.dynamics.p[2] - self.ground:.2f} m')
+                self.armed = arm
             if self.armed:
                 self._hold = self.dynamics.p.copy()
         elif msg.command == ml.MAV_CMD_DO_SET_MODE:

@@ -26,6 +26,7 @@ BENCHES = {
     'mission': 'zeppelin_swarm.tools.bench.planning:mission',
     'swarm': 'zeppelin_swarm.tools.bench.swarm:swarm',
     'bridge': 'zeppelin_swarm.tools.bench.vehicle:bridge',
+    'estop': 'zeppelin_swarm.tools.bench.ops:estop',
 }
 
 
