@@ -152,11 +152,12 @@ def main(args=None):
 
     def tick():
         now = time.monotonic()
+        z = ops.step(now)[0]
         if D < 3:                   # the vertical axis follows the take-off/landing primitive
             if ground[0] is None and link.telemetry is not None:
                 ground[0] = float(link.telemetry.position[2])
             if ground[0] is not None:
-                loop.hold[2] = ground[0] + ops.step(now)[0]
+                loop.hold[2] = ground[0] + z
         st = loop.step(now)
         if st is None:
             return

@@ -3,8 +3,8 @@
 
 Serves, in the agent's namespace: ``takeoff`` (``zeppelin_swarm_msgs/srv/Takeoff``), ``land``
 (``zeppelin_swarm_msgs/srv/Land``), ``emergency_stop`` (``std_srvs/srv/Trigger``); publishes
-``ops_state`` (``zeppelin_swarm_msgs/msg/OpsState``, latched) on every change and at
-``ops_rate_hz`` while the height changes. The node supplies what its vehicle does on arming,
+``ops_state`` (``zeppelin_swarm_msgs/msg/OpsState``, latched) on every change, at 10 Hz while
+climbing or descending and at 1 Hz otherwise. The node supplies what its vehicle does on arming,
 disarming and the emergency stop (``on_arm(bool)``, ``on_stop()``).
 """
 import time
@@ -125,12 +125,13 @@ class OpsServer:
             if before in (OpsState.LANDING,) and self.on_arm:
                 self.on_arm(False)              # landed: disarm
             self.publish(t)
-        elif t >= self._next and self.ops.state in (OpsState.TAKING_OFF, OpsState.LANDING):
+        elif t >= self._next:
             self.publish(t)
         return zva
 
     def publish(self, t, stamp=None):
-        self._next = t + self._period
+        moving = self.ops.state in (OpsState.TAKING_OFF, OpsState.LANDING)
+        self._next = t + (self._period if moving else 1.0)     # 1 Hz at rest
         self.pub.publish(self.cls(
             header=convert.header(self.node, time.time() if stamp is None else stamp,
                                   self.frame_id),
