@@ -112,8 +112,9 @@ def test_takeoff_mission_pause_resume_abort_land(tmp_path):
         with Swarm(domain, tmp_path) as swarm:
             for i in ids:
                 ns = ['-r', f'__ns:=/uav{i}', '-p', f'scenario:={SCENARIO}']
-                swarm.start(f'plant{i}', 'plant', *ns, '-p', 'on_ground:=true')
-                swarm.start(f'follower{i}', 'follower', *ns)
+                rate = ['-p', f'rate_hz:={float(sc.control_rate)}']    # as zeppelin-swarm swarm
+                swarm.start(f'plant{i}', 'plant', *ns, *rate, '-p', 'on_ground:=true')
+                swarm.start(f'follower{i}', 'follower', *ns, *rate)
                 swarm.start(f'planner{i}', 'planner', *ns, '-p', 'wait_for_start:=true')
             swarm.start('ops', 'ops', '-p', f'scenario:={SCENARIO}')
             participant = probe.node._ctx.participant
