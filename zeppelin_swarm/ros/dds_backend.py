@@ -190,6 +190,20 @@ class _DropFilter:
         return self.rng.random() < self.rate
 
 
+def valid_samples(reader):
+    """``(data, info)`` of every valid sample the reader holds now (serialized bytes; taken in
+    batches of ``_TAKE_MAX``)."""
+    while True:
+        samples = ddspy_take(reader._ref, _ANY, _TAKE_MAX)
+        if isinstance(samples, int) or not samples:
+            return
+        for data, info in samples:
+            if info.valid_data:
+                yield data, info
+        if len(samples) < _TAKE_MAX:
+            return
+
+
 class Publisher:
     """A typed writer on one topic; ``publish(msg)`` with an instance of the message class."""
 
@@ -237,24 +251,16 @@ class Subscription:
         ctx.subscriptions.append(self)
 
     def take_all(self):
-        while True:
-            samples = ddspy_take(self._reader._ref, _ANY, _TAKE_MAX)
-            if isinstance(samples, int) or not samples:
-                return
-            for data, info in samples:
-                if not info.valid_data:
-                    continue
-                if self._drop and self.node._drop.drop():
-                    continue
-                try:
-                    msg = self.msg_class.deserialize(data)
-                except Exception as exc:    # noqa: BLE001 - any decoding failure is a bad sample
-                    self.node.reject(self.topic, f'cannot decode a {self.type_name} '
-                                                 f'({type(exc).__name__})')
-                    continue
-                self.callback(msg)
-            if len(samples) < _TAKE_MAX:
-                return
+        for data, _ in valid_samples(self._reader):
+            if self._drop and self.node._drop.drop():
+                continue
+            try:
+                msg = self.msg_class.deserialize(data)
+            except Exception as exc:    # noqa: BLE001 - any decoding failure is a bad sample
+                self.node.reject(self.topic, f'cannot decode a {self.type_name} '
+                                             f'({type(exc).__name__})')
+                continue
+            self.callback(msg)
 
     def publisher_count(self):
         """Number of matched writers (for readiness checks)."""

@@ -33,8 +33,8 @@ from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
-from cyclonedds._clayer import ddspy_take
 
+from .dds_backend import valid_samples
 from .idl import service_wire_class
 from .msgdefs import split_service_name
 from .services import ServiceTimeout, guarded
@@ -44,7 +44,6 @@ __all__ = ['Service', 'Client', 'Future', 'service_qos', 'endpoint_id', 'id_text
            'CLIENT_MATCH_S']
 
 _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
-_TAKE_MAX = 64
 _MASK64 = 2**64 - 1
 
 #: How long a service waits for its reply writer to match a new requester's reply reader (rmw
@@ -142,21 +141,15 @@ class _Endpoints:
 
     def _samples(self, cls):
         """Every valid sample now readable, decoded (bad ones counted with ``node.reject``)."""
-        while True:
-            samples = ddspy_take(self._reader._ref, _ANY, _TAKE_MAX)
-            if isinstance(samples, int) or not samples:
-                return
-            for data, info in samples:
-                if not info.valid_data:
-                    continue
-                try:
-                    yield cls.deserialize(data), info
-                except Exception as exc:    # noqa: BLE001 - any decoding failure is a bad sample
-                    self.node.reject(self.name, f'cannot decode a {self.srv_type} '
-                                                f'{cls.__name__[:-1].rsplit("_", 1)[-1].lower()} '
-                                                f'({type(exc).__name__})')
-            if len(samples) < _TAKE_MAX:
-                return
+        for data, info in valid_samples(self._reader):
+            try:
+                sample = cls.deserialize(data)
+            except Exception as exc:    # noqa: BLE001 - any decoding failure is a bad sample
+                half = 'request' if cls is self.Request else 'reply'
+                self.node.reject(self.name, f'cannot decode a {self.srv_type} {half} '
+                                            f'({type(exc).__name__})')
+                continue
+            yield sample, info
 
     def close(self):
         """Leave the wait set and delete both endpoints (the node is being destroyed)."""
