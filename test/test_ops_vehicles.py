@@ -178,3 +178,19 @@ def test_emergency_stop_from_any_state_reaches_every_plant(tmp_path):
         assert all(c == 0 for c in codes.values()), codes
     finally:
         probe.close()
+
+
+# -- the command line ---------------------------------------------------------------------------
+@pytest.mark.parametrize('args, status, needle', [
+    (['start', '--agents', '1'], 2, '--agents does not apply to start'),
+    (['takeoff', '--agents', '1,x'], 2, "'x' is not an agent id"),
+    (['fly'], 2, 'invalid choice'),
+    (['pause', '--timeout', '0.3'], 3, '/all/pause: no such service'),
+])
+def test_ops_cli_bad_arguments_and_no_service(args, status, needle):
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, '-m', 'zeppelin_swarm.cli', 'ops', *args],
+                         env=node_env(133), cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert out.returncode == status and needle in out.stdout + out.stderr, out
+    assert 'Traceback' not in out.stderr

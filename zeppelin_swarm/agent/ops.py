@@ -21,7 +21,7 @@ from enum import IntEnum
 
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
-__all__ = ['OpsState', 'VerticalLimits', 'VehicleOps', 'parse_agents', 'agent_mask']
+__all__ = ['OpsState', 'VerticalLimits', 'VehicleOps', 'agent_mask']
 
 
 class OpsState(IntEnum):
@@ -171,22 +171,6 @@ class VehicleOps:
                 p, v, a = self._traj.at_time(max(tau, 0.0))
                 self.z, self.vz, self.az = p[0], v[0], a[0]
         return self.z, self.vz, self.az
-
-
-def parse_agents(text, known):
-    """``'1,3'`` → ``[1, 3]``, each one of ``known``; ``''`` → every known agent.
-
-    Raises ValueError naming the bad entry."""
-    if not text.strip():
-        return sorted(known)
-    ids = []
-    for item in text.split(','):
-        item = item.strip()
-        if not item.isdigit() or int(item) not in known:
-            raise ValueError(f'--agents: {item!r} is not an agent (known: '
-                             f'{",".join(map(str, sorted(known)))})')
-        ids.append(int(item))
-    return sorted(set(ids))
 
 
 def agent_mask(ids):
