@@ -142,3 +142,20 @@ def test_dds_client_calls_an_rclpy_service(jazzy, tmp_path, monkeypatch):
         processes.stop(server, timeout=15)
     assert 'Traceback' not in log.read_text() and 'failed to send response' not in \
         log.read_text(), log.read_text()
+
+
+def test_rosidl_hashes_of_our_interfaces_equal_ours(jazzy):
+    """Every zeppelin_swarm_msgs message and service half: the hash rosidl generated (in the
+    scratch workspace's share/*/*.json) is the one the DDS backend puts in USER_DATA."""
+    import json
+    from zeppelin_swarm.ros.typehash import type_hash
+    share = WS / 'install' / 'zeppelin_swarm_msgs' / 'share' / 'zeppelin_swarm_msgs'
+    checked = 0
+    for path in sorted(share.glob('*/*.json')):
+        for entry in json.loads(path.read_text())['type_hashes']:
+            name = entry['type_name']
+            if name.startswith('zeppelin_swarm_msgs/') and (
+                    '/msg/' in name or name.endswith(('_Request', '_Response'))):
+                assert type_hash(name) == entry['hash_string'], name
+                checked += 1
+    assert checked >= 17          # 11 messages, 3 services x 2 halves
