@@ -27,12 +27,13 @@ from ..agent.ops import OpsState
 from ..errors import ZeppelinError
 from ..ros import node_api
 from .common import fail, load_scenario_file, rejected_summary
-from .vehicle_ops import LAND, MISSION_PAUSED, MISSION_START, OPS_STATE, TAKEOFF, TRIGGER
+from ..ros.topics import MISSION_PAUSED, MISSION_START, SERVICES, TYPES
+from .vehicle_ops import LAND, OPS_STATE, TAKEOFF, TRIGGER
 
 __all__ = ['OpsNode', 'main', 'ALL']
 
 ALL = '/all'
-STATE = 'zeppelin_swarm_msgs/msg/AgentState'
+STATE = TYPES['state']
 
 
 def scenario_ids(node, path):
@@ -73,16 +74,15 @@ class OpsNode:
                               lambda m, i=i: self.ops.__setitem__(i, m), 'latched')
             node.subscription(f'{ns}/state', STATE, lambda m, i=i: self._on_state(i, m),
                               'sensor')
-        self.start_pub = node.publisher(MISSION_START, 'builtin_interfaces/msg/Time', 'latched')
-        self.pause_pub = node.publisher(MISSION_PAUSED, 'std_msgs/msg/Bool', 'latched')
-        self.Bool = node.message_class('std_msgs/msg/Bool')
+        self.start_pub = node.publisher(MISSION_START, TYPES['mission_start'], 'latched')
+        self.pause_pub = node.publisher(MISSION_PAUSED, TYPES['mission_paused'], 'latched')
+        self.Bool = node.message_class(TYPES['mission_paused'])
         self.pause_pub.publish(self.Bool(data=False))
-        for name, srv, handler in (
-                ('takeoff', TAKEOFF, self._takeoff), ('land', LAND, self._land),
-                ('emergency_stop', TRIGGER, self._estop), ('start', TRIGGER, self._start),
-                ('pause', TRIGGER, self._pause), ('resume', TRIGGER, self._resume),
-                ('abort', TRIGGER, self._abort)):
-            node.service(f'{ALL}/{name}', srv, handler)
+        for name, handler in (
+                ('takeoff', self._takeoff), ('land', self._land), ('emergency_stop', self._estop),
+                ('start', self._start), ('pause', self._pause), ('resume', self._resume),
+                ('abort', self._abort)):
+            node.service(f'{ALL}/{name}', SERVICES[name], handler)
         node.timer(0.05, self._abort_step)
         node.logger.info(f'ops for agents {self.ids}: services {ALL}/takeoff, land, '
                          'emergency_stop, start, pause, resume, abort')

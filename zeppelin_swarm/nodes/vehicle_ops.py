@@ -11,18 +11,12 @@ import time
 
 from ..agent.ops import OpsState, VehicleOps, VerticalLimits
 from ..ros import convert
+from ..ros.topics import SERVICES, TYPES
 
-__all__ = ['OPS_STATE', 'TAKEOFF', 'LAND', 'TRIGGER', 'MISSION_START', 'MISSION_PAUSED',
-           'declare_ops', 'OpsServer']
+__all__ = ['OPS_STATE', 'TAKEOFF', 'LAND', 'TRIGGER', 'declare_ops', 'OpsServer']
 
-OPS_STATE = 'zeppelin_swarm_msgs/msg/OpsState'
-TAKEOFF = 'zeppelin_swarm_msgs/srv/Takeoff'
-LAND = 'zeppelin_swarm_msgs/srv/Land'
-TRIGGER = 'std_srvs/srv/Trigger'
-#: latched swarm-wide mission topics (the ``ops`` node publishes, planners read): the epoch of
-#: a mission that waits for its start, and whether it is paused
-MISSION_START = '/mission_start'
-MISSION_PAUSED = '/mission_paused'
+OPS_STATE = TYPES['ops_state']
+TAKEOFF, LAND, TRIGGER = SERVICES['takeoff'], SERVICES['land'], SERVICES['emergency_stop']
 
 
 def declare_ops(node, limits):

@@ -28,11 +28,11 @@ from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
-from cyclonedds._clayer import ddspy_take
 
 from ..errors import ParameterError
 from . import discovery
 from .base import NodeBase, ignore_stop_signals
+from .dds_services import Client, Service, valid_samples
 from .idl import struct_class
 from .qos import profile
 from .typehash import user_data
@@ -40,7 +40,6 @@ from .typehash import user_data
 __all__ = ['DdsNode', 'spin', 'spin_once', 'shutdown_all']
 
 _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
-_TAKE_MAX = 64
 
 
 def _dds_qos(qos, type_name, writer):
@@ -190,20 +189,6 @@ class _DropFilter:
         return self.rng.random() < self.rate
 
 
-def valid_samples(reader):
-    """``(data, info)`` of every valid sample the reader holds now (serialized bytes; taken in
-    batches of ``_TAKE_MAX``)."""
-    while True:
-        samples = ddspy_take(reader._ref, _ANY, _TAKE_MAX)
-        if isinstance(samples, int) or not samples:
-            return
-        for data, info in samples:
-            if info.valid_data:
-                yield data, info
-        if len(samples) < _TAKE_MAX:
-            return
-
-
 class Publisher:
     """A typed writer on one topic; ``publish(msg)`` with an instance of the message class."""
 
@@ -317,7 +302,6 @@ class DdsNode(NodeBase):
     def service(self, name, srv_type, handler):
         """Serve ``name`` (``pkg/srv/Name``): ``handler(request, response) -> response``
         (plain or ``async``) runs in the spinning thread (:mod:`.dds_services`)."""
-        from .dds_services import Service
         srv = Service(self, name, srv_type, handler)
         self.services.append(srv)
         self._ctx.announce()
@@ -325,7 +309,6 @@ class DdsNode(NodeBase):
 
     def client(self, name, srv_type):
         """A client of service ``name`` (:class:`.dds_services.Client`)."""
-        from .dds_services import Client
         cli = Client(self, name, srv_type)
         self.clients.append(cli)
         self._ctx.announce()

@@ -33,17 +33,18 @@ from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
+from cyclonedds._clayer import ddspy_take
 
-from .dds_backend import valid_samples
 from .idl import service_wire_class
 from .msgdefs import split_service_name
 from .services import ServiceTimeout, guarded
 from .typehash import type_hash
 
 __all__ = ['Service', 'Client', 'Future', 'service_qos', 'endpoint_id', 'id_text', 'next_seq',
-           'CLIENT_MATCH_S']
+           'valid_samples', 'CLIENT_MATCH_S']
 
 _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
+_TAKE_MAX = 64
 _MASK64 = 2**64 - 1
 
 #: How long a service waits for its reply writer to match a new requester's reply reader (rmw
@@ -52,6 +53,20 @@ CLIENT_MATCH_S = 0.1
 
 _seq = itertools.count(1)
 _seq_lock = threading.Lock()
+
+
+def valid_samples(reader):
+    """``(data, info)`` of every valid sample the reader holds now (serialized bytes; taken in
+    batches of ``_TAKE_MAX``); subscriptions and services alike."""
+    while True:
+        samples = ddspy_take(reader._ref, _ANY, _TAKE_MAX)
+        if isinstance(samples, int) or not samples:
+            return
+        for data, info in samples:
+            if info.valid_data:
+                yield data, info
+        if len(samples) < _TAKE_MAX:
+            return
 
 
 def next_seq():

@@ -47,7 +47,7 @@ def service_classes(srv_type):
     if backend_name() == 'rclpy':
         cls = srv_class(srv_type)
         return cls.Request, cls.Response
-    from .idl import service_wire_class
+    from .idl import service_wire_class     # lazy: cyclonedds, which rclpy never needs
     return (service_wire_class(f'{package}/srv/{name}_Request'),
             service_wire_class(f'{package}/srv/{name}_Response'))
 

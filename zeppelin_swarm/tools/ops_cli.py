@@ -11,19 +11,15 @@ import argparse
 import sys
 
 from ..agent.ops import agent_mask
+from ..ros import node_api
+from ..ros.topics import SERVICES
 
 __all__ = ['main', 'VERBS']
 
 #: verb -> (service, type)
-VERBS = {
-    'takeoff': ('/all/takeoff', 'zeppelin_swarm_msgs/srv/Takeoff'),
-    'land': ('/all/land', 'zeppelin_swarm_msgs/srv/Land'),
-    'estop': ('/all/emergency_stop', 'std_srvs/srv/Trigger'),
-    'start': ('/all/start', 'std_srvs/srv/Trigger'),
-    'pause': ('/all/pause', 'std_srvs/srv/Trigger'),
-    'resume': ('/all/resume', 'std_srvs/srv/Trigger'),
-    'abort': ('/all/abort', 'std_srvs/srv/Trigger'),
-}
+VERBS = {verb: (f'/all/{name}', SERVICES[name]) for verb, name in (
+    ('takeoff', 'takeoff'), ('land', 'land'), ('estop', 'emergency_stop'), ('start', 'start'),
+    ('pause', 'pause'), ('resume', 'resume'), ('abort', 'abort'))}
 
 
 def _agents(text):
@@ -55,7 +51,6 @@ def main(argv=None):
         print(f'zeppelin-swarm ops: error: --agents does not apply to {args.verb} (the mission '
               'is swarm-wide)', file=sys.stderr)
         return 2
-    from ..ros import node_api
     node = node_api.create_node('ops_cli', ['--ros-args'])
     try:
         name, srv = VERBS[args.verb]

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ... import processes
+from ...ros import convert, node_api
 from . import summarize
 
 __all__ = ['estop']
@@ -23,8 +25,6 @@ _SCENARIO = Path(__file__).resolve().parents[3] / 'config' / 'scenarios' / 'pape
 
 
 def estop(opts):
-    from ... import processes
-    from ...ros import convert, node_api
     n = 20 if opts.quick else 200
     env = processes.node_env(_DOMAIN)
     os.environ.update(env)
