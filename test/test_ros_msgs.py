@@ -205,6 +205,16 @@ PUBLISHED = {
         'RIHS01_ab6f21cfbb0a6dbb837161e1110c2051a2850ed9f9c53944d7115d9bcebedf71',
     'rmw_dds_common/msg/NodeEntitiesInfo':
         'RIHS01_8ffef65ee2d088c63b1e8fcd31e800ba9fc8dbe0ee15ca60d1676de5218087a7',
+    # service halves, hashed as messages under their own names: share/std_srvs/srv/Trigger.json
+    # and Empty.json ("type_hashes") of the Jazzy build of this machine (common_interfaces 5.3.5)
+    'std_srvs/srv/Trigger_Request':
+        'RIHS01_d010825374ce8918e72bfd826c82603e60f45419e932ea976f807b74a863a199',
+    'std_srvs/srv/Trigger_Response':
+        'RIHS01_2d946c21e2fc3f1e9ca6986a8191d85fcc70097a8bb7771a053564bc47009cdf',
+    'std_srvs/srv/Empty_Request':
+        'RIHS01_458eaf200a3f63d9cc53d19436edebc0c140ef4c93ca75d5bd4ce19fd7759e35',
+    'std_srvs/srv/Empty_Response':
+        'RIHS01_0a2858b3f60df644a61d0fa44cfc923a3d3628e0ad9c8ad8534b1a2c92a413dc',
 }
 
 

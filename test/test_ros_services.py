@@ -99,25 +99,6 @@ def test_service_type_names_and_hashes():
         assert re.fullmatch(r'RIHS01_[0-9a-f]{64}', typehash.type_hash(half))
 
 
-# The hashes rosidl publishes in share/std_srvs/srv/Trigger.json and Empty.json ("type_hashes";
-# Jazzy, common_interfaces 5.3.5), read from the Jazzy build of this machine on 2026-12-17.
-ROSIDL_HASHES = {
-    'std_srvs/srv/Trigger_Request':
-        'RIHS01_d010825374ce8918e72bfd826c82603e60f45419e932ea976f807b74a863a199',
-    'std_srvs/srv/Trigger_Response':
-        'RIHS01_2d946c21e2fc3f1e9ca6986a8191d85fcc70097a8bb7771a053564bc47009cdf',
-    'std_srvs/srv/Empty_Request':
-        'RIHS01_458eaf200a3f63d9cc53d19436edebc0c140ef4c93ca75d5bd4ce19fd7759e35',
-    'std_srvs/srv/Empty_Response':
-        'RIHS01_0a2858b3f60df644a61d0fa44cfc923a3d3628e0ad9c8ad8534b1a2c92a413dc',
-}
-
-
-@pytest.mark.parametrize('half', sorted(ROSIDL_HASHES))
-def test_half_hashes_equal_rosidl(half):
-    assert typehash.type_hash(half) == ROSIDL_HASHES[half]
-
-
 def test_bad_service_names_are_one_line_errors():
     with pytest.raises(msgdefs.MsgDefinitionError, match='expected a service type name'):
         msgdefs.split_service_name('std_srvs/msg/Trigger')

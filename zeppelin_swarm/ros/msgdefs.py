@@ -151,26 +151,25 @@ def ros_type_of_dds(dds_type):
     return None
 
 
-def split_type_name(type_name):
-    """``'pkg/msg/Name'`` or ``'pkg/Name'`` → ``('pkg', 'Name')``; anything else is an error."""
+def _split(type_name, kind, example):
     parts = type_name.split('/')
     if len(parts) == 2:
-        parts = [parts[0], 'msg', parts[1]]
-    if len(parts) != 3 or parts[1] != 'msg' or not all(parts):
-        raise MsgDefinitionError(f'{type_name!r}: expected a message type name like '
-                                 f"'{_PACKAGE}/msg/AgentState'")
+        parts = [parts[0], kind, parts[1]]
+    if len(parts) != 3 or parts[1] != kind or not all(parts):
+        raise MsgDefinitionError(f'{type_name!r}: expected a '
+                                 f'{"message" if kind == "msg" else "service"} type name like '
+                                 f"'{example}'")
     return parts[0], parts[2]
+
+
+def split_type_name(type_name):
+    """``'pkg/msg/Name'`` or ``'pkg/Name'`` → ``('pkg', 'Name')``; anything else is an error."""
+    return _split(type_name, 'msg', f'{_PACKAGE}/msg/AgentState')
 
 
 def split_service_name(type_name):
     """``'pkg/srv/Name'`` or ``'pkg/Name'`` → ``('pkg', 'Name')``; anything else is an error."""
-    parts = type_name.split('/')
-    if len(parts) == 2:
-        parts = [parts[0], 'srv', parts[1]]
-    if len(parts) != 3 or parts[1] != 'srv' or not all(parts):
-        raise MsgDefinitionError(f'{type_name!r}: expected a service type name like '
-                                 "'std_srvs/srv/Trigger'")
-    return parts[0], parts[2]
+    return _split(type_name, 'srv', 'std_srvs/srv/Trigger')
 
 
 def _search_dirs(package, kind='msg'):
