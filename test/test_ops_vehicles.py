@@ -194,3 +194,41 @@ def test_ops_cli_bad_arguments_and_no_service(args, status, needle):
                          env=node_env(133), cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert out.returncode == status and needle in out.stdout + out.stderr, out
     assert 'Traceback' not in out.stderr
+
+
+# -- pause and resume on the planning side (in-process, the planners the nodes run) -------------
+@pytest.mark.slow
+def test_pause_brings_the_swarm_to_rest_and_resume_flies_on():
+    """Scenario 1 in the mission simulator (the same AgentPlanner cycle as the planner node):
+    while every planner is paused (``AgentPlanner.paused``, what /mission_paused sets) the agreed
+    proposals are stops, the vehicles come to rest and hold, clear of each other and of the
+    obstacles; after the resume the swarm moves on."""
+    from zeppelin_swarm.scenario.mission import load_mission
+    from zeppelin_swarm.sim.mission import MissionSim
+    sc = load_mission(SCENARIO)
+    sim = MissionSim(sc)
+    dt, per_cycle = 1.0 / sc.control_rate, int(round(sc.control_rate / sc.planner_rate))
+    t_pause, t_resume, t_end = 4.0, 12.5, 15.5
+    speeds, cycle = [], 0
+    for n in range(int(round(t_end * sc.control_rate))):
+        t = n * dt
+        if n % per_cycle == 0:
+            for a in sim.agents:
+                a.planner.paused = t_pause <= t < t_resume
+            sim._advance_target(t)
+            sim.planner_cycle(cycle, t)
+            cycle += 1
+        sim._log_state(t + dt, [a.control_step(t) for a in sim.agents])
+        speeds.append((t + dt, max(np.linalg.norm(a.x[sc.dimension:]) for a in sim.agents)))
+    t, v = np.array(speeds).T
+    p = np.array(sim.log['p'])                                  # (T, N, D)
+    assert v[(t > 3.0) & (t < t_pause)].max() > 0.1             # it was flying
+    held = (t > t_pause + 6.0) & (t < t_resume)                 # braked to rest, holding
+    assert v[held].max() < 0.01, v[held].max()
+    assert np.abs(p[held] - p[held][0]).max() < 0.01
+    after = t > t_resume + 2.5
+    assert np.linalg.norm(p[after][-1] - p[held][-1], axis=1).min() > 0.1   # flies on
+    d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)
+    d[:, np.arange(p.shape[1]), np.arange(p.shape[1])] = np.inf
+    assert d.min() >= 2 * sc.agent_radius
+    assert np.min(sc.world.clearance(p.reshape(-1, sc.dimension))) >= sc.agent_radius
