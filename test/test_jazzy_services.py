@@ -159,3 +159,58 @@ def test_rosidl_hashes_of_our_interfaces_equal_ours(jazzy):
                 assert type_hash(name) == entry['hash_string'], name
                 checked += 1
     assert checked >= 17          # 11 messages, 3 services x 2 halves
+
+
+def _rclpy_peer(domain, log, *args):
+    """test/service_peer.py on the node API's rclpy backend, in the Jazzy environment."""
+    setup = WS / 'install' / 'setup.bash'
+    line = (f'source {JAZZY}/env.sh >/dev/null && source {setup} >/dev/null && '
+            f'export ROS_DOMAIN_ID={domain} CYCLONEDDS_URI={URI} ZEPPELIN_BACKEND=rclpy '
+            f'PYTHONPATH={ROOT}:$PYTHONPATH PYTHONUNBUFFERED=1 && exec python3 '
+            f'{ROOT / "test" / "service_peer.py"} ' + ' '.join(map(shlex.quote, args)))
+    return subprocess.Popen(['bash', '-c', line], stdout=log.open('wb'), stderr=subprocess.STDOUT,
+                            start_new_session=True,
+                            env={k: v for k, v in os.environ.items()
+                                 if not k.startswith(('ROS_', 'CYCLONEDDS', 'ZEPPELIN_', 'PYTHON',
+                                                      'VIRTUAL_ENV'))})
+
+
+def test_node_api_rclpy_backend_serves_and_calls(jazzy, tmp_path, monkeypatch):
+    """The node API's rclpy backend: its service answers our DDS client and the ros2 CLI; its
+    client calls a DDS-backend service."""
+    domain = 136
+    log = tmp_path / 'rclpy_peer.log'
+    server = _rclpy_peer(domain, log, '--ros-args', '-r', '__ns:=/t')
+    try:
+        for k, v in _env(domain).items():
+            monkeypatch.setenv(k, v)
+        from zeppelin_swarm.ros import node_api
+        node = node_api.create_node('dds_side', ['--ros-args'])
+        try:
+            cli = node.client('/t/takeoff', 'zeppelin_swarm_msgs/srv/Takeoff')
+            assert cli.wait_for_service(60), log.read_text()
+            bad = cli.call(cli.Request(height=-2.0), timeout_s=10)
+            assert not bad.success and bad.message == 'height must be > 0 m, got -2', bad
+            assert cli.call(cli.Request(height=2.0), timeout_s=10).success
+            out = _ros('ros2 service call /t/trigger std_srvs/srv/Trigger', domain).stdout
+            assert "success=True, message='trigger #1'" in out, out
+
+            def serve(req, resp):
+                resp.success, resp.message = True, 'from the DDS backend'
+                return resp
+            node.service('/d/trigger', 'std_srvs/srv/Trigger', serve)
+            caller_log = tmp_path / 'rclpy_caller.log'
+            caller = _rclpy_peer(domain, caller_log, 'call:/d/trigger', '--ros-args')
+            deadline = time.monotonic() + 60
+            while caller.poll() is None:
+                assert time.monotonic() < deadline, caller_log.read_text()
+                node_api.spin_once(node, 0.05)
+            assert caller.returncode == 0, caller_log.read_text()
+            assert caller_log.read_text().count('reply: True from the DDS backend') == 3, \
+                caller_log.read_text()
+        finally:
+            node.destroy()
+    finally:
+        processes.stop(server, timeout=15)
+    text = log.read_text()
+    assert 'serving (rclpy)' in text and 'Traceback' not in text, text
