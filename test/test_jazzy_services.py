@@ -26,6 +26,22 @@ URI = f'file://{JAZZY}/interop/cyclonedds_lo.xml'
 pytestmark = [pytest.mark.jazzy, pytest.mark.multiprocess]
 
 
+def _clean_env():
+    """This process's environment without the ROS, Cyclone, project and Python settings, for a
+    shell that sources the Jazzy environment itself."""
+    return {k: v for k, v in os.environ.items()
+            if not k.startswith(('ROS_', 'CYCLONEDDS', 'ZEPPELIN_', 'PYTHON', 'VIRTUAL_ENV',
+                                 'AMENT', 'COLCON'))}
+
+
+def _jazzy_process(line, log):
+    """``line`` in a bash that has sourced the Jazzy environment, its own session, output to
+    ``log``."""
+    return subprocess.Popen(['bash', '-c', f'source {JAZZY}/env.sh >/dev/null && {line}'],
+                            stdout=log.open('wb'), stderr=subprocess.STDOUT,
+                            start_new_session=True, env=_clean_env())
+
+
 def _ros(cmd, domain, timeout=120, check=True):
     """Run ``cmd`` (a shell line) in the Jazzy environment with the messages workspace."""
     setup = WS / 'install' / 'setup.bash'
@@ -34,9 +50,7 @@ def _ros(cmd, domain, timeout=120, check=True):
             + f'export ROS_DOMAIN_ID={domain} CYCLONEDDS_URI={URI} '
             'RMW_IMPLEMENTATION=rmw_cyclonedds_cpp && ' + cmd)
     out = subprocess.run(['bash', '-c', line], capture_output=True, text=True, timeout=timeout,
-                         env={k: v for k, v in os.environ.items()
-                              if not k.startswith(('ROS_', 'CYCLONEDDS', 'ZEPPELIN_', 'PYTHON',
-                                                   'VIRTUAL_ENV', 'AMENT', 'COLCON'))})
+                         env=_clean_env())
     if check:
         assert out.returncode == 0, f'{cmd}: {out.returncode}\n{out.stdout}\n{out.stderr}'
     return out
@@ -119,12 +133,8 @@ def test_dds_client_calls_an_rclpy_service(jazzy, tmp_path, monkeypatch):
     script = tmp_path / 'rclpy_srv.py'
     script.write_text(RCLPY_SERVICE)
     log = tmp_path / 'rclpy.log'
-    server = subprocess.Popen(
-        ['bash', '-c', f'source {JAZZY}/env.sh >/dev/null && export ROS_DOMAIN_ID={domain} '
-         f'CYCLONEDDS_URI={URI} RMW_IMPLEMENTATION=rmw_cyclonedds_cpp && exec python3 {script}'],
-        stdout=log.open('wb'), stderr=subprocess.STDOUT, start_new_session=True,
-        env={k: v for k, v in os.environ.items()
-             if not k.startswith(('ROS_', 'CYCLONEDDS', 'ZEPPELIN_', 'PYTHON', 'VIRTUAL_ENV'))})
+    server = _jazzy_process(f'export ROS_DOMAIN_ID={domain} CYCLONEDDS_URI={URI} '
+                            f'RMW_IMPLEMENTATION=rmw_cyclonedds_cpp && exec python3 {script}', log)
     try:
         for k, v in _env(domain).items():
             monkeypatch.setenv(k, v)
@@ -163,16 +173,11 @@ def test_rosidl_hashes_of_our_interfaces_equal_ours(jazzy):
 
 def _rclpy_peer(domain, log, *args):
     """test/service_peer.py on the node API's rclpy backend, in the Jazzy environment."""
-    setup = WS / 'install' / 'setup.bash'
-    line = (f'source {JAZZY}/env.sh >/dev/null && source {setup} >/dev/null && '
-            f'export ROS_DOMAIN_ID={domain} CYCLONEDDS_URI={URI} ZEPPELIN_BACKEND=rclpy '
-            f'PYTHONPATH={ROOT}:$PYTHONPATH PYTHONUNBUFFERED=1 && exec python3 '
-            f'{ROOT / "test" / "service_peer.py"} ' + ' '.join(map(shlex.quote, args)))
-    return subprocess.Popen(['bash', '-c', line], stdout=log.open('wb'), stderr=subprocess.STDOUT,
-                            start_new_session=True,
-                            env={k: v for k, v in os.environ.items()
-                                 if not k.startswith(('ROS_', 'CYCLONEDDS', 'ZEPPELIN_', 'PYTHON',
-                                                      'VIRTUAL_ENV'))})
+    return _jazzy_process(
+        f'source {WS / "install" / "setup.bash"} >/dev/null && export ROS_DOMAIN_ID={domain} '
+        f'CYCLONEDDS_URI={URI} ZEPPELIN_BACKEND=rclpy PYTHONPATH={ROOT}:$PYTHONPATH '
+        f'PYTHONUNBUFFERED=1 && exec python3 {ROOT / "test" / "service_peer.py"} '
+        + ' '.join(map(shlex.quote, args)), log)
 
 
 def test_node_api_rclpy_backend_serves_and_calls(jazzy, tmp_path, monkeypatch):
