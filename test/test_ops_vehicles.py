@@ -112,6 +112,8 @@ def test_mavlink_takeoff_land_and_force_disarm(tmp_path):
             assert not r.success and 'the vehicle is flying' in r.message
             r = call(node, '/uav1/land', LAND, duration=3.0)
             assert r.success, r.message
+            r = call(node, '/uav1/takeoff', TAKEOFF, height=1.0)       # take-off while landing
+            assert not r.success and 'the vehicle is landing' in r.message, r.message
             probe.spin_until(lambda: latest(probe, topic).state == OpsState.LANDED, 30,
                              'landed', swarm)
             probe.spin_until(lambda: 'stand-in: disarmed' in vehicle_log.read_text(), 10,
