@@ -72,8 +72,9 @@ class OpsNode:
                                emergency_stop=node.client(f'{ns}/emergency_stop', TRIGGER))
             node.subscription(f'{ns}/ops_state', OPS_STATE,
                               lambda m, i=i: self.ops.__setitem__(i, m), 'latched')
+            # read only by the 20 Hz abort timer: no wake-up per sample (4 x the control rate)
             node.subscription(f'{ns}/state', STATE, lambda m, i=i: self._on_state(i, m),
-                              'sensor')
+                              'sensor', wake=False)
         self.start_pub = node.publisher(MISSION_START, TYPES['mission_start'], 'latched')
         self.pause_pub = node.publisher(MISSION_PAUSED, TYPES['mission_paused'], 'latched')
         self.Bool = node.message_class(TYPES['mission_paused'])
