@@ -28,11 +28,11 @@ from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
-from cyclonedds._clayer import ddspy_take
 
 from ..errors import ParameterError
 from . import discovery
 from .base import NodeBase, ignore_stop_signals
+from .dds_services import Client, Service, valid_samples
 from .idl import struct_class
 from .qos import profile
 from .typehash import user_data
@@ -40,7 +40,6 @@ from .typehash import user_data
 __all__ = ['DdsNode', 'spin', 'spin_once', 'shutdown_all']
 
 _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
-_TAKE_MAX = 64
 
 
 def _dds_qos(qos, type_name, writer):
@@ -97,8 +96,11 @@ class _Context:
         gid = self._gid_cls
         nodes = [self._node_info_cls(
             node_namespace=n.namespace, node_name=n.name,
-            reader_gid_seq=[gid(data=s.gid) for s in n.subscriptions],
-            writer_gid_seq=[gid(data=p.gid) for p in n.publishers]) for n in self.nodes]
+            reader_gid_seq=[gid(data=s.gid) for s in n.subscriptions]
+            + [gid(data=g) for e in n.services + n.clients for g in e.reader_gids],
+            writer_gid_seq=[gid(data=p.gid) for p in n.publishers]
+            + [gid(data=g) for e in n.services + n.clients for g in e.writer_gids])
+            for n in self.nodes]
         self._info_writer.write(self._info_cls(gid=gid(data=self.gid),
                                                node_entities_info_seq=nodes))
 
@@ -234,24 +236,16 @@ class Subscription:
         ctx.subscriptions.append(self)
 
     def take_all(self):
-        while True:
-            samples = ddspy_take(self._reader._ref, _ANY, _TAKE_MAX)
-            if isinstance(samples, int) or not samples:
-                return
-            for data, info in samples:
-                if not info.valid_data:
-                    continue
-                if self._drop and self.node._drop.drop():
-                    continue
-                try:
-                    msg = self.msg_class.deserialize(data)
-                except Exception as exc:    # noqa: BLE001 - any decoding failure is a bad sample
-                    self.node.reject(self.topic, f'cannot decode a {self.type_name} '
-                                                 f'({type(exc).__name__})')
-                    continue
-                self.callback(msg)
-            if len(samples) < _TAKE_MAX:
-                return
+        for data, _ in valid_samples(self._reader):
+            if self._drop and self.node._drop.drop():
+                continue
+            try:
+                msg = self.msg_class.deserialize(data)
+            except Exception as exc:    # noqa: BLE001 - any decoding failure is a bad sample
+                self.node.reject(self.topic, f'cannot decode a {self.type_name} '
+                                             f'({type(exc).__name__})')
+                continue
+            self.callback(msg)
 
     def publisher_count(self):
         """Number of matched writers (for readiness checks)."""
@@ -288,6 +282,7 @@ class DdsNode(NodeBase):
         self._ctx = _context()
         self._drop = _DropFilter(self.fqn)
         self.publishers, self.subscriptions, self.timers = [], [], []
+        self.services, self.clients = [], []
         self._ctx.nodes.append(self)
         self._ctx.announce()
 
@@ -303,6 +298,21 @@ class DdsNode(NodeBase):
         self.subscriptions.append(sub)
         self._ctx.announce()
         return sub
+
+    def service(self, name, srv_type, handler):
+        """Serve ``name`` (``pkg/srv/Name``): ``handler(request, response) -> response``
+        (plain or ``async``) runs in the spinning thread (:mod:`.dds_services`)."""
+        srv = Service(self, name, srv_type, handler)
+        self.services.append(srv)
+        self._ctx.announce()
+        return srv
+
+    def client(self, name, srv_type):
+        """A client of service ``name`` (:class:`.dds_services.Client`)."""
+        cli = Client(self, name, srv_type)
+        self.clients.append(cli)
+        self._ctx.announce()
+        return cli
 
     def timer(self, period_s, callback):
         t = Timer(self._ctx, period_s, callback)
@@ -329,6 +339,8 @@ class DdsNode(NodeBase):
                 if sub.wakes:
                     ctx.waitset.detach(sub.condition)
         ctx.nodes.remove(self)
+        for endpoint in self.services + self.clients:
+            endpoint.close()
         if ctx.nodes:
             for ent in [s._reader for s in self.subscriptions] + [p._writer for p in self.publishers]:
                 ent.__del__()
@@ -364,10 +376,12 @@ def spin(node, until=None):
             previous[sig] = signal.signal(sig, handler)
     try:
         node.check_overrides()
+        ctx.spinning = True         # a blocking service call inside a callback is refused
         while ctx.spin_once(0.5 if until is None else 0.05):
             if until is not None and until():
                 break
     finally:
+        ctx.spinning = False
         if signalled:
             ignore_stop_signals()
         else:
