@@ -6,7 +6,7 @@ from setuptools import find_packages, setup
 
 package_name = 'zeppelin_swarm'
 
-NODES = ['leader', 'follower', 'plant', 'planner', 'bridge']
+NODES = ['leader', 'follower', 'plant', 'planner', 'bridge', 'ops']
 # The dependencies, listed once in requirements.txt (a ROS 2 user pip-installs that file).
 REQUIRES = [line.strip() for line in
             (Path(__file__).resolve().parent / 'requirements.txt').read_text().splitlines()
@@ -17,7 +17,7 @@ setup(
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
     # Standard ROS 2 interface definitions the DDS backend parses (std_msgs/Header, ...).
-    package_data={'zeppelin_swarm.ros': ['interfaces/*/msg/*.msg']},
+    package_data={'zeppelin_swarm.ros': ['interfaces/*/msg/*.msg', 'interfaces/*/srv/*.srv']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -25,6 +25,7 @@ setup(
         ('share/' + package_name + '/config/scenarios', glob('config/scenarios/*.yaml')),
         # The DDS backend derives its types from these .msg files (the only definition).
         ('share/' + package_name + '/msg_defs/msg', glob('msg_defs/msg/*.msg')),
+        ('share/' + package_name + '/msg_defs/srv', glob('msg_defs/srv/*.srv')),
     ],
     python_requires='>=3.10',
     install_requires=REQUIRES,

@@ -18,7 +18,7 @@
 # package's console scripts. $ZEPPELIN_BACKEND (dds or rclpy) chooses the middleware of the
 # nodes (default: rclpy when it imports).
 #
-# The planners of a mission agree on its start on the latched topic /mission_start (docs/nodes.md,
+# The planners of a mission agree on its start on the latched topic /mission_starts (docs/nodes.md,
 # "Mission start"): agents started by hand, on one machine or many, in any order, fly together
 # once every agent runs.
 # Ctrl-C (SIGINT) or SIGTERM stops every node cleanly; the exit status is 0 when all exit 0.

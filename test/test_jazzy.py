@@ -3,7 +3,7 @@
 
 (a) the consensus study (hetero4.yaml) with every node on rclpy, started by
 ``scripts/run_swarm.sh``; (b) Scenario 2 with every node on rclpy, each agent started by its
-``scripts/run_agent.sh ID SCENARIO`` (the planners agree on the start on ``/mission_start``);
+``scripts/run_agent.sh ID SCENARIO`` (the planners agree on the start on ``/mission_starts``);
 (c) Scenario 2 as a mixed swarm, agents 1 and 3 on rclpy and 2 and 4 on the DDS backend. Each
 asserts what the DDS-backend tests assert (test_nodes_swarm.py, test_swarm.py), plus that
 ``ros2 node list`` shows every node and that the rclpy ones really are rclpy (they serve

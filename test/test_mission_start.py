@@ -1,4 +1,4 @@
-"""Agreeing on a mission's start without an orchestrator (``/mission_start``,
+"""Agreeing on a mission's start without an orchestrator (``/mission_starts``,
 :func:`~zeppelin_swarm.planning.protocol.agreed_epoch`), and what the start scripts read from a
 scenario file.
 
@@ -113,7 +113,7 @@ def test_planners_started_one_by_one_agree_on_one_epoch(tmp_path):
     with Swarm(146, tmp_path) as swarm:
         for i in (3, 1, 4, 2):
             swarm.start(f'planner{i}', 'planner', '-r', f'__ns:=/uav{i}', '-p', f'scenario:={path}')
-            wait_until(lambda: 'epoch agreed on /mission_start' in swarm.procs[f'planner{i}'].output(),
+            wait_until(lambda: 'epoch agreed on /mission_starts' in swarm.procs[f'planner{i}'].output(),
                        120, f'planner {i} running', swarm)
         wait_until(lambda: all(agreed.search(p.output()) for p in swarm.procs.values()), 60,
                    'every planner agreeing on the start', swarm)

@@ -4,11 +4,12 @@
 
 Cycle c starts at ``epoch + c / rate_hz`` on the shared clock, so all agents agree on cycle
 numbers without talking once they agree on ``epoch``. It is either given (``-p epoch:=T``, the
-same T for every planner) or agreed on the latched topic ``/mission_start``
+same T for every planner) or agreed on the latched topic ``/mission_starts``
 (``zeppelin_swarm_msgs/MissionStart``): every planner sends its own start time there, and the
-swarm flies by the earliest of them once every agent's is in, or by an operator's start
-(``agent_id`` 0) when one is sent (:func:`~zeppelin_swarm.planning.protocol.agreed_epoch`). So
-agents started by hand, on one machine or many, in any order, fly together. Within a cycle
+swarm flies by the earliest of them once every agent's is in (an operator's MissionStart with
+``agent_id`` 0 there wins; :func:`~zeppelin_swarm.planning.protocol.agreed_epoch`). With
+``wait_for_start`` the planner instead takes the epoch from the operator's ``/mission_start``
+(``builtin_interfaces/Time``, the ``/all/start`` service). So agents started by hand, on one machine or many, in any order, fly together. Within a cycle
 the rounds (Algorithm 2 hyperplanes, leader proposals, formation votes on every
 ``formation_every``-th cycle) each carry their cycle and round numbers; a round closes when every
 in-neighbour's payload has arrived or at its deadline, whichever comes first (the deadline: the
@@ -19,9 +20,9 @@ still undecided when the next one is due is a *deadline miss*: it is abandoned (
 logged; no late PSO, no decision on partial information), the previously agreed reference stays
 in force, and the new cycle starts on time.
 
-Subscribes: ``/mission_start`` (latched); own ``state`` (sensor QoS); ``/uav<j>/hyperplanes``, ``/uav<j>/leader_proposal``,
+Subscribes: ``/mission_starts`` (latched); own ``state`` (sensor QoS); ``/uav<j>/hyperplanes``, ``/uav<j>/leader_proposal``,
 ``/uav<j>/formation_vote`` of its in-neighbours j and ``/uav<j>/plan`` of every other agent.
-Publishes: its start on ``/mission_start`` (latched); ``reference`` (what the follower tracks), ``hyperplanes``, ``leader_proposal``,
+Publishes: its start on ``/mission_starts`` (latched); ``reference`` (what the follower tracks), ``hyperplanes``, ``leader_proposal``,
 ``formation_vote``, ``plan``; for people ``pose`` (geometry_msgs/PoseStamped), ``plan_path`` and
 ``leader_path`` (nav_msgs/Path), ``markers`` (visualization_msgs/MarkerArray: common region, own
 region, formation slots, targets).
@@ -50,7 +51,7 @@ from ..planning.protocol import StartData, agreed_epoch
 from ..planning.formations import slot_positions
 from ..planning.intersection import polygon_vertices
 from ..ros import convert, node_api
-from ..ros.topics import TYPES
+from ..ros.topics import MISSION_PAUSED, MISSION_START, TYPES
 from ..scenario.mission import load_mission
 from .common import Latest, declare_agent_id, fail, rejected_summary
 
@@ -59,7 +60,7 @@ __all__ = ['PlannerParams', 'PlannerNode', 'PUBLISHES', 'main']
 #: The planner's own topics (relative; peers' under /uav<j>/); types in ``ros.topics.TYPES``.
 PUBLISHES = ('reference', 'hyperplanes', 'leader_proposal', 'formation_vote', 'plan', 'pose',
              'plan_path', 'leader_path', 'markers')
-START_TYPE = TYPES['mission_start']
+START_TYPE = TYPES['mission_starts']
 _PHASE_TOPIC = dict(hyperplanes='hyperplanes', proposal='leader_proposal', vote='formation_vote')
 
 
@@ -68,6 +69,7 @@ class PlannerParams:
     """Parameters of the planner node (read once at start)."""
     scenario: str
     agent_id: int
+    wait_for_start: bool
     epoch: float
     start_topic: str
     round_timeout: float
@@ -89,13 +91,18 @@ class PlannerParams:
                                   'that every planner, follower and plant of the swarm reads',
                                   kind='str'),
             agent_id=declare_agent_id(node),
+            wait_for_start=(wait := node.declare(
+                'wait_for_start', False, 'wait for the mission start: take the epoch from the '
+                'first sample on /mission_start (builtin_interfaces/msg/Time, latched; '
+                'published by the /all/start service) instead of the epoch parameter')),
             epoch=node.declare('epoch', 0.0, 'shared clock epoch [s, ROS time]: cycle c '
                                'starts at epoch + c / rate_hz; the same value for every agent '
-                               '(e.g. the launch time); 0: agreed on start_topic (the '
-                               'earliest agent start, or an operator\'s)', lo=0.0),
-            start_topic=node.declare('start_topic', '/mission_start', 'latched topic of '
-                                     'MissionStart messages on which the agents agree on the '
-                                     'epoch', kind='str'),
+                               '(e.g. the launch time); 0: agreed among the agents on '
+                               'start_topic (the earliest agent start); ignored with '
+                               'wait_for_start', lo=0.0),
+            start_topic=node.declare('start_topic', '/mission_starts', 'latched topic of the '
+                                     'agents\' MissionStart messages on which they agree on '
+                                     'the epoch (without wait_for_start)', kind='str'),
             round_timeout=node.declare('round_timeout', 0.01, 'a round waits at least this '
                                        'long [s] after it opened for missing in-neighbours',
                                        lo=1e-3, hi=5.0),
@@ -143,6 +150,13 @@ class PlannerNode:
         self.planning = AgentPlanning(sc, prm.agent_id)
         self.ap = ap = self.planning.planner
         self.period = 1.0 / sc.planner_rate
+        self.wait = prm.wait_for_start
+        if prm.wait_for_start:
+            node.subscription(MISSION_START, TYPES['mission_start'], self._on_operator_start,
+                              'latched')
+        # pause / resume / abort of the mission (docs/operations.md): while paused this agent
+        # proposes a stop, which wins the agreement (as for a lost peer)
+        node.subscription(MISSION_PAUSED, TYPES['mission_paused'], self._on_paused, 'latched')
         self.mc = mc = node.message_class
         i = prm.agent_id
 
@@ -183,19 +197,22 @@ class PlannerNode:
         self._last_pose = -math.inf
         # the mission start: own proposal sent latched, everyone's collected (agreed_epoch)
         self.mission = Path(prm.scenario).stem
-        self.epoch = None
-        self.starts = [StartData(i, self.mission, prm.epoch if prm.epoch > 0 else node.now())]
-        self.start_pub = node.publisher(prm.start_topic, START_TYPE, 'gathered')
-        self.start_pub.publish(convert.start_msg(mc, self._header(), self.starts[0]))
-        self.start_sub = node.subscription(prm.start_topic, START_TYPE, self._on_start,
-                                           'gathered')
-        self._agree()
+        self.epoch, self.starts = None, []
+        if not self.wait:
+            self.starts.append(StartData(i, self.mission,
+                                         prm.epoch if prm.epoch > 0 else node.now()))
+            self.start_pub = node.publisher(prm.start_topic, START_TYPE, 'gathered')
+            self.start_pub.publish(convert.start_msg(mc, self._header(), self.starts[0]))
+            self.start_sub = node.subscription(prm.start_topic, START_TYPE, self._on_start,
+                                               'gathered')
+            self._agree()
         node.timer(1.0 / prm.tick_hz, self.tick)
         node.logger.info(
             f'planner {i} of {prm.scenario}: {sc.planner_rate:g} Hz cycle, votes every '
             f'{ap.settings.formation_every} cycles, {ap.d} rounds per phase, hears '
             f'{sorted(ap.in_neighbors)}, epoch '
-            + (f'{prm.epoch:.3f} (given)' if prm.epoch > 0 else f'agreed on {prm.start_topic}'))
+            + ('from ' + MISSION_START if self.wait else f'{prm.epoch:.3f} (given)'
+               if prm.epoch > 0 else f'agreed on {prm.start_topic}'))
 
     # -- the mission start -----------------------------------------------------------------------
     def _on_start(self, msg):
@@ -226,6 +243,18 @@ class PlannerNode:
         self.epoch = epoch
         self.node.logger.info(f'mission start agreed: epoch {epoch:.3f} (from '
                               f'{len(self.starts)} start(s) on {self.start_sub.topic})')
+
+    def _on_operator_start(self, msg):
+        if self.epoch is None:
+            self.epoch = convert.time_of(msg)
+            self.node.logger.info(f'mission start: epoch {self.epoch:.3f} (in '
+                                  f'{self.epoch - self.node.now():.2f} s)')
+
+    def _on_paused(self, msg):
+        if bool(msg.data) != self.ap.paused:
+            self.ap.paused = bool(msg.data)
+            self.node.logger.info('mission paused: proposing a stop' if msg.data else
+                                  'mission resumed')
 
     # -- clock ---------------------------------------------------------------------------------
     def mission_time(self, now=None):
@@ -265,6 +294,8 @@ class PlannerNode:
     # -- the cycle -------------------------------------------------------------------------------
     def tick(self):
         now = self.node.now()
+        if self.wait and self.epoch is None:    # wait_for_start: no /mission_start yet
+            return
         if self.next_cycle is None and not self._ready(now):
             return
         t = self.mission_time(now)

@@ -9,7 +9,7 @@ name          reliability  durability       history     ROS 2 equivalent
 ``latched``   reliable     transient local  keep last 1   latched topic (late joiners get the
                                                         last sample)
 ``gathered``  reliable     transient local  keep last 64  a latched topic that many nodes
-                                         (writers 1)    publish once each (``/mission_start``)
+                                         (writers 1)    publish once each (``/mission_starts``)
 ============  ===========  ===============  ==========  =====================================
 
 ``gathered`` is ``latched`` with a deeper history: a topic without keys is one instance, so a

@@ -4,7 +4,7 @@ Nodes, tools and tests look the type of a topic up here (``TYPES['state']``) rat
 ``zeppelin_swarm_msgs/msg/AgentState`` themselves; the types are those of ``msg_defs/`` and of
 the standard interfaces the DDS backend ships.
 """
-__all__ = ['TYPES']
+__all__ = ['TYPES', 'SERVICES', 'MISSION_START', 'MISSION_PAUSED']
 
 #: relative topic name -> ROS type name (agents' topics under ``/uavN/``, the leader's at root).
 TYPES = dict(
@@ -21,5 +21,22 @@ TYPES = dict(
     plan_path='nav_msgs/msg/Path',
     leader_path='nav_msgs/msg/Path',
     markers='visualization_msgs/msg/MarkerArray',
-    mission_start='zeppelin_swarm_msgs/msg/MissionStart',    # /mission_start (docs/nodes.md)
+    ops_state='zeppelin_swarm_msgs/msg/OpsState',          # latched (docs/operations.md)
+    mission_start='builtin_interfaces/msg/Time',            # /mission_start, latched: the epoch
+    mission_starts='zeppelin_swarm_msgs/msg/MissionStart',  # /mission_starts: agents' starts
+    mission_paused='std_msgs/msg/Bool',                     # /mission_paused, latched
+)
+
+#: the swarm-wide mission topics (at the root)
+MISSION_START, MISSION_PAUSED = '/mission_start', '/mission_paused'
+
+#: service name -> ROS service type (per agent under ``/uavN/``, swarm-wide under ``/all/``)
+SERVICES = dict(
+    takeoff='zeppelin_swarm_msgs/srv/Takeoff',
+    land='zeppelin_swarm_msgs/srv/Land',
+    emergency_stop='std_srvs/srv/Trigger',
+    start='std_srvs/srv/Trigger',
+    pause='std_srvs/srv/Trigger',
+    resume='std_srvs/srv/Trigger',
+    abort='std_srvs/srv/Trigger',
 )
