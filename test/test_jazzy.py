@@ -15,7 +15,7 @@ dependencies installed into the Python that runs ROS (README), and is run with t
 ``python3 -m pytest test/test_jazzy.py``. Skips with the reason elsewhere (CI). Domains 142-144.
 The colcon build of the interface package takes minutes (16 on a loaded 2-core host):
 ``ZEPPELIN_JAZZY_WS=DIR`` reuses a workspace built before by the same command (the source tree is
-copied in again and only the Python package rebuilt).
+copied in again and built incrementally).
 """
 import os
 import shutil
@@ -62,11 +62,8 @@ def workspace(tmp_path_factory):
     ws = Path(given) if given else tmp_path_factory.mktemp('ws')
     src = ws / 'src' / 'zeppelin_swarm'
     _copy_tree(src)
-    cmd = COLCON
-    if given:       # a workspace built before: only the Python package is rebuilt from this tree
-        cmd = COLCON + ['--packages-select', 'zeppelin_swarm']
-    with open(ws / 'colcon.log', 'w') as log:
-        res = subprocess.run(cmd, cwd=ws, stdout=log, stderr=subprocess.STDOUT, timeout=3600)
+    with open(ws / 'colcon.log', 'w') as log:      # (given: an incremental build)
+        res = subprocess.run(COLCON, cwd=ws, stdout=log, stderr=subprocess.STDOUT, timeout=3600)
     assert res.returncode == 0, (ws / 'colcon.log').read_text()[-4000:]
     out = subprocess.run(['bash', '-c', 'source install/setup.bash && env -0'], cwd=ws,
                          capture_output=True, check=True).stdout.decode()

@@ -56,6 +56,10 @@ def message_class(type_name):
             f'{exc.name} cannot be imported: build and source the workspace '
             '(colcon build --base-paths src src/zeppelin_swarm/msg_defs; source '
             'install/setup.bash; README, "On a ROS 2 Jazzy machine")'))
+    except AttributeError:          # a package built before this type was added to it
+        exit_on_parameter_error(type_name, ParameterError(
+            'not in the built message package: rebuild the workspace (colcon build '
+            '--base-paths src src/zeppelin_swarm/msg_defs) and source install/setup.bash'))
     except ImportError as exc:      # e.g. message modules built against another numpy
         first = (str(exc).strip().splitlines() or [''])[0]
         exit_on_parameter_error(type_name, ParameterError(
