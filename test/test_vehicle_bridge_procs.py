@@ -24,6 +24,13 @@ def start_standin(domain, port, log_dir, position=(0.5, 0.0, 1.0), extra=()):
     return processes.start(cmd, node_env(domain), open(log_dir / 'standin.log', 'wb'), cwd=ROOT)
 
 
+def start_engaging_bridge(swarm, port, *params):
+    """The bridge of /uav1 on the stand-in at ``port``, arming and switching mode by itself."""
+    return swarm.start('bridge', 'bridge', '-r', '__ns:=/uav1', '-p', f'link:=udpin:127.0.0.1:{port}',
+                       *params, '-p', 'arm_on_start:=true', '-p', 'offboard_on_start:=true',
+                       '-p', 'prestream_s:=0.3')
+
+
 class Probe:
     """Test-side node: publishes commands to /uav1/command, records /uav1/state."""
 
@@ -57,10 +64,8 @@ def test_bridge_flies_the_standin_and_fails_safe(tmp_path):
     probe = Probe(domain)
     try:
         with Swarm(domain, tmp_path) as swarm:
-            swarm.start('bridge', 'bridge', '-r', '__ns:=/uav1', '-p', f'link:=udpin:127.0.0.1:{port}',
-                        '-p', 'axes:=1', '-p', 'position_limit:=2.0', '-p', 'rate_limit:=1.0',
-                        '-p', 'arm_on_start:=true', '-p', 'offboard_on_start:=true',
-                        '-p', 'prestream_s:=0.3')
+            start_engaging_bridge(swarm, port, '-p', 'axes:=1', '-p', 'position_limit:=2.0',
+                                  '-p', 'rate_limit:=1.0')
             wait_until(lambda: (probe.spin(0.02), any(not m.stale for _, m in probe.states))[1],
                        30, 'a fresh state from the bridge', swarm)
             # Engaged once the bridge brakes by itself (no command yet): wait for the log line.
@@ -122,10 +127,7 @@ def test_bridge_flies_a_mission_agent_with_the_mission_limits(tmp_path):
     probe = Probe(domain)
     try:
         with Swarm(domain, tmp_path) as swarm:
-            swarm.start('bridge', 'bridge', '-r', '__ns:=/uav1', '-p', f'link:=udpin:127.0.0.1:{port}',
-                        '-p', f'scenario:={path}', '-p', 'agent_id:=1',
-                        '-p', 'arm_on_start:=true', '-p', 'offboard_on_start:=true',
-                        '-p', 'prestream_s:=0.3')
+            start_engaging_bridge(swarm, port, '-p', f'scenario:={path}', '-p', 'agent_id:=1')
             wait_until(lambda: (probe.spin(0.02), any(not m.stale for _, m in probe.states))[1],
                        30, 'a fresh state from the bridge', swarm)
             out = swarm.procs['bridge'].output()
