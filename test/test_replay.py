@@ -157,9 +157,14 @@ def test_plot_command_reads_the_attached_scenario(flight, tmp_path):
     res = subprocess.run([sys.executable, '-m', 'zeppelin_swarm.cli', 'plot', str(path), '-o',
                           str(png), '--json', str(js)], cwd=ROOT, capture_output=True, text=True,
                          timeout=300)
-    assert res.returncode == 0, res.stderr
+    # the synthetic flight is 3 s of a straight line: the swarm reaches none of the targets,
+    # so the plot is drawn, the metrics written, and the exit status 1 after one line naming it
+    assert res.returncode == 1, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and 'target 0' in res.stderr
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-    assert json.loads(js.read_text())['formation_timeline'] == [[0.0, 'square', 'formation']]
+    m = json.loads(js.read_text())
+    assert m['formation_timeline'] == [[0.0, 'square', 'formation']]
+    assert m['outcome']['safe'] and not m['outcome']['reached_all_targets']
 
 
 def test_plot_of_a_bad_file_is_one_line_and_exit_2(tmp_path):

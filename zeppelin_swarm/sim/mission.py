@@ -26,11 +26,12 @@ from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
 from ..planning.pso import PSOPlanner, distance_to
 from ..planning.world import Obstacle, World, box_vertices
+from .outcome import flight_outcome
 
 __all__ = ['MissionScenario', 'load_mission', 'parse_mission', 'MissionSim', 'mission_metrics',
            'run_mission', 'formation_sequence',
            'AgentPlanning', 'ReferenceTracker', 'agent_design', 'navigation_function',
-           'formation_navigation', 'leader_start', 'reference_timeout_of']
+           'formation_navigation', 'leader_start', 'reference_timeout_of', 'tracking_tolerance']
 
 
 @dataclass
@@ -722,7 +723,11 @@ def mission_metrics(sc, log, reached, sent, lost, sim_s, wall_s):
         leader position [m]; ``cycle_ms``: planner cycle times [ms]; ``timeline``: formation
         entries — as :class:`MissionSim` keeps it, or rebuilt from a recording.
     reached : list of float
-        Mission times [s] at which the targets were reached, in order.
+        Mission times [s] at which the virtual leader entered each target's radius, in order
+        (the paper's rule for the next target; reported as ``leader_reached_at_s``). Whether
+        the *swarm* reached a target is judged from the agents' trajectories
+        (:func:`~zeppelin_swarm.sim.outcome.flight_outcome`, key ``outcome``):
+        ``reached_all_targets``, ``targets_reached_at_s`` and ``mission_time_s`` are its.
     sent, lost : int or None
         Peer messages sent and lost.
     sim_s, wall_s : float
@@ -739,11 +744,18 @@ def mission_metrics(sc, log, reached, sent, lost, sim_s, wall_s):
 
     def vs(x, lim):
         return {'value': float(np.abs(x).max()), 'limit': lim}
-    done = len(reached) >= len(sc.targets)
+    outcome = flight_outcome(
+        log['t'], P, V, A, J, targets=sc.targets, target_radius=sc.target_radius,
+        tolerance=tracking_tolerance(sc), agent_radius=sc.agent_radius, world=sc.world,
+        limits=(sc.v_max, sc.a_max, sc.j_max), leader_reached=reached)
+    swarm_at = [tg['swarm_at_s'] for tg in outcome['targets']]
     return {
-        'reached_all_targets': done,
-        'mission_time_s': float(reached[-1]) if done else None,
-        'targets_reached_at_s': [float(x) for x in reached],
+        'reached_all_targets': outcome['reached_all_targets'],
+        'mission_time_s': outcome['mission_time_s'],
+        'targets_reached_at_s': [x for x in swarm_at[:swarm_at.index(None)
+                                                     if None in swarm_at else None]],
+        'leader_reached_at_s': [float(x) for x in reached],
+        'outcome': outcome,
         'formation_timeline': log['timeline'],
         'min_inter_agent_distance': float(dist.min()) if N > 1 else None,
         'separation_required': 2 * sc.agent_radius,
@@ -769,6 +781,13 @@ def formation_sequence(timeline):
         if not out or out[-1] != name:
             out.append(name)
     return out
+
+
+def tracking_tolerance(sc):
+    """How far [m] an agent may be from its slot in the planner's design: the room it keeps
+    between slots and obstacles for the followers' tracking error (``tracking_margin``). The
+    outcome counts the swarm at a target within ``target_radius`` plus this."""
+    return sc.tracking_margin
 
 
 def reference_timeout_of(sc):

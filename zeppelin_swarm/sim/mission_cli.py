@@ -1,13 +1,15 @@
 """``zeppelin-swarm mission`` and ``zeppelin-swarm region``: fly a mission file, debug its map."""
 import argparse
 import json
+import sys
 
 import numpy as np
 
 from ..planning.iris import iris_region
 from .mission import MissionSim, load_mission
+from .outcome import failure_line
 
-__all__ = ['mission_main', 'region_main']
+__all__ = ['mission_main', 'region_main', 'report_outcome']
 
 
 def mission_main(argv):
@@ -41,7 +43,17 @@ def mission_main(argv):
             print(f'{key}: {value}')
     if opts.plot:
         plot_mission(sim, opts.plot)
-    return 0
+    return report_outcome(metrics['outcome'], 'zeppelin-swarm mission')
+
+
+def report_outcome(outcome, prog):
+    """Exit status of a flown mission: 0 when every target was reached by the swarm and every
+    safety figure kept, else 1 after one line on stderr naming what failed."""
+    line = failure_line(outcome, prog)
+    if line is None:
+        return 0
+    print(line, file=sys.stderr)
+    return 1
 
 
 def region_main(argv):

@@ -22,9 +22,11 @@ one reader of recordings: ``zeppelin-swarm plot`` and ``zeppelin-swarm swarm`` b
   each agent's rows, so with no loss this is the intersection of all regions); formation and
   mode per cycle from the ``reference`` messages, the mode being the agents' majority;
 - ``planner_cycle_ms`` is, per agent and cycle, the time from the cycle's opening to its
-  ``reference`` (compute and communication rounds); targets count as reached as in the
+  ``reference`` (compute and communication rounds); the leader's target times as in the
   simulator, when the agreed leader is within ``target_radius`` at a cycle start
-  (:func:`targets_reached`).
+  (:func:`targets_reached`); whether the swarm reached them, and every safety figure, from the
+  agents' recorded states (:func:`~zeppelin_swarm.sim.outcome.flight_outcome`, as the
+  simulator's metrics).
 
 Reading the file needs only ``mcap`` and ``mcap-ros2-support`` (no DDS).
 """
@@ -47,7 +49,7 @@ from ..planning.intersection import Polytope
 from ..ros import convert
 from .mission import (formation_sequence, leader_start, load_mission, mission_metrics,
                       parse_mission)
-from .mission_cli import plot_mission
+from .mission_cli import plot_mission, report_outcome
 
 __all__ = ['RecordedMission', 'read_recording', 'recording_metrics', 'targets_reached',
            'plot_main', 'SCENARIO_ATTACHMENT']
@@ -346,4 +348,4 @@ def plot_main(argv):
           f'{len(rec.log["regions"])} cycles; reached all targets: '
           f'{metrics["reached_all_targets"]}, formations: '
           + ' -> '.join(formation_sequence(metrics['formation_timeline'])))
-    return 0
+    return report_outcome(metrics['outcome'], 'zeppelin-swarm plot')

@@ -30,6 +30,7 @@ from ..planning.cycle import Mode
 from ..processes import module_command, node_env, start, stop_all
 from ..ros.discovery import domain_id
 from .mission import formation_sequence, load_mission
+from .mission_cli import report_outcome
 from .replay import SCENARIO_ATTACHMENT, read_recording, targets_reached
 
 __all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts', 'swarm_main']
@@ -332,18 +333,14 @@ def swarm_main(argv):
         from .mission_cli import plot_mission
         plot_mission(rec, opts.plot)
     bad = {k: v for k, v in codes.items() if v != 0}
-    print(f'[swarm] targets {len(rec.reached)}/{len(flight.sc.targets)} '
-          f'(mission time {metrics["mission_time_s"]}), formations '
+    print(f'[swarm] targets {len(metrics["targets_reached_at_s"])}/{len(flight.sc.targets)} '
+          f'reached by the swarm (leader {len(rec.reached)}; mission time '
+          f'{metrics["mission_time_s"]}), formations '
           f'{" -> ".join(formation_sequence(metrics["formation_timeline"]))}, '
           f'min distance {metrics["min_inter_agent_distance"]:.3f} m (need '
           f'{metrics["separation_required"]:.2f}), min clearance '
           f'{metrics["min_obstacle_clearance"]:.3f} m, deadline misses '
           f'{metrics["deadline_misses"]}, exit codes ' + ('all 0' if not bad else str(bad)),
           file=sys.stderr)
-    flown = (metrics['reached_all_targets']
-             and metrics['min_inter_agent_distance'] >= metrics['separation_required']
-             and metrics['min_obstacle_clearance'] >= metrics['agent_radius'])
-    if not flown:
-        print('[swarm] mission not completed safely (targets, separation or clearance): exit 1',
-              file=sys.stderr)
+    flown = report_outcome(metrics['outcome'], 'zeppelin-swarm swarm') == 0
     return 0 if flown and not bad and not interrupted else 1
