@@ -18,6 +18,8 @@ COMMANDS = {
              'choose epsilon for a consensus scenario and print the search'),
     'mission': ('zeppelin_swarm.sim.mission_cli:mission_main',
                 'fly a kind: mission scenario in one process (Section 4)'),
+    'maps': ('zeppelin_swarm.tools.maps_cli:maps_main',
+             'write a random feasible mission map (wall, clutter, zigzag, forest)'),
     'region': ('zeppelin_swarm.sim.mission_cli:region_main',
                'compute one IRIS region of a mission map from a seed point'),
     'topic': ('zeppelin_swarm.ros.topic_cli:main',

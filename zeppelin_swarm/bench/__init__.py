@@ -26,6 +26,7 @@ BENCHES = {
     'mission': 'zeppelin_swarm.bench.planning:mission',
     'swarm': 'zeppelin_swarm.bench.swarm:swarm',
     'bridge': 'zeppelin_swarm.bench.vehicle:bridge',
+    'maps': 'zeppelin_swarm.tools.maps_cli:bench_maps',
 }
 
 
@@ -62,6 +63,13 @@ def main(argv):
                         help='accepted for symmetry; the output is always JSON')
     parser.add_argument('--quick', action='store_true',
                         help='fewer repetitions (used by the tests to check the command works)')
+    maps = parser.add_argument_group('maps', 'options of bench maps')
+    maps.add_argument('--seeds', metavar='A-B[,C...]', help='seeds per layout (default 1-20)')
+    maps.add_argument('--layouts', metavar='L[,L...]', help='layouts (default: all four)')
+    maps.add_argument('--base', metavar='MISSION.yaml', help='non-map keys from this mission '
+                      'file (default: the paper\'s settings)')
+    maps.add_argument('--keep', metavar='DIR', help='also write each map flown there')
+    maps.add_argument('--verbose', action='store_true', help='one JSON line per flight on stderr')
     opts = parser.parse_args(argv)
     if opts.list:
         print('\n'.join(BENCHES))
@@ -73,7 +81,11 @@ def main(argv):
               + ', '.join(BENCHES), file=sys.stderr)
         return 2
     from ..cli import load
-    result = load(BENCHES[opts.name])(opts)
+    try:
+        result = load(BENCHES[opts.name])(opts)
+    except ValueError as exc:
+        print(f'zeppelin-swarm bench {opts.name}: error: {exc}', file=sys.stderr)
+        return 2
     result['machine'] = machine()
     print(json.dumps(result))
     return 0

@@ -1,0 +1,1 @@
+"""Tools on top of the layers: what orchestrates or reads flights (command-line wrappers)."""
