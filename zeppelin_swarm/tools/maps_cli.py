@@ -202,6 +202,8 @@ def bench_maps(opts):
         raise ValueError(f'--layouts: expected some of {",".join(LAYOUTS)}, got {bad}')
     seeds = parse_seeds(opts.seeds or ('1-2' if opts.quick else '1-20'))
     base = _base(opts.base)
+    if opts.keep:
+        Path(opts.keep).mkdir(parents=True, exist_ok=True)
     rows = []
     for layout in layouts:
         for seed in seeds:
