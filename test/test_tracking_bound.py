@@ -1,0 +1,70 @@
+"""The tracking bound of a mission follower (issue 11, item 2a): computed by a worst-case
+simulation over reference motions within the limits, it must hold for motions within the same
+limits that its family does not contain (sinusoids at the limits, seeded random point-to-point
+moves), and grow with the limits it is asked for."""
+import numpy as np
+import pytest
+from ruckig import InputParameter, OutputParameter, Result, Ruckig
+
+from zeppelin_swarm.core.lowgain import design_follower
+from zeppelin_swarm.core.models import uav_follower, uav_leader
+from zeppelin_swarm.core.tracking_bound import tracking_bound, tracking_errors
+
+EPS, MU, DT, A_MAX, J_MAX = 0.1, 8.0, 0.01, 2.0, 1.0
+
+
+def design():
+    S, Q = uav_leader(1)
+    A, B, C, W = uav_follower(1)
+    return design_follower(A, B, C, W, S, Q, EPS, A_MAX, J_MAX)
+
+
+def sinusoids(limits, T=1600):
+    """p = c sin(w t) with each of |v|, |a|, |j| at most its limit, the largest c for w."""
+    v, a, j = limits
+    t = DT * np.arange(T)
+    out = []
+    for w in np.geomspace(0.2, 4.0, 9):
+        c = min(v / w, a / w ** 2, j / w ** 3)
+        out.append(np.stack([c * np.sin(w * t), c * w * np.cos(w * t),
+                             -c * w ** 2 * np.sin(w * t), -c * w ** 3 * np.cos(w * t)], 1))
+    w_ = np.stack(out, 1)
+    w_[:, :, 0] -= w_[0, :, 0]                      # start on the slot
+    return w_
+
+
+def point_to_point(limits, seed, T=1600, moves=6):
+    """Seeded random rest-to-rest moves (ruckig's position interface) within the limits."""
+    rng = np.random.default_rng(seed)
+    otg, inp, res = Ruckig(1, DT), InputParameter(1), OutputParameter(1)
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [limits[0]], [limits[1]], [limits[2]]
+    inp.current_position = inp.current_velocity = inp.current_acceleration = [0.0]
+    out, every = np.zeros((T, 4)), T // moves
+    for n in range(T):
+        if n % every == 0:
+            inp.target_position = [float(rng.uniform(-3, 3))]
+        a0 = inp.current_acceleration[0]
+        assert otg.update(inp, res) in (Result.Working, Result.Finished)
+        res.pass_to_input(inp)
+        out[n] = (inp.current_position[0], inp.current_velocity[0], inp.current_acceleration[0],
+                  (inp.current_acceleration[0] - a0) / DT)
+    return out
+
+
+@pytest.mark.parametrize('limits', [(0.6, 0.35, 0.22), (1.0, 1.0, 0.5), (1.4, 1.4, 0.7)])
+def test_the_bound_holds_for_motions_outside_its_family(limits):
+    per_axis = tracking_bound(EPS, MU, DT, A_MAX, J_MAX, limits, dimension=1)
+    w = np.concatenate([sinusoids(limits),
+                        np.stack([point_to_point(limits, s) for s in range(6)], 1)], 1)
+    errors = tracking_errors(design(), MU, DT, w)
+    assert errors.max() <= per_axis
+    # and it is not vacuous: some motion comes within a third of it
+    assert errors.max() >= per_axis / 3
+    assert tracking_bound(EPS, MU, DT, A_MAX, J_MAX, limits, dimension=2) == \
+        pytest.approx(np.sqrt(2) * per_axis)
+
+
+def test_the_bound_grows_with_the_reference_limits():
+    b = [tracking_bound(EPS, MU, DT, A_MAX, J_MAX, (k * 2.0, k * 2.0, k * 1.0))
+         for k in (0.3, 0.5, 0.7)]
+    assert b[0] < b[1] < b[2]
