@@ -32,7 +32,7 @@ __all__ = ['reference_motions', 'tracking_errors', 'tracking_bound', 'SAFETY_FAC
 SAFETY_FACTOR = 1.1
 
 
-def reference_motions(limits, dt, duration=16.0, dwells=None, random_sequences=8, seed=0):
+def reference_motions(limits, dt, duration=12.0, dwells=None, random_sequences=6, seed=0):
     """Reference states ``w = (p, v, a, j)`` of 1-D motions within ``limits``.
 
     Parameters
@@ -44,7 +44,7 @@ def reference_motions(limits, dt, duration=16.0, dwells=None, random_sequences=8
     duration : float
         Length of every motion [s].
     dwells : sequence of float, optional
-        Times [s] a velocity target is held before the next (default: 0.25 s to 8 s, doubling).
+        Times [s] a velocity target is held before the next (default: 0.25 s to 4 s, doubling).
     random_sequences : int
         Motions with random targets and dwells (seeded by ``seed``).
     seed : int
@@ -56,7 +56,7 @@ def reference_motions(limits, dt, duration=16.0, dwells=None, random_sequences=8
     """
     v, a, j = (float(x) for x in limits)
     if dwells is None:
-        dwells = 0.25 * 2.0 ** np.arange(6)
+        dwells = 0.25 * 2.0 ** np.arange(5)
     rng = np.random.default_rng(seed)
     T = int(round(duration / dt))
     plans = []
@@ -144,7 +144,7 @@ def _bound(eps, mu, dt, a_max, j_max, limits, duration):
     return SAFETY_FACTOR * float(tracking_errors(design, mu, dt, w).max())
 
 
-def tracking_bound(eps, mu, dt, a_max, j_max, limits, dimension=2, duration=16.0):
+def tracking_bound(eps, mu, dt, a_max, j_max, limits, dimension=2, duration=12.0):
     """The tracking bound [m] of a mission follower whose reference moves within ``limits``.
 
     Parameters

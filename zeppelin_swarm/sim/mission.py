@@ -18,6 +18,7 @@ from ..core.graph import Graph
 from ..core.lowgain import design_follower
 from ..core.models import formation_shift, uav_follower, uav_leader
 from ..core.steppers import ConsensusLaw, Observer, Plant, sigma_p, sigma_r
+from ..core.tracking_bound import tracking_bound
 from ..errors import ScenarioError
 from ..planning.cycle import (AgentPlanner, CycleSettings, Mode, Plan, as_segments,
                               trajectory_of)
@@ -31,7 +32,8 @@ from .outcome import flight_outcome
 __all__ = ['MissionScenario', 'load_mission', 'parse_mission', 'MissionSim', 'mission_metrics',
            'run_mission', 'formation_sequence',
            'AgentPlanning', 'ReferenceTracker', 'agent_design', 'navigation_function',
-           'formation_navigation', 'leader_start', 'reference_timeout_of', 'tracking_tolerance']
+           'formation_navigation', 'leader_start', 'reference_timeout_of', 'tracking_tolerance',
+           'tracking_bounds']
 
 
 @dataclass
@@ -756,6 +758,7 @@ def mission_metrics(sc, log, reached, sent, lost, sim_s, wall_s):
                                                      if None in swarm_at else None]],
         'leader_reached_at_s': [float(x) for x in reached],
         'outcome': outcome,
+        'tracking_bound': tracking_bounds(sc),
         'formation_timeline': log['timeline'],
         'min_inter_agent_distance': float(dist.min()) if N > 1 else None,
         'separation_required': 2 * sc.agent_radius,
@@ -783,11 +786,29 @@ def formation_sequence(timeline):
     return out
 
 
+def tracking_bounds(sc):
+    """The tracking bounds [m] of the scenario's followers (item 2a of issue 11), computed from
+    their design by :func:`~zeppelin_swarm.core.tracking_bound.tracking_bound` (every agent
+    has the same model (19), epsilon, mu and limits, so one design stands for all):
+
+    ``formation``: how far an agent can be from its slot while the virtual leader moves within
+    ``leader_limits`` (FORMATION mode); ``own``: while its own MPC plan moves within
+    ``agent_fraction`` of the vehicle limits (TRANSITION and INDIVIDUAL modes, the moving slots
+    of a switch); ``margin``: the ``tracking_margin`` the planner keeps (hand-set; it covers
+    the formation bound but not the own-mode bound when that is larger: then agents flying
+    their own plans near an obstacle may come that much closer than the plan)."""
+    dt = 1.0 / sc.control_rate
+    own = tuple(sc.agent_fraction * x for x in (sc.v_max, sc.a_max, sc.j_max))
+    args = (sc.epsilon, sc.mu, dt, sc.a_max, sc.j_max)
+    return dict(formation=tracking_bound(*args, sc.leader_limits, sc.dimension),
+                own=tracking_bound(*args, own, sc.dimension), margin=sc.tracking_margin)
+
+
 def tracking_tolerance(sc):
-    """How far [m] an agent may be from its slot in the planner's design: the room it keeps
-    between slots and obstacles for the followers' tracking error (``tracking_margin``). The
-    outcome counts the swarm at a target within ``target_radius`` plus this."""
-    return sc.tracking_margin
+    """How far [m] the agents' centroid may be from the leader's target when the swarm is
+    there: the formation tracking bound (:func:`tracking_bounds`). The outcome counts the swarm
+    at a target within ``target_radius`` plus this."""
+    return tracking_bounds(sc)['formation']
 
 
 def reference_timeout_of(sc):
