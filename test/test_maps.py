@@ -12,7 +12,7 @@ import pytest
 from zeppelin_swarm.config import Section, load_yaml
 from zeppelin_swarm.planning.maps import LAYOUTS, feasibility, generate_map, map_world
 from zeppelin_swarm.planning.world import World, box_vertices
-from zeppelin_swarm.sim.mission import parse_mission
+from zeppelin_swarm.scenario.mission import parse_mission
 from zeppelin_swarm.tools.maps_cli import mission_document
 
 from procs import ROOT

@@ -133,7 +133,8 @@ def test_mission_metrics_judge_the_agents_not_the_leader():
     """``zeppelin-swarm mission``'s metrics (also those of plot and swarm, from a recording):
     a leader that enters every target's radius while the agents stay at the start is a mission
     with no target reached, and the leader's times are kept apart."""
-    from zeppelin_swarm.sim.mission import load_mission, mission_metrics
+    from zeppelin_swarm.scenario.mission import load_mission
+    from zeppelin_swarm.sim.mission import mission_metrics
     sc = load_mission('config/scenarios/paper_scenario1.yaml')
     T, N, D = 50, len(sc.ids), sc.dimension
     P = np.broadcast_to(sc.starts, (T, N, D))

@@ -148,7 +148,8 @@ def parse_seeds(text):
 
 def fly_map(layout, seed, size=(8.0, 6.0), targets=2, base=None, out_dir=None):
     """Generate one map, fly it in-process; returns a summary dict of its honest outcome."""
-    from ..sim.mission import MissionSim, parse_mission
+    from ..scenario.mission import parse_mission
+    from ..sim.mission import MissionSim
     m = generate_map(layout, seed, size, targets)
     doc = mission_document(m, base)
     source = f'<{layout} seed {seed}>'
@@ -182,7 +183,7 @@ def lower_bound_time(sc):
     shortest path, obstacles inflated by the agent radius), divided by 1/cos(22.5 deg) = 1.0824,
     the most an 8-connected grid path can exceed the Euclidean one, so that it is a bound."""
     from ..planning.navigation import NavigationFunction
-    from ..sim.mission import leader_start
+    from ..scenario.mission import leader_start
     nf = NavigationFunction(sc.world.rasterise(sc.resolution), sc.resolution, sc.world.lo,
                             inflate=sc.agent_radius, obs_weight=0.0)
     here, length = leader_start(sc), 0.0
@@ -195,7 +196,7 @@ def lower_bound_time(sc):
 
 def bench_maps(opts):
     """``zeppelin-swarm bench maps``: K seeds per layout flown in-process, success and safety."""
-    from ..bench import summarize
+    from .bench import summarize
     layouts = opts.layouts.split(',') if opts.layouts else list(LAYOUTS)
     bad = [x for x in layouts if x not in LAYOUTS]
     if bad:
