@@ -277,6 +277,7 @@ class AgentPlanner:
         self.postponed = 0           # switches put off: (25) or the region not met by the plans
         self.fallback = False
         self.hold_reason = None      # why the last decided cycle is a HOLD (None: it is not)
+        self.previous_plan, self.previous_mode = None, None   # before the last decision
         self.cycle, self._round, self._heard = None, 0, set()
         self.reference: Optional[ReferenceData] = None
         self.plan: Optional[PlanData] = None
@@ -527,6 +528,14 @@ class AgentPlanner:
             if self.transition is None and not self.stopped:
                 target = choose(self.formations, self.formation, self._fits, self._streak,
                                 s.upgrade_hold)
+        if (self.fallback and self.transition is None and self.formation is not None
+                and self.mode == Mode.FORMATION):
+            # the agreed leader is a fallback: the rest of a plan whose slots, braking tail
+            # and stop point were checked inside the common region it was planned in. The
+            # formation flies it to rest (recursive feasibility); leaving it for an individual
+            # flight or a switch would trade a checked path for an unchecked one (an own MPC
+            # that finds nothing brakes straight ahead, seen carrying agents into a wall)
+            target = self.formation
         if self.transition is not None:
             mode = Mode.TRANSITION
         elif target is None:
@@ -559,6 +568,8 @@ class AgentPlanner:
             # that may stand anywhere
             mode = Mode.HOLD
             self.hold_reason = 'the swarm is stopped for a lost peer'
+        # the plan flown until now and its mode: an own MPC that finds nothing continues it
+        self.previous_plan, self.previous_mode = self.plan, self.mode
         self.plan = None
         if mode == Mode.TRANSITION and self.transition is not None:
             self._plan_switch()
@@ -654,7 +665,8 @@ class AgentPlanner:
         if not plan.feasible and not plan.segments:
             return Mode.HOLD
         # an infeasible plan with segments is the agent's stop (HOLD), published for (25)
-        self.plan = PlanData(self.agent_id, self.cycle, self.t0, self.own.copy(),
+        start = self.own.copy() if plan.start is None else np.asarray(plan.start, float)[:3]
+        self.plan = PlanData(self.agent_id, self.cycle, self.t0, start,
                              as_segments(plan.segments))
         return mode if plan.feasible else Mode.HOLD
 
