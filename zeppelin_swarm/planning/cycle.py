@@ -368,11 +368,34 @@ class AgentPlanner:
     def _iris(self, seed, required=None):
         s = self.settings
         try:
-            return iris_region(seed, self._obstacles, s.bounds, sensing_radius=s.sensing_radius,
-                               sensing_centre=self.own[0], required=required,
-                               margin=s.agent_radius)
+            return iris_region(seed, self._obstacles, self._sensed(),
+                               sensing_radius=s.sensing_radius, sensing_centre=self.own[0],
+                               required=required, margin=s.agent_radius)
         except SeedInObstacle:
             return None
+
+    def _sensed(self):
+        """The area (``settings.bounds``) cut to what the agent can see: with a finite
+        ``sensing_radius`` R, the polytope inscribed in the ball of radius R around the agent
+        (2-D: the regular octagon with its vertices on the circle; 3-D: the cube of half-width
+        R / sqrt 3). Every point of it is closer than R to the agent, so every obstacle that
+        meets it is seen: a region inside it is free of *all* obstacles, not only the seen
+        ones (an IRIS region bounded by the area alone reaches past the sensing range, and a
+        plan checked in it was seen flying into a wall the agents had not yet seen)."""
+        s = self.settings
+        A, b = s.bounds
+        R = s.sensing_radius
+        if not np.isfinite(R):
+            return A, b
+        c = self.own[0]
+        if s.dimension == 2:
+            ang = np.arange(8) * np.pi / 4
+            N = np.stack([np.cos(ang), np.sin(ang)], 1)
+            off = N @ c + R * np.cos(np.pi / 8)
+        else:
+            N = np.vstack([np.eye(s.dimension), -np.eye(s.dimension)])
+            off = N @ c + R / np.sqrt(s.dimension)
+        return np.vstack([A, N]), np.concatenate([b, off])
 
     def _seeded_region(self, w0, own_p):
         """The own region: IRIS at the leader, required to hold the footprint around it and the
@@ -674,7 +697,7 @@ class AgentPlanner:
         if self._own_region is None:
             s = self.settings
             try:
-                self._own_region = iris_region(self.own[0], self._obstacles, s.bounds,
+                self._own_region = iris_region(self.own[0], self._obstacles, self._sensed(),
                                                sensing_radius=s.sensing_radius).polytope
             except SeedInObstacle:
                 self._own_region = None
