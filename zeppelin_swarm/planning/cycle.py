@@ -281,7 +281,6 @@ class AgentPlanner:
         self.postponed = 0           # switches put off: (25) or the region not met by the plans
         self.fallback = False
         self.hold_reason = None      # why the last decided cycle is a HOLD (None: it is not)
-        self.previous_plan, self.previous_mode = None, None   # before the last decision
         self.cycle, self._round, self._heard = None, 0, set()
         self.reference: Optional[ReferenceData] = None
         self.plan: Optional[PlanData] = None
@@ -372,34 +371,11 @@ class AgentPlanner:
     def _iris(self, seed, required=None):
         s = self.settings
         try:
-            return iris_region(seed, self._obstacles, self._sensed(),
-                               sensing_radius=s.sensing_radius, sensing_centre=self.own[0],
-                               required=required, margin=s.agent_radius)
+            return iris_region(seed, self._obstacles, s.bounds, sensing_radius=s.sensing_radius,
+                               sensing_centre=self.own[0], required=required,
+                               margin=s.agent_radius)
         except SeedInObstacle:
             return None
-
-    def _sensed(self):
-        """The area (``settings.bounds``) cut to what the agent can see: with a finite
-        ``sensing_radius`` R, the polytope inscribed in the ball of radius R around the agent
-        (2-D: the regular octagon with its vertices on the circle; 3-D: the cube of half-width
-        R / sqrt 3). Every point of it is closer than R to the agent, so every obstacle that
-        meets it is seen: a region inside it is free of *all* obstacles, not only the seen
-        ones (an IRIS region bounded by the area alone reaches past the sensing range, and a
-        plan checked in it was seen flying into a wall the agents had not yet seen)."""
-        s = self.settings
-        A, b = s.bounds
-        R = s.sensing_radius
-        if not np.isfinite(R):
-            return A, b
-        c = self.own[0]
-        if s.dimension == 2:
-            ang = np.arange(8) * np.pi / 4
-            N = np.stack([np.cos(ang), np.sin(ang)], 1)
-            off = N @ c + R * np.cos(np.pi / 8)
-        else:
-            N = np.vstack([np.eye(s.dimension), -np.eye(s.dimension)])
-            off = N @ c + R / np.sqrt(s.dimension)
-        return np.vstack([A, N]), np.concatenate([b, off])
 
     def _seeded_region(self, w0, own_p):
         """The own region: IRIS at the leader, required to hold the footprint around it and the
@@ -555,14 +531,6 @@ class AgentPlanner:
             if self.transition is None and not self.stopped:
                 target = choose(self.formations, self.formation, self._fits, self._streak,
                                 s.upgrade_hold)
-        if (self.fallback and self.transition is None and self.formation is not None
-                and self.mode == Mode.FORMATION):
-            # the agreed leader is a fallback: the rest of a plan whose slots, braking tail
-            # and stop point were checked inside the common region it was planned in. The
-            # formation flies it to rest (recursive feasibility); leaving it for an individual
-            # flight or a switch would trade a checked path for an unchecked one (an own MPC
-            # that finds nothing brakes straight ahead, seen carrying agents into a wall)
-            target = self.formation
         if self.transition is not None:
             mode = Mode.TRANSITION
         elif target is None:
@@ -595,8 +563,6 @@ class AgentPlanner:
             # that may stand anywhere
             mode = Mode.HOLD
             self.hold_reason = 'the swarm is stopped for a lost peer'
-        # the plan flown until now and its mode: an own MPC that finds nothing continues it
-        self.previous_plan, self.previous_mode = self.plan, self.mode
         self.plan = None
         if mode == Mode.TRANSITION and self.transition is not None:
             self._plan_switch()
@@ -692,8 +658,7 @@ class AgentPlanner:
         if not plan.feasible and not plan.segments:
             return Mode.HOLD
         # an infeasible plan with segments is the agent's stop (HOLD), published for (25)
-        start = self.own.copy() if plan.start is None else np.asarray(plan.start, float)[:3]
-        self.plan = PlanData(self.agent_id, self.cycle, self.t0, start,
+        self.plan = PlanData(self.agent_id, self.cycle, self.t0, self.own.copy(),
                              as_segments(plan.segments))
         return mode if plan.feasible else Mode.HOLD
 
@@ -701,7 +666,7 @@ class AgentPlanner:
         if self._own_region is None:
             s = self.settings
             try:
-                self._own_region = iris_region(self.own[0], self._obstacles, self._sensed(),
+                self._own_region = iris_region(self.own[0], self._obstacles, s.bounds,
                                                sensing_radius=s.sensing_radius).polytope
             except SeedInObstacle:
                 self._own_region = None
