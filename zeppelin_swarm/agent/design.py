@@ -15,7 +15,7 @@ from ..core.steppers import Observer
 from ..errors import ScenarioError
 from ..scenario.consensus import Scenario
 
-__all__ = ['Design', 'design', 'agent_design', 'AgentModel', 'agent_model']
+__all__ = ['Design', 'design', 'leader_trajectory', 'agent_design', 'AgentModel', 'agent_model']
 
 
 @dataclass(frozen=True, eq=False)
@@ -27,6 +27,18 @@ class Design:
     mu: float
     warnings: tuple = field(default=())
     margins: tuple = field(default=())     # (delta_p, delta_r) of Assumption 4 per follower
+
+
+def leader_trajectory(scenario):
+    """The leader state (1) every ``record_dt`` over the run, (K, s) (exact, e^{S record_dt})."""
+    sc = scenario
+    E = Observer(sc.S, 1.0, sc.record_dt).E
+    steps = int(round(sc.duration / sc.record_dt)) + 1
+    w_traj = np.empty((steps, sc.S.shape[0]))
+    w_traj[0] = sc.w0
+    for k in range(1, steps):
+        w_traj[k] = E @ w_traj[k - 1]
+    return w_traj
 
 
 def design(scenario, eps=None):
@@ -58,12 +70,7 @@ def design(scenario, eps=None):
     mu = choose_mu(sc.S, sc.graph, sc.observer_rate) if sc.mu == 'auto' else sc.mu
     check_mu(sc.S, sc.graph, mu)
     warnings, margins = [], []
-    obs = Observer(sc.S, mu, sc.record_dt)
-    steps = int(round(sc.duration / sc.record_dt)) + 1
-    w_traj = np.empty((steps, sc.S.shape[0]))
-    w_traj[0] = sc.w0
-    for k in range(1, steps):
-        w_traj[k] = obs.E @ w_traj[k - 1]
+    w_traj = leader_trajectory(sc)
     for d, H in zip(designs, demands):
         dp, dr = lowgain.demand_margins(H, d.q, w_traj, d.p, d.r)
         margins.append((dp, dr))

@@ -29,12 +29,21 @@ def simulate_main(argv):
     parser.add_argument('--epsilon', type=float, help='override control.epsilon')
     opts = parser.parse_args(argv)
     scenario = load_scenario(opts.scenario)
-    des = consensus.designed(scenario, opts.epsilon)
+    search = None
+    if opts.epsilon is None and scenario.epsilon == 'auto':
+        search = consensus.tune(scenario)
+        des = search.design
+        print(f'zeppelin-swarm simulate: epsilon: auto chose eps = {search.eps:g}; '
+              f'{consensus.certificate_text(search.chosen.certificate)}', file=sys.stderr)
+    else:
+        des = consensus.designed(scenario, opts.epsilon)
     _warn('simulate', des.warnings)
     result = consensus.simulate(des)
     if opts.plot:
         plot_consensus(result, opts.plot)
     out = consensus.metrics(result)
+    if search is not None:
+        out['epsilon_search'] = dict(epsilon=search.eps, certificate=search.chosen.certificate)
     if opts.json:
         print(json.dumps(out))
     else:
@@ -52,16 +61,29 @@ def tune_main(argv):
     """Choose eps for a scenario's initial set and print the search."""
     parser = _parser('tune', 'choose epsilon for a consensus scenario and print the search')
     parser.add_argument('--json', action='store_true', help='print the search as JSON')
+    parser.add_argument('--refine', action='store_true',
+                        help='bisect to the largest eps (as control.epsilon_refine: true)')
     opts = parser.parse_args(argv)
-    result = consensus.tune(load_scenario(opts.scenario))
+    result = consensus.tune(load_scenario(opts.scenario), refine=True if opts.refine else None)
     report = consensus.tune_report(result)
     if opts.json:
         print(json.dumps(report))
         return 0
     for step in report['steps']:
-        print(f"eps = {step['eps']:<10.4g} {'ok' if step['ok'] else 'fails: ' + step['reason']}")
-    print(f"chosen eps = {report['epsilon']:g}")
+        tail = step['tail_error_max']
+        error = (f"tail error {tail:.3g}" if tail is not None else
+                 f"|e| {step['error_now']:.3g} at t = {step['t_end']:.3g} s (stopped early)"
+                 if 'error_now' in step else f"stopped at t = {step['t_end']:.3g} s")
+        head = (f"eps = {step['eps']:<10.4g}{' (bisection)' if step['refine'] else ''} "
+                f"{'converged' if step['ok'] else 'not converged (' + step['verdict'] + ')'}"
+                f"  {error}  {step['seconds']:.1f} s")
+        print(head)
+        print(f"    {step['reason']}")
+        if step['ok']:
+            print(f"    {consensus.certificate_text(step['certificate'])}")
+    print(f"chosen eps = {report['epsilon']:g}: {report['certificate_text']}")
     if report['next_larger']:
         print(f"next larger eps = {report['next_larger']['eps']:g} failed: "
               f"{report['next_larger']['reason']}")
+    print(f"search took {report['seconds']:.1f} s")
     return 0
