@@ -20,6 +20,10 @@ import yaml
 
 from ..config import Section, load_yaml
 from ..planning.maps import LAYOUTS, generate_map
+from ..planning.navigation import NavigationFunction
+from ..scenario.mission import leader_start, parse_mission
+from ..sim.mission import MissionSim
+from .bench import summarize
 
 __all__ = ['PAPER_SETTINGS', 'mission_document', 'maps_main', 'bench_maps', 'parse_seeds']
 
@@ -148,8 +152,6 @@ def parse_seeds(text):
 
 def fly_map(layout, seed, size=(8.0, 6.0), targets=2, base=None, out_dir=None):
     """Generate one map, fly it in-process; returns a summary dict of its honest outcome."""
-    from ..scenario.mission import parse_mission
-    from ..sim.mission import MissionSim
     m = generate_map(layout, seed, size, targets)
     doc = mission_document(m, base)
     source = f'<{layout} seed {seed}>'
@@ -182,8 +184,6 @@ def lower_bound_time(sc):
     navigation function without its obstacle cost (``obs_weight = 0``: the 8-connected grid
     shortest path, obstacles inflated by the agent radius), divided by 1/cos(22.5 deg) = 1.0824,
     the most an 8-connected grid path can exceed the Euclidean one, so that it is a bound."""
-    from ..planning.navigation import NavigationFunction
-    from ..scenario.mission import leader_start
     nf = NavigationFunction(sc.world.rasterise(sc.resolution), sc.resolution, sc.world.lo,
                             inflate=sc.agent_radius, obs_weight=0.0)
     here, length = leader_start(sc), 0.0
@@ -196,7 +196,6 @@ def lower_bound_time(sc):
 
 def bench_maps(opts):
     """``zeppelin-swarm bench maps``: K seeds per layout flown in-process, success and safety."""
-    from .bench import summarize
     layouts = opts.layouts.split(',') if opts.layouts else list(LAYOUTS)
     bad = [x for x in layouts if x not in LAYOUTS]
     if bad:
