@@ -29,6 +29,7 @@ BENCHES = {
     'swarm': 'zeppelin_swarm.tools.bench.swarm:swarm',
     'bridge': 'zeppelin_swarm.tools.bench.vehicle:bridge',
     'maps': 'zeppelin_swarm.tools.maps_cli:bench_maps',
+    'estop': 'zeppelin_swarm.tools.bench.ops:estop',
 }
 
 
