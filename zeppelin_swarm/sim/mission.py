@@ -15,9 +15,11 @@ import numpy as np
 from ..agent.planning import AgentPlanning, formation_navigation
 from ..agent.rounds import RoundScheduler, run_cycle
 from ..agent.targets import TargetSequence, leader_position
-from ..agent.tracking import ReferenceTracker, reference_timeout_of
+from ..agent.tracking import (ReferenceTracker, reference_timeout_of, tracking_bounds,
+                              tracking_tolerance)
 from ..core.steppers import Plant, sigma_p, sigma_r
 from ..planning.protocol import majority_mode
+from .outcome import flight_outcome
 
 __all__ = ['MissionSim', 'mission_metrics', 'run_mission', 'formation_sequence', 'log_timeline']
 
@@ -206,7 +208,11 @@ def mission_metrics(sc, log, reached, sent, lost, sim_s, wall_s):
         leader position [m]; ``cycle_ms``: planner cycle times [ms]; ``timeline``: formation
         entries — as :class:`MissionSim` keeps it, or rebuilt from a recording.
     reached : list of float
-        Mission times [s] at which the targets were reached, in order.
+        Mission times [s] at which the virtual leader entered each target's radius, in order
+        (the paper's rule for the next target; reported as ``leader_reached_at_s``). Whether
+        the *swarm* reached a target is judged from the agents' trajectories
+        (:func:`~zeppelin_swarm.sim.outcome.flight_outcome`, key ``outcome``):
+        ``reached_all_targets``, ``targets_reached_at_s`` and ``mission_time_s`` are its.
     sent, lost : int or None
         Peer messages sent and lost.
     sim_s, wall_s : float
@@ -223,11 +229,19 @@ def mission_metrics(sc, log, reached, sent, lost, sim_s, wall_s):
 
     def vs(x, lim):
         return {'value': float(np.abs(x).max()), 'limit': lim}
-    done = len(reached) >= len(sc.targets)
+    outcome = flight_outcome(
+        log['t'], P, V, A, J, targets=sc.targets, target_radius=sc.target_radius,
+        tolerance=tracking_tolerance(sc), agent_radius=sc.agent_radius, world=sc.world,
+        limits=(sc.v_max, sc.a_max, sc.j_max), leader_reached=reached)
+    swarm_at = [tg['swarm_at_s'] for tg in outcome['targets']]
     return {
-        'reached_all_targets': done,
-        'mission_time_s': float(reached[-1]) if done else None,
-        'targets_reached_at_s': [float(x) for x in reached],
+        'reached_all_targets': outcome['reached_all_targets'],
+        'mission_time_s': outcome['mission_time_s'],
+        'targets_reached_at_s': [x for x in swarm_at[:swarm_at.index(None)
+                                                     if None in swarm_at else None]],
+        'leader_reached_at_s': [float(x) for x in reached],
+        'outcome': outcome,
+        'tracking_bound': tracking_bounds(sc),
         'formation_timeline': log['timeline'],
         'min_inter_agent_distance': float(dist.min()) if N > 1 else None,
         'separation_required': 2 * sc.agent_radius,
