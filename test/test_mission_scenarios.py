@@ -228,7 +228,7 @@ def test_a_dead_planner_stops_the_swarm_and_its_vehicle_brakes_on_its_slot():
     survivors_stop_clear_of(sc, sim, dead)
     # the orphaned vehicle came to rest near its slot of the plan it was last given
     t, P = np.array(sim.log['t']), np.array(sim.log['p'])
-    ref = dead.follower.reference
+    ref = dead.tracker.reference
     assert ref.start_time == pytest.approx(15.75 + sim.reference_timeout, abs=0.01)
-    rest = dead.follower.traj.end[0] + ref.offset
+    rest = dead.tracker.traj.end[0] + ref.offset
     assert np.linalg.norm(P[-1, 0] - rest) < 0.05
