@@ -9,12 +9,13 @@ import numpy as np
 
 from ..core.models import formation_shift
 from ..core.steppers import ConsensusLaw, Observer, sigma_p
+from ..core.tracking_bound import tracking_bound
 from ..planning.cycle import trajectory_of
 from ..planning.primitives import PrimitiveGenerator
 from ..planning.protocol import Mode, as_segments
 from .design import agent_design
 
-__all__ = ['ReferenceTracker', 'reference_timeout_of']
+__all__ = ['ReferenceTracker', 'reference_timeout_of', 'tracking_bounds', 'tracking_tolerance']
 
 
 class ReferenceTracker:
@@ -119,3 +120,28 @@ def reference_timeout_of(sc):
     """The follower's default ``reference_timeout`` (s): the peers' ``peer_timeout`` plus one
     planner period, when they stop the swarm for a planner that went silent."""
     return sc.peer_timeout + 1.0 / sc.planner_rate
+
+
+def tracking_bounds(sc):
+    """The tracking bounds [m] of the scenario's followers (item 2a of issue 11), computed from
+    their design by :func:`~zeppelin_swarm.core.tracking_bound.tracking_bound` (every agent
+    has the same model (19), epsilon, mu and limits, so one design stands for all):
+
+    ``formation``: how far an agent can be from its slot while the virtual leader moves within
+    ``leader_limits`` (FORMATION mode); ``own``: while its own MPC plan moves within
+    ``agent_fraction`` of the vehicle limits (TRANSITION and INDIVIDUAL modes, the moving slots
+    of a switch); ``margin``: the ``tracking_margin`` the planner keeps (hand-set; it covers
+    the formation bound but not the own-mode bound when that is larger: then agents flying
+    their own plans near an obstacle may come that much closer than the plan)."""
+    dt = 1.0 / sc.control_rate
+    own = tuple(sc.agent_fraction * x for x in (sc.v_max, sc.a_max, sc.j_max))
+    args = (sc.epsilon, sc.mu, dt, sc.a_max, sc.j_max)
+    return dict(formation=tracking_bound(*args, sc.leader_limits, sc.dimension),
+                own=tracking_bound(*args, own, sc.dimension), margin=sc.tracking_margin)
+
+
+def tracking_tolerance(sc):
+    """How far [m] the agents' centroid may be from the leader's target when the swarm is
+    there: the formation tracking bound (:func:`tracking_bounds`). The outcome counts the swarm
+    at a target within ``target_radius`` plus this."""
+    return tracking_bounds(sc)['formation']
