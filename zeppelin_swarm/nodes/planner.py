@@ -2,8 +2,14 @@
 :class:`~zeppelin_swarm.planning.cycle.AgentPlanner` (built by
 :class:`~zeppelin_swarm.agent.planning.AgentPlanning`, exactly as the mission simulator builds it).
 
-Cycle c starts at ``epoch + c / rate_hz`` on the shared clock (every process of the swarm is
-given the same ``epoch``), so all agents agree on cycle numbers without talking. Within a cycle
+Cycle c starts at ``epoch + c / rate_hz`` on the shared clock, so all agents agree on cycle
+numbers without talking once they agree on ``epoch``. It is either given (``-p epoch:=T``, the
+same T for every planner) or agreed on the latched topic ``/mission_starts``
+(``zeppelin_swarm_msgs/MissionStart``): every planner sends its own start time there, and the
+swarm flies by the earliest of them once every agent's is in (an operator's MissionStart with
+``agent_id`` 0 there wins; :func:`~zeppelin_swarm.planning.protocol.agreed_epoch`). With
+``wait_for_start`` the planner instead takes the epoch from the operator's ``/mission_start``
+(``builtin_interfaces/Time``, the ``/all/start`` service). So agents started by hand, on one machine or many, in any order, fly together. Within a cycle
 the rounds (Algorithm 2 hyperplanes, leader proposals, formation votes on every
 ``formation_every``-th cycle) each carry their cycle and round numbers; a round closes when every
 in-neighbour's payload has arrived or at its deadline, whichever comes first (the deadline: the
@@ -14,9 +20,9 @@ still undecided when the next one is due is a *deadline miss*: it is abandoned (
 logged; no late PSO, no decision on partial information), the previously agreed reference stays
 in force, and the new cycle starts on time.
 
-Subscribes: own ``state`` (sensor QoS); ``/uav<j>/hyperplanes``, ``/uav<j>/leader_proposal``,
+Subscribes: ``/mission_starts`` (latched); own ``state`` (sensor QoS); ``/uav<j>/hyperplanes``, ``/uav<j>/leader_proposal``,
 ``/uav<j>/formation_vote`` of its in-neighbours j and ``/uav<j>/plan`` of every other agent.
-Publishes: ``reference`` (what the follower tracks), ``hyperplanes``, ``leader_proposal``,
+Publishes: its start on ``/mission_starts`` (latched); ``reference`` (what the follower tracks), ``hyperplanes``, ``leader_proposal``,
 ``formation_vote``, ``plan``; for people ``pose`` (geometry_msgs/PoseStamped), ``plan_path`` and
 ``leader_path`` (nav_msgs/Path), ``markers`` (visualization_msgs/MarkerArray: common region, own
 region, formation slots, targets).
@@ -31,6 +37,7 @@ import sys
 import time
 from collections import deque
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -40,6 +47,7 @@ from ..agent.targets import TargetSequence, leader_position
 from ..core.steppers import sigma_p
 from ..errors import ZeppelinError
 from ..planning.cycle import trajectory_of
+from ..planning.protocol import StartData, agreed_epoch
 from ..planning.formations import slot_positions
 from ..planning.intersection import polygon_vertices
 from ..ros import convert, node_api
@@ -52,6 +60,7 @@ __all__ = ['PlannerParams', 'PlannerNode', 'PUBLISHES', 'main']
 #: The planner's own topics (relative; peers' under /uav<j>/); types in ``ros.topics.TYPES``.
 PUBLISHES = ('reference', 'hyperplanes', 'leader_proposal', 'formation_vote', 'plan', 'pose',
              'plan_path', 'leader_path', 'markers')
+START_TYPE = TYPES['mission_starts']
 _PHASE_TOPIC = dict(hyperplanes='hyperplanes', proposal='leader_proposal', vote='formation_vote')
 
 
@@ -62,6 +71,7 @@ class PlannerParams:
     agent_id: int
     wait_for_start: bool
     epoch: float
+    start_topic: str
     round_timeout: float
     cycle_budget: float
     state_timeout: float
@@ -85,10 +95,14 @@ class PlannerParams:
                 'wait_for_start', False, 'wait for the mission start: take the epoch from the '
                 'first sample on /mission_start (builtin_interfaces/msg/Time, latched; '
                 'published by the /all/start service) instead of the epoch parameter')),
-            epoch=node.declare('epoch', 0.0 if wait else None, 'shared clock epoch [s, ROS '
-                               'time]: cycle c starts at epoch + c / rate_hz; the same value for '
-                               'every agent (e.g. the launch time); ignored with wait_for_start',
-                               kind='float'),
+            epoch=node.declare('epoch', 0.0, 'shared clock epoch [s, ROS time]: cycle c '
+                               'starts at epoch + c / rate_hz; the same value for every agent '
+                               '(e.g. the launch time); 0: agreed among the agents on '
+                               'start_topic (the earliest agent start); ignored with '
+                               'wait_for_start', lo=0.0),
+            start_topic=node.declare('start_topic', '/mission_starts', 'latched topic of the '
+                                     'agents\' MissionStart messages on which they agree on '
+                                     'the epoch (without wait_for_start)', kind='str'),
             round_timeout=node.declare('round_timeout', 0.01, 'a round waits at least this '
                                        'long [s] after it opened for missing in-neighbours',
                                        lo=1e-3, hi=5.0),
@@ -136,9 +150,10 @@ class PlannerNode:
         self.planning = AgentPlanning(sc, prm.agent_id)
         self.ap = ap = self.planning.planner
         self.period = 1.0 / sc.planner_rate
-        self.epoch = None if prm.wait_for_start else prm.epoch
+        self.wait = prm.wait_for_start
         if prm.wait_for_start:
-            node.subscription(MISSION_START, TYPES['mission_start'], self._on_start, 'latched')
+            node.subscription(MISSION_START, TYPES['mission_start'], self._on_operator_start,
+                              'latched')
         # pause / resume / abort of the mission (docs/operations.md): while paused this agent
         # proposes a stop, which wins the agreement (as for a lost peer)
         node.subscription(MISSION_PAUSED, TYPES['mission_paused'], self._on_paused, 'latched')
@@ -180,14 +195,56 @@ class PlannerNode:
         self._hold_reason = None
         self._lost = self._dead = frozenset()
         self._last_pose = -math.inf
+        # the mission start: own proposal sent latched, everyone's collected (agreed_epoch)
+        self.mission = Path(prm.scenario).stem
+        self.epoch, self.starts = None, []
+        if not self.wait:
+            self.starts.append(StartData(i, self.mission,
+                                         prm.epoch if prm.epoch > 0 else node.now()))
+            self.start_pub = node.publisher(prm.start_topic, START_TYPE, 'gathered')
+            self.start_pub.publish(convert.start_msg(mc, self._header(), self.starts[0]))
+            self.start_sub = node.subscription(prm.start_topic, START_TYPE, self._on_start,
+                                               'gathered')
+            self._agree()
         node.timer(1.0 / prm.tick_hz, self.tick)
         node.logger.info(
             f'planner {i} of {prm.scenario}: {sc.planner_rate:g} Hz cycle, votes every '
             f'{ap.settings.formation_every} cycles, {ap.d} rounds per phase, hears '
-            f'{sorted(ap.in_neighbors)}, '
-            + ('waiting for ' + MISSION_START if self.epoch is None else f'epoch {prm.epoch:.3f}'))
+            f'{sorted(ap.in_neighbors)}, epoch '
+            + ('from ' + MISSION_START if self.wait else f'{prm.epoch:.3f} (given)'
+               if prm.epoch > 0 else f'agreed on {prm.start_topic}'))
 
+    # -- the mission start -----------------------------------------------------------------------
     def _on_start(self, msg):
+        try:
+            start = convert.start_from_msg(msg)
+        except convert.BadMessage as exc:
+            self.node.reject(self.start_sub.topic, str(exc))
+            return
+        if start.mission != self.mission:
+            self.node.warn_once(('mission', start.mission), f'{self.start_sub.topic}: ignoring '
+                                f'the start of mission {start.mission!r} (flying '
+                                f'{self.mission!r})')
+            return
+        if start not in self.starts:
+            self.starts.append(start)
+            self._agree()
+
+    def _agree(self):
+        """Fix the epoch from the starts received, until the first cycle is chosen."""
+        epoch = agreed_epoch(self.starts, self.sc.ids)
+        if epoch is None or epoch == self.epoch:
+            return
+        if self.next_cycle is not None:
+            self.node.warn_once('late-start', f'{self.start_sub.topic}: a start (epoch '
+                                f'{epoch:.3f}) came after cycling began on epoch '
+                                f'{self.epoch:.3f}; ignored')
+            return
+        self.epoch = epoch
+        self.node.logger.info(f'mission start agreed: epoch {epoch:.3f} (from '
+                              f'{len(self.starts)} start(s) on {self.start_sub.topic})')
+
+    def _on_operator_start(self, msg):
         if self.epoch is None:
             self.epoch = convert.time_of(msg)
             self.node.logger.info(f'mission start: epoch {self.epoch:.3f} (in '
@@ -225,6 +282,8 @@ class PlannerNode:
                                    f'{self.rounds.round})')
 
     def _on_plan(self, sender, msg, topic):
+        if self.epoch is None:          # a peer already cycling; its next plan will do
+            return
         try:
             plan = convert.plan_from_msg(msg, self.D, self.epoch)
         except convert.BadMessage as exc:
@@ -235,11 +294,11 @@ class PlannerNode:
     # -- the cycle -------------------------------------------------------------------------------
     def tick(self):
         now = self.node.now()
-        if self.epoch is None:          # wait_for_start: no /mission_start yet
+        if self.wait and self.epoch is None:    # wait_for_start: no /mission_start yet
             return
-        t = self.mission_time(now)
         if self.next_cycle is None and not self._ready(now):
             return
+        t = self.mission_time(now)
         if t >= self._start_of(self.next_cycle):
             if self.rounds.busy:
                 self._miss()
@@ -264,11 +323,16 @@ class PlannerNode:
                          if sub.publisher_count() == 0})
         if self.state.value is None:
             absent.insert(0, self.state.topic)
+        if self.epoch is None:
+            missing = sorted(set(self.sc.ids) - {s.agent_id for s in self.starts})
+            absent.append(f'{self.start_sub.topic} (starts of agents {missing})')
         late = now - self._t_created > prm.ready_timeout
         if absent and not late:
             return False
         if absent:
             self.node.logger.warn(f'starting without {absent} after {prm.ready_timeout:g} s')
+        if self.epoch is None:          # late: the earliest start heard
+            self.epoch = min(s.epoch for s in self.starts)
         t = self.mission_time(now) + prm.start_delay
         self.next_cycle = max(0, math.ceil(t / self.period - 1e-9))
         self.first_cycle = self.next_cycle
@@ -485,6 +549,7 @@ class PlannerNode:
                 for rec in self.records:
                     fh.write(json.dumps(rec) + '\n')
                 fh.write(json.dumps(dict(summary=self.counts, first_cycle=self.first_cycle,
+                                         epoch=self.epoch,
                                          rejected_by_cycle=self.ap.rejected,
                                          rejected=self.node.rejected_count())) + '\n')
         self.node.logger.info(f'planner {self.ap.agent_id}: {self.counts}; targets reached '

@@ -1,6 +1,7 @@
 """What both backends' nodes share: logger, once-only warnings, bad-message counting, and
 (for the DDS backend) ``--ros-args`` handling, declared parameters and name resolution.
 """
+import math
 import signal
 import sys
 import threading
@@ -11,7 +12,7 @@ from . import rosargs
 from .params import check_value, kind_of
 
 __all__ = ['Logger', 'OnceMixin', 'NodeBase', 'exit_on_parameter_error', 'declared',
-           'ignore_stop_signals']
+           'checked_set', 'checked_override', 'node_names', 'ignore_stop_signals', 'time_parts']
 
 _LEVELS = {name: i for i, name in enumerate(rosargs.LOG_LEVELS)}
 
@@ -86,6 +87,17 @@ class OnceMixin:
         return sum(n for (t, _), n in self.rejected.items() if topic in (None, t))
 
 
+def time_parts(t):
+    """``(sec, nanosec)`` of a ``builtin_interfaces/Time`` for ``t`` seconds (float), the
+    fraction rounded to the nanosecond on its own (``t * 1e9`` as one float would lose
+    ~100 ns at today's epoch)."""
+    sec = math.floor(t)
+    nanosec = int(round((t - sec) * 1e9))
+    if nanosec >= 10**9:
+        sec, nanosec = sec + 1, nanosec - 10**9
+    return int(sec), nanosec
+
+
 def exit_on_parameter_error(where, exc, logger=None):
     """Print a ParameterError as one line and leave with status 2 (``SystemExit(2)``)."""
     print(f'{where}: error: {exc}', file=sys.stderr, flush=True)
@@ -118,19 +130,61 @@ def declared(node, name, value, kind, description, lo, hi, read_only, source='')
     return value
 
 
+def checked_set(node, name, value):
+    """``(ok, reason, value)`` of setting declared parameter ``name`` of ``node`` to ``value``
+    at run time (either backend), by the rules rclpy applies to ``ros2 param set``: the name
+    must be declared, not read-only, and the value of the declared type and in range."""
+    p = node.parameters.get(name)
+    if p is None:
+        return False, f'parameter {name!r} is not declared', None
+    if p['read_only']:
+        return False, f'parameter {name!r} is read-only', None
+    try:
+        value = check_value(node.fqn, name, value, p['kind'], p['lo'], p['hi'])
+    except ParameterError as exc:
+        return False, str(exc), None
+    return True, '', value
+
+
+def node_names(args, name):
+    """``(name, namespace, fqn)`` of node ``name`` after the ``__node``/``__ns`` rules of the
+    parsed ``--ros-args`` ``args``; a ParameterError naming an invalid node name or namespace."""
+    node = args.node_remap(name, '__node', args.node_remap(name, '__name', name))
+    rosargs.validate_fqn('/' + node, 'node name')
+    ns = args.node_remap(name, '__ns', '/')
+    namespace = rosargs.validate_fqn('/' + ns.strip('/') if ns.strip('/') else '/', 'namespace')
+    return node, namespace, rosargs._join(namespace, node)
+
+
+def override_of(overrides, name, default):
+    """``(value, source)`` of the last of ``overrides`` (rosargs Override list) setting
+    ``name``, else ``(default, '')``; tuples become lists."""
+    value, source = default, ''
+    for ov in overrides:
+        if ov.name == name:
+            value, source = ov.value, ov.source
+    return (list(value) if isinstance(value, tuple) else value), source
+
+
+def checked_override(node, name, default, kind, lo, hi):
+    """The value of ``-p``/params-file override of ``name`` checked by the node API's rules
+    (exit 2 with one line when it is bad), or ``default`` when none is given."""
+    value, source = override_of(node._args.overrides(node.name, node.fqn), name, default)
+    if value is None:
+        return None
+    try:
+        return check_value(node.fqn, name, value, kind, lo, hi, source)
+    except ParameterError as exc:
+        exit_on_parameter_error(node.fqn, exc)
+
+
 class NodeBase(OnceMixin):
     """Name, namespace, parameters and logger from ``--ros-args`` (rcl semantics)."""
 
     def __init__(self, name, argv=None):
         try:
             self._args = rosargs.parse_ros_args(sys.argv[1:] if argv is None else argv)
-            self.name = self._args.node_remap(name, '__node', self._args.node_remap(
-                name, '__name', name))
-            rosargs.validate_fqn('/' + self.name, 'node name')
-            ns = self._args.node_remap(name, '__ns', '/')
-            self.namespace = rosargs.validate_fqn('/' + ns.strip('/') if ns.strip('/') else '/',
-                                                  'namespace')
-            self.fqn = rosargs._join(self.namespace, self.name)
+            self.name, self.namespace, self.fqn = node_names(self._args, name)
             self._overrides = self._args.overrides(self.name, self.fqn)
             self._remaps = self._args.topic_remaps(self.name, self.namespace)
         except ParameterError as exc:
@@ -158,16 +212,24 @@ class NodeBase(OnceMixin):
         """Declare parameter ``name`` and return its value (override or default).
 
         Exits with status 2 (one line on stderr) when the given value has the wrong type or is
-        out of ``[lo, hi]``, or when a required parameter (``default=None``) is not given.
+        out of ``[lo, hi]``, when a required parameter (``default=None``) is not given, or when
+        ``name`` is declared already (rclpy's ``ParameterAlreadyDeclaredException``, worded as
+        rclpy words it).
         """
+        if name in self.parameters:
+            exit_on_parameter_error(self.fqn, ParameterError(
+                f'parameter {name!r}: Parameter(s) already declared: [{name!r}]'))
         kind = kind_of(name, default, kind)
-        value, source = default, ''
-        for ov in self._overrides:
-            if ov.name == name:
-                value, source = ov.value, ov.source
-        if isinstance(value, tuple):
-            value = list(value)
+        value, source = override_of(self._overrides, name, default)
         return declared(self, name, value, kind, description, lo, hi, read_only, source)
+
+    def set_parameter(self, name, value):
+        """Set a declared parameter at run time; ``(True, '')``, or ``(False, reason)`` when
+        rclpy would refuse it too (undeclared, read-only, wrong type, out of range)."""
+        ok, reason, value = checked_set(self, name, value)
+        if ok:
+            self.parameters[name]['value'] = value
+        return ok, reason
 
     def check_overrides(self):
         """Exit 2 when ``-p`` or a node-specific params-file section sets an undeclared name.
@@ -189,9 +251,12 @@ class NodeBase(OnceMixin):
 
     def stamp(self, t=None):
         """A ``builtin_interfaces/msg/Time`` of ``t`` (seconds; default now)."""
-        ns = time.time_ns() if t is None else int(round(t * 1e9))
-        return self.message_class('builtin_interfaces/msg/Time')(sec=ns // 10**9,
-                                                                 nanosec=ns % 10**9)
+        if t is None:
+            ns = time.time_ns()
+            sec, nanosec = ns // 10**9, ns % 10**9
+        else:
+            sec, nanosec = time_parts(t)
+        return self.message_class('builtin_interfaces/msg/Time')(sec=sec, nanosec=nanosec)
 
     def message_class(self, type_name):
         raise NotImplementedError

@@ -11,17 +11,19 @@ import math
 import sys
 
 import rclpy
+import rclpy.exceptions
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node as _RosNode
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..errors import ParameterError
 from . import rosargs
-from .base import OnceMixin, declared, exit_on_parameter_error, ignore_stop_signals
-from .messages import message_class
+from .base import (OnceMixin, checked_override, checked_set, declared, exit_on_parameter_error,
+                   ignore_stop_signals, node_names, time_parts)
+from .messages import message_class as _message_class
 from .params import kind_of
 from .qos import profile
 from .services import ServiceTimeout, guarded, service_classes, srv_class
@@ -35,18 +37,48 @@ _PARAM_TYPE = {'bool': Parameter.Type.BOOL, 'int': Parameter.Type.INTEGER,
 _INT_LIMIT = 2**63 - 1
 
 
-def _rclpy_qos(qos):
+def _rclpy_qos(qos, writer):
     p = profile(qos)
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=p.depth,
+        history=HistoryPolicy.KEEP_LAST, depth=p.history(writer),
         reliability=ReliabilityPolicy.RELIABLE if p.reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if p.transient_local
                     else DurabilityPolicy.VOLATILE))
 
 
+def message_class(type_name):
+    """The rclpy class of ``type_name``; a package that is not built (not sourced) is a
+    configuration error: one line saying what to build, exit status 2."""
+    try:
+        return _message_class(type_name)
+    except ModuleNotFoundError as exc:
+        exit_on_parameter_error(type_name, ParameterError(
+            f'{exc.name} cannot be imported: build and source the workspace '
+            '(colcon build --base-paths src src/zeppelin_swarm/msg_defs; source '
+            'install/setup.bash; README, "On a ROS 2 Jazzy machine")'))
+    except AttributeError:          # a package built before this type was added to it
+        exit_on_parameter_error(type_name, ParameterError(
+            'not in the built message package: rebuild the workspace (colcon build '
+            '--base-paths src src/zeppelin_swarm/msg_defs) and source install/setup.bash'))
+    except ImportError as exc:      # e.g. message modules built against another numpy
+        first = (str(exc).strip().splitlines() or [''])[0]
+        exit_on_parameter_error(type_name, ParameterError(
+            f'cannot be imported ({first}): run the nodes with the Python ROS was built with, '
+            'with its numpy (README, "On a ROS 2 Jazzy machine"), or set ZEPPELIN_BACKEND=dds'))
+
+
+def _name_error(exc):
+    """rclpy's name exceptions (InvalidTopicNameException ...) as the node API's ValueError."""
+    return ValueError(str(exc).strip().splitlines()[0] if str(exc).strip() else repr(exc))
+
+
 class _Publisher:
     def __init__(self, node, topic, type_name, qos):
-        self._pub = node.create_publisher(message_class(type_name), topic, _rclpy_qos(qos))
+        try:
+            self._pub = node.create_publisher(message_class(type_name), topic,
+                                              _rclpy_qos(qos, writer=True))
+        except rclpy.exceptions.NameValidationException as exc:
+            raise _name_error(exc) from None
         self.topic, self.type_name = self._pub.topic_name, type_name
 
     def publish(self, msg):
@@ -59,12 +91,25 @@ class _Publisher:
 class _Subscription:
     def __init__(self, node, topic, type_name, callback, qos):
         self._node = node
-        self._sub = node.create_subscription(message_class(type_name), topic, callback,
-                                             _rclpy_qos(qos))
+        try:
+            self._sub = node.create_subscription(message_class(type_name), topic, callback,
+                                                 _rclpy_qos(qos, writer=False))
+        except rclpy.exceptions.NameValidationException as exc:
+            raise _name_error(exc) from None
         self.topic, self.type_name = self._sub.topic_name, type_name
 
     def publisher_count(self):
         return self._node.count_publishers(self.topic)
+
+
+_live = []      # RclpyNodes of this process not yet destroyed (the last one shuts rclpy down)
+_executor = []  # the process's one SingleThreadedExecutor (all its nodes), made by the first
+
+
+def _the_executor():
+    if not _executor:
+        _executor.append(SingleThreadedExecutor())
+    return _executor[0]
 
 
 class _Client:
@@ -91,7 +136,9 @@ class _Client:
 
     def call(self, request, timeout_s=5.0):
         future = self._cli.call_async(request)
-        rclpy.spin_until_future_complete(self._node, future, timeout_sec=timeout_s)
+        # the process's executor (a node is in one executor at a time: rclpy's global one
+        # would take it out of ours)
+        _the_executor().spin_until_future_complete(future, timeout_sec=timeout_s)
         if not future.done():
             self._cli.remove_pending_request(future)
             raise ServiceTimeout(f'{self.name}: no reply within {timeout_s:g} s')
@@ -99,17 +146,25 @@ class _Client:
 
 
 class RclpyNode(OnceMixin):
-    """A ROS 2 node on rclpy. Build it with :func:`zeppelin_swarm.ros.node_api.create_node`."""
+    """A ROS 2 node on rclpy. Build it with :func:`zeppelin_swarm.ros.node_api.create_node`.
+
+    Each node takes its own ``--ros-args`` (``cli_args``, global arguments not used), so that
+    several nodes of one process are named, remapped and parameterised independently, as on
+    the DDS backend; rclpy is initialised by the first node (with that node's arguments, for
+    the log level) and shut down when the last one is destroyed.
+    """
 
     backend = 'rclpy'
 
     def __init__(self, name, argv=None):
         args = sys.argv if argv is None else [sys.argv[0]] + list(argv)
+        self._node = None
         try:
             self._args = rosargs.parse_ros_args(args[1:])
+            node_names(self._args, name)        # the DDS backend's one-line errors first
             if not rclpy.ok():
                 rclpy.init(args=args)
-            self._node = _RosNode(name)
+            self._node = _RosNode(name, cli_args=list(args[1:]), use_global_arguments=False)
         except ParameterError as exc:
             exit_on_parameter_error(name, exc)
         except Exception as exc:   # noqa: BLE001 - rcl reports bad --ros-args as RCLError
@@ -120,17 +175,28 @@ class RclpyNode(OnceMixin):
         self.parameters = {}
         self._stop = False
         self._once_state()
+        _live.append(self)
+        # one executor kept for the process, as the DDS backend's one wait set: rclpy.spin_once
+        # adds and removes the node on every call, rebuilding the wait set each time (measured
+        # on the Jazzy install: follower ticks of ~10 ms instead of < 1 ms)
+        _the_executor().add_node(self._node)
 
     @property
     def user_args(self):
         return list(self._args.user_args)
 
     def resolve(self, topic):
-        return self._node.resolve_topic_name(topic)
+        try:
+            return self._node.resolve_topic_name(topic)
+        except (rclpy.exceptions.NameValidationException, RuntimeError) as exc:
+            raise _name_error(exc) from None
 
     def declare(self, name, default, description='', lo=None, hi=None, read_only=True,
                 kind=None):
         kind = kind_of(name, default, kind)
+        # (a second declaration is refused by rclpy itself: ParameterAlreadyDeclaredException)
+        # the override checked by the same rules (and words) as on the DDS backend first
+        checked_override(self, name, default, kind, lo, hi)
         desc = ParameterDescriptor(description=description, read_only=read_only)
         if kind == 'float' and (lo is not None or hi is not None):
             desc.floating_point_range = [FloatingPointRange(
@@ -147,6 +213,18 @@ class RclpyNode(OnceMixin):
         except Exception as exc:   # noqa: BLE001 - rclpy's Invalid*/Uninitialized exceptions
             exit_on_parameter_error(self.fqn, ParameterError(f'parameter {name!r}: {exc}'))
         return declared(self, name, value, kind, description, lo, hi, read_only)
+
+    def set_parameter(self, name, value):
+        """As :meth:`.base.NodeBase.set_parameter`: checked by the node API's rules, then by
+        rclpy (its descriptor: read-only, ranges)."""
+        ok, reason, value = checked_set(self, name, value)
+        if not ok:
+            return ok, reason
+        result = self._node.set_parameters([Parameter(name, value=value)])[0]
+        if not result.successful:
+            return False, f'parameter {name!r}: {result.reason}'
+        self.parameters[name]['value'] = value
+        return True, ''
 
     def check_overrides(self):
         unknown = sorted({ov.name for ov in self._args.overrides(self.name, self.fqn)
@@ -173,6 +251,8 @@ class RclpyNode(OnceMixin):
         return _Client(self._node, name, srv_type)
 
     def timer(self, period_s, callback):
+        if not period_s > 0:            # rclpy takes 0 (fires on every spin): the API does not
+            raise ValueError(f'timer period must be > 0 s, got {period_s}')
         return self._node.create_timer(period_s, callback)
 
     def message_class(self, type_name):
@@ -184,21 +264,27 @@ class RclpyNode(OnceMixin):
     def stamp(self, t=None):
         if t is None:
             return self._node.get_clock().now().to_msg()
-        ns = int(round(t * 1e9))
-        return Time(sec=ns // 10**9, nanosec=ns % 10**9)
+        sec, nanosec = time_parts(t)
+        return Time(sec=sec, nanosec=nanosec)
 
     def request_shutdown(self):
         self._stop = True
 
     def destroy(self):
         if self._node is not None:
+            _the_executor().remove_node(self._node)
             self._node.destroy_node()
             self._node = None
-            rclpy.try_shutdown()
+            _live.remove(self)
+            if not _live:
+                _executor.pop().shutdown(timeout_sec=0.0)
+                rclpy.try_shutdown()
 
 
 def spin_once(node, timeout_s=0.1):
-    rclpy.spin_once(node._node, timeout_sec=timeout_s)
+    """Run a ready callback of any node of the process (one executor, as the DDS backend's one
+    wait set), waiting up to ``timeout_s`` for it; False once shut down."""
+    _the_executor().spin_once(timeout_sec=timeout_s)
     return rclpy.ok() and not node._stop
 
 

@@ -23,6 +23,7 @@ TYPES = dict(
     markers='visualization_msgs/msg/MarkerArray',
     ops_state='zeppelin_swarm_msgs/msg/OpsState',          # latched (docs/operations.md)
     mission_start='builtin_interfaces/msg/Time',            # /mission_start, latched: the epoch
+    mission_starts='zeppelin_swarm_msgs/msg/MissionStart',  # /mission_starts: agents' starts
     mission_paused='std_msgs/msg/Bool',                     # /mission_paused, latched
 )
 
