@@ -3,7 +3,7 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$ROOT/.venv"
 PY="${PYTHON:-python3}"
-stamp="$VENV/.installed-$(cat "$ROOT/setup.py" | sha1sum | cut -c1-12)"
+stamp="$VENV/.installed-$(cat "$ROOT/setup.py" "$ROOT/requirements.txt" | sha1sum | cut -c1-12)"
 if [ ! -x "$VENV/bin/python" ]; then
     echo "[setup] creating $VENV" >&2
     "$PY" -m venv "$VENV"
