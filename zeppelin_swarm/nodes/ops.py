@@ -15,8 +15,8 @@ vehicle's ``/uavN/takeoff``, ``/uavN/land`` and ``/uavN/emergency_stop`` (served
 - ``/all/pause`` / ``/all/resume``: ``/mission_paused`` (``std_msgs/msg/Bool``, latched) true /
   false; while paused every planner proposes a stop, so the swarm brakes on its checked stop
   primitives and holds;
-- ``/all/abort``: pause, wait until every flying vehicle is slower than ``rest_speed``, then
-  land them all (``land_duration``).
+- ``/all/abort``: pause, wait until every flying vehicle has been slower than ``rest_speed``
+  for ``rest_hold`` seconds, then land them all (``land_duration``).
 """
 import math
 import sys
@@ -53,6 +53,10 @@ class OpsNode:
                                         'after the request [s]', lo=0.0, hi=60.0)
         self.rest_speed = node.declare('rest_speed', 0.05, '/all/abort: land once every flying '
                                        'vehicle is slower than this [m/s]', lo=1e-3, hi=10.0)
+        self.rest_hold = node.declare('rest_hold', 1.0, '/all/abort: ... and has stayed so for '
+                                      'this long [s] (a vehicle passing through a low speed '
+                                      'while it brakes is not at rest)', lo=0.0, hi=60.0)
+        self._slow_since = None
         self.land_duration = node.declare('land_duration', 0.0, '/all/abort: duration of the '
                                           'landing [s] (0: as fast as the limits allow)',
                                           lo=0.0, hi=600.0)
@@ -208,7 +212,7 @@ class OpsNode:
         if self.phase not in ('running', 'paused', 'waiting'):
             return self._answer(response, False, f'abort refused: the mission is {self.phase}')
         self.pause_pub.publish(self.Bool(data=True))
-        self.phase = 'aborting'
+        self.phase, self._slow_since = 'aborting', None
         return self._answer(response, True, 'aborting: the swarm brakes to rest, holds, then '
                             'lands')
 
@@ -218,6 +222,12 @@ class OpsNode:
             return
         flying = [i for i in self.ids if self._state_of(i) == OpsState.FLYING]
         if any(not self.speed.get(i, math.inf) < self.rest_speed for i in flying):
+            self._slow_since = None
+            return
+        now = self.node.now()
+        if self._slow_since is None:
+            self._slow_since = now
+        if now - self._slow_since < self.rest_hold:
             return
         self.phase = 'landing'
         self.node.logger.info(f'abort: at rest; landing {flying}')
