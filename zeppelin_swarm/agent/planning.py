@@ -4,10 +4,10 @@ way for the mission simulator and the planner node (one per process there).
 """
 import numpy as np
 
-from ..planning.cycle import AgentPlanner, CycleSettings, trajectory_of
+from ..planning.cycle import AgentPlanner, CycleSettings, sum_of, trajectory_of
 from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
-from ..planning.protocol import Plan
+from ..planning.protocol import Mode, Plan, as_segments
 from ..planning.pso import PSOPlanner, distance_to
 from ..scenario.mission import leader_start
 
@@ -135,7 +135,23 @@ class AgentPlanning:
                                 track=track)
         if res.feasible:
             return Plan(res.cost, True, res.trajectory.segments)
-        return Plan(res.cost, False, self.own_pso.gen.brake(start).segments)
+        return self._checked_stop(t0, start, res.cost)
+
+    def _checked_stop(self, t0, start, cost):
+        """The HOLD of an own MPC that found nothing: the plan the agent flew until t0 (its
+        own MPC plan, whose tail and stop point the PSO checked inside its region, or its slot
+        along the agreed leader, checked by the leader's PSO), continued from t0 and braked at
+        its end at the limits it was planned with. A brake straight from the current state is
+        checked against nothing (seen carrying agents into a wall); it is the stop only when
+        there is no plan of the last cycle to continue."""
+        prev, mode = self.planner.previous_plan, self.planner.previous_mode
+        fresh = prev is not None and t0 - prev.start_time <= 1.5 / self.sc.planner_rate
+        if not fresh or mode == Mode.HOLD:
+            return Plan(cost, False, self.own_pso.gen.brake(start).segments)
+        w0, pieces = sum_of(t0, [(prev.start_time, trajectory_of(prev.start, prev.segments))])
+        gen = self.leader_gen if mode == Mode.FORMATION else self.own_pso.gen
+        tail = gen.brake(trajectory_of(w0, pieces).end).segments
+        return Plan(cost, False, pieces + tuple(as_segments(tail)), start=w0[:3])
 
 
 def formation_navigation(sc):

@@ -55,6 +55,7 @@ from .formations import Formations, choose, slot_positions
 from .intersection import Intersector, Polytope
 from .iris import SeedInObstacle, hull_distance, iris_region
 from .primitives import JerkTrajectory, PrimitiveGenerator
+from .safety import decided_template, sensed_bounds, switch_check_times
 from .protocol import (HyperplanesData, Mode, Plan, PlanData, ProposalData, ReferenceData,
                        Segment, VoteData, agreed_proposal, as_segments)
 
@@ -282,6 +283,7 @@ class AgentPlanner:
         self.postponed = 0           # switches put off: (25) or the region not met by the plans
         self.fallback = False
         self.hold_reason = None      # why the last decided cycle is a HOLD (None: it is not)
+        self.previous_plan, self.previous_mode = None, None   # before the last decision
         self.cycle, self._round, self._heard = None, 0, set()
         self.reference: Optional[ReferenceData] = None
         self.plan: Optional[PlanData] = None
@@ -372,7 +374,8 @@ class AgentPlanner:
     def _iris(self, seed, required=None):
         s = self.settings
         try:
-            return iris_region(seed, self._obstacles, s.bounds, sensing_radius=s.sensing_radius,
+            area = sensed_bounds(s.bounds, self.own[0], s.sensing_radius)
+            return iris_region(seed, self._obstacles, area, sensing_radius=s.sensing_radius,
                                sensing_centre=self.own[0], required=required,
                                margin=s.agent_radius)
         except SeedInObstacle:
@@ -532,6 +535,9 @@ class AgentPlanner:
             if self.transition is None and not self.stopped:
                 target = choose(self.formations, self.formation, self._fits, self._streak,
                                 s.upgrade_hold)
+        voted = target
+        target = decided_template(self.formation, voted, fallback=self.fallback,
+                                  feasible=feasible, switching=self.transition is not None)
         if self.transition is not None:
             mode = Mode.TRANSITION
         elif target is None:
@@ -555,6 +561,10 @@ class AgentPlanner:
                 'no region: the leader and the agent are both inside an obstacle'
                 if self.region is None else 'the common region is empty'
                 if self.common.is_empty() else 'no feasible leader plan from rest')
+            if self._switch_at_rest(voted):
+                # the swarm rests on its slots and the flown template cannot go on: the
+                # switch the vote chose, checked like any other, along the resting leader
+                mode, self.hold_reason = Mode.TRANSITION, None
         if self.stale:
             mode = Mode.HOLD
             self.hold_reason = ('this planner was silent for longer than peer_dead: holding '
@@ -565,6 +575,8 @@ class AgentPlanner:
             mode = Mode.HOLD
             self.hold_reason = ('the swarm is stopped for a lost peer' if self.lost
                                 else 'the swarm is stopped (the mission is paused)')
+        # the plan flown until now and its mode: an own MPC that finds nothing continues it
+        self.previous_plan, self.previous_mode = self.plan, self.mode
         self.plan = None
         if mode == Mode.TRANSITION and self.transition is not None:
             self._plan_switch()
@@ -589,7 +601,19 @@ class AgentPlanner:
     def _offset(self, name):
         return np.asarray(self.formations[name].offsets, float)[self.slot]
 
-    def _start_switch(self, target):
+    def _switch_at_rest(self, target):
+        """In a HOLD: start the switch to ``target`` when the agent rests on its slot of the
+        flown template around a leader at rest, and the switch keeps (25) and the common
+        region along it (strictly: no current-fit exception)."""
+        if (target is None or target == self.formation or self.formation is None
+                or self.transition is not None or self.region is None
+                or self.common.is_empty() or self.leader_from(self.t0)[1]
+                or np.abs(self.w0[1]).max() > 1e-9
+                or not self._settled(self.formation)):
+            return False
+        return self._start_switch(target, strict=True) == Mode.TRANSITION
+
+    def _start_switch(self, target, strict=False):
         """Start the switch to ``target`` if its plans keep (25) and, along the agreed leader,
         the common region; else keep the current template while it still fits (postponed)."""
         s = self.settings
@@ -608,13 +632,15 @@ class AgentPlanner:
         gaps[:, np.arange(len(old)), np.arange(len(old))] = np.inf
         safe = gaps.min() >= 2 * s.agent_radius + s.separation_margin
         # the slots along the agreed leader stay in the common region over the horizon
-        times = self.t0 + np.linspace(0.0, s.horizon, 21)
+        t_l, _, segs = self._leader
+        times = switch_check_times(self.t0, s.horizon, t_l + sum(g.duration for g in segs),
+                                   trans.end_time, self.fallback)
         lead = trajectory_of(self._leader[1], self._leader[2]).sample(times - self._leader[0])[0]
         slots = lead[:, None, :] + trans.offsets(times)
         inside = self.common.contains(slots.reshape(-1, s.dimension),
                                       s.agent_radius + s.slot_margin).all()
         current_fits = self._fits is not None and self._fits[self.formations.index(self.formation)]
-        if not safe or (not inside and current_fits):
+        if not safe or (not inside and (current_fits or strict)):
             self.postponed += 1
             return Mode.FORMATION
         self.transition = trans
@@ -660,7 +686,8 @@ class AgentPlanner:
         if not plan.feasible and not plan.segments:
             return Mode.HOLD
         # an infeasible plan with segments is the agent's stop (HOLD), published for (25)
-        self.plan = PlanData(self.agent_id, self.cycle, self.t0, self.own.copy(),
+        start = self.own.copy() if plan.start is None else np.asarray(plan.start, float)[:3]
+        self.plan = PlanData(self.agent_id, self.cycle, self.t0, start,
                              as_segments(plan.segments))
         return mode if plan.feasible else Mode.HOLD
 
@@ -668,7 +695,8 @@ class AgentPlanner:
         if self._own_region is None:
             s = self.settings
             try:
-                self._own_region = iris_region(self.own[0], self._obstacles, s.bounds,
+                area = sensed_bounds(s.bounds, self.own[0], s.sensing_radius)
+                self._own_region = iris_region(self.own[0], self._obstacles, area,
                                                sensing_radius=s.sensing_radius).polytope
             except SeedInObstacle:
                 self._own_region = None

@@ -132,10 +132,13 @@ def agreed_epoch(starts, agents):
 
 @dataclass(frozen=True)
 class Plan:
-    """What the planner callables return: cost, feasibility and the jerk pieces."""
+    """What the planner callables return: cost, feasibility and the jerk pieces; ``start``
+    (3, D) the p, v, a the pieces start from at t0 when not the agent's own state (a fallback
+    that continues an earlier plan)."""
     cost: float
     feasible: bool
     segments: tuple
+    start: object = None
 
 
 
