@@ -1,10 +1,12 @@
 """Flights on generated maps (issue 11): safety by construction, not by tuning.
 
-Five seeds per layout, on small maps (5 m x 4 m, one target) so that the twenty flights fit
-the test budget, with the paper's settings except a lighter PSO (10 x 10) and 50 Hz control.
-Every flight must be safe by the honest outcome (separation >= 2 r, disc clearance >= 0, in
-the area, limits kept), from the agents' own trajectories. The seeds (1-5) are not the ones
-the planner was developed on (1000-1019).
+Five seeds per layout (1-5, fixed before any of their flights was looked at; the planner was
+developed on seeds 1000-1019), on small maps (5 m x 4 m, one target) so that the twenty flights
+cost what they must, with the paper's settings except a lighter PSO (10 x 10) and 50 Hz control.
+Every flight must be safe by the honest outcome (separation >= 2 r, disc clearance >= 0, in the
+area, limits kept), from the agents' own trajectories: a hard assert on every seed. Every flight
+must also be complete (the swarm's centroid at the target); a seed that is safe but not complete
+is marked ``xfail(strict=True)`` with what it does, and named in docs/planning.md.
 """
 import copy
 
@@ -24,6 +26,9 @@ QUICK['planner'].update(particles=10, iterations=10)
 QUICK['control']['rate_hz'] = 50
 QUICK['sim'] = {'duration': 25.0, 'settle_s': 1.0}
 
+#: (layout, seed) flown safely but not to the end, with what was seen; strict: a fix shows
+INCOMPLETE = {}
+
 
 def fly(layout, seed):
     m = generate_map(layout, seed, size=(5.0, 4.0), targets=1)
@@ -31,12 +36,22 @@ def fly(layout, seed):
     return MissionSim(sc).run()['outcome']
 
 
-@pytest.mark.parametrize('layout', LAYOUTS)
-def test_flights_on_generated_maps_are_safe(layout):
-    bad = []
-    for seed in SEEDS:
-        o = fly(layout, seed)
-        if not o['safe']:
-            bad.append((seed, {k: round(o[k]['value'], 3) for k in
-                               ('separation', 'clearance', 'area') if not o[k]['ok']}))
-    assert not bad, f'{layout}: unsafe flights (seed, broken figure): {bad}'
+def cases():
+    for layout in LAYOUTS:
+        for seed in SEEDS:
+            why = INCOMPLETE.get((layout, seed))
+            marks = ([pytest.mark.xfail(strict=True, raises=AssertionError,
+                                        reason=f'issue 11: {why}')] if why else [])
+            yield pytest.param(layout, seed, marks=marks, id=f'{layout}-{seed}')
+
+
+@pytest.mark.parametrize('layout, seed', list(cases()))
+def test_a_flight_on_a_generated_map_is_safe_and_complete(layout, seed):
+    o = fly(layout, seed)
+    broken = {k: round(o[k]['value'], 3) for k in
+              ('separation', 'clearance', 'area', 'speed', 'accel', 'jerk') if not o[k]['ok']}
+    # safety is never expected to fail: pytest.fail is no AssertionError, so no xfail covers it
+    if broken:
+        pytest.fail(f'{layout} {seed}: unsafe flight, broken figures {broken}', pytrace=False)
+    missed = [k for k, tg in enumerate(o['targets']) if not tg['reached']]
+    assert o['complete'], f'{layout} {seed}: safe, but targets {missed} missed by the swarm'

@@ -10,6 +10,7 @@ from ..planning.primitives import PrimitiveGenerator
 from ..planning.protocol import Mode, Plan, as_segments
 from ..planning.pso import PSOPlanner, distance_to
 from ..scenario.mission import leader_start
+from .tracking import planner_bounds
 
 __all__ = ['AgentPlanning', 'formation_navigation', 'navigation_function']
 
@@ -45,23 +46,31 @@ class AgentPlanning:
                       samples=sc.samples, agent_radius=sc.agent_radius)
         # Assumption 4: the leader's demand strictly inside the followers' limits
         self.leader_gen = PrimitiveGenerator(D, *sc.leader_limits)
-        # the slots keep the agent radius plus the followers' tracking error from the faces
-        # a leader that came to rest inside that margin may move out of it (never below r)
+        # the room kept for the followers' tracking error is the bound computed from their
+        # design (item 2 of issue 11), in formation at the leader's limits, on own plans and
+        # in switches at the own MPC's limits, derated until that bound fits the slot room
+        self.bounds = b = planner_bounds(sc)
+        r = sc.agent_radius
+        # one room for every mode, the larger bound (the own one): an agent that has just
+        # come back to formation from its own plan still carries that plan's error
+        kept = r + max(b.formation, b.own) + b.margin
+        # the slots keep it from the region faces; a leader that came to rest inside that
+        # margin may move out of it (never below r)
         self.leader_pso = PSOPlanner(self.leader_gen, sc.world, rng,
-                                     **dict(common, agent_radius=sc.agent_radius
-                                            + sc.tracking_margin,
-                                            min_radius=sc.agent_radius))
-        k_own = sc.agent_fraction
-        own = (k_own * sc.v_max, k_own * sc.a_max, k_own * sc.j_max)
-        self.own_pso = PSOPlanner(PrimitiveGenerator(D, *own), sc.world, rng, **common)
+                                     **dict(common, agent_radius=kept, min_radius=r))
+        # the own MPC keeps it from the faces and (25) with the bound of both agents:
+        # 2 (r + bound) from every peer's plan
+        own = b.own_limits
+        self.own_pso = PSOPlanner(PrimitiveGenerator(D, *own), sc.world, rng,
+                                  **dict(common, agent_radius=kept, min_radius=r))
         # a switch moves the slot offsets with what the leader leaves of the own limits
         transition = tuple(o - l for o, l in zip(own, sc.leader_limits))
         settings = CycleSettings(dimension=D, bounds=sc.world.bounds,
                                  agent_radius=sc.agent_radius, sensing_radius=sc.sensing_radius,
                                  formation_every=int(round(sc.planner_rate / sc.formation_rate)),
                                  dt3=sc.dt3, horizon=sc.horizon, transition_limits=transition,
-                                 slot_margin=sc.tracking_margin, peer_timeout=sc.peer_timeout,
-                                 peer_dead=sc.peer_dead)
+                                 slot_margin=kept - r, separation_margin=2 * (kept - r),
+                                 peer_timeout=sc.peer_timeout, peer_dead=sc.peer_dead)
         w0 = np.zeros((4, D))
         w0[0] = leader_start(sc)
         # d rounds per phase reach everyone on a lossless network (Algorithm 2); the slack

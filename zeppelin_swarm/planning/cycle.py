@@ -55,7 +55,7 @@ from .formations import Formations, choose, slot_positions
 from .intersection import Intersector, Polytope
 from .iris import SeedInObstacle, hull_distance, iris_region
 from .primitives import JerkTrajectory, PrimitiveGenerator
-from .safety import decided_template, sensed_bounds, switch_check_times
+from .safety import decided_template, least_switch_gap, sensed_bounds, switch_check_times
 from .protocol import (HyperplanesData, Mode, Plan, PlanData, ProposalData, ReferenceData,
                        Segment, VoteData, agreed_proposal, as_segments)
 
@@ -589,10 +589,10 @@ class AgentPlanner:
         elif mode == Mode.FORMATION:
             self._plan_slot()
         if mode == Mode.HOLD and self.plan is None and self._brake is not None:
-            segments = as_segments(self._brake(self.own))
-            if segments:
-                self.plan = PlanData(self.agent_id, self.cycle, self.t0, self.own.copy(),
-                                     segments)
+            # published even at rest (no segments): a holding agent is an obstacle to the
+            # peers' own plans (25), wherever it stopped
+            self.plan = PlanData(self.agent_id, self.cycle, self.t0, self.own.copy(),
+                                 as_segments(self._brake(self.own)))
         self.mode = mode
         self._t_decided = self.t0
         self.reference = self._reference(mode)
@@ -626,11 +626,7 @@ class AgentPlanner:
         end[0] = 1.0
         trans = Transition(self.t0, self.formation, target, old, new, self._s_gen.plan(rest, end))
         # (25): pairwise distances of the moving slots (the leader is common to all)
-        u = np.linspace(0.0, 1.0, 41)
-        offs = old[None] + u[:, None, None] * (new - old)[None]
-        gaps = np.linalg.norm(offs[:, :, None] - offs[:, None], axis=3)
-        gaps[:, np.arange(len(old)), np.arange(len(old))] = np.inf
-        safe = gaps.min() >= 2 * s.agent_radius + s.separation_margin
+        safe = least_switch_gap(old, new) >= 2 * s.agent_radius + s.separation_margin
         # the slots along the agreed leader stay in the common region over the horizon
         t_l, _, segs = self._leader
         times = switch_check_times(self.t0, s.horizon, t_l + sum(g.duration for g in segs),

@@ -8,13 +8,17 @@ state of their own.
   only the seen ones.
 - :func:`decided_template` — which template a cycle flies, given the vote's choice, when the
   agreed leader is a fallback (recursive feasibility) or the cycle is a HOLD.
+- :func:`least_switch_gap`, :func:`least_slot_gap` — the least distance between two slots
+  while a switch moves them, and over every template and switch of a set: constraint (25) of
+  a switch, and the room the tracking bound must fit.
 - :func:`switch_check_times` — over which times a template switch's moving slots must stay in
   the common region before it starts: the horizon, and, along a fallback leader (which no later
   cycle re-plans), the whole rest of that plan and of the switch.
 """
 import numpy as np
 
-__all__ = ['sensed_bounds', 'decided_template', 'switch_check_times']
+__all__ = ['sensed_bounds', 'decided_template', 'switch_check_times', 'least_switch_gap',
+           'least_slot_gap']
 
 
 def sensed_bounds(bounds, centre, sensing_radius):
@@ -122,3 +126,23 @@ def switch_check_times(t0, horizon, leader_end, switch_end, fallback, samples=21
         end = max(end, leader_end, switch_end)
     n = max(int(samples), int(np.ceil((end - t0) / horizon * (samples - 1))) + 1)
     return np.linspace(t0, end, n)
+
+
+def least_switch_gap(old, new, samples=41):
+    """Least distance [m] between two slots while a switch moves the offsets ``old`` (N, D)
+    to ``new`` (N, D) on straight lines, synchronised (``old + s (new - old)``, s in [0, 1]);
+    ``inf`` for one slot."""
+    old, new = np.asarray(old, float), np.asarray(new, float)
+    u = np.linspace(0.0, 1.0, int(samples))
+    offs = old[None] + u[:, None, None] * (new - old)[None]
+    gaps = np.linalg.norm(offs[:, :, None] - offs[:, None], axis=3)
+    gaps[:, np.arange(len(old)), np.arange(len(old))] = np.inf
+    return float(gaps.min())
+
+
+def least_slot_gap(templates, samples=41):
+    """Least distance [m] between two slots of any template and of any switch between two
+    templates, ``templates`` a sequence of offset arrays (N, D) with the same N."""
+    offsets = [np.asarray(t, float) for t in templates]
+    return min((least_switch_gap(a, b, samples) for a in offsets for b in offsets),
+               default=np.inf)
