@@ -4,11 +4,15 @@ One way to start them and one way to stop them, as ``CONVENTIONS`` asks of multi
 
 - :func:`start` runs a command (never through a shell) in its own session
   (``start_new_session=True``: a Ctrl-C in the parent's terminal reaches the parent only, which
-  stops its children itself), stdin from ``/dev/null``, stdout and stderr into one log.
+  stops its children itself), stdin from ``/dev/null``, stdout and stderr into one log, and
+  SIGINT/SIGTERM at their default disposition whatever the parent inherited (a shell script
+  cannot trap a signal that was ignored when it started — e.g. a parent run as a background
+  job of a script — and then never forwards the stop to its nodes).
 - :func:`stop` / :func:`stop_all` send SIGINT (what Ctrl-C sends; a node's ``spin`` returns and
   the process exits 0), wait, and SIGKILL what has not exited after ``timeout`` seconds
-  (:func:`wait_or_kill`, also for a process signalled some other way). The caller asserts or
-  reports the status.
+  (:func:`wait_or_kill`, also for a process signalled some other way) together with every
+  process it started (a script's nodes live in process groups of their own). The caller
+  asserts or reports the status.
 - :func:`node_env` is the environment of a node process on a loopback DDS domain.
 
 Example::
@@ -27,7 +31,8 @@ import sys
 
 from .ros.discovery import localhost_env
 
-__all__ = ['module_command', 'node_env', 'start', 'stop', 'stop_all', 'wait_or_kill']
+__all__ = ['descendants', 'module_command', 'node_env', 'start', 'stop', 'stop_all',
+           'wait_or_kill']
 
 
 def module_command(module, *args):
@@ -78,17 +83,56 @@ def start(cmd, env, log=None, cwd=None, **popen):
                   stdout=subprocess.DEVNULL if log is None else log,
                   stderr=subprocess.STDOUT if log is not None else subprocess.DEVNULL,
                   start_new_session=True)
+    if _stop_signals_ignored():       # inherited by exec: undo it in the child only
+        kwargs['preexec_fn'] = _default_stop_signals
     kwargs.update(popen)
     return subprocess.Popen(list(map(str, cmd)), **kwargs)
 
 
+def _stop_signals_ignored():
+    try:
+        return signal.SIG_IGN in (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM))
+    except ValueError:          # not the main thread of the main interpreter
+        return False
+
+
+def _default_stop_signals():
+    """In the child before exec: SIGINT and SIGTERM back to their default disposition."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def descendants(pid):
+    """Pids of every living process below ``pid`` (children first found by ``/proc``)."""
+    children = {}
+    for entry in os.listdir('/proc'):
+        if entry.isdigit():
+            try:
+                with open(f'/proc/{entry}/stat') as f:
+                    ppid = int(f.read().rsplit(')', 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(ppid, []).append(int(entry))
+    out, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), ()):
+            out.append(child)
+            todo.append(child)
+    return out
+
+
 def wait_or_kill(proc, timeout=10.0):
     """Wait up to ``timeout`` seconds for ``proc`` to exit (it has been told to stop), then
-    SIGKILL it. Returns the return code, or ``'killed (no exit within T s)'``."""
+    SIGKILL it and every process below it (a script's nodes would outlive it otherwise).
+    Returns the return code, or ``'killed (no exit within T s)'``."""
     try:
         return proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
-        proc.kill()
+        for pid in [proc.pid, *descendants(proc.pid)]:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
         proc.wait()
         return f'killed (no exit within {timeout:g} s)'
 
