@@ -242,3 +242,36 @@ def test_bad_definition_names_file_and_line():
         msgdefs.parse_msg('float64 a\nfloat64[ b\n', 'demo_msgs/msg/X', 'x.msg')
     with pytest.raises(msgdefs.MsgDefinitionError, match='no Nope.msg'):
         msgdefs.load_spec('zeppelin_swarm_msgs/msg/Nope')
+
+
+def test_definitions_of_a_sourced_colcon_workspace_are_found(tmp_path, monkeypatch):
+    """A colcon install keeps the package's definitions in install/zeppelin_swarm/share/...
+    and an interface package's in install/<pkg>/share/<pkg>/msg: both are searched once
+    AMENT_PREFIX_PATH (what install/setup.bash sets) names the prefixes."""
+    ours, other = tmp_path / 'install' / 'zeppelin_swarm', tmp_path / 'install' / 'demo_msgs'
+    (other / 'share' / 'demo_msgs' / 'msg').mkdir(parents=True)
+    (other / 'share' / 'demo_msgs' / 'msg' / 'Pair.msg').write_text('float64 a\nint32 b\n')
+    monkeypatch.setenv('AMENT_PREFIX_PATH', f'{ours}:{other}')
+    msgdefs.load_spec.cache_clear()
+    try:
+        dirs = msgdefs._search_dirs('zeppelin_swarm_msgs')
+        assert ours / 'share' / 'zeppelin_swarm' / 'msg_defs' / 'msg' in dirs
+        spec = msgdefs.load_spec('demo_msgs/msg/Pair')
+        assert [(f.type.base, f.name) for f in spec.fields] == [('float64', 'a'), ('int32', 'b')]
+        # the shipped standard interfaces win over a sourced workspace's copies
+        std = msgdefs._search_dirs('std_msgs')
+        assert std.index(ROOT / 'zeppelin_swarm' / 'ros' / 'interfaces' / 'std_msgs' / 'msg') \
+            < std.index(other / 'share' / 'std_msgs' / 'msg')
+    finally:
+        msgdefs.load_spec.cache_clear()
+
+
+def test_dds_node_without_a_definition_exits_2_in_one_line(capsys):
+    """As on rclpy (a package not built): no traceback, one line naming the type, status 2."""
+    from zeppelin_swarm.ros import dds_backend
+    with pytest.raises(SystemExit) as exc:
+        dds_backend.message_class('zeppelin_swarm_msgs/msg/Nope')
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('zeppelin_swarm_msgs/msg/Nope: error: ') \
+        and 'no Nope.msg' in err[0], err

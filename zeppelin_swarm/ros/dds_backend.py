@@ -31,9 +31,10 @@ from cyclonedds.util import duration
 
 from ..errors import ParameterError
 from . import discovery
-from .base import NodeBase, ignore_stop_signals
+from .base import NodeBase, exit_on_parameter_error, ignore_stop_signals
 from .dds_services import Client, Service, valid_samples
 from .idl import struct_class
+from .msgdefs import MsgDefinitionError
 from .qos import profile
 from .typehash import user_data
 
@@ -189,12 +190,23 @@ class _DropFilter:
         return self.rng.random() < self.rate
 
 
+def message_class(type_name):
+    """The DDS type of ``type_name``; a definition that cannot be found or read is a
+    configuration error, as a package not built is on rclpy: one line, exit status 2."""
+    try:
+        return struct_class(type_name)
+    except MsgDefinitionError as exc:
+        exit_on_parameter_error(type_name, ParameterError(
+            f'{exc} (a colcon workspace: source install/setup.bash; ZEPPELIN_MSG_PATH adds '
+            'a directory of <pkg>/msg/<Name>.msg)'))
+
+
 class Publisher:
     """A typed writer on one topic; ``publish(msg)`` with an instance of the message class."""
 
     def __init__(self, node, topic, type_name, qos):
         self.topic, self.type_name, self.qos = topic, type_name, profile(qos).name
-        self.msg_class = struct_class(type_name)
+        self.msg_class = message_class(type_name)
         ctx = node._ctx
         self._writer = DataWriter(ctx.participant, ctx.topic('rt' + topic, type_name),
                                   qos=_dds_qos(qos, type_name, writer=True))
@@ -222,7 +234,7 @@ class Subscription:
 
     def __init__(self, node, topic, type_name, callback, qos, wake=True):
         self.topic, self.type_name, self.qos = topic, type_name, profile(qos).name
-        self.msg_class = struct_class(type_name)
+        self.msg_class = message_class(type_name)
         self.node, self.callback = node, callback
         ctx = node._ctx
         self._reader = DataReader(ctx.participant, ctx.topic('rt' + topic, type_name),
@@ -320,7 +332,7 @@ class DdsNode(NodeBase):
         return t
 
     def message_class(self, type_name):
-        return struct_class(type_name)
+        return message_class(type_name)
 
     def request_shutdown(self):
         self._ctx.stop = True

@@ -4,14 +4,18 @@ The DDS backend builds its wire types from these specs (:mod:`zeppelin_swarm.ros
 REP 2011 type hash is computed from them (:mod:`zeppelin_swarm.ros.typehash`), and the topic tool
 prints samples field by field from them. Nothing else restates a message's fields.
 
-Where definitions are found (first hit wins):
+Where definitions are found (first hit wins, in this order):
 
-- ``zeppelin_swarm_msgs``: ``msg_defs/msg`` of the source tree (``../../msg_defs`` from this
-  package), else ``<prefix>/share/zeppelin_swarm/msg_defs/msg`` as ``setup.py`` installs it;
-- the standard ROS 2 Jazzy interfaces this project uses (``std_msgs``, ``builtin_interfaces``,
-  ``geometry_msgs``, ``nav_msgs``, ``visualization_msgs``, ``rmw_dds_common``):
-  ``zeppelin_swarm/ros/interfaces/<pkg>/msg/<Name>.msg`` shipped with this package;
-- any directory listed in ``ZEPPELIN_MSG_PATH`` (``:``-separated) holding ``<pkg>/msg/<Name>.msg``.
+1. any directory listed in ``ZEPPELIN_MSG_PATH`` (``:``-separated) holding ``<pkg>/msg/<Name>.msg``;
+2. ``zeppelin_swarm_msgs``: ``msg_defs/msg`` of the source tree (``../../msg_defs`` from this
+   package), else ``<prefix>/share/zeppelin_swarm/msg_defs/msg`` as ``setup.py`` installs it
+   (the prefix of the running Python, of this installed package, or of ``AMENT_PREFIX_PATH``:
+   a colcon install is ``install/zeppelin_swarm``);
+3. the standard ROS 2 Jazzy interfaces this project uses (``std_msgs``, ``builtin_interfaces``,
+   ``geometry_msgs``, ``nav_msgs``, ``visualization_msgs``, ``rmw_dds_common``):
+   ``zeppelin_swarm/ros/interfaces/<pkg>/msg/<Name>.msg`` shipped with this package;
+4. any package of ``AMENT_PREFIX_PATH`` (a sourced ROS 2 workspace): ``<prefix>/share/<pkg>/msg``,
+   where rosidl installs an interface package's definitions.
 
 Services (``pkg/srv/Name``) are found the same way with ``srv`` for ``msg`` (``msg_defs/srv``,
 ``interfaces/std_srvs/srv``); a ``.srv`` file is a request and a response definition split by a
@@ -178,13 +182,19 @@ def _search_dirs(package, kind='msg'):
     dirs = []
     for entry in filter(None, os.environ.get('ZEPPELIN_MSG_PATH', '').split(os.pathsep)):
         dirs.append(Path(entry) / package / kind)
+    ament = [Path(p) for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
     if package == _PACKAGE:
         dirs.append(_HERE.parents[1] / 'msg_defs' / kind)
-        for prefix in dict.fromkeys((sys.prefix, sys.base_prefix, os.environ.get('AMENT_PREFIX', ''))):
-            if prefix:
-                dirs.append(Path(prefix) / 'share' / 'zeppelin_swarm' / 'msg_defs' / kind)
+        # pip: <prefix>/lib/pythonX.Y/site-packages/zeppelin_swarm/ros; colcon: its install
+        # prefix install/zeppelin_swarm is one of AMENT_PREFIX_PATH once setup.bash is sourced
+        installed = [_HERE.parents[4]] if _HERE.parents[1].name == 'site-packages' else []
+        prefixes = [Path(sys.prefix), Path(sys.base_prefix), *installed, *ament]
+        dirs += [p / 'share' / 'zeppelin_swarm' / 'msg_defs' / kind
+                 for p in dict.fromkeys(prefixes)]
     dirs.append(_HERE / 'interfaces' / package / kind)
-    return dirs
+    # an interface package built by colcon (rosidl installs its definitions in share/<pkg>/)
+    dirs += [p / 'share' / package / kind for p in ament]
+    return list(dict.fromkeys(dirs))
 
 
 def find_msg_file(type_name):
