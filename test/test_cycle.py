@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from zeppelin_swarm.agent.rounds import run_cycle
-from zeppelin_swarm.planning.cycle import AgentPlanner, CycleSettings, trajectory_of
+from zeppelin_swarm.planning.cycle import CycleMachine, CycleSettings
+from zeppelin_swarm.planning.trajectories import trajectory_of
 from zeppelin_swarm.planning.protocol import Mode, Plan, ProposalData
 from zeppelin_swarm.planning.formations import Formations, Template
 from zeppelin_swarm.planning.primitives import PrimitiveGenerator
@@ -56,7 +57,7 @@ def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hol
     planners = {}
     for i in ins:
         leader = propose(i) if feasible else (lambda t0, s, r, f, o: Plan(np.inf, False, ()))
-        planners[i] = AgentPlanner(i, i - 1, ins[i], diameter, FORMS, settings, leader,
+        planners[i] = CycleMachine(i, i - 1, ins[i], diameter, FORMS, settings, leader,
                                    plan_agent, (0.0, w0), formation='square',
                                    lookahead=ahead)
     return planners, calls
@@ -89,16 +90,16 @@ def test_everyone_agrees_on_min_cost_proposal_ties_by_id():
     costs = {1: 3.0, 2: 1.0, 3: 2.0, 4: 1.0}          # 2 and 4 tie: 2 wins
     planners, _ = make(cost_of=costs.get)
     fly(planners, 1)
-    bests = {i: ap._best for i, ap in planners.items()}
+    bests = {i: ap.agreed for i, ap in planners.items()}
     assert {b.agent_id for b in bests.values()} == {2}
     leaders = [ap.leader for ap in planners.values()]
     assert all(leader[0] == 0.0 and len(leader[2]) == 1 for leader in leaders)
-    commons = [ap.common for ap in planners.values()]
+    commons = [ap.outcome.common for ap in planners.values()]
     pts = np.random.default_rng(0).uniform(WORLD.lo, WORLD.hi, (3000, 2))
     member = [c.contains(pts) for c in commons]
     assert all(np.array_equal(member[0], m) for m in member[1:])
     # the common region is the exact intersection of the four own regions
-    own = np.all([ap.region.contains(pts) for ap in planners.values()], axis=0)
+    own = np.all([ap.outcome.region.contains(pts) for ap in planners.values()], axis=0)
     assert np.array_equal(own, member[0])
 
 
@@ -116,7 +117,7 @@ def test_formation_switches_square_line_square_through_corridor():
             # on a formation cycle, the flown template fits the common region at t0 + dt3
             for ap in planners.values():
                 p3 = trajectory_of(*ap.leader[1:]).sample([t0 + 0.5 - ap.leader[0]])[0][0]
-                assert FORMS.fits_all(ap.common, p3, 0.1)[FORMS.index(name)]
+                assert FORMS.fits_all(ap.outcome.common, p3, 0.1)[FORMS.index(name)]
             if 4.0 <= x <= 8.0:
                 assert name == 'line'
         seq.append((round(x, 2), int(mode), name))
@@ -181,8 +182,8 @@ def test_peer_missing_a_round_is_left_out():
     planners, _ = make(cost_of=costs.get, diameter=1, ins=complete)
     # agent 4's proposal round is lost: the others agree without it, 4 keeps its own
     fly(planners, 1, deliver=lambda k, j, i: not (j == 4 and k == 1))
-    assert planners[4]._best.agent_id == 4
-    assert {planners[i]._best.agent_id for i in (1, 2, 3)} == {3}
+    assert planners[4].agreed.agent_id == 4
+    assert {planners[i].agreed.agent_id for i in (1, 2, 3)} == {3}
     assert all(planners[i].leader == planners[1].leader for i in (2, 3))
 
 
@@ -194,7 +195,7 @@ def test_payloads_a_round_late_still_reach_everyone_with_a_slack_round():
     four own regions -- and the same leader."""
     costs = {1: 5.0, 2: 0.5, 3: 3.0, 4: 4.0}
     planners, _ = make(cost_of=costs.get, diameter=4)     # slack_rounds: 1
-    out = {i: ap.start_cycle(0, 0.0, on_slots(planners, 0.0)[i], WORLD.obstacle_vertices)
+    out = {i: ap.start_cycle(0, 0.0, on_slots(planners, 0.0)[i], WORLD.obstacle_vertices).outgoing
            for i, ap in planners.items()}
     late = None
     for k in range(planners[1].rounds(0)):
@@ -208,12 +209,12 @@ def test_payloads_a_round_late_still_reach_everyone_with_a_slack_round():
             assert planners[2].receive(0, 1, late)    # round 0's payload, during round 1
         out = {i: ap.finish_round(k) for i, ap in planners.items()}
     assert planners[2].merged_late == 1
-    assert {ap._best.agent_id for ap in planners.values()} == {2}
+    assert {ap.agreed.agent_id for ap in planners.values()} == {2}
     assert all(ap.leader == planners[1].leader for ap in planners.values())
     pts = np.random.default_rng(1).uniform(WORLD.lo, WORLD.hi, (3000, 2))
-    own = np.all([ap.region.contains(pts) for ap in planners.values()], axis=0)
+    own = np.all([ap.outcome.region.contains(pts) for ap in planners.values()], axis=0)
     for ap in planners.values():
-        assert np.array_equal(ap.common.contains(pts), own)
+        assert np.array_equal(ap.outcome.common.contains(pts), own)
     assert not planners[2].receive(0, 1, late)         # the cycle is decided: refused
 
 
@@ -237,7 +238,7 @@ def test_after_a_hold_an_agent_off_its_slot_flies_back_by_its_own_mpc():
 def test_stale_or_foreign_payloads_are_refused():
     planners, _ = make()
     ap = planners[2]
-    out = {i: p.start_cycle(0, 0.0, on_slots(planners, 0.0)[i], WORLD.obstacle_vertices)
+    out = {i: p.start_cycle(0, 0.0, on_slots(planners, 0.0)[i], WORLD.obstacle_vertices).outgoing
            for i, p in planners.items()}
     assert not ap.receive(0, 3, out[3])          # 3 is not an in-neighbour of 2
     assert not ap.receive(1, 1, out[1])          # wrong round
@@ -256,14 +257,14 @@ def test_a_silent_peer_stops_the_swarm_until_it_is_heard_again():
     costs = {1: 3.0, 2: 1.0, 3: 2.0, 4: 4.0}
     planners, _ = make(cost_of=costs.get, peer_timeout=0.6, peer_dead=1.5)
     fly(planners, 3)                                   # cycles 0-2, t0 = 0 .. 0.5
-    assert not any(ap.lost or ap.stopped for ap in planners.values())
+    assert not any(ap.liveness.lost or ap.outcome.stopped for ap in planners.values())
     silent = planners.pop(3)                           # agent 3's planner stops
     for c in range(3, 8):                              # t0 = 0.75 .. 1.75
         t0 = 0.25 * c
         run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices)
         heard_for = t0 - 0.5                           # 3 last heard in the cycle at 0.5
-        assert planners[4].lost == ({3} if heard_for > 0.6 else set())
-        stopped = {i: ap.stopped for i, ap in planners.items()}
+        assert planners[4].liveness.lost == ({3} if heard_for > 0.6 else set())
+        stopped = {i: ap.outcome.stopped for i, ap in planners.items()}
         assert set(stopped.values()) == {heard_for > 0.6}, (t0, stopped)
         if heard_for > 0.6:                            # 4's stop beat 2's cheaper proposal
             assert {ap.agreed.agent_id for ap in planners.values()} == {4}
@@ -274,7 +275,7 @@ def test_a_silent_peer_stops_the_swarm_until_it_is_heard_again():
     for c in (fly_from, fly_from + 1):
         t0 = 0.25 * c
         run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices)
-    assert not any(ap.lost or ap.stopped for ap in planners.values())
+    assert not any(ap.liveness.lost or ap.outcome.stopped for ap in planners.values())
     assert {ap.agreed.agent_id for ap in planners.values()} == {2}
 
 
@@ -289,15 +290,15 @@ def test_a_peer_lost_for_longer_than_peer_dead_keeps_the_swarm_stopped():
     for c in range(3, 12):                             # 3 quiet from 0.5 to 2.75 s
         t0 = 0.25 * c
         run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices)
-    assert planners[4].dead == {3}
+    assert planners[4].liveness.dead == {3}
     planners[3] = silent
     for c in range(12, 16):
         t0 = 0.25 * c
         run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices)
-        assert all(ap.stopped for ap in planners.values())
-    assert planners[4].lost == {3} and not planners[3].lost
+        assert all(ap.outcome.stopped for ap in planners.values())
+    assert planners[4].liveness.lost == {3} and not planners[3].liveness.lost
     assert {ap.agreed.agent_id for ap in planners.values()} == {4}
     # the returning agent knows it was away: its out-of-date leader is never proposed as a
     # feasible plan, and it holds where its vehicle is
-    assert planners[3].stale and planners[3].mode == Mode.HOLD
-    assert not planners[3]._best.feasible or planners[3]._best.agent_id != 3
+    assert planners[3].liveness.stale and planners[3].mode == Mode.HOLD
+    assert not planners[3].agreed.feasible or planners[3].agreed.agent_id != 3

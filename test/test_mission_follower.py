@@ -22,7 +22,7 @@ from zeppelin_swarm.planning.protocol import Mode, ReferenceData, Segment
 from zeppelin_swarm.planning.primitives import PrimitiveGenerator
 from zeppelin_swarm.ros import convert
 from zeppelin_swarm.ros.topics import TYPES
-from zeppelin_swarm.planning.cycle import trajectory_of
+from zeppelin_swarm.planning.trajectories import trajectory_of
 from zeppelin_swarm.agent.tracking import reference_timeout_of
 from zeppelin_swarm.scenario.mission import leader_start, load_mission
 

@@ -43,7 +43,7 @@ def check_targets(sc, sim, P, lead):
             k += 1
     assert k == len(sc.targets), f'leader reached only {k} of {len(sc.targets)} targets'
     # ... and the agents end in their slots around the last target
-    offsets = sc.formations[sim.agents[0].planner.formation].offsets
+    offsets = sc.formations[sim.agents[0].machine.formation].offsets
     assert np.linalg.norm(P[-1] - offsets - sc.targets[-1], axis=1).max() <= 0.3
 
 
@@ -114,12 +114,12 @@ def test_scenario2_leader_at_rest_inside_the_tracking_margin_moves_on():
     there broke that margin at its first samples, so the swarm held for ever. The margin is
     relaxed to what the start keeps (never below the agent radius): the swarm flies on."""
     from zeppelin_swarm.agent.rounds import run_cycle
-    from zeppelin_swarm.planning.cycle import trajectory_of
-    from zeppelin_swarm.agent.planning import AgentPlanning, formation_navigation
+    from zeppelin_swarm.planning.trajectories import trajectory_of
+    from zeppelin_swarm.agent.planning import PlanningAssembly, formation_navigation
     sc = load_mission('config/scenarios/paper_scenario2.yaml')
     nf = formation_navigation(sc)
     nf.set_target(sc.targets[2])
-    planners = {i: AgentPlanning(sc, i, nf).planner for i in sc.ids}
+    planners = {i: PlanningAssembly(sc, i, nf).machine for i in sc.ids}
     lead = np.array([4.79, 2.5])
     w = np.zeros((4, 2))
     w[0] = lead
@@ -130,7 +130,7 @@ def test_scenario2_leader_at_rest_inside_the_tracking_margin_moves_on():
     for c in range(4):
         run_cycle(planners, 100 + c, 25.0 + 0.25 * c, states, sc.world.obstacle_vertices)
         for ap in planners.values():
-            assert ap.mode == Mode.FORMATION, ap.hold_reason
+            assert ap.mode == Mode.FORMATION, ap.outcome.hold_reason
     t, w_l, segs = planners[1].leader
     p = trajectory_of(w_l, segs).sample(np.linspace(0.0, 2.0, 41))[0]
     slots = (p[:, None, :] + offsets).reshape(-1, 2)
@@ -164,22 +164,22 @@ def test_an_infeasible_leader_proposal_falls_back_on_the_agreed_plan_then_brakes
     """Nothing feasible: the proposal is the rest of the agreed leader plan (whose samples and
     stop point were checked in its region) braking where its primitive ends -- not a brake
     from w(t0) straight along the current velocity, which nothing checked."""
-    from zeppelin_swarm.planning.cycle import trajectory_of
+    from zeppelin_swarm.planning.trajectories import trajectory_of
     from zeppelin_swarm.planning.protocol import Segment
     from zeppelin_swarm.planning.intersection import Polytope
-    from zeppelin_swarm.agent.planning import AgentPlanning
+    from zeppelin_swarm.agent.planning import PlanningAssembly
     sc = load_mission('config/scenarios/paper_scenario1.yaml')
-    ap = AgentPlanning(sc, 1)
+    ap = PlanningAssembly(sc, 1)
     gen = ap.leader_gen
     w = np.zeros((4, 2))
     w[0] = [1.0, 1.0]
     agreed = gen.plan(w[:3], np.array([[2.0, 1.5], [0.5, 0.2], [0.0, 0.0]]))   # moving on
     t_l = 10.0
-    ap.planner._leader = (t_l, w, tuple(Segment(d, j) for d, j in agreed.segments))
+    ap.machine._leader = (t_l, w, tuple(Segment(d, j) for d, j in agreed.segments))
     t0 = t_l + 0.5
     start = np.vstack([x[0] for x in agreed.sample([0.5])])
     tiny = Polytope(np.vstack([np.eye(2), -np.eye(2)]), np.array([0.1, 0.1, 0.1, 0.1]))
-    plan = ap.propose_leader(t0, start, tiny, 'square', ap.planner.offsets_at)
+    plan = ap.propose_leader(t0, start, tiny, 'square', ap.machine.offsets_at)
     assert not plan.feasible
     fallback = trajectory_of(start, tuple(
         s if isinstance(s, Segment) else Segment(float(s[0]), np.asarray(s[1]))
@@ -221,9 +221,9 @@ def test_a_dead_planner_stops_the_swarm_and_its_vehicle_brakes_on_its_slot():
     sim = MissionSim(sc, planner_dies=(1, 16.0))
     metrics = sim.run()
     dead = sim.agents[0]
-    assert dead.planner.cycle == int(round(16.0 * sc.planner_rate)) - 1   # its last cycle
-    survivors = [a.planner for a in sim.agents[1:]]
-    assert all(p.lost == {1} and p.stopped for p in survivors)
+    assert dead.machine.run.cycle == int(round(16.0 * sc.planner_rate)) - 1   # its last cycle
+    survivors = [a.machine for a in sim.agents[1:]]
+    assert all(p.liveness.lost == {1} and p.outcome.stopped for p in survivors)
     assert sim.head is survivors[0] and len(metrics['targets_reached_at_s']) < len(sc.targets)
     survivors_stop_clear_of(sc, sim, dead)
     # the orphaned vehicle came to rest near its slot of the plan it was last given

@@ -201,8 +201,8 @@ def test_ops_cli_bad_arguments_and_no_service(args, status, needle):
 # -- pause and resume on the planning side (in-process, the planners the nodes run) -------------
 @pytest.mark.slow
 def test_pause_brings_the_swarm_to_rest_and_resume_flies_on():
-    """Scenario 1 in the mission simulator (the same AgentPlanner cycle as the planner node):
-    while every planner is paused (``AgentPlanner.paused``, what /mission_paused sets) the agreed
+    """Scenario 1 in the mission simulator (the same CycleMachine cycle as the planner node):
+    while every planner is paused (``CycleMachine.paused``, what /mission_paused sets) the agreed
     proposals are stops, the vehicles come to rest and hold, clear of each other and of the
     obstacles; after the resume the swarm moves on."""
     from zeppelin_swarm.scenario.mission import load_mission
@@ -216,7 +216,7 @@ def test_pause_brings_the_swarm_to_rest_and_resume_flies_on():
         t = n * dt
         if n % per_cycle == 0:
             for a in sim.agents:
-                a.planner.paused = t_pause <= t < t_resume
+                a.machine.paused = t_pause <= t < t_resume
             sim._advance_target(t)
             sim.planner_cycle(cycle, t)
             cycle += 1

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from zeppelin_swarm.planning.pso import PSOPlanner
+from zeppelin_swarm.planning.pso import TrajectoryPSO
 from zeppelin_swarm.planning.primitives import (JerkTrajectory, PrimitiveGenerator,
                                                 clamp_boundary_state, knot_states, sample_pieces,
                                                 sample_positions)
@@ -98,7 +98,7 @@ def test_brake_stops_every_axis_at_its_own_stop_distance(dim):
     stops where the PSO's stop-point formula says, at rest, within the limits."""
     rng = np.random.default_rng(30 + dim)
     gen = PrimitiveGenerator(dim, 0.6, 0.35, 0.22)
-    pso = PSOPlanner(gen, None, rng)
+    pso = TrajectoryPSO(gen, None, rng)
     for _ in range(20):
         start = np.vstack([rng.uniform(-3, 3, dim), rng.uniform(-0.6, 0.6, dim), np.zeros(dim)])
         stop = gen.brake(start)

@@ -4,7 +4,7 @@ import pytest
 
 from zeppelin_swarm.planning.navigation import NavigationFunction
 from zeppelin_swarm.planning.primitives import PrimitiveGenerator
-from zeppelin_swarm.planning.pso import PSOPlanner, distance_to
+from zeppelin_swarm.planning.pso import TrajectoryPSO, distance_to
 from zeppelin_swarm.planning.world import World, box_vertices
 
 V, A, J = 2.0, 2.0, 1.0
@@ -17,7 +17,7 @@ GOAL = np.array([5.2, 2.5])
 
 
 def _planner(world, seed=0, **kw):
-    return PSOPlanner(PrimitiveGenerator(world.dimension, V, A, J), world,
+    return TrajectoryPSO(PrimitiveGenerator(world.dimension, V, A, J), world,
                       np.random.default_rng(seed), **kw)
 
 
@@ -88,7 +88,7 @@ def test_warm_start_never_worse():
 
 def test_rng_is_required():
     with pytest.raises(TypeError):
-        PSOPlanner(PrimitiveGenerator(2, V, A, J), U_MAP, rng=0)
+        TrajectoryPSO(PrimitiveGenerator(2, V, A, J), U_MAP, rng=0)
 
 
 def test_batch_evaluation_keeps_particles_apart():
@@ -165,7 +165,7 @@ def test_a_plan_flown_to_rest_keeps_its_slots_in_the_region():
         rng = np.random.default_rng(seed)
         start = np.array([[rng.uniform(1.0, 2.2), rng.uniform(1.0, 1.6)],
                           [rng.uniform(0.3, 0.6), rng.uniform(-0.2, 0.4)], [0.0, 0.0]])
-        planner = PSOPlanner(gen, world, rng, agent_radius=r, samples=10)
+        planner = TrajectoryPSO(gen, world, rng, agent_radius=r, samples=10)
         slots = (np.broadcast_to(offsets, (len(planner.times), 4, 2)), offsets)
         res = planner.plan(start, distance_to([7.5, 4.5]), region=region, slots=slots)
         if not res.feasible:

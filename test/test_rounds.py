@@ -43,7 +43,7 @@ def test_any_arrival_order_decides_what_the_lock_step_decides():
         for i, s in sched.items():
             for j in sched:
                 if j != i:
-                    loose[j].receive_plan(i, s.ap.plan)
+                    loose[j].receive_plan(i, s.machine.plan)
         for i in RING:
             assert _same_reference(want[i], loose[i].reference), (c, i)
     assert buffered > 0                          # the order did run ahead of some rounds
@@ -58,7 +58,7 @@ def test_a_round_closes_at_its_deadline_and_a_late_payload_of_its_phase_is_merge
     states = on_slots(planners, 0.0)
     s.start(0, 0.0, states[2], WORLD.obstacle_vertices)
     outs = {i: o.start(0, 0.0, states[i], WORLD.obstacle_vertices) for i, o in others.items()}
-    assert s.ap.missing() == {1} and not s.due()           # agent 2 hears agent 1 only
+    assert s.machine.missing() == {1} and not s.due()           # agent 2 hears agent 1 only
     now[0] = 0.05
     assert not s.due()
     now[0] = 0.1

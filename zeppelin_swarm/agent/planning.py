@@ -1,21 +1,22 @@
 """The planning half of one mission agent: its navigation functions, its PSO planners and its
-:class:`~zeppelin_swarm.planning.cycle.AgentPlanner`, composed from a mission scenario the same
+:class:`~zeppelin_swarm.planning.cycle.CycleMachine`, composed from a mission scenario the same
 way for the mission simulator and the planner node (one per process there).
 """
 import numpy as np
 
-from ..planning.cycle import AgentPlanner, CycleSettings, trajectory_of
+from ..planning.cycle import CycleMachine, CycleSettings
+from ..planning.trajectories import trajectory_of
 from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
 from ..planning.protocol import Plan
-from ..planning.pso import PSOPlanner, distance_to
+from ..planning.pso import TrajectoryPSO, distance_to
 from ..scenario.mission import leader_start
 
-__all__ = ['AgentPlanning', 'formation_navigation', 'navigation_function']
+__all__ = ['PlanningAssembly', 'formation_navigation', 'navigation_function']
 
 
-class AgentPlanning:
-    """The planning half of agent ``agent_id``: its PSO wrappers and its AgentPlanner.
+class PlanningAssembly:
+    """The planning half of agent ``agent_id``: its PSO wrappers and its CycleMachine.
 
     Built the same way by the mission simulator and the planner node (one per process there),
     so that both fly the same planners.
@@ -47,13 +48,13 @@ class AgentPlanning:
         self.leader_gen = PrimitiveGenerator(D, *sc.leader_limits)
         # the slots keep the agent radius plus the followers' tracking error from the faces
         # a leader that came to rest inside that margin may move out of it (never below r)
-        self.leader_pso = PSOPlanner(self.leader_gen, sc.world, rng,
+        self.leader_pso = TrajectoryPSO(self.leader_gen, sc.world, rng,
                                      **dict(common, agent_radius=sc.agent_radius
                                             + sc.tracking_margin,
                                             min_radius=sc.agent_radius))
         k_own = sc.agent_fraction
         own = (k_own * sc.v_max, k_own * sc.a_max, k_own * sc.j_max)
-        self.own_pso = PSOPlanner(PrimitiveGenerator(D, *own), sc.world, rng, **common)
+        self.own_pso = TrajectoryPSO(PrimitiveGenerator(D, *own), sc.world, rng, **common)
         # a switch moves the slot offsets with what the leader leaves of the own limits
         transition = tuple(o - l for o, l in zip(own, sc.leader_limits))
         settings = CycleSettings(dimension=D, bounds=sc.world.bounds,
@@ -67,14 +68,14 @@ class AgentPlanning:
         # d rounds per phase reach everyone on a lossless network (Algorithm 2); the slack
         # lets a payload be a round late on the longest path and still reach everyone
         rounds = int(g.follower_diameter) + sc.slack_rounds
-        self.planner = AgentPlanner(self.id, k, self.in_neighbors, rounds,
+        self.machine = CycleMachine(self.id, k, self.in_neighbors, rounds,
                                     sc.formations, settings, self.propose_leader,
                                     self.plan_agent, (0.0, w0), formation=sc.formation,
                                     lookahead=self.lookahead, reachable=self.nf.reachable,
                                     brake=lambda start: self.own_pso.gen.brake(start).segments,
                                     peers=sc.ids)
 
-    # planner callables (cycle.AgentPlanner) ------------------------------------------------
+    # planner callables (cycle.CycleMachine) ------------------------------------------------
     def propose_leader(self, t0, start, region, formation, offsets, stop=False):
         """Step 3: PSO for the virtual leader inside the common region with the formation's
         slots (moving in a switch) around every sample, on the template's navigation function.
@@ -103,7 +104,7 @@ class AgentPlanning:
 
     def _agreed_then_brake(self, t0, start):
         """Segments from t0 of the agreed leader plan followed by the brake from its end."""
-        _, pieces = self.planner.leader_from(t0)
+        _, pieces = self.machine.leader_from(t0)
         return pieces + tuple(self.leader_gen.brake(trajectory_of(start, pieces).end).segments)
 
     def lookahead(self, t0, w0, formation):
@@ -126,7 +127,7 @@ class AgentPlanning:
         times = t0 + self.own_pso.times
         peers = [trajectory_of(p.start, p.segments).sample(times - p.start_time)[0]
                  for p in peer_plans.values()]
-        t_l, w_l, segs = self.planner.leader
+        t_l, w_l, segs = self.machine.leader
         lead = trajectory_of(w_l, segs)
         offset = goal[0] - lead.sample([t0 + self.sc.horizon - t_l])[0][0]
         track = lead.sample(times - t_l)[0] + offset

@@ -1,5 +1,5 @@
 """The round scheduler of one agent, and the in-process driver of many: one way to take an
-:class:`~zeppelin_swarm.planning.cycle.AgentPlanner` through its cycles, whatever carries the
+:class:`~zeppelin_swarm.planning.cycle.CycleMachine` through its cycles, whatever carries the
 payloads.
 
 :class:`RoundScheduler` holds what a transport needs around the planner: payloads of a round
@@ -19,7 +19,8 @@ class RoundScheduler:
 
     Parameters
     ----------
-    planner : zeppelin_swarm.planning.cycle.AgentPlanner
+    machine : zeppelin_swarm.planning.cycle.CycleMachine
+        The agent's cycle.
     clock : callable ``() -> float``, optional
         The time [s] deadlines are measured on (the planner node: its ROS clock). Without it
         rounds close only when the driver says so (:meth:`close`).
@@ -37,8 +38,8 @@ class RoundScheduler:
         Payloads that came after their round closed (merged or dropped).
     """
 
-    def __init__(self, planner, clock=None, deadline=None):
-        self.ap = planner
+    def __init__(self, machine, clock=None, deadline=None):
+        self.machine = machine
         self._clock, self._deadline = clock, deadline
         self.cycle = self.round = None
         self.deadline = math.inf
@@ -53,7 +54,7 @@ class RoundScheduler:
     def start(self, cycle, t0, own_pva, obstacles):
         """Start ``cycle`` at mission time ``t0``: the planner's round-0 payload to send."""
         self.buffer = {k: v for k, v in self.buffer.items() if k[0] >= cycle}
-        out = self.ap.start_cycle(cycle, t0, own_pva, obstacles)
+        out = self.machine.start_cycle(cycle, t0, own_pva, obstacles).outgoing
         self.cycle = cycle
         self._open(0)
         return out
@@ -65,23 +66,23 @@ class RoundScheduler:
         else:
             self.deadline = self._deadline(self.cycle, k, self._clock())
         for sender, payload in sorted(self.buffer.pop((self.cycle, k), {}).items()):
-            self.ap.receive(k, sender, payload)
+            self.machine.receive(k, sender, payload)
 
     def receive(self, sender, payload):
         """A peer's payload, whenever it arrives. Returns what became of it: ``'taken'`` (for
         the open round), ``'refused'`` (the planner refused it: wrong phase, duplicate, size),
         ``'buffered'`` (for a round not yet open), ``'merged'`` (late for its round, not for its
-        phase: the planner merges it, ``ap.merged_late``) or ``'late'`` (dropped)."""
+        phase: the planner merges it, ``machine.merged_late``) or ``'late'`` (dropped)."""
         key = (payload.cycle, payload.round)
         if self.cycle is not None and key == (self.cycle, self.round):
-            return 'taken' if self.ap.receive(self.round, sender, payload) else 'refused'
+            return 'taken' if self.machine.receive(self.round, sender, payload) else 'refused'
         if self.cycle is None or key > (self.cycle, self.round):
             self.buffer.setdefault(key, {})[sender] = payload
             return 'buffered'
         self.late += 1
         if (key[0] == self.cycle and 0 <= key[1] < self.round
-                and self.ap.phase(key[1]) == self.ap.phase(self.round)):
-            self.ap.receive(key[1], sender, payload)
+                and self.machine.phase(key[1]) == self.machine.phase(self.round)):
+            self.machine.receive(key[1], sender, payload)
             return 'merged'
         return 'late'
 
@@ -89,14 +90,14 @@ class RoundScheduler:
         """The open round can close: every in-neighbour heard, or its deadline passed."""
         if self.cycle is None:
             return False
-        return not self.ap.missing() or (self._clock is not None
+        return not self.machine.missing() or (self._clock is not None
                                          and self._clock() >= self.deadline)
 
     def close(self):
         """Close the open round (in-neighbours still missing are left out of it): the next
-        round's payload to send, or None when the cycle is decided (``ap.reference``,
-        ``ap.plan``)."""
-        out = self.ap.finish_round(self.round)
+        round's payload to send, or None when the cycle is decided (``machine.reference``,
+        ``machine.plan``)."""
+        out = self.machine.finish_round(self.round)
         if out is None:
             self.abandon()           # decided: idle until the next cycle
         else:
@@ -117,9 +118,9 @@ def run_cycle(schedulers, cycle, t0, states, obstacles, deliver=None, deliver_pl
 
     Parameters
     ----------
-    schedulers : dict[int, RoundScheduler or AgentPlanner]
+    schedulers : dict[int, RoundScheduler or CycleMachine]
         The agents that run, by id (an agent left out sends and receives nothing); a bare
-        planner is given a scheduler for this cycle.
+        machine is given a scheduler for this cycle.
     cycle : int
     t0 : float
     states : dict[int, array_like (3, D)]
@@ -153,20 +154,20 @@ def run_cycle(schedulers, cycle, t0, states, obstacles, deliver=None, deliver_pl
     out = {i: timed(i, lambda s=s, i=i: s.start(
         cycle, t0, states[i], obstacles[i] if isinstance(obstacles, dict) else obstacles))
         for i, s in schedulers.items()}
-    rounds = {s.ap.rounds(cycle) for s in schedulers.values()}
+    rounds = {s.machine.rounds(cycle) for s in schedulers.values()}
     if len(rounds) != 1:
         raise ValueError(f'agents disagree on the rounds of cycle {cycle}: {sorted(rounds)}')
     for k in range(rounds.pop()):
         for i, s in schedulers.items():
             def receive_all(s=s, i=i):
-                for j in s.ap.in_neighbors:
+                for j in s.machine.in_neighbors:
                     if out.get(j) is not None and (deliver is None or deliver(k, j, i)):
                         s.receive(j, out[j])
             timed(i, receive_all)
         out = {i: timed(i, s.close) for i, s in schedulers.items()}
     for i, s in schedulers.items():
-        if s.ap.plan is not None:
+        if s.machine.plan is not None:
             for j, peer in schedulers.items():
                 if j != i and (deliver_plan is None or deliver_plan(i, j)):
-                    peer.ap.receive_plan(i, s.ap.plan)
-    return {i: s.ap.reference for i, s in schedulers.items()}
+                    peer.machine.receive_plan(i, s.machine.plan)
+    return {i: s.machine.reference for i, s in schedulers.items()}

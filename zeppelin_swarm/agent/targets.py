@@ -4,14 +4,14 @@ simulator, the planner node and the replay of a recording.
 """
 import numpy as np
 
-from ..planning.cycle import trajectory_of
+from ..planning.trajectories import trajectory_of
 
 __all__ = ['TargetSequence', 'leader_position', 'targets_reached']
 
 
 def leader_position(leader, t):
     """Position (D,) [m] at mission time ``t`` [s] of an agreed leader ``(start_time, w (4, D),
-    segments)`` (``AgentPlanner.leader``)."""
+    segments)`` (``CycleMachine.leader``)."""
     t_l, w, segments = leader
     return trajectory_of(w, segments).sample([t - t_l])[0][0]
 

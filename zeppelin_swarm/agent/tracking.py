@@ -10,7 +10,7 @@ import numpy as np
 from ..core.models import formation_shift
 from ..core.steppers import ConsensusLaw, Observer, sigma_p
 from ..core.tracking_bound import tracking_bound
-from ..planning.cycle import trajectory_of
+from ..planning.trajectories import trajectory_of
 from ..planning.primitives import PrimitiveGenerator
 from ..planning.protocol import Mode, as_segments
 from .design import agent_design

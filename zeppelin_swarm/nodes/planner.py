@@ -1,6 +1,6 @@
 """``planner`` node: the Section 4.4 cycle of one agent over DDS topics, around
-:class:`~zeppelin_swarm.planning.cycle.AgentPlanner` (built by
-:class:`~zeppelin_swarm.agent.planning.AgentPlanning`, exactly as the mission simulator builds it).
+:class:`~zeppelin_swarm.planning.cycle.CycleMachine` (built by
+:class:`~zeppelin_swarm.agent.planning.PlanningAssembly`, exactly as the mission simulator builds it).
 
 Cycle c starts at ``epoch + c / rate_hz`` on the shared clock, so all agents agree on cycle
 numbers without talking once they agree on ``epoch``. It is either given (``-p epoch:=T``, the
@@ -41,15 +41,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..agent.planning import AgentPlanning
+from ..agent import display
+from ..agent.planning import PlanningAssembly
 from ..agent.rounds import RoundScheduler
 from ..agent.targets import TargetSequence, leader_position
 from ..core.steppers import sigma_p
 from ..errors import ZeppelinError
-from ..planning.cycle import trajectory_of
 from ..planning.protocol import StartData, agreed_epoch
-from ..planning.formations import slot_positions
-from ..planning.intersection import polygon_vertices
 from ..ros import convert, node_api
 from ..ros.topics import MISSION_PAUSED, MISSION_START, TYPES
 from ..scenario.mission import load_mission
@@ -147,8 +145,8 @@ class PlannerNode:
             fail(node, ZeppelinError(f'agent_id: {prm.agent_id} is not an agent of '
                                      f'{prm.scenario} (ids {sc.ids})'))
         self.D = D = sc.dimension
-        self.planning = AgentPlanning(sc, prm.agent_id)
-        self.ap = ap = self.planning.planner
+        self.planning = PlanningAssembly(sc, prm.agent_id)
+        self.ap = ap = self.planning.machine
         self.period = 1.0 / sc.planner_rate
         self.wait = prm.wait_for_start
         if prm.wait_for_start:
@@ -435,7 +433,7 @@ class PlannerNode:
         """
         self.counts['deadline_misses'] += 1
         rec = self._rec
-        rec.update({k: float(v) for k, v in self.ap.timings.items()})
+        rec.update({k: float(v) for k, v in self.ap.run.timings.items()})
         if 'proposal_ms' in rec:
             self._pso_ms.append(rec['proposal_ms'])
         rec.update(miss=True, round=self.rounds.round, mode=self.ap.mode.name.lower(),
@@ -448,35 +446,35 @@ class PlannerNode:
         self.rounds.abandon()
 
     def _decided(self, cycle):
-        ap, rec = self.ap, self._rec
-        rec.update({k: float(v) for k, v in ap.timings.items()})
+        ap, rec, out, live = self.ap, self._rec, self.ap.outcome, self.ap.liveness
+        rec.update({k: float(v) for k, v in ap.run.timings.items()})
         self._pso_ms.append(rec['proposal_ms'])
         rec['cycle_ms'] = 1e3 * (self.mission_time() - self._start_of(cycle))
         rec.update(mode=ap.mode.name.lower(), formation=ap.formation or '',
                    target=self.targets.index, agreed=[ap.agreed.agent_id, ap.agreed.cost])
-        if ap.hold_reason is not None:
-            rec['hold_reason'] = ap.hold_reason
-        if ap.hold_reason != self._hold_reason:      # log each change, not every cycle
-            if ap.hold_reason is not None:
-                self.node.logger.warn(f'cycle {cycle}: HOLD, {ap.hold_reason}')
+        if out.hold_reason is not None:
+            rec['hold_reason'] = out.hold_reason
+        if out.hold_reason != self._hold_reason:      # log each change, not every cycle
+            if out.hold_reason is not None:
+                self.node.logger.warn(f'cycle {cycle}: HOLD, {out.hold_reason}')
             else:
                 self.node.logger.info(f'cycle {cycle}: {ap.mode.name.lower()} again')
-            self._hold_reason = ap.hold_reason
-        if ap.lost != self._lost:                    # a peer lost or back: log the change
-            gone, back = sorted(ap.lost - self._lost), sorted(self._lost - ap.lost)
+            self._hold_reason = out.hold_reason
+        if live.lost != self._lost:                    # a peer lost or back: log the change
+            gone, back = sorted(live.lost - self._lost), sorted(self._lost - live.lost)
             if gone:
                 self.node.logger.warn(
                     f'cycle {cycle}: peer(s) {gone} lost (nothing heard for '
                     f'{ap.settings.peer_timeout:g} s): proposing a stop of the swarm')
             if back:
                 self.node.logger.info(f'cycle {cycle}: peer(s) {back} heard again')
-            self._lost = ap.lost
-        if ap.dead != self._dead:
+            self._lost = live.lost
+        if live.dead != self._dead:
             self.node.logger.error(
-                f'cycle {cycle}: peer(s) {sorted(ap.dead - self._dead)} lost for more '
+                f'cycle {cycle}: peer(s) {sorted(live.dead - self._dead)} lost for more '
                 f'than {ap.settings.peer_dead:g} s: the swarm stays stopped; land it')
-            self._dead = ap.dead
-        if ap.stopped:
+            self._dead = live.dead
+        if out.stopped:
             rec['stopped'] = True
             self.counts['stopped'] += 1
         self.records.append(rec)
@@ -488,48 +486,26 @@ class PlannerNode:
                               self.params.frame_id)
 
     def _publish_results(self):
-        ap, mc, e = self.ap, self.mc, self.epoch
-        self.pub['reference'].publish(convert.reference_msg(mc, self._header(), ap.reference, e))
-        if ap.plan is not None:
-            self.pub['plan'].publish(convert.plan_msg(mc, self._header(), ap.plan, e))
-            self.pub['plan_path'].publish(self._path(ap.plan.start_time, ap.plan.start,
-                                                     ap.plan.segments))
-        t, w, segs = ap.leader
-        self.pub['leader_path'].publish(self._path(max(t, self._start_of(ap.cycle)), None,
-                                                   segs, leader=(t, w)))
-        self.pub['markers'].publish(self._markers())
+        ap, mc, e, out = self.ap, self.mc, self.epoch, self.ap.outcome
+        horizon, samples = self.sc.horizon, self.params.path_samples
+        self.pub['reference'].publish(convert.reference_msg(mc, self._header(), out.reference, e))
+        if out.plan is not None:
+            self.pub['plan'].publish(convert.plan_msg(mc, self._header(), out.plan, e))
+            self.pub['plan_path'].publish(self._path(*display.plan_path(out.plan, horizon,
+                                                                        samples)))
+        self.pub['leader_path'].publish(self._path(*display.leader_path(
+            ap.leader, self._start_of(out.cycle), horizon, samples)))
+        shapes = display.planning_shapes(out, ap.leader, self.sc.formations, ap.formation,
+                                         self._start_of(out.cycle), self.sc.targets,
+                                         self.sc.agent_radius, self.D)
+        hdr = self._header()
+        self.pub['markers'].publish(convert.marker_array_msg(mc, [
+            convert.marker_msg(mc, hdr, sh.name, ap.agent_id, sh.kind, sh.points, sh.scale,
+                               sh.rgba) for sh in shapes]))
 
-    def _path(self, t_start, start, segments, leader=None):
-        """A Path over the planning horizon from ``t_start`` (mission s)."""
-        if leader is not None:
-            t_ref, start = leader
-        else:
-            t_ref = t_start
-        times = t_start + np.linspace(0.0, self.sc.horizon, self.params.path_samples)
-        p = trajectory_of(start, segments).sample(times - t_ref)[0]
-        return convert.path_msg(self.mc, self._header(), times + self.epoch, p)
-
-    def _markers(self):
-        ap, mc, hdr = self.ap, self.mc, self._header()
-        i = ap.agent_id
-        markers = []
-        if self.D == 2:
-            for name, poly, rgba in (('common_region', getattr(ap, 'common', None),
-                                      (0.55, 0.35, 0.8, 0.9)),
-                                     ('own_region', ap.region, (0.3, 0.6, 0.9, 0.5))):
-                if poly is not None:
-                    v = polygon_vertices(poly.A, poly.b)
-                    if len(v):
-                        markers.append(convert.marker_msg(mc, hdr, name, i, 'line_strip',
-                                                          np.vstack([v, v[:1]]), 0.02, rgba))
-        if ap.formation:
-            p = leader_position(ap.leader, self._start_of(ap.cycle))
-            slots = slot_positions(self.sc.formations[ap.formation].offsets, p)
-            markers.append(convert.marker_msg(mc, hdr, 'slots', i, 'sphere_list', slots,
-                                              2 * self.sc.agent_radius, (0.2, 0.4, 1.0, 0.6)))
-        markers.append(convert.marker_msg(mc, hdr, 'targets', i, 'points', self.sc.targets,
-                                          0.1, (0.1, 0.8, 0.2, 1.0)))
-        return convert.marker_array_msg(mc, markers)
+    def _path(self, times, points):
+        """A Path through ``points`` at mission ``times`` [s]."""
+        return convert.path_msg(self.mc, self._header(), times + self.epoch, points)
 
     def _advance_target(self, t0):
         """Next target once the agreed leader is within target_radius (as the simulator)."""

@@ -1,6 +1,6 @@
 """The framework cycle of Section 4.4 as a per-agent state machine fed by plain data.
 
-One :class:`AgentPlanner` per agent. A cycle starts at t0 and runs a fixed sequence of
+One :class:`CycleMachine` per agent. A cycle starts at t0 and runs a fixed sequence of
 communication rounds with the in-neighbours (d rounds per phase: the graph diameter, plus
 slack rounds so that a payload late on the longest path still reaches everyone):
 
@@ -20,45 +20,44 @@ the transition and individual modes, its slot along the agreed leader in formati
 simulator (in-process network) and the planner node (DDS topics, round deadlines) drive it the
 same way::
 
-    out = ap.start_cycle(cycle, t0, own_pva, obstacles)
-    for k in range(ap.rounds(cycle)):
+    run = machine.start_cycle(cycle, t0, own_pva, obstacles)   # a CycleRun
+    out = run.outgoing
+    for k in range(machine.rounds(cycle)):
         ... deliver ``out`` to the out-neighbours; for each in-neighbour payload:
-        ap.receive(k, sender, payload)
-        out = ap.finish_round(k)
-    ref, plan = ap.reference, ap.plan
+        machine.receive(k, sender, payload)
+        out = machine.finish_round(k)
+    ref, plan = machine.reference, machine.plan     # of machine.outcome, a CycleOutcome
 
 A peer whose payload misses a round is simply left out of that round. With no loss every agent
 ends a cycle with the same common region, the same leader trajectory and the same template.
 
-Modes (``Mode``, equal to ``Reference.msg``'s constants): FORMATION (law (6) on the shifted
-output (20) of the agreed virtual leader), TRANSITION (the MPC switch between templates: the
-agent's own plan is its moving slot ``p_0(t) + Δp_i(t)`` along the agreed leader, where the
-offset moves from the old to the new template by a jerk-limited rest-to-rest primitive
-``Δp_i(t) = Δp_i^old + s(t) (Δp_i^new - Δp_i^old)``, one ``s(t)`` shared by all agents so every
-agent computes the same synchronised schedule without messages; constraint (25) is checked on
-these plans before a switch starts; becomes FORMATION when ``s`` reaches 1; also the own-MPC
-flight from INDIVIDUAL back to a slot, until within ``settle_tol``), INDIVIDUAL (own MPC plan
-towards the agent's slot of the top template, when no template fits), HOLD (no feasible leader
-or plan: come to rest).
-
-Length (~700 lines): :class:`AgentPlanner` is one state machine whose steps share its
-per-cycle state; splitting it waits for that state to move into an object of its own
-(issue 12, item 5), which the safety work on this file (issue 11) has to land first.
+What lives where: :class:`CycleMachine` keeps what spans cycles (the agreed leader, the
+template flown, a switch under way, the peers' plans, :class:`PeerLiveness`, counters); the
+:class:`CycleRun` that :meth:`CycleMachine.start_cycle` returns holds one cycle's inputs and
+what its rounds add (own region, intersector, best proposal seen, agreed fits), and is left
+alone once decided; the decision is the frozen :class:`CycleOutcome` (reference, plan, mode,
+regions, agreement, hold reason). The mode rules are the pure
+:func:`~zeppelin_swarm.planning.modes.decide_mode`; switches are
+:mod:`~zeppelin_swarm.planning.transition`'s.
 """
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Callable, Optional
 
 import numpy as np
 
-from .formations import Formations, choose, slot_positions
+from .formations import Formations, slot_positions
 from .intersection import Intersector, Polytope
-from .iris import SeedInObstacle, hull_distance, iris_region
-from .primitives import JerkTrajectory, PrimitiveGenerator
+from .iris import Region, SeedInObstacle, hull_distance, iris_region
+from .liveness import PeerLiveness
+from .modes import ModeDecision, ModeInputs, decide_mode, own_plan_hold_reason
+from .primitives import PrimitiveGenerator
 from .protocol import (HyperplanesData, Mode, Plan, PlanData, ProposalData, ReferenceData,
-                       Segment, VoteData, agreed_proposal, as_segments)
+                       VoteData, agreed_proposal, as_segments)
+from .trajectories import state_at, sum_of, trajectory_of
+from .transition import Transition, start_switch
 
-__all__ = ['CycleSettings', 'Transition', 'AgentPlanner', 'trajectory_of', 'sum_of']
+__all__ = ['CycleSettings', 'CycleRun', 'CycleOutcome', 'CycleMachine']
 
 
 @dataclass(frozen=True)
@@ -123,81 +122,109 @@ class CycleSettings:
     peer_dead: float = np.inf
 
 
-def trajectory_of(start, segments):
-    """A :class:`JerkTrajectory` from a ``(3+, D)`` start and :class:`Segment` s."""
-    start = np.asarray(start, float)
-    D = start.shape[1]
-    return JerkTrajectory(start[:3], [s.duration for s in segments],
-                          np.array([s.jerk for s in segments], float).reshape(-1, D))
 
+@dataclass(eq=False)
+class CycleRun:
+    """One cycle of one agent, from :meth:`CycleMachine.start_cycle` to its decision.
 
-def _state_at(start_time, start, segments, t):
-    """``(p, v, a, j)`` rows ``(4, D)`` of a jerk trajectory at absolute time ``t``."""
-    return np.vstack([x[0] for x in trajectory_of(start, segments).sample([t - start_time])])
+    Owned by the machine: its rounds fill in the fields of the later phases (None until that
+    phase), and a decided or abandoned run is never changed again.
 
-
-def sum_of(t0, parts):
-    """The sum of piecewise-constant-jerk trajectories from ``t0`` on, again one.
-
-    Parameters
+    Attributes
     ----------
+    cycle : int
     t0 : float
-        Start of the sum (s); every part must start at or before it.
-    parts : sequence of ``(start_time, JerkTrajectory)``
-
-    Returns
-    -------
-    start : ndarray (4, D)
-        p, v, a, j of the sum at t0.
-    segments : tuple of Segment
-        Pieces on the merged breakpoints (zero jerk after the last one).
+        Cycle start [s, shared clock].
+    own : ndarray (3, D)
+        The agent's measured p [m], v [m/s], a [m/s^2] (ENU world).
+    obstacles : list of ndarray (k, D)
+        Obstacle vertices [m] (those beyond ``sensing_radius`` of the agent are unseen).
+    w0 : ndarray (4, D)
+        The agreed virtual leader w(t0) of (18).
+    region : Region or None
+        The own IRIS region (None: nowhere to stand, or a stale planner).
+    intersector : Intersector
+        Algorithm 2 on the own region.
+    outgoing : HyperplanesData
+        The round-0 payload.
+    timings : dict
+        ms per step (``iris_ms``, ``proposal_ms``, ``decide_ms``).
+    round : int
+        The open round (``rounds(cycle)`` once decided).
+    heard : set of int
+        In-neighbours heard in the open round.
+    common : Polytope or None
+        The final common region, from the end of the hyperplane rounds.
+    common_empty : bool or None
+        Whether it is empty (known once the agent proposed with a region).
+    best : ProposalData or None
+        The best proposal seen, from the end of the hyperplane rounds (own first).
+    fits : tuple of bool or None
+        The agreed fits, from the end of the proposal rounds of a vote cycle.
     """
-    knots = [0.0]
-    for t_start, traj in parts:
-        knots += list(np.cumsum(traj.durations) + t_start - t0)
-    knots = np.unique(np.clip(knots, 0.0, None))
-    knots = knots[np.concatenate([[True], np.diff(knots) > 1e-9])]
-    mids = (knots[:-1] + knots[1:]) / 2
-    start = sum(np.vstack([x[0] for x in traj.sample([t0 - t_start])]) for t_start, traj in parts)
-    jerks = sum(traj.sample(mids + t0 - t_start)[3] for t_start, traj in parts)
-    return start, tuple(Segment(float(d), j) for d, j in zip(np.diff(knots), np.atleast_2d(jerks)))
+    cycle: int
+    t0: float
+    own: np.ndarray
+    obstacles: list
+    w0: np.ndarray
+    region: Optional[Region]
+    intersector: Intersector
+    outgoing: HyperplanesData = None
+    timings: dict = field(default_factory=dict)
+    round: int = 0
+    heard: set = field(default_factory=set)
+    common: Optional[Polytope] = None
+    common_empty: Optional[bool] = None
+    best: Optional[ProposalData] = None
+    fits: Optional[tuple] = None
+    _own_region: object = False          # the region at the agent itself, computed once
 
 
 @dataclass(frozen=True)
-class Transition:
-    """A template switch: slot offsets ``old + s(t - start_time) (new - old)``.
+class CycleOutcome:
+    """A decided cycle: what the agent flies until the next decision.
 
-    ``s`` (a 1-D :class:`JerkTrajectory` from 0 to 1, rest to rest) is the same for every agent,
-    so the offsets of all slots move on straight lines, synchronised, and stay in the convex
-    hull of the two footprints.
+    Attributes
+    ----------
+    cycle : int
+    t0 : float
+    reference : ReferenceData
+        For the follower.
+    plan : PlanData or None
+        To publish for the peers' (25): the own MPC plan, the moving slot of a switch, the
+        slot along the agreed leader in FORMATION, a HOLD's brake.
+    decision : ModeDecision
+        Its ``mode`` may have turned HOLD after the own MPC (see ``mode``).
+    mode : Mode
+    hold_reason : str or None
+    agreed : ProposalData
+    region : Region or None
+        The own IRIS region.
+    common : Polytope
+        The common region.
     """
-    start_time: float
-    source: str
-    target: str
-    old: np.ndarray              # (N, D)
-    new: np.ndarray              # (N, D)
-    s: JerkTrajectory
+    cycle: int
+    t0: float
+    reference: ReferenceData
+    plan: Optional[PlanData]
+    decision: ModeDecision
+    mode: Mode
+    hold_reason: Optional[str]
+    agreed: ProposalData
+    region: Optional[Region]
+    common: Polytope
 
     @property
-    def end_time(self):
-        return self.start_time + self.s.duration
+    def fallback(self):
+        return self.decision.fallback
 
-    def offsets(self, times):
-        """Slot offsets ``(T, N, D)`` at absolute ``times`` (T,)."""
-        local = np.minimum(np.asarray(times, float) - self.start_time, self.s.duration)
-        sv = self.s.sample(local)[0][:, 0]
-        return self.old[None] + sv[:, None, None] * (self.new - self.old)[None]
-
-    def offset_trajectory(self, slot):
-        """The offset of ``slot`` as a :class:`JerkTrajectory` from ``start_time``."""
-        delta = self.new[slot] - self.old[slot]
-        start = np.zeros((3, len(delta)))
-        start[0] = self.old[slot]
-        return JerkTrajectory(start, self.s.durations, self.s.jerks[:, :1] * delta[None])
+    @property
+    def stopped(self):
+        return self.decision.stopped
 
 
-class AgentPlanner:
-    """The Section 4.4 cycle for one agent (see the module docstring for the protocol).
+class CycleMachine:
+    """The Section 4.4 cycle of one agent across cycles (see the module docstring).
 
     Parameters
     ----------
@@ -243,6 +270,20 @@ class AgentPlanner:
     peers : iterable of int, optional
         Every other agent of the swarm (default: the in-neighbours): the ones whose loss
         (nothing heard for ``settings.peer_timeout``) stops the swarm.
+
+    Attributes
+    ----------
+    run : CycleRun or None
+        The cycle in progress, or the last one started.
+    outcome : CycleOutcome or None
+        The last decided cycle (an abandoned cycle leaves it in force).
+    liveness : PeerLiveness
+    mode, formation, transition
+        The mode decided last, the template flown, the switch under way (or None).
+    paused : bool
+        Set by the caller while the mission is paused: the agent proposes a stop.
+    rejected, merged_late, postponed : int
+        Payloads refused; payloads of an earlier round of the phase merged; switches put off.
     """
 
     def __init__(self, agent_id, slot, in_neighbors, diameter, formations, settings,
@@ -252,15 +293,10 @@ class AgentPlanner:
                  peers=None):
         self.agent_id, self.slot = int(agent_id), int(slot)
         self.in_neighbors = frozenset(int(j) for j in in_neighbors)
-        self.peers = (self.in_neighbors if peers is None
-                      else frozenset(int(j) for j in peers) - {self.agent_id})
-        self._last_heard = {}        # peer -> t0 of the cycle it was last heard in (s)
-        self.lost = frozenset()      # peers this agent found lost at its last proposal
-        self.paused = False          # the mission is paused: propose a stop (wins, as for lost)
-        self.dead = frozenset()      # peers lost for longer than settings.peer_dead: for good
-        self.stale = False           # this planner itself was silent longer than peer_dead
-        self._t_decided = None       # t0 of the last cycle this agent decided
-        self.stopped = False         # the last decided cycle agreed on a stop
+        peers = (self.in_neighbors if peers is None
+                 else frozenset(int(j) for j in peers) - {self.agent_id})
+        self.liveness = PeerLiveness(peers, settings.peer_timeout, settings.peer_dead)
+        self.paused = False
         self.d = max(1, int(diameter))
         self.formations: Formations = formations
         self.settings: CycleSettings = settings
@@ -275,17 +311,13 @@ class AgentPlanner:
         self.mode = Mode.FORMATION if formation is not None else Mode.INDIVIDUAL
         self.transition: Optional[Transition] = None
         self._s_gen = PrimitiveGenerator(1, 1.0, 1.0, 1.0)
-        self._streak = [0] * len(formations)
+        self._streak = (0,) * len(formations)
         self.peer_plans = {}
         self.rejected = 0
-        self.merged_late = 0         # payloads of an earlier round of the phase, merged
-        self.postponed = 0           # switches put off: (25) or the region not met by the plans
-        self.fallback = False
-        self.hold_reason = None      # why the last decided cycle is a HOLD (None: it is not)
-        self.cycle, self._round, self._heard = None, 0, set()
-        self.reference: Optional[ReferenceData] = None
-        self.plan: Optional[PlanData] = None
-        self.timings = {}
+        self.merged_late = 0
+        self.postponed = 0
+        self.run: Optional[CycleRun] = None
+        self.outcome: Optional[CycleOutcome] = None
 
     # -- schedule ----------------------------------------------------------------------------
     def is_vote_cycle(self, cycle):
@@ -301,11 +333,54 @@ class AgentPlanner:
 
     def missing(self):
         """In-neighbours not heard from in the current round."""
-        return set(self.in_neighbors - self._heard)
+        return set(self.in_neighbors - (self.run.heard if self.run is not None else set()))
+
+    # -- what the last decided cycle left ----------------------------------------------------
+    @property
+    def reference(self):
+        """The :class:`ReferenceData` of the last decided cycle (None before the first)."""
+        return None if self.outcome is None else self.outcome.reference
+
+    @property
+    def plan(self):
+        """The :class:`PlanData` of the last decided cycle (None: nothing to publish)."""
+        return None if self.outcome is None else self.outcome.plan
+
+    @property
+    def agreed(self):
+        """The proposal the last decided cycle agreed on (:class:`ProposalData`)."""
+        return None if self.outcome is None else self.outcome.agreed
+
+    @property
+    def leader(self):
+        """The agreed virtual-leader trajectory ``(start_time, start (4, D), segments)``."""
+        return self._leader
+
+    @property
+    def heading(self):
+        """The template the swarm flies or switches to (None: individual)."""
+        return self.transition.target if self.transition is not None else self.formation
+
+    def leader_from(self, t):
+        """The agreed leader trajectory cut at time ``t``: ``(start (4, D), segments)``
+        (no segments once its pieces are over)."""
+        t_l, w_l, segs = self._leader
+        return sum_of(t, [(t_l, trajectory_of(w_l, segs))])
+
+    def offsets_at(self, times):
+        """Slot offsets ``(T, K, D)`` around the leader at absolute ``times`` (T,): the moving
+        offsets of a transition, the template's, or the leader point alone (individual)."""
+        times = np.atleast_1d(np.asarray(times, float))
+        if self.transition is not None:
+            return self.transition.offsets(times)
+        off = (np.asarray(self.formations[self.formation].offsets, float)
+               if self.formation is not None else np.zeros((1, self.settings.dimension)))
+        return np.broadcast_to(off, (len(times),) + off.shape)
 
     # -- the cycle ---------------------------------------------------------------------------
     def start_cycle(self, cycle, t0, own_pva, obstacles):
-        """Step 1: the own IRIS region; returns the round-0 :class:`HyperplanesData`.
+        """Step 1: the own IRIS region; returns the new :class:`CycleRun` (its ``outgoing``:
+        the round-0 :class:`HyperplanesData`).
 
         Parameters
         ----------
@@ -319,86 +394,66 @@ class AgentPlanner:
         """
         s = self.settings
         tic = time.perf_counter()
-        self.cycle, self.t0, self._round = int(cycle), float(t0), 0
-        for j in self.peers:                 # the first cycle starts every peer's clock
-            self._last_heard.setdefault(j, self.t0)
-        if self._t_decided is not None and self.t0 - self._t_decided > self.settings.peer_dead:
-            self.stale = True                # stalled: its peers have found it dead
-        self.own = np.asarray(own_pva, float).reshape(3, s.dimension)
-        self._obstacles = [np.asarray(V, float).reshape(-1, s.dimension) for V in obstacles]
-        self._heard = set()
-        self.w0 = _state_at(*self._leader, t0)
+        t0 = float(t0)
+        self.liveness.start(t0)
+        own = np.asarray(own_pva, float).reshape(3, s.dimension)
+        obstacles = [np.asarray(V, float).reshape(-1, s.dimension) for V in obstacles]
+        w0 = state_at(*self._leader, t0)
         if self.transition is not None and t0 >= self.transition.end_time:
             self.formation, self.mode, self.transition = self.transition.target, Mode.FORMATION, None
-        self._own_region = None
+        stale = self.liveness.stale
         # The region is seeded at the virtual leader (the swarm's reference point, known alike
         # to all, so the regions overlap) and holds the footprint and the path ahead; at the
         # agent itself when the leader is blocked.
-        self.region = None if self.stale else self._seeded_region(self.w0, self.own[0])
-        if self.stale:         # no region of its own (its leader is out of date): the bounds
-            self._intersector = Intersector(*s.bounds)      # only, which shrink no peer's
-        elif self.region is not None:
-            self._intersector = Intersector(self.region.A, self.region.b)
+        region = None if stale else self._seeded_region(t0, w0, own, obstacles)
+        if stale:              # no region of its own (its leader is out of date): the bounds
+            intersector = Intersector(*s.bounds)            # only, which shrink no peer's
+        elif region is not None:
+            intersector = Intersector(region.A, region.b)
         else:                                      # nowhere to stand: an empty set, HOLD later
             eye = np.eye(s.dimension)
-            self._intersector = Intersector(np.vstack([eye[:1], -eye[:1]]), np.array([-1.0, 0.0]))
-        self._best = None
-        self._fits = None
-        self.timings = {'iris_ms': 1e3 * (time.perf_counter() - tic)}
-        normals, offsets = self._intersector.outgoing()
-        return HyperplanesData(self.agent_id, self.cycle, 0, normals, offsets)
-
-    def offsets_at(self, times):
-        """Slot offsets ``(T, K, D)`` around the leader at absolute ``times`` (T,): the moving
-        offsets of a transition, the template's, or the leader point alone (individual)."""
-        times = np.atleast_1d(np.asarray(times, float))
-        if self.transition is not None:
-            return self.transition.offsets(times)
-        off = (np.asarray(self.formations[self.formation].offsets, float)
-               if self.formation is not None else np.zeros((1, self.settings.dimension)))
-        return np.broadcast_to(off, (len(times),) + off.shape)
-
-    @property
-    def heading(self):
-        """The template the swarm flies or switches to (None: individual)."""
-        return self.transition.target if self.transition is not None else self.formation
+            intersector = Intersector(np.vstack([eye[:1], -eye[:1]]), np.array([-1.0, 0.0]))
+        run = CycleRun(int(cycle), t0, own, obstacles, w0, region, intersector)
+        run.timings['iris_ms'] = 1e3 * (time.perf_counter() - tic)
+        normals, offsets = intersector.outgoing()
+        run.outgoing = HyperplanesData(self.agent_id, run.cycle, 0, normals, offsets)
+        self.run = run
+        return run
 
     def _footprint(self):
         """Every slot offset the flown formation may take this cycle, ``(K, D)``."""
         if self.transition is not None:
             return np.vstack([self.transition.old, self.transition.new])
-        return self.offsets_at([self.t0])[0]
+        return self.offsets_at([0.0])[0]
 
-    def _iris(self, seed, required=None):
+    def _iris(self, seed, own, obstacles, required=None):
         s = self.settings
         try:
-            return iris_region(seed, self._obstacles, s.bounds, sensing_radius=s.sensing_radius,
-                               sensing_centre=self.own[0], required=required,
-                               margin=s.agent_radius)
+            return iris_region(seed, obstacles, s.bounds, sensing_radius=s.sensing_radius,
+                               sensing_centre=own[0], required=required, margin=s.agent_radius)
         except SeedInObstacle:
             return None
 
-    def _seeded_region(self, w0, own_p):
+    def _seeded_region(self, t0, w0, own, obstacles):
         """The own region: IRIS at the leader, required to hold the footprint around it and the
         longest leading run of look-ahead points whose hull is clear of the seen obstacles by
         the agent radius (the footprint alone, or only the seed, when even that is not)."""
         r = self.settings.agent_radius
-        seen = [V for V in self._obstacles
-                if hull_distance(V, self.own[:1]) < self.settings.sensing_radius]
+        seen = [V for V in obstacles if hull_distance(V, own[:1]) < self.settings.sensing_radius]
         foot = w0[0] + self._footprint()
         ahead = np.zeros((0, self.settings.dimension))
         if self._lookahead is not None:
-            ahead = np.atleast_2d(np.asarray(self._lookahead(self.t0, w0, self.heading), float))
+            ahead = np.atleast_2d(np.asarray(self._lookahead(t0, w0, self.heading), float))
         required = None
         for k in range(len(ahead), -1, -1):
             pts = np.vstack([foot, ahead[:k]])
             if all(hull_distance(V, pts) >= r for V in seen):
                 required = pts
                 break
-        region = self._iris(w0[0], required)
+        region = self._iris(w0[0], own, obstacles, required)
         if region is None and required is not None:
-            region = self._iris(w0[0])
-        return region if region is not None else self._iris(own_p)
+            region = self._iris(w0[0], own, obstacles)
+        return region if region is not None else self._iris(own[0], own, obstacles)
 
     def receive(self, round_, sender, payload):
         """Take an in-neighbour's payload of round ``round_``; False (and counted) if refused.
@@ -408,303 +463,222 @@ class AgentPlanner:
         only gets better, a vote only clears fits), so it can only bring the agent closer to
         what its peers decide; it does not count as heard in the current round.
         """
-        cur = self._round
-        self._alive(sender)
-        ok = (self.cycle is not None and 0 <= round_ <= cur < self.rounds(self.cycle)
+        run = self.run
+        self.liveness.heard(sender)
+        cur = run.round if run is not None else 0
+        ok = (run is not None and 0 <= round_ <= cur < self.rounds(run.cycle)
               and self.phase(round_) == self.phase(cur)
               and sender in self.in_neighbors
-              and not (round_ == cur and sender in self._heard)
-              and getattr(payload, 'cycle', None) == self.cycle
+              and not (round_ == cur and sender in run.heard)
+              and getattr(payload, 'cycle', None) == run.cycle
               and getattr(payload, 'round', None) == round_)
         kind = self.phase(round_) if ok else None
         if kind == 'hyperplanes' and isinstance(payload, HyperplanesData):
-            self._intersector.merge(payload.normals, payload.offsets)
+            run.intersector.merge(payload.normals, payload.offsets)
         elif kind == 'proposal' and isinstance(payload, ProposalData):
-            if agreed_proposal((self._best, payload)) is not self._best:   # strictly better
-                self._best = payload
+            if agreed_proposal((run.best, payload)) is not run.best:   # strictly better
+                run.best = payload
         elif kind == 'vote' and isinstance(payload, VoteData) and \
-                len(payload.fits) == len(self._fits):
-            self._fits = tuple(a and bool(b) for a, b in zip(self._fits, payload.fits))
+                len(payload.fits) == len(run.fits):
+            run.fits = tuple(a and bool(b) for a, b in zip(run.fits, payload.fits))
         else:
             self.rejected += 1
             return False
         if round_ == cur:
-            self._heard.add(sender)
+            run.heard.add(sender)
         else:
             self.merged_late += 1
         return True
 
     def finish_round(self, k):
         """Close round ``k``; returns the payload of round k + 1, or None when decided."""
-        if k != self._round:
-            raise ValueError(f'finish_round({k}) but the current round is {self._round}')
-        d, last = self.d, self.rounds(self.cycle) - 1
-        self._round, self._heard = k + 1, set()
+        run = self.run
+        if run is None or k != run.round:
+            raise ValueError(f'finish_round({k}) but the current round is '
+                             f'{None if run is None else run.round}')
+        d, last = self.d, self.rounds(run.cycle) - 1
+        run.round, run.heard = k + 1, set()
         if k == d - 1:
-            self._propose_own()
+            self._propose_own(run)
         if k == last:
-            self._decide()
+            self._decide(run)
             return None
         if k == 2 * d - 1:
-            self._vote_own()
+            self._vote_own(run)
         if k + 1 < d:
-            normals, offsets = self._intersector.outgoing()
-            return HyperplanesData(self.agent_id, self.cycle, k + 1, normals, offsets)
+            normals, offsets = run.intersector.outgoing()
+            return HyperplanesData(self.agent_id, run.cycle, k + 1, normals, offsets)
         if k + 1 < 2 * d:
-            return replace(self._best, round=k + 1)
-        return VoteData(self.agent_id, self.cycle, k + 1, self.formation or '', self._fits)
+            return replace(run.best, round=k + 1)
+        return VoteData(self.agent_id, run.cycle, k + 1, self.formation or '', run.fits)
 
     def receive_plan(self, sender, plan):
         """Store a peer's latest :class:`PlanData` (for constraint (25)); False if older."""
         old = self.peer_plans.get(sender)
-        self._alive(sender)
+        self.liveness.heard(sender)
         if sender == self.agent_id or (old is not None and old.cycle > plan.cycle):
             return False
         self.peer_plans[sender] = plan
         return True
 
-    def _alive(self, sender):
-        """Anything from ``sender`` (even refused or stale) shows its planner runs."""
-        if self.cycle is not None and sender in self.peers:
-            self._last_heard[sender] = self.t0
-
-    def _find_lost(self):
-        """Step of the cycle (at the proposal): ``lost`` = the peers not heard from for more
-        than ``settings.peer_timeout`` (s) before t0, and the ``dead`` ones (lost for more than
-        ``settings.peer_dead`` once: they stay lost)."""
-        s, quiet = self.settings, {j: self.t0 - t for j, t in self._last_heard.items()}
-        self.dead = self.dead | {j for j, q in quiet.items() if q > s.peer_dead}
-        self.lost = frozenset(j for j, q in quiet.items() if q > s.peer_timeout) | self.dead
-
     # -- steps -------------------------------------------------------------------------------
-    def _propose_own(self):
-        """Steps 2-3: the common region is final; PSO proposal for the leader from w(t0)."""
+    def _propose_own(self, run):
+        """Steps 2-3: the common region is final; PSO proposal for the leader from w(t0). A
+        peer lost (or the mission paused) makes it a stop; a stale planner's leader is long
+        out of date: it proposes a stop that any peer's feasible stop beats."""
         tic = time.perf_counter()
-        self.common = self._intersector.polytope
-        self._find_lost()
-        stop = {'stop': True} if self.lost or self.paused else {}
+        run.common = run.intersector.polytope
+        lost = self.liveness.check()
+        stale = self.liveness.stale
+        stop = {'stop': True} if lost or self.paused else {}
         plan = Plan(np.inf, False, ())
-        # a stale planner's leader is long out of date: it proposes a stop that any peer's
-        # feasible stop beats
-        if not self.stale and self.region is not None and not self.common.is_empty():
-            plan = self._propose(self.t0, self.w0, self.common, self.heading, self.offsets_at,
-                                 **stop)
-        self._best = ProposalData(self.agent_id, self.cycle, self.d, float(plan.cost),
-                                  bool(plan.feasible), self.w0, as_segments(plan.segments),
-                                  bool(self.lost) or self.stale or self.paused)
-        self.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
+        if not stale and run.region is not None:
+            run.common_empty = run.common.is_empty()
+            if not run.common_empty:
+                plan = self._propose(run.t0, run.w0, run.common, self.heading, self.offsets_at,
+                                     **stop)
+        run.best = ProposalData(self.agent_id, run.cycle, self.d, float(plan.cost),
+                                bool(plan.feasible), run.w0, as_segments(plan.segments),
+                                bool(lost) or stale or self.paused)
+        run.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
 
-    def _leader_after_agreement(self):
-        best = self._best
-        if best.adopted:
-            return (self.t0, best.start, best.segments)
+    def _leader_after_agreement(self, run):
+        if run.best.adopted:
+            return (run.t0, run.best.start, run.best.segments)
         return self._leader
 
-    def _vote_own(self):
+    def _vote_own(self, run):
         """Step 5: which templates fit the common region around the leader at t0 + dt3 (every
         row (a, b): ``max_k a . (p + Δp_k) + r |a| <= b``) and can reach the target from there;
         when none fits there, the flown one counts if it fits around the leader now."""
-        leader = self._leader_after_agreement()
-        p3 = _state_at(*leader, self.t0 + self.settings.dt3)[0]
-        fits = self.formations.fits_all(self.common, p3, self.settings.agent_radius)
+        leader = self._leader_after_agreement(run)
+        p3 = state_at(*leader, run.t0 + self.settings.dt3)[0]
+        fits = self.formations.fits_all(run.common, p3, self.settings.agent_radius)
         if not any(fits) and self.formation is not None:
             # e.g. an agreed brake (fallback) that stops beyond the region: the flown template
             # still fits where the leader is now, so it is kept rather than flying individually
-            now = self.formations.fits_all(self.common, self.w0[0], self.settings.agent_radius)
+            now = self.formations.fits_all(run.common, run.w0[0], self.settings.agent_radius)
             k = self.formations.index(self.formation)
             fits = tuple(ok or (n == k and now[k]) for n, ok in enumerate(fits))
         if self._reachable is not None:
             fits = tuple(ok and bool(self._reachable(name, p3[None])[0])
                          for ok, name in zip(fits, self.formations.names))
-        self._fits = fits
+        run.fits = fits
 
-    def _decide(self):
-        s, tic = self.settings, time.perf_counter()
-        feasible = self._best.adopted and self.region is not None
-        self.fallback = feasible and not self._best.feasible
-        self.stopped = self._best.stop
-        self._leader = self._leader_after_agreement()
-        target = self.formation
-        if self._fits is not None:
-            self._streak = [n + 1 if ok else 0 for n, ok in zip(self._streak, self._fits)]
-            # a switch runs to its end; none starts in a stop (the lost peer's vehicle may
-            # stand anywhere near its slot)
-            if self.transition is None and not self.stopped:
-                target = choose(self.formations, self.formation, self._fits, self._streak,
-                                s.upgrade_hold)
-        if self.transition is not None:
-            mode = Mode.TRANSITION
-        elif target is None:
-            mode = Mode.INDIVIDUAL
-        elif self.formation is None or (self.mode != Mode.FORMATION
-                                        and not self._settled(target)):
-            # back to a slot by the own MPC -- from INDIVIDUAL, from a HOLD (which may have
-            # stopped the agent anywhere) or still on the way: law (6) alone would fly the
-            # agent straight at its slot, through whatever lies between
-            mode = Mode.TRANSITION
-        elif target != self.formation:
-            mode = self._start_switch(target)
-            target = self.formation        # flown until the switch (if started) ends
-        else:
-            mode = Mode.FORMATION
-        self.formation = target
-        self.hold_reason = None
-        if not feasible:
-            mode = Mode.HOLD
-            self.hold_reason = (
-                'no region: the leader and the agent are both inside an obstacle'
-                if self.region is None else 'the common region is empty'
-                if self.common.is_empty() else 'no feasible leader plan from rest')
-        if self.stale:
-            mode = Mode.HOLD
-            self.hold_reason = ('this planner was silent for longer than peer_dead: holding '
-                                'where the vehicle is (land the swarm)')
-        elif self.stopped and self.transition is None and mode != Mode.FORMATION:
-            # in a stop only the slots brake: no own-MPC flight back to a slot past a vehicle
-            # that may stand anywhere
-            mode = Mode.HOLD
-            self.hold_reason = ('the swarm is stopped for a lost peer' if self.lost
-                                else 'the swarm is stopped (the mission is paused)')
-        self.plan = None
+    def _decide(self, run):
+        tic = time.perf_counter()
+        self._leader = self._leader_after_agreement(run)
+        inputs = ModeInputs(
+            formations=self.formations, upgrade_hold=self.settings.upgrade_hold,
+            mode=self.mode, formation=self.formation, switching=self.transition is not None,
+            agreed=run.best, has_region=run.region is not None,
+            common_empty=bool(run.common_empty), fits=run.fits, streak=self._streak,
+            stale=self.liveness.stale, lost=self.liveness.lost)
+        current_fits = (run.fits is not None
+                        and run.fits[self.formations.index(self.formation)]
+                        if self.formation is not None else False)
+        decision = decide_mode(
+            inputs, settled=lambda name: self._settled(run, name),
+            start_switch=lambda target: start_switch(
+                self._s_gen, run.t0, self.formations, self.formation, target, self._leader,
+                run.common, self.settings, current_fits))
+        self._streak = decision.streak
+        if decision.switch is not None:
+            self.transition = decision.switch
+        self.postponed += decision.postponed
+        self.formation = decision.formation
+        mode, hold_reason, plan, switch_start = decision.mode, decision.hold_reason, None, None
         if mode == Mode.TRANSITION and self.transition is not None:
-            self._plan_switch()
+            plan, switch_start = self._plan_switch(run)
         elif mode in (Mode.TRANSITION, Mode.INDIVIDUAL):
-            mode = self._plan_own(mode)
+            mode, plan = self._plan_own(run, mode)
             if mode == Mode.HOLD:
-                self.hold_reason = ('own plan infeasible ('
-                                    + ('individual: no template fits' if target is None
-                                       else f'back to a {target} slot') + ')')
+                hold_reason = own_plan_hold_reason(self.formation)
         elif mode == Mode.FORMATION:
-            self._plan_slot()
-        if mode == Mode.HOLD and self.plan is None and self._brake is not None:
-            segments = as_segments(self._brake(self.own))
+            plan = self._plan_slot(run)
+        if mode == Mode.HOLD and plan is None and self._brake is not None:
+            segments = as_segments(self._brake(run.own))
             if segments:
-                self.plan = PlanData(self.agent_id, self.cycle, self.t0, self.own.copy(),
-                                     segments)
+                plan = PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(), segments)
         self.mode = mode
-        self._t_decided = self.t0
-        self.reference = self._reference(mode)
-        self.timings['decide_ms'] = 1e3 * (time.perf_counter() - tic)
+        self.liveness.decided()
+        reference = self._reference(run, mode, plan, switch_start)
+        run.timings['decide_ms'] = 1e3 * (time.perf_counter() - tic)
+        self.outcome = CycleOutcome(run.cycle, run.t0, reference, plan, decision, mode,
+                                    hold_reason, run.best, run.region, run.common)
 
     def _offset(self, name):
         return np.asarray(self.formations[name].offsets, float)[self.slot]
 
-    def _start_switch(self, target):
-        """Start the switch to ``target`` if its plans keep (25) and, along the agreed leader,
-        the common region; else keep the current template while it still fits (postponed)."""
-        s = self.settings
-        old = np.asarray(self.formations[self.formation].offsets, float)
-        new = np.asarray(self.formations[target].offsets, float)
-        span = max(float(np.abs(new - old).max()), 1e-9)
-        self._s_gen.__init__(1, *(lim / span for lim in s.transition_limits))
-        rest = np.zeros((3, 1))
-        end = rest.copy()
-        end[0] = 1.0
-        trans = Transition(self.t0, self.formation, target, old, new, self._s_gen.plan(rest, end))
-        # (25): pairwise distances of the moving slots (the leader is common to all)
-        u = np.linspace(0.0, 1.0, 41)
-        offs = old[None] + u[:, None, None] * (new - old)[None]
-        gaps = np.linalg.norm(offs[:, :, None] - offs[:, None], axis=3)
-        gaps[:, np.arange(len(old)), np.arange(len(old))] = np.inf
-        safe = gaps.min() >= 2 * s.agent_radius + s.separation_margin
-        # the slots along the agreed leader stay in the common region over the horizon
-        times = self.t0 + np.linspace(0.0, s.horizon, 21)
-        lead = trajectory_of(self._leader[1], self._leader[2]).sample(times - self._leader[0])[0]
-        slots = lead[:, None, :] + trans.offsets(times)
-        inside = self.common.contains(slots.reshape(-1, s.dimension),
-                                      s.agent_radius + s.slot_margin).all()
-        current_fits = self._fits is not None and self._fits[self.formations.index(self.formation)]
-        if not safe or (not inside and current_fits):
-            self.postponed += 1
-            return Mode.FORMATION
-        self.transition = trans
-        return Mode.TRANSITION
-
-    def _plan_switch(self):
+    def _plan_switch(self, run):
         """The own plan of a switch: the moving slot, leader + offset, from t0 (the slot state,
-        so the follower's reference is continuous)."""
+        so the follower's reference is continuous); returns ``(plan, start (4, D))``."""
         t_l, w_l, segs = self._leader
-        start, segments = sum_of(self.t0, [(t_l, trajectory_of(w_l, segs)),
-                                           (self.transition.start_time,
-                                            self.transition.offset_trajectory(self.slot))])
-        self.plan = PlanData(self.agent_id, self.cycle, self.t0, start[:3].copy(), segments)
-        self._switch_start = start
+        start, segments = sum_of(run.t0, [(t_l, trajectory_of(w_l, segs)),
+                                          (self.transition.start_time,
+                                           self.transition.offset_trajectory(self.slot))])
+        return PlanData(self.agent_id, run.cycle, run.t0, start[:3].copy(), segments), start
 
-    def _plan_slot(self):
+    def _plan_slot(self, run):
         """The own plan in FORMATION: the slot ``leader + Δp_i`` from t0, published like the
         other modes' plans so that a peer flying its own MPC (individual, or back to a slot
         after a disagreement or a lost vote) keeps (25) from this agent too."""
-        start, segments = self.leader_from(self.t0)
+        start, segments = self.leader_from(run.t0)
         start = start[:3].copy()
         start[0] = start[0] + self._offset(self.formation)
-        self.plan = PlanData(self.agent_id, self.cycle, self.t0, start, segments)
+        return PlanData(self.agent_id, run.cycle, run.t0, start, segments)
 
-    def _settled(self, name):
-        w = self.w0
+    def _settled(self, run, name):
+        w = run.w0
         slot = slot_positions(self._offset(name)[None, :], w[0])[0]
-        return (np.linalg.norm(self.own[0] - slot) <= self.settings.settle_tol
-                and np.linalg.norm(self.own[1] - w[1]) <= self.settings.settle_speed)
+        return (np.linalg.norm(run.own[0] - slot) <= self.settings.settle_tol
+                and np.linalg.norm(run.own[1] - w[1]) <= self.settings.settle_speed)
 
-    def _plan_own(self, mode):
+    def _plan_own(self, run, mode):
         """Own MPC to the slot at t0 + horizon (back to a template: that one; individual: the
-        top-priority one), inside the common region when the agent is in it, else its own."""
+        top-priority one), inside the common region when the agent is in it, else its own;
+        returns ``(mode, plan)`` (HOLD when nothing feasible was found)."""
         name = self.formation if mode == Mode.TRANSITION else self.formations.names[0]
-        w = _state_at(*self._leader, self.t0 + self.settings.horizon)
+        w = state_at(*self._leader, run.t0 + self.settings.horizon)
         goal = w[:3].copy()
         goal[0] = goal[0] + self._offset(name)
-        region = self.common
-        if not region.contains(self.own[0], self.settings.agent_radius)[0]:
-            region = self._own_position_region()
-        fresh = {j: p for j, p in self.peer_plans.items() if p.cycle >= self.cycle - 1}
-        plan = self._plan_agent(self.t0, self.own, goal, region, fresh)
+        region = run.common
+        if not region.contains(run.own[0], self.settings.agent_radius)[0]:
+            region = self._own_position_region(run)
+        fresh = {j: p for j, p in self.peer_plans.items() if p.cycle >= run.cycle - 1}
+        plan = self._plan_agent(run.t0, run.own, goal, region, fresh)
         if not plan.feasible and not plan.segments:
-            return Mode.HOLD
+            return Mode.HOLD, None
         # an infeasible plan with segments is the agent's stop (HOLD), published for (25)
-        self.plan = PlanData(self.agent_id, self.cycle, self.t0, self.own.copy(),
-                             as_segments(plan.segments))
-        return mode if plan.feasible else Mode.HOLD
+        own_plan = PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
+                            as_segments(plan.segments))
+        return (mode if plan.feasible else Mode.HOLD), own_plan
 
-    def _own_position_region(self):
-        if self._own_region is None:
+    def _own_position_region(self, run):
+        if run._own_region is False:
             s = self.settings
             try:
-                self._own_region = iris_region(self.own[0], self._obstacles, s.bounds,
-                                               sensing_radius=s.sensing_radius).polytope
+                run._own_region = iris_region(run.own[0], run.obstacles, s.bounds,
+                                              sensing_radius=s.sensing_radius).polytope
             except SeedInObstacle:
-                self._own_region = None
-        return self._own_region
+                run._own_region = None
+        return run._own_region
 
-    def _reference(self, mode):
+    def _reference(self, run, mode, plan, switch_start):
         D = self.settings.dimension
         zero = np.zeros(D)
         if mode == Mode.FORMATION:
             t, w, segs = self._leader
-            return ReferenceData(self.agent_id, self.cycle, mode, self.formation,
+            return ReferenceData(self.agent_id, run.cycle, mode, self.formation,
                                  self._offset(self.formation), t, w, segs)
-        if mode == Mode.HOLD and self.plan is None:
-            start = np.vstack([self.own, zero])
-            return ReferenceData(self.agent_id, self.cycle, mode, self.formation or '', zero,
-                                 self.t0, start, ())
-        segs = self.plan.segments
+        if mode == Mode.HOLD and plan is None:
+            start = np.vstack([run.own, zero])
+            return ReferenceData(self.agent_id, run.cycle, mode, self.formation or '', zero,
+                                 run.t0, start, ())
+        segs = plan.segments
         if mode == Mode.TRANSITION and self.transition is not None:
-            start = self._switch_start
+            start = switch_start
         else:
-            start = np.vstack([self.plan.start, segs[0].jerk if segs else zero])
-        return ReferenceData(self.agent_id, self.cycle, mode, self.heading or '', zero,
-                             self.t0, start, segs)
-
-    @property
-    def agreed(self):
-        """The proposal the last decided cycle agreed on (:class:`ProposalData`)."""
-        return self._best
-
-    @property
-    def leader(self):
-        """The agreed virtual-leader trajectory ``(start_time, start (4, D), segments)``."""
-        return self._leader
-
-    def leader_from(self, t):
-        """The agreed leader trajectory cut at time ``t``: ``(start (4, D), segments)``
-        (no segments once its pieces are over)."""
-        t_l, w_l, segs = self._leader
-        return sum_of(t, [(t_l, trajectory_of(w_l, segs))])
+            start = np.vstack([plan.start, segs[0].jerk if segs else zero])
+        return ReferenceData(self.agent_id, run.cycle, mode, self.heading or '', zero,
+                             run.t0, start, segs)

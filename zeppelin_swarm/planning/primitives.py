@@ -274,7 +274,7 @@ class PrimitiveGenerator:
         acceleration as soon as the limits allow (ruckig's velocity interface), every axis on
         its own (not time-synchronised: a slow axis stretched to a fast one's duration would
         travel farther than the per-axis stop distance the PSO checks,
-        :meth:`~zeppelin_swarm.planning.pso.PSOPlanner.stop_points`); a
+        :meth:`~zeppelin_swarm.planning.pso.TrajectoryPSO.stop_points`); a
         :class:`JerkTrajectory` whose :attr:`~JerkTrajectory.end` is the rest point."""
         start = np.array(start, float)
         start[1], start[2] = self.clamp(start[1], start[2], terminal=False)

@@ -8,7 +8,7 @@ Constraints are penalties large enough that any feasible particle beats every in
 samples at least ``agent_radius`` clear of every obstacle (24) (implied by the region when one
 is given: IRIS regions are obstacle-free) and inside the area; samples,
 the rest of the primitive past the horizon and its terminal stop point (see
-:meth:`PSOPlanner.stop_points`) inside the common convex region
+:meth:`TrajectoryPSO.stop_points`) inside the common convex region
 ``A x <= b``, with a formation's slots around each sample when given (the leader); and at
 least ``separation`` from every peer's planned positions at the same times (25).
 """
@@ -19,7 +19,7 @@ import numpy as np
 
 from .primitives import JerkTrajectory, sample_positions
 
-__all__ = ['PSOPlanner', 'PSOResult', 'distance_to']
+__all__ = ['TrajectoryPSO', 'PSOResult', 'distance_to']
 
 INFEASIBLE = 1e3            # added to the cost of any particle that breaks a constraint
 
@@ -54,7 +54,7 @@ class PSOResult:
     violation: float
 
 
-class PSOPlanner:
+class TrajectoryPSO:
     """Particle swarm over terminal boundary states (Section 4.2 (d), with constraint (25)).
 
     Parameters

@@ -1,7 +1,7 @@
 """A whole Section 4/5 mission in one process, with the agents the planner and follower nodes run
 (:mod:`zeppelin_swarm.agent`).
 
-Per agent: one :class:`~zeppelin_swarm.planning.cycle.AgentPlanner` (IRIS, Algorithm 2, PSO
+Per agent: one :class:`~zeppelin_swarm.planning.cycle.CycleMachine` (IRIS, Algorithm 2, PSO
 leader proposal, formation vote, own MPC) at the planner rate, and a follower running observer
 (5) and law (6) on the shifted output (20) against the :class:`ReferenceData` its planner gives,
 on a plant (19) with both saturations at the control rate. Between agents a simulated network on
@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from ..agent.planning import AgentPlanning, formation_navigation
+from ..agent.planning import PlanningAssembly, formation_navigation
 from ..agent.rounds import RoundScheduler, run_cycle
 from ..agent.targets import TargetSequence, leader_position
 from ..agent.tracking import (ReferenceTracker, reference_timeout_of, tracking_bounds,
@@ -46,17 +46,17 @@ class _Network:
 
 
 class _Agent:
-    """One agent: planner objects (:class:`AgentPlanning`, as in the planner node) and follower
+    """One agent: planner objects (:class:`PlanningAssembly`, as in the planner node) and follower
     objects (:class:`ReferenceTracker`, as in the follower node)."""
 
     def __init__(self, sc, k, nf):
         D = sc.dimension
         self.id, self.sc, self.nf = sc.ids[k], sc, nf
-        self.planning = AgentPlanning(sc, self.id, nf)
-        self.planner = self.planning.planner
-        self.rounds = RoundScheduler(self.planner)      # closed in lock step by run_cycle
+        self.planning = PlanningAssembly(sc, self.id, nf)
+        self.machine = self.planning.machine
+        self.rounds = RoundScheduler(self.machine)      # closed in lock step by run_cycle
         dt = 1.0 / sc.control_rate
-        self.tracker = ReferenceTracker(sc, self.id, dt, self.planner.leader[1])
+        self.tracker = ReferenceTracker(sc, self.id, dt, self.machine.leader[1])
         self.plant = Plant.from_design(self.tracker.design, dt)
         self.x = np.concatenate([sc.starts[k], np.zeros(D)])
         self.s = np.zeros(D)
@@ -102,7 +102,7 @@ class MissionSim:
                                                                    float(planner_dies[1]))
         self.reference_timeout = (reference_timeout_of(sc) if reference_timeout is None
                                   else float(reference_timeout))
-        self.head = self.agents[0].planner          # a running agent's planner, for the logs
+        self.head = self.agents[0].machine          # a running agent's planner, for the logs
         self.orphan = None                          # the agent whose planner died
         self.net = _Network(sc.network, in_nb)
         self.out_nb = {j: [i for i in sc.ids if j in in_nb[i]] for j in sc.ids}
@@ -131,9 +131,9 @@ class MissionSim:
                   deliver_plan=lambda i, j: self.net.delivered(),
                   clock=time.perf_counter, spent=spent)
         for a in running:
-            a.tracker.set_reference(a.planner.reference)
+            a.tracker.set_reference(a.machine.reference)
         self.log['cycle_ms'] += [1e3 * spent[a.id] for a in running]
-        self.head = running[0].planner
+        self.head = running[0].machine
         return self.head
 
     def _advance_target(self, t):
@@ -170,12 +170,12 @@ class MissionSim:
 
     # logging and metrics ---------------------------------------------------------------------
     def _log_cycle(self, t, head, lead_p):
-        modes = [a.planner.mode for a in self.agents]
+        modes = [a.machine.mode for a in self.agents]
         # the template flown or, in a switch, switched to
         self.log['cycles'].append((t, [int(m) for m in modes],
-                                   [a.planner.heading or '' for a in self.agents]))
+                                   [a.machine.heading or '' for a in self.agents]))
         log_timeline(self.log['timeline'], t, head.heading, modes)
-        region = getattr(head, 'common', None)
+        region = head.outcome.common if head.outcome is not None else None
         offsets = head.offsets_at([t])[0]            # the slots (moving in a switch)
         self.log['regions'].append((t, region, np.array([a.x[:self.sc.dimension] for a in self.agents]),
                                     lead_p + offsets))

@@ -45,7 +45,7 @@ from ..agent.targets import leader_position, targets_reached
 from ..config import Section
 from ..core.steppers import sigma_p, sigma_r
 from ..errors import ScenarioError
-from ..planning.cycle import trajectory_of
+from ..planning.trajectories import trajectory_of
 from ..planning.intersection import Polytope
 from ..planning.protocol import Mode, agreed_proposal
 from ..ros import convert

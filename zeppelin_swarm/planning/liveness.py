@@ -1,0 +1,70 @@
+"""Peer liveness of one agent's planner: who was heard, who is lost, who is dead for good.
+
+A peer is *heard* in a cycle when anything of it arrives (a payload, refused or not, or a
+plan): its planner runs. It is *lost* once it was heard in none of the cycles that started in
+the last ``timeout`` seconds, and *dead* once it was lost for longer than ``dead``; dead is a
+latch (the peer stays lost even when heard again: a planner back after that long holds a plan
+its peers have long left). The agent itself is *stale* when its own last decided cycle lies
+more than ``dead`` before the cycle it starts (it stalled: its peers found it dead), also a
+latch. The cycle (:class:`~zeppelin_swarm.planning.cycle.CycleMachine`) owns one per agent, so
+the mission simulator and the planner node judge liveness by the same rule.
+"""
+import numpy as np
+
+__all__ = ['PeerLiveness']
+
+
+class PeerLiveness:
+    """Heard / lost / dead peers, and this agent's own staleness, on the cycle clock.
+
+    Parameters
+    ----------
+    peers : iterable of int
+        The agents whose loss stops the swarm (every other agent).
+    timeout : float
+        ``peer_timeout`` [s]: heard in no cycle of the last ``timeout`` s -> lost (``inf``: never).
+    dead : float
+        ``peer_dead`` [s]: lost for longer than this -> dead, for good (``inf``: never).
+
+    Attributes
+    ----------
+    lost, dead : frozenset of int
+        As found by the last :meth:`check` (``dead`` is a subset of ``lost``).
+    stale : bool
+        This agent's own planner was silent longer than ``dead`` (latched).
+    """
+
+    def __init__(self, peers, timeout=np.inf, dead=np.inf):
+        self.peers = frozenset(int(j) for j in peers)
+        self.timeout, self.dead_after = float(timeout), float(dead)
+        self.lost = self.dead = frozenset()
+        self.stale = False
+        self._t0 = None              # start of the cycle in progress (s)
+        self._last_heard = {}        # peer -> t0 of the cycle it was last heard in (s)
+        self._t_decided = None       # t0 of the last cycle this agent decided (s)
+
+    def start(self, t0):
+        """A cycle starts at ``t0`` [s]: the first one starts every peer's clock; a gap of
+        more than ``dead`` since the last decided cycle makes this agent stale."""
+        self._t0 = float(t0)
+        for j in self.peers:
+            self._last_heard.setdefault(j, self._t0)
+        if self._t_decided is not None and self._t0 - self._t_decided > self.dead_after:
+            self.stale = True
+
+    def heard(self, sender):
+        """Anything from ``sender`` arrived (in the cycle in progress)."""
+        if self._t0 is not None and sender in self.peers:
+            self._last_heard[sender] = self._t0
+
+    def check(self):
+        """Find the lost and dead peers at the start of the cycle in progress; returns
+        ``lost``."""
+        quiet = {j: self._t0 - t for j, t in self._last_heard.items()}
+        self.dead = self.dead | {j for j, q in quiet.items() if q > self.dead_after}
+        self.lost = frozenset(j for j, q in quiet.items() if q > self.timeout) | self.dead
+        return self.lost
+
+    def decided(self):
+        """The cycle in progress was decided (its peers heard from this agent)."""
+        self._t_decided = self._t0
