@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from zeppelin_swarm.agent.rounds import run_cycle
-from zeppelin_swarm.planning.cycle import CycleMachine, CycleSettings
+from zeppelin_swarm.planning.cycle import CycleMachine
+from zeppelin_swarm.planning.cycle_state import CycleSettings
 from zeppelin_swarm.planning.trajectories import trajectory_of
 from zeppelin_swarm.planning.protocol import Mode, Plan, ProposalData
 from zeppelin_swarm.planning.formations import Formations, Template

@@ -4,7 +4,8 @@ way for the mission simulator and the planner node (one per process there).
 """
 import numpy as np
 
-from ..planning.cycle import CycleMachine, CycleSettings
+from ..planning.cycle import CycleMachine
+from ..planning.cycle_state import CycleSettings
 from ..planning.trajectories import trajectory_of
 from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
