@@ -4,6 +4,7 @@ way for the mission simulator and the planner node (one per process there).
 """
 import numpy as np
 
+from ..core.steppers import sigma_p
 from ..planning.cycle import CycleMachine
 from ..planning.cycle_state import CycleSettings
 from ..planning.trajectories import trajectory_of
@@ -13,7 +14,7 @@ from ..planning.protocol import Plan
 from ..planning.pso import TrajectoryPSO, distance_to
 from ..scenario.mission import leader_start
 
-__all__ = ['PlanningAssembly', 'formation_navigation', 'navigation_function']
+__all__ = ['PlanningAssembly', 'formation_navigation', 'navigation_function', 'measured_pva']
 
 
 class PlanningAssembly:
@@ -152,3 +153,10 @@ def navigation_function(sc):
     """Algorithm 1 on the scenario map, inflated by the agent radius, aimed at targets[0]."""
     return NavigationFunction(sc.world.rasterise(sc.resolution), sc.resolution, sc.world.lo,
                               sc.targets[0], inflate=sc.agent_radius)
+
+
+def measured_pva(x, s, a_max):
+    """The planner's input from a follower's state: rows p [m], v [m/s] of ``x`` (2 D,) and
+    the acceleration ``sigma_p(s)`` [m/s^2] its saturated actuator state ``s`` (D,) delivers
+    ((19): the actuator state is the acceleration), as ``(3, D)``."""
+    return np.vstack([np.asarray(x).reshape(2, -1), sigma_p(s, a_max)])

@@ -11,7 +11,9 @@ simulator (a simulated network, rounds closed in lock step) and the tests run th
 """
 import math
 
-__all__ = ['RoundScheduler', 'run_cycle']
+import numpy as np
+
+__all__ = ['RoundScheduler', 'run_cycle', 'slot_end']
 
 
 class RoundScheduler:
@@ -171,3 +173,16 @@ def run_cycle(schedulers, cycle, t0, states, obstacles, deliver=None, deliver_pl
                 if j != i and (deliver_plan is None or deliver_plan(i, j)):
                     peer.machine.receive_plan(i, s.machine.plan)
     return {i: s.machine.reference for i, s in schedulers.items()}
+
+
+def slot_end(k, rounds, d, budget):
+    """End of round ``k``'s slot after the cycle start [s], for deadlines on a clock.
+
+    ``budget`` [s] (the planner node: ``cycle_budget`` x the period) is shared by the
+    ``rounds`` rounds of the cycle, weighted by what the peers compute before they send: IRIS
+    before round 0 (3), the PSO before round ``d`` (6), a forward of what arrived before every
+    other round (1).
+    """
+    weights = np.ones(rounds)
+    weights[0], weights[d] = 3.0, 6.0
+    return budget * weights[:k + 1].sum() / weights.sum()

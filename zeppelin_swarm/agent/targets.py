@@ -54,6 +54,16 @@ class TargetSequence:
         self.index += 1
         return True
 
+    def advance(self, t, p, aim):
+        """:meth:`update` at cycle start ``t`` [s] with the leader at ``p`` (D,) [m], and
+        ``aim(target)`` (e.g. ``FormationNavigation.set_target``) at the next target when one
+        was reached and another remains. Returns whether a target was reached."""
+        if not self.update(t, p):
+            return False
+        if not self.done:
+            aim(self.current)
+        return True
+
 
 def targets_reached(times, positions, targets, radius):
     """Times at which a leader at ``positions`` (each (D,) [m]) at the cycle starts ``times``

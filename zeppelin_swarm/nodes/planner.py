@@ -35,17 +35,16 @@ import json
 import math
 import sys
 import time
-from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..agent import display
-from ..agent.planning import PlanningAssembly
-from ..agent.rounds import RoundScheduler
+from ..agent.cycle_log import CycleLog
+from ..agent.planning import PlanningAssembly, measured_pva
+from ..agent.rounds import RoundScheduler, slot_end
 from ..agent.targets import TargetSequence, leader_position
-from ..core.steppers import sigma_p
 from ..errors import ZeppelinError
 from ..planning.protocol import StartData, agreed_epoch
 from ..ros import convert, node_api
@@ -185,13 +184,7 @@ class PlannerNode:
         self.rounds = RoundScheduler(ap, clock=node.now, deadline=self._round_deadline)
         self.next_cycle = self.first_cycle = self._t_created = None
         self.targets = TargetSequence(sc.targets, sc.target_radius)
-        self.counts = dict(cycles=0, deadline_misses=0, left_out=0, late=0, merged_late=0,
-                           skipped=0, stopped=0)
-        self.records = []
-        self._pso_ms = deque(maxlen=8)      # wall ms of the last decided cycles' proposals
-        self._rec = None
-        self._hold_reason = None
-        self._lost = self._dead = frozenset()
+        self.log = CycleLog(ap.settings)
         self._last_pose = -math.inf
         # the mission start: own proposal sent latched, everyone's collected (agreed_epoch)
         self.mission = Path(prm.scenario).stem
@@ -340,20 +333,18 @@ class PlannerNode:
 
     def _pva(self):
         _, x, s, _ = self.state.value
-        return np.vstack([x.reshape(2, self.D), sigma_p(s, self.sc.a_max)])
+        return measured_pva(x, s, self.sc.a_max)
 
     def _start(self, c, now):
         if not self.state.fresh(now, self.params.state_timeout):
-            self.counts['skipped'] += 1
+            self.log.skipped()
             self.node.warn_once('no-state', f'cycle {c}: no fresh state on {self.state.topic}: '
                                 'cycles are skipped until it arrives')
             return
         t0 = self._start_of(c)
         self._advance_target(t0)
         out = self.rounds.start(c, t0, self._pva(), self.sc.world.obstacle_vertices)
-        self._rec = dict(cycle=c, lag_ms=1e3 * (self.mission_time(now) - t0), wait_ms=0.0,
-                         left_out=[], miss=False)
-        self.counts['cycles'] += 1
+        self.log.started(c, 1e3 * (self.mission_time(now) - t0))
         self._publish(0, out)
 
     def _publish(self, k, out):
@@ -366,16 +357,9 @@ class PlannerNode:
         """When round k of ``cycle`` (opened at ``opened``, ROS time) closes with in-neighbours
         missing: the end of its slot, at least ``round_timeout`` after it opened."""
         return max(opened + self.params.round_timeout,
-                   self.epoch + self._start_of(cycle) + self._slot_end(cycle, k))
-
-    def _slot_end(self, cycle, k):
-        """End of round k's slot after t0 [s]: ``cycle_budget`` of the period shared by the
-        rounds, weighted by what peers compute before they send: IRIS before round 0 (3), the
-        PSO before round d (6), a forward of what arrived before every other round (1)."""
-        ap = self.ap
-        weights = np.ones(ap.rounds(cycle))
-        weights[0], weights[ap.d] = 3.0, 6.0
-        return self.params.cycle_budget * self.period * weights[:k + 1].sum() / weights.sum()
+                   self.epoch + self._start_of(cycle)
+                   + slot_end(k, self.ap.rounds(cycle), self.ap.d,
+                              self.params.cycle_budget * self.period))
 
     def _publish_payload(self, k, out):
         phase = self.ap.phase(k)
@@ -394,14 +378,15 @@ class PlannerNode:
         while rounds.due():
             c, k = rounds.cycle, rounds.round
             missing = self.ap.missing()
-            self._rec['wait_ms'] += 1e3 * (time.perf_counter() - self._round_opened)
+            self.log.round_closed(k, 1e3 * (time.perf_counter() - self._round_opened), missing)
             if missing:
-                self.counts['left_out'] += len(missing)
-                self._rec['left_out'].append([k, sorted(missing)])
                 self.node.logger.info(f'cycle {c} round {k} ({self.ap.phase(k)}): '
                                       f'{sorted(missing)} missed the deadline, left out')
-            if k == self.ap.d - 1 and self._pso_too_late():
-                self._pso_ms.popleft()      # the estimate ages out: a later cycle tries again
+            # closing the last hyperplane round starts the PSO: when it would end after the
+            # next cycle start the cycle is a miss anyway, and abandoning it now leaves the
+            # CPU to the peers and the followers
+            left = self.epoch + self._start_of(c + 1) - self.node.now()
+            if k == self.ap.d - 1 and self.log.proposal_too_late(left):
                 self._miss('its PSO would end after the next cycle start')
                 return
             out = rounds.close()
@@ -409,15 +394,6 @@ class PlannerNode:
                 self._decided(c)
             else:
                 self._publish(k + 1, out)
-
-    def _pso_too_late(self):
-        """Whether the PSO, which closing the last hyperplane round starts, would end (at the
-        median of this agent's last proposals) after the next cycle start: then the cycle is
-        a miss anyway, and abandoning it now leaves the CPU to the peers and the followers."""
-        if not self._pso_ms:
-            return False
-        left = self.epoch + self._start_of(self.rounds.cycle + 1) - self.node.now()
-        return 1e-3 * float(np.median(self._pso_ms)) > left
 
     def _miss(self, why='undecided at the next cycle start'):
         """The cycle in progress cannot be decided in its period: abandon it.
@@ -431,53 +407,17 @@ class PlannerNode:
         differ only by what the new jerk pieces add within a cycle (mm), and the next cycle
         every agent hears puts them back on one leader.
         """
-        self.counts['deadline_misses'] += 1
-        rec = self._rec
-        rec.update({k: float(v) for k, v in self.ap.run.timings.items()})
-        if 'proposal_ms' in rec:
-            self._pso_ms.append(rec['proposal_ms'])
-        rec.update(miss=True, round=self.rounds.round, mode=self.ap.mode.name.lower(),
-                   formation=self.ap.formation or '', target=self.targets.index)
-        self.records.append(rec)
         c, k = self.rounds.cycle, self.rounds.round
+        self.log.missed(self.ap, k, self.targets.index)
         self.node.logger.warn(f'cycle {c} missed its deadline ({why}, round {k} of '
                               f'{self.ap.rounds(c)}): abandoned, the previous reference stays '
                               'in force')
         self.rounds.abandon()
 
     def _decided(self, cycle):
-        ap, rec, out, live = self.ap, self._rec, self.ap.outcome, self.ap.liveness
-        rec.update({k: float(v) for k, v in ap.run.timings.items()})
-        self._pso_ms.append(rec['proposal_ms'])
-        rec['cycle_ms'] = 1e3 * (self.mission_time() - self._start_of(cycle))
-        rec.update(mode=ap.mode.name.lower(), formation=ap.formation or '',
-                   target=self.targets.index, agreed=[ap.agreed.agent_id, ap.agreed.cost])
-        if out.hold_reason is not None:
-            rec['hold_reason'] = out.hold_reason
-        if out.hold_reason != self._hold_reason:      # log each change, not every cycle
-            if out.hold_reason is not None:
-                self.node.logger.warn(f'cycle {cycle}: HOLD, {out.hold_reason}')
-            else:
-                self.node.logger.info(f'cycle {cycle}: {ap.mode.name.lower()} again')
-            self._hold_reason = out.hold_reason
-        if live.lost != self._lost:                    # a peer lost or back: log the change
-            gone, back = sorted(live.lost - self._lost), sorted(self._lost - live.lost)
-            if gone:
-                self.node.logger.warn(
-                    f'cycle {cycle}: peer(s) {gone} lost (nothing heard for '
-                    f'{ap.settings.peer_timeout:g} s): proposing a stop of the swarm')
-            if back:
-                self.node.logger.info(f'cycle {cycle}: peer(s) {back} heard again')
-            self._lost = live.lost
-        if live.dead != self._dead:
-            self.node.logger.error(
-                f'cycle {cycle}: peer(s) {sorted(live.dead - self._dead)} lost for more '
-                f'than {ap.settings.peer_dead:g} s: the swarm stays stopped; land it')
-            self._dead = live.dead
-        if out.stopped:
-            rec['stopped'] = True
-            self.counts['stopped'] += 1
-        self.records.append(rec)
+        cycle_ms = 1e3 * (self.mission_time() - self._start_of(cycle))
+        for level, text in self.log.decided(self.ap, cycle_ms, self.targets.index):
+            getattr(self.node.logger, level)(text)
         self._publish_results()
 
     # -- outputs -----------------------------------------------------------------------------
@@ -510,25 +450,24 @@ class PlannerNode:
     def _advance_target(self, t0):
         """Next target once the agreed leader is within target_radius (as the simulator)."""
         seq = self.targets
-        if seq.update(t0, leader_position(self.ap.leader, t0)):
+        if seq.advance(t0, leader_position(self.ap.leader, t0), self.planning.nf.set_target):
             self.node.logger.info(f'target {seq.index - 1} reached at t = {t0:.2f} s')
-            if not seq.done:
-                self.planning.nf.set_target(seq.current)
-            else:
+            if seq.done:
                 self.node.logger.info('last target reached: the mission is complete')
 
     def report(self):
         """The exit line, and the timing file (one JSON object per cycle)."""
-        self.counts['late'], self.counts['merged_late'] = self.rounds.late, self.ap.merged_late
+        counts = self.log.counts
+        counts['late'], counts['merged_late'] = self.rounds.late, self.ap.merged_late
         if self.params.timing_file:
             with open(self.params.timing_file, 'w') as fh:
-                for rec in self.records:
+                for rec in self.log.records:
                     fh.write(json.dumps(rec) + '\n')
-                fh.write(json.dumps(dict(summary=self.counts, first_cycle=self.first_cycle,
+                fh.write(json.dumps(dict(summary=counts, first_cycle=self.first_cycle,
                                          epoch=self.epoch,
                                          rejected_by_cycle=self.ap.rejected,
                                          rejected=self.node.rejected_count())) + '\n')
-        self.node.logger.info(f'planner {self.ap.agent_id}: {self.counts}; targets reached '
+        self.node.logger.info(f'planner {self.ap.agent_id}: {counts}; targets reached '
                               f'{self.targets.index}/{len(self.sc.targets)}; '
                               + rejected_summary(self.node))
 

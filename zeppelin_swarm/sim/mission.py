@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from ..agent.planning import PlanningAssembly, formation_navigation
+from ..agent.planning import PlanningAssembly, formation_navigation, measured_pva
 from ..agent.rounds import RoundScheduler, run_cycle
 from ..agent.targets import TargetSequence, leader_position
 from ..agent.tracking import (ReferenceTracker, reference_timeout_of, tracking_bounds,
@@ -124,8 +124,7 @@ class MissionSim:
             self.orphan.brake_at = (self.orphan.tracker.reference.start_time
                                     + self.reference_timeout)
         spent = {}
-        states = {a.id: np.vstack([a.x.reshape(2, -1), sigma_p(a.s, self.sc.a_max)])
-                  for a in running}
+        states = {a.id: measured_pva(a.x, a.s, self.sc.a_max) for a in running}
         run_cycle({a.id: a.rounds for a in running}, cycle, t0, states, obstacles,
                   deliver=lambda k, j, i: self.net.delivered(),
                   deliver_plan=lambda i, j: self.net.delivered(),
@@ -139,8 +138,7 @@ class MissionSim:
     def _advance_target(self, t):
         """Next target once the agreed virtual leader is within target_radius of the current."""
         p = leader_position(self.head.leader, t)
-        if self.targets.update(t, p) and not self.targets.done:
-            self.nf.set_target(self.targets.current)
+        self.targets.advance(t, p, self.nf.set_target)
         return p
 
     def run(self):
