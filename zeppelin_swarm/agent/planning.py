@@ -1,22 +1,25 @@
 """The planning half of one mission agent: its navigation functions, its PSO planners and its
-:class:`~zeppelin_swarm.planning.cycle.AgentPlanner`, composed from a mission scenario the same
+:class:`~zeppelin_swarm.planning.cycle.CycleMachine`, composed from a mission scenario the same
 way for the mission simulator and the planner node (one per process there).
 """
 import numpy as np
 
-from ..planning.cycle import AgentPlanner, CycleSettings, sum_of, trajectory_of
+from ..core.steppers import sigma_p
+from ..planning.cycle import CycleMachine
+from ..planning.cycle_state import CycleSettings
+from ..planning.trajectories import sum_of, trajectory_of
 from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
 from ..planning.protocol import Mode, Plan, as_segments
-from ..planning.pso import PSOPlanner, distance_to
+from ..planning.pso import TrajectoryPSO, distance_to
 from ..scenario.mission import leader_start
 from .tracking import planner_bounds
 
-__all__ = ['AgentPlanning', 'formation_navigation', 'navigation_function']
+__all__ = ['PlanningAssembly', 'formation_navigation', 'navigation_function', 'measured_pva']
 
 
-class AgentPlanning:
-    """The planning half of agent ``agent_id``: its PSO wrappers and its AgentPlanner.
+class PlanningAssembly:
+    """The planning half of agent ``agent_id``: its PSO wrappers and its CycleMachine.
 
     Built the same way by the mission simulator and the planner node (one per process there),
     so that both fly the same planners.
@@ -47,7 +50,7 @@ class AgentPlanning:
         # Assumption 4: the leader's demand strictly inside the followers' limits
         self.leader_gen = PrimitiveGenerator(D, *sc.leader_limits)
         # the room kept for the followers' tracking error is the bound computed from their
-        # design (item 2 of issue 11), in formation at the leader's limits, on own plans and
+        # design (item 2 of issue 11): in formation at the leader's limits, on own plans and
         # in switches at the own MPC's limits, derated until that bound fits the slot room
         self.bounds = b = planner_bounds(sc)
         r = sc.agent_radius
@@ -56,13 +59,13 @@ class AgentPlanning:
         kept = r + max(b.formation, b.own) + b.margin
         # the slots keep it from the region faces; a leader that came to rest inside that
         # margin may move out of it (never below r)
-        self.leader_pso = PSOPlanner(self.leader_gen, sc.world, rng,
-                                     **dict(common, agent_radius=kept, min_radius=r))
-        # the own MPC keeps it from the faces and (25) with the bound of both agents:
+        self.leader_pso = TrajectoryPSO(self.leader_gen, sc.world, rng,
+                                        **dict(common, agent_radius=kept, min_radius=r))
+        # the own MPC keeps it from the faces, and (25) with the bound of both agents:
         # 2 (r + bound) from every peer's plan
         own = b.own_limits
-        self.own_pso = PSOPlanner(PrimitiveGenerator(D, *own), sc.world, rng,
-                                  **dict(common, agent_radius=kept, min_radius=r))
+        self.own_pso = TrajectoryPSO(PrimitiveGenerator(D, *own), sc.world, rng,
+                                     **dict(common, agent_radius=kept, min_radius=r))
         # a switch moves the slot offsets with what the leader leaves of the own limits
         transition = tuple(o - l for o, l in zip(own, sc.leader_limits))
         settings = CycleSettings(dimension=D, bounds=sc.world.bounds,
@@ -76,14 +79,14 @@ class AgentPlanning:
         # d rounds per phase reach everyone on a lossless network (Algorithm 2); the slack
         # lets a payload be a round late on the longest path and still reach everyone
         rounds = int(g.follower_diameter) + sc.slack_rounds
-        self.planner = AgentPlanner(self.id, k, self.in_neighbors, rounds,
+        self.machine = CycleMachine(self.id, k, self.in_neighbors, rounds,
                                     sc.formations, settings, self.propose_leader,
                                     self.plan_agent, (0.0, w0), formation=sc.formation,
                                     lookahead=self.lookahead, reachable=self.nf.reachable,
                                     brake=lambda start: self.own_pso.gen.brake(start).segments,
                                     peers=sc.ids)
 
-    # planner callables (cycle.AgentPlanner) ------------------------------------------------
+    # planner callables (cycle.CycleMachine) ------------------------------------------------
     def propose_leader(self, t0, start, region, formation, offsets, stop=False):
         """Step 3: PSO for the virtual leader inside the common region with the formation's
         slots (moving in a switch) around every sample, on the template's navigation function.
@@ -112,7 +115,7 @@ class AgentPlanning:
 
     def _agreed_then_brake(self, t0, start):
         """Segments from t0 of the agreed leader plan followed by the brake from its end."""
-        _, pieces = self.planner.leader_from(t0)
+        _, pieces = self.machine.leader_from(t0)
         return pieces + tuple(self.leader_gen.brake(trajectory_of(start, pieces).end).segments)
 
     def lookahead(self, t0, w0, formation):
@@ -135,7 +138,7 @@ class AgentPlanning:
         times = t0 + self.own_pso.times
         peers = [trajectory_of(p.start, p.segments).sample(times - p.start_time)[0]
                  for p in peer_plans.values()]
-        t_l, w_l, segs = self.planner.leader
+        t_l, w_l, segs = self.machine.leader
         lead = trajectory_of(w_l, segs)
         offset = goal[0] - lead.sample([t0 + self.sc.horizon - t_l])[0][0]
         track = lead.sample(times - t_l)[0] + offset
@@ -153,7 +156,7 @@ class AgentPlanning:
         its end at the limits it was planned with. A brake straight from the current state is
         checked against nothing (seen carrying agents into a wall); it is the stop only when
         there is no plan of the last cycle to continue."""
-        prev, mode = self.planner.previous_plan, self.planner.previous_mode
+        prev, mode = self.machine.plan, self.machine.mode      # of the last decided cycle
         fresh = prev is not None and t0 - prev.start_time <= 1.5 / self.sc.planner_rate
         if not fresh or mode == Mode.HOLD:
             return Plan(cost, False, self.own_pso.gen.brake(start).segments)
@@ -175,3 +178,10 @@ def navigation_function(sc):
     """Algorithm 1 on the scenario map, inflated by the agent radius, aimed at targets[0]."""
     return NavigationFunction(sc.world.rasterise(sc.resolution), sc.resolution, sc.world.lo,
                               sc.targets[0], inflate=sc.agent_radius)
+
+
+def measured_pva(x, s, a_max):
+    """The planner's input from a follower's state: rows p [m], v [m/s] of ``x`` (2 D,) and
+    the acceleration ``sigma_p(s)`` [m/s^2] its saturated actuator state ``s`` (D,) delivers
+    ((19): the actuator state is the acceleration), as ``(3, D)``."""
+    return np.vstack([np.asarray(x).reshape(2, -1), sigma_p(s, a_max)])
