@@ -47,12 +47,13 @@ class PlanningAssembly:
         # convex region the path between two samples leaves their chord by < 1 cm
         common = dict(particles=sc.particles, iterations=sc.iterations, horizon=sc.horizon,
                       samples=sc.samples, agent_radius=sc.agent_radius)
-        # Assumption 4: the leader's demand strictly inside the followers' limits
-        self.leader_gen = PrimitiveGenerator(D, *sc.leader_limits)
         # the room kept for the followers' tracking error is the bound computed from their
         # design (item 2 of issue 11): in formation at the leader's limits, on own plans and
-        # in switches at the own MPC's limits, derated until that bound fits the slot room
+        # in switches at the own MPC's limits, derated until that bound fits the slot room;
+        # the leader's limits stay below the own ones, so a switch has room to move the slots
         self.bounds = b = planner_bounds(sc)
+        # Assumption 4: the leader's demand strictly inside the followers' limits
+        self.leader_gen = PrimitiveGenerator(D, *b.leader_limits)
         r = sc.agent_radius
         # one room for every mode, the larger bound (the own one): an agent that has just
         # come back to formation from its own plan still carries that plan's error
@@ -67,7 +68,7 @@ class PlanningAssembly:
         self.own_pso = TrajectoryPSO(PrimitiveGenerator(D, *own), sc.world, rng,
                                      **dict(common, agent_radius=kept, min_radius=r))
         # a switch moves the slot offsets with what the leader leaves of the own limits
-        transition = tuple(o - l for o, l in zip(own, sc.leader_limits))
+        transition = tuple(o - l for o, l in zip(own, b.leader_limits))
         settings = CycleSettings(dimension=D, bounds=sc.world.bounds,
                                  agent_radius=sc.agent_radius, sensing_radius=sc.sensing_radius,
                                  formation_every=int(round(sc.planner_rate / sc.formation_rate)),

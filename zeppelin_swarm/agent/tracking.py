@@ -16,7 +16,7 @@ from ..planning.protocol import Mode, as_segments
 from ..planning.safety import least_slot_gap
 from .design import agent_design
 
-__all__ = ['ReferenceTracker', 'PlannerBounds', 'planner_bounds', 'reference_timeout_of',
+__all__ = ['ReferenceTracker', 'PlannerBounds', 'planner_bounds', 'SWITCH_SHARE', 'reference_timeout_of',
            'tracking_bounds', 'tracking_tolerance']
 
 
@@ -50,7 +50,7 @@ class ReferenceTracker:
         self.eta = np.asarray(eta0, float).ravel().copy()
         self.reference = self.traj = None
         self._past = deque(maxlen=int(np.ceil(memory / dt)) + 1)    # (t, eta before step t)
-        self._leader_limits, self._stop_gen = sc.leader_limits, None
+        self._sc, self._stop_gen = sc, None
 
     def set_reference(self, ref):
         """Take a new :class:`~zeppelin_swarm.planning.cycle.ReferenceData`: the estimate moves
@@ -89,7 +89,8 @@ class ReferenceTracker:
             return                                    # already at rest
         w = np.vstack([x[0] for x in self.traj.sample([t - ref.start_time])])
         if self._stop_gen is None:
-            self._stop_gen = PrimitiveGenerator(self.D, *self._leader_limits)
+            # the leader's limits as the planners fly them (computed, maybe derated)
+            self._stop_gen = PrimitiveGenerator(self.D, *planner_bounds(self._sc).leader_limits)
         segments = as_segments(self._stop_gen.brake(w[:3]).segments)
         self.set_reference(replace(ref, start_time=t, start=w, segments=segments))
 
@@ -124,10 +125,15 @@ def reference_timeout_of(sc):
     return sc.peer_timeout + 1.0 / sc.planner_rate
 
 
+#: The own MPC's limits are at least this times the leader's: a switch moves the slot offsets
+#: with what the leader leaves of the own limits (here at least 1/6 of them).
+SWITCH_SHARE = 1.2
+
+
 @dataclass(frozen=True)
 class PlannerBounds:
-    """The room the planner keeps for the followers' tracking error (issue 11, items 2a/2c/3),
-    computed from the scenario's follower design by
+    """The room the planner keeps for the followers' tracking error and the limits it plans
+    with (issue 11, items 2a, 2c and 3), computed from the scenario's follower design by
     :func:`~zeppelin_swarm.core.tracking_bound.tracking_bound`.
 
     Attributes
@@ -136,15 +142,20 @@ class PlannerBounds:
         How far [m] an agent can be from its slot while the virtual leader moves within
         ``leader_limits`` (FORMATION).
     own : float
-        The same while its own plan moves within ``own_limits`` (TRANSITION, INDIVIDUAL, the
-        moving slots of a switch, which move within the leader's limits plus the switch's,
+        The same while its own plan moves within ``own_limits`` (TRANSITION, INDIVIDUAL, and
+        the moving slots of a switch, which move within the leader's limits plus the switch's,
         i.e. within the own limits).
     own_limits : (float, float, float)
         v, a, j [m/s, m/s^2, m/s^3] of the own MPC: the largest fraction (at most
-        ``agent_fraction``) of the vehicle limits whose bound ``own`` fits ``room``, found by
-        bisection, never below the leader's limits (a switch needs some room above them).
+        ``agent_fraction``) of the vehicle limits whose bound ``own`` fits ``room``
+        (bisection).
     own_fraction : float
         That fraction.
+    leader_limits : (float, float, float)
+        The virtual leader's limits: the file's (``planner.leader_limits``, default half the
+        vehicle's), each at most ``own_limits / SWITCH_SHARE``.
+    leader_derated : bool
+        Whether that cap lowered any of the file's leader limits.
     room : float
         Half of the least distance between two slots of any template or of any switch between
         two templates (:func:`~zeppelin_swarm.planning.safety.least_slot_gap`), less ``2 r``
@@ -152,45 +163,48 @@ class PlannerBounds:
         the bound, ``2 (r + own)``, so a switch passes its (25) check and the own MPC can
         always reach its slot beside a peer on its.
     margin : float
-        ``planner.tracking_margin``: an extra margin [m] the file adds to both bounds.
+        ``planner.tracking_margin``: an extra margin [m] the file adds to the bounds.
     """
     formation: float
     own: float
     own_limits: tuple
     own_fraction: float
+    leader_limits: tuple
+    leader_derated: bool
     room: float
     margin: float
 
     def line(self):
         """The one line the mission command and the planner node print at start."""
-        v, a, j = self.own_limits
-        return (f'tracking bound: {self.formation:.3f} m in formation, {self.own:.3f} m on own '
-                f'plans (own MPC limits {v:.2f} / {a:.2f} / {j:.2f}, {self.own_fraction:.2f} '
-                f'of the vehicle\'s, derated to fit {self.room:.3f} m of slot room); extra '
-                f'margin {self.margin:.3f} m')
+        o, ld = self.own_limits, self.leader_limits
+        return (f'tracking bound (computed): {self.formation:.3f} m in formation, '
+                f'{self.own:.3f} m on own plans and switches (slot room {self.room:.3f} m); '
+                f'own MPC limits {o[0]:.2f} / {o[1]:.2f} / {o[2]:.2f} '
+                f'({self.own_fraction:.2f} of the vehicle\'s), leader limits '
+                f'{ld[0]:.2f} / {ld[1]:.2f} / {ld[2]:.2f}'
+                + (' (derated to leave a switch room)' if self.leader_derated else '')
+                + (f'; extra margin {self.margin:.3f} m' if self.margin else ''))
 
 
-def planner_bounds(sc, steps=6):
+def planner_bounds(sc, steps=7):
     """The :class:`PlannerBounds` of a mission scenario.
 
     Parameters
     ----------
     sc : MissionScenario
     steps : int
-        Bisection steps on the own-MPC fraction of the vehicle limits.
+        Bisection steps on the own-MPC fraction of the vehicle limits (in [0.05,
+        ``agent_fraction``]).
     """
     dt = 1.0 / sc.control_rate
     vehicle = np.array([sc.v_max, sc.a_max, sc.j_max], float)
 
     def bound(limits):
-        return tracking_bound(sc.epsilon, sc.mu, dt, sc.a_max, sc.j_max, tuple(limits),
-                              sc.dimension)
+        return tracking_bound(sc.epsilon, sc.mu, dt, sc.a_max, sc.j_max,
+                              tuple(float(x) for x in limits), sc.dimension)
     least = least_slot_gap([t.offsets for t in sc.formations.templates])
     room = (least - 2 * sc.agent_radius) / 2 if np.isfinite(least) else np.inf
-    # the own limits stay above the leader's (by 10 % of the vehicle's): a switch moves the
-    # slot offsets with what the leader leaves of them
-    lo = float(np.max(np.asarray(sc.leader_limits, float) / vehicle)) + 0.1
-    hi = max(float(sc.agent_fraction), lo)
+    lo, hi = 0.05, float(sc.agent_fraction)
     best = lo
     if bound(hi * vehicle) <= room:
         best = hi
@@ -201,9 +215,13 @@ def planner_bounds(sc, steps=6):
                 lo = best = mid
             else:
                 hi = mid
-    own = tuple(float(x) for x in best * vehicle)
-    return PlannerBounds(formation=bound(sc.leader_limits), own=bound(own), own_limits=own,
-                         own_fraction=float(best), room=float(room),
+    own = best * vehicle
+    wanted = np.asarray(sc.leader_limits, float)
+    leader = np.minimum(wanted, own / SWITCH_SHARE)
+    return PlannerBounds(formation=bound(leader), own=bound(own),
+                         own_limits=tuple(float(x) for x in own), own_fraction=float(best),
+                         leader_limits=tuple(float(x) for x in leader),
+                         leader_derated=bool((leader < wanted).any()), room=float(room),
                          margin=float(sc.tracking_margin))
 
 
@@ -211,7 +229,8 @@ def tracking_bounds(sc):
     """The :class:`PlannerBounds` of ``sc`` as a dict (the metrics' ``tracking_bound``)."""
     b = planner_bounds(sc)
     return dict(formation=b.formation, own=b.own, own_limits=list(b.own_limits),
-                own_fraction=b.own_fraction, room=b.room, margin=b.margin)
+                own_fraction=b.own_fraction, leader_limits=list(b.leader_limits),
+                leader_derated=b.leader_derated, room=b.room, margin=b.margin)
 
 
 def tracking_tolerance(sc):
