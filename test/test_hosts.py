@@ -1,0 +1,128 @@
+"""DDS-backend nodes on separate test hosts (network namespaces on one bridge): discovery by
+multicast on the segment (ROS 2's default range, SUBNET) and by unicast static peers only
+(OFF + ROS_STATIC_PEERS, the setting for a network without multicast), and a cut link that
+stops the samples until it is healed. ``scripts/hosts.sh`` makes the hosts (issue 15, item 1).
+"""
+import sys
+import textwrap
+import time
+
+import pytest
+
+from hosts import Hosts, hosts_missing
+from procs import ROOT
+from zeppelin_swarm import processes
+
+MISSING = hosts_missing()
+pytestmark = [pytest.mark.multiprocess,
+              pytest.mark.skipif(MISSING is not None, reason=MISSING or '')]
+DOMAIN = 41
+
+#: A node that publishes std_msgs/Bool on /tick at 50 Hz until stopped.
+TALKER = textwrap.dedent('''\
+    from zeppelin_swarm.ros import node_api
+    node = node_api.create_node('talker', ['--ros-args'])
+    pub = node.publisher('/tick', 'std_msgs/msg/Bool')
+    cls = node.message_class('std_msgs/msg/Bool')
+    node.timer(0.02, lambda: pub.publish(cls(data=True)))
+    node_api.spin(node)
+    node.destroy()
+''')
+
+#: A node that counts /tick samples and prints the count and its clock every 0.1 s.
+LISTENER = textwrap.dedent('''\
+    import time
+    from zeppelin_swarm.ros import node_api
+    node = node_api.create_node('listener', ['--ros-args'])
+    seen = [0]
+    node.subscription('/tick', 'std_msgs/msg/Bool', lambda m: seen.__setitem__(0, seen[0] + 1))
+    node.timer(0.1, lambda: print(f'{time.monotonic():.3f} {seen[0]}', flush=True))
+    node_api.spin(node)
+    node.destroy()
+''')
+
+
+@pytest.fixture
+def hosts():
+    h = Hosts('zt15')
+    h.up(3)
+    yield h
+    h.down()
+
+
+class Listener:
+    def __init__(self, hosts, i, env, log):
+        self.path = log
+        self.proc = processes.start(hosts.command(i, [sys.executable, '-c', LISTENER]), env,
+                                    open(log, 'wb'), cwd=ROOT)
+
+    def counts(self):
+        """[(monotonic time, samples seen)] printed so far."""
+        rows = []
+        for line in self.path.read_text().splitlines():
+            parts = line.split()
+            if len(parts) == 2 and parts[1].isdigit():
+                rows.append((float(parts[0]), int(parts[1])))
+        return rows
+
+    def count(self):
+        rows = self.counts()
+        return rows[-1][1] if rows else 0
+
+    def wait_for(self, n, timeout, what):
+        end = time.monotonic() + timeout
+        while self.count() < n:
+            assert self.proc.poll() is None, self.path.read_text()[-2000:]
+            assert time.monotonic() < end, f'{what}: {self.count()} samples after {timeout} s'
+            time.sleep(0.1)
+
+
+def _env(rng, peers=None):
+    env = processes.node_env(DOMAIN)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = rng
+    if peers:
+        env['ROS_STATIC_PEERS'] = ';'.join(peers)
+    return env
+
+
+def _fly(hosts, tmp_path, env):
+    talker = processes.start(hosts.command(1, [sys.executable, '-c', TALKER]), env,
+                             open(tmp_path / 'talker.log', 'wb'), cwd=ROOT)
+    listeners = [Listener(hosts, i, env, tmp_path / f'listener{i}.log') for i in (2, 3)]
+    return talker, listeners
+
+
+def _stop(procs):
+    codes = processes.stop_all(procs, timeout=20)
+    assert codes == [0] * len(procs), codes
+
+
+@pytest.mark.parametrize('rng,peers', [('SUBNET', False), ('OFF', True)],
+                         ids=['multicast', 'static-peers'])
+def test_samples_cross_hosts(hosts, tmp_path, rng, peers):
+    env = _env(rng, [hosts.address(i) for i in (1, 2, 3)] if peers else None)
+    talker, listeners = _fly(hosts, tmp_path, env)
+    try:
+        for li in listeners:
+            li.wait_for(25, 60, f'{rng}: host {li.path.stem} hears host 1')
+    finally:
+        _stop([talker] + [li.proc for li in listeners])
+
+
+def test_a_cut_link_stops_the_samples_until_healed(hosts, tmp_path):
+    env = _env('SUBNET')
+    talker, (near, far) = _fly(hosts, tmp_path, env)
+    try:
+        far.wait_for(25, 60, 'host 3 hears host 1 before the cut')
+        hosts.cut(3)
+        time.sleep(0.5)                  # samples in flight when the link went down
+        at_cut, t_cut = far.count(), time.monotonic()
+        near_at_cut = near.count()
+        time.sleep(2.0)
+        assert far.count() == at_cut, 'samples reached the cut-off host'
+        assert near.count() >= near_at_cut + 50, 'the other host lost samples too'
+        hosts.heal(3)
+        far.wait_for(at_cut + 25, 30, 'host 3 hears host 1 again after the heal')
+        print(f'FIGURES cut for {time.monotonic() - t_cut:.1f} s; samples resumed')
+    finally:
+        _stop([talker, near.proc, far.proc])
