@@ -134,6 +134,43 @@ def test_p_after_a_params_file_wins(make):
     assert node.declare('a', 0, 'later wins') == 3
 
 
+@pytest.mark.parametrize('argv, want', [
+    # a -p is a value of section /**; it joins the file's /** section, before the node's own
+    (['--params-file', '{all_then_node}', '-p', 'a:=3'], 2),
+    (['-p', 'a:=3', '--params-file', '{all_then_node}'], 2),
+    # with no /** section in the file the -p section comes after the node's: it wins
+    (['--params-file', '{node_only}', '-p', 'a:=3'], 3),
+    # a later value in the same section replaces an earlier one (-p, then the file's /**)
+    (['-p', 'b:=3', '--params-file', '{all_then_node}'], 1),
+    (['--params-file', '{all_then_node}', '-p', 'b:=3'], 3),
+    # sections apply in the order they first appeared: a pattern after the exact name wins
+    (['--params-file', '{exact_then_pattern}'], 6),
+    (['--params-file', '{pattern_then_exact}'], 2),
+    (['--params-file', '{node_only}', '--params-file', '{pattern_then_exact}'], 6),
+    (['--params-file', '{pattern_then_exact}', '--params-file', '{node_only}'], 8),
+    # a node-prefixed -p is section /NODE: a node of that name in the root namespace only
+    (['-p', 'prec:a:=4'], 0),
+], ids=lambda v: ' '.join(v) if isinstance(v, list) else str(v))
+def test_precedence_of_sections_is_rcls(make, argv, want):
+    """Measured on Jazzy's rcl (rclpy 7.1.3) and held by both backends: the effective value
+    of ``a`` (``b``: its last case pair) for node /ns1/prec."""
+    files = dict(
+        all_then_node='/**:\n  ros__parameters: {a: 1, b: 1}\n'
+                      '/ns1/prec:\n  ros__parameters: {a: 2}\n',
+        node_only='/ns1/prec:\n  ros__parameters: {a: 8}\n',
+        exact_then_pattern='/ns1/prec:\n  ros__parameters: {a: 2}\n'
+                           '/ns1/*:\n  ros__parameters: {a: 6}\n',
+        pattern_then_exact='/ns1/*:\n  ros__parameters: {a: 6}\n'
+                           '/ns1/prec:\n  ros__parameters: {a: 2}\n')
+    for name, text in files.items():
+        (make.tmp / f'{name}.yaml').write_text(text)
+    args = [a.format(**{k: make.tmp / f'{k}.yaml' for k in files}) for a in argv]
+    node = make('prec', '-r', '__ns:=/ns1', *args)
+    name = 'b' if any(a.startswith('b:=') for a in argv) else 'a'
+    assert node.declare(name, 0, 'precedence') == want
+    node.declare('b' if name == 'a' else 'a', 0, 'the other one')
+
+
 @pytest.mark.parametrize('how', ['-p', 'section'])
 def test_unknown_parameter_names_exit_2(make, capsys, how):
     if how == '-p':

@@ -70,10 +70,11 @@ def test_params_file_order_and_nesting(tmp_path):
         "/uav2/follower:\n  ros__parameters:\n    agent_id: 2\n")
     a = rosargs.parse_ros_args(['--ros-args', '--params-file', str(f), '-p', 'agent_id:=9'])
     got = [(o.name, o.value, o.exact) for o in a.overrides('follower', '/uav1/follower')]
+    # rcl: the -p joins the file's /** section, which comes before the node's own section
     assert got == [('rate_hz', 200.0, False), ('control.epsilon', 0.1, False),
-                   ('rate_hz', 500.0, True), ('agent_id', 1, True), ('agent_id', 9, True)]
-    assert [o.name for o in a.overrides('follower', '/uav3/follower')] == \
-        ['rate_hz', 'control.epsilon', 'agent_id']
+                   ('agent_id', 9, True), ('rate_hz', 500.0, True), ('agent_id', 1, True)]
+    assert [(o.name, o.value) for o in a.overrides('follower', '/uav3/follower')] == \
+        [('rate_hz', 200.0), ('control.epsilon', 0.1), ('agent_id', 9)]
 
 
 @pytest.mark.parametrize('text, needle', [

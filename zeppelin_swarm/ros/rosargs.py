@@ -17,8 +17,16 @@ that node only, as in rcl. Parameter files use the ROS 2 format::
       ros__parameters: {agent_id: 1, control: {epsilon: 0.1}}   # nested → control.epsilon
 
 Keys are matched against the node's fully qualified name with rcl's wildcards: ``/**`` any
-number of name tokens (zero included), ``/*`` exactly one. Sources apply in command-line order,
-later ones overriding earlier ones and, within a file, later keys overriding earlier ones.
+number of name tokens (zero included), ``/*`` exactly one.
+
+Precedence is rcl's (measured on Jazzy, test_backend_conformance.py): every value belongs to a
+*section* keyed by a node name or pattern, sections keep the position where they first appear
+(on the command line, and in a file in file order), and a later value in the same section
+replaces an earlier one. ``-p name:=value`` belongs to section ``/**``; ``-p node:name:=value``
+to ``/node`` (so it reaches a node of that name in the root namespace only). A node takes the
+sections that match its name in that order, later sections winning. Hence a ``-p`` does *not*
+win over a file's ``/uav1/plant`` section when the file has a ``/**`` section before it (the
+``-p`` joins that earlier section), but does when the file has none.
 """
 import re
 from dataclasses import dataclass, field
@@ -28,7 +36,7 @@ import yaml
 from ..errors import ParameterError
 
 __all__ = ['RosArgs', 'parse_ros_args', 'resolve_name', 'validate_fqn', 'LOG_LEVELS',
-           'load_params_file', 'node_key_matches']
+           'load_params_file', 'node_key_matches', 'params_file_sections']
 
 LOG_LEVELS = ('debug', 'info', 'warn', 'error', 'fatal')
 _IGNORED_FLAGS = {'--disable-rosout-logs', '--enable-rosout-logs', '--disable-stdout-logs',
@@ -64,16 +72,21 @@ class RosArgs:
         return value
 
     def overrides(self, node_name, fqn):
-        """Parameter values for the node ``fqn`` in application order (list of Override)."""
-        out = []
+        """Parameter values for the node ``fqn`` in application order (list of Override; the
+        last one of a name wins), by rcl's precedence (module docstring)."""
+        sections = {}               # key -> {name: Override}, in order of first appearance
         for item in self.params:
             if item[0] == 'file':
-                out += load_params_file(item[1], fqn)
+                for key, values in params_file_sections(item[1]):
+                    section = sections.setdefault(key, {})
+                    for name, value in values:
+                        section[name] = Override(name, value, item[1], '*' not in key)
             else:
                 _, prefix, name, value = item
-                if prefix in (None, node_name):
-                    out.append(Override(name, value, '-p', True))
-        return out
+                key = '/**' if prefix is None else '/' + prefix
+                sections.setdefault(key, {})[name] = Override(name, value, '-p', True)
+        return [ov for key, section in sections.items() if node_key_matches(key, fqn)
+                for ov in section.values()]
 
     def topic_remaps(self, node_name, namespace):
         """``{resolved_from: resolved_to}`` for topic names, for this node."""
@@ -207,8 +220,9 @@ def node_key_matches(key, fqn):
     return re.fullmatch(pattern, fqn) is not None
 
 
-def load_params_file(path, fqn):
-    """The overrides that a ROS 2 parameter file gives the node ``fqn`` (in file order).
+def params_file_sections(path):
+    """The sections of a ROS 2 parameter file in file order: ``[(key, [(name, value)])]``,
+    keys with a leading ``/`` (nested node keys joined), names flattened with dots.
 
     Raises
     ------
@@ -231,9 +245,7 @@ def load_params_file(path, fqn):
             if key == 'ros__parameters':
                 if not isinstance(value, dict):
                     raise ParameterError(f'{path}: {prefix}.ros__parameters: expected a mapping')
-                if node_key_matches(prefix, fqn):
-                    exact = '*' not in prefix
-                    out.extend(Override(n, v, path, exact) for n, v in _flatten(value, ''))
+                out.append(('/' + prefix.lstrip('/'), list(_flatten(value, ''))))
             elif isinstance(value, dict):
                 walk(value, f'{prefix.rstrip("/")}/{key.lstrip("/")}' if prefix else str(key))
             else:
@@ -242,6 +254,12 @@ def load_params_file(path, fqn):
 
     walk(data, '')
     return out
+
+
+def load_params_file(path, fqn):
+    """The overrides that a ROS 2 parameter file alone gives the node ``fqn``, in application
+    order (see :meth:`RosArgs.overrides` for several sources)."""
+    return RosArgs(params=[('file', path)]).overrides(fqn.rsplit('/', 1)[-1], fqn)
 
 
 def _flatten(mapping, prefix):
