@@ -6,7 +6,7 @@ from zeppelin_swarm.agent.rounds import run_cycle
 from zeppelin_swarm.planning.cycle import CycleMachine
 from zeppelin_swarm.planning.cycle_state import CycleSettings
 from zeppelin_swarm.planning.trajectories import trajectory_of
-from zeppelin_swarm.planning.protocol import Mode, Plan, ProposalData
+from zeppelin_swarm.planning.protocol import Mode, MPCResult, ProposalData
 from zeppelin_swarm.planning.formations import Formations, Template
 from zeppelin_swarm.planning.primitives import PrimitiveGenerator
 from zeppelin_swarm.planning.world import World, box_vertices
@@ -29,8 +29,8 @@ def cruise(cost_of):
     def propose(agent_id):
         def f(t0, start, region, formation, offsets, stop=False):
             if stop:                 # a brake to rest (and costlier than any cruise)
-                return Plan(99.0, True, BRAKE.brake(start[:3]).segments)
-            return Plan(cost_of(agent_id), True, ((2.0, np.zeros(2)),))
+                return MPCResult(99.0, True, BRAKE.brake(start[:3]).segments)
+            return MPCResult(cost_of(agent_id), True, ((2.0, np.zeros(2)),))
         return f
     return propose
 
@@ -50,14 +50,15 @@ def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hol
 
     def plan_agent(t0, start, goal, region, peers):
         calls.append((t0, goal, region, peers))
-        return Plan(0.0, True, ((1.0, np.zeros(2)),))
+        return MPCResult(0.0, True, ((1.0, np.zeros(2)),))
 
     w0 = np.zeros((4, 2))
     w0[0], w0[1, 0] = [1.0, 0.0], SPEED
     propose = cruise(cost_of)
     planners = {}
     for i in ins:
-        leader = propose(i) if feasible else (lambda t0, s, r, f, o: Plan(np.inf, False, ()))
+        leader = (propose(i) if feasible
+                  else (lambda t0, s, r, f, o: MPCResult(np.inf, False, ())))
         planners[i] = CycleMachine(i, i - 1, ins[i], diameter, FORMS, settings, leader,
                                    plan_agent, (0.0, w0), formation='square',
                                    lookahead=ahead)

@@ -10,7 +10,7 @@ from ..planning.cycle_state import CycleSettings
 from ..planning.trajectories import trajectory_of
 from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
-from ..planning.protocol import Plan
+from ..planning.protocol import MPCResult
 from ..planning.pso import TrajectoryPSO, distance_to
 from ..scenario.mission import leader_start
 
@@ -101,8 +101,8 @@ class PlanningAssembly:
         res = pso.plan(start[:3], progress, region=(region.A, region.b),
                        slots=(along, at_stop), at_rest=stop)
         if res.feasible:
-            return Plan(res.cost, True, res.trajectory.segments)
-        return Plan(res.cost, False, self._agreed_then_brake(t0, start))
+            return MPCResult(res.cost, True, res.trajectory.segments)
+        return MPCResult(res.cost, False, self._agreed_then_brake(t0, start))
 
     def _agreed_then_brake(self, t0, start):
         """Segments from t0 of the agreed leader plan followed by the brake from its end."""
@@ -137,8 +137,8 @@ class PlanningAssembly:
         res = self.own_pso.plan(start, self.nf.point.value, region=reg, peers=peers,
                                 track=track)
         if res.feasible:
-            return Plan(res.cost, True, res.trajectory.segments)
-        return Plan(res.cost, False, self.own_pso.gen.brake(start).segments)
+            return MPCResult(res.cost, True, res.trajectory.segments)
+        return MPCResult(res.cost, False, self.own_pso.gen.brake(start).segments)
 
 
 def formation_navigation(sc):

@@ -1,6 +1,9 @@
 """``planner`` node: the Section 4.4 cycle of one agent over DDS topics, around
 :class:`~zeppelin_swarm.planning.cycle.CycleMachine` (built by
-:class:`~zeppelin_swarm.agent.planning.PlanningAssembly`, exactly as the mission simulator builds it).
+:class:`~zeppelin_swarm.agent.planning.PlanningAssembly`, exactly as the mission simulator
+builds it). What is not ROS lives in :mod:`zeppelin_swarm.agent`: the round scheduler, target
+sequencing, the cycle records (:mod:`~zeppelin_swarm.agent.cycle_log`) and the marker and path
+geometry (:mod:`~zeppelin_swarm.agent.display`).
 
 Cycle c starts at ``epoch + c / rate_hz`` on the shared clock, so all agents agree on cycle
 numbers without talking once they agree on ``epoch``. It is either given (``-p epoch:=T``, the

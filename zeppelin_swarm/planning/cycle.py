@@ -60,8 +60,8 @@ from .iris import SeedInObstacle, hull_distance, iris_region
 from .liveness import PeerLiveness
 from .modes import ModeInputs, decide_mode, own_plan_hold_reason
 from .primitives import PrimitiveGenerator
-from .protocol import (HyperplanesData, Mode, Plan, PlanData, ProposalData, ReferenceData,
-                       VoteData, agreed_proposal, as_segments)
+from .protocol import (HyperplanesData, Mode, MPCResult, PlanData, ProposalData,
+                       ReferenceData, VoteData, agreed_proposal, as_segments)
 from .trajectories import state_at, sum_of, trajectory_of
 from .transition import Transition, start_switch
 
@@ -83,7 +83,8 @@ class CycleMachine:
         reaches every agent (Algorithm 2); more rounds leave slack for late payloads.
     formations : Formations
     settings : CycleSettings
-    propose_leader : callable ``(t0, start (4, D), region: Polytope, formation, offsets) -> Plan``
+    propose_leader : callable ``(t0, start (4, D), region: Polytope, formation, offsets)
+        -> MPCResult``
         The PSO leader planner (step 3). ``formation`` is the template the swarm flies or
         switches to (None: individual), ``offsets(times (T,)) -> (T, K, D)`` the slot offsets
         around the leader at absolute times (a transition's moving offsets; ``times = inf``
@@ -91,7 +92,7 @@ class CycleMachine:
         ``stop=True`` when a peer is lost (``settings.peer_timeout``): the leader must then
         come to rest, inside ``region``, as soon as it can.
     plan_agent : callable ``(t0, start (3, D), goal (3, D), region: Polytope | None,
-        peer_plans: dict[int, PlanData]) -> Plan``
+        peer_plans: dict[int, PlanData]) -> MPCResult``
         The agent's own MPC (individual mode and the way back to a slot).
     leader_start : (float, array_like (4, D))
         Time and state w of the virtual leader before the first cycle (at rest: no segments).
@@ -245,7 +246,8 @@ class CycleMachine:
         obstacles = [np.asarray(V, float).reshape(-1, s.dimension) for V in obstacles]
         w0 = state_at(*self._leader, t0)
         if self.transition is not None and t0 >= self.transition.end_time:
-            self.formation, self.mode, self.transition = self.transition.target, Mode.FORMATION, None
+            self.formation, self.mode = self.transition.target, Mode.FORMATION
+            self.transition = None
         stale = self.liveness.stale
         # The region is seeded at the virtual leader (the swarm's reference point, known alike
         # to all, so the regions overlap) and holds the footprint and the path ahead; at the
@@ -376,7 +378,7 @@ class CycleMachine:
         lost = self.liveness.check()
         stale = self.liveness.stale
         stop = {'stop': True} if lost or self.paused else {}
-        plan = Plan(np.inf, False, ())
+        plan = MPCResult(np.inf, False, ())
         if not stale and run.region is not None:
             run.common_empty = run.common.is_empty()
             if not run.common_empty:

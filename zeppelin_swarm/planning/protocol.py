@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ['Mode', 'Segment', 'HyperplanesData', 'ProposalData', 'VoteData', 'PlanData',
-           'ReferenceData', 'StartData', 'OPERATOR', 'agreed_epoch', 'Plan', 'as_segments',
+           'ReferenceData', 'StartData', 'OPERATOR', 'agreed_epoch', 'MPCResult', 'as_segments',
            'agreed_proposal', 'majority_mode']
 
 
@@ -131,8 +131,10 @@ def agreed_epoch(starts, agents):
 
 
 @dataclass(frozen=True)
-class Plan:
-    """What the planner callables return: cost, feasibility and the jerk pieces."""
+class MPCResult:
+    """What the two MPCs return (the leader's PSO proposal, the agent's own MPC: the cycle's
+    ``propose_leader`` and ``plan_agent``): cost, feasibility and the jerk pieces. Not a
+    message: the plan an agent publishes is :class:`PlanData`."""
     cost: float
     feasible: bool
     segments: tuple
