@@ -4,8 +4,9 @@
     python scripts/behaviour_figures.py -o before.json CASE...      # record
     python scripts/behaviour_figures.py --compare before.json -o after.json CASE...
 
-A CASE is ``mission:FILE``, ``mission:FILE@ID@T`` (agent ID's planner dies at T s) or
-``consensus:FILE``. Per case it keeps the simulator's metrics without the wall-clock ones
+A CASE is ``mission:FILE``, ``map:LAYOUT:SEED`` (the map ``zeppelin-swarm maps --layout LAYOUT
+--seed SEED`` writes, with the paper's settings), either with ``@ID@T`` (agent ID's planner
+dies at T s), or ``consensus:FILE``. Per case it keeps the simulator's metrics without the wall-clock ones
 (``wall_time_s``, ``planner_cycle_ms``, ...) and SHA-256 digests of the raw float64 bytes of
 every logged sample (positions, velocities, accelerations, jerks, the leader, each cycle's
 modes and templates), so "identical" means bit for bit. ``--compare`` exits 1 and names every
@@ -33,10 +34,19 @@ def _strip(obj):
     return obj
 
 
-def mission_case(path, dies=None):
-    from zeppelin_swarm.scenario.mission import load_mission
+def mission_case(source, dies=None):
+    from zeppelin_swarm.config import Section
+    from zeppelin_swarm.planning.maps import generate_map
+    from zeppelin_swarm.scenario.mission import load_mission, parse_mission
     from zeppelin_swarm.sim.mission import MissionSim
-    sim = MissionSim(load_mission(path), planner_dies=dies)
+    from zeppelin_swarm.tools.maps_cli import mission_document
+    if source.startswith('map:'):
+        _, layout, seed = source.split(':')
+        doc = mission_document(generate_map(layout, int(seed)))
+        scenario = parse_mission(Section(doc, f'<{layout} seed {seed}>'))
+    else:
+        scenario = load_mission(source)
+    sim = MissionSim(scenario, planner_dies=dies)
     metrics = sim.run()
     log = sim.log
     cycles = [[t] + list(modes) + [hash_name(h) for h in heads]
@@ -65,13 +75,13 @@ def consensus_case(path):
 
 def run(case):
     kind, _, rest = case.partition(':')
-    if kind == 'mission':
-        path, *dies = rest.split('@')
-        return mission_case(path, (int(dies[0]), float(dies[1])) if dies else None)
+    if kind in ('mission', 'map'):
+        source, *dies = (rest if kind == 'mission' else case).split('@')
+        return mission_case(source, (int(dies[0]), float(dies[1])) if dies else None)
     if kind == 'consensus':
         return consensus_case(rest)
-    raise SystemExit(f'behaviour_figures: case {case!r}: expected mission:FILE[@ID@T] or '
-                     'consensus:FILE')
+    raise SystemExit(f'behaviour_figures: case {case!r}: expected mission:FILE[@ID@T], '
+                     'map:LAYOUT:SEED[@ID@T] or consensus:FILE')
 
 
 def differences(a, b, where=''):

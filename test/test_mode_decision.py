@@ -154,3 +154,28 @@ def test_a_stop_wins_the_agreement_over_a_cheaper_plan_and_then_the_decision():
 def test_an_own_mpc_that_finds_nothing_says_where_it_was_going():
     assert own_plan_hold_reason(None) == 'own plan infeasible (individual: no template fits)'
     assert own_plan_hold_reason('line') == 'own plan infeasible (back to a line slot)'
+
+
+def test_peer_dead_latch_keeps_the_stop_though_the_peer_is_heard_again():
+    """The latch row: a peer quiet for longer than ``peer_dead`` stays lost when heard again,
+    so the agent keeps proposing a stop (it wins the agreement) and an agent off its slot
+    keeps holding; a peer only lost (not dead) and heard again ends the stop."""
+    from zeppelin_swarm.planning.liveness import PeerLiveness
+    for quiet, still_lost in ((1.0, False), (2.0, True)):        # peer_dead = 1.5 s
+        live = PeerLiveness({3}, timeout=0.6, dead=1.5)
+        live.start(0.0)
+        live.heard(3)
+        live.check()
+        live.start(quiet)
+        live.check()                                            # lost (and dead after 1.5)
+        live.start(quiet + 0.25)
+        live.heard(3)                                           # back
+        lost = live.check()
+        assert bool(lost) == still_lost
+        agreed = agreed_proposal((proposal(cost=0.1), proposal(agent_id=1, stop=bool(lost))))
+        dec = decide_mode(replace(BASE, mode=Mode.HOLD, agreed=agreed, lost=lost),
+                          lambda n: False, lambda n: SWITCH)
+        assert dec.stopped == still_lost
+        assert (dec.mode == Mode.HOLD) == still_lost            # else back by the own MPC
+        if not still_lost:
+            assert dec.mode == Mode.TRANSITION
