@@ -6,16 +6,18 @@
 
 A CASE is ``mission:FILE``, ``map:LAYOUT:SEED`` (the map ``zeppelin-swarm maps --layout LAYOUT
 --seed SEED`` writes, with the paper's settings), either with ``@ID@T`` (agent ID's planner
-dies at T s), or ``consensus:FILE``. Per case it keeps the simulator's metrics without the wall-clock ones
-(``wall_time_s``, ``planner_cycle_ms``, ...) and SHA-256 digests of the raw float64 bytes of
-every logged sample (positions, velocities, accelerations, jerks, the leader, each cycle's
-modes and templates), so "identical" means bit for bit. ``--compare`` exits 1 and names every
+dies at T s), or ``consensus:FILE``. Per case it keeps the simulator's metrics without the
+wall-clock ones (``wall_time_s``, ``planner_cycle_ms``, ...; the CPU seconds of each case are
+written under ``cpu_s``, never compared) and SHA-256 digests of the raw float64 bytes of every
+logged sample (positions, velocities, accelerations, jerks, the leader, each cycle's modes and
+templates), so "identical" means bit for bit. ``--compare`` exits 1 and names every
 case and key that differs.
 """
 import argparse
 import hashlib
 import json
 import sys
+import time
 
 import numpy as np
 
@@ -100,11 +102,14 @@ def main(argv=None):
     ap.add_argument('--compare', metavar='BEFORE.json')
     opts = ap.parse_args(argv)
     figures = {}
+    cpu = {}
     for case in opts.cases:
+        tic = time.process_time()
         figures[case] = run(case)
-        print(case, json.dumps(figures[case]['digests']), flush=True)
-        with open(opts.output, 'w') as fh:
-            json.dump(figures, fh, indent=1, sort_keys=True)
+        cpu[case] = time.process_time() - tic
+        print(case, f'{cpu[case]:.1f} s CPU', json.dumps(figures[case]['digests']), flush=True)
+        with open(opts.output, 'w') as fh:       # CPU seconds: reported, never compared
+            json.dump(dict(figures, cpu_s=cpu), fh, indent=1, sort_keys=True)
     if opts.compare:
         with open(opts.compare) as fh:
             before = json.load(fh)
