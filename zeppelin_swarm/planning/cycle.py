@@ -260,12 +260,12 @@ class CycleMachine:
         else:                                      # nowhere to stand: an empty set, HOLD later
             eye = np.eye(s.dimension)
             intersector = Intersector(np.vstack([eye[:1], -eye[:1]]), np.array([-1.0, 0.0]))
-        run = CycleRun(int(cycle), t0, own, obstacles, w0, region, intersector)
-        run.timings['iris_ms'] = 1e3 * (time.perf_counter() - tic)
+        timings = {'iris_ms': 1e3 * (time.perf_counter() - tic)}
         normals, offsets = intersector.outgoing()
-        run.outgoing = HyperplanesData(self.agent_id, run.cycle, 0, normals, offsets)
-        self.run = run
-        return run
+        self.run = CycleRun(int(cycle), t0, own, obstacles, w0, region, intersector,
+                            HyperplanesData(self.agent_id, int(cycle), 0, normals, offsets),
+                            timings)
+        return self.run
 
     def _footprint(self):
         """Every slot offset the flown formation may take this cycle, ``(K, D)``."""

@@ -123,8 +123,8 @@ class CycleRun:
     w0: np.ndarray
     region: Optional[Region]
     intersector: Intersector
-    outgoing: HyperplanesData = None
-    timings: dict = field(default_factory=dict)
+    outgoing: HyperplanesData
+    timings: dict
     round: int = 0
     heard: set = field(default_factory=set)
     common: Optional[Polytope] = None
