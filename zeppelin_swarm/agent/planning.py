@@ -10,7 +10,7 @@ from ..planning.cycle_state import CycleSettings
 from ..planning.trajectories import sum_of, trajectory_of
 from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
-from ..planning.protocol import Mode, Plan, as_segments
+from ..planning.protocol import Mode, MPCResult, as_segments
 from ..planning.pso import TrajectoryPSO, distance_to
 from ..scenario.mission import leader_start
 from .tracking import planner_bounds
@@ -111,8 +111,8 @@ class PlanningAssembly:
         res = pso.plan(start[:3], progress, region=(region.A, region.b),
                        slots=(along, at_stop), at_rest=stop)
         if res.feasible:
-            return Plan(res.cost, True, res.trajectory.segments)
-        return Plan(res.cost, False, self._agreed_then_brake(t0, start))
+            return MPCResult(res.cost, True, res.trajectory.segments)
+        return MPCResult(res.cost, False, self._agreed_then_brake(t0, start))
 
     def _agreed_then_brake(self, t0, start):
         """Segments from t0 of the agreed leader plan followed by the brake from its end."""
@@ -147,7 +147,7 @@ class PlanningAssembly:
         res = self.own_pso.plan(start, self.nf.point.value, region=reg, peers=peers,
                                 track=track)
         if res.feasible:
-            return Plan(res.cost, True, res.trajectory.segments)
+            return MPCResult(res.cost, True, res.trajectory.segments)
         return self._checked_stop(t0, start, res.cost)
 
     def _checked_stop(self, t0, start, cost):
@@ -160,11 +160,11 @@ class PlanningAssembly:
         prev, mode = self.machine.plan, self.machine.mode      # of the last decided cycle
         fresh = prev is not None and t0 - prev.start_time <= 1.5 / self.sc.planner_rate
         if not fresh or mode == Mode.HOLD:
-            return Plan(cost, False, self.own_pso.gen.brake(start).segments)
+            return MPCResult(cost, False, self.own_pso.gen.brake(start).segments)
         w0, pieces = sum_of(t0, [(prev.start_time, trajectory_of(prev.start, prev.segments))])
         gen = self.leader_gen if mode == Mode.FORMATION else self.own_pso.gen
         tail = gen.brake(trajectory_of(w0, pieces).end).segments
-        return Plan(cost, False, pieces + tuple(as_segments(tail)), start=w0[:3])
+        return MPCResult(cost, False, pieces + tuple(as_segments(tail)), start=w0[:3])
 
 
 def formation_navigation(sc):

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ['Mode', 'Segment', 'HyperplanesData', 'ProposalData', 'VoteData', 'PlanData',
-           'ReferenceData', 'StartData', 'OPERATOR', 'agreed_epoch', 'Plan', 'as_segments',
+           'ReferenceData', 'StartData', 'OPERATOR', 'agreed_epoch', 'MPCResult', 'as_segments',
            'agreed_proposal', 'majority_mode']
 
 
@@ -131,10 +131,12 @@ def agreed_epoch(starts, agents):
 
 
 @dataclass(frozen=True)
-class Plan:
-    """What the planner callables return: cost, feasibility and the jerk pieces; ``start``
+class MPCResult:
+    """What the two MPCs return (the leader's PSO proposal, the agent's own MPC: the cycle's
+    ``propose_leader`` and ``plan_agent``): cost, feasibility and the jerk pieces; ``start``
     (3, D) the p, v, a the pieces start from at t0 when not the agent's own state (a fallback
-    that continues an earlier plan)."""
+    that continues an earlier plan). Not a message: the plan an agent publishes is
+    :class:`PlanData`."""
     cost: float
     feasible: bool
     segments: tuple
