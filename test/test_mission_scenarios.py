@@ -106,6 +106,9 @@ def test_scenario2_square_line_square_through_the_corridor():
     first_line = min(t0 for t0, _, names in cycles if 'line' in names)
     assert first_line < entered
     assert metrics['reached_all_targets']
+    # as fast as the paper: the swarm (the agents' centroid, not the leader) at its first
+    # target by 5 s of simulated time (Section 5)
+    assert metrics['targets_reached_at_s'][0] <= 5.0, metrics['targets_reached_at_s']
 
 
 def test_scenario2_leader_at_rest_inside_the_tracking_margin_moves_on():
