@@ -185,8 +185,9 @@ class FakeLink:
 def test_bridge_references_run_in_real_time_whatever_the_tick_pattern():
     """Late, bunched and early ticks advance the references by the clock, in whole periods:
     after the same time they equal those of a bridge ticking exactly every period; a stall
-    beyond MAX_CATCH_UP is skipped, not replayed."""
-    from zeppelin_swarm.vehicles.bridge_loop import MAX_CATCH_UP, BridgeConfig, BridgeLoop
+    beyond MOTION_CATCH_UP_S is skipped, not replayed."""
+    from zeppelin_swarm.core.latency import MOTION_CATCH_UP_S
+    from zeppelin_swarm.vehicles.bridge_loop import BridgeConfig, BridgeLoop
     cfg = BridgeConfig(axes=1, dt=0.01, p=2.0, r=1.0, command_timeout=10.0)
     rng = np.random.default_rng(3)
     ragged = np.cumsum(rng.choice([0.004, 0.01, 0.01, 0.03, 0.07], size=200))
@@ -210,7 +211,7 @@ def test_bridge_references_run_in_real_time_whatever_the_tick_pattern():
     np.testing.assert_allclose(s_a, [0.6 * 1.5], atol=1e-9)      # s' = u for 1.5 s
     np.testing.assert_allclose(x_b, x_a, atol=1e-12)
     s_before = loop.gen.s.copy()
-    loop.step(1.5 + MAX_CATCH_UP + 0.2)              # a stall: one step, counted
+    loop.step(1.5 + MOTION_CATCH_UP_S + 0.2)         # a stall: one step, counted
     assert loop.skipped == 1 and loop.gen.s[0] - s_before[0] == pytest.approx(0.6 * cfg.dt)
 
 

@@ -8,20 +8,24 @@ splits ``tau = k h + r`` with ``0 <= r < h`` and uses a cached ``e^{S k h}`` tim
 series of ``e^{S r}`` applied to the vector (one stacked matrix-vector product).
 
 Late ticks: a fixed-``dt`` loop that wakes late catches up the steps it owes, at most
-``CATCH_UP_S`` of them (:func:`catch_up`); the one policy of the follower, plant and bridge loops.
+``CATCH_UP_S`` of them (:func:`catch_up`), or ``MOTION_CATCH_UP_S`` in a loop that integrates a
+vehicle's motion; the one policy of the follower, plant and bridge loops.
 """
 import math
 
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ['Propagator', 'CATCH_UP_S', 'catch_up']
+__all__ = ['Propagator', 'CATCH_UP_S', 'MOTION_CATCH_UP_S', 'catch_up']
 
 #: Longest stretch [s] a control loop catches up in one tick after a stall (the follower's 50
 #: steps at its default 200 Hz); beyond it the lost time is skipped, not replayed. Loops that
-#: integrate a vehicle's motion (the plant's physics, the bridge's references) catch up twice
-#: as long (``2 * CATCH_UP_S``), so a short stall does not lose motion.
+#: integrate a vehicle's motion catch up :data:`MOTION_CATCH_UP_S`.
 CATCH_UP_S = 0.25
+
+#: Longest stretch [s] a loop that integrates a vehicle's motion (the plant's physics, the
+#: bridge's references) catches up: twice ``CATCH_UP_S``, so a short stall does not lose motion.
+MOTION_CATCH_UP_S = 2 * CATCH_UP_S
 
 
 def catch_up(t, now, dt, limit=CATCH_UP_S):

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.latency import CATCH_UP_S, Propagator, catch_up
+from ..core.latency import MOTION_CATCH_UP_S, Propagator, catch_up
 from ..core.steppers import Plant as PlantStepper
 from ..errors import ZeppelinError
 from ..ros import convert, node_api
@@ -122,7 +122,7 @@ class PlantNode:
         now = self.node.now()
         if self.t is None:
             self.t = now
-        steps, skipped = catch_up(self.t, now, self.dt, 2 * CATCH_UP_S)
+        steps, skipped = catch_up(self.t, now, self.dt, MOTION_CATCH_UP_S)
         if skipped:
             self.node.logger.warn(f'stalled {now - self.t:.3f} s: skipping the lost time')
             self.t, steps = now - self.dt, 1

@@ -16,7 +16,7 @@ or :class:`~zeppelin_swarm.vehicles.crazyflie_link.CrazyflieLink`), the actuator
 The references run in real time: a step advances them by as many whole periods as the clock
 moved since the last one (a late tick on a loaded computer is caught up, as the simulated
 ``plant`` does), so a vehicle flies the model's time, not the bridge's tick count. A stall
-longer than :data:`MAX_CATCH_UP` is skipped rather than replayed.
+longer than :data:`~zeppelin_swarm.core.latency.MOTION_CATCH_UP_S` is skipped rather than replayed.
 
 Axes of the model (``axes`` = D, 1 to 3) are the first D world axes (ENU); the others are held
 at ``hold_position``.
@@ -25,18 +25,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.latency import CATCH_UP_S, catch_up
+from ..core.latency import MOTION_CATCH_UP_S, catch_up
 from ..core.models import uav_follower
 from ..errors import ParameterError
 from .actuator import SetpointGenerator, brake_command
 from .mavlink_link import Engager
 
-__all__ = ['BridgeConfig', 'BridgeState', 'BridgeLoop', 'uav_axes', 'MAX_CATCH_UP']
-
-#: Longest stretch [s] the references catch up after a late tick; beyond it the time is skipped
-#: (the motion loops' policy of :mod:`zeppelin_swarm.core.latency`).
-MAX_CATCH_UP = 2 * CATCH_UP_S
-
+__all__ = ['BridgeConfig', 'BridgeState', 'BridgeLoop', 'uav_axes']
 
 def uav_axes(spec, who):
     """D of a follower spec (A, B, C, W attributes) that is the UAV model (19), else ParameterError.
@@ -118,7 +113,7 @@ class BridgeLoop:
         self.last_seq = 0
         self.brakes = 0
         self.t_ref = None          # time [s, monotonic] at which the references hold
-        self.skipped = 0           # stalls longer than MAX_CATCH_UP
+        self.skipped = 0           # stalls longer than MOTION_CATCH_UP_S
         self.stopped = False       # emergency stop: no setpoint, no request from now on
 
     def emergency_stop(self):
@@ -161,7 +156,7 @@ class BridgeLoop:
             gen.reset(tel.position, tel.velocity)
         if engaged and self.t_ref is not None:
             dt = self.cfg.dt
-            steps, skipped = catch_up(self.t_ref, now, dt, MAX_CATCH_UP)
+            steps, skipped = catch_up(self.t_ref, now, dt, MOTION_CATCH_UP_S)
             if skipped:
                 self.skipped += 1
                 self.t_ref, steps = now - dt, 1
