@@ -14,6 +14,7 @@ import math
 import time
 
 from . import node_api
+from .topics import TYPES
 
 __all__ = ['main']
 
@@ -25,10 +26,10 @@ def _time(cls, ns):
 def main(args=None):
     node = node_api.create_node('echo', args, doc=__doc__)
     qos = node.declare('qos', 'default', 'QoS profile of ping and pong')
-    Estimate = node.message_class('zeppelin_swarm_msgs/msg/LeaderEstimate')
+    Estimate = node.message_class(TYPES['pong'])
     Header = node.message_class('std_msgs/msg/Header')
     Time = node.message_class('builtin_interfaces/msg/Time')
-    pong = node.publisher('pong', 'zeppelin_swarm_msgs/msg/LeaderEstimate', qos)
+    pong = node.publisher('pong', TYPES['pong'], qos)
     answered = [0]
 
     def on_ping(msg):
@@ -40,7 +41,7 @@ def main(args=None):
                               eta=list(msg.w), leader_path=True, leader_stamp=msg.header.stamp))
         answered[0] += 1
 
-    node.subscription('ping', 'zeppelin_swarm_msgs/msg/LeaderState', on_ping, qos)
+    node.subscription('ping', TYPES['ping'], on_ping, qos)
     node.logger.info('echo: ready')
     node_api.spin(node)
     node.logger.info(f'echo: answered {answered[0]}, rejected {node.rejected_count()}')

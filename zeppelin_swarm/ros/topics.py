@@ -25,6 +25,8 @@ TYPES = dict(
     mission_start='builtin_interfaces/msg/Time',            # /mission_start, latched: the epoch
     mission_starts='zeppelin_swarm_msgs/msg/MissionStart',  # /mission_starts: agents' starts
     mission_paused='std_msgs/msg/Bool',                     # /mission_paused, latched
+    ping='zeppelin_swarm_msgs/msg/LeaderState',             # the echo node's pair (ros/echo.py,
+    pong='zeppelin_swarm_msgs/msg/LeaderEstimate',          # bench dds-latency)
 )
 
 #: the swarm-wide mission topics (at the root)

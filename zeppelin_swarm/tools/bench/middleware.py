@@ -49,12 +49,12 @@ def dds_latency(opts):
     echo = processes.start(processes.module_command('zeppelin_swarm.ros.echo', '--ros-args',
                                                     '-r', '__ns:=/bench'), env)
     node = node_api.create_node('latency', ['--ros-args', '-r', '__ns:=/bench'])
-    State = node.message_class('zeppelin_swarm_msgs/msg/LeaderState')
+    State = node.message_class(TYPES['ping'])
     Header = node.message_class('std_msgs/msg/Header')
     Time = node.message_class('builtin_interfaces/msg/Time')
-    ping = node.publisher('ping', 'zeppelin_swarm_msgs/msg/LeaderState')
+    ping = node.publisher('ping', TYPES['ping'])
     got = []
-    pong = node.subscription('pong', 'zeppelin_swarm_msgs/msg/LeaderEstimate',
+    pong = node.subscription('pong', TYPES['pong'],
                              lambda m: got.append((time.monotonic_ns(), m)))
     oneway, rtt, lost = [], [], 0
     load_before = os.getloadavg()[0]

@@ -16,6 +16,7 @@ import numpy as np
 
 from ... import processes
 from ...ros import convert, node_api
+from ...ros.topics import SERVICES, TYPES
 from . import summarize
 
 __all__ = ['estop']
@@ -38,12 +39,13 @@ def estop(opts):
     try:
         stamps = {i: [] for i in ids}
         for i in ids:
-            node.subscription(f'/uav{i}/ops_state', 'zeppelin_swarm_msgs/msg/OpsState',
+            node.subscription(f'/uav{i}/ops_state', TYPES['ops_state'],
                               lambda m, i=i: stamps[i].append((convert.time_of(m.header.stamp),
                                                                m.state)), 'latched')
-        cli = node.client('/all/emergency_stop', 'std_srvs/srv/Trigger')
+        cli = node.client('/all/emergency_stop', SERVICES['emergency_stop'])
         deadline = time.monotonic() + 120
-        peers = [node.client(f'/uav{i}/emergency_stop', 'std_srvs/srv/Trigger') for i in ids]
+        peers = [node.client(f'/uav{i}/emergency_stop', SERVICES['emergency_stop'])
+                 for i in ids]
         while not (cli.service_is_ready() and all(p.service_is_ready() for p in peers)
                    and all(stamps.values())):
             if time.monotonic() > deadline or any(p.poll() is not None for p in procs):

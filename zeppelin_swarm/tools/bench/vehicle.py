@@ -14,6 +14,7 @@ import numpy as np
 
 from ... import processes
 from ...ros import node_api
+from ...ros.topics import TYPES
 from ...vehicles.standin_vehicle import StandinVehicle
 
 from . import summarize
@@ -36,9 +37,9 @@ def bridge(opts):
         '-p', f'setpoint_rate_hz:={_RATE_HZ}'), env)
     node = node_api.create_node('bench_bridge', [])
     try:
-        Cmd = node.message_class('zeppelin_swarm_msgs/msg/InputCommand')
+        Cmd = node.message_class(TYPES['command'])
         Header = node.message_class('std_msgs/msg/Header')
-        pub = node.publisher('/bench/command', 'zeppelin_swarm_msgs/msg/InputCommand', 'sensor')
+        pub = node.publisher('/bench/command', TYPES['command'], 'sensor')
 
         def publish_for(seconds, u):
             end = time.monotonic() + seconds
