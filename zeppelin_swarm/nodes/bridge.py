@@ -19,12 +19,13 @@ import math
 import time
 
 from ..errors import ParameterError, ZeppelinError
-from ..ros import convert, node_api
+from ..ros import convert
 from ..ros.base import exit_on_parameter_error
 from .. import scenario
 from ..agent.design import agent_model
 from ..ros.topics import TYPES
 from ..vehicles.bridge_loop import BridgeConfig, BridgeLoop, uav_axes
+from .common import run_node
 from .vehicle_ops import OpsServer, declare_ops
 
 __all__ = ['main', 'read_limits', 'make_link']
@@ -112,7 +113,12 @@ def _declare(node):
 
 
 def main(args=None):
-    node = node_api.create_node('bridge', args, doc=__doc__)
+    return run_node('bridge', args, __doc__, _start)
+
+
+def _start(node):
+    """The bridge's link, loop, operation services and topics; returns what closes the link and
+    reports at exit."""
     P = _declare(node)
     try:
         D, p, r = (read_limits(P['scenario'], P['agent_id']) if P['scenario']
@@ -182,14 +188,14 @@ def main(args=None):
     node.timer(cfg.dt, tick)
     node.logger.info(f'bridge: link {P["link"]} ({P["autopilot"]}), D={D}, p={p}, r={r}, '
                      f'{P["setpoint_rate_hz"]:g} Hz')
-    try:
-        node_api.spin(node)
-    finally:
+
+    def close():
         link.close()
         counts = dict(link.counts)
         node.logger.info(f'bridge: link counts {counts}; commands rejected '
                          f'{node.rejected_count()}; brakes {loop.brakes}; stalls skipped '
                          f'{loop.skipped}')
+    return close
 
 
 if __name__ == '__main__':

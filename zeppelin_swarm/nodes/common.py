@@ -1,5 +1,5 @@
-"""What the consensus nodes share: their scenario parameters, the agent's design, validated
-inputs and loop timing. No mathematics here (that is :mod:`zeppelin_swarm.core`) and no message
+"""What the nodes share: the life of a node process (:func:`run_node`), their scenario
+parameters, the agent's design, validated inputs and loop timing. No mathematics here (that is :mod:`zeppelin_swarm.core`) and no message
 layouts (that is :mod:`zeppelin_swarm.ros.convert`).
 """
 import math
@@ -11,14 +11,31 @@ import numpy as np
 from .. import scenario
 from ..agent.design import agent_model, design
 from ..errors import ZeppelinError
-from ..ros import convert
+from ..ros import convert, node_api
 from ..ros.base import exit_on_parameter_error
 
-__all__ = ['declare_scenario', 'declare_agent_id', 'load_scenario_file', 'load_design',
-           'load_agent_model', 'Latest', 'LoopClock', 'FollowerOutput', 'fail', 'rejected_summary']
+__all__ = ['run_node', 'declare_scenario', 'declare_agent_id', 'load_scenario_file',
+           'load_design', 'load_agent_model', 'Latest', 'LoopClock', 'FollowerOutput', 'fail',
+           'rejected_summary']
 
 
 _UAV_NS = re.compile(r'^/uav([1-9][0-9]*)$')
+
+
+def run_node(name, args, doc, build):
+    """The life of a node process, the ``main(args)`` of every node: create the node ``name``
+    from ``args`` (``--ros-args``; ``doc`` is its ``--help``), let ``build(node)`` set up its
+    work, spin until SIGINT/SIGTERM, then call what ``build`` returned (its exit report and
+    clean-up; None: nothing), also when spinning ended by an exception. Exit status 0 (a bad
+    parameter has exited 2 inside ``build``)."""
+    node = node_api.create_node(name, args, doc=doc)
+    at_exit = build(node)
+    try:
+        node_api.spin(node)
+    finally:
+        if at_exit is not None:
+            at_exit()
+    return 0
 
 
 def fail(node, exc):

@@ -31,11 +31,11 @@ from ..core.latency import Propagator, catch_up
 from ..core.lowgain import hold_regulator, hold_target
 from ..core.steppers import ConsensusLaw, Observer, hold_command
 from ..errors import AssumptionError
-from ..ros import convert, node_api
+from ..ros import convert
 from ..scenario import kind_of
 from ..ros.topics import TYPES
 from .common import (FollowerOutput, Latest, LoopClock, declare_agent_id, declare_scenario, fail,
-                     load_design)
+                     load_design, run_node)
 from .mission_mode import MissionFollower
 
 __all__ = ['FollowerParams', 'FollowerNode', 'main']
@@ -206,14 +206,12 @@ class FollowerNode(FollowerOutput):
 
 
 def main(args=None):
-    node = node_api.create_node('follower', args, doc=__doc__)
-    prm = FollowerParams.declare(node)
-    # A kind: mission scenario: track the planner's reference (mission_mode.py).
-    mission = kind_of(prm.scenario) == 'mission'
-    follower = MissionFollower(node, prm) if mission else FollowerNode(node, prm)
-    node_api.spin(node)
-    follower.report()
-    return 0
+    def build(node):
+        prm = FollowerParams.declare(node)
+        # A kind: mission scenario: track the planner's reference (mission_mode.py).
+        mission = kind_of(prm.scenario) == 'mission'
+        return (MissionFollower(node, prm) if mission else FollowerNode(node, prm)).report
+    return run_node('follower', args, __doc__, build)
 
 
 if __name__ == '__main__':

@@ -13,9 +13,9 @@ from ..core.latency import Propagator
 from ..core.models import uav_blocks, uav_leader
 from ..errors import ZeppelinError
 from ..planning.primitives import JerkTrajectory
-from ..ros import convert, node_api
+from ..ros import convert
 from ..ros.topics import TYPES
-from .common import declare_scenario, fail, load_design
+from .common import declare_scenario, fail, load_design, run_node
 
 __all__ = ['LeaderParams', 'Leader', 'main']
 
@@ -91,10 +91,9 @@ class Leader:
 
 
 def main(args=None):
-    node = node_api.create_node('leader', args, doc=__doc__)
-    Leader(node)
-    node_api.spin(node)
-    return 0
+    def build(node):
+        Leader(node)                # its timer publishes; nothing to report at exit
+    return run_node('leader', args, __doc__, build)
 
 
 if __name__ == '__main__':

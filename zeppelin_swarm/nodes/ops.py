@@ -25,8 +25,7 @@ import numpy as np
 
 from ..agent.ops import OpsState
 from ..errors import ZeppelinError
-from ..ros import node_api
-from .common import fail, load_scenario_file, rejected_summary
+from .common import fail, load_scenario_file, rejected_summary, run_node
 from ..ros.topics import MISSION_PAUSED, MISSION_START, SERVICES, TYPES
 from .vehicle_ops import LAND, OPS_STATE, TAKEOFF, TRIGGER
 
@@ -44,6 +43,10 @@ def scenario_ids(node, path):
 
 class OpsNode:
     """The /all/ services and the mission phase (waiting, running, paused, aborting, ...)."""
+
+    def report(self):
+        """The exit line: the messages refused."""
+        self.node.logger.info(rejected_summary(self.node))
 
     def __init__(self, node):
         self.node = node
@@ -237,11 +240,7 @@ class OpsNode:
 
 
 def main(args=None):
-    node = node_api.create_node('ops', args, doc=__doc__)
-    OpsNode(node)
-    node_api.spin(node)
-    node.logger.info(rejected_summary(node))
-    return 0
+    return run_node('ops', args, __doc__, lambda node: OpsNode(node).report)
 
 
 if __name__ == '__main__':

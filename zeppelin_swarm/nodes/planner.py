@@ -41,8 +41,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from ..agent import display
 from ..agent.cycle_log import CycleLog
 from ..agent.planning import PlanningAssembly, measured_pva
@@ -50,10 +48,10 @@ from ..agent.rounds import RoundScheduler, slot_end
 from ..agent.targets import TargetSequence, leader_position
 from ..errors import ZeppelinError
 from ..planning.protocol import StartData, agreed_epoch
-from ..ros import convert, node_api
+from ..ros import convert
 from ..ros.topics import MISSION_PAUSED, MISSION_START, TYPES
 from ..scenario.mission import load_mission
-from .common import Latest, declare_agent_id, fail, rejected_summary
+from .common import Latest, declare_agent_id, fail, rejected_summary, run_node
 
 __all__ = ['PlannerParams', 'PlannerNode', 'PUBLISHES', 'main']
 
@@ -476,11 +474,7 @@ class PlannerNode:
 
 
 def main(args=None):
-    node = node_api.create_node('planner', args, doc=__doc__)
-    planner = PlannerNode(node)
-    node_api.spin(node)
-    planner.report()
-    return 0
+    return run_node('planner', args, __doc__, lambda node: PlannerNode(node).report)
 
 
 if __name__ == '__main__':

@@ -26,10 +26,10 @@ import numpy as np
 from ..core.latency import MOTION_CATCH_UP_S, Propagator, catch_up
 from ..core.steppers import Plant as PlantStepper
 from ..errors import ZeppelinError
-from ..ros import convert, node_api
+from ..ros import convert
 from ..ros.topics import TYPES
 from .common import (Latest, declare_agent_id, declare_scenario, fail, load_agent_model,
-                     load_scenario_file, rejected_summary)
+                     load_scenario_file, rejected_summary, run_node)
 from .vehicle_ops import OpsServer, declare_ops
 
 __all__ = ['PlantParams', 'PlantNode', 'main']
@@ -64,6 +64,10 @@ class PlantParams:
 
 class PlantNode:
     """State and wiring of one simulated vehicle."""
+
+    def report(self):
+        """The exit line: the messages refused."""
+        self.node.logger.info(rejected_summary(self.node))
 
     def __init__(self, node):
         self.node = node
@@ -148,8 +152,9 @@ class PlantNode:
 
 # -- MAVLink mode (issue 6): the plant is the vehicle a ``bridge`` flies ---------------------
 def mavlink_mode(node, url):
-    """Run a MAVLink stand-in vehicle (:mod:`zeppelin_swarm.vehicles.standin_vehicle`) starting
-    at this follower's x0 instead of publishing ``state``; the ``bridge`` does that."""
+    """Start a MAVLink stand-in vehicle (:mod:`zeppelin_swarm.vehicles.standin_vehicle`) at this
+    follower's x0 instead of publishing ``state`` (the ``bridge`` does that); returns what closes
+    it at exit."""
     # lazy: pymavlink, which only the MAVLink mode of the plant needs
     from ..vehicles.bridge_loop import uav_axes
     from ..vehicles.mavlink_link import load_signing_key
@@ -178,14 +183,13 @@ def mavlink_mode(node, url):
     except ZeppelinError as exc:
         fail(node, exc)
     node.logger.info(f'plant {prm.agent_id}: MAVLink mode on {url} at {p0.tolist()} ({autopilot})')
-    try:
-        node_api.spin(node)
-    finally:
+
+    def close():
         vehicle.close()
         node.logger.info(f'plant {prm.agent_id}: MAVLink counts {dict(vehicle.counts)}')
         if setpoint_log:
             _save_setpoints(setpoint_log, vehicle.setpoint_log)
-    return 0
+    return close
 
 
 def _save_setpoints(path, log):
@@ -198,16 +202,12 @@ def _save_setpoints(path, log):
 
 
 def main(args=None):
-    node = node_api.create_node('plant', args, doc=__doc__)
-    url = node.declare('mavlink', '', 'MAVLink mode: a URL (e.g. udpout:127.0.0.1:14540) on '
-                       'which this plant is the vehicle a bridge flies; "" = simulated plant '
-                       'publishing state', kind='str')
-    if url:
-        return mavlink_mode(node, url)
-    PlantNode(node)
-    node_api.spin(node)
-    node.logger.info(rejected_summary(node))
-    return 0
+    def build(node):
+        url = node.declare('mavlink', '', 'MAVLink mode: a URL (e.g. udpout:127.0.0.1:14540) '
+                           'on which this plant is the vehicle a bridge flies; "" = simulated '
+                           'plant publishing state', kind='str')
+        return mavlink_mode(node, url) if url else PlantNode(node).report
+    return run_node('plant', args, __doc__, build)
 
 
 if __name__ == '__main__':
