@@ -1,10 +1,13 @@
 """The allowed imports between the layers (``.importlinter``, DESIGN.md "Layers") hold, and the
 check would see a violation: a copy of the package with one planted import fails it. No module
 imports the package from inside a function unless a heavy optional dependency is the reason,
-said in a ``# lazy:`` comment at the import.
+said in a ``# lazy:`` comment at the import (a planted one is found). The module list of
+docs/INTERFACES.md ("Modules") and the README's layout name exactly the modules and folders
+there are, and a module over ``LONG`` lines says at its top why it is that long.
 """
 import ast
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -15,6 +18,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / 'zeppelin_swarm'
 CONFIG = ROOT / '.importlinter'
+LONG = 500           # lines; a longer module says why in a 'Length (~N lines): ...' paragraph
 
 pytest.importorskip('importlinter')
 
@@ -80,9 +84,11 @@ def _lazy_ok(lines, lineno):
     return False
 
 
-def test_no_function_local_imports_of_the_package_without_a_reason():
+def _function_local_imports(package):
+    """``path:line: import`` of every function-local import of the package under ``package``
+    without a ``# lazy:`` reason."""
     found = []
-    for path in sorted(PACKAGE.rglob('*.py')):
+    for path in sorted(package.rglob('*.py')):
         lines = path.read_text().splitlines()
         for fn in ast.walk(ast.parse('\n'.join(lines))):
             if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
@@ -93,7 +99,96 @@ def test_no_function_local_imports_of_the_package_without_a_reason():
                     or (isinstance(node, ast.Import)
                         and any(a.name.startswith('zeppelin_swarm') for a in node.names))
                 if own and not _lazy_ok(lines, node.lineno):
-                    found.append(f'{path.relative_to(ROOT)}:{node.lineno}: '
+                    found.append(f'{path.relative_to(package.parent)}:{node.lineno}: '
                                  f'{lines[node.lineno - 1].strip()}')
+    return found
+
+
+def test_no_function_local_imports_of_the_package_without_a_reason():
+    found = _function_local_imports(PACKAGE)
     assert not found, 'function-local imports of the package (hoist them, or say why with ' \
                       '"# lazy: <heavy optional dependency>"):\n' + '\n'.join(found)
+
+
+@pytest.mark.parametrize('planted, found', [
+    ('    from ..core import models\n', True),                      # no reason given
+    ('    from zeppelin_swarm.core import models\n', True),
+    ('    from ..core import models  # lazy: a test of the check\n', False),
+])
+def test_a_planted_function_local_import_is_found(tmp_path, planted, found):
+    path = tmp_path / 'zeppelin_swarm' / 'agent' / 'targets.py'      # one module of a copy
+    path.parent.mkdir(parents=True)
+    text = (PACKAGE / 'agent' / 'targets.py').read_text()
+    path.write_text(text + '\n\ndef _planted():\n' + planted + '    return models\n')
+    hits = _function_local_imports(tmp_path / 'zeppelin_swarm')
+    assert bool(hits) == found, hits
+
+
+def _modules():
+    """``{folder: {module names}}`` of the package (folder relative to it, '' = the top)."""
+    out = {}
+    for path in PACKAGE.rglob('*.py'):
+        if path.name == '__init__.py':
+            continue
+        folder = path.parent.relative_to(PACKAGE).as_posix()
+        out.setdefault('' if folder == '.' else folder, set()).add(path.stem)
+    return out
+
+
+def _section(text, title):
+    """The lines of the markdown section ``## title`` (up to the next ``## ``)."""
+    body = text.split(f'\n## {title}\n', 1)[1]
+    return body.split('\n## ', 1)[0]
+
+
+def _unparenthesised(text):
+    """``text`` without anything inside (possibly nested) parentheses."""
+    out, depth = [], 0
+    for ch in text:
+        depth += ch == '('
+        if depth == 0:
+            out.append(ch)
+        depth -= ch == ')' and depth > 0
+    return ''.join(out)
+
+
+def test_interfaces_lists_every_module_and_no_other():
+    section = _section((ROOT / 'docs/INTERFACES.md').read_text(), 'Modules')
+    listed = {}
+    for item in re.split(r'\n- ', '\n' + section)[1:]:
+        head, _, names = item.partition(':')
+        m = re.fullmatch(r'`(?:zeppelin_swarm/)?([a-z_/]*?)/?`', head.strip())
+        assert m, f'docs/INTERFACES.md "Modules": expected "- `folder/`: `module` (...), ...", ' \
+                  f'got {item[:60]!r}'
+        listed[m.group(1)] = set(re.findall(r'`([a-z_0-9]+)`', _unparenthesised(names)))
+    assert listed == _modules(), {
+        'listed, no such module': {k: sorted(v - _modules().get(k, set()))
+                                   for k, v in listed.items() if v - _modules().get(k, set())},
+        'module not listed': {k: sorted(v - listed.get(k, set()))
+                              for k, v in _modules().items() if v - listed.get(k, set())}}
+
+
+def test_readme_layout_names_every_folder_and_only_real_modules():
+    section = _section((ROOT / 'README.md').read_text(), 'Layout')
+    folders = set(re.findall(r'`zeppelin_swarm/([a-z_]+)/`', section))
+    there = {p.name for p in PACKAGE.iterdir() if (p / '__init__.py').is_file()}
+    assert folders == there, (sorted(folders - there), sorted(there - folders))
+    files = {p.name for p in PACKAGE.rglob('*.py')}
+    named = set(re.findall(r'([a-z_0-9/]+\.py)`', section))      # `cycle.py`, `test/x.py`
+    missing = [n for n in named
+               if not (n in files or (ROOT / n).is_file() or (PACKAGE / n).is_file())]
+    assert not missing, missing
+
+
+def test_a_long_module_says_why_at_its_top():
+    unexplained = []
+    for path in sorted(PACKAGE.rglob('*.py')):
+        text = path.read_text()
+        lines = text.count('\n')
+        if lines <= LONG:
+            continue
+        doc = ast.get_docstring(ast.parse(text)) or ''
+        if not re.search(r'Length \(~\d+ lines\): \S', doc):
+            unexplained.append(f'{path.relative_to(ROOT)}: {lines} lines')
+    assert not unexplained, f'modules over {LONG} lines without a "Length (~N lines): why" ' \
+                            'paragraph in their docstring:\n' + '\n'.join(unexplained)

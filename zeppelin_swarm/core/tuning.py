@@ -29,6 +29,10 @@ observer has converged, ``x~_i = x_i - Pi_i w``, ``delta_p = p - sup |Gamma_i w|
 Assumption 4) is sufficient, not necessary, and the proof needs it only from some time T on;
 :func:`low_gain_certificate` reports from what time on it holds in a run. It is reported,
 not used to accept or reject an eps.
+
+Length (~500 lines): the three verdicts (tail, divergence, the linear-region proof that stops
+a flight early) and the grid search that applies them are one definition of what "works"
+means; kept together so that the criteria and the search that uses them cannot drift apart.
 """
 from dataclasses import dataclass, field
 from itertools import product

@@ -4,6 +4,11 @@ A ``kind: consensus`` scenario (parsed by :mod:`zeppelin_swarm.scenario.consensu
 designed by :func:`designed` (every assumption checked, epsilon searched when ``auto``) and run by
 :func:`simulate`, vectorised over followers with the stacked steppers of
 :mod:`zeppelin_swarm.core.steppers` -- the same matrices the follower node uses.
+
+Length (~520 lines): :func:`simulate` is one vectorised loop (~210 lines: the block plan, the
+observer network, the follower blocks, recording and the early stop share its buffers), and
+:func:`tune` beside it flies that loop from every corner of the initial set; the rules of the
+search are :mod:`zeppelin_swarm.core.tuning`'s, only the flying is here.
 """
 import time
 from dataclasses import dataclass
