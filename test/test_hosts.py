@@ -120,7 +120,8 @@ def test_a_cut_link_stops_the_samples_until_healed(hosts, tmp_path):
         near_at_cut = near.count()
         time.sleep(2.0)
         assert far.count() == at_cut, 'samples reached the cut-off host'
-        assert near.count() >= near_at_cut + 50, 'the other host lost samples too'
+        # the other host still hears: waited for (samples per second drift with the host's load)
+        near.wait_for(near_at_cut + 50, 30, 'the host that was not cut hearing host 1')
         hosts.heal(3)
         far.wait_for(at_cut + 25, 30, 'host 3 hears host 1 again after the heal')
         print(f'FIGURES cut for {time.monotonic() - t_cut:.1f} s; samples resumed')

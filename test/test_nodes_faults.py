@@ -178,11 +178,13 @@ def test_malformed_messages_are_dropped_counted_and_logged_once(rig):
         probe.spin_until(lambda: line in swarm.procs[node].output(), 10,
                          f'{node} logging "{line}"', swarm)
     # both nodes run on: fresh, finite commands and states keep coming, and the follower tracks
+    # (how many arrive in a given second is a rate that drifts with the host's load: waited for)
     n_cmd = len(probe.samples['/uav1/command'])
     n_state = len(probe.samples['/uav1/state'])
-    probe.spin_for(1.0, swarm)
+    probe.spin_until(lambda: (len(probe.samples['/uav1/command']) - n_cmd > 50
+                              and len(probe.samples['/uav1/state']) - n_state > 100), 30,
+                     '50 commands and 100 states after the bad messages', swarm)
     later = probe.samples['/uav1/command'][n_cmd:]
-    assert len(later) > 50 and len(probe.samples['/uav1/state']) - n_state > 100
     assert all(np.all(np.isfinite(m.input)) and m.mode == 0 for _, m in later)
     assert estimate_error(rig, t_inject).max() < 0.05
 
