@@ -12,12 +12,18 @@ written under ``cpu_s``, never compared) and SHA-256 digests of the raw float64 
 logged sample (positions, velocities, accelerations, jerks, the leader, each cycle's modes and
 templates), so "identical" means bit for bit. ``--compare`` exits 1 and names every
 case and key that differs.
+
+To measure another commit, export its tree and run this script there with it first on the path
+(``git archive C | tar -x -C /tmp/tree-C; cd /tmp/tree-C; PYTHONPATH=$PWD python
+/path/to/behaviour_figures.py ...``); it reads the package from before the issue-12 layers
+too (scenario parsers in ``sim/``), so the parent of the refactor can be measured.
 """
 import argparse
 import hashlib
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -38,11 +44,14 @@ def _strip(obj):
 
 def mission_case(source, dies=None):
     from zeppelin_swarm.config import Section
-    from zeppelin_swarm.planning.maps import generate_map
-    from zeppelin_swarm.scenario.mission import load_mission, parse_mission
+    try:
+        from zeppelin_swarm.scenario.mission import load_mission, parse_mission
+    except ImportError:             # a tree from before the scenario/ layer (issue 12)
+        from zeppelin_swarm.sim.mission import load_mission, parse_mission
     from zeppelin_swarm.sim.mission import MissionSim
-    from zeppelin_swarm.tools.maps_cli import mission_document
     if source.startswith('map:'):
+        from zeppelin_swarm.planning.maps import generate_map
+        from zeppelin_swarm.tools.maps_cli import mission_document
         _, layout, seed = source.split(':')
         doc = mission_document(generate_map(layout, int(seed)))
         scenario = parse_mission(Section(doc, f'<{layout} seed {seed}>'))
@@ -64,10 +73,15 @@ def hash_name(name):
 
 
 def consensus_case(path):
-    from zeppelin_swarm.scenario.consensus import load_scenario
-    from zeppelin_swarm.sim.consensus import designed, metrics, simulate
+    try:
+        from zeppelin_swarm.scenario.consensus import load_scenario
+    except ImportError:             # a tree from before the scenario/ layer (issue 12)
+        from zeppelin_swarm.sim.consensus import load_scenario
+    from zeppelin_swarm.sim import consensus
+    from zeppelin_swarm.sim.consensus import metrics, simulate
     sc = load_scenario(path)
-    des = designed(sc)
+    # designed() tunes an 'auto' epsilon; before issue 12, design() did
+    des = (consensus.designed if hasattr(consensus, 'designed') else consensus.design)(sc)
     res = simulate(des)
     digests = {k: _digest(getattr(res, k)) for k in vars(res)
                if isinstance(getattr(res, k), np.ndarray)}
@@ -101,6 +115,8 @@ def main(argv=None):
     ap.add_argument('-o', '--output', required=True)
     ap.add_argument('--compare', metavar='BEFORE.json')
     opts = ap.parse_args(argv)
+    import zeppelin_swarm
+    print('measuring', Path(zeppelin_swarm.__file__).parent, file=sys.stderr)
     figures = {}
     cpu = {}
     for case in opts.cases:
