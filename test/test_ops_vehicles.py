@@ -15,7 +15,7 @@ pytest.importorskip('cyclonedds')
 from procs import ROOT, Probe, Swarm  # noqa: E402
 
 from zeppelin_swarm import processes  # noqa: E402
-from zeppelin_swarm.agent.ops import OpsState, VehicleOps, VerticalLimits  # noqa: E402
+from zeppelin_swarm.agent.ops import HoldLimits, OpsState, VehicleOps, VerticalLimits  # noqa: E402
 from zeppelin_swarm.processes import node_env  # noqa: E402
 from zeppelin_swarm.ros import convert  # noqa: E402
 
@@ -50,6 +50,104 @@ def test_primitives_stay_inside_the_limits_and_end_at_rest(seed):
     assert np.abs(v).max() <= lim.v_max * (1 + 1e-9) and np.abs(a).max() <= lim.a_max * (1 + 1e-9)
     assert z.max() <= height + 1e-9 and z.min() >= -1e-9
     assert t_climb >= duration - dt and ops.z == 0.0 and not ops.armed
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_landing_descends_in_place_continuous_and_inside_the_limits(seed):
+    """Generated flights (2-D and 3-D models): a landing requested while the vehicle moves holds
+    the horizontal axes at the point where it began -- the reference starts at the vehicle's
+    p, v, a (no jump), stays inside the hold limits on every axis, ends at rest exactly there
+    no later than the touchdown, and the vertical (a 3-D model's z axis: from the follower's
+    own vertical state) ends at rest on the ground. On the ground and climbing it rests at the
+    take-off point."""
+    rng = np.random.default_rng(100 + seed)
+    D = (2, 3)[seed % 2]
+    vertical = 2 if D == 3 else None
+    vlim = VerticalLimits(*rng.uniform([0.3, 0.3, 0.2], [3.0, 4.0, 5.0]))
+    hl = HoldLimits(*rng.uniform([0.3, 0.3, 0.2], [3.0, 4.0, 5.0]))
+    ops = VehicleOps(vlim, ground=rng.uniform(-1, 1), axes=D, hold_limits=hl,
+                     vertical_axis=vertical)
+    ground = np.zeros((3, D))
+    ground[0] = rng.uniform(-5, 5, D)
+    if vertical is not None:
+        ground[0, vertical] = ops.ground
+    t, dt = 0.0, 0.005
+    assert ops.takeoff(t, rng.uniform(0.3, 3.0), 0.0, ground)[0]
+    flat = [k for k in range(D) if k != vertical]
+    while (ref := ops.model_reference(t)) is not None:
+        assert ops.state == OpsState.TAKING_OFF and np.array_equal(ref[0, flat], ground[0, flat]) and not ref[1:, flat].any()
+        t += dt
+    assert ops.state == OpsState.FLYING             # FLYING: the follower's (None above)
+    def moving(lim, n):
+        """A state a vehicle inside ``lim`` can be in: |a| <= a_max and v + a|a| / 2j (where
+        it ends if it stops accelerating at the jerk limit) inside +-v_max."""
+        a = rng.uniform(-1, 1, n) * min(lim.a_max, np.sqrt(lim.j_max * lim.v_max))
+        return rng.uniform(-1, 1, n) * (lim.v_max - a ** 2 / (2 * lim.j_max)), a
+
+    # the follower flew it somewhere, moving
+    v, a = moving(hl, D)
+    pva = np.vstack([rng.uniform(-5, 5, D), v, a])
+    if vertical is not None:
+        vz, az = moving(vlim, 1)
+        pva[:, vertical] = ops.ground + rng.uniform(0.5, 3.0), vz[0], az[0]
+    t += 0.3
+    assert ops.land(t, rng.choice([0.0, rng.uniform(1.0, 5.0)]), pva)[0]
+    refs = [ops.model_reference(t)]
+    np.testing.assert_allclose(refs[0], pva, atol=1e-9)           # continuous at the hand-back
+    while ops.state == OpsState.LANDING:
+        t += dt
+        refs.append(ops.model_reference(t))
+    refs = np.array(refs)
+    h = refs[:, :, flat]
+    assert np.abs(h[:, 1]).max() <= hl.v_max * (1 + 1e-9)
+    assert np.abs(h[:, 2]).max() <= hl.a_max * (1 + 1e-9)
+    # steps between samples bounded by the jerk limit: no jump
+    assert np.abs(np.diff(h[:, 2], axis=0)).max() <= hl.j_max * dt * (1 + 1e-6) + 1e-12
+    np.testing.assert_allclose(h[-1, 0], pva[0, flat], atol=1e-9)  # where the landing began
+    assert not np.abs(h[-1, 1:]).max() > 1e-9                     # at rest at touchdown
+    if vertical is not None:
+        z = refs[:, :, vertical]
+        assert np.abs(z[:, 1]).max() <= vlim.v_max * (1 + 1e-9)
+        assert np.abs(z[:, 2]).max() <= vlim.a_max * (1 + 1e-9)
+        assert z[-1, 0] == ops.ground and not z[-1, 1:].any()
+    assert ops.state == OpsState.LANDED and not ops.armed
+
+
+def test_bridge_lands_in_place_with_continuous_setpoints():
+    """The bridge's loop (no middleware) flying commands in 2 axes, then a landing: the
+    setpoints hand over from the commanded references to the hold without a jump in p, v or a
+    (|delta a| <= r delta t), the vertical setpoint carries the descent's v and a, and the
+    vehicle touches down at rest where the landing began."""
+    from test_vehicle_mavlink import FakeLink
+    from zeppelin_swarm.vehicles.bridge_loop import BridgeConfig, BridgeLoop
+    cfg = BridgeConfig(axes=2, dt=0.01, p=2.0, r=1.0, command_timeout=10.0,
+                       hold_position=(0.0, 0.0, 1.0))
+    loop = BridgeLoop(cfg, FakeLink())
+    ops = VehicleOps(VerticalLimits(1.0, 1.0, 1.0), ground=0.0, z0=1.0, axes=2,
+                     hold_limits=HoldLimits(2.0, cfg.p, cfg.r))
+    ops.state = OpsState.FLYING
+    loop.step(0.0)
+    loop.command([0.8, -0.5], 0.0)                   # the follower accelerates it
+    t = 0.0
+    for _ in range(150):
+        t += cfg.dt
+        loop.step(t, ops.model_reference(t))
+    begun = np.vstack(loop.gen.setpoint())
+    assert np.abs(begun[1:]).min() > 0.1             # moving and accelerating when it lands
+    assert ops.land(t, 0.0, begun)[0]
+    while ops.state != OpsState.LANDED:
+        t += cfg.dt
+        z, vz, az = ops.step(t)
+        loop.hold[2], loop.hold_v[2], loop.hold_a[2] = z, vz, az
+        loop.step(t, ops.model_reference(t))
+    t_sp, p_sp, v_sp, a_sp = (np.array([e[k] for e in loop.link.sent]) for k in range(4))
+    assert np.all(np.abs(np.diff(a_sp[:, :2], axis=0)) <= cfg.r * np.diff(t_sp)[:, None]
+                  + 1e-9)
+    assert np.all(np.abs(np.diff(v_sp[:, :2], axis=0)) <= cfg.p * np.diff(t_sp)[:, None]
+                  + 1e-9)
+    np.testing.assert_allclose(p_sp[-1], [*begun[0], 0.0], atol=1e-9)
+    assert not np.abs(v_sp[-1]).max() > 1e-9 and not np.abs(a_sp[-1]).max() > 1e-9
+    assert v_sp[:, 2].min() < -0.1                   # the descent's feed-forward went out
 
 
 def test_refusals_say_why():

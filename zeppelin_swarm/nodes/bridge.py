@@ -18,6 +18,8 @@ Parameters are listed by ``declare`` below and in docs/vehicles.md. Example::
 import math
 import time
 
+import numpy as np
+
 from ..errors import ParameterError, ZeppelinError
 from ..ros import convert, node_api
 from ..ros.base import exit_on_parameter_error
@@ -25,7 +27,7 @@ from .. import scenario
 from ..agent.design import agent_model
 from ..ros.topics import TYPES
 from ..vehicles.bridge_loop import BridgeConfig, BridgeLoop, uav_axes
-from .vehicle_ops import OpsServer, declare_ops
+from .vehicle_ops import HoldLimits, OpsServer, declare_ops
 
 __all__ = ['main', 'read_limits', 'make_link']
 
@@ -127,23 +129,30 @@ def main(args=None):
                        prestream_s=P['prestream_s'], command_timeout=P['command_timeout'])
     loop = BridgeLoop(cfg, link)
     limits, on_ground, height = declare_ops(node, (1.0, p, r))
-    if on_ground and D >= 3:
-        exit_on_parameter_error(node.fqn, ParameterError(
-            'on_ground: take-off and landing fly the vertical axis beyond the model; this '
-            f'agent has D = {D}'))
-    # ENU z of the ground: where the vehicle stands at its first telemetry (on_ground), or
-    # start_height below the held altitude (a vehicle that starts flying)
-    ground = [None if on_ground else P['hold_position'][2] - height]
+    # the vertical: beyond the model (D < 3: held at hold_position z, flown by take-off and
+    # landing) or the model's z axis (D = 3: the follower's while FLYING, the operations'
+    # otherwise). ENU z of the ground: where the vehicle stands at its first telemetry
+    # (on_ground), or start_height below the altitude it starts flying at
+    vertical = 2 if D == 3 else None
+    ground = [None]
 
     def measured_height():
         tel = link.telemetry
         return math.nan if tel is None or ground[0] is None else tel.position[2] - ground[0]
 
+    def reference_state():
+        """The setpoint being flown, (3, D) p, v, a: where take-off and landing start from."""
+        if link.telemetry is None:
+            return np.full((3, D), math.nan)
+        return np.vstack(loop.gen.setpoint())
+
     ops = OpsServer(node, P['agent_id'], limits, on_ground, height, on_arm=loop.set_armed,
                     on_stop=loop.emergency_stop, frame_id=P['frame_id'],
-                    height_of=measured_height,
-                    vertical=None if D < 3 else f'the model flies all {D} axes (the vertical '
-                    'is the follower\'s)')
+                    height_of=measured_height, pva_of=reference_state, axes=D,
+                    hold_limits=HoldLimits(limits.v_max, p, r), vertical_axis=vertical)
+    if D < 3 and not on_ground:             # known now: the held altitude is start_height up
+        ground[0] = P['hold_position'][2] - height
+        ops.ops.set_ground(ground[0])
     State = node.message_class(STATE)
     pub = node.publisher('state', STATE, 'sensor')
     command_topic = node.resolve('command')
@@ -160,13 +169,14 @@ def main(args=None):
 
     def tick():
         now = time.monotonic()
-        z = ops.step(now)[0]
-        if D < 3:                   # the vertical axis follows the take-off/landing primitive
-            if ground[0] is None and link.telemetry is not None:
-                ground[0] = float(link.telemetry.position[2])
-            if ground[0] is not None:
-                loop.hold[2] = ground[0] + z
-        st = loop.step(now)
+        if ground[0] is None and link.telemetry is not None:
+            z = float(link.telemetry.position[2])
+            ground[0] = z if on_ground else z - height
+            ops.ops.set_ground(ground[0])
+        z, vz, az = ops.step(now)
+        if D < 3 and ground[0] is not None:   # the vertical follows take-off and landing
+            loop.hold[2], loop.hold_v[2], loop.hold_a[2] = z, vz, az
+        st = loop.step(now, ops.ops.model_reference(now))
         if st is None:
             return
         if st.engaged != engaged[0]:

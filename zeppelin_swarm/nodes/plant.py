@@ -12,10 +12,13 @@ stretching time.
 Operations (``docs/operations.md``): the plant is the vehicle side of its agent and serves
 ``takeoff``, ``land`` and ``emergency_stop`` and publishes ``ops_state`` (latched)
 (:mod:`~zeppelin_swarm.nodes.vehicle_ops`). With ``on_ground:=true`` it starts idle on the
-ground: the follower's commands move it only once it has taken off (held at rest while on the
-ground and climbing; its height follows the take-off primitive, an ideal vertical loop), and
-after landing it rests on the ground again. An emergency stop freezes the simulated vehicle
-where it is (a real one would drop) and ignores every command from then on.
+ground: the follower's commands move it only while it is FLYING. A UAV model (19) flies
+:meth:`~zeppelin_swarm.agent.ops.VehicleOps.model_reference` otherwise (an ideal loop): at rest
+at the take-off point on the ground and while climbing, held at the point where a landing began
+while it descends; its height follows the take-off and landing primitives (a 3-D model: its z
+axis, the ground being its start). Any other model is frozen outside FLYING. An emergency stop
+freezes the simulated vehicle where it is (a real one would drop) and ignores every command
+from then on.
 """
 import sys
 import time
@@ -24,13 +27,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.latency import CATCH_UP_S, Propagator, catch_up
-from ..core.steppers import Plant as PlantStepper
-from ..errors import ZeppelinError
+from ..core.steppers import Plant as PlantStepper, sigma_p
+from ..errors import ParameterError, ZeppelinError
 from ..ros import convert, node_api
 from ..ros.topics import TYPES
 from .common import (Latest, declare_agent_id, declare_scenario, fail, load_agent_model,
                      load_scenario_file, rejected_summary)
-from .vehicle_ops import OpsServer, declare_ops
+from .vehicle_ops import HoldLimits, OpsServer, declare_ops
+from ..vehicles.bridge_loop import uav_axes
 
 __all__ = ['PlantParams', 'PlantNode', 'main']
 
@@ -86,10 +90,22 @@ class PlantNode:
         self.cls = node.message_class(TYPES['state'])
         self.pub = node.publisher('state', TYPES['state'], 'sensor')
         sc = load_scenario_file(node, prm.scenario)
+        vmax = sc.v_max if sc.kind == 'mission' else 1.0
         limits, on_ground, height = declare_ops(
-            node, (sc.v_max, sc.a_max, sc.j_max) if sc.kind == 'mission' else (1.0, d.p, d.r))
+            node, (vmax, sc.a_max, sc.j_max) if sc.kind == 'mission' else (vmax, d.p, d.r))
+        try:                      # a UAV (19) is held in place outside FLYING, else frozen
+            self.D = uav_axes(d, 'plant')
+        except ParameterError:
+            self.D = 0
+        vertical = 2 if self.D == 3 else None
         self.ops = OpsServer(node, prm.agent_id, limits, on_ground, height,
-                             on_stop=self._rest, frame_id=prm.frame_id)
+                             on_stop=self._rest, frame_id=prm.frame_id,
+                             pva_of=self._pva if self.D else None, axes=self.D,
+                             hold_limits=HoldLimits(vmax, d.p, d.r), vertical_axis=vertical,
+                             height_of=(lambda: self.x[2] - self.ops.ops.ground)
+                             if vertical else None)
+        if vertical:              # the ground is under the start (its z, or start_height below)
+            self.ops.ops.set_ground(self.x[2] - (0.0 if on_ground else height))
         node.timer(self.dt, self.tick)
         node.logger.info(f'plant {prm.agent_id} of {prm.scenario}: n = {d.n}, q = {d.q}, '
                          f'p = {d.p:g}, r = {d.r:g}, {prm.rate_hz:g} Hz, x0 = '
@@ -102,6 +118,11 @@ class PlantNode:
         if d.n == 2 * d.q:
             self.x[d.q:] = 0.0
         self.s[:] = 0.0
+
+    def _pva(self):
+        """(3, D) position, velocity and applied acceleration of a UAV model (19)."""
+        D = self.D
+        return np.vstack([self.x[:D], self.x[D:], sigma_p(self.s, self.design.p)])
 
     def _input(self, now):
         fresh = self.command.fresh(now, self.params.command_timeout)
@@ -129,10 +150,16 @@ class PlantNode:
         if steps == 0 and self.published:
             return
         self.published = True
-        self.ops.step(time.monotonic())
+        mono = time.monotonic()
+        self.ops.step(mono)
         u = self._input(now)
-        if not self.ops.ops.horizontal:     # on the ground, climbing, or stopped: at rest
-            self._rest()
+        if not self.ops.ops.follower_drives:
+            # on the ground, climbing, landing (held in place) or stopped (frozen)
+            ref = self.ops.ops.model_reference(mono) if self.D else None
+            if ref is None:
+                self._rest()
+            else:
+                self.x[:self.D], self.x[self.D:], self.s[:] = ref
             self.t += steps * self.dt
             steps = 0
         for _ in range(steps):

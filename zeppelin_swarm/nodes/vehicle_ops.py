@@ -5,15 +5,17 @@ Serves, in the agent's namespace: ``takeoff`` (``zeppelin_swarm_msgs/srv/Takeoff
 (``zeppelin_swarm_msgs/srv/Land``), ``emergency_stop`` (``std_srvs/srv/Trigger``); publishes
 ``ops_state`` (``zeppelin_swarm_msgs/msg/OpsState``, latched) on every change, at 10 Hz while
 climbing or descending and at 1 Hz otherwise. The node supplies what its vehicle does on arming,
-disarming and the emergency stop (``on_arm(bool)``, ``on_stop()``).
+disarming and the emergency stop (``on_arm(bool)``, ``on_stop()``) and, to have the vehicle held
+in place on its model axes outside FLYING (:meth:`VehicleOps.model_reference`), the vehicle's
+state on them (``pva_of()``: (3, D) p, v, a, ENU).
 """
 import time
 
-from ..agent.ops import OpsState, VehicleOps, VerticalLimits
+from ..agent.ops import HoldLimits, OpsState, VehicleOps, VerticalLimits
 from ..ros import convert
 from ..ros.topics import SERVICES, TYPES
 
-__all__ = ['OPS_STATE', 'TAKEOFF', 'LAND', 'TRIGGER', 'declare_ops', 'OpsServer']
+__all__ = ['OPS_STATE', 'TAKEOFF', 'LAND', 'TRIGGER', 'declare_ops', 'OpsServer', 'HoldLimits']
 
 OPS_STATE = TYPES['ops_state']
 TAKEOFF, LAND, TRIGGER = SERVICES['takeoff'], SERVICES['land'], SERVICES['emergency_stop']
@@ -44,14 +46,17 @@ class OpsServer:
     """Services and latched state of one vehicle's :class:`VehicleOps`."""
 
     def __init__(self, node, agent_id, limits, on_ground, height, on_arm=None, on_stop=None,
-                 rate_hz=10.0, frame_id='world', height_of=None, vertical=None):
+                 rate_hz=10.0, frame_id='world', height_of=None, pva_of=None,
+                 axes=0, hold_limits=None, vertical_axis=None):
         self.node, self.agent_id, self.frame_id = node, agent_id, frame_id
-        self.ops = VehicleOps(limits, ground=0.0, z0=0.0 if on_ground else height)
+        self.ops = VehicleOps(limits, ground=0.0, z0=0.0 if on_ground else height,
+                              axes=axes if pva_of else 0, hold_limits=hold_limits,
+                              vertical_axis=vertical_axis)
+        self.pva_of = pva_of            # the vehicle's (3, D) state on its model axes
         if not on_ground:
             self.ops.state, self.ops.message = OpsState.FLYING, f'flying at {height:g} m (started so)'
         self.on_arm, self.on_stop = on_arm, on_stop
         self.height_of = height_of      # measured height [m] (a real vehicle), else the primitive
-        self.vertical = vertical        # why take-off/landing cannot fly this vehicle (or None)
         self.stopped_at = None          # time.time() of the emergency stop
         self.cls = node.message_class(OPS_STATE)
         self.pub = node.publisher('ops_state', OPS_STATE, 'latched')
@@ -72,12 +77,11 @@ class OpsServer:
         return response
 
     def _takeoff(self, request, response):
-        if self.vertical:
-            return self._answer(response, False, f'take-off refused: {self.vertical}')
         if not self._selected(request.agent_mask):
             return self._answer(response, False, f'not in agent_mask {request.agent_mask:#x}')
         was_armed = self.ops.armed
-        ok, text = self.ops.takeoff(time.monotonic(), request.height, request.duration)
+        ok, text = self.ops.takeoff(time.monotonic(), request.height, request.duration,
+                                    self._pva())
         if ok:
             self.node.logger.info(text)
             if not was_armed and self.on_arm:
@@ -86,15 +90,16 @@ class OpsServer:
         return self._answer(response, ok, text)
 
     def _land(self, request, response):
-        if self.vertical:
-            return self._answer(response, False, f'landing refused: {self.vertical}')
         if not self._selected(request.agent_mask):
             return self._answer(response, False, f'not in agent_mask {request.agent_mask:#x}')
-        ok, text = self.ops.land(time.monotonic(), request.duration)
+        ok, text = self.ops.land(time.monotonic(), request.duration, self._pva())
         if ok:
             self.node.logger.info(text)
             self.publish(time.monotonic())
         return self._answer(response, ok, text)
+
+    def _pva(self):
+        return None if self.pva_of is None else self.pva_of()
 
     def _estop(self, request, response):
         """Every request applies the stop again (a lost force-disarm is sent once more) and

@@ -19,7 +19,11 @@ moved since the last one (a late tick on a loaded computer is caught up, as the 
 longer than :data:`MAX_CATCH_UP` is skipped rather than replayed.
 
 Axes of the model (``axes`` = D, 1 to 3) are the first D world axes (ENU); the others are held
-at ``hold_position``.
+at ``hold_position`` (with the velocity and acceleration feed-forward in ``hold_v``, ``hold_a``:
+the take-off or landing of a planar swarm). Outside FLYING the node passes the operations'
+reference on the model axes (:meth:`~zeppelin_swarm.agent.ops.VehicleOps.model_reference`) to
+:meth:`BridgeLoop.step`: while engaged the setpoints follow it instead of the commands, and the
+references continue from it when the commands take over.
 """
 from dataclasses import dataclass
 
@@ -111,6 +115,7 @@ class BridgeLoop:
         self.gen = SetpointGenerator(cfg.axes, cfg.dt, cfg.p, cfg.r)
         self.engager = Engager(cfg.offboard, cfg.arm, cfg.prestream_s)
         self.hold = np.array(cfg.hold_position, dtype=float).reshape(3)
+        self.hold_v, self.hold_a = np.zeros(3), np.zeros(3)
         self.u = np.zeros(cfg.axes)
         self.t_command = -np.inf
         self.stream_start = None
@@ -142,9 +147,9 @@ class BridgeLoop:
         out[:self.cfg.axes] = vec
         return out
 
-    def step(self, now):
+    def step(self, now, reference=None):
         """Advance one period at monotonic time ``now``; the state to publish, or None before
-        the first telemetry."""
+        the first telemetry. ``reference`` (3, D) p, v, a: fly it instead of the commands."""
         link, D, gen = self.link, self.cfg.axes, self.gen
         tel = link.telemetry
         stale = link.is_stale(now)
@@ -159,7 +164,11 @@ class BridgeLoop:
             gen.reset(tel.position, tel.velocity, np.zeros(D))
         elif self.was_stale and not stale:
             gen.reset(tel.position, tel.velocity)
-        if engaged and self.t_ref is not None:
+        if engaged and reference is not None:
+            ref = np.asarray(reference, float).reshape(3, D)
+            gen.reset(ref[0], ref[1], ref[2])
+            self.t_ref = now
+        elif engaged and self.t_ref is not None:
             dt = self.cfg.dt
             steps, skipped = catch_up(self.t_ref, now, dt, MAX_CATCH_UP)
             if skipped:
@@ -176,9 +185,8 @@ class BridgeLoop:
         else:
             self.t_ref = now
         p, v, a = gen.setpoint()
-        zero = np.zeros(3)
-        link.send_setpoint(self._full(p, self.hold), self._full(v, zero), self._full(a, zero),
-                           self.cfg.yaw, t=self.t_ref)
+        link.send_setpoint(self._full(p, self.hold), self._full(v, self.hold_v),
+                           self._full(a, self.hold_a), self.cfg.yaw, t=self.t_ref)
         if self.stream_start is None:
             self.stream_start = now
         for action in self.engager.step(now, now - self.stream_start, link.in_offboard,
