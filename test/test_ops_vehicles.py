@@ -1,8 +1,9 @@
-"""Vehicle operations as OS processes (docs/operations.md): take-off and landing through the
-MAVLink bridge against the stand-in (it arms, climbs, descends and disarms; the emergency stop
-force-disarms it with param2 21196 and the bridge stops its setpoints), the emergency stop of
-four plants in mixed states through ``/all/emergency_stop``, and the state machine's refusals.
-Domains 131..133, UDP ports 47350..47359.
+"""Vehicle operations (docs/operations.md): the state machine's primitives and refusals, the
+landing held in place (generated cases; the bridge's loop), and as OS processes: take-off and
+landing through the MAVLink bridge against the stand-in, a planar and a 3-D model (it arms,
+climbs, descends and disarms; the emergency stop force-disarms it with param2 21196 and the
+bridge stops its setpoints), the emergency stop of four plants in mixed states through
+``/all/emergency_stop``. Domains 131..133, UDP ports 47350..47359.
 """
 import re
 import time
@@ -181,67 +182,96 @@ def latest(probe, topic):
 @pytest.mark.multiprocess
 @pytest.mark.slow
 def test_mavlink_takeoff_land_and_force_disarm(tmp_path):
-    domain, port = 131, 47351
-    vehicle_log = tmp_path / 'standin.log'
-    vehicle = processes.start(processes.module_command(
-        'zeppelin_swarm.vehicles.standin_vehicle', '--link', f'udpout:127.0.0.1:{port}',
-        '--position', '0.5', '0.5', '0.0'), node_env(domain), open(vehicle_log, 'wb'), cwd=ROOT)
+    """Two bridges at once, each on its own stand-in: uav1 a planar model (D = 2: the altitude
+    beyond the model), uav2 a 3-D one (D = 3: the vertical is the model's z axis, the
+    follower's once flying). Each arms, climbs to 1 m (measured by the vehicle), holds its
+    horizontal position while climbing and landing, disarms on the ground; an emergency stop
+    while climbing again force-disarms it (param2 21196) and its setpoints stop."""
+    domain, ports = 131, {1: 47351, 2: 47352}
+    axes = {1: 2, 2: 3}
+    start = {1: (0.5, 0.5, 0.0), 2: (1.5, 0.5, 0.0)}
+    logs = {i: tmp_path / f'standin{i}.log' for i in ports}
+    vehicles = {i: processes.start(processes.module_command(
+        'zeppelin_swarm.vehicles.standin_vehicle', '--link', f'udpout:127.0.0.1:{ports[i]}',
+        '--position', *map(str, start[i])), node_env(domain), open(logs[i], 'wb'), cwd=ROOT)
+        for i in ports}
     probe = Probe(domain)
-    topic = '/uav1/ops_state'
+    topic = {i: f'/uav{i}/ops_state' for i in ports}
+    text = lambda i: logs[i].read_text()  # noqa: E731
     try:
-        probe.record(topic, OPS, 'latched')
+        for i in ports:
+            probe.record(topic[i], OPS, 'latched')
+            probe.record(f'/uav{i}/state', 'zeppelin_swarm_msgs/msg/AgentState', 'sensor')
         with Swarm(domain, tmp_path) as swarm:
-            swarm.start('bridge', 'bridge', '-r', '__ns:=/uav1', '-p',
-                        f'link:=udpin:127.0.0.1:{port}', '-p', 'axes:=2', '-p', 'on_ground:=true',
-                        '-p', 'prestream_s:=0.2', '-p', 'hold_position:=[0.0, 0.0, 0.0]')
-            probe.spin_until(lambda: (m := latest(probe, topic)) is not None and
-                             np.isfinite(m.height), 60, 'the bridge hearing the vehicle', swarm)
+            for i in ports:
+                swarm.start(f'bridge{i}', 'bridge', '-r', f'__ns:=/uav{i}', '-p', f'agent_id:={i}',
+                            '-p', f'link:=udpin:127.0.0.1:{ports[i]}', '-p', f'axes:={axes[i]}',
+                            '-p', 'on_ground:=true', '-p', 'prestream_s:=0.2',
+                            '-p', 'hold_position:=[0.0, 0.0, 0.0]')
+            state = lambda i: latest(probe, topic[i])  # noqa: E731
+            probe.spin_until(lambda: all((m := state(i)) is not None and np.isfinite(m.height)
+                                         for i in ports), 60, 'the bridges hearing the vehicles',
+                             swarm)
             node = probe.node
-            r = call(node, '/uav1/land', LAND)
-            assert not r.success and 'the vehicle is idle' in r.message
-            r = call(node, '/uav1/takeoff', TAKEOFF, height=1.0, duration=3.0)
-            assert r.success, r.message
-            probe.spin_until(lambda: latest(probe, topic).state == OpsState.FLYING, 30,
+
+            def each(name, srv, ok, needle='', **fields):
+                for i in ports:
+                    r = call(node, f'/uav{i}/{name}', srv, **fields)
+                    assert r.success == ok and needle in r.message, (i, r.message)
+
+            each('land', LAND, False, 'the vehicle is idle')
+            t_up = time.time()
+            each('takeoff', TAKEOFF, True, height=1.0, duration=3.0)
+            probe.spin_until(lambda: all(state(i).state == OpsState.FLYING for i in ports), 30,
                              'flying', swarm)
             probe.spin_for(1.0, swarm)
-            assert abs(latest(probe, topic).height - 1.0) < 0.05      # measured by the vehicle
-            assert re.search(r'stand-in: armed at height 0\.0', vehicle_log.read_text())
-            r = call(node, '/uav1/takeoff', TAKEOFF, height=1.0)
-            assert not r.success and 'the vehicle is flying' in r.message
-            r = call(node, '/uav1/land', LAND, duration=3.0)
-            assert r.success, r.message
-            r = call(node, '/uav1/takeoff', TAKEOFF, height=1.0)       # take-off while landing
-            assert not r.success and 'the vehicle is landing' in r.message, r.message
-            probe.spin_until(lambda: latest(probe, topic).state == OpsState.LANDED, 30,
+            for i in ports:
+                assert abs(state(i).height - 1.0) < 0.05, (i, state(i).height)   # measured
+                assert re.search(r'stand-in: armed at height 0\.0', text(i)), i
+            each('takeoff', TAKEOFF, False, 'the vehicle is flying', height=1.0)
+            t_down = time.time()
+            each('land', LAND, True, duration=3.0)
+            each('takeoff', TAKEOFF, False, 'the vehicle is landing', height=1.0)
+            probe.spin_until(lambda: all(state(i).state == OpsState.LANDED for i in ports), 30,
                              'landed', swarm)
-            probe.spin_until(lambda: 'stand-in: disarmed' in vehicle_log.read_text(), 10,
-                             'the stand-in disarmed', swarm)
-            heights = np.array([m.height for _, m in probe.samples[topic] if np.isfinite(m.height)])
-            assert heights.max() > 0.95 and abs(heights[-1]) < 0.05
-            assert 'disarm refused' not in vehicle_log.read_text()
+            probe.spin_until(lambda: all('stand-in: disarmed' in text(i) for i in ports), 10,
+                             'the stand-ins disarmed', swarm)
+            for i in ports:
+                heights = np.array([m.height for _, m in probe.samples[topic[i]]
+                                    if np.isfinite(m.height)])
+                assert heights.max() > 0.95 and abs(heights[-1]) < 0.05, i
+                assert 'disarm refused' not in text(i), i
+                # horizontally in place (measured) while climbing and while landing
+                rows = [(convert.time_of(m.header.stamp), list(m.output)[:2])
+                        for _, m in probe.samples[f'/uav{i}/state']]
+                for t_from in (t_up, t_down):
+                    p = np.array([q for t, q in rows if t_from <= t <= t_from + 3.0])
+                    assert len(p) > 10 and np.abs(p - start[i][:2]).max() < 0.02, (i, p)
             # emergency stop while climbing again: force-disarm, setpoints cut
-            assert call(node, '/uav1/takeoff', TAKEOFF, height=1.0, duration=4.0).success
-            probe.spin_until(lambda: latest(probe, topic).height > 0.3, 30, 'climbing', swarm)
-            r = call(node, '/uav1/emergency_stop', TRIGGER)
-            assert r.success and 'taking off' in r.message
-            probe.spin_until(lambda: 'FORCE DISARM (param2 21196)' in vehicle_log.read_text(),
-                             10, 'the force-disarm at the stand-in', swarm)
-            probe.spin_until(lambda: 'offboard setpoints lost' in vehicle_log.read_text(), 10,
-                             'the stand-in noticing the setpoints stopped', swarm)
-            assert latest(probe, topic).state == OpsState.STOPPED
-            r = call(node, '/uav1/takeoff', TAKEOFF, height=1.0)
-            assert not r.success and 'the vehicle is stopped' in r.message
+            each('takeoff', TAKEOFF, True, height=1.0, duration=4.0)
+            probe.spin_until(lambda: all(state(i).height > 0.3 for i in ports), 30, 'climbing',
+                             swarm)
+            each('emergency_stop', TRIGGER, True, 'taking off')
+            for i in ports:
+                probe.spin_until(lambda: 'FORCE DISARM (param2 21196)' in text(i), 10,
+                                 'the force-disarm at the stand-in', swarm)
+                probe.spin_until(lambda: 'offboard setpoints lost' in text(i), 10,
+                                 'the stand-in noticing the setpoints stopped', swarm)
+                assert state(i).state == OpsState.STOPPED
+            each('takeoff', TAKEOFF, False, 'the vehicle is stopped', height=1.0)
             codes = swarm.stop()
-        assert codes == {'bridge': 0}, codes
+        assert codes == {'bridge1': 0, 'bridge2': 0}, codes
     finally:
         probe.close()
-        processes.stop(vehicle)
+        for v in vehicles.values():
+            processes.stop(v)
 
 
 @pytest.mark.multiprocess
 @pytest.mark.slow
 def test_emergency_stop_from_any_state_reaches_every_plant(tmp_path):
-    """Agent 1 flying, 2 taking off, 3 and 4 idle: one /all/emergency_stop stops all four."""
+    """Agent 1 flying, 2 taking off, 3 landing, 4 idle: one /all/emergency_stop stops all
+    four."""
     domain = 132
     probe = Probe(domain)
     try:
@@ -256,13 +286,16 @@ def test_emergency_stop_from_any_state_reaches_every_plant(tmp_path):
             state = lambda i: latest(probe, f'/uav{i}/ops_state')  # noqa: E731
             probe.spin_until(lambda: all(state(i) for i in range(1, 5)), 60, 'four plants',
                              swarm)
-            assert call(node, '/all/takeoff', TAKEOFF, height=1.0, agent_mask=1).success
-            probe.spin_until(lambda: state(1).state == OpsState.FLYING, 30, 'uav1 flying', swarm)
+            assert call(node, '/all/takeoff', TAKEOFF, height=1.0, agent_mask=0b101).success
+            probe.spin_until(lambda: state(1).state == state(3).state == OpsState.FLYING, 30,
+                             'uav1 and uav3 flying', swarm)
+            assert call(node, '/all/land', LAND, duration=8.0, agent_mask=0b100).success
             assert call(node, '/all/takeoff', TAKEOFF, height=1.0, duration=5.0,
                         agent_mask=2).success
             probe.spin_until(lambda: state(2).height > 0.05, 30, 'uav2 climbing', swarm)
             before = [OpsState(state(i).state) for i in range(1, 5)]
-            assert before == [OpsState.FLYING, OpsState.TAKING_OFF, OpsState.IDLE, OpsState.IDLE]
+            assert before == [OpsState.FLYING, OpsState.TAKING_OFF, OpsState.LANDING,
+                              OpsState.IDLE]
             t0 = time.time()
             r = call(node, '/all/emergency_stop', TRIGGER)
             assert r.success, r.message

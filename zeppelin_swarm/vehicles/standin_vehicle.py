@@ -118,6 +118,7 @@ class StandinVehicle(MavlinkEndpoint):
         self.armed = False
         self.ground = float(p0[2])              # the vehicle starts on its ground (ENU z)
         self.forced_disarm_at = None            # clock() of a force disarm (emergency stop)
+        self.forced_disarm_times = None         # a list: time.time() of every one (a bench)
         self.custom_mode = (_PX4_POSCTL << 16) if autopilot == 'px4' else 0
         self.holding = False
         self.setpoint = None                    # (p, v, a) ENU of the newest setpoint
@@ -191,6 +192,8 @@ class StandinVehicle(MavlinkEndpoint):
             airborne = self.dynamics.p[2] - self.ground > AIRBORNE_M
             if not arm and forced:
                 self.forced_disarm_at = self.clock()
+                if self.forced_disarm_times is not None:
+                    self.forced_disarm_times.append(time.time())
                 self.log.warning(f'stand-in: FORCE DISARM (param2 {FORCE_DISARM:g}) at height '
                               f'{self.dynamics.p[2] - self.ground:.2f} m')
                 self.armed = False
