@@ -106,9 +106,6 @@ def starved(swarm):
                if proc.label.startswith('planner'))
 
 
-@pytest.mark.skip(reason='known defect, issue 14 open: after /all/abort a vehicle drifts 2.6-3.4 cm '
-                  'horizontally during its descent (the test asks < 2 cm), seen in 2-3 of 7 runs '
-                  'on 2026-12-17, and once the resumed swarm did not move in 40 s; remove this mark to fly it')
 def test_takeoff_mission_pause_resume_abort_land(tmp_path):
     domain = 126
     sc = load_mission(SCENARIO)
@@ -234,13 +231,15 @@ def test_takeoff_mission_pause_resume_abort_land(tmp_path):
             refused('takeoff', 'the vehicle is landing', height=1.0)   # take-off while landing
             probe.spin_until(lambda: all(last_state(probe, i) == OpsState.LANDED for i in ids),
                              30, 'every vehicle landed', swarm)
+            drift = {}
             for i in ids:
                 t_land = [t for t, m in ops_states(probe, i) if m.state == OpsState.LANDING][0]
                 last = ops_states(probe, i)[-1][1]
                 assert last.height == 0.0 and not last.armed
-                # it landed at rest: no horizontal motion from the start of the descent on
+                # it landed in place: no horizontal motion from the start of the descent on
                 t, p = positions(probe, i, t_land)
-                assert np.linalg.norm(p[-1] - p[0]) < 0.02
+                drift[i] = float(np.linalg.norm(p - p[0], axis=1).max())
+                assert np.linalg.norm(p[-1] - p[0]) < 0.02, drift
                 seq = [OpsState(m.state) for _, m in ops_states(probe, i)]
                 seq = [s for k, s in enumerate(seq) if k == 0 or s != seq[k - 1]]
                 assert seq == [OpsState.IDLE, OpsState.TAKING_OFF, OpsState.FLYING,
@@ -255,6 +254,8 @@ def test_takeoff_mission_pause_resume_abort_land(tmp_path):
             dmin = min(np.linalg.norm(a - b, axis=1).min()
                        for a, b in itertools.combinations(tracks, 2))
             assert dmin >= 2 * r, f'agents came to {dmin:.3f} m (2 r = {2 * r} m)'
+            print(f'ops flight: largest horizontal motion while landing {drift} m; closest '
+                  f'agents {dmin:.3f} m; planner deadline misses {starved(swarm)}')
             codes = swarm.stop()
         assert all(c == 0 for c in codes.values()), codes
     finally:
