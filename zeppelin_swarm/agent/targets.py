@@ -4,14 +4,14 @@ simulator, the planner node and the replay of a recording.
 """
 import numpy as np
 
-from ..planning.cycle import trajectory_of
+from ..planning.trajectories import trajectory_of
 
 __all__ = ['TargetSequence', 'leader_position', 'targets_reached']
 
 
 def leader_position(leader, t):
     """Position (D,) [m] at mission time ``t`` [s] of an agreed leader ``(start_time, w (4, D),
-    segments)`` (``AgentPlanner.leader``)."""
+    segments)`` (``CycleMachine.leader``)."""
     t_l, w, segments = leader
     return trajectory_of(w, segments).sample([t - t_l])[0][0]
 
@@ -52,6 +52,16 @@ class TargetSequence:
             return False
         self.reached.append(float(t))
         self.index += 1
+        return True
+
+    def advance(self, t, p, aim):
+        """:meth:`update` at cycle start ``t`` [s] with the leader at ``p`` (D,) [m], and
+        ``aim(target)`` (e.g. ``FormationNavigation.set_target``) at the next target when one
+        was reached and another remains. Returns whether a target was reached."""
+        if not self.update(t, p):
+            return False
+        if not self.done:
+            aim(self.current)
         return True
 
 
