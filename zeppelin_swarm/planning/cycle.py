@@ -420,7 +420,7 @@ class CycleMachine:
             mode=self.mode, formation=self.formation, switching=self.transition is not None,
             agreed=run.best, has_region=run.region is not None,
             common_empty=bool(run.common_empty), fits=run.fits, streak=self._streak,
-            stale=self.liveness.stale, lost=self.liveness.lost)
+            stale=self.liveness.stale, lost=self.liveness.lost, paused=self.paused)
         current_fits = (run.fits is not None
                         and run.fits[self.formations.index(self.formation)]
                         if self.formation is not None else False)

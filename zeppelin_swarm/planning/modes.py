@@ -67,6 +67,9 @@ class ModeInputs:
         This agent's planner was silent longer than ``peer_dead``.
     lost : frozenset of int
         Peers this agent found lost (the stop's reason in the hold text).
+    paused : bool
+        This agent's mission is paused (``/mission_paused``; the other reason it proposes a
+        stop). A stop neither reason explains was proposed by a peer.
     """
     formations: Formations
     upgrade_hold: int
@@ -80,6 +83,7 @@ class ModeInputs:
     streak: tuple
     stale: bool
     lost: frozenset
+    paused: bool = False
 
 
 @dataclass(frozen=True)
@@ -176,7 +180,9 @@ def decide_mode(inputs: ModeInputs, settled: Callable[[str], bool],
         # may stand anywhere
         mode = Mode.HOLD
         hold_reason = ('the swarm is stopped for a lost peer' if x.lost
-                       else 'the swarm is stopped (the mission is paused)')
+                       else 'the swarm is stopped (the mission is paused)' if x.paused
+                       else 'the swarm is stopped: a peer proposed the stop (it lost a peer or '
+                       'its mission is paused)')
     return ModeDecision(mode, target, switch, postponed, streak,
                         adopted and not x.agreed.feasible, stopped, hold_reason)
 
