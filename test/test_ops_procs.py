@@ -90,10 +90,26 @@ def ops_states(probe, i):
 
 
 def positions(probe, i, t_from=-np.inf, t_to=np.inf):
-    rows = sorted((convert.time_of(m.header.stamp), list(m.output))
-                  for _, m in probe.samples[f'/uav{i}/state'])
-    rows = [(t, p) for t, p in rows if t_from <= t <= t_to]
-    return np.array([t for t, _ in rows]), np.array([p for _, p in rows])
+    """Agent ``i``'s recorded outputs over ``[t_from, t_to]`` by stamp: (t [s], p (k, q) [m]).
+
+    Each sample is converted once and kept on the probe: the waits call this after every
+    probe spin, and converting all of a flight's samples each time cost the test process
+    CPU the 13 flight processes need on this 2-core host."""
+    cache = probe.__dict__.setdefault('tracks', {})
+    samples = probe.samples[f'/uav{i}/state']
+    n, t, p = cache.get(i, (0, np.empty(0), None))
+    if len(samples) > n:
+        new = samples[n:]
+        t = np.concatenate([t, [convert.time_of(m.header.stamp) for _, m in new]])
+        rows = np.array([list(m.output) for _, m in new], float)
+        p = rows if p is None else np.concatenate([p, rows])
+        order = np.argsort(t, kind='stable')
+        t, p = t[order], p[order]
+        cache[i] = (n + len(new), t, p)
+    if p is None:
+        return t, np.empty((0, 0))
+    keep = (t >= t_from) & (t <= t_to)
+    return t[keep], p[keep]
 
 
 def last_state(probe, i):
