@@ -30,6 +30,8 @@ COMMANDS = {
              'draw a mission recording (MCAP)'),
     'swarm': ('zeppelin_swarm.tools.swarm_run:swarm_main',
               'fly a mission as separate processes over DDS; record, score and plot it'),
+    'view': ('zeppelin_swarm.tools.view:view_main',
+             'a live view of the flight: a local web page and a Foxglove WebSocket'),
     'ops': ('zeppelin_swarm.tools.ops_cli:main',
             'take off, land, emergency-stop; start, pause, resume, abort the mission'),
     'bench': ('zeppelin_swarm.tools.bench:main', 'run a benchmark and print JSON'),

@@ -19,13 +19,13 @@ from ..planning.protocol import (HyperplanesData, Mode, PlanData, ProposalData, 
 from .base import time_parts
 
 __all__ = ['BadMessage', 'time_of', 'checked_vector', 'header',
-           'agent_state_msg', 'agent_state_from_msg', 'command_msg', 'command_from_msg',
+           'agent_state_msg', 'agent_state_from_msg', 'agent_position_from_msg', 'command_msg', 'command_from_msg',
            'leader_state_msg', 'leader_state_from_msg', 'leader_estimate_msg',
            'leader_estimate_from_msg', 'hyperplanes_msg', 'hyperplanes_from_msg', 'proposal_msg',
            'proposal_from_msg', 'vote_msg', 'vote_from_msg', 'plan_msg', 'plan_from_msg',
            'reference_msg', 'reference_from_msg', 'start_msg', 'start_from_msg',
            'pose_stamped_msg', 'path_msg', 'path_points',
-           'marker_msg', 'marker_array_msg']
+           'marker_msg', 'marker_array_msg', 'marker_points', 'ops_state_from_msg']
 
 
 class BadMessage(ValueError):
@@ -72,6 +72,12 @@ def agent_state_from_msg(msg, n, q):
     """``(t, x, s, stale)`` of an ``AgentState`` for a model with n states and q actuators."""
     return (_stamp_of(msg), checked_vector(msg.state, 'state', n),
             checked_vector(msg.actuator, 'actuator', q), bool(msg.stale))
+
+
+def agent_position_from_msg(msg, D):
+    """``(t, p, stale)`` of an ``AgentState``: its output y = p (D numbers, m, ENU), for
+    viewers that know the dimension but not the vehicle model."""
+    return _stamp_of(msg), checked_vector(msg.output, 'output', D), bool(msg.stale)
 
 
 # -- InputCommand --------------------------------------------------------------------------
@@ -289,3 +295,19 @@ def marker_msg(mc, hdr, ns, id_, kind, points, scale, rgba):
 def marker_array_msg(mc, markers):
     """``visualization_msgs/MarkerArray`` of a list of Markers."""
     return mc('visualization_msgs/msg/MarkerArray')(markers=list(markers))
+
+
+def marker_points(msg):
+    """``{ns: (k, 3) points}`` of a ``visualization_msgs/MarkerArray`` (the planner's
+    ``markers``: ``common_region``, ``own_region``, ``slots``, ``targets``); a later marker of
+    one namespace replaces an earlier one."""
+    return {str(m.ns): np.array([[q.x, q.y, q.z] for q in m.points], float).reshape(-1, 3)
+            for m in msg.markers}
+
+
+def ops_state_from_msg(msg):
+    """``(agent_id, state, armed, height, message)`` of an ``OpsState``."""
+    height = float(msg.height)
+    if not math.isfinite(height):
+        raise BadMessage(f'height: {height}, expected a finite number')
+    return int(msg.agent_id), int(msg.state), bool(msg.armed), height, str(msg.message)

@@ -1,4 +1,4 @@
-"""The three QoS profiles the nodes use, named once (``ROS2_WIRE.md``, "QoS equivalents").
+"""The QoS profiles the nodes use, named once (``ROS2_WIRE.md``, "QoS equivalents").
 
 ============  ===========  ===============  ==========  =====================================
 name          reliability  durability       history     ROS 2 equivalent
@@ -10,6 +10,8 @@ name          reliability  durability       history     ROS 2 equivalent
                                                         last sample)
 ``gathered``  reliable     transient local  keep last 64  a latched topic that many nodes
                                          (writers 1)    publish once each (``/mission_starts``)
+``newest``    best effort  volatile         keep last 1   ``sensor`` for a reader that wants only
+                                                        the newest sample (the live view)
 ============  ===========  ===============  ==========  =====================================
 
 ``gathered`` is ``latched`` with a deeper history: a topic without keys is one instance, so a
@@ -47,6 +49,9 @@ PROFILES = {
     'latched': QosProfile('latched', reliable=True, transient_local=True, depth=1),
     'gathered': QosProfile('gathered', reliable=True, transient_local=True, depth=64,
                            writer_depth=1),
+    # matches sensor writers (depth is not a matching policy); a reader taking samples once
+    # per tick (wake=False) then decodes one per tick, not the five sensor keeps
+    'newest': QosProfile('newest', reliable=False, transient_local=False, depth=1),
 }
 
 

@@ -30,6 +30,7 @@ BENCHES = {
     'bridge': 'zeppelin_swarm.tools.bench.vehicle:bridge',
     'maps': 'zeppelin_swarm.tools.maps_cli:bench_maps',
     'estop': 'zeppelin_swarm.tools.bench.ops:estop',
+    'view': 'zeppelin_swarm.tools.bench.view:view',
 }
 
 

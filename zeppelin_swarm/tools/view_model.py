@@ -1,0 +1,337 @@
+"""What the live view shows, aggregated from plain data: no middleware, no web code.
+
+``zeppelin-swarm view`` (:mod:`zeppelin_swarm.tools.view`) feeds a :class:`ViewModel` with what
+it hears on the swarm's topics, already converted by :mod:`zeppelin_swarm.ros.convert`, and
+sends :meth:`ViewModel.snapshot` to the page and to Foxglove. Everything here is numpy on
+positions in metres in the world frame (ENU), times in seconds of ROS time (the system clock
+the nodes stamp with):
+
+- per agent: the newest position of ``/uavN/state`` and its trail, the disc radius ``r``, the
+  reference's mode and template (``/uavN/reference``), the vehicle's operational state
+  (``/uavN/ops_state``); *stale* when the vehicle reported its state stale or no state came for
+  ``stale_s``; *lost* when neither state nor reference came for ``lost_s`` (the planner's
+  ``peer_timeout``, as the planners judge a silent peer);
+- the swarm: the common region, slots and targets of the planners' ``markers``, the agreed
+  leader path (``leader_path`` of the lowest agent id heard), the targets the swarm has reached
+  (its centroid within ``target_radius`` + the formation tracking bound, in order: the judge
+  of :func:`zeppelin_swarm.sim.outcome.swarm_reached`), the mission epoch agreed on
+  ``/mission_starts`` (a new epoch: a new flight, the histories start again);
+- plots sampled by :meth:`ViewModel.sample`: per agent the reference error ``|p_i(t) - r_i(t)|``
+  (in FORMATION the slot error: ``r_i`` = agreed leader + the slot offset of (20)), the least
+  pairwise centre distance and the least obstacle clearance of the discs (centre distance minus
+  ``r``), and per agent the planner cycle time (the reference's stamp minus its cycle's start
+  ``epoch + cycle / planner_rate``: the time from t0 to the decided reference, which
+  the planner logs as ``cycle_ms``).
+"""
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..planning.cycle import trajectory_of
+from ..planning.protocol import Mode, agreed_epoch
+from ..sim.outcome import swarm_reached
+
+__all__ = ['ViewModel', 'AgentView', 'OPS_NAMES']
+
+#: OpsState.msg constants by value (agent.ops.OpsState)
+OPS_NAMES = ('idle', 'taking off', 'flying', 'landing', 'landed', 'stopped')
+
+
+@dataclass
+class AgentView:
+    """What the view knows of one agent (times: ROS s)."""
+    agent_id: int
+    p: np.ndarray = None                 # (D,) newest position [m]
+    t_state: float = -math.inf           # stamp of the newest state
+    heard: float = -math.inf             # newest arrival of a state or a reference (view clock)
+    stale_flag: bool = False             # the vehicle's own AgentState.stale
+    trail: deque = None                  # (t, p) of the last trail_s
+    ref: object = None                   # newest ReferenceData (start_time: ROS s)
+    ref_traj: object = None              # its JerkTrajectory (built once per reference)
+    ops: dict = None                     # {state, armed, height, message}
+    leader_path: np.ndarray = None       # (T, D) the agreed leader's planned path
+    markers: dict = field(default_factory=dict)   # ns -> (k, D) points
+
+
+class ViewModel:
+    """The aggregated scene of a flight.
+
+    Parameters
+    ----------
+    dimension : int
+        D, 2 or 3 (positions beyond D are cut).
+    agent_radius : float
+        r [m]: the disc drawn round each agent; separation is judged against 2 r.
+    ids : sequence of int or None
+        The swarm's agent ids (from the scenario); None: every id heard.
+    obstacles : list of (k, D) arrays
+        Obstacle vertices (from the scenario; empty: none known).
+    world : object or None
+        Something with ``clearance(points) -> (n,)`` (``planning.world.World``) for the
+        clearance plot; None: no clearance.
+    targets : (K, D) array or None
+        The mission's targets (None: those of the planners' markers).
+    reach_radius : float or None
+        A target counts as reached when the centroid is this close [m] (``target_radius`` +
+        the formation tracking bound); None: reached targets are not judged.
+    planner_rate : float or None
+        Cycles per second (for the cycle time); None: no cycle time.
+    trail_s, history_s : float
+        Length of the trails and of the plotted series [s].
+    stale_s, lost_s : float
+        State older than ``stale_s`` is stale; an agent silent for ``lost_s`` is lost [s].
+    area : [lo, hi] or None
+        The area's corners [m] (the map's frame on the page); None: fitted to what is drawn.
+    plot_points : int
+        At most about this many points per plotted series in a snapshot (older ones thinned).
+    """
+
+    def __init__(self, dimension=2, agent_radius=0.1, ids=None, obstacles=(), world=None,
+                 targets=None, reach_radius=None, planner_rate=None, trail_s=10.0,
+                 history_s=60.0, stale_s=0.5, lost_s=1.0, area=None, plot_points=150):
+        self.D = int(dimension)
+        self.r = float(agent_radius)
+        self.ids = None if ids is None else sorted(int(i) for i in ids)
+        self.obstacles = [np.asarray(o, float)[:, :self.D] for o in obstacles]
+        self.world = world
+        self.targets = None if targets is None else np.asarray(targets, float)[:, :self.D]
+        self.reach_radius = reach_radius
+        self.planner_rate = planner_rate
+        self.area = area
+        self.trail_s, self.history_s = float(trail_s), float(history_s)
+        self.stale_s, self.lost_s = float(stale_s), float(lost_s)
+        self.plot_points = int(plot_points)
+        self.reset()
+
+    def reset(self):
+        """Forget the flight (a new epoch: the flight restarted)."""
+        self.agents = {}
+        self.starts = []
+        self.epoch = None
+        self.paused = False
+        self.centroids = deque()            # (t, centroid) for the targets judge
+        self.series = dict(t=deque(), ref_error={}, separation=deque(), clearance=deque())
+        self.cycles = {}                     # id -> deque of (t, cycle_ms)
+        self.flights = getattr(self, 'flights', 0)
+
+    def _agent(self, i):
+        i = int(i)
+        if i not in self.agents:
+            self.agents[i] = AgentView(i, trail=deque())
+        return self.agents[i]
+
+    # -- inputs ------------------------------------------------------------------------------
+    def on_state(self, i, t, p, stale=False, now=None):
+        """``/uavN/state``: position ``p`` [m] stamped ``t``; ``now`` the arrival (view clock)."""
+        a = self._agent(i)
+        a.p = np.asarray(p, float)[:self.D].copy()
+        a.t_state, a.stale_flag = float(t), bool(stale)
+        a.heard = float(t if now is None else now)
+        a.trail.append((a.t_state, a.p))
+        while a.trail and a.trail[0][0] < a.t_state - self.trail_s:
+            a.trail.popleft()
+
+    def on_reference(self, i, t, ref, now=None):
+        """``/uavN/reference`` stamped ``t`` (its :class:`ReferenceData`, ``start_time`` in ROS
+        s): mode, template and the reference the error is measured against; with the epoch and
+        the planner rate, the cycle time ``t - (epoch + cycle / rate)`` [ms]."""
+        a = self._agent(i)
+        a.ref, a.ref_traj = ref, trajectory_of(ref.start, ref.segments)
+        a.heard = max(a.heard, float(t if now is None else now))
+        if self.epoch is not None and self.planner_rate:
+            ms = 1e3 * (float(t) - (self.epoch + ref.cycle / self.planner_rate))
+            if -1e3 < ms < 60e3:            # a reference of another flight's epoch: ignored
+                q = self.cycles.setdefault(a.agent_id, deque())
+                q.append((float(t), ms))
+                self._trim(q, float(t))
+
+    def on_ops(self, i, state, armed, height, message):
+        """``/uavN/ops_state``: the vehicle's operational state (OpsState.msg constants)."""
+        name = OPS_NAMES[state] if 0 <= int(state) < len(OPS_NAMES) else f'state {state}'
+        self._agent(i).ops = dict(state=name, armed=bool(armed), height=float(height),
+                                  message=str(message))
+
+    def on_leader_path(self, i, points):
+        """``/uavN/leader_path``: the agreed leader's planned positions (T, 2 or 3)."""
+        self._agent(i).leader_path = np.asarray(points, float)[:, :self.D]
+
+    def on_markers(self, i, markers):
+        """``/uavN/markers``: ``{ns: (k, 3) points}`` (common_region, own_region, slots,
+        targets)."""
+        a = self._agent(i)
+        a.markers = {ns: np.asarray(p, float)[:, :self.D] for ns, p in markers.items()}
+
+    def forget_plan(self, i):
+        """Drop agent ``i``'s leader path and markers (it is no longer drawn from)."""
+        if i in self.agents:
+            self.agents[i].leader_path, self.agents[i].markers = None, {}
+
+    def on_start(self, start):
+        """``/mission_starts``: a :class:`StartData`. The swarm's epoch is the one
+        :func:`~zeppelin_swarm.planning.protocol.agreed_epoch` gives; a different epoch than
+        the one flown means a new flight: the histories start again."""
+        self.starts.append(start)
+        ids = self.ids or sorted({s.agent_id for s in self.starts if s.agent_id})
+        epoch = agreed_epoch(self.starts, ids)
+        if epoch is not None and self.epoch is not None and abs(epoch - self.epoch) > 1e-6:
+            starts = [s for s in self.starts if s.epoch >= epoch - 1e-6]
+            self.flights += 1
+            self.reset()
+            self.starts = starts
+        if epoch is not None:
+            self.epoch = epoch
+
+    def on_paused(self, paused):
+        """``/mission_paused``."""
+        self.paused = bool(paused)
+
+    # -- derived -----------------------------------------------------------------------------
+    def _trim(self, q, t):
+        while q and q[0][0] < t - self.history_s:
+            q.popleft()
+
+    def lost(self, now):
+        """Ids heard before but silent for longer than ``lost_s``."""
+        return sorted(i for i, a in self.agents.items() if now - a.heard > self.lost_s)
+
+    def stale(self, now):
+        """Ids whose vehicle reported stale state or whose state is older than ``stale_s``."""
+        return sorted(i for i, a in self.agents.items()
+                      if a.p is not None and (a.stale_flag or now - a.heard > self.stale_s))
+
+    def reference_position(self, a, t):
+        """Where agent ``a``'s reference puts it at ``t`` (ROS s): leader + offset (20)."""
+        ref = a.ref
+        p = a.ref_traj.sample([t - ref.start_time])[0][0]
+        return p[:self.D] + np.asarray(ref.offset, float)[:self.D]
+
+    def positions(self, now=None):
+        """``(ids, (N, D) positions)`` of the agents with a position (lost ones included)."""
+        ids = sorted(i for i, a in self.agents.items() if a.p is not None)
+        return ids, np.array([self.agents[i].p for i in ids]).reshape(len(ids), self.D)
+
+    def sample(self, t):
+        """Add one point at ``t`` (ROS s) to the plotted series and the targets judge."""
+        ids, P = self.positions()
+        if not ids:
+            return
+        s = self.series
+        s['t'].append(float(t))
+        for i in ids:
+            a = self.agents[i]
+            err = (float(np.linalg.norm(a.p - self.reference_position(a, a.t_state)))
+                   if a.ref is not None else None)
+            s['ref_error'].setdefault(i, deque()).append((float(t), err))
+        if len(ids) > 1:
+            iu = np.triu_indices(len(ids), 1)
+            s['separation'].append((float(t), float(np.linalg.norm(P[iu[0]] - P[iu[1]],
+                                                                   axis=1).min())))
+        if self.world is not None:
+            c = float(np.min(self.world.clearance(P))) - self.r
+            s['clearance'].append((float(t), c if math.isfinite(c) else None))
+        self.centroids.append((float(t), P.mean(axis=0)))
+        for q in [s['separation'], s['clearance'], *s['ref_error'].values()]:
+            self._trim(q, t)
+        while s['t'] and s['t'][0] < t - self.history_s:
+            s['t'].popleft()
+
+    def common_region(self):
+        """The common region's polygon (k, D) from the planners' markers (the lowest id's)."""
+        for i in sorted(self.agents):
+            poly = self.agents[i].markers.get('common_region')
+            if poly is not None and len(poly):
+                return poly
+        return None
+
+    def _first(self, what):
+        for i in sorted(self.agents):
+            v = getattr(self.agents[i], what) if what != 'slots' else \
+                self.agents[i].markers.get('slots')
+            if v is not None and len(v):
+                return v
+        return None
+
+    def mission_targets(self):
+        """(K, D) targets: the scenario's, else those of the markers, else None."""
+        if self.targets is not None:
+            return self.targets
+        for i in sorted(self.agents):
+            t = self.agents[i].markers.get('targets')
+            if t is not None and len(t):
+                return t
+        return None
+
+    def reached(self):
+        """Per target: ROS s at which the swarm reached it, or None (swarm_reached)."""
+        targets = self.mission_targets()
+        if targets is None:
+            return []
+        if self.reach_radius is None or not self.centroids:
+            return [None] * len(targets)
+        t = [x[0] for x in self.centroids]
+        c = np.array([x[1] for x in self.centroids])
+        return swarm_reached(t, c, targets, self.reach_radius)
+
+    def snapshot(self, now):
+        """The scene at ``now`` (ROS s) as plain JSON-ready data (lists, floats, str)."""
+        lost, stale = set(self.lost(now)), set(self.stale(now))
+        t0 = self.epoch
+
+        def rel(t):
+            return None if t0 is None else round(t - t0, 3)
+
+        def pts(a):
+            return None if a is None else np.round(np.asarray(a, float), 4).tolist()
+
+        agents = []
+        for i in sorted(self.agents):
+            a = self.agents[i]
+            ref = a.ref
+            agents.append(dict(
+                id=i, p=pts(a.p), radius=self.r,
+                trail=pts([p for _, p in a.trail][::max(1, len(a.trail) // 100)]),
+                mode=Mode(ref.mode).name.lower() if ref is not None else None,
+                formation=(ref.formation or None) if ref is not None else None,
+                cycle=int(ref.cycle) if ref is not None else None,
+                ops=a.ops, stale=i in stale, lost=i in lost,
+                slot=pts(self.reference_position(a, now)) if ref is not None else None,
+                state_age_s=round(now - a.t_state, 3) if a.p is not None else None))
+        s = self.series
+
+        def series(q):
+            step = max(1, len(q) // self.plot_points)
+            pts = list(q)
+            pts = pts[::-1][::step][::-1]            # the newest point always in
+            return [[rel(t), None if v is None else round(v, 4)] for t, v in pts]
+        targets = self.mission_targets()
+        reached = self.reached()
+        return dict(
+            t=rel(now), now=round(now, 3), epoch=t0, flights=self.flights, paused=self.paused,
+            dimension=self.D, agent_radius=self.r, area=self.area,
+            obstacles=[pts(o) for o in self.obstacles],
+            agents=agents, lost=sorted(lost), stale=sorted(stale),
+            missing=sorted(set(self.ids or ()) - set(self.agents)),
+            common_region=pts(self.common_region()),
+            leader_path=pts(self._first('leader_path')),
+            slots=pts(self._first('slots')),
+            targets=pts(targets), reached=[None if x is None else rel(x) for x in reached],
+            plots=dict(
+                ref_error={str(i): series(q) for i, q in s['ref_error'].items()},
+                separation=series(s['separation']), separation_limit=2 * self.r,
+                clearance=series(s['clearance']),
+                cycle_ms={str(i): series(q) for i, q in self.cycles.items()},
+                cycle_limit_ms=None if not self.planner_rate else 1e3 / self.planner_rate))
+
+    @classmethod
+    def of_scenario(cls, sc, tolerance, **kw):
+        """A model for mission scenario ``sc`` (``scenario.mission.MissionScenario``);
+        ``tolerance`` the formation tracking bound [m] (``agent.tracking.tracking_tolerance``)."""
+        w = sc.world
+        return cls(dimension=sc.dimension, agent_radius=sc.agent_radius, ids=sc.ids,
+                   obstacles=w.obstacle_vertices, world=w, targets=sc.targets,
+                   reach_radius=sc.target_radius + tolerance, planner_rate=sc.planner_rate,
+                   lost_s=sc.peer_timeout,
+                   area=[np.asarray(w.lo, float).tolist(), np.asarray(w.hi, float).tolist()],
+                   **kw)
