@@ -108,7 +108,7 @@ class ViewModel:
     def reset(self):
         """Forget the flight (a new epoch: the flight restarted)."""
         self.agents = {}
-        self.starts = []
+        self.starts = {}                     # sender id -> its newest StartData
         self.epoch = None
         self.paused = False
         self.centroids = deque()            # (t, centroid) for the targets judge
@@ -169,19 +169,27 @@ class ViewModel:
             self.agents[i].leader_path, self.agents[i].markers = None, {}
 
     def on_start(self, start):
-        """``/mission_starts``: a :class:`StartData`. The swarm's epoch is the one
-        :func:`~zeppelin_swarm.planning.protocol.agreed_epoch` gives; a different epoch than
-        the one flown means a new flight: the histories start again."""
-        self.starts.append(start)
-        ids = self.ids or sorted({s.agent_id for s in self.starts if s.agent_id})
-        epoch = agreed_epoch(self.starts, ids)
-        if epoch is not None and self.epoch is not None and abs(epoch - self.epoch) > 1e-6:
-            starts = [s for s in self.starts if s.epoch >= epoch - 1e-6]
+        """``/mission_starts``: a :class:`StartData`. The newest start of each sender counts
+        (a restarted planner sends a new one); the swarm's epoch is what
+        :func:`~zeppelin_swarm.planning.protocol.agreed_epoch` makes of them. Once every agent
+        has sent a start later than every start of the flight flown, a new flight began: the histories start
+        again (one agent restarted alone does not end the flight)."""
+        self.starts[start.agent_id] = start
+        ids = self.ids or sorted(i for i in self.starts if i)
+        if self.epoch is None:
+            self.epoch = agreed_epoch(list(self.starts.values()), ids)
+            self._flown = max(s.epoch for s in self.starts.values())
+            return
+        # a new flight once every agent (or an operator) has sent a start later than all the
+        # starts of the flight flown
+        newer = [s for s in self.starts.values() if s.epoch > self._flown + 1e-6]
+        epoch = agreed_epoch(newer, ids)
+        if epoch is not None:
+            starts = self.starts
             self.flights += 1
             self.reset()
-            self.starts = starts
-        if epoch is not None:
-            self.epoch = epoch
+            self.starts, self.epoch = starts, epoch
+            self._flown = max(s.epoch for s in newer)
 
     def on_paused(self, paused):
         """``/mission_paused``."""
@@ -277,7 +285,9 @@ class ViewModel:
     def snapshot(self, now):
         """The scene at ``now`` (ROS s) as plain JSON-ready data (lists, floats, str)."""
         lost, stale = set(self.lost(now)), set(self.stale(now))
-        t0 = self.epoch
+        # times on the page: s after the mission epoch, or after the first sample without one
+        t0 = self.epoch if self.epoch is not None else (self.series['t'][0] if self.series['t']
+                                                        else None)
 
         def rel(t):
             return None if t0 is None else round(t - t0, 3)
@@ -308,7 +318,7 @@ class ViewModel:
         targets = self.mission_targets()
         reached = self.reached()
         return dict(
-            t=rel(now), now=round(now, 3), epoch=t0, flights=self.flights, paused=self.paused,
+            t=rel(now), now=round(now, 3), epoch=self.epoch, flights=self.flights, paused=self.paused,
             dimension=self.D, agent_radius=self.r, area=self.area,
             obstacles=[pts(o) for o in self.obstacles],
             agents=agents, lost=sorted(lost), stale=sorted(stale),

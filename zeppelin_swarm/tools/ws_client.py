@@ -16,25 +16,21 @@ import socket
 import struct
 import time
 
-__all__ = ['FoxgloveClient', 'SUBPROTOCOL']
+__all__ = ['WebSocket', 'FoxgloveClient', 'SUBPROTOCOL']
 
 SUBPROTOCOL = 'foxglove.sdk.v1'
 
 
-class FoxgloveClient:
-    """A connection to a Foxglove WebSocket server at ``ws://host:port``.
+class WebSocket:
+    """A client WebSocket connection to ``ws://host:port/path`` (RFC 6455, no extensions)."""
 
-    ``channels`` (topic -> advertised channel dict) and ``services`` (name -> dict) fill as the
-    server advertises them, while :meth:`poll` reads.
-    """
-
-    def __init__(self, host='127.0.0.1', port=8765, timeout=10.0):
+    def __init__(self, host='127.0.0.1', port=8765, path='/', subprotocol=None, timeout=10.0):
         self.sock = socket.create_connection((host, port), timeout=timeout)
         key = base64.b64encode(os.urandom(16)).decode()
-        self.sock.sendall((f'GET / HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n'
-                           f'Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n'
-                           f'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: {SUBPROTOCOL}'
-                           '\r\n\r\n').encode())
+        proto = f'Sec-WebSocket-Protocol: {subprotocol}\r\n' if subprotocol else ''
+        self.sock.sendall((f'GET {path} HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket'
+                           f'\r\nConnection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n'
+                           f'Sec-WebSocket-Version: 13\r\n{proto}\r\n').encode())
         head = b''
         while b'\r\n\r\n' not in head:
             chunk = self.sock.recv(4096)
@@ -44,11 +40,6 @@ class FoxgloveClient:
         head, self._buf = head.split(b'\r\n\r\n', 1)
         if b' 101 ' not in head.split(b'\r\n', 1)[0]:
             raise ConnectionError(f'no WebSocket upgrade: {head.splitlines()[0]!r}')
-        self.channels, self.services = {}, {}
-        self.server_info = None
-        self._subs = {}           # subscription id -> topic
-        self._calls = {}          # call id -> (ok, payload or message)
-        self._next = 1
 
     # -- framing -----------------------------------------------------------------------------
     def _read(self, n):
@@ -85,6 +76,52 @@ class FoxgloveClient:
     def send_json(self, obj):
         self._send(0x1, json.dumps(obj).encode())
 
+    def recv(self, timeout):
+        """The next ``(opcode, payload)`` within ``timeout`` s, or None; answers pings."""
+        end = time.monotonic() + timeout
+        while True:
+            if not self._buf:
+                ready, _, _ = select.select([self.sock], [], [], max(0.0, end - time.monotonic()))
+                if not ready:
+                    return None
+            self.sock.settimeout(5.0)       # a frame that has begun arrives whole
+            opcode, data = self._frame()
+            if opcode == 0x8:
+                raise ConnectionError('the server closed the connection')
+            if opcode == 0x9:
+                self._send(0xA, data)
+                continue
+            return opcode, data
+
+    def close(self):
+        try:
+            self._send(0x8, b'\x03\xe8')
+        except OSError:
+            pass
+        self.sock.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class FoxgloveClient(WebSocket):
+    """A connection to a Foxglove WebSocket server at ``ws://host:port``.
+
+    ``channels`` (topic -> advertised channel dict) and ``services`` (name -> dict) fill as the
+    server advertises them, while :meth:`poll` reads.
+    """
+
+    def __init__(self, host='127.0.0.1', port=8765, timeout=10.0):
+        super().__init__(host, port, '/', SUBPROTOCOL, timeout)
+        self.channels, self.services = {}, {}
+        self.server_info = None
+        self._subs = {}           # subscription id -> topic
+        self._calls = {}          # call id -> (ok, payload or message)
+        self._next = 1
+
     # -- protocol ----------------------------------------------------------------------------
     def poll(self, timeout=1.0):
         """Read frames for up to ``timeout`` s; returns the data messages read as
@@ -92,12 +129,10 @@ class FoxgloveClient:
         out = []
         end = time.monotonic() + timeout
         while True:
-            if not self._buf:
-                ready, _, _ = select.select([self.sock], [], [], max(0.0, end - time.monotonic()))
-                if not ready:
-                    return out
-            self.sock.settimeout(5.0)       # a frame that has begun arrives whole
-            opcode, data = self._frame()
+            frame = self.recv(max(0.0, end - time.monotonic()))
+            if frame is None:
+                return out
+            opcode, data = frame
             if opcode == 0x1:
                 self._on_text(json.loads(data))
             elif opcode == 0x2 and data[:1] == b'\x01':
@@ -106,10 +141,6 @@ class FoxgloveClient:
             elif opcode == 0x2 and data[:1] == b'\x03':
                 _, call, n = struct.unpack_from('<III', data, 1)
                 self._calls[call] = (True, data[13 + n:])
-            elif opcode == 0x8:
-                raise ConnectionError('the server closed the connection')
-            elif opcode == 0x9:
-                self._send(0xA, data)
 
     def _on_text(self, msg):
         op = msg.get('op')
@@ -163,16 +194,3 @@ class FoxgloveClient:
             raise TimeoutError(f'no answer from {name} within {timeout:g} s')
         ok, data = self._calls.pop(call)
         return ok, (json.loads(data) if ok else data)
-
-    def close(self):
-        try:
-            self._send(0x8, b'\x03\xe8')
-        except OSError:
-            pass
-        self.sock.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()

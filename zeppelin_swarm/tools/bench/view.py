@@ -62,8 +62,9 @@ class FakeSwarm:
         self.pubs = {i: {k: node.publisher(f'/uav{i}/{k}', TYPES[k], q) for k, q in (
             ('state', 'sensor'), ('reference', 'default'), ('leader_path', 'default'),
             ('markers', 'default'), ('ops_state', 'latched'))} for i in self.ids}
-        start_pub = node.publisher('/mission_starts', TYPES['mission_starts'], 'gathered')
-        self._start_pub = start_pub
+        # one latched writer per agent, as each planner has its own (writer depth 1)
+        self._start_pubs = {i: node.publisher('/mission_starts', TYPES['mission_starts'],
+                                              'gathered') for i in self.ids}
         for i in self.ids:
             node.service(f'/uav{i}/emergency_stop', SERVICES['emergency_stop'],
                          lambda req, resp, i=i: self._estop(i, resp))
@@ -74,7 +75,7 @@ class FakeSwarm:
 
     def announce(self):
         for i in self.ids:
-            self._start_pub.publish(convert.start_msg(
+            self._start_pubs[i].publish(convert.start_msg(
                 self.mc, convert.header(self.node, time.time()),
                 StartData(i, 'fake', self.epoch)))
 
@@ -160,7 +161,7 @@ def view(opts):
     log = open(os.environ.get("ZS_VIEW_LOG", os.devnull), "wb")
     proc = processes.start(view_command(SCENARIO, port, fg_port), env, log)
     node = node_api.create_node('bench_view', [])
-    starts = [[-3.0, -0.5], [-3.0, 0.5], [-2.0, -0.5], [-2.0, 0.5]]
+    starts = [[0.5, 2.0], [0.5, 3.0], [1.5, 2.0], [1.5, 3.0]]
     try:
         swarm = FakeSwarm(node, starts)
         end = time.monotonic() + 60

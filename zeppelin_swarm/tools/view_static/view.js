@@ -248,7 +248,8 @@ function drawTable(s) {
 }
 
 function render(s) {
-  document.getElementById('clock').textContent = s.t === null ? 'no mission start heard' : `t = ${s.t.toFixed(1)} s`;
+  document.getElementById('clock').textContent = s.t === null ? 'no data yet'
+    : `t = ${s.t.toFixed(1)} s${s.epoch === null ? ' (no mission start heard)' : ''}`;
   const reached = (s.reached || []).filter((x) => x !== null).length;
   const nT = s.targets ? s.targets.length : 0;
   document.getElementById('flight').textContent =
