@@ -307,6 +307,7 @@ class ViewModel:
                 cycle=int(ref.cycle) if ref is not None else None,
                 ops=a.ops, stale=i in stale, lost=i in lost,
                 slot=pts(self.reference_position(a, now)) if ref is not None else None,
+                t_state=a.t_state if a.p is not None else None,
                 state_age_s=round(now - a.t_state, 3) if a.p is not None else None))
         s = self.series
 

@@ -184,7 +184,7 @@ function drawMap(s) {
     ctx.fillStyle = '#000';
     const tag = `uav${a.id} ${a.mode || '–'}${a.formation ? ' ' + a.formation : ''}${a.lost ? ' LOST' : a.stale ? ' STALE' : ''}`;
     ctx.fillText(tag, T.x(a.p) + a.radius * T.k + 3, T.y(a.p) - a.radius * T.k);
-    drawn[a.id] = { x: a.p[0], y: a.p[1], px: T.x(a.p), py: T.y(a.p), t: s.now };
+    drawn[a.id] = { x: a.p[0], y: a.p[1], px: T.x(a.p), py: T.y(a.p), t: a.t_state, frame: view.frames };
   });
   view.drawn = drawn;
   view.transform = { lo: b.lo, hi: b.hi, k: T.k, width: canvas.width, height: canvas.height };

@@ -1,0 +1,186 @@
+"""``zeppelin-swarm view`` as a process against a stand-in swarm on DDS (FakeSwarm of the bench:
+4 agents on straight lines, agent 4 off its slot by 0.1 m), watched through the Foxglove
+WebSocket by a Python client (no browser: CI tests the view this way) and, where Debian's
+``chromium`` is installed, through the page itself in headless Chromium.
+
+What is asserted is what the view shows against what was published: each streamed/drawn agent
+position is the published position at its stamp; the positions move; the slot error is the
+published displacement; a silenced agent is shown lost; the emergency stop reaches every
+vehicle's ``emergency_stop``; the Foxglove scene channels carry the agents; the page (and the
+stream) survive the flight ending and a new flight starting.
+"""
+import json
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+from zeppelin_swarm import processes
+from zeppelin_swarm.ros import node_api
+from zeppelin_swarm.tools.bench.view import SCENARIO, FakeSwarm, free_port, view_command
+from zeppelin_swarm.tools.ws_client import FoxgloveClient
+
+from browser import CHROMIUM, MISSING, Chromium
+from procs import ROOT, node_env
+
+pytestmark = pytest.mark.multiprocess
+
+DOMAIN = 91
+STARTS = [[0.5, 2.0], [0.5, 3.0], [1.5, 2.0], [1.5, 3.0]]
+BIAS = [[0, 0], [0, 0], [0, 0], [0.1, 0]]
+
+
+@pytest.fixture(scope='module')
+def rig(tmp_path_factory, monkeypatch_module):
+    """The view process and, in this process, the stand-in swarm (one DDS participant)."""
+    env = node_env(DOMAIN)
+    for k, v in env.items():
+        monkeypatch_module.setenv(k, v)
+    port, fg_port = free_port(), free_port()
+    log_path = tmp_path_factory.mktemp('view') / 'view.log'
+    log = open(log_path, 'wb')
+    proc = processes.start(view_command(SCENARIO, port, fg_port), env, log, cwd=ROOT)
+    node = node_api.create_node('fake_swarm', [])
+    swarm = FakeSwarm(node, STARTS, bias=BIAS)
+    end = time.monotonic() + 60
+    while b'zeppelin-swarm view: page' not in log_path.read_bytes():
+        assert proc.poll() is None, log_path.read_text()
+        assert time.monotonic() < end, 'the view did not come up'
+        swarm.run(0.1)
+    yield dict(port=port, fg_port=fg_port, swarm=swarm, proc=proc, log=log_path)
+    node.destroy()
+    rc = processes.stop(proc, 15)
+    log.close()
+    assert rc == 0, log_path.read_text()[-2000:]
+
+
+@pytest.fixture(scope='module')
+def monkeypatch_module():
+    mp = pytest.MonkeyPatch()
+    yield mp
+    mp.undo()
+
+
+def _snapshots(client, swarm, seconds):
+    out, scene = [], []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        swarm.run(0.05)
+        for topic, _, data in client.poll(0.0):
+            if topic == '/view/state':
+                out.append(json.loads(data))
+            elif topic == '/view/scene':
+                scene.append(data)
+    return out, scene
+
+
+def _call(client, swarm, name, request):
+    """A service call through the view while this process's stand-in swarm keeps spinning
+    (its emergency_stop services answer in this thread)."""
+    with ThreadPoolExecutor(1) as pool:
+        future = pool.submit(client.call, name, request)
+        while not future.done():
+            swarm.run(0.05)
+        return future.result()
+
+
+def _check_positions(swarm, agents):
+    for a in agents:
+        if a['p'] is None:
+            continue
+        truth = swarm.position(a['id'], a['t_state'])
+        assert np.allclose(a['p'], truth, atol=2e-4), (a, truth)
+
+
+def test_view_streams_the_published_states(rig):
+    swarm = rig['swarm']
+    swarm.silent.clear()
+    with FoxgloveClient(port=rig['fg_port']) as client:
+        client.subscribe('/view/state', '/view/scene', '/view/metrics')
+        assert {'/all/takeoff', '/all/start', '/all/pause', '/all/resume', '/all/abort',
+                '/all/land', '/all/emergency_stop'} <= set(client.services)
+        assert client.channels['/view/scene']['schemaName'] == 'foxglove.SceneUpdate'
+        swarm.run(1.0)                               # references, markers, first samples
+        snaps, scene = _snapshots(client, swarm, 2.0)
+        assert len(snaps) >= 5, 'the view streamed (almost) nothing'
+        for s in snaps:
+            _check_positions(swarm, s['agents'])
+        first, last = snaps[0], snaps[-1]
+        assert [a['id'] for a in last['agents']] == [1, 2, 3, 4]
+        moved = [b['p'][0] - a['p'][0] for a, b in zip(first['agents'], last['agents'])]
+        assert min(moved) > 0.1                      # 0.2 m/s for ~2 s: the agents move
+        errs = {int(k): [e for _, e in v if e is not None][-5:]
+                for k, v in last['plots']['ref_error'].items()}
+        assert np.allclose(errs[4], 0.1, atol=1e-3) and all(
+            np.allclose(errs[i], 0.0, atol=1e-3) for i in (1, 2, 3))
+        assert last['common_region'] and last['slots'] and last['leader_path']
+        assert last['epoch'] == pytest.approx(swarm.epoch)
+        assert all(a['mode'] == 'formation' and a['formation'] == 'square'
+                   for a in last['agents'])
+        assert scene and all(f'uav{i}'.encode() in scene[-1] for i in (1, 2, 3, 4))
+
+        swarm.silent.add(3)                          # agent 3 falls silent: lost
+        snaps, _ = _snapshots(client, swarm, 1.8)
+        assert snaps[-1]['lost'] == [3]
+        swarm.silent.clear()
+
+        ok, answer = _call(client, swarm, '/all/emergency_stop', {})
+        assert ok and answer['success'], answer
+        assert sorted(swarm.stopped) == [1, 2, 3, 4]  # no ops node: each vehicle directly
+        snaps, _ = _snapshots(client, swarm, 0.6)
+        assert all(a['ops']['state'] == 'stopped' for a in snaps[-1]['agents'])
+        ok, answer = _call(client, swarm, '/all/start', {})   # nobody serves it here: refused, said so
+        assert ok and not answer['success'] and 'no such service' in answer['message']
+
+        # the flight ends (nothing published), then a new one starts: the stream goes on
+        swarm.silent.update(swarm.ids)
+        snaps, _ = _snapshots(client, swarm, 1.3)
+        assert snaps and snaps[-1]['lost'] == [1, 2, 3, 4]
+        swarm.silent.clear()
+        swarm.stopped.clear()
+        swarm.epoch = time.time()
+        swarm.announce()
+        snaps, _ = _snapshots(client, swarm, 1.5)
+        assert snaps[-1]['flights'] == 1 and snaps[-1]['epoch'] == pytest.approx(swarm.epoch)
+        assert not snaps[-1]['lost']
+        for s in snaps[-3:]:
+            _check_positions(swarm, s['agents'])
+    assert rig['proc'].poll() is None
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason=MISSING)
+def test_page_draws_the_agents_and_its_emergency_stop_stops_them(rig, tmp_path):
+    swarm = rig['swarm']
+    swarm.silent.clear()
+    swarm.stopped.clear()
+    with Chromium(f'http://127.0.0.1:{rig["port"]}/') as page:
+        end = time.monotonic() + 30
+        drew = "typeof zsView !== 'undefined' && Object.keys(zsView.drawn).length === 4"
+        while not page.evaluate(drew):
+            assert time.monotonic() < end, 'the page drew no agents'
+            swarm.run(0.2)
+        drawn = []
+        for _ in range(6):
+            swarm.run(0.3)
+            drawn.append(page.evaluate('JSON.stringify({d: zsView.drawn, T: zsView.transform})'))
+        drawn = [json.loads(d) for d in drawn]
+        for frame in drawn:
+            T = frame['T']
+            for i, a in frame['d'].items():
+                truth = swarm.position(int(i), a['t'])
+                assert np.allclose([a['x'], a['y']], truth, atol=2e-4)
+                # drawn where the map puts that point (20 px margin, y up)
+                assert a['px'] == pytest.approx(20 + (a['x'] - T['lo'][0]) * T['k'], abs=1e-6)
+                assert a['py'] == pytest.approx(T['height'] - 20 - (a['y'] - T['lo'][1])
+                                                * T['k'], abs=1e-6)
+        assert all(drawn[-1]['d'][i]['px'] > drawn[0]['d'][i]['px'] + 5 for i in '1234')
+        page.screenshot(tmp_path / 'page.png')
+        page.evaluate("document.getElementById('estop').click()")
+        end = time.monotonic() + 15
+        while len(swarm.stopped) < 4:
+            assert time.monotonic() < end, f'emergency stop reached only {sorted(swarm.stopped)}'
+            swarm.run(0.1)
+        swarm.run(0.5)
+        text = page.evaluate("document.getElementById('answer').textContent")
+        assert text.startswith('/all/emergency_stop: ok') and text.count('stopped') == 4
