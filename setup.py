@@ -23,7 +23,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.json')),
         ('share/' + package_name + '/config/scenarios', glob('config/scenarios/*.yaml')),
         # The DDS backend derives its types from these .msg files (the only definition).
         ('share/' + package_name + '/msg_defs/msg', glob('msg_defs/msg/*.msg')),
