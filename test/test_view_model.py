@@ -58,6 +58,15 @@ def test_trail_keeps_only_the_last_trail_seconds():
     a = m.agents[1]
     assert a.trail[-1][0] - a.trail[0][0] <= 2.0 + 1e-9
     assert a.trail[0][0] >= EPOCH + 9.9 - 2.0 - 1e-9
+    # the snapshot's trail is decimated, in order, from the stored one and ends where the agent is
+    _, m = _model(trail_s=60.0)
+    for k in range(500):
+        m.on_state(1, EPOCH + 0.1 * k, [0.01 * k, 1.0])
+    drawn = next(a for a in m.snapshot(EPOCH + 49.9)['agents'] if a['id'] == 1)
+    xs = [p[0] for p in drawn['trail']]
+    assert 30 <= len(xs) <= 130 and xs == sorted(xs)
+    assert drawn['trail'][-1] == pytest.approx(drawn['p'])
+    assert drawn['p'] == pytest.approx([4.99, 1.0], abs=1e-4)
 
 
 def test_slot_error_is_the_distance_to_leader_plus_offset():
@@ -209,3 +218,18 @@ def test_request_fields(name, body, expect):
 def test_bad_request_fields_name_the_field(body):
     with pytest.raises(ValueError, match='height|agents'):
         request_fields('/all/takeoff', body)
+
+
+@pytest.mark.parametrize('args, says', [
+    (['--scenario', 'no/such/file.yaml'], 'no/such/file.yaml'),
+    (['--port', '0'], '--port'),
+    (['--foxglove-port', '70000'], '--foxglove-port'),
+    (['--rate', '500'], '--rate'),
+    (['--domain', '300'], '--domain'),
+    (['--agents', '1,x'], '--agents'),
+])
+def test_bad_arguments_exit_2_with_one_line(args, says, capsys):
+    from zeppelin_swarm import cli
+    assert cli.main(['view', *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and says in err[0], err

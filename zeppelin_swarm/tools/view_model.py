@@ -90,7 +90,7 @@ class ViewModel:
 
     def __init__(self, dimension=2, agent_radius=0.1, ids=None, obstacles=(), world=None,
                  targets=None, reach_radius=None, planner_rate=None, trail_s=10.0,
-                 history_s=60.0, stale_s=0.5, lost_s=1.0, area=None, plot_points=150):
+                 history_s=60.0, stale_s=0.5, lost_s=1.0, area=None, plot_points=100):
         self.D = int(dimension)
         self.r = float(agent_radius)
         self.ids = None if ids is None else sorted(int(i) for i in ids)
@@ -301,7 +301,7 @@ class ViewModel:
             ref = a.ref
             agents.append(dict(
                 id=i, p=pts(a.p), radius=self.r,
-                trail=pts([p for _, p in a.trail][::max(1, len(a.trail) // 100)]),
+                trail=pts([p for _, p in a.trail][::-1][::max(1, len(a.trail) // 60)][::-1]),
                 mode=Mode(ref.mode).name.lower() if ref is not None else None,
                 formation=(ref.formation or None) if ref is not None else None,
                 cycle=int(ref.cycle) if ref is not None else None,
