@@ -89,6 +89,19 @@ def test_slot_error_is_the_distance_to_leader_plus_offset():
     for i in sc.ids:
         assert np.allclose(err[i], np.linalg.norm(bias[i]), atol=1e-9)
 
+    # a reference that begins after the newest state (it came in before the view's tick took
+    # that state) does not judge it: the one in force at the state's stamp does
+    for k in range(20, 30):
+        t = t_ref + 0.1 * k
+        for i in sc.ids:
+            m.on_reference(i, t + 0.05, _ref(i, t + 0.05, lead0 + v * (t + 0.05 - t_ref), v,
+                                             offsets[i], cycle=k), now=t + 0.05)
+            m.on_state(i, t, lead0 + v * (t - t_ref) + offsets[i] + bias[i], now=t + 0.05)
+        m.sample(t + 0.05)
+    err = {i: [e for _, e in q] for i, q in m.series['ref_error'].items()}
+    for i in sc.ids:
+        assert np.allclose(err[i], np.linalg.norm(bias[i]), atol=1e-9)
+
 
 def test_separation_and_clearance_are_the_least_over_agents():
     sc, m = _model()

@@ -50,6 +50,7 @@ class AgentView:
     trail: deque = None                  # (t, p) of the last trail_s
     ref: object = None                   # newest ReferenceData (start_time: ROS s)
     ref_traj: object = None              # its JerkTrajectory (built once per reference)
+    refs: deque = None                   # (ReferenceData, JerkTrajectory) of the last few
     ops: dict = None                     # {state, armed, height, message}
     leader_path: np.ndarray = None       # (T, D) the agreed leader's planned path
     markers: dict = field(default_factory=dict)   # ns -> (k, D) points
@@ -139,6 +140,9 @@ class ViewModel:
         the planner rate, the cycle time ``t - (epoch + cycle / rate)`` [ms]."""
         a = self._agent(i)
         a.ref, a.ref_traj = ref, trajectory_of(ref.start, ref.segments)
+        if a.refs is None:
+            a.refs = deque(maxlen=4)
+        a.refs.append((ref, a.ref_traj))
         a.heard = max(a.heard, float(t if now is None else now))
         if self.epoch is not None and self.planner_rate:
             ms = 1e3 * (float(t) - (self.epoch + ref.cycle / self.planner_rate))
@@ -210,10 +214,15 @@ class ViewModel:
                       if a.p is not None and (a.stale_flag or now - a.heard > self.stale_s))
 
     def reference_position(self, a, t):
-        """Where agent ``a``'s reference puts it at ``t`` (ROS s): leader + offset (20)."""
-        ref = a.ref
-        p = a.ref_traj.sample([t - ref.start_time])[0][0]
-        return p[:self.D] + np.asarray(ref.offset, float)[:self.D]
+        """Where agent ``a``'s reference puts it at ``t`` (ROS s): leader + offset (20), of
+        the newest reference that began by ``t`` (a reference is not defined before its
+        start: the state taken once per tick can be older than a reference that came after
+        it); None when none of the last few did."""
+        for ref, traj in reversed(a.refs or ()):
+            if ref.start_time <= t + 1e-9:
+                p = traj.sample([t - ref.start_time])[0][0]
+                return p[:self.D] + np.asarray(ref.offset, float)[:self.D]
+        return None
 
     def positions(self, now=None):
         """``(ids, (N, D) positions)`` of the agents with a position (lost ones included)."""
@@ -229,8 +238,8 @@ class ViewModel:
         s['t'].append(float(t))
         for i in ids:
             a = self.agents[i]
-            err = (float(np.linalg.norm(a.p - self.reference_position(a, a.t_state)))
-                   if a.ref is not None else None)
+            r = self.reference_position(a, a.t_state) if a.ref is not None else None
+            err = float(np.linalg.norm(a.p - r)) if r is not None else None
             s['ref_error'].setdefault(i, deque()).append((float(t), err))
         if len(ids) > 1:
             iu = np.triu_indices(len(ids), 1)
