@@ -3,7 +3,7 @@
 Debian's ``chromium`` package; where it is absent the tests that need it skip with
 :data:`MISSING` as the reason (CI then still tests the view with the Python WebSocket client).
 Chromium is started with ``--remote-debugging-port=0`` in its own session and a throw-away
-profile; its DevTools WebSocket is spoken with :class:`zeppelin_swarm.tools.ws_client.WebSocket`.
+profile; its DevTools WebSocket is spoken with ``websockets``' synchronous client.
 """
 import base64
 import json
@@ -16,7 +16,7 @@ import tempfile
 import time
 import urllib.request
 
-from zeppelin_swarm.tools.ws_client import WebSocket
+from zeppelin_swarm.tools.ws_client import open_websocket
 
 __all__ = ['Chromium', 'CHROMIUM', 'MISSING']
 
@@ -32,7 +32,8 @@ class Chromium:
         self.profile = tempfile.mkdtemp(prefix='zs-chromium-')
         self.proc = subprocess.Popen(
             [CHROMIUM, '--headless', '--no-sandbox', '--disable-gpu', '--no-first-run',
-             '--disable-extensions', '--remote-debugging-address=127.0.0.1',
+             '--disable-quic', '--disable-background-networking', '--disable-component-update',
+             '--disable-sync', '--disable-extensions', '--remote-debugging-address=127.0.0.1',
              '--remote-debugging-port=0', f'--user-data-dir={self.profile}',
              f'--window-size={width},{height}', url],
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
@@ -53,20 +54,19 @@ class Chromium:
                 pages = [p for p in json.load(r) if p.get('type') == 'page']
             if time.monotonic() > end:
                 raise RuntimeError('chromium: no page target')
-        path = '/' + pages[0]['webSocketDebuggerUrl'].split('/', 3)[3]
-        self.ws = WebSocket('127.0.0.1', port, path, timeout=timeout)
+        self.ws = open_websocket(pages[0]['webSocketDebuggerUrl'], timeout=timeout)
         self._id = 0
 
     def command(self, method, timeout=30.0, **params):
         """One DevTools command; its ``result``."""
         self._id += 1
-        self.ws.send_json(dict(id=self._id, method=method, params=params))
+        self.ws.send(json.dumps(dict(id=self._id, method=method, params=params)))
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            frame = self.ws.recv(max(0.0, end - time.monotonic()))
-            if frame is None:
+            try:
+                msg = json.loads(self.ws.recv(timeout=max(0.0, end - time.monotonic())))
+            except TimeoutError:
                 break
-            msg = json.loads(frame[1])
             if msg.get('id') == self._id:
                 if 'error' in msg:
                     raise RuntimeError(f'{method}: {msg["error"]}')
@@ -87,10 +87,7 @@ class Chromium:
             fh.write(base64.b64decode(data))
 
     def close(self):
-        try:
-            self.ws.close()
-        except OSError:
-            pass
+        self.ws.close()
         if self.proc.poll() is None:
             os.killpg(self.proc.pid, signal.SIGTERM)
             try:
