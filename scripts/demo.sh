@@ -3,6 +3,7 @@
 # square) as a swarm of separate OS processes over DDS on loopback -- per agent a plant, a
 # follower and a planner, plus a recorder -- then stop everything cleanly and leave in results/:
 #   results/flight.mcap            every topic, MCAP (Foxglove, ros2 bag info/play open it)
+#   results/view.mcap              the live view's scene channels (Foxglove: as the live view)
 #   results/scenario2.png          the mission simulator's plot, drawn from the recording
 #   results/scenario2_metrics.json the mission simulator's JSON metrics, from the recording
 #   results/logs/                  one log per process, planner timing (JSON lines)
@@ -21,6 +22,7 @@ if [ "${VIEW:-1}" != "0" ]; then
     # a view that cannot start (a port taken) says why and the demo flies without it
     nice -n 10 zeppelin-swarm view --scenario "$SCENARIO" --domain "$DOMAIN" \
         --port "${VIEW_PORT:-8080}" --foxglove-port "${FOXGLOVE_PORT:-8765}" \
+        --record results/view.mcap \
         > results/view.log 2>&1 &
     view_pid=$!
     for _ in $(seq 1 300); do          # its address line, or its exit (readiness, not a delay)

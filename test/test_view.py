@@ -15,10 +15,12 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 
 from zeppelin_swarm import processes
 from zeppelin_swarm.ros import node_api
 from zeppelin_swarm.tools.bench.view import SCENARIO, FakeSwarm, free_port, view_command
+from zeppelin_swarm.tools.view import CHANNELS
 from zeppelin_swarm.tools.ws_client import FoxgloveClient
 
 from browser import CHROMIUM, MISSING, Chromium
@@ -39,8 +41,10 @@ def rig(tmp_path_factory, monkeypatch_module):
         monkeypatch_module.setenv(k, v)
     port, fg_port = free_port(), free_port()
     log_path = tmp_path_factory.mktemp('view') / 'view.log'
+    record = log_path.parent / 'view.mcap'
     log = open(log_path, 'wb')
-    proc = processes.start(view_command(SCENARIO, port, fg_port), env, log, cwd=ROOT)
+    proc = processes.start(view_command(SCENARIO, port, fg_port, '--record', str(record)), env,
+                           log, cwd=ROOT)
     node = node_api.create_node('fake_swarm', [])
     swarm = FakeSwarm(node, STARTS, bias=BIAS)
     end = time.monotonic() + 60
@@ -48,11 +52,17 @@ def rig(tmp_path_factory, monkeypatch_module):
         assert proc.poll() is None, log_path.read_text()
         assert time.monotonic() < end, 'the view did not come up'
         swarm.run(0.1)
-    yield dict(port=port, fg_port=fg_port, swarm=swarm, proc=proc, log=log_path)
+    rig = dict(port=port, fg_port=fg_port, swarm=swarm, proc=proc, log=log_path, record=record)
+
+    def stop():
+        if 'rc' not in rig:
+            rig['rc'] = processes.stop(proc, 15)
+            log.close()
+        return rig['rc']
+    rig['stop'] = stop
+    yield rig
     node.destroy()
-    rc = processes.stop(proc, 15)
-    log.close()
-    assert rc == 0, log_path.read_text()[-2000:]
+    assert stop() == 0, log_path.read_text()[-2000:]
 
 
 @pytest.fixture(scope='module')
@@ -184,3 +194,33 @@ def test_page_draws_the_agents_and_its_emergency_stop_stops_them(rig, tmp_path):
         swarm.run(0.5)
         text = page.evaluate("document.getElementById('answer').textContent")
         assert text.startswith('/all/emergency_stop: ok') and text.count('stopped') == 4
+
+
+def test_the_recording_carries_the_served_scene_channels(rig):
+    """``--record``: the MCAP file has every channel the live server advertises (same topic,
+    encoding, schema) and the very messages a live client received (payload and log time)."""
+    swarm = rig['swarm']
+    swarm.silent.clear()
+    with FoxgloveClient(port=rig['fg_port']) as client:
+        client.subscribe(*CHANNELS)
+        live = {ch['topic']: ch for ch in client.channels.values()}
+        got = []
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            swarm.run(0.05)
+            got += client.poll(0.0)
+    assert {t for t, _, _ in got} == set(CHANNELS)
+    assert rig['stop']() == 0, rig['log'].read_text()[-2000:]      # the file is complete
+    with open(rig['record'], 'rb') as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        recorded = {(ch.topic, m.log_time): m.data for _, ch, m in reader.iter_messages()}
+    channels = {ch.topic: ch for ch in summary.channels.values()}
+    assert set(channels) == set(CHANNELS)
+    for topic, ch in channels.items():
+        assert ch.message_encoding == live[topic]['encoding']
+        schema = summary.schemas.get(ch.schema_id)
+        assert (schema.name if schema else '') == live[topic].get('schemaName', '')
+    assert channels['/view/scene'].message_encoding == 'protobuf'
+    missing = [(t, ts) for t, ts, data in got if recorded.get((t, ts)) != data]
+    assert not missing, f'{len(missing)} of {len(got)} live messages not in the recording'

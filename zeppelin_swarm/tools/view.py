@@ -67,6 +67,9 @@ def _parser():
                    '(default 10)')
     p.add_argument('--trail', type=float, default=10.0, help='trail length [s] (default 10)')
     p.add_argument('--history', type=float, default=60.0, help='plotted history [s] (default 60)')
+    p.add_argument('--record', default=None, metavar='FILE.mcap',
+                   help='also write the scene channels, as served, to this MCAP file '
+                   '(overwritten; Foxglove opens it like the live connection)')
     return p
 
 
@@ -379,6 +382,19 @@ def view_main(argv):
               f'the WebSocket ({exc})', file=sys.stderr)
         node.destroy()
         return 2
+    writer = None
+    if args.record:
+        # the SDK's MCAP sink on the server's context: every message logged on the channels
+        # below goes to the WebSocket's subscribers and to the file alike (same schemas,
+        # encodings, payloads and log times)
+        try:
+            writer = foxglove.open_mcap(args.record, allow_overwrite=True, context=ctx)
+        except Exception as exc:        # noqa: BLE001 - the SDK raises its own error types
+            print(f'zeppelin-swarm view: error: --record {args.record}: cannot write it '
+                  f'({exc})', file=sys.stderr)
+            fg.stop()
+            node.destroy()
+            return 2
     ch_state = foxglove.Channel(CHANNELS[0], message_encoding='json', context=ctx)
     ch_scene = SceneUpdateChannel(CHANNELS[1], context=ctx)
     ch_metrics = foxglove.Channel(CHANNELS[2], message_encoding='json', context=ctx)
@@ -388,6 +404,8 @@ def view_main(argv):
     except OSError as exc:
         print(f'zeppelin-swarm view: error: --port {args.port}: {exc.strerror}', file=sys.stderr)
         fg.stop()
+        if writer is not None:
+            writer.close()
         node.destroy()
         return 2
     httpd.daemon_threads = True
@@ -425,4 +443,6 @@ def view_main(argv):
     finally:
         httpd.shutdown()
         fg.stop()
+        if writer is not None:
+            writer.close()              # the MCAP's summary and footer: a complete file
     return 0
