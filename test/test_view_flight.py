@@ -8,6 +8,8 @@ pressing the page's emergency-stop button stops every plant: each records ``ops_
 STOPPED, and after it its recorded position no longer changes.
 """
 import json
+import os
+import shutil
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -61,6 +63,12 @@ def test_view_of_a_flight_and_its_emergency_stop(tmp_path):
         log = open(view_log, 'wb')
         view = processes.start(view_command(SC1, port, fg_port), flight._env(), log, cwd=ROOT)
         try:
+            end = time.monotonic() + 120            # serving: its address line
+            while b'zeppelin-swarm view: page' not in view_log.read_bytes():
+                assert view.poll() is None, view_log.read_text()
+                assert time.monotonic() < end, 'the view did not come up'
+                flight.check_running()
+                time.sleep(0.1)
             if CHROMIUM is not None:
                 answer = _through_the_page(port, drawn, flight, tmp_path)
             else:
@@ -81,8 +89,10 @@ def test_view_of_a_flight_and_its_emergency_stop(tmp_path):
 
     ids = flight.sc.ids
     states, ops = _recorded(flight.mcap, ids)
+    stop_ms = []
     for i in ids:                    # the stop reached every plant, and it stopped there
         stopped = [t for t, s in ops[i] if s == OpsState.STOPPED]
+        stop_ms.append(1e3 * (min(stopped) - answer['t_click']) if stopped else None)
         assert stopped, f'uav{i} never recorded STOPPED: {ops[i][-3:]}'
         assert stopped[0] <= t_stop + 1.0
         t, p = states[i]
@@ -109,7 +119,9 @@ def test_view_of_a_flight_and_its_emergency_stop(tmp_path):
     moved = max(np.hypot(last[i]['x'] - first[i]['x'], last[i]['y'] - first[i]['y'])
                 for i in first)
     print('FIGURES ' + json.dumps(dict(test='view_flight', drawn_moved_m=float(moved),
-                                       samples=len(drawn), matched=matched)))
+                                       samples=len(drawn), matched=matched,
+                                       browser=CHROMIUM is not None,
+                                       press_to_last_stop_ms=max(stop_ms))))
 
 
 def _wait_moving(sample, flight, timeout=60.0):
@@ -144,14 +156,17 @@ def _through_the_page(port, drawn, flight, tmp_path):
             drawn.append(sample())
             time.sleep(0.3)
         page.screenshot(tmp_path / 'page.png')     # mid-flight, beside the test's logs
+        if os.environ.get('ZS_VIEW_SCREENSHOT'):    # docs/view.png is made this way
+            shutil.copy(tmp_path / 'page.png', os.environ['ZS_VIEW_SCREENSHOT'])
+        t_click = time.time()
         page.evaluate("document.getElementById('estop').click()")
-        end = time.monotonic() + 15
+        end = time.monotonic() + 30         # a starved renderer shows it late; the stop is not
         text = ''
         while not text.startswith('/all/emergency_stop: ok'):
             assert time.monotonic() < end, f'no answer on the page: {text!r}'
             time.sleep(0.1)
             text = page.evaluate("document.getElementById('answer').textContent")
-        return dict(success=True, message=text)
+        return dict(success=True, message=text, t_click=t_click)
 
 
 def _through_the_client(fg_port, drawn, flight):
@@ -176,7 +191,8 @@ def _through_the_client(fg_port, drawn, flight):
         _wait_moving(sample, flight)
         for _ in range(8):
             drawn.append(dict(sample()))
+        t_click = time.time()
         with ThreadPoolExecutor(1) as pool:
             ok, answer = pool.submit(client.call, '/all/emergency_stop', {}).result()
         assert ok, answer
-        return answer
+        return dict(answer, t_click=t_click)

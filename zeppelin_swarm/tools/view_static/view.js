@@ -62,9 +62,19 @@ function onBinary(buf) {
   const dv = new DataView(buf);
   const op = dv.getUint8(0);
   if (op === 1) {                            // messageData: subscription, log time, payload
-    view.snapshot = JSON.parse(decoder.decode(new Uint8Array(buf, 13)));
-    view.frames += 1;
-    render(view.snapshot);
+    // keep only the newest: a page that falls behind (a busy host) skips frames instead of
+    // queueing them, so a service answer behind them is not delayed
+    view.raw = buf;
+    view.received = (view.received || 0) + 1;
+    if (!view.pending) {
+      view.pending = true;
+      setTimeout(() => {
+        view.pending = false;
+        view.snapshot = JSON.parse(decoder.decode(new Uint8Array(view.raw, 13)));
+        view.frames += 1;
+        render(view.snapshot);
+      }, 0);
+    }
   } else if (op === 3) {                     // serviceCallResponse
     const callId = dv.getUint32(5, true);
     const encLen = dv.getUint32(9, true);
