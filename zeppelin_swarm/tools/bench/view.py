@@ -176,6 +176,7 @@ def view(opts):
         with client:
             client.subscribe('/view/state', '/view/scene', '/view/metrics')
             swarm.run(3.0)                     # discovery, first snapshots
+            client.poll(0.0)                   # what queued meanwhile is not of the window
             stamps = []
             cpu0, t0, sent0 = _cpu_seconds(proc.pid), time.monotonic(), swarm.published
             deadline = t0 + seconds
