@@ -322,9 +322,15 @@ class ViewModel:
 
         def series(q):
             step = max(1, len(q) // self.plot_points)
-            pts = list(q)
-            pts = pts[::-1][::step][::-1]            # the newest point always in
-            return [[rel(t), None if v is None else round(v, 4)] for t, v in pts]
+            pts = list(q)[::-1][::step][::-1]         # the newest point always in
+            if not pts:
+                return []
+            # rounded as rel() and round(v, 4) would, in numpy (a per-point round() was
+            # the largest cost of a snapshot); None stays None
+            t = (np.round(np.array([p[0] for p in pts]) - t0, 3).tolist() if t0 is not None
+                 else [None] * len(pts))
+            v = np.round(np.array([math.nan if p[1] is None else p[1] for p in pts]), 4)
+            return [[a, None if b != b else b] for a, b in zip(t, v.tolist())]
         targets = self.mission_targets()
         reached = self.reached()
         return dict(
