@@ -120,8 +120,13 @@ def test_view_streams_the_published_states(rig):
         assert [a['id'] for a in last['agents']] == [1, 2, 3, 4]
         moved = [b['p'][0] - a['p'][0] for a, b in zip(first['agents'], last['agents'])]
         assert min(moved) > 0.1                      # 0.2 m/s for ~2 s: the agents move
+        # the plotted history comes whole once a second, the newest points in between
+        assert any(s['plots_full'] for s in snaps) and not all(s['plots_full'] for s in snaps)
+        assert all(len(v) <= 1 for s in snaps if not s['plots_full']
+                   for v in s['plots']['ref_error'].values())
+        full = [s for s in snaps if s['plots_full']][-1]
         errs = {int(k): [e for _, e in v if e is not None][-5:]
-                for k, v in last['plots']['ref_error'].items()}
+                for k, v in full['plots']['ref_error'].items()}
         assert np.allclose(errs[4], 0.1, atol=1e-3) and all(
             np.allclose(errs[i], 0.0, atol=1e-3) for i in (1, 2, 3))
         assert last['common_region'] and last['slots'] and last['leader_path']
@@ -185,6 +190,12 @@ def test_page_draws_the_agents_and_its_emergency_stop_stops_them(rig, tmp_path):
                 assert a['py'] == pytest.approx(T['height'] - 20 - (a['y'] - T['lo'][1])
                                                 * T['k'], abs=1e-6)
         assert all(drawn[-1]['d'][i]['px'] > drawn[0]['d'][i]['px'] + 5 for i in '1234')
+        # the page's plots: the last full history plus the newest points after it, up to now
+        plots = page.evaluate('JSON.stringify({sep: zsView.plots.separation, '
+                              't: zsView.snapshot.t, full: zsView.snapshot.plots_full})')
+        plots = json.loads(plots)
+        assert len(plots['sep']) >= 10 and plots['sep'][-1][0] == pytest.approx(plots['t'])
+        assert [q[0] for q in plots['sep']] == sorted(q[0] for q in plots['sep'])
         page.screenshot(tmp_path / 'page.png')
         page.evaluate("document.getElementById('estop').click()")
         end = time.monotonic() + 15

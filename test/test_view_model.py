@@ -198,6 +198,14 @@ def test_plotted_series_are_thinned_but_keep_the_newest_point():
     sep = m.snapshot(EPOCH + 60)['plots']['separation']
     assert 50 <= len(sep) <= 101
     assert sep[-1][1] == pytest.approx(0.001 * 599, abs=1e-4)
+    # between full snapshots only the newest point of each series is sent (the page appends it)
+    full, tail = m.snapshot(EPOCH + 60), m.snapshot(EPOCH + 60, full_plots=False)
+    assert full['plots_full'] and not tail['plots_full']
+    for key in ('separation', 'clearance'):
+        assert tail['plots'][key] == full['plots'][key][-1:]
+    assert tail['plots']['ref_error'].keys() == full['plots']['ref_error'].keys()
+    assert {k: v for k, v in tail.items() if k not in ('plots', 'plots_full')} == \
+        {k: v for k, v in full.items() if k not in ('plots', 'plots_full')}
 
 
 def test_scene_update_carries_every_agent_and_the_map():

@@ -102,12 +102,15 @@ class ViewNode:
         node.subscription(f'{ns}/state', TYPES['state'], guarded(
             f'{ns}/state', lambda msg: convert.agent_position_from_msg(msg, D),
             lambda v: m.on_state(i, v[0], v[1], v[2], node.now())), 'newest', wake=False)
+        # none of an agent's topics wakes the node (DDS backend): what came in is taken at the
+        # next tick or dispatch (<= 50 ms; a reference's cycle time is its stamp's, not its
+        # arrival's), and each wake-up takes the newest state of every agent again
         node.subscription(f'{ns}/reference', TYPES['reference'], guarded(
             f'{ns}/reference', lambda msg: convert.reference_from_msg(msg, D),
-            lambda v: m.on_reference(i, v[0], v[1], node.now())))
+            lambda v: m.on_reference(i, v[0], v[1], node.now())), wake=False)
         node.subscription(f'{ns}/ops_state', TYPES['ops_state'], guarded(
             f'{ns}/ops_state', convert.ops_state_from_msg,
-            lambda v: m.on_ops(i, *v[1:])), 'latched')
+            lambda v: m.on_ops(i, *v[1:])), 'latched', wake=False)
         self.estops[i] = node.client(f'{ns}/emergency_stop', SERVICES['emergency_stop'])
         if not self.plan_sources:
             self.watch_plan(i)
@@ -119,9 +122,10 @@ class ViewNode:
         node, m, ns = self.node, self.model, f'/uav{i}'
         self.plan_sources.append(i)
         node.subscription(f'{ns}/leader_path', TYPES['leader_path'], self._guarded(
-            f'{ns}/leader_path', convert.path_points, lambda v: m.on_leader_path(i, v[1])))
+            f'{ns}/leader_path', convert.path_points, lambda v: m.on_leader_path(i, v[1])),
+            wake=False)
         node.subscription(f'{ns}/markers', TYPES['markers'], self._guarded(
-            f'{ns}/markers', convert.marker_points, lambda v: m.on_markers(i, v)))
+            f'{ns}/markers', convert.marker_points, lambda v: m.on_markers(i, v)), wake=False)
 
     def check_plan_source(self, now):
         """When every agent drawn from is lost, draw from the next one heard."""
@@ -425,7 +429,10 @@ def view_main(argv):
         model.sample(now)
         if not (ch_state.has_sinks() or ch_scene.has_sinks() or ch_metrics.has_sinks()):
             return                      # nobody looks: aggregate, but build nothing
-        snap = model.snapshot(now)
+        # the plotted history whole once a second (a page that just connected has it within
+        # 1 s), else only the newest points: the page appends them
+        ticks[0] += 1
+        snap = model.snapshot(now, full_plots=(ticks[0] - 1) % full_every == 0)
         t_ns = time.time_ns()
         if ch_state.has_sinks():
             ch_state.log(json.dumps(snap, separators=(',', ':')), log_time=t_ns)
@@ -433,6 +440,7 @@ def view_main(argv):
             ch_scene.log(scene_update(snap, fm), log_time=t_ns)
         if ch_metrics.has_sinks():
             ch_metrics.log(json.dumps(metrics_of(snap)), log_time=t_ns)
+    ticks, full_every = [0], max(1, round(args.rate))
     node.timer(1.0 / args.rate, tick)
     node.timer(0.05, view._dispatch)    # service calls go out within 50 ms
     print(f'zeppelin-swarm view: page http://{args.host}:{args.port}/  Foxglove '

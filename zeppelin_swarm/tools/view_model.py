@@ -291,8 +291,12 @@ class ViewModel:
         c = np.array([x[1] for x in self.centroids])
         return swarm_reached(t, c, targets, self.reach_radius)
 
-    def snapshot(self, now):
-        """The scene at ``now`` (ROS s) as plain JSON-ready data (lists, floats, str)."""
+    def snapshot(self, now, full_plots=True):
+        """The scene at ``now`` (ROS s) as plain JSON-ready data (lists, floats, str).
+
+        ``full_plots=False``: each plotted series carries only its newest point (a page
+        appends it to the history of the last full snapshot; ``plots_full`` says which):
+        the history is most of a snapshot's size and of its cost."""
         lost, stale = set(self.lost(now)), set(self.stale(now))
         # times on the page: s after the mission epoch, or after the first sample without one
         t0 = self.epoch if self.epoch is not None else (self.series['t'][0] if self.series['t']
@@ -322,7 +326,7 @@ class ViewModel:
 
         def series(q):
             step = max(1, len(q) // self.plot_points)
-            pts = list(q)[::-1][::step][::-1]         # the newest point always in
+            pts = list(q)[::-1][::step][::-1] if full_plots else list(q)[-1:]
             if not pts:
                 return []
             # rounded as rel() and round(v, 4) would, in numpy (a per-point round() was
@@ -343,6 +347,7 @@ class ViewModel:
             leader_path=pts(self._first('leader_path')),
             slots=pts(self._first('slots')),
             targets=pts(targets), reached=[None if x is None else rel(x) for x in reached],
+            plots_full=bool(full_plots), history_s=self.history_s,
             plots=dict(
                 ref_error={str(i): series(q) for i, q in s['ref_error'].items()},
                 separation=series(s['separation']), separation_limit=2 * self.r,

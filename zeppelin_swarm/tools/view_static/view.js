@@ -257,6 +257,31 @@ function drawTable(s) {
   }
 }
 
+// -- plots: the history of the last full snapshot plus the newest points of the others --------
+function appendPoints(old, pts, span) {
+  const last = old.length ? old[old.length - 1][0] : null;
+  for (const q of pts) { if (q[0] === null || last === null || q[0] > last) { old.push(q); } }
+  const newest = old.length ? old[old.length - 1][0] : null;
+  while (newest !== null && old.length && old[0][0] !== null && old[0][0] < newest - span) { old.shift(); }
+  return old;
+}
+
+function mergePlots(s) {
+  if (s.plots_full || !view.plots || view.flights !== s.flights) {
+    view.flights = s.flights;
+    view.plots = s.plots;                    // whole (a new page or a new flight: the first full one)
+    return view.plots;
+  }
+  const P = view.plots, tail = s.plots, span = s.history_s;
+  for (const key of ['ref_error', 'cycle_ms']) {
+    for (const [id, pts] of Object.entries(tail[key])) { P[key][id] = appendPoints(P[key][id] || [], pts, span); }
+  }
+  for (const key of ['separation', 'clearance']) { P[key] = appendPoints(P[key], tail[key], span); }
+  P.separation_limit = tail.separation_limit;
+  P.cycle_limit_ms = tail.cycle_limit_ms;
+  return P;
+}
+
 function render(s) {
   document.getElementById('clock').textContent = s.t === null ? 'no data yet'
     : `t = ${s.t.toFixed(1)} s${s.epoch === null ? ' (no mission start heard)' : ''}`;
@@ -266,7 +291,7 @@ function render(s) {
     `targets ${reached}/${nT}${s.paused ? ' · PAUSED' : ''}${s.lost.length ? ' · lost: ' + s.lost.map((i) => 'uav' + i).join(', ') : ''}`;
   drawMap(s);
   drawTable(s);
-  const p = s.plots;
+  const p = mergePlots(s);
   drawPlot('p_err', p.ref_error, null);
   drawPlot('p_sep', { min: p.separation }, p.separation_limit);
   drawPlot('p_clr', { min: p.clearance }, 0);
