@@ -124,7 +124,7 @@ def test_view_of_a_flight_and_its_emergency_stop(tmp_path):
                                        press_to_last_stop_ms=max(stop_ms))))
 
 
-def _wait_moving(sample, flight, timeout=60.0):
+def _wait_moving(sample, flight, timeout=20.0):
     """Samples until the view shows every agent and the swarm moving (its agents moved since
     the first sample), or ``timeout`` s after it shows every agent (a starved host's planners
     may hold the swarm: what the page drew is then checked against a swarm at rest)."""
