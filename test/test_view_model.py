@@ -163,6 +163,30 @@ def test_targets_are_reached_in_order_by_the_centroid():
     assert reached[2:] == [None, None]
 
 
+def test_targets_judged_tick_by_tick_are_those_of_the_whole_history():
+    """The view judges only the samples since its last snapshot: on a seeded random walk past
+    the targets, snapshot by snapshot, it says what swarm_reached says of the whole history."""
+    from zeppelin_swarm.sim.outcome import swarm_reached
+    sc, m = _model()
+    T = np.asarray(sc.targets, float)
+    rng = np.random.default_rng(7)
+    ts, cs = [], []
+    c = T[0] + [1.0, 0.0]
+    for k in range(600):
+        t = EPOCH + 0.1 * k
+        goal = T[min(k // 120, len(T) - 1)]           # drift to each target in turn, noisily
+        c = c + 0.08 * (goal - c) + rng.normal(0, 0.05, 2)
+        for i in sc.ids:
+            m.on_state(i, t, c, now=t)
+        m.sample(t)
+        ts.append(t)
+        cs.append(c)
+        if k % int(rng.integers(1, 12)) == 0:
+            assert m.reached() == swarm_reached(ts, cs, T, m.reach_radius), k
+    assert m.reached() == swarm_reached(ts, cs, T, m.reach_radius)
+    assert None not in m.reached()                    # the walk reached every one, in turn
+
+
 def test_cycle_time_is_reference_stamp_minus_the_cycle_start():
     sc, m = _model()
     c = 40

@@ -112,7 +112,8 @@ class ViewModel:
         self.starts = {}                     # sender id -> its newest StartData
         self.epoch = None
         self.paused = False
-        self.centroids = deque()            # (t, centroid) for the targets judge
+        self.centroids = deque()            # (t, centroid) not yet judged against the targets
+        self._reached, self._judged_targets = [], None   # times of the targets reached so far
         self.series = dict(t=deque(), ref_error={}, separation=deque(), clearance=deque())
         self.cycles = {}                     # id -> deque of (t, cycle_ms)
         self.flights = getattr(self, 'flights', 0)
@@ -281,15 +282,28 @@ class ViewModel:
         return None
 
     def reached(self):
-        """Per target: ROS s at which the swarm reached it, or None (swarm_reached)."""
+        """Per target: ROS s at which the swarm reached it, or None (swarm_reached).
+
+        Judged incrementally: swarm_reached is sequential (target k's hit is the first sample
+        at or after target k-1's within the radius), so the samples it has scanned are never
+        needed again: only those since the last call are judged, against the targets not yet
+        reached, and then dropped (the cost per tick does not grow with the flight's length).
+        Targets that change (from markers) start the judgement again from the next sample."""
         targets = self.mission_targets()
         if targets is None:
             return []
-        if self.reach_radius is None or not self.centroids:
-            return [None] * len(targets)
-        t = [x[0] for x in self.centroids]
-        c = np.array([x[1] for x in self.centroids])
-        return swarm_reached(t, c, targets, self.reach_radius)
+        targets = np.asarray(targets, float)
+        if self._judged_targets is None or not np.array_equal(self._judged_targets, targets):
+            self._judged_targets, self._reached = targets, []
+        k = len(self._reached)
+        if self.reach_radius is not None and self.centroids and k < len(targets):
+            t = [x[0] for x in self.centroids]
+            c = np.array([x[1] for x in self.centroids])
+            got = swarm_reached(t, c, targets[k:], self.reach_radius)
+            self._reached += [x for x in got[:next((j for j, x in enumerate(got) if x is None),
+                                                    len(got))]]
+        self.centroids.clear()
+        return self._reached + [None] * (len(targets) - len(self._reached))
 
     def snapshot(self, now, full_plots=True):
         """The scene at ``now`` (ROS s) as plain JSON-ready data (lists, floats, str).
