@@ -278,3 +278,36 @@ def test_bad_arguments_exit_2_with_one_line(args, says, capsys):
     assert cli.main(['view', *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and says in err[0], err
+
+
+def test_the_foxglove_layout_shows_what_the_view_serves():
+    """config/foxglove_view.json: every panel of the layout tree is configured, its topics are
+    channels the view serves, its plot paths are fields of /view/metrics, its button a service."""
+    from zeppelin_swarm.tools.view import CHANNELS, VERBS, metrics_of
+    layout = json.loads((ROOT / 'config' / 'foxglove_view.json').read_text())
+    panels = layout['configById']
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node['first']) + leaves(node['second'])
+    assert sorted(leaves(layout['layout'])) == sorted(panels)
+    sc, m = _model()
+    for i in sc.ids:
+        m.on_state(i, EPOCH + 1, [1.0 + i, 1.0], now=EPOCH + 1)
+        m.on_reference(i, EPOCH + 1, _ref(i, EPOCH + 1, [1.0, 1.0], [0, 0], [i, 0]),
+                       now=EPOCH + 1)
+    m.sample(EPOCH + 1)
+    metrics = json.loads(json.dumps(metrics_of(m.snapshot(EPOCH + 1))))
+    for name, cfg in panels.items():
+        for topic in cfg.get('topics', {}):
+            assert topic in CHANNELS, (name, topic)
+        for path in cfg.get('paths', []):
+            topic, _, field = path['value'].partition('.')
+            assert topic == '/view/metrics', (name, path)
+            value = metrics
+            for key in field.split('.'):
+                assert key in value, (name, path, sorted(value))
+                value = value[key]
+        if 'topicPath' in cfg:
+            assert cfg['topicPath'].split('.')[0] in CHANNELS
+        if 'serviceName' in cfg:
+            assert cfg['serviceName'] in VERBS
