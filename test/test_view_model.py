@@ -222,6 +222,20 @@ def test_plotted_series_are_thinned_but_keep_the_newest_point():
     sep = m.snapshot(EPOCH + 60)['plots']['separation']
     assert 50 <= len(sep) <= 101
     assert sep[-1][1] == pytest.approx(0.001 * 599, abs=1e-4)
+    # thinning keeps each bucket's worst sample: a one-sample dip in separation, at seeded
+    # random places, is still in the plotted series at its time and value
+    rng = np.random.default_rng(5)
+    for k_dip in rng.integers(0, 599, size=5):
+        _, m2 = _model(plot_points=50)
+        for k in range(600):
+            t = EPOCH + 0.1 * k
+            m2.on_state(1, t, [1, 1], now=t)
+            m2.on_state(2, t, [1, 1.5 if k != k_dip else 1.05], now=t)
+            m2.sample(t)
+        sep2 = m2.snapshot(EPOCH + 60)['plots']['separation']
+        assert 50 <= len(sep2) <= 101
+        assert min(v for _, v in sep2) == pytest.approx(0.05, abs=1e-4)
+        assert [t for t, v in sep2 if v < 0.1] == [pytest.approx(0.1 * k_dip - 0.1, abs=1e-3)]
     # between full snapshots only the newest point of each series is sent (the page appends it)
     full, tail = m.snapshot(EPOCH + 60), m.snapshot(EPOCH + 60, full_plots=False)
     assert full['plots_full'] and not tail['plots_full']

@@ -338,9 +338,20 @@ class ViewModel:
                 state_age_s=round(now - a.t_state, 3) if a.p is not None else None))
         s = self.series
 
-        def series(q):
-            step = max(1, len(q) // self.plot_points)
-            pts = list(q)[::-1][::step][::-1] if full_plots else list(q)[-1:]
+        def series(q, worst):
+            # thinned to ~plot_points: buckets of `step` samples from the newest end, each
+            # drawn as its worst sample (``worst`` = np.argmin for separation and clearance,
+            # np.argmax for errors and cycle times), so that no excursion is thinned away;
+            # the newest sample is always the last point
+            pts = list(q) if full_plots else list(q)[-1:]
+            step = max(1, len(pts) // self.plot_points)
+            if step > 1:
+                v = np.array([math.nan if p[1] is None else p[1] for p in pts])
+                v = np.where(np.isnan(v), np.inf if worst is np.argmin else -np.inf, v)
+                body, r = len(pts) - 1, (len(pts) - 1) % step
+                starts = [0] * (r > 0) + list(range(r, body, step))
+                keep = [a + int(worst(v[a:b])) for a, b in zip(starts, starts[1:] + [body])]
+                pts = [pts[k] for k in keep] + pts[-1:]
             if not pts:
                 return []
             # rounded as rel() and round(v, 4) would, in numpy (a per-point round() was
@@ -363,10 +374,10 @@ class ViewModel:
             targets=pts(targets), reached=[None if x is None else rel(x) for x in reached],
             plots_full=bool(full_plots), history_s=self.history_s,
             plots=dict(
-                ref_error={str(i): series(q) for i, q in s['ref_error'].items()},
-                separation=series(s['separation']), separation_limit=2 * self.r,
-                clearance=series(s['clearance']),
-                cycle_ms={str(i): series(q) for i, q in self.cycles.items()},
+                ref_error={str(i): series(q, np.argmax) for i, q in s['ref_error'].items()},
+                separation=series(s['separation'], np.argmin), separation_limit=2 * self.r,
+                clearance=series(s['clearance'], np.argmin),
+                cycle_ms={str(i): series(q, np.argmax) for i, q in self.cycles.items()},
                 cycle_limit_ms=None if not self.planner_rate else 1e3 / self.planner_rate))
 
     @classmethod
