@@ -176,9 +176,9 @@ def view(opts):
         with client:
             client.subscribe('/view/state', '/view/scene', '/view/metrics')
             swarm.run(3.0)                     # discovery, first snapshots
-            client.poll(0.0)                   # what queued meanwhile is not of the window
             stamps = []
             cpu0, t0, sent0 = _cpu_seconds(proc.pid), time.monotonic(), swarm.published
+            w0 = time.time()                   # the snapshots' 'now' is ROS (wall) time
             deadline = t0 + seconds
             while time.monotonic() < deadline:
                 if proc.poll() is not None:
@@ -188,14 +188,18 @@ def view(opts):
                     if topic == '/view/state':
                         stamps.append(json.loads(data)['now'])
             cpu1, t1, sent1 = _cpu_seconds(proc.pid), time.monotonic(), swarm.published
+            w1 = time.time()
     finally:
         node.destroy()
         processes.stop_all([proc], 15)
         log.close()
+    # only the snapshots made in the window: the client lags (what was sent during the
+    # warm-up arrives in it), so counting all it read overstated the rate (12/s at 10 Hz)
+    stamps = [t for t in stamps if w0 <= t <= w1]
     gaps = 1e3 * np.diff(stamps)
     return summarize('view', 'ms', gaps, agents=len(starts), rate_hz=10.0,
                      cores=(cpu1 - cpu0) / (t1 - t0), goal_cores=0.1,
-                     updates_per_s=len(stamps) / (t1 - t0), state_hz_asked=400.0,
+                     updates_per_s=len(stamps) / (w1 - w0), state_hz_asked=400.0,
                      state_hz_sent=(sent1 - sent0) / (t1 - t0) / len(starts),
                      what='zeppelin-swarm view as a process, 4 agents (state at 400 Hz, '
                           'reference/paths/markers at 4 Hz), one client on every channel: '
