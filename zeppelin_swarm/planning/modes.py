@@ -76,6 +76,9 @@ class ModeInputs:
         Peers this agent found lost (the stop's reason in the hold text).
     leader_at_rest : bool
         The agreed leader has no pieces left from t0 and is at rest.
+    paused : bool
+        This agent's mission is paused (``/mission_paused``; the other reason it proposes a
+        stop). A stop neither reason explains was proposed by a peer.
     """
     formations: Formations
     upgrade_hold: int
@@ -90,6 +93,7 @@ class ModeInputs:
     stale: bool
     lost: frozenset
     leader_at_rest: bool = False
+    paused: bool = False
 
 
 @dataclass(frozen=True)
@@ -200,7 +204,9 @@ def decide_mode(inputs: ModeInputs, settled: Callable[[str], bool],
         # may stand anywhere
         mode = Mode.HOLD
         hold_reason = ('the swarm is stopped for a lost peer' if x.lost
-                       else 'the swarm is stopped (the mission is paused)')
+                       else 'the swarm is stopped (the mission is paused)' if x.paused
+                       else 'the swarm is stopped: a peer proposed the stop (it lost a peer or '
+                       'its mission is paused)')
     return ModeDecision(mode, target, switch, postponed, streak, fallback, stopped, hold_reason)
 
 
