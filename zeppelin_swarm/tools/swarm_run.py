@@ -4,7 +4,8 @@ Per agent i of a ``kind: mission`` scenario three processes in namespace ``/uav<
 (model (19) at the control rate), ``follower`` (mission mode: law (6) on (20) against the
 reference) and ``planner`` (the Section 4.4 cycle); plus one ``zeppelin-swarm record`` process
 writing every topic to MCAP. All on loopback DDS (``ros.discovery.localhost_env``) in one
-``ROS_DOMAIN_ID``. Nothing central: the orchestrator only starts the processes, watches the
+``ROS_DOMAIN_ID``, or spread over test hosts (``hosts``: network namespaces made by
+``scripts/hosts.sh``; discovery then by multicast on their segment). Nothing central: the orchestrator only starts the processes, watches the
 published leader path to know when the mission is over, and stops everything with SIGINT.
 
 The metrics are those of the in-process mission simulator (:func:`.mission.mission_metrics`,
@@ -13,7 +14,8 @@ as ``zeppelin-swarm plot``), plus the flight's own counts from the planners' tim
 (:func:`planner_counts`: cycle deadline misses, peers left out of rounds), exit
 statuses and CPU share per process.
 
-``zeppelin-swarm swarm FILE [--out DIR] [--domain N] [--drop-rate R] [--json] [--plot PNG]``.
+``zeppelin-swarm swarm FILE [--out DIR] [--domain N] [--drop-rate R] [--host ID=NETNS ...]
+[--json] [--plot PNG]``.
 """
 import argparse
 import importlib.util
@@ -103,11 +105,17 @@ class SwarmFlight:
         given ``epoch``. A source tree: each agent is started by its ``scripts/run_agent.sh ID
         SCENARIO`` (with ``ros2`` on PATH: ``ros2 run``), as a user starts it by hand, and the
         planners agree on the start themselves (``/mission_start``).
+    hosts : dict or None
+        ``{agent id: network namespace}``: that agent's processes run on that test host
+        (``ip netns exec NETNS``, a host of ``scripts/hosts.sh``); the recorder, the watcher
+        and the agents not listed run where this object runs. With hosts every process
+        discovers the others by multicast on the segment (``ROS_AUTOMATIC_DISCOVERY_RANGE=
+        SUBNET``) instead of on loopback.
     """
 
     def __init__(self, scenario, out_dir, domain_id, drop_rate=0.0, drop_seed=0,
                  planner_args=(), follower_args=(), plant_args=(), log=None, backend='dds',
-                 scripts=None):
+                 scripts=None, hosts=None):
         self.path = str(scenario)
         self.sc = load_mission(self.path)
         self.out = Path(out_dir)
@@ -121,6 +129,11 @@ class SwarmFlight:
         self.backends = (dict(backend) if isinstance(backend, dict)
                          else {i: backend for i in self.sc.ids})
         self.scripts = None if scripts is None else Path(scripts)
+        self.hosts = {int(i): str(ns) for i, ns in (hosts or {}).items()}
+        unknown = sorted(set(self.hosts) - set(self.sc.ids))
+        if unknown:
+            raise ValueError(f'hosts: agents {unknown} are not in {self.path} '
+                             f'(agents: {list(self.sc.ids)})')
         self.procs = {}
         self.epoch = None
         self.cpu, self.cpu_window, self.cpu_flying = {}, {}, {}
@@ -133,12 +146,16 @@ class SwarmFlight:
         env['ZEPPELIN_BACKEND'] = self.backends[agent] if agent is not None else 'dds'
         for key in ('ZEPPELIN_DROP_RATE', 'ZEPPELIN_DROP_TOPICS', 'ZEPPELIN_DROP_SEED'):
             env.pop(key, None)
+        if self.hosts:                       # across hosts: multicast on their segment
+            env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
         if drop and self.drop_rate > 0:
             env.update(ZEPPELIN_DROP_RATE=str(self.drop_rate), ZEPPELIN_DROP_SEED=str(self.drop_seed),
                        ZEPPELIN_DROP_TOPICS=','.join(PEER_TOPICS))
         return env
 
-    def _spawn(self, label, cmd, env):
+    def _spawn(self, label, cmd, env, agent=None):
+        if agent in self.hosts:
+            cmd = ['ip', 'netns', 'exec', self.hosts[agent], *cmd]
         fh = open(self.logs / f'{label}.log', 'wb')
         proc = start(cmd, env, fh)
         self.procs[label] = SimpleNamespace(popen=proc, fh=fh, t0=time.monotonic())
@@ -172,7 +189,7 @@ class SwarmFlight:
                 args = [a for p in params for a in ('-p', p)]
                 self._spawn(f'{node}_uav{i}', module_command(
                     f'zeppelin_swarm.nodes.{node}', '--ros-args', '-r', f'__ns:=/uav{i}', *args),
-                    self._env(drop=node == 'planner', agent=i))
+                    self._env(drop=node == 'planner', agent=i), agent=i)
         return self
 
     def _start_scripts(self):
@@ -183,7 +200,7 @@ class SwarmFlight:
             self._spawn(f'agent_uav{i}', [
                 str(self.scripts / 'scripts' / 'run_agent.sh'), str(i), self.path,
                 f'planner:timing_file:={self.logs / f"planner_uav{i}.jsonl"}', *extra],
-                self._env(drop=True, agent=i))
+                self._env(drop=True, agent=i), agent=i)
         return self
 
     def check_running(self):
@@ -247,8 +264,10 @@ class SwarmFlight:
             t_first = lead[0][0] if lead else time.time() - self.epoch
             self.wall_start = time.monotonic()
             self.cpu_flying = {k: _cpu_seconds(p.popen.pid) for k, p in self.procs.items()}
+            where = (f', agents {sorted(self.hosts)} on hosts '
+                     f'{sorted(set(self.hosts.values()))}' if self.hosts else '')
             self.log(f'[swarm] {len(sc.ids)} agents flying ({3 * len(sc.ids)} node processes, '
-                     f'ROS_DOMAIN_ID={self.domain_id}); first cycle at t = {t_first:.2f} s')
+                     f'ROS_DOMAIN_ID={self.domain_id}{where}); first cycle at t = {t_first:.2f} s')
             last_print, done_at = 0.0, None
             while True:
                 node_api.spin_once(node, 0.05)
@@ -340,6 +359,10 @@ def swarm_main(argv):
     ap.add_argument('--json', metavar='FILE.json', help='write the metrics there (always '
                     'printed as one JSON line too)')
     ap.add_argument('--plot', metavar='FILE.png', help='draw the flight from the recording')
+    ap.add_argument('--host', metavar='ID=NETNS', action='append', default=[],
+                    help="run agent ID's processes on a test host, the network namespace NETNS "
+                    '(scripts/hosts.sh); repeatable; discovery is then by multicast on the '
+                    "hosts' segment")
     ap.add_argument('--backend', choices=('rclpy', 'dds'), help='middleware of the node '
                     'processes (default: rclpy when it imports, as on a sourced ROS 2 Jazzy, '
                     'else dds); the recorder and the watcher are DDS either way')
@@ -350,8 +373,21 @@ def swarm_main(argv):
         domain = domain_id(None if opts.domain is None else {'ROS_DOMAIN_ID': str(opts.domain)})
     except ValueError as exc:
         ap.error(f'--domain: {exc}')
+    hosts = {}
+    for item in opts.host:
+        agent, _, netns = item.partition('=')
+        if not agent.isdigit() or not netns:
+            ap.error(f'--host: expected ID=NETNS (e.g. 3=zhost-2), got {item!r}')
+        if not Path('/var/run/netns', netns).exists():
+            ap.error(f'--host {item}: no network namespace {netns!r} on this machine '
+                     '(make test hosts with scripts/hosts.sh up N)')
+        hosts[int(agent)] = netns
     backend = opts.backend or ('rclpy' if importlib.util.find_spec('rclpy') else 'dds')
-    flight = SwarmFlight(opts.file, opts.out, domain, drop_rate=opts.drop_rate, backend=backend)
+    try:
+        flight = SwarmFlight(opts.file, opts.out, domain, drop_rate=opts.drop_rate,
+                             backend=backend, hosts=hosts)
+    except ValueError as exc:
+        ap.error(f'--host: {exc}')
     interrupted = False
     try:
         with flight:
