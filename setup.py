@@ -29,8 +29,10 @@ setup(
     ],
     python_requires='>=3.10',
     install_requires=REQUIRES,
-    # import-linter: test/test_layers.py checks the layer contracts of .importlinter with it
-    extras_require={'test': ['pytest>=8', 'pytest-timeout>=2.2', 'import-linter>=2.1']},
+    # import-linter: test/test_layers.py checks the layer contracts of .importlinter with it;
+    # pytest-xdist: scripts/test.sh runs the tests that start no processes on two workers
+    extras_require={'test': ['pytest>=8', 'pytest-timeout>=2.2', 'pytest-xdist>=3.5',
+                              'import-linter>=2.1']},
     zip_safe=False,      # the .msg files are read from the installed tree
     maintainer='zeppelin_swarm developers',
     maintainer_email='dev@zeppelin-swarm.invalid',
