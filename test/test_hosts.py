@@ -1,8 +1,10 @@
 """DDS-backend nodes on separate test hosts (network namespaces on one bridge): discovery by
 multicast on the segment (ROS 2's default range, SUBNET) and by unicast static peers only
 (OFF + ROS_STATIC_PEERS, the setting for a network without multicast), and a cut link that
-stops the samples until it is healed. ``scripts/hosts.sh`` makes the hosts (issue 15, item 1).
+stops the samples until it is healed; and Scenario 1 flown with its agents on three hosts.
+``scripts/hosts.sh`` makes the hosts (issue 15, items 1 and 2).
 """
+import json
 import sys
 import textwrap
 import time
@@ -12,11 +14,13 @@ import pytest
 from hosts import Hosts, hosts_missing
 from procs import ROOT
 from zeppelin_swarm import processes
+from zeppelin_swarm.sim.mission import formation_sequence
 
 MISSING = hosts_missing()
 pytestmark = [pytest.mark.multiprocess,
               pytest.mark.skipif(MISSING is not None, reason=MISSING or '')]
 DOMAIN = 41
+SC1 = ROOT / 'config/scenarios/paper_scenario1.yaml'
 
 #: A node that publishes std_msgs/Bool on /tick at 50 Hz until stopped.
 TALKER = textwrap.dedent('''\
@@ -127,3 +131,45 @@ def test_a_cut_link_stops_the_samples_until_healed(hosts, tmp_path):
         print(f'FIGURES cut for {time.monotonic() - t_cut:.1f} s; samples resumed')
     finally:
         _stop([talker, near.proc, far.proc])
+
+
+def test_a_mission_across_three_hosts(hosts, tmp_path):
+    """Scenario 1 with agents 1-2 and the recorder on host 1, agent 3 on host 2, agent 4 on
+    host 3 (issue 15, item 2): ``zeppelin-swarm swarm --host`` run on host 1, so every peer
+    message, reference and state between the hosts crosses the bridge. Asserted from the
+    recording, as on one host: every target reached by the agents, 2 r and obstacle clearance
+    kept, the formation sequence of the in-process flight, every process exited 0. (The same
+    flight with 30 % of every host's packets dropped by iptables is not safe yet: README,
+    Status.)"""
+    out = tmp_path / 'flight'
+    cmd = hosts.command(1, [sys.executable, '-m', 'zeppelin_swarm.cli', 'swarm', str(SC1),
+                            '--domain', DOMAIN + 1, '--out', out, '--json', out / 'm.json',
+                            '--host', '3=zt15-2', '--host', '4=zt15-3'])
+    log = tmp_path / 'swarm.log'
+    proc = processes.start(cmd, processes.node_env(DOMAIN + 1), open(log, 'wb'), cwd=ROOT)
+    rc = processes.wait_or_kill(proc, timeout=400)
+    text = log.read_text(errors='replace')
+    assert rc == 0, text[-4000:]
+    m = json.loads((out / 'm.json').read_text())
+    assert m['reached_all_targets'], m['targets_reached_at_s']
+    assert m['min_inter_agent_distance'] >= m['separation_required'], m
+    assert m['min_obstacle_clearance'] >= m['agent_radius'], m
+    assert formation_sequence(m['formation_timeline'], individual=None) == ['square']
+    assert set(m['exit_codes'].values()) == {0}, m['exit_codes']
+    assert 'agents [3, 4] on hosts' in text, text[-2000:]
+    print('FIGURES ' + json.dumps(dict(
+        test='mission across three hosts', mission_time_s=m['mission_time_s'],
+        min_distance_m=m['min_inter_agent_distance'],
+        min_clearance_m=m['min_obstacle_clearance'], deadline_misses=m['deadline_misses'])))
+
+
+def test_swarm_host_option_refuses_what_it_cannot_do(hosts, tmp_path, capsys):
+    """``--host`` with no such namespace, a bad form or an agent not in the file: exit 2, one
+    line naming the option."""
+    from zeppelin_swarm import cli
+    for arg in ('3=zt15-none', '3', 'x=zt15-1', '9=zt15-1'):
+        with pytest.raises(SystemExit) as stop:
+            cli.main(['swarm', str(SC1), '--out', str(tmp_path), '--host', arg])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert stop.value.code == 2, (arg, err)
+        assert '--host' in err[-1] and not any('Traceback' in x for x in err), (arg, err)
