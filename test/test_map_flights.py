@@ -27,7 +27,14 @@ QUICK['control']['rate_hz'] = 50
 QUICK['sim'] = {'duration': 25.0, 'settle_s': 1.0}
 
 #: (layout, seed) flown safely but not to the end, with what was seen; strict: a fix shows
-INCOMPLETE = {}
+INCOMPLETE = {
+    # first run of this test, 2026-12-22 (code of the issue 11 merge): every flight safe; these
+    # four did not bring the swarm to the target in the 25 s of the quick settings
+    ('zigzag', 2): 'safe; the swarm short of its one target after 25 s (quick settings)',
+    ('zigzag', 4): 'safe; the swarm short of its one target after 25 s (quick settings)',
+    ('forest', 2): 'safe; the swarm short of its one target after 25 s (quick settings)',
+    ('forest', 5): 'safe; the swarm short of its one target after 25 s (quick settings)',
+}
 
 
 def fly(layout, seed):

@@ -50,7 +50,10 @@ class ReferenceTracker:
         self.eta = np.asarray(eta0, float).ravel().copy()
         self.reference = self.traj = None
         self._past = deque(maxlen=int(np.ceil(memory / dt)) + 1)    # (t, eta before step t)
-        self._sc, self._stop_gen = sc, None
+        # the brake of a stale reference flies the leader's limits as the planners fly them
+        # (computed, maybe derated: ~1 s of CPU for the tracking bounds); computed here, at
+        # start, not in the control loop at the moment the vehicle must brake
+        self._stop_gen = PrimitiveGenerator(self.D, *planner_bounds(sc).leader_limits)
 
     def set_reference(self, ref):
         """Take a new :class:`~zeppelin_swarm.planning.cycle.ReferenceData`: the estimate moves
@@ -88,9 +91,6 @@ class ReferenceTracker:
         if ref.mode == Mode.HOLD and not ref.segments:
             return                                    # already at rest
         w = np.vstack([x[0] for x in self.traj.sample([t - ref.start_time])])
-        if self._stop_gen is None:
-            # the leader's limits as the planners fly them (computed, maybe derated)
-            self._stop_gen = PrimitiveGenerator(self.D, *planner_bounds(self._sc).leader_limits)
         segments = as_segments(self._stop_gen.brake(w[:3]).segments)
         self.set_reference(replace(ref, start_time=t, start=w, segments=segments))
 
