@@ -63,7 +63,6 @@ from .primitives import PrimitiveGenerator
 from .protocol import (HyperplanesData, Mode, MPCResult, PlanData, ProposalData,
                        ReferenceData, VoteData, agreed_proposal, as_segments)
 from .trajectories import state_at, sum_of, trajectory_of
-from .safety import sensed_bounds
 from .transition import Transition, start_switch
 
 __all__ = ['CycleMachine']
@@ -277,8 +276,7 @@ class CycleMachine:
     def _iris(self, seed, own, obstacles, required=None):
         s = self.settings
         try:
-            area = sensed_bounds(s.bounds, own[0], s.sensing_radius)
-            return iris_region(seed, obstacles, area, sensing_radius=s.sensing_radius,
+            return iris_region(seed, obstacles, s.bounds, sensing_radius=s.sensing_radius,
                                sensing_centre=own[0], required=required, margin=s.agent_radius)
         except SeedInObstacle:
             return None
@@ -422,17 +420,15 @@ class CycleMachine:
             mode=self.mode, formation=self.formation, switching=self.transition is not None,
             agreed=run.best, has_region=run.region is not None,
             common_empty=bool(run.common_empty), fits=run.fits, streak=self._streak,
-            stale=self.liveness.stale, lost=self.liveness.lost, paused=self.paused,
-            leader_at_rest=not self.leader_from(run.t0)[1] and not run.w0[1].any())
+            stale=self.liveness.stale, lost=self.liveness.lost, paused=self.paused)
         current_fits = (run.fits is not None
                         and run.fits[self.formations.index(self.formation)]
                         if self.formation is not None else False)
         decision = decide_mode(
             inputs, settled=lambda name: self._settled(run, name),
-            start_switch=lambda target, strict=False: start_switch(
+            start_switch=lambda target: start_switch(
                 self._s_gen, run.t0, self.formations, self.formation, target, self._leader,
-                run.common, self.settings, current_fits, strict=strict,
-                fallback=run.best.adopted and not run.best.feasible))
+                run.common, self.settings, current_fits))
         self._streak = decision.streak
         if decision.switch is not None:
             self.transition = decision.switch
@@ -448,10 +444,9 @@ class CycleMachine:
         elif mode == Mode.FORMATION:
             plan = self._plan_slot(run)
         if mode == Mode.HOLD and plan is None and self._brake is not None:
-            # published even at rest (no segments): a holding agent is an obstacle to the
-            # peers' own plans (25), wherever it stopped
-            plan = PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
-                            as_segments(self._brake(run.own)))
+            segments = as_segments(self._brake(run.own))
+            if segments:
+                plan = PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(), segments)
         self.mode = mode
         self.liveness.decided()
         reference = self._reference(run, mode, plan, switch_start)
@@ -502,16 +497,15 @@ class CycleMachine:
         if not plan.feasible and not plan.segments:
             return Mode.HOLD, None
         # an infeasible plan with segments is the agent's stop (HOLD), published for (25)
-        start = run.own.copy() if plan.start is None else np.asarray(plan.start, float)[:3]
-        own_plan = PlanData(self.agent_id, run.cycle, run.t0, start, as_segments(plan.segments))
+        own_plan = PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
+                            as_segments(plan.segments))
         return (mode if plan.feasible else Mode.HOLD), own_plan
 
     def _own_position_region(self, run):
         if run._own_region is False:
             s = self.settings
             try:
-                area = sensed_bounds(s.bounds, run.own[0], s.sensing_radius)
-                run._own_region = iris_region(run.own[0], run.obstacles, area,
+                run._own_region = iris_region(run.own[0], run.obstacles, s.bounds,
                                               sensing_radius=s.sensing_radius).polytope
             except SeedInObstacle:
                 run._own_region = None

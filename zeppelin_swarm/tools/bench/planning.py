@@ -1,6 +1,4 @@
 """Planning benchmarks (``zeppelin-swarm bench iris|navigation-function|planner-cycle|mission``)."""
-import dataclasses
-import os
 import time
 
 import numpy as np
@@ -95,23 +93,18 @@ def navigation_function(opts):
 
 
 def planner_cycle(opts):
-    """One planner cycle of one agent on the Scenario 2 map, or on ``--mission FILE`` (IRIS +
-    Algorithm 2 merge + PSO 20 x 20 + formation test), timed per agent while the swarm flies
-    the mission in-process (goal p95 <= 25 ms); ``pso_ms_mean`` is the PSO's part (leader
-    proposal and own MPC, with its navigation-function lookups) per agent cycle. ``--clock cpu``
-    times each cycle by the process's CPU time instead of the wall clock (the figure a loaded
-    shared host does not inflate by waiting; the PSO figures stay wall time)."""
-    path = getattr(opts, 'mission', None) or _scenario('paper_scenario2.yaml')
-    sc = dataclasses.replace(load_mission(path), duration=4.0 if opts.quick else 30.0)
-    cpu = getattr(opts, 'clock', 'wall') == 'cpu'
-    sim = MissionSim(sc, cycle_clock=time.process_time if cpu else time.perf_counter)
+    """One planner cycle of one agent on the Scenario 2 map (IRIS + Algorithm 2 merge + PSO
+    20 x 20 + formation test), timed per agent while the swarm flies the mission in-process
+    (goal p95 <= 25 ms); ``pso_ms_mean`` is the PSO's part (leader proposal and own MPC, with
+    its navigation-function lookups) per agent cycle."""
+    sc = load_mission(_scenario('paper_scenario2.yaml'))
+    sc.duration = 4.0 if opts.quick else 30.0
+    sim = MissionSim(sc)
     sim.run()
     cycles = len(sim.log['cycle_ms'])
     pso_ms = 1e3 * sum(a.planning.leader_pso.seconds + a.planning.own_pso.seconds
                        for a in sim.agents) / cycles
     return summarize('planner-cycle', 'ms', sim.log['cycle_ms'], goal_p95_ms=25.0,
-                     clock='cpu (process time)' if cpu else 'wall',
-                     mission=os.path.basename(path), obstacles=len(sc.world.obstacles),
                      agents=len(sc.ids), particles=sc.particles, iterations=sc.iterations,
                      pso_ms_mean=pso_ms,
                      pso_share=pso_ms / max(float(np.mean(sim.log['cycle_ms'])), 1e-12))
@@ -122,7 +115,7 @@ def mission(opts):
     (goal >= 5)."""
     sc = load_mission(_scenario('paper_scenario2.yaml'))
     if opts.quick:
-        sc = dataclasses.replace(sc, duration=3.0)
+        sc.duration = 3.0
     metrics, _ = run_mission(sc)
     factor = metrics['sim_time_s'] / metrics['wall_time_s']
     return summarize('mission', 'x real time', [factor], goal=5.0,
@@ -132,8 +125,6 @@ def mission(opts):
 
 
 def _scenario(name):
-    """The repository's ``config/scenarios/NAME`` (four levels above this file)."""
-    here = os.path.abspath(__file__)
-    for _ in range(4):                      # bench/, tools/, zeppelin_swarm/, the repository
-        here = os.path.dirname(here)
+    import os
+    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     return os.path.join(here, 'config', 'scenarios', name)
