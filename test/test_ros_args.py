@@ -163,3 +163,24 @@ def test_node_help_prints_usage_and_exits_0(node):
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith(f'usage: {node} [--ros-args') and 'Traceback' not in done.stderr
     assert '``' not in done.stdout and f'{node}' in done.stdout.split('\n')[2]
+
+
+def test_one_call_site_logs_at_one_severity_as_rclpy_has_it():
+    """rclpy 7.1.3 raises ``ValueError('Logger severity cannot be changed between calls.')``
+    when one line logs at two severities (checked on the Jazzy build: the planner node died of
+    it on rclpy, logging each cycle's lines through ``getattr(logger, level)``); the DDS
+    backend's logger refuses it the same way. The same line at one severity, and warn/warning,
+    are fine."""
+    import io
+    from zeppelin_swarm.ros.base import Logger
+    log = Logger('t', stream=io.StringIO())
+
+    def say(level, text):
+        getattr(log, level)(text)
+    say('info', 'a')
+    say('info', 'b')
+    with pytest.raises(ValueError, match='severity cannot be changed'):
+        say('warn', 'c')
+    for level in ('warn', 'warning'):
+        getattr(log, level)('d')
+    assert log.stream.getvalue().count('[INFO]') == 2

@@ -417,8 +417,15 @@ class PlannerNode:
 
     def _decided(self, cycle):
         cycle_ms = 1e3 * (self.mission_time() - self._start_of(cycle))
+        log = self.node.logger
         for level, text in self.log.decided(self.ap, cycle_ms, self.targets.index):
-            getattr(self.node.logger, level)(text)
+            # one call site per severity: rclpy refuses a call site whose severity changes
+            if level == 'error':
+                log.error(text)
+            elif level == 'warn':
+                log.warn(text)
+            else:
+                log.info(text)
         self._publish_results()
 
     # -- outputs -----------------------------------------------------------------------------

@@ -22,12 +22,20 @@ class Logger:
 
     def __init__(self, name, level='info', stream=None):
         self.name, self.stream = name, stream
+        self._sites = {}            # (file, line) of a caller -> the severity it logs at
         self.set_level(level)
 
     def set_level(self, level):
         self.level = _LEVELS[level.lower()]
 
     def _log(self, level, text):
+        # rclpy (7.1.3) raises this when one line of code logs at two severities (its logger
+        # keeps a context per call site); refused here too, so the pip-only tests catch it
+        caller = sys._getframe(2)
+        site = (caller.f_code.co_filename, caller.f_lineno)
+        severity = 'warn' if level == 'warning' else level
+        if self._sites.setdefault(site, severity) != severity:
+            raise ValueError('Logger severity cannot be changed between calls.')
         if _LEVELS[level] >= self.level:
             t = time.time_ns()
             print(f'[{level.upper()}] [{t // 10**9}.{t % 10**9:09d}] [{self.name}]: {text}',
