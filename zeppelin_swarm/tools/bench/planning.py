@@ -1,5 +1,7 @@
 """Planning benchmarks (``zeppelin-swarm bench iris|navigation-function|planner-cycle|mission``)."""
 import time
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -97,8 +99,8 @@ def planner_cycle(opts):
     20 x 20 + formation test), timed per agent while the swarm flies the mission in-process
     (goal p95 <= 25 ms); ``pso_ms_mean`` is the PSO's part (leader proposal and own MPC, with
     its navigation-function lookups) per agent cycle."""
-    sc = load_mission(_scenario('paper_scenario2.yaml'))
-    sc.duration = 4.0 if opts.quick else 30.0
+    sc = replace(load_mission(_scenario('paper_scenario2.yaml')),
+                 duration=4.0 if opts.quick else 30.0)
     sim = MissionSim(sc)
     sim.run()
     cycles = len(sim.log['cycle_ms'])
@@ -115,7 +117,7 @@ def mission(opts):
     (goal >= 5)."""
     sc = load_mission(_scenario('paper_scenario2.yaml'))
     if opts.quick:
-        sc.duration = 3.0
+        sc = replace(sc, duration=3.0)
     metrics, _ = run_mission(sc)
     factor = metrics['sim_time_s'] / metrics['wall_time_s']
     return summarize('mission', 'x real time', [factor], goal=5.0,
@@ -125,6 +127,5 @@ def mission(opts):
 
 
 def _scenario(name):
-    import os
-    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    return os.path.join(here, 'config', 'scenarios', name)
+    """``config/scenarios/NAME`` of the source tree (this file is zeppelin_swarm/tools/bench/)."""
+    return Path(__file__).resolve().parents[3] / 'config' / 'scenarios' / name
