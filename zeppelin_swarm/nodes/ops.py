@@ -149,8 +149,10 @@ class OpsNode:
 
     def _answer(self, response, ok, message):
         response.success, response.message = bool(ok), message
-        (self.node.logger.info if ok else self.node.logger.warn)(
-            ('' if ok else 'refused: ') + message)
+        if ok:                     # one call site per severity (rclpy refuses one for two)
+            self.node.logger.info(message)
+        else:
+            self.node.logger.warn('refused: ' + message)
         return response
 
     # -- services ----------------------------------------------------------------------------
