@@ -20,7 +20,13 @@ FORMS = Formations([SQUARE, LINE])
 WORLD = World([0, -2], [12, 2], [box_vertices([4, -2], [8, -0.35]),
                                  box_vertices([4, 0.35], [8, 2])])
 RING = {1: [4], 2: [1], 3: [2], 4: [3]}          # directed ring 1 -> 2 -> 3 -> 4 -> 1, d = 3
-SPEED = 1.0
+SENSING, RADIUS, HORIZON = 2.0, 0.1, 1.0
+# The regions are cut to what the agents see (the polytope inscribed in the sensing ball,
+# inradius R cos(pi/8)), so a real leader PSO slows until its slots over the horizon stay in
+# sight: the fake cruise below flies at that speed for the line (the rearmost agent 0.9 m
+# behind the front slot), not faster
+SPEED = 0.8
+assert SPEED * HORIZON <= SENSING * np.cos(np.pi / 8) - RADIUS - 0.9
 BRAKE = PrimitiveGenerator(2, 2.0, 4.0, 8.0)
 
 
@@ -42,8 +48,9 @@ def ahead(t0, w0, formation):
 
 def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hold=2,
          peer_timeout=np.inf, peer_dead=np.inf):
-    settings = CycleSettings(dimension=2, bounds=WORLD.bounds, agent_radius=0.1,
-                             sensing_radius=2.0, formation_every=2, dt3=0.5, horizon=1.0,
+    settings = CycleSettings(dimension=2, bounds=WORLD.bounds, agent_radius=RADIUS,
+                             sensing_radius=SENSING, formation_every=2, dt3=0.5,
+                             horizon=HORIZON,
                              upgrade_hold=upgrade_hold, transition_limits=(2.0, 4.0, 8.0),
                              peer_timeout=peer_timeout, peer_dead=peer_dead)
     calls = []
@@ -108,7 +115,7 @@ def test_everyone_agrees_on_min_cost_proposal_ties_by_id():
 def test_formation_switches_square_line_square_through_corridor():
     planners, calls = make()
     trace = []
-    log = fly(planners, 40, trace=trace)         # leader from x = 1 to x = 10.75
+    log = fly(planners, 50, trace=trace)         # leader from x = 1 to x = 10.8
     seq = []
     for c, (t0, refs) in enumerate(log):
         modes = {(r.mode, r.formation) for r in refs.values()}

@@ -7,6 +7,7 @@ agent's mode and template per planner cycle), not on its summary flags.
 import numpy as np
 import pytest
 
+from zeppelin_swarm.agent.tracking import planner_bounds
 from zeppelin_swarm.planning.protocol import Mode
 from zeppelin_swarm.scenario.mission import load_mission
 from zeppelin_swarm.sim.mission import run_mission
@@ -68,9 +69,9 @@ def test_scenario1_keeps_the_square_and_reaches_every_target():
         assert set(names) == {'square'} and set(modes) == {int(Mode.FORMATION)}, \
             f'at t={t0}: modes {modes}, templates {names}'
     errs = [e for _, _, e in slot_errors(sc, sim, P, lead)]
-    # the room the leader keeps for the followers' tracking error covers it (observer (5) at
-    # mu = 8; at mu = 2 the slot error reached 0.1 m, twice the margin)
-    assert max(errs) <= sc.tracking_margin, 'slot error beyond the tracking margin'
+    # the room the planner keeps for the followers' tracking error, the bound computed from
+    # their design, covers it (observer (5) at mu = 8; at mu = 2 the slot error reached 0.1 m)
+    assert max(errs) <= planner_bounds(sc).own, 'slot error beyond the bound the planner keeps'
     assert metrics['reached_all_targets']
 
 
@@ -88,7 +89,7 @@ def test_scenario2_square_line_square_through_the_corridor():
     assert all(set(modes) <= {int(Mode.FORMATION), int(Mode.TRANSITION)}
                for _, modes, _ in cycles)
     errs = [e for _, _, e in slot_errors(sc, sim, P, lead)]
-    assert max(errs) <= sc.tracking_margin, 'slot error beyond the tracking margin'
+    assert max(errs) <= planner_bounds(sc).own, 'slot error beyond the bound the planner keeps'
     # the switch to the line is decided before any agent reaches the corridor (the wall's x
     # range, between its two halves), and in the corridor every agent heads for the line
     wall_lo = sc.world.obstacles[0].vertices.min(0)
@@ -105,6 +106,9 @@ def test_scenario2_square_line_square_through_the_corridor():
     first_line = min(t0 for t0, _, names in cycles if 'line' in names)
     assert first_line < entered
     assert metrics['reached_all_targets']
+    # as fast as the paper: the swarm (the agents' centroid, not the leader) at its first
+    # target by 5 s of simulated time (Section 5)
+    assert metrics['targets_reached_at_s'][0] <= 5.0, metrics['targets_reached_at_s']
 
 
 def test_scenario2_leader_at_rest_inside_the_tracking_margin_moves_on():

@@ -99,6 +99,32 @@ ROWS = [
      True, SWITCH,
      Mode.HOLD, 'square', 'silent for longer than peer_dead', False, False, False, True, None,
      (0, 0)),
+    # issue 11: every flown plan a checked one
+    ('a hold keeps the template: no agent sent to a new slot by its own MPC',
+     dict(agreed=proposal(cost=np.inf, feasible=False, segments=()), fits=(False, True)),
+     True, SWITCH,
+     Mode.HOLD, 'square', 'no feasible leader plan', False, False, False, False, (0, 1),
+     (0, 0)),
+    ('a fallback keeps the template rather than individual flight',
+     dict(agreed=proposal(cost=np.inf, feasible=False), fits=(False, False)), True, SWITCH,
+     Mode.FORMATION, 'square', None, False, False, True, False, (0, 0), (0, 0)),
+    ('a fallback does not block the switch the vote chose (checked along all of it)',
+     dict(agreed=proposal(cost=np.inf, feasible=False), fits=(False, True)), True, SWITCH,
+     Mode.TRANSITION, 'square', None, True, False, True, False, (0, 1), (0, 1)),
+    ('at rest on the slots in a hold: the vote\'s switch starts, checked strictly',
+     dict(agreed=proposal(cost=np.inf, feasible=False, segments=()), fits=(False, True),
+          leader_at_rest=True), True, SWITCH,
+     Mode.TRANSITION, 'square', None, True, False, False, False, (0, 1), (1, 1)),
+    ('at rest in a hold, the strict check refuses the switch: hold',
+     dict(agreed=proposal(cost=np.inf, feasible=False, segments=()), fits=(False, True),
+          leader_at_rest=True), True, None,
+     Mode.HOLD, 'square', 'no feasible leader plan', False, False, False, False, (0, 1),
+     (1, 1)),
+    ('at rest in a hold but off the slot: no switch, hold',
+     dict(agreed=proposal(cost=np.inf, feasible=False, segments=()), fits=(False, True),
+          leader_at_rest=True), False, SWITCH,
+     Mode.HOLD, 'square', 'no feasible leader plan', False, False, False, False, (0, 1),
+     (1, 0)),
 ]
 
 
@@ -113,8 +139,10 @@ def test_mode_decision_table(row):
         calls['settled'].append(name)
         return settled
 
-    def start_switch(name):
+    def start_switch(name, strict=False):
         calls['switch'].append(name)
+        # a switch from a hold (at rest) is checked strictly, any other as before
+        assert strict == (inputs.leader_at_rest and not inputs.agreed.adopted)
         return switch_result
 
     dec = decide_mode(inputs, is_settled, start_switch)
@@ -129,7 +157,7 @@ def test_mode_decision_table(row):
     assert dec.streak == (inputs.streak if streak is None else streak)
     assert (len(calls['settled']), len(calls['switch'])) == asked
     # pure: the same inputs give the same decision
-    assert decide_mode(inputs, lambda n: settled, lambda n: switch_result) == dec
+    assert decide_mode(inputs, lambda n: settled, lambda n, strict=False: switch_result) == dec
 
 
 def test_a_switch_is_asked_for_the_template_the_priority_rule_chose():

@@ -68,3 +68,42 @@ def test_the_bound_grows_with_the_reference_limits():
     b = [tracking_bound(EPS, MU, DT, A_MAX, J_MAX, (k * 2.0, k * 2.0, k * 1.0))
          for k in (0.3, 0.5, 0.7)]
     assert b[0] < b[1] < b[2]
+
+
+def test_the_planner_keeps_the_computed_bound_and_derates_its_limits_to_fit_the_slot_room():
+    """Items 2c and 3 of issue 11 on Scenario 2's templates: the own MPC's limits are derated
+    until their bound fits the slot room (the least slot distance of the templates and of the
+    square-line switch, less 2 r, halved), so the switch keeps (25) with the bound of both
+    agents; the leader stays below the own limits; the planners are built with that room."""
+    from zeppelin_swarm.agent.planning import PlanningAssembly
+    from zeppelin_swarm.agent.tracking import SWITCH_SHARE, planner_bounds
+    from zeppelin_swarm.planning.safety import least_switch_gap
+    from zeppelin_swarm.scenario.mission import load_mission
+    sc = load_mission('config/scenarios/paper_scenario2.yaml')
+    b = planner_bounds(sc)
+    r = sc.agent_radius
+    square, line = (sc.formations[n].offsets for n in ('square', 'line'))
+    gap = least_switch_gap(square, line)
+    assert gap < 0.3                                   # the switch is the tightest
+    assert b.room == pytest.approx((gap - 2 * r) / 2)
+    assert b.own <= b.room and b.formation <= b.own
+    # the derating was needed: at agent_fraction the bound would not fit
+    vehicle = np.array([sc.v_max, sc.a_max, sc.j_max])
+    at_fraction = tracking_bound(sc.epsilon, sc.mu, 1 / sc.control_rate, sc.a_max, sc.j_max,
+                                 tuple(sc.agent_fraction * vehicle), sc.dimension)
+    assert at_fraction > b.room and b.own_fraction < sc.agent_fraction
+    # the bound is what the limits give, and the leader stays below the own MPC
+    assert b.own == pytest.approx(tracking_bound(
+        sc.epsilon, sc.mu, 1 / sc.control_rate, sc.a_max, sc.j_max, b.own_limits,
+        sc.dimension))
+    assert (np.array(b.leader_limits) <= np.array(b.own_limits) / SWITCH_SHARE + 1e-12).all()
+    pa = PlanningAssembly(sc, 1)
+    kept = r + b.own
+    assert pa.own_pso.agent_radius == pytest.approx(kept)
+    assert pa.own_pso.separation == pytest.approx(2 * kept)          # (25) with the bound
+    assert pa.leader_pso.agent_radius == pytest.approx(kept)
+    s = pa.machine.settings
+    assert gap >= 2 * r + s.separation_margin                         # the switch can start
+    gen = pa.own_pso.gen
+    assert np.allclose(np.stack([gen.v_max, gen.a_max, gen.j_max]),
+                       np.array(b.own_limits)[:, None])

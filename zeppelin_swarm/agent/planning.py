@@ -7,12 +7,13 @@ import numpy as np
 from ..core.steppers import sigma_p
 from ..planning.cycle import CycleMachine
 from ..planning.cycle_state import CycleSettings
-from ..planning.trajectories import trajectory_of
+from ..planning.trajectories import sum_of, trajectory_of
 from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
-from ..planning.protocol import MPCResult
+from ..planning.protocol import Mode, MPCResult, as_segments
 from ..planning.pso import TrajectoryPSO, distance_to
 from ..scenario.mission import leader_start
+from .tracking import planner_bounds
 
 __all__ = ['PlanningAssembly', 'formation_navigation', 'navigation_function', 'measured_pva']
 
@@ -46,25 +47,34 @@ class PlanningAssembly:
         # convex region the path between two samples leaves their chord by < 1 cm
         common = dict(particles=sc.particles, iterations=sc.iterations, horizon=sc.horizon,
                       samples=sc.samples, agent_radius=sc.agent_radius)
+        # the room kept for the followers' tracking error is the bound computed from their
+        # design (item 2 of issue 11): in formation at the leader's limits, on own plans and
+        # in switches at the own MPC's limits, derated until that bound fits the slot room;
+        # the leader's limits stay below the own ones, so a switch has room to move the slots
+        self.bounds = b = planner_bounds(sc)
         # Assumption 4: the leader's demand strictly inside the followers' limits
-        self.leader_gen = PrimitiveGenerator(D, *sc.leader_limits)
-        # the slots keep the agent radius plus the followers' tracking error from the faces
-        # a leader that came to rest inside that margin may move out of it (never below r)
+        self.leader_gen = PrimitiveGenerator(D, *b.leader_limits)
+        r = sc.agent_radius
+        # one room for every mode, the larger bound (the own one): an agent that has just
+        # come back to formation from its own plan still carries that plan's error
+        kept = r + max(b.formation, b.own) + b.margin
+        # the slots keep it from the region faces; a leader that came to rest inside that
+        # margin may move out of it (never below r)
         self.leader_pso = TrajectoryPSO(self.leader_gen, sc.world, rng,
-                                     **dict(common, agent_radius=sc.agent_radius
-                                            + sc.tracking_margin,
-                                            min_radius=sc.agent_radius))
-        k_own = sc.agent_fraction
-        own = (k_own * sc.v_max, k_own * sc.a_max, k_own * sc.j_max)
-        self.own_pso = TrajectoryPSO(PrimitiveGenerator(D, *own), sc.world, rng, **common)
+                                        **dict(common, agent_radius=kept, min_radius=r))
+        # the own MPC keeps it from the faces, and (25) with the bound of both agents:
+        # 2 (r + bound) from every peer's plan
+        own = b.own_limits
+        self.own_pso = TrajectoryPSO(PrimitiveGenerator(D, *own), sc.world, rng,
+                                     **dict(common, agent_radius=kept, min_radius=r))
         # a switch moves the slot offsets with what the leader leaves of the own limits
-        transition = tuple(o - l for o, l in zip(own, sc.leader_limits))
+        transition = tuple(o - l for o, l in zip(own, b.leader_limits))
         settings = CycleSettings(dimension=D, bounds=sc.world.bounds,
                                  agent_radius=sc.agent_radius, sensing_radius=sc.sensing_radius,
                                  formation_every=int(round(sc.planner_rate / sc.formation_rate)),
                                  dt3=sc.dt3, horizon=sc.horizon, transition_limits=transition,
-                                 slot_margin=sc.tracking_margin, peer_timeout=sc.peer_timeout,
-                                 peer_dead=sc.peer_dead)
+                                 slot_margin=kept - r, separation_margin=2 * (kept - r),
+                                 peer_timeout=sc.peer_timeout, peer_dead=sc.peer_dead)
         w0 = np.zeros((4, D))
         w0[0] = leader_start(sc)
         # d rounds per phase reach everyone on a lossless network (Algorithm 2); the slack
@@ -138,7 +148,23 @@ class PlanningAssembly:
                                 track=track)
         if res.feasible:
             return MPCResult(res.cost, True, res.trajectory.segments)
-        return MPCResult(res.cost, False, self.own_pso.gen.brake(start).segments)
+        return self._checked_stop(t0, start, res.cost)
+
+    def _checked_stop(self, t0, start, cost):
+        """The HOLD of an own MPC that found nothing: the plan the agent flew until t0 (its
+        own MPC plan, whose tail and stop point the PSO checked inside its region, or its slot
+        along the agreed leader, checked by the leader's PSO), continued from t0 and braked at
+        its end at the limits it was planned with. A brake straight from the current state is
+        checked against nothing (seen carrying agents into a wall); it is the stop only when
+        there is no plan of the last cycle to continue."""
+        prev, mode = self.machine.plan, self.machine.mode      # of the last decided cycle
+        fresh = prev is not None and t0 - prev.start_time <= 1.5 / self.sc.planner_rate
+        if not fresh or mode == Mode.HOLD:
+            return MPCResult(cost, False, self.own_pso.gen.brake(start).segments)
+        w0, pieces = sum_of(t0, [(prev.start_time, trajectory_of(prev.start, prev.segments))])
+        gen = self.leader_gen if mode == Mode.FORMATION else self.own_pso.gen
+        tail = gen.brake(trajectory_of(w0, pieces).end).segments
+        return MPCResult(cost, False, pieces + tuple(as_segments(tail)), start=w0[:3])
 
 
 def formation_navigation(sc):

@@ -3,7 +3,7 @@ the shifted output (20), and the brake/hold policy for a reference gone stale. T
 simulator and the follower node run the same :class:`ReferenceTracker`.
 """
 from collections import deque
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -13,9 +13,11 @@ from ..core.tracking_bound import tracking_bound
 from ..planning.trajectories import trajectory_of
 from ..planning.primitives import PrimitiveGenerator
 from ..planning.protocol import Mode, as_segments
+from ..planning.safety import least_slot_gap
 from .design import agent_design
 
-__all__ = ['ReferenceTracker', 'reference_timeout_of', 'tracking_bounds', 'tracking_tolerance']
+__all__ = ['ReferenceTracker', 'PlannerBounds', 'planner_bounds', 'SWITCH_SHARE', 'reference_timeout_of',
+           'tracking_bounds', 'tracking_tolerance']
 
 
 class ReferenceTracker:
@@ -48,7 +50,10 @@ class ReferenceTracker:
         self.eta = np.asarray(eta0, float).ravel().copy()
         self.reference = self.traj = None
         self._past = deque(maxlen=int(np.ceil(memory / dt)) + 1)    # (t, eta before step t)
-        self._leader_limits, self._stop_gen = sc.leader_limits, None
+        # the brake of a stale reference flies the leader's limits as the planners fly them
+        # (computed, maybe derated: ~1 s of CPU for the tracking bounds); computed here, at
+        # start, not in the control loop at the moment the vehicle must brake
+        self._stop_gen = PrimitiveGenerator(self.D, *planner_bounds(sc).leader_limits)
 
     def set_reference(self, ref):
         """Take a new :class:`~zeppelin_swarm.planning.cycle.ReferenceData`: the estimate moves
@@ -86,8 +91,6 @@ class ReferenceTracker:
         if ref.mode == Mode.HOLD and not ref.segments:
             return                                    # already at rest
         w = np.vstack([x[0] for x in self.traj.sample([t - ref.start_time])])
-        if self._stop_gen is None:
-            self._stop_gen = PrimitiveGenerator(self.D, *self._leader_limits)
         segments = as_segments(self._stop_gen.brake(w[:3]).segments)
         self.set_reference(replace(ref, start_time=t, start=w, segments=segments))
 
@@ -122,26 +125,116 @@ def reference_timeout_of(sc):
     return sc.peer_timeout + 1.0 / sc.planner_rate
 
 
-def tracking_bounds(sc):
-    """The tracking bounds [m] of the scenario's followers (item 2a of issue 11), computed from
-    their design by :func:`~zeppelin_swarm.core.tracking_bound.tracking_bound` (every agent
-    has the same model (19), epsilon, mu and limits, so one design stands for all):
+#: The own MPC's limits are at least this times the leader's: a switch moves the slot offsets
+#: with what the leader leaves of the own limits (here at least 1/6 of them).
+SWITCH_SHARE = 1.2
 
-    ``formation``: how far an agent can be from its slot while the virtual leader moves within
-    ``leader_limits`` (FORMATION mode); ``own``: while its own MPC plan moves within
-    ``agent_fraction`` of the vehicle limits (TRANSITION and INDIVIDUAL modes, the moving slots
-    of a switch); ``margin``: the ``tracking_margin`` the planner keeps (hand-set; it covers
-    the formation bound but not the own-mode bound when that is larger: then agents flying
-    their own plans near an obstacle may come that much closer than the plan)."""
+
+@dataclass(frozen=True)
+class PlannerBounds:
+    """The room the planner keeps for the followers' tracking error and the limits it plans
+    with (issue 11, items 2a, 2c and 3), computed from the scenario's follower design by
+    :func:`~zeppelin_swarm.core.tracking_bound.tracking_bound`.
+
+    Attributes
+    ----------
+    formation : float
+        How far [m] an agent can be from its slot while the virtual leader moves within
+        ``leader_limits`` (FORMATION).
+    own : float
+        The same while its own plan moves within ``own_limits`` (TRANSITION, INDIVIDUAL, and
+        the moving slots of a switch, which move within the leader's limits plus the switch's,
+        i.e. within the own limits).
+    own_limits : (float, float, float)
+        v, a, j [m/s, m/s^2, m/s^3] of the own MPC: the largest fraction (at most
+        ``agent_fraction``) of the vehicle limits whose bound ``own`` fits ``room``
+        (bisection).
+    own_fraction : float
+        That fraction.
+    leader_limits : (float, float, float)
+        The virtual leader's limits: the file's (``planner.leader_limits``, default half the
+        vehicle's), each at most ``own_limits / SWITCH_SHARE``.
+    leader_derated : bool
+        Whether that cap lowered any of the file's leader limits.
+    room : float
+        Half of the least distance between two slots of any template or of any switch between
+        two templates (:func:`~zeppelin_swarm.planning.safety.least_slot_gap`), less ``2 r``
+        [m]: two agents each within ``own`` of slots that far apart keep constraint (25) with
+        the bound, ``2 (r + own)``, so a switch passes its (25) check and the own MPC can
+        always reach its slot beside a peer on its.
+    margin : float
+        ``planner.tracking_margin``: an extra margin [m] the file adds to the bounds.
+    """
+    formation: float
+    own: float
+    own_limits: tuple
+    own_fraction: float
+    leader_limits: tuple
+    leader_derated: bool
+    room: float
+    margin: float
+
+    def line(self):
+        """The one line the mission command and the planner node print at start."""
+        o, ld = self.own_limits, self.leader_limits
+        return (f'tracking bound (computed): {self.formation:.3f} m in formation, '
+                f'{self.own:.3f} m on own plans and switches (slot room {self.room:.3f} m); '
+                f'own MPC limits {o[0]:.2f} / {o[1]:.2f} / {o[2]:.2f} '
+                f'({self.own_fraction:.2f} of the vehicle\'s), leader limits '
+                f'{ld[0]:.2f} / {ld[1]:.2f} / {ld[2]:.2f}'
+                + (' (derated to leave a switch room)' if self.leader_derated else '')
+                + (f'; extra margin {self.margin:.3f} m' if self.margin else ''))
+
+
+def planner_bounds(sc, steps=7):
+    """The :class:`PlannerBounds` of a mission scenario.
+
+    Parameters
+    ----------
+    sc : MissionScenario
+    steps : int
+        Bisection steps on the own-MPC fraction of the vehicle limits (in [0.05,
+        ``agent_fraction``]).
+    """
     dt = 1.0 / sc.control_rate
-    own = tuple(sc.agent_fraction * x for x in (sc.v_max, sc.a_max, sc.j_max))
-    args = (sc.epsilon, sc.mu, dt, sc.a_max, sc.j_max)
-    return dict(formation=tracking_bound(*args, sc.leader_limits, sc.dimension),
-                own=tracking_bound(*args, own, sc.dimension), margin=sc.tracking_margin)
+    vehicle = np.array([sc.v_max, sc.a_max, sc.j_max], float)
+
+    def bound(limits):
+        return tracking_bound(sc.epsilon, sc.mu, dt, sc.a_max, sc.j_max,
+                              tuple(float(x) for x in limits), sc.dimension)
+    least = least_slot_gap([t.offsets for t in sc.formations.templates])
+    room = (least - 2 * sc.agent_radius) / 2 if np.isfinite(least) else np.inf
+    lo, hi = 0.05, float(sc.agent_fraction)
+    best = lo
+    if bound(hi * vehicle) <= room:
+        best = hi
+    else:
+        for _ in range(int(steps)):
+            mid = (lo + hi) / 2
+            if bound(mid * vehicle) <= room:
+                lo = best = mid
+            else:
+                hi = mid
+    own = best * vehicle
+    wanted = np.asarray(sc.leader_limits, float)
+    leader = np.minimum(wanted, own / SWITCH_SHARE)
+    return PlannerBounds(formation=bound(leader), own=bound(own),
+                         own_limits=tuple(float(x) for x in own), own_fraction=float(best),
+                         leader_limits=tuple(float(x) for x in leader),
+                         leader_derated=bool((leader < wanted).any()), room=float(room),
+                         margin=float(sc.tracking_margin))
+
+
+def tracking_bounds(sc):
+    """The :class:`PlannerBounds` of ``sc`` as a dict (the metrics' ``tracking_bound``)."""
+    b = planner_bounds(sc)
+    return dict(formation=b.formation, own=b.own, own_limits=list(b.own_limits),
+                own_fraction=b.own_fraction, leader_limits=list(b.leader_limits),
+                leader_derated=b.leader_derated, room=b.room, margin=b.margin)
 
 
 def tracking_tolerance(sc):
     """How far [m] the agents' centroid may be from the leader's target when the swarm is
-    there: the formation tracking bound (:func:`tracking_bounds`). The outcome counts the swarm
+    there: the formation tracking bound (:func:`planner_bounds`). The outcome counts the swarm
     at a target within ``target_radius`` plus this."""
-    return tracking_bounds(sc)['formation']
+    return planner_bounds(sc).formation

@@ -147,6 +147,7 @@ class PlannerNode:
         self.D = D = sc.dimension
         self.planning = PlanningAssembly(sc, prm.agent_id)
         self.ap = ap = self.planning.machine
+        node.logger.info(self.planning.bounds.line())
         self.period = 1.0 / sc.planner_rate
         self.wait = prm.wait_for_start
         if prm.wait_for_start:

@@ -63,6 +63,7 @@ from .primitives import PrimitiveGenerator
 from .protocol import (HyperplanesData, Mode, MPCResult, PlanData, ProposalData,
                        ReferenceData, VoteData, agreed_proposal, as_segments)
 from .trajectories import state_at, sum_of, trajectory_of
+from .safety import sensed_bounds
 from .transition import Transition, start_switch
 
 __all__ = ['CycleMachine']
@@ -276,7 +277,8 @@ class CycleMachine:
     def _iris(self, seed, own, obstacles, required=None):
         s = self.settings
         try:
-            return iris_region(seed, obstacles, s.bounds, sensing_radius=s.sensing_radius,
+            area = sensed_bounds(s.bounds, own[0], s.sensing_radius)
+            return iris_region(seed, obstacles, area, sensing_radius=s.sensing_radius,
                                sensing_centre=own[0], required=required, margin=s.agent_radius)
         except SeedInObstacle:
             return None
@@ -420,15 +422,17 @@ class CycleMachine:
             mode=self.mode, formation=self.formation, switching=self.transition is not None,
             agreed=run.best, has_region=run.region is not None,
             common_empty=bool(run.common_empty), fits=run.fits, streak=self._streak,
-            stale=self.liveness.stale, lost=self.liveness.lost, paused=self.paused)
+            stale=self.liveness.stale, lost=self.liveness.lost, paused=self.paused,
+            leader_at_rest=not self.leader_from(run.t0)[1] and not run.w0[1].any())
         current_fits = (run.fits is not None
                         and run.fits[self.formations.index(self.formation)]
                         if self.formation is not None else False)
         decision = decide_mode(
             inputs, settled=lambda name: self._settled(run, name),
-            start_switch=lambda target: start_switch(
+            start_switch=lambda target, strict=False: start_switch(
                 self._s_gen, run.t0, self.formations, self.formation, target, self._leader,
-                run.common, self.settings, current_fits))
+                run.common, self.settings, current_fits, strict=strict,
+                fallback=run.best.adopted and not run.best.feasible))
         self._streak = decision.streak
         if decision.switch is not None:
             self.transition = decision.switch
@@ -444,9 +448,10 @@ class CycleMachine:
         elif mode == Mode.FORMATION:
             plan = self._plan_slot(run)
         if mode == Mode.HOLD and plan is None and self._brake is not None:
-            segments = as_segments(self._brake(run.own))
-            if segments:
-                plan = PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(), segments)
+            # published even at rest (no segments): a holding agent is an obstacle to the
+            # peers' own plans (25), wherever it stopped
+            plan = PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
+                            as_segments(self._brake(run.own)))
         self.mode = mode
         self.liveness.decided()
         reference = self._reference(run, mode, plan, switch_start)
@@ -497,15 +502,16 @@ class CycleMachine:
         if not plan.feasible and not plan.segments:
             return Mode.HOLD, None
         # an infeasible plan with segments is the agent's stop (HOLD), published for (25)
-        own_plan = PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
-                            as_segments(plan.segments))
+        start = run.own.copy() if plan.start is None else np.asarray(plan.start, float)[:3]
+        own_plan = PlanData(self.agent_id, run.cycle, run.t0, start, as_segments(plan.segments))
         return (mode if plan.feasible else Mode.HOLD), own_plan
 
     def _own_position_region(self, run):
         if run._own_region is False:
             s = self.settings
             try:
-                run._own_region = iris_region(run.own[0], run.obstacles, s.bounds,
+                area = sensed_bounds(s.bounds, run.own[0], s.sensing_radius)
+                run._own_region = iris_region(run.own[0], run.obstacles, area,
                                               sensing_radius=s.sensing_radius).polytope
             except SeedInObstacle:
                 run._own_region = None

@@ -20,7 +20,13 @@ The rules, in the order :func:`decide_mode` applies them:
    not in FORMATION and not settled on the slot: TRANSITION (back by the own MPC); another
    template chosen: the switch starts (TRANSITION) if ``start_switch`` allows it, else it is
    put off (FORMATION, ``postponed``); else FORMATION;
-3. the agreed proposal not adopted (no segments) or no own region: HOLD, with the reason;
+   The template is :func:`~zeppelin_swarm.planning.safety.decided_template` of the vote's:
+   a HOLD keeps the flown one (a template changed in a HOLD sent every agent to its new slot
+   by its own MPC, one by one, not by the checked switch), and so does a fallback against
+   individual flight;
+3. the agreed proposal not adopted (no segments) or no own region: HOLD, with the reason --
+   unless the leader is at rest, the agent settled on its slot and the vote chose another
+   template: then that switch starts if ``start_switch(template, strict=True)`` allows it;
 4. a stale planner: HOLD; else a stop agreed, no switch running and not in FORMATION: HOLD
    (in a stop only the slots brake, no own-MPC flight past a vehicle that may stand anywhere).
 
@@ -32,6 +38,7 @@ from typing import Callable, Optional
 
 from .formations import Formations, choose
 from .protocol import Mode, ProposalData
+from .safety import decided_template
 
 __all__ = ['ModeInputs', 'ModeDecision', 'decide_mode', 'own_plan_hold_reason']
 
@@ -67,6 +74,8 @@ class ModeInputs:
         This agent's planner was silent longer than ``peer_dead``.
     lost : frozenset of int
         Peers this agent found lost (the stop's reason in the hold text).
+    leader_at_rest : bool
+        The agreed leader has no pieces left from t0 and is at rest.
     paused : bool
         This agent's mission is paused (``/mission_paused``; the other reason it proposes a
         stop). A stop neither reason explains was proposed by a peer.
@@ -83,6 +92,7 @@ class ModeInputs:
     streak: tuple
     stale: bool
     lost: frozenset
+    leader_at_rest: bool = False
     paused: bool = False
 
 
@@ -148,6 +158,10 @@ def decide_mode(inputs: ModeInputs, settled: Callable[[str], bool],
         # anywhere near its slot)
         if not x.switching and not stopped:
             target = choose(x.formations, x.formation, x.fits, list(streak), x.upgrade_hold)
+    voted = target
+    fallback = adopted and not x.agreed.feasible
+    target = decided_template(x.formation, voted, fallback=fallback, feasible=adopted,
+                              switching=x.switching)
     switch, postponed = None, False
     if x.switching:
         mode = Mode.TRANSITION
@@ -171,6 +185,16 @@ def decide_mode(inputs: ModeInputs, settled: Callable[[str], bool],
         hold_reason = ('no region: the leader and the agent are both inside an obstacle'
                        if not x.has_region else 'the common region is empty'
                        if x.common_empty else 'no feasible leader plan from rest')
+        if (x.leader_at_rest and voted is not None and voted != x.formation
+                and x.formation is not None and not x.switching and not stopped
+                and not x.stale and x.has_region and not x.common_empty
+                and settled(x.formation)):
+            # the swarm rests on its slots and the flown template cannot go on: the switch
+            # the vote chose, along the resting leader, checked strictly (no current-fit
+            # exception)
+            switch = start_switch(voted, strict=True)
+            if switch is not None:
+                mode, hold_reason = Mode.TRANSITION, None
     if x.stale:
         mode = Mode.HOLD
         hold_reason = ('this planner was silent for longer than peer_dead: holding where the '
@@ -183,8 +207,7 @@ def decide_mode(inputs: ModeInputs, settled: Callable[[str], bool],
                        else 'the swarm is stopped (the mission is paused)' if x.paused
                        else 'the swarm is stopped: a peer proposed the stop (it lost a peer or '
                        'its mission is paused)')
-    return ModeDecision(mode, target, switch, postponed, streak,
-                        adopted and not x.agreed.feasible, stopped, hold_reason)
+    return ModeDecision(mode, target, switch, postponed, streak, fallback, stopped, hold_reason)
 
 
 def own_plan_hold_reason(formation):

@@ -133,11 +133,14 @@ def agreed_epoch(starts, agents):
 @dataclass(frozen=True)
 class MPCResult:
     """What the two MPCs return (the leader's PSO proposal, the agent's own MPC: the cycle's
-    ``propose_leader`` and ``plan_agent``): cost, feasibility and the jerk pieces. Not a
-    message: the plan an agent publishes is :class:`PlanData`."""
+    ``propose_leader`` and ``plan_agent``): cost, feasibility and the jerk pieces; ``start``
+    (3, D) the p, v, a the pieces start from at t0 when not the agent's own state (a fallback
+    that continues an earlier plan). Not a message: the plan an agent publishes is
+    :class:`PlanData`."""
     cost: float
     feasible: bool
     segments: tuple
+    start: object = None
 
 
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .primitives import JerkTrajectory
+from .safety import least_switch_gap, switch_check_times
 from .trajectories import trajectory_of
 
 __all__ = ['Transition', 'start_switch']
@@ -49,7 +50,7 @@ class Transition:
 
 
 def start_switch(generator, t0, formations, source, target, leader, common, settings,
-                 current_fits):
+                 current_fits, strict=False, fallback=False):
     """The switch from template ``source`` to ``target`` at ``t0`` [s], or None when it must
     be put off.
 
@@ -74,6 +75,13 @@ def start_switch(generator, t0, formations, source, target, leader, common, sett
     settings : CycleSettings
     current_fits : bool
         The agreed fits of this cycle hold ``source``.
+    strict : bool
+        Put the switch off whenever it leaves the region, even when ``source`` no longer fits
+        (a switch started from a HOLD, at rest).
+    fallback : bool
+        The agreed leader is a fallback: the moving slots are checked along the whole rest of
+        it and of the switch (:func:`~zeppelin_swarm.planning.safety.switch_check_times`),
+        since no later cycle re-plans a fallback.
 
     Returns
     -------
@@ -89,16 +97,14 @@ def start_switch(generator, t0, formations, source, target, leader, common, sett
     end[0] = 1.0
     trans = Transition(t0, source, target, old, new, generator.plan(rest, end))
     # (25): pairwise distances of the moving slots (the leader is common to all)
-    u = np.linspace(0.0, 1.0, 41)
-    offs = old[None] + u[:, None, None] * (new - old)[None]
-    gaps = np.linalg.norm(offs[:, :, None] - offs[:, None], axis=3)
-    gaps[:, np.arange(len(old)), np.arange(len(old))] = np.inf
-    safe = gaps.min() >= 2 * s.agent_radius + s.separation_margin
-    # the slots along the agreed leader stay in the common region over the horizon
-    times = t0 + np.linspace(0.0, s.horizon, 21)
+    safe = least_switch_gap(old, new) >= 2 * s.agent_radius + s.separation_margin
+    # the slots along the agreed leader stay in the common region over the horizon (a
+    # fallback: over all of it)
+    leader_end = leader[0] + sum(g.duration for g in leader[2])
+    times = switch_check_times(t0, s.horizon, leader_end, trans.end_time, fallback)
     lead = trajectory_of(leader[1], leader[2]).sample(times - leader[0])[0]
     slots = lead[:, None, :] + trans.offsets(times)
     inside = common.contains(slots.reshape(-1, s.dimension), s.agent_radius + s.slot_margin).all()
-    if not safe or (not inside and current_fits):
+    if not safe or (not inside and (current_fits or strict)):
         return None
     return trans

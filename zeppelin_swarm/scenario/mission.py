@@ -50,7 +50,7 @@ class MissionScenario:
     seed: int
     leader_limits: tuple = None      # (v, a, j) of the virtual leader's PSO
     agent_fraction: float = 0.9
-    tracking_margin: float = 0.05
+    tracking_margin: float = 0.0
     samples: int = 10
     slack_rounds: int = 0            # rounds per phase beyond the graph diameter
     peer_timeout: float = 1.0        # s without a word from a peer: lost, the swarm stops
@@ -163,7 +163,7 @@ def parse_mission(doc: Section):
         seed=planner.number('seed', 0, lo=0, integer=True),
         leader_limits=_leader_limits(planner, v_max, a_max, j_max),
         agent_fraction=planner.number('agent_fraction', 0.9, lo=0, lo_open=True, hi=1),
-        tracking_margin=planner.number('tracking_margin', 0.05, lo=0),
+        tracking_margin=planner.number('tracking_margin', 0.0, lo=0),
         samples=planner.number('samples', 10, lo=2, integer=True),
         slack_rounds=planner.number('slack_rounds', 0, lo=0, hi=10, integer=True),
         peer_timeout=peer_timeout, peer_dead=peer_dead,

@@ -89,10 +89,16 @@ class MissionSim:
     reference_timeout : float, optional
         The follower node's ``reference_timeout`` parameter (s); default, as there: the
         scenario's ``peer_timeout`` plus one planner period.
+    cycle_clock : callable, optional
+        The clock (s) each agent's planner cycle is timed with (``log['cycle_ms']``): default
+        ``time.perf_counter`` (wall time, load-sensitive); ``time.process_time`` gives the
+        process's CPU time, what a cycle costs whatever else the host runs.
     """
 
-    def __init__(self, scenario, planner_dies=None, reference_timeout=None):
+    def __init__(self, scenario, planner_dies=None, reference_timeout=None,
+                 cycle_clock=time.perf_counter):
         sc = self.sc = scenario
+        self.cycle_clock = cycle_clock
         D, N = sc.dimension, len(sc.ids)
         self.nf = formation_navigation(sc)
         g = sc.graph
@@ -128,7 +134,7 @@ class MissionSim:
         run_cycle({a.id: a.rounds for a in running}, cycle, t0, states, obstacles,
                   deliver=lambda k, j, i: self.net.delivered(),
                   deliver_plan=lambda i, j: self.net.delivered(),
-                  clock=time.perf_counter, spent=spent)
+                  clock=self.cycle_clock, spent=spent)
         for a in running:
             a.tracker.set_reference(a.machine.reference)
         self.log['cycle_ms'] += [1e3 * spent[a.id] for a in running]

@@ -37,6 +37,8 @@ def mission_main(argv):
             ap.error(f'--planner-dies: expected an agent id in {scenario.ids} and T >= 0, '
                      f'got {opts.planner_dies!r}')
     sim = MissionSim(scenario, planner_dies=dies)
+    # the room the planner keeps for the followers' tracking error, computed (issue 11)
+    print(sim.agents[0].planning.bounds.line(), file=sys.stderr)
     metrics = sim.run()
     if opts.json:
         print(json.dumps(metrics))

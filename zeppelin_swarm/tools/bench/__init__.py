@@ -67,6 +67,11 @@ def main(argv):
                         help='accepted for symmetry; the output is always JSON')
     parser.add_argument('--quick', action='store_true',
                         help='fewer repetitions (used by the tests to check the command works)')
+    parser.add_argument('--mission', metavar='MISSION.yaml',
+                        help='planner-cycle: fly this mission file (default: Scenario 2)')
+    parser.add_argument('--clock', choices=('wall', 'cpu'), default='wall',
+                        help='planner-cycle: time each cycle by the wall clock (default) or by '
+                             'the process\'s CPU time')
     maps = parser.add_argument_group('maps', 'options of bench maps')
     maps.add_argument('--seeds', metavar='A-B[,C...]', help='seeds per layout (default 1-20)')
     maps.add_argument('--layouts', metavar='L[,L...]', help='layouts (default: all four)')

@@ -95,18 +95,23 @@ def navigation_function(opts):
 
 
 def planner_cycle(opts):
-    """One planner cycle of one agent on the Scenario 2 map (IRIS + Algorithm 2 merge + PSO
-    20 x 20 + formation test), timed per agent while the swarm flies the mission in-process
-    (goal p95 <= 25 ms); ``pso_ms_mean`` is the PSO's part (leader proposal and own MPC, with
-    its navigation-function lookups) per agent cycle."""
-    sc = replace(load_mission(_scenario('paper_scenario2.yaml')),
-                 duration=4.0 if opts.quick else 30.0)
-    sim = MissionSim(sc)
+    """One planner cycle of one agent on the Scenario 2 map, or on ``--mission FILE`` (IRIS +
+    Algorithm 2 merge + PSO 20 x 20 + formation test), timed per agent while the swarm flies
+    the mission in-process (goal p95 <= 25 ms); ``pso_ms_mean`` is the PSO's part (leader
+    proposal and own MPC, with its navigation-function lookups) per agent cycle. ``--clock cpu``
+    times each cycle by the process's CPU time instead of the wall clock (the figure a loaded
+    shared host does not inflate by waiting; the PSO figures stay wall time)."""
+    path = getattr(opts, 'mission', None) or _scenario('paper_scenario2.yaml')
+    sc = replace(load_mission(path), duration=4.0 if opts.quick else 30.0)
+    cpu = getattr(opts, 'clock', 'wall') == 'cpu'
+    sim = MissionSim(sc, cycle_clock=time.process_time if cpu else time.perf_counter)
     sim.run()
     cycles = len(sim.log['cycle_ms'])
     pso_ms = 1e3 * sum(a.planning.leader_pso.seconds + a.planning.own_pso.seconds
                        for a in sim.agents) / cycles
     return summarize('planner-cycle', 'ms', sim.log['cycle_ms'], goal_p95_ms=25.0,
+                     clock='cpu (process time)' if cpu else 'wall',
+                     mission=Path(path).name, obstacles=len(sc.world.obstacles),
                      agents=len(sc.ids), particles=sc.particles, iterations=sc.iterations,
                      pso_ms_mean=pso_ms,
                      pso_share=pso_ms / max(float(np.mean(sim.log['cycle_ms'])), 1e-12))
