@@ -145,7 +145,8 @@ def test_scenario2_leader_at_rest_inside_the_tracking_margin_moves_on():
 @pytest.mark.parametrize('seed', [1, 2, 3, 4])
 def test_scenario1_with_20_percent_loss_stays_safe(seed):
     """20 % of the peer payloads lost (seeded), the scenario as shipped (no slack round): the
-    swarm keeps the square to every target, never closer than 2 r to a peer or r to an
+    swarm keeps the square to every target (an agent holds on its own last plan in a cycle
+    where a peer whose plan was lost would come too close, then flies back to its slot), never closer than 2 r to a peer or r to an
     obstacle, within the limits. (Before the PSO checked its primitives past the horizon,
     seed 1 grazed a box at 0.027 m: ten cycles of fallback flew an agreed plan whose unchecked
     tail passed 0.114 m from it, and the followers' slot error did the rest.)"""
@@ -161,7 +162,13 @@ def test_scenario1_with_20_percent_loss_stays_safe(seed):
     assert sim.net.lost > 0.15 * sim.net.sent
     check_safe_and_limits(sc, P, V, A, J)
     assert metrics['reached_all_targets'], metrics['targets_reached_at_s']
-    assert all(m == int(Mode.FORMATION) for _, modes, _ in log['cycles'] for m in modes)
+    # the square throughout; an agent leaves its slot only after a HOLD on its own last plan,
+    # where a peer whose plan was lost would have come too close (CycleMachine's check of
+    # silent peers), then holds or flies back to the slot (TRANSITION)
+    assert all(name == 'square' for _, _, names in log['cycles'] for name in names)
+    modes = [m for _, ms, _ in log['cycles'] for m in ms]
+    assert set(modes) <= {int(Mode.FORMATION), int(Mode.HOLD), int(Mode.TRANSITION)}
+    assert set(modes) == {int(Mode.FORMATION)} or sum(a.machine.conflicts for a in sim.agents)
 
 
 def test_an_infeasible_leader_proposal_falls_back_on_the_agreed_plan_then_brakes():

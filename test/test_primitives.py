@@ -119,3 +119,27 @@ def test_sample_positions_at_per_primitive_times():
     for n in range(4):
         np.testing.assert_allclose(pos[n], sample_positions(s, d[n:n + 1], j[n:n + 1], t[n])[0][0],
                                    atol=1e-12)
+
+
+def test_with_stop_ends_at_rest_within_the_limits_and_least_gap_finds_the_closest_point():
+    """with_stop: pieces that end moving are continued by the generator's brake, which ends at
+    rest inside the limits; pieces at rest are kept as they are. least_gap: two committed
+    motions compared from t0 on, each standing where it stopped after its end."""
+    from zeppelin_swarm.planning.protocol import as_segments
+    from zeppelin_swarm.planning.trajectories import least_gap, trajectory_of, with_stop
+    gen = PrimitiveGenerator(2, 0.6, 0.35, 0.22)
+    start = np.array([[0.0, 0.0], [0.5, 0.0], [0.0, 0.0]])
+    pieces = as_segments([(1.0, np.zeros(2))])                    # cruise 0.5 m/s along x
+    whole = with_stop(start, pieces, gen)
+    traj = trajectory_of(start, whole)
+    assert len(whole) > len(pieces)
+    end = traj.end
+    assert np.abs(end[1:]).max() < 1e-6
+    p, v, a, j = traj.sample(np.linspace(0.0, traj.duration, 400))
+    assert np.abs(v).max() <= 0.6 + 1e-9 and np.abs(a).max() <= 0.35 + 1e-9
+    assert np.abs(j).max() <= 0.22 + 1e-9
+    assert with_stop(end, (), gen) == ()
+    # a peer standing 0.3 m beside the stop point: the least gap is there, after both ends
+    peer = (0.0, trajectory_of(np.vstack([end[0] + [0.0, 0.3], np.zeros((2, 2))]), ()))
+    gap, at = least_gap((0.0, traj), peer, 0.0)
+    assert abs(gap - 0.3) < 1e-6 and at >= traj.duration - 0.05

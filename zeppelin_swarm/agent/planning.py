@@ -7,10 +7,10 @@ import numpy as np
 from ..core.steppers import sigma_p
 from ..planning.cycle import CycleMachine
 from ..planning.cycle_state import CycleSettings
-from ..planning.trajectories import sum_of, trajectory_of
+from ..planning.trajectories import sum_of, trajectory_of, with_stop
 from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
-from ..planning.protocol import Mode, MPCResult, as_segments
+from ..planning.protocol import Mode, MPCResult
 from ..planning.pso import TrajectoryPSO, distance_to
 from ..scenario.mission import leader_start
 from .tracking import planner_bounds
@@ -85,7 +85,7 @@ class PlanningAssembly:
                                     self.plan_agent, (0.0, w0), formation=sc.formation,
                                     lookahead=self.lookahead, reachable=self.nf.reachable,
                                     brake=lambda start: self.own_pso.gen.brake(start).segments,
-                                    peers=sc.ids)
+                                    peers=sc.ids, stop=self.leader_gen)
 
     # planner callables (cycle.CycleMachine) ------------------------------------------------
     def propose_leader(self, t0, start, region, formation, offsets, stop=False):
@@ -117,7 +117,7 @@ class PlanningAssembly:
     def _agreed_then_brake(self, t0, start):
         """Segments from t0 of the agreed leader plan followed by the brake from its end."""
         _, pieces = self.machine.leader_from(t0)
-        return pieces + tuple(self.leader_gen.brake(trajectory_of(start, pieces).end).segments)
+        return with_stop(start, pieces, self.leader_gen)
 
     def lookahead(self, t0, w0, formation):
         """Points 0.5, 1 and 1.5 m down the template's navigation function from the leader."""
@@ -163,8 +163,7 @@ class PlanningAssembly:
             return MPCResult(cost, False, self.own_pso.gen.brake(start).segments)
         w0, pieces = sum_of(t0, [(prev.start_time, trajectory_of(prev.start, prev.segments))])
         gen = self.leader_gen if mode == Mode.FORMATION else self.own_pso.gen
-        tail = gen.brake(trajectory_of(w0, pieces).end).segments
-        return MPCResult(cost, False, pieces + tuple(as_segments(tail)), start=w0[:3])
+        return MPCResult(cost, False, with_stop(w0, pieces, gen), start=w0[:3])
 
 
 def formation_navigation(sc):

@@ -10,7 +10,7 @@ import numpy as np
 from ..core.models import formation_shift
 from ..core.steppers import ConsensusLaw, Observer, sigma_p
 from ..core.tracking_bound import tracking_bound
-from ..planning.trajectories import trajectory_of
+from ..planning.trajectories import trajectory_of, with_stop
 from ..planning.primitives import PrimitiveGenerator
 from ..planning.protocol import Mode, as_segments
 from ..planning.safety import least_slot_gap
@@ -62,7 +62,10 @@ class ReferenceTracker:
         moved = np.zeros_like(self.eta)
         if self.reference is not None:
             moved[:self.D] = self.reference.offset - ref.offset
-        self.reference, self.traj = ref, trajectory_of(ref.start, ref.segments)
+        # where the pieces run out the vehicle brakes at the leader's limits (the motion the
+        # planner checked the plan's stop with), instead of going on at their end's speed
+        self.reference = ref
+        self.traj = trajectory_of(ref.start, with_stop(ref.start, ref.segments, self._stop_gen))
         past = [t for t, _ in self._past if t >= ref.start_time - 0.5 * self.dt]
         if past:
             self.eta = self._past[len(self._past) - len(past)][1]

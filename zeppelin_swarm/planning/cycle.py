@@ -62,7 +62,7 @@ from .modes import ModeInputs, decide_mode, own_plan_hold_reason
 from .primitives import PrimitiveGenerator
 from .protocol import (HyperplanesData, Mode, MPCResult, PlanData, ProposalData,
                        ReferenceData, VoteData, agreed_proposal, as_segments)
-from .trajectories import state_at, sum_of, trajectory_of
+from .trajectories import least_gap, state_at, sum_of, trajectory_of, with_stop
 from .safety import sensed_bounds
 from .transition import Transition, start_switch
 
@@ -117,6 +117,22 @@ class CycleMachine:
     peers : iterable of int, optional
         Every other agent of the swarm (default: the in-neighbours): the ones whose loss
         (nothing heard for ``settings.peer_timeout``) stops the swarm.
+    stop : PrimitiveGenerator, optional
+        The brake a follower flies where its reference's pieces run out (the virtual leader's
+        limits). With it, every plan is checked before it is flown against the last plan of
+        every peer whose plan of the last cycle did not come, continued by this brake (what
+        that plan commits the peer to if nothing more comes from it,
+        :func:`~zeppelin_swarm.planning.trajectories.with_stop`): a plan that comes within
+        ``2 agent_radius + separation_margin`` of one is not flown; the agent holds on the
+        rest of its own last plan, which passed the same check when it was made. A peer whose
+        planner went silent is thus kept clear of where its last plan takes it from the
+        second cycle it is silent in, before the swarm finds it lost (``peer_timeout``).
+        Peers whose plan of the last cycle came fly this cycle's agreement (a switch moves
+        every slot at once), so they are not checked. Not caught (measured on random planner
+        deaths, docs/planning.md): the plans made in the first cycle after a peer went silent
+        (not checked against its last one), a holding agent's plan by peers that do not hold
+        (they check it only once it is a cycle old), and a disagreement that gives two agents
+        different leaders.
 
     Attributes
     ----------
@@ -131,13 +147,15 @@ class CycleMachine:
         Set by the caller while the mission is paused: the agent proposes a stop.
     rejected, merged_late, postponed : int
         Payloads refused; payloads of an earlier round of the phase merged; switches put off.
+    conflicts : int
+        Plans not flown because they came too close to a silent peer's last plan (``stop``).
     """
 
     def __init__(self, agent_id, slot, in_neighbors, diameter, formations, settings,
                  propose_leader: Callable, plan_agent: Callable, leader_start,
                  formation: Optional[str] = None, lookahead: Optional[Callable] = None,
                  reachable: Optional[Callable] = None, brake: Optional[Callable] = None,
-                 peers=None):
+                 peers=None, stop: Optional[PrimitiveGenerator] = None):
         self.agent_id, self.slot = int(agent_id), int(slot)
         self.in_neighbors = frozenset(int(j) for j in in_neighbors)
         peers = (self.in_neighbors if peers is None
@@ -160,6 +178,8 @@ class CycleMachine:
         self._s_gen = PrimitiveGenerator(1, 1.0, 1.0, 1.0)
         self._streak = (0,) * len(formations)
         self.peer_plans = {}
+        self._stop_gen, self._committed = stop, {}
+        self.conflicts = 0
         self.rejected = 0
         self.merged_late = 0
         self.postponed = 0
@@ -447,6 +467,14 @@ class CycleMachine:
                 hold_reason = own_plan_hold_reason(self.formation)
         elif mode == Mode.FORMATION:
             plan = self._plan_slot(run)
+        conflict = self._conflict(run, plan) if mode != Mode.HOLD else None
+        if conflict is not None:
+            j, cycle, gap = conflict
+            self.conflicts += 1
+            mode, plan, switch_start = Mode.HOLD, self._continued(run), None
+            hold_reason = (f'its {decision.mode.name.lower()} plan would come to {gap:.2f} m of '
+                           f'agent {j}\'s last plan (cycle {cycle}; 2 r + margin = '
+                           f'{self._separation:.2f} m): flying the rest of its own last plan')
         if mode == Mode.HOLD and plan is None and self._brake is not None:
             # published even at rest (no segments): a holding agent is an obstacle to the
             # peers' own plans (25), wherever it stopped
@@ -461,6 +489,41 @@ class CycleMachine:
 
     def _offset(self, name):
         return np.asarray(self.formations[name].offsets, float)[self.slot]
+
+    @property
+    def _separation(self):
+        return 2 * self.settings.agent_radius + self.settings.separation_margin
+
+    def _commitment(self, plan):
+        """``(start_time, JerkTrajectory)`` of a plan continued by the followers' brake."""
+        return plan.start_time, trajectory_of(plan.start,
+                                              with_stop(plan.start, plan.segments, self._stop_gen))
+
+    def _conflict(self, run, plan):
+        """The first peer whose last plan ``plan`` would come too close to, as ``(agent, its
+        plan's cycle, least gap [m])``, or None (also without a ``stop`` generator or plan)."""
+        if self._stop_gen is None or plan is None:
+            return None
+        mine = self._commitment(plan)
+        for j, peer in sorted(self.peer_plans.items()):
+            if peer.cycle >= run.cycle - 1:
+                continue              # its plan of the last cycle came: it flies this one's too
+            cached = self._committed.get(j)
+            if cached is None or cached[0] is not peer:
+                cached = self._committed[j] = (peer, self._commitment(peer))
+            gap, _ = least_gap(mine, cached[1], run.t0)
+            if gap < self._separation:
+                return j, peer.cycle, gap
+        return None
+
+    def _continued(self, run):
+        """The rest from t0 of this agent's last plan, continued by the followers' brake (its
+        follower's motion if nothing new came): a :class:`PlanData`, or None before the first."""
+        prev = self.plan
+        if prev is None:
+            return None
+        start, pieces = sum_of(run.t0, [self._commitment(prev)])
+        return PlanData(self.agent_id, run.cycle, run.t0, start[:3], pieces)
 
     def _plan_switch(self, run):
         """The own plan of a switch: the moving slot, leader + offset, from t0 (the slot state,
