@@ -2,10 +2,18 @@
 
 Set-up: a MAVLink stand-in vehicle in this process (UDP loopback), the ``bridge`` node as a
 separate OS process (armed and in OFFBOARD by itself), and a publisher of ``command`` in this
-process. The jerk command flips sign every 50 ms; the latency of one flip is the time from its
-first publish to the arrival, at the vehicle, of the first SET_POSITION_TARGET_LOCAL_NED whose
-acceleration moves the new way (one monotonic clock: DDS hop, the bridge's timer phase, the
-actuator step, MAVLink encode and the UDP hop). The setpoint rate is counted at the vehicle.
+process. The jerk command (2 r, beyond the rate limit r) flips sign every 50 ms; the latency of
+one flip is the time from its first publish to the arrival, at the vehicle, of the first
+SET_POSITION_TARGET_LOCAL_NED whose acceleration moves the new way (one monotonic clock: DDS
+hop, the bridge's timer phase, the actuator step, MAVLink encode and the UDP hop). The setpoint
+rate is counted at the vehicle.
+
+Beside these timing figures (which drift with the host's load) the result carries two that do
+not: whether the setpoints arrived in the order of their ``time_boot_ms`` (the time their
+references hold at), and the largest jerk between two consecutive ones,
+max |a_{k+1} - a_k| / (t_{k+1} - t_k + 1 ms) [m/s^3] (1 ms: the resolution of
+``time_boot_ms``), which the actuator model (2) keeps at or below r = ``rate_limit``
+whatever the timing.
 """
 import os
 import time
@@ -21,7 +29,7 @@ from . import summarize
 
 __all__ = ['bridge']
 
-_PORT, _DOMAIN, _RATE_HZ, _FLIP_S = 47950, 69, 100.0, 0.05
+_PORT, _DOMAIN, _RATE_HZ, _FLIP_S, _R = 47950, 69, 100.0, 0.05, 1.0
 
 
 def bridge(opts):
@@ -34,7 +42,7 @@ def bridge(opts):
         'zeppelin_swarm.nodes.bridge', '--ros-args', '-r', '__ns:=/bench',
         '-p', f'link:=udpin:127.0.0.1:{_PORT}', '-p', 'axes:=1', '-p', 'arm_on_start:=true',
         '-p', 'offboard_on_start:=true', '-p', 'prestream_s:=0.2',
-        '-p', f'setpoint_rate_hz:={_RATE_HZ}'), env)
+        '-p', f'setpoint_rate_hz:={_RATE_HZ}', '-p', f'rate_limit:={_R}'), env)
     node = node_api.create_node('bench_bridge', [])
     try:
         Cmd = node.message_class(TYPES['command'])
@@ -62,7 +70,7 @@ def bridge(opts):
         flips_at, sign = [], 1.0
         t0 = time.monotonic()
         for _ in range(flips):
-            flips_at.append((publish_for(_FLIP_S, sign), sign))
+            flips_at.append((publish_for(_FLIP_S, 2.0 * _R * sign), sign))   # beyond r
             sign = -sign
         t1 = time.monotonic()
         publish_for(0.2, 0.0)
@@ -79,6 +87,8 @@ def bridge(opts):
         hit = np.nonzero((t[1:] >= t_flip) & (np.sign(da) == sgn))[0]
         if hit.size:
             latencies.append(1e3 * (t[1:][hit[0]] - t_flip))
+    boot = np.array([e[5] for e in log], dtype=float) * 1e-3     # time_boot_ms [s]
+    jerk = np.abs(da) / (np.diff(boot) + 1e-3)
     window = (t >= t0) & (t <= t1)
     intervals = np.diff(t[window]) * 1e3
     return summarize('bridge', 'ms', latencies,
@@ -88,4 +98,6 @@ def bridge(opts):
                      setpoint_interval_ms=dict(median=float(np.median(intervals)),
                                                p99=float(np.percentile(intervals, 99)),
                                                max=float(intervals.max())),
-                     flips=flips, flips_seen=len(latencies))
+                     flips=flips, flips_seen=len(latencies), setpoints=len(log),
+                     setpoints_in_order=bool(np.all(np.diff(boot) >= 0)),
+                     jerk_max_mps3=float(jerk.max()), jerk_limit_mps3=_R)
