@@ -8,6 +8,7 @@ import time
 import numpy as np
 import pytest
 
+from procs import report_figures
 from zeppelin_swarm.errors import ParameterError
 from zeppelin_swarm.vehicles.actuator import SetpointGenerator
 from zeppelin_swarm.vehicles.mavlink_link import (ClockSync, Engager, MavlinkLink,
@@ -242,11 +243,43 @@ def test_telemetry_frames_arming_offboard_and_tracking(pair):
     np.testing.assert_allclose(vehicle.dynamics.p, held, atol=0.01)
 
 
+def test_standin_streams_at_the_intervals_asked_for():
+    """The stand-in's telemetry scheduler on a simulated clock (400 Hz physics steps): after
+    SET_MESSAGE_INTERVAL asks for LOCAL_POSITION_NED and ATTITUDE every 20 ms, 2 s carry 100 of
+    each and 2 SYS_STATUS (its 1 s default); after a 0.3 s stall one of each goes out, not the
+    15 position samples that fell due meanwhile (no burst), and the 20 ms grid goes on from
+    there."""
+    vehicle = StandinVehicle('udpout:127.0.0.1:47198', rate_hz=20.0)
+    ml = vehicle.mavlink = mavutil().mavlink
+    pos, att, sys_status = (ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED, ml.MAVLINK_MSG_ID_ATTITUDE,
+                            ml.MAVLINK_MSG_ID_SYS_STATUS)
+    for msg_id in (pos, att):
+        assert vehicle.set_interval(msg_id, 20000) == ml.MAV_RESULT_ACCEPTED
+    sent = []
+    vehicle._send_stream = lambda msg_id, now: sent.append((now, msg_id))
+    period, due = 1.0 / vehicle.physics_hz, {}
+    for k in range(800):                                  # 2 s of physics steps
+        vehicle._send_due(k * period, due, period)
+    kinds = [m for _, m in sent]
+    assert (kinds.count(pos), kinds.count(att), kinds.count(sys_status)) == (100, 100, 2)
+    sent.clear()
+    t_back = 800 * period + 0.3                           # the physics thread stalled 0.3 s
+    vehicle._send_due(t_back, due, period)
+    assert sorted(m for _, m in sent) == sorted([pos, att, sys_status])
+    for k in range(1, 81):                                # 0.2 s more: 10 of each
+        vehicle._send_due(t_back + k * period, due, period)
+    stamps = np.array([t for t, m in sent if m == pos])
+    assert stamps.size == 11
+    np.testing.assert_allclose(np.diff(stamps), 0.02, atol=0.5 * period)
+
+
 def test_link_asks_for_fast_streams_on_connect_and_the_standin_honours_them(pair):
     """On link-up the link sends MAV_CMD_SET_MESSAGE_INTERVAL for HEARTBEAT (id 0, 10 Hz: five
     per 0.5 s timeout) and LOCAL_POSITION_NED / ATTITUDE (50 Hz); the stand-in, started at 20 Hz
-    for everything, answers ACCEPTED and changes its rates (compared as a ratio of counts in one
-    window: 50 / 10 = 5, where an ignored request leaves 20 / 20 = 1)."""
+    for everything, answers ACCEPTED and changes its intervals (what it then sends at those
+    intervals: test_standin_streams_at_the_intervals_asked_for, on a simulated clock). The
+    position samples per heartbeat over the wire (about 50 / 10 = 5; an ignored request leaves
+    20 / 20 = 1) are reported, not asserted: threads starved by the host's load shift them."""
     link, vehicle = pair(47103, rate_hz=20.0)
     assert link.wait_heartbeat(5.0)
     ml = link.mavlink
@@ -260,7 +293,8 @@ def test_link_asks_for_fast_streams_on_connect_and_the_standin_honours_them(pair
     h0, p0 = link.counts['vehicle_heartbeats'], link.telemetry.seq
     assert wait_for(lambda: link.counts['vehicle_heartbeats'] - h0 >= 20, timeout=15.0)
     ratio = (link.telemetry.seq - p0) / (link.counts['vehicle_heartbeats'] - h0)
-    assert 2.5 < ratio < 8.0, f'position samples per heartbeat {ratio:.2f}, expected about 5'
+    report_figures('test_vehicle_mavlink: position samples per heartbeat (about 5)',
+                   ratio=round(ratio, 3))
     # A message the stand-in does not stream: UNSUPPORTED, over the wire.
     link.request_interval(ml.MAVLINK_MSG_ID_STATUSTEXT, 10.0)
     assert wait_for(lambda: link.acks[cmd] == ml.MAV_RESULT_UNSUPPORTED)
