@@ -6,8 +6,13 @@ neighbour 3 itself on /uav3/leader_estimate.
 - Stale neighbour: a fake neighbour 3 whose estimate is off by a constant pulls eta_1 away from w;
   once it falls silent it is older than ``neighbor_timeout``, leaves the coupling sum of (5)
   (logged), and eta_1 returns to w while the follower keeps tracking the leader.
+- Follower stopped: the plant winds its actuator down to zero at no more than r; a restarted
+  follower takes over.
 - Malformed messages (NaN / infinity, wrong lengths) on every topic the two nodes hear: each
   is dropped and counted, the first of each kind logged once, and both nodes keep running.
+
+Each test starts its own three nodes (the ``rig`` fixture is function-scoped): any one of them
+runs alone or in any order.
 """
 import re
 import time
@@ -15,7 +20,7 @@ import time
 import numpy as np
 import pytest
 
-from procs import ROOT, Probe, Swarm, by_stamp
+from procs import ROOT, Probe, Swarm, by_stamp, report_figures
 from zeppelin_swarm.core.latency import Propagator
 from zeppelin_swarm.ros import convert
 from zeppelin_swarm.agent.design import design
@@ -29,11 +34,16 @@ T = dict(state='zeppelin_swarm_msgs/msg/AgentState', command='zeppelin_swarm_msg
          leader='zeppelin_swarm_msgs/msg/LeaderState',
          estimate='zeppelin_swarm_msgs/msg/LeaderEstimate')
 BIAS = np.array([0.5, 0.0])      # the fake neighbour's constant error
-REPEAT = 5                       # copies of every malformed message
+REPEAT = 5                       # copies of every malformed message after the first taken
 
 
-@pytest.fixture(scope='module')
-def rig(tmp_path_factory):
+@pytest.fixture
+def rig(tmp_path):
+    """Leader, follower 1 and plant 1 started for one test, and the probe with its injectors.
+
+    Function-scoped: every test changes the nodes it is given (a neighbour made stale, the
+    follower stopped and restarted, every node stopped to read its exit report), so each gets
+    its own, and no test depends on another's order."""
     sc = load_scenario(SCENARIO)
     assert sc.graph.in_neighbors(1) == [3] and sc.graph.hears_leader(1)
     probe = Probe(DOMAIN)
@@ -45,19 +55,21 @@ def rig(tmp_path_factory):
     pubs = {topic: probe.publisher(topic, T[kind], qos) for topic, kind, qos in (
         ('/uav3/leader_estimate', 'estimate', 'default'), ('/leader_state', 'leader', 'default'),
         ('/uav1/state', 'state', 'sensor'), ('/uav1/command', 'command', 'default'))}
-    swarm = Swarm(DOMAIN, tmp_path_factory.mktemp('faults'))
-    swarm.start('leader', 'leader', '-p', f'scenario:={SCENARIO}')
-    for node in ('plant', 'follower'):
-        swarm.start(node, node, '-r', '__ns:=/uav1', '-p', f'scenario:={SCENARIO}')
-    probe.spin_until(lambda: probe.samples['/uav1/command'] and probe.samples['/leader_state']
-                     and pubs['/uav3/leader_estimate']
-                     .subscription_count() > 0 and pubs['/uav1/command'].subscription_count() > 0
-                     and pubs['/uav1/state'].subscription_count() > 0,
-                     90, 'follower 1 commanding, the leader heard and every injector matched',
-                     swarm)
-    yield dict(sc=sc, probe=probe, pubs=pubs, swarm=swarm, prop=Propagator(sc.S))
-    swarm.stop()
-    probe.close()
+    swarm = Swarm(DOMAIN, tmp_path)
+    try:
+        swarm.start('leader', 'leader', '-p', f'scenario:={SCENARIO}')
+        for node in ('plant', 'follower'):
+            swarm.start(node, node, '-r', '__ns:=/uav1', '-p', f'scenario:={SCENARIO}')
+        probe.spin_until(lambda: probe.samples['/uav1/command'] and probe.samples['/leader_state']
+                         and pubs['/uav3/leader_estimate'].subscription_count() > 0
+                         and pubs['/uav1/command'].subscription_count() > 0
+                         and pubs['/uav1/state'].subscription_count() > 0,
+                         90, 'follower 1 commanding, the leader heard and every injector matched',
+                         swarm)
+        yield dict(sc=sc, probe=probe, pubs=pubs, swarm=swarm, prop=Propagator(sc.S))
+    finally:                       # also when the start fails: no node outlives its test
+        swarm.stop()
+        probe.close()
 
 
 def leader_now(rig):
@@ -81,6 +93,12 @@ def estimate_error(rig, t_from):
             w = rig['prop'](leader[k][1], t - leader[k][0])
             out.append(np.linalg.norm(np.array(m.eta) - w))
     return np.array(out)
+
+
+def wait_for_estimate(rig, t_from, what):
+    """Spin until follower 1's newest estimate stamped after ``t_from`` is within 0.01 of w."""
+    rig['probe'].spin_until(lambda: (e := estimate_error(rig, t_from)).size and e[-1] < 0.01, 30,
+                            what, rig['swarm'])
 
 
 def fake_estimate(rig, eta):
@@ -140,9 +158,7 @@ def test_plant_without_commands_winds_its_actuator_down(rig):
                      'the restarted follower tracking', swarm)
     probe.spin_until(lambda: 'command received' in plant.output().rsplit('zero input', 1)[-1], 10,
                      'the plant applying commands again', swarm)
-    t_restart = time.time()
-    probe.spin_until(lambda: (e := estimate_error(rig, t_restart)).size and e[-1] < 0.01, 30,
-                     'the restarted follower\'s estimate reaching w', swarm)
+    wait_for_estimate(rig, time.time(), 'the restarted follower\'s estimate reaching w')
 
 
 MALFORMED = [
@@ -169,27 +185,40 @@ MALFORMED = [
 
 def test_malformed_messages_are_dropped_counted_and_logged_once(rig):
     probe, swarm, pubs = rig['probe'], rig['swarm'], rig['pubs']
+    wait_for_estimate(rig, time.time(), 'follower 1\'s estimate reaching w before the injection')
     t_inject = time.time()
-    for topic, _, _, build in MALFORMED:
+    sent = {}
+    for topic, node, reason, build in MALFORMED:
+        line = f'dropping a bad message on {topic}: {reason}'
+        sent[topic, reason] = 0
+
+        def send_and_check():
+            pubs[topic].publish(build(rig, probe.node))
+            sent[topic, reason] += 1
+            return line in swarm.procs[node].output()
+        # copies until the node has taken one (a burst on /uav1/state could be overwritten in the
+        # follower's reader history by the plant's 400 Hz samples before it is read), then more
+        probe.spin_until(send_and_check, 10, f'{node} logging "{line}"', swarm)
         for _ in range(REPEAT):
             pubs[topic].publish(build(rig, probe.node))
-    for topic, node, reason, _ in MALFORMED:
-        line = f'dropping a bad message on {topic}: {reason}'
-        probe.spin_until(lambda: line in swarm.procs[node].output(), 10,
-                         f'{node} logging "{line}"', swarm)
+        sent[topic, reason] += REPEAT
     # both nodes run on: fresh, finite commands and states keep coming, and the follower tracks
     # (how many arrive in a given second is a rate that drifts with the host's load: waited for)
+    t_after = time.time()         # every injected copy is stamped before (the probe may hear them)
     n_cmd = len(probe.samples['/uav1/command'])
     n_state = len(probe.samples['/uav1/state'])
     probe.spin_until(lambda: (len(probe.samples['/uav1/command']) - n_cmd > 50
                               and len(probe.samples['/uav1/state']) - n_state > 100), 30,
                      '50 commands and 100 states after the bad messages', swarm)
-    later = probe.samples['/uav1/command'][n_cmd:]
+    later = [(t, m) for t, m in probe.samples['/uav1/command'][n_cmd:]
+             if convert.time_of(m.header.stamp) > t_after]
+    assert later
     assert all(np.all(np.isfinite(m.input)) and m.mode == 0 for _, m in later)
     assert estimate_error(rig, t_inject).max() < 0.05
 
     codes = swarm.stop()
     assert codes == {'leader': 0, 'plant': 0, 'follower': 0}, codes
+    taken = {}
     for topic, node, reason, _ in MALFORMED:
         out = (rig['swarm'].log_dir / f'{node}.log').read_text()
         line = f'dropping a bad message on {topic}: {reason}'
@@ -199,5 +228,7 @@ def test_malformed_messages_are_dropped_counted_and_logged_once(rig):
         n = int(re.search(re.escape(f'{topic}: {reason}: ') + r'(\d+)', counts.group(1)).group(1))
         # every copy that reached the node is counted; a copy may be overwritten in the reader's
         # keep-last history before it is taken (the follower's own commands share the topic at
-        # 200 Hz), so a reliable topic too may count fewer than REPEAT
-        assert 1 <= n <= REPEAT, (topic, reason, n)
+        # 200 Hz), so a reliable topic too may count fewer than were sent
+        assert 1 <= n <= sent[topic, reason], (topic, reason, n, sent[topic, reason])
+        taken[f'{topic}: {reason}'] = dict(sent=sent[topic, reason], counted=n)
+    report_figures('test_nodes_faults: malformed copies sent and counted', copies=taken)
