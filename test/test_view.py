@@ -33,25 +33,23 @@ STARTS = [[0.5, 2.0], [0.5, 3.0], [1.5, 2.0], [1.5, 3.0]]
 BIAS = [[0, 0], [0, 0], [0, 0], [0.1, 0]]
 
 
-@pytest.fixture(scope='module')
-def rig(tmp_path_factory, monkeypatch_module):
-    """The view process and, in this process, the stand-in swarm (one DDS participant)."""
+@pytest.fixture
+def rig(tmp_path, monkeypatch):
+    """The view process and, in this process, the stand-in swarm (one DDS participant).
+
+    Function-scoped: the tests silence and stop agents, start a second flight and stop the view
+    to read its recording, so each starts its own view and swarm (any order, any one alone)."""
     env = node_env(DOMAIN)
     for k, v in env.items():
-        monkeypatch_module.setenv(k, v)
+        monkeypatch.setenv(k, v)
     port, fg_port = free_port(), free_port()
-    log_path = tmp_path_factory.mktemp('view') / 'view.log'
+    log_path = tmp_path / 'view.log'
     record = log_path.parent / 'view.mcap'
     log = open(log_path, 'wb')
     proc = processes.start(view_command(SCENARIO, port, fg_port, '--record', str(record)), env,
                            log, cwd=ROOT)
     node = node_api.create_node('fake_swarm', [])
     swarm = FakeSwarm(node, STARTS, bias=BIAS)
-    end = time.monotonic() + 60
-    while b'zeppelin-swarm view: page' not in log_path.read_bytes():
-        assert proc.poll() is None, log_path.read_text()
-        assert time.monotonic() < end, 'the view did not come up'
-        swarm.run(0.1)
     rig = dict(port=port, fg_port=fg_port, swarm=swarm, proc=proc, log=log_path, record=record)
 
     def stop():
@@ -60,29 +58,44 @@ def rig(tmp_path_factory, monkeypatch_module):
             log.close()
         return rig['rc']
     rig['stop'] = stop
+    try:
+        end = time.monotonic() + 60
+        while b'zeppelin-swarm view: page' not in log_path.read_bytes():
+            assert proc.poll() is None, log_path.read_text()
+            assert time.monotonic() < end, 'the view did not come up'
+            swarm.run(0.1)
+    except BaseException:               # the view never outlives a failed start
+        node.destroy()
+        stop()
+        raise
     yield rig
     node.destroy()
     assert stop() == 0, log_path.read_text()[-2000:]
 
 
-@pytest.fixture(scope='module')
-def monkeypatch_module():
-    mp = pytest.MonkeyPatch()
-    yield mp
-    mp.undo()
-
-
-def _snapshots(client, swarm, seconds):
+def _snapshots(client, swarm, seconds, at_least=0, until=None, timeout=30.0):
+    """The view's state snapshots (and scene messages) streamed over at least ``seconds``, and
+    on until ``at_least`` of them came and ``until(newest)`` holds: a deadline (``timeout`` s),
+    not a window, since how fast the view streams drifts with the host's load. The caller
+    asserts what it waited for."""
     out, scene = [], []
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    start = time.monotonic()
+    while True:
         swarm.run(0.05)
         for topic, _, data in client.poll(0.0):
             if topic == '/view/state':
                 out.append(json.loads(data))
             elif topic == '/view/scene':
                 scene.append(data)
-    return out, scene
+        elapsed = time.monotonic() - start
+        done = (elapsed >= seconds and len(out) >= at_least
+                and (until is None or (out and until(out[-1]))))
+        if done or elapsed > timeout:
+            return out, scene
+
+
+def _all_stopped(snapshot):
+    return all(a['ops']['state'] == 'stopped' for a in snapshot['agents'])
 
 
 def _call(client, swarm, name, request):
@@ -112,7 +125,7 @@ def test_view_streams_the_published_states(rig):
                 '/all/land', '/all/emergency_stop'} <= set(client.services)
         assert client.channels['/view/scene']['schemaName'] == 'foxglove.SceneUpdate'
         swarm.run(1.0)                               # references, markers, first samples
-        snaps, scene = _snapshots(client, swarm, 2.0)
+        snaps, scene = _snapshots(client, swarm, 2.0, at_least=5)
         assert len(snaps) >= 5, 'the view streamed (almost) nothing'
         for s in snaps:
             _check_positions(swarm, s['agents'])
@@ -136,27 +149,28 @@ def test_view_streams_the_published_states(rig):
         assert scene and all(f'uav{i}'.encode() in scene[-1] for i in (1, 2, 3, 4))
 
         swarm.silent.add(3)                          # agent 3 falls silent: lost
-        snaps, _ = _snapshots(client, swarm, 1.8)
+        snaps, _ = _snapshots(client, swarm, 1.8, until=lambda s: s['lost'] == [3])
         assert snaps[-1]['lost'] == [3]
         swarm.silent.clear()
 
         ok, answer = _call(client, swarm, '/all/emergency_stop', {})
         assert ok and answer['success'], answer
         assert sorted(swarm.stopped) == [1, 2, 3, 4]  # no ops node: each vehicle directly
-        snaps, _ = _snapshots(client, swarm, 0.6)
-        assert all(a['ops']['state'] == 'stopped' for a in snaps[-1]['agents'])
+        snaps, _ = _snapshots(client, swarm, 0.6, until=_all_stopped)
+        assert _all_stopped(snaps[-1])
         ok, answer = _call(client, swarm, '/all/start', {})   # nobody serves it here: refused, said so
         assert ok and not answer['success'] and 'no such service' in answer['message']
 
         # the flight ends (nothing published), then a new one starts: the stream goes on
         swarm.silent.update(swarm.ids)
-        snaps, _ = _snapshots(client, swarm, 1.3)
+        snaps, _ = _snapshots(client, swarm, 1.3, until=lambda s: s['lost'] == [1, 2, 3, 4])
         assert snaps and snaps[-1]['lost'] == [1, 2, 3, 4]
         swarm.silent.clear()
         swarm.stopped.clear()
         swarm.epoch = time.time()
         swarm.announce()
-        snaps, _ = _snapshots(client, swarm, 1.5)
+        snaps, _ = _snapshots(client, swarm, 1.5,
+                              until=lambda s: s['flights'] == 1 and not s['lost'])
         assert snaps[-1]['flights'] == 1 and snaps[-1]['epoch'] == pytest.approx(swarm.epoch)
         assert not snaps[-1]['lost']
         for s in snaps[-3:]:
@@ -216,8 +230,9 @@ def test_the_recording_carries_the_served_scene_channels(rig):
         client.subscribe(*CHANNELS)
         live = {ch['topic']: ch for ch in client.channels.values()}
         got = []
-        end = time.monotonic() + 1.5
-        while time.monotonic() < end:
+        start = time.monotonic()             # 1.5 s at least, and until every channel spoke
+        while time.monotonic() < start + 1.5 or ({t for t, _, _ in got} != set(CHANNELS)
+                                                  and time.monotonic() < start + 30):
             swarm.run(0.05)
             got += client.poll(0.0)
     assert {t for t, _, _ in got} == set(CHANNELS)
