@@ -310,7 +310,9 @@ def test_timers_fire_in_the_spinning_thread_and_cancel(make):
     t_fast = node.timer(0.01, lambda: (fast.append(1), threads.add(threading.get_ident())))
     node.timer(0.05, lambda: slow.append(1))
     _spin_until(node, lambda: len(slow) >= 4, 20)
-    assert len(fast) > len(slow) >= 4
+    # both fire; the 10 ms one at least as often (a starved loop may run both once a spin:
+    # how many more is a rate, not asserted)
+    assert len(fast) >= len(slow) >= 4
     assert threads == {threading.get_ident()}
     t_fast.cancel()
     _spin_for(node, 0.05)
