@@ -56,13 +56,15 @@ def _modes(probe, after):
 
 
 def _publish_for(probe, pub, ref, seconds, swarm):
-    """Publish ``ref`` at 4 Hz (as a planner does) for ``seconds``, recording meanwhile."""
+    """Publish ``ref`` at 4 Hz (as a planner does) for ``seconds``, recording meanwhile; returns
+    the stamp of the last copy sent [s]."""
     node = probe.node
     end = time.time() + seconds
     while time.time() < end:
-        pub.publish(convert.reference_msg(node.message_class, convert.header(node, time.time()),
-                                          ref))
+        stamp = time.time()
+        pub.publish(convert.reference_msg(node.message_class, convert.header(node, stamp), ref))
         probe.spin_for(0.25, swarm)
+    return stamp
 
 
 def test_restarted_follower_takes_the_vehicle_over_where_it_is(tmp_path):
@@ -130,8 +132,7 @@ def test_restarted_follower_takes_the_vehicle_over_where_it_is(tmp_path):
                             np.vstack([end, np.zeros((1, 2))]),
                             tuple(Segment(float(d), np.asarray(j, float))
                                   for d, j in back.segments))
-        _publish_for(probe, pub, ref, 0.5, swarm)
-        t_last = time.time() - 0.25                  # stamp of the last reference sent
+        t_last = _publish_for(probe, pub, ref, 0.5, swarm)     # stamp of the last reference
         probe.spin_until(lambda: 'braking the last one' in follower.output(), 10,
                          'the follower braking the stale reference', swarm)
         probe.spin_for(6.0, swarm)
