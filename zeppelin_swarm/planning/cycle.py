@@ -120,19 +120,19 @@ class CycleMachine:
     stop : PrimitiveGenerator, optional
         The brake a follower flies where its reference's pieces run out (the virtual leader's
         limits). With it, every plan is checked before it is flown against the last plan of
-        every peer whose plan of the last cycle did not come, continued by this brake (what
-        that plan commits the peer to if nothing more comes from it,
+        every silent peer (heard nothing of in this cycle and the one before,
+        :meth:`PeerLiveness.silent`), continued by this brake (what that plan commits the peer
+        to if nothing more comes from it,
         :func:`~zeppelin_swarm.planning.trajectories.with_stop`): a plan that comes within
         ``2 agent_radius + separation_margin`` of one is not flown; the agent holds on the
         rest of its own last plan, which passed the same check when it was made. A peer whose
         planner went silent is thus kept clear of where its last plan takes it from the
-        second cycle it is silent in, before the swarm finds it lost (``peer_timeout``).
-        Peers whose plan of the last cycle came fly this cycle's agreement (a switch moves
-        every slot at once), so they are not checked. Not caught (measured on random planner
-        deaths, docs/planning.md): the plans made in the first cycle after a peer went silent
-        (not checked against its last one), a holding agent's plan by peers that do not hold
-        (they check it only once it is a cycle old), and a disagreement that gives two agents
-        different leaders.
+        second or third cycle it is silent in, before the swarm finds it lost
+        (``peer_timeout``). Peers heard of lately fly this cycle's agreement (a switch moves
+        every slot at once; a lost plan is no sign of a dead planner), so they are not
+        checked. Not caught (measured on random planner deaths, docs/planning.md): plans
+        made in the cycles before a peer counts as silent, a holding agent's plan by peers
+        that do not hold, and a disagreement that gives two agents different leaders.
 
     Attributes
     ----------
@@ -496,8 +496,22 @@ class CycleMachine:
 
     def _commitment(self, plan):
         """``(start_time, JerkTrajectory)`` of a plan continued by the followers' brake."""
-        return plan.start_time, trajectory_of(plan.start,
-                                              with_stop(plan.start, plan.segments, self._stop_gen))
+        return plan.start_time, trajectory_of(plan.start, self._with_stop(plan))
+
+    def _with_stop(self, plan):
+        if self._stop_gen is None:
+            return plan.segments
+        return with_stop(plan.start, plan.segments, self._stop_gen)
+
+    def _committed_plan(self, j, peer):
+        """Peer ``j``'s last plan continued by the followers' brake, a :class:`PlanData`
+        (computed once per plan received)."""
+        cached = self._committed.get(j)
+        if cached is None or cached[0] is not peer:
+            whole = replace(peer, segments=self._with_stop(peer))
+            cached = self._committed[j] = (peer, whole, (peer.start_time,
+                                                         trajectory_of(peer.start, whole.segments)))
+        return cached[1]
 
     def _conflict(self, run, plan):
         """The first peer whose last plan ``plan`` would come too close to, as ``(agent, its
@@ -505,13 +519,12 @@ class CycleMachine:
         if self._stop_gen is None or plan is None:
             return None
         mine = self._commitment(plan)
+        silent = self.liveness.silent()
         for j, peer in sorted(self.peer_plans.items()):
-            if peer.cycle >= run.cycle - 1:
-                continue              # its plan of the last cycle came: it flies this one's too
-            cached = self._committed.get(j)
-            if cached is None or cached[0] is not peer:
-                cached = self._committed[j] = (peer, self._commitment(peer))
-            gap, _ = least_gap(mine, cached[1], run.t0)
+            if j not in silent:
+                continue              # heard of lately: it flies this cycle's agreement too
+            self._committed_plan(j, peer)
+            gap, _ = least_gap(mine, self._committed[j][2], run.t0)
             if gap < self._separation:
                 return j, peer.cycle, gap
         return None

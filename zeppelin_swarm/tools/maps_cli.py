@@ -23,9 +23,9 @@ from ..planning.maps import LAYOUTS, generate_map
 from ..planning.navigation import NavigationFunction
 from ..scenario.mission import leader_start, parse_mission
 from ..sim.mission import MissionSim
-from .bench import summarize
+from .bench import parse_seeds, summarize
 
-__all__ = ['PAPER_SETTINGS', 'mission_document', 'maps_main', 'bench_maps', 'parse_seeds']
+__all__ = ['PAPER_SETTINGS', 'mission_document', 'maps_main', 'bench_maps']
 
 #: The paper's settings (Section 5; ``config/scenarios/paper_scenario2.yaml`` without its
 #: ``leader_limits`` tuning): eps 0.1, vehicle limits v 2 / a 2 / j 1, PSO 20 x 20, four agents
@@ -136,18 +136,6 @@ def maps_main(argv):
            opts.output)
     print(f'{opts.output}: {line}')
     return 0
-
-
-def parse_seeds(text):
-    """``'1-20'`` or ``'3,5,8'`` (or both, comma-separated) -> list of seeds (ints >= 0)."""
-    out = []
-    for part in str(text).split(','):
-        lo, _, hi = part.strip().partition('-')
-        a, b = int(lo), int(hi) if hi else int(lo)
-        if a < 0 or b < a:
-            raise ValueError(part)
-        out += list(range(a, b + 1))
-    return out
 
 
 def fly_map(layout, seed, size=(8.0, 6.0), targets=2, base=None, out_dir=None):

@@ -15,7 +15,7 @@ import numpy as np
 
 from ...cli import load
 
-__all__ = ['BENCHES', 'summarize', 'machine', 'main']
+__all__ = ['BENCHES', 'summarize', 'parse_seeds', 'machine', 'main']
 
 BENCHES = {
     'follower-tick': 'zeppelin_swarm.tools.bench.core:follower_tick',
@@ -26,6 +26,7 @@ BENCHES = {
     'iris': 'zeppelin_swarm.tools.bench.planning:iris',
     'planner-cycle': 'zeppelin_swarm.tools.bench.planning:planner_cycle',
     'mission': 'zeppelin_swarm.tools.bench.planning:mission',
+    'planner-deaths': 'zeppelin_swarm.tools.bench.planning:planner_deaths',
     'swarm': 'zeppelin_swarm.tools.bench.swarm:swarm',
     'bridge': 'zeppelin_swarm.tools.bench.vehicle:bridge',
     'maps': 'zeppelin_swarm.tools.maps_cli:bench_maps',
@@ -43,6 +44,18 @@ def summarize(name, unit, samples, **extra):
         stats = dict(n=int(x.size), median=float(np.median(x)), p95=float(np.percentile(x, 95)),
                      p99=float(np.percentile(x, 99)), max=float(x.max()))
     return dict(name=name, unit=unit, **stats, **extra)
+
+
+def parse_seeds(text):
+    """``'1-20'`` or ``'3,5,8'`` (or both, comma-separated) -> list of seeds (ints >= 0)."""
+    out = []
+    for part in str(text).split(','):
+        lo, _, hi = part.strip().partition('-')
+        a, b = int(lo), int(hi) if hi else int(lo)
+        if a < 0 or b < a:
+            raise ValueError(part)
+        out += list(range(a, b + 1))
+    return out
 
 
 def machine():
@@ -73,7 +86,7 @@ def main(argv):
                         help='planner-cycle: time each cycle by the wall clock (default) or by '
                              'the process\'s CPU time')
     maps = parser.add_argument_group('maps', 'options of bench maps')
-    maps.add_argument('--seeds', metavar='A-B[,C...]', help='seeds per layout (default 1-20)')
+    maps.add_argument('--seeds', metavar='A-B[,C...]', help='seeds per layout (default 1-20); planner-deaths: seeds (default 100-111)')
     maps.add_argument('--layouts', metavar='L[,L...]', help='layouts (default: all four)')
     maps.add_argument('--base', metavar='MISSION.yaml', help='non-map keys from this mission '
                       'file (default: the paper\'s settings)')

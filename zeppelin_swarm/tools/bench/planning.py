@@ -12,7 +12,7 @@ from ...planning.world import World, box_vertices
 from ...scenario.mission import load_mission
 from ...sim.mission import MissionSim, run_mission
 
-from . import summarize
+from . import parse_seeds, summarize
 
 __all__ = ['iris', 'navigation_function', 'planner_cycle', 'mission']
 
@@ -134,3 +134,30 @@ def mission(opts):
 def _scenario(name):
     """``config/scenarios/NAME`` of the source tree (this file is zeppelin_swarm/tools/bench/)."""
     return Path(__file__).resolve().parents[3] / 'config' / 'scenarios' / name
+
+
+def planner_deaths(opts):
+    """A planner that dies at a random time (in-process, ``MissionSim(planner_dies=...)``):
+    for each seed, a random agent of Scenario 1 and of Scenario 2 loses its planner at a time
+    drawn in [2, 14] s (its follower flies the last reference, then brakes); the flight runs
+    8 s more. Reports each flight's least separation and clearance and how many kept 2 r
+    (goal: all). Seeds 100-111 by default (``--seeds``); ``--quick`` flies one seed."""
+    seeds = parse_seeds(opts.seeds) if getattr(opts, 'seeds', None) else list(range(100, 112))
+    if opts.quick:
+        seeds = seeds[:1]
+    flights = []
+    for name in ('paper_scenario1.yaml', 'paper_scenario2.yaml'):
+        base = load_mission(_scenario(name))
+        for seed in seeds:
+            rng = np.random.default_rng(seed)
+            who, when = int(rng.choice(base.ids)), float(rng.uniform(2.0, 14.0))
+            m = MissionSim(replace(base, duration=when + 8.0), planner_dies=(who, when)).run()
+            flights.append(dict(mission=name, seed=seed, agent=who, dies_at_s=round(when, 2),
+                                min_separation=m['min_inter_agent_distance'],
+                                min_clearance=m['min_obstacle_clearance'],
+                                safe=bool(m['outcome']['safe'])))
+    safe = [f['safe'] for f in flights]
+    return summarize('planner-deaths', 'm', [f['min_separation'] for f in flights],
+                     separation_required=2 * base.agent_radius, flights=len(flights),
+                     safe=int(sum(safe)), unsafe=[f for f in flights if not f['safe']],
+                     goal='every flight safe')
