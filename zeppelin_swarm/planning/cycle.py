@@ -471,10 +471,18 @@ class CycleMachine:
         if conflict is not None:
             j, cycle, gap = conflict
             self.conflicts += 1
-            mode, plan, switch_start = Mode.HOLD, self._continued(run), None
+            # the stop that keeps farthest from the silent peers' last plans: the rest of the
+            # own last plan (made before the peer counted as silent, so never checked against
+            # it) or a brake from here at the own limits
+            stops = [(self._continued(run), 'flying the rest of its own last plan'),
+                     (self._braked(run), 'braking from where it is')]
+            gaps = [self._conflict(run, p, first=False)[2] if p is not None else -np.inf
+                    for p, _ in stops]
+            (plan, how), kept = stops[int(np.argmax(gaps))], max(gaps)
+            mode, switch_start = Mode.HOLD, None
             hold_reason = (f'its {decision.mode.name.lower()} plan would come to {gap:.2f} m of '
                            f'agent {j}\'s last plan (cycle {cycle}; 2 r + margin = '
-                           f'{self._separation:.2f} m): flying the rest of its own last plan')
+                           f'{self._separation:.2f} m): {how} (keeps {kept:.2f} m)')
         if mode == Mode.HOLD and plan is None and self._brake is not None:
             # published even at rest (no segments): a holding agent is an obstacle to the
             # peers' own plans (25), wherever it stopped
@@ -513,21 +521,34 @@ class CycleMachine:
                                                          trajectory_of(peer.start, whole.segments)))
         return cached[1]
 
-    def _conflict(self, run, plan):
-        """The first peer whose last plan ``plan`` would come too close to, as ``(agent, its
-        plan's cycle, least gap [m])``, or None (also without a ``stop`` generator or plan)."""
+    def _conflict(self, run, plan, first=True):
+        """The first silent peer whose last plan ``plan`` would come too close to, as
+        ``(agent, its plan's cycle, least gap [m])``, or None (also without a ``stop``
+        generator or plan); ``first=False``: the closest silent peer, too close or not
+        (``(None, None, inf)`` without one)."""
         if self._stop_gen is None or plan is None:
-            return None
+            return None if first else (None, None, np.inf)
         mine = self._commitment(plan)
         silent = self.liveness.silent()
+        worst = (None, None, np.inf)
         for j, peer in sorted(self.peer_plans.items()):
             if j not in silent:
                 continue              # heard of lately: it flies this cycle's agreement too
             self._committed_plan(j, peer)
             gap, _ = least_gap(mine, self._committed[j][2], run.t0)
-            if gap < self._separation:
+            if first and gap < self._separation:
                 return j, peer.cycle, gap
-        return None
+            if gap < worst[2]:
+                worst = (j, peer.cycle, gap)
+        return None if first else worst
+
+    def _braked(self, run):
+        """A brake from the agent's state at t0 at its own limits, a :class:`PlanData` (None
+        without a ``brake``)."""
+        if self._brake is None:
+            return None
+        return PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
+                        as_segments(self._brake(run.own)))
 
     def _continued(self, run):
         """The rest from t0 of this agent's last plan, continued by the followers' brake (its
