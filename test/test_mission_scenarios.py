@@ -7,6 +7,7 @@ agent's mode and template per planner cycle), not on its summary flags.
 import numpy as np
 import pytest
 
+from zeppelin_swarm.agent.tracking import planner_bounds
 from zeppelin_swarm.planning.protocol import Mode
 from zeppelin_swarm.scenario.mission import load_mission
 from zeppelin_swarm.sim.mission import run_mission
@@ -68,9 +69,9 @@ def test_scenario1_keeps_the_square_and_reaches_every_target():
         assert set(names) == {'square'} and set(modes) == {int(Mode.FORMATION)}, \
             f'at t={t0}: modes {modes}, templates {names}'
     errs = [e for _, _, e in slot_errors(sc, sim, P, lead)]
-    # the room the leader keeps for the followers' tracking error covers it (observer (5) at
-    # mu = 8; at mu = 2 the slot error reached 0.1 m, twice the margin)
-    assert max(errs) <= sc.tracking_margin, 'slot error beyond the tracking margin'
+    # the room the planner keeps for the followers' tracking error, the bound computed from
+    # their design, covers it (observer (5) at mu = 8; at mu = 2 the slot error reached 0.1 m)
+    assert max(errs) <= planner_bounds(sc).own, 'slot error beyond the bound the planner keeps'
     assert metrics['reached_all_targets']
 
 
@@ -88,7 +89,7 @@ def test_scenario2_square_line_square_through_the_corridor():
     assert all(set(modes) <= {int(Mode.FORMATION), int(Mode.TRANSITION)}
                for _, modes, _ in cycles)
     errs = [e for _, _, e in slot_errors(sc, sim, P, lead)]
-    assert max(errs) <= sc.tracking_margin, 'slot error beyond the tracking margin'
+    assert max(errs) <= planner_bounds(sc).own, 'slot error beyond the bound the planner keeps'
     # the switch to the line is decided before any agent reaches the corridor (the wall's x
     # range, between its two halves), and in the corridor every agent heads for the line
     wall_lo = sc.world.obstacles[0].vertices.min(0)
@@ -105,6 +106,9 @@ def test_scenario2_square_line_square_through_the_corridor():
     first_line = min(t0 for t0, _, names in cycles if 'line' in names)
     assert first_line < entered
     assert metrics['reached_all_targets']
+    # as fast as the paper: the swarm (the agents' centroid, not the leader) at its first
+    # target by 5 s of simulated time (Section 5)
+    assert metrics['targets_reached_at_s'][0] <= 5.0, metrics['targets_reached_at_s']
 
 
 def test_scenario2_leader_at_rest_inside_the_tracking_margin_moves_on():
@@ -141,7 +145,8 @@ def test_scenario2_leader_at_rest_inside_the_tracking_margin_moves_on():
 @pytest.mark.parametrize('seed', [1, 2, 3, 4])
 def test_scenario1_with_20_percent_loss_stays_safe(seed):
     """20 % of the peer payloads lost (seeded), the scenario as shipped (no slack round): the
-    swarm keeps the square to every target, never closer than 2 r to a peer or r to an
+    swarm keeps the square to every target (an agent holds on its own last plan in a cycle
+    where a peer whose plan was lost would come too close, then flies back to its slot), never closer than 2 r to a peer or r to an
     obstacle, within the limits. (Before the PSO checked its primitives past the horizon,
     seed 1 grazed a box at 0.027 m: ten cycles of fallback flew an agreed plan whose unchecked
     tail passed 0.114 m from it, and the followers' slot error did the rest.)"""
@@ -157,7 +162,13 @@ def test_scenario1_with_20_percent_loss_stays_safe(seed):
     assert sim.net.lost > 0.15 * sim.net.sent
     check_safe_and_limits(sc, P, V, A, J)
     assert metrics['reached_all_targets'], metrics['targets_reached_at_s']
-    assert all(m == int(Mode.FORMATION) for _, modes, _ in log['cycles'] for m in modes)
+    # the square throughout; an agent leaves its slot only after a HOLD on its own last plan,
+    # where a peer whose plan was lost would have come too close (CycleMachine's check of
+    # silent peers), then holds or flies back to the slot (TRANSITION)
+    assert all(name == 'square' for _, _, names in log['cycles'] for name in names)
+    modes = [m for _, ms, _ in log['cycles'] for m in ms]
+    assert set(modes) <= {int(Mode.FORMATION), int(Mode.HOLD), int(Mode.TRANSITION)}
+    assert set(modes) == {int(Mode.FORMATION)} or sum(a.machine.conflicts for a in sim.agents)
 
 
 def test_an_infeasible_leader_proposal_falls_back_on_the_agreed_plan_then_brakes():

@@ -62,7 +62,8 @@ from .modes import ModeInputs, decide_mode, own_plan_hold_reason
 from .primitives import PrimitiveGenerator
 from .protocol import (HyperplanesData, Mode, MPCResult, PlanData, ProposalData,
                        ReferenceData, VoteData, agreed_proposal, as_segments)
-from .trajectories import state_at, sum_of, trajectory_of
+from .trajectories import least_gap, state_at, sum_of, trajectory_of, with_stop
+from .safety import sensed_bounds
 from .transition import Transition, start_switch
 
 __all__ = ['CycleMachine']
@@ -116,6 +117,22 @@ class CycleMachine:
     peers : iterable of int, optional
         Every other agent of the swarm (default: the in-neighbours): the ones whose loss
         (nothing heard for ``settings.peer_timeout``) stops the swarm.
+    stop : PrimitiveGenerator, optional
+        The brake a follower flies where its reference's pieces run out (the virtual leader's
+        limits). With it, every plan is checked before it is flown against the last plan of
+        every silent peer (heard nothing of in this cycle and the one before,
+        :meth:`PeerLiveness.silent`), continued by this brake (what that plan commits the peer
+        to if nothing more comes from it,
+        :func:`~zeppelin_swarm.planning.trajectories.with_stop`): a plan that comes within
+        ``2 agent_radius + separation_margin`` of one is not flown; the agent holds on the
+        rest of its own last plan, which passed the same check when it was made. A peer whose
+        planner went silent is thus kept clear of where its last plan takes it from the
+        second or third cycle it is silent in, before the swarm finds it lost
+        (``peer_timeout``). Peers heard of lately fly this cycle's agreement (a switch moves
+        every slot at once; a lost plan is no sign of a dead planner), so they are not
+        checked. Not caught (measured on random planner deaths, docs/planning.md): plans
+        made in the cycles before a peer counts as silent, a holding agent's plan by peers
+        that do not hold, and a disagreement that gives two agents different leaders.
 
     Attributes
     ----------
@@ -130,13 +147,15 @@ class CycleMachine:
         Set by the caller while the mission is paused: the agent proposes a stop.
     rejected, merged_late, postponed : int
         Payloads refused; payloads of an earlier round of the phase merged; switches put off.
+    conflicts : int
+        Plans not flown because they came too close to a silent peer's last plan (``stop``).
     """
 
     def __init__(self, agent_id, slot, in_neighbors, diameter, formations, settings,
                  propose_leader: Callable, plan_agent: Callable, leader_start,
                  formation: Optional[str] = None, lookahead: Optional[Callable] = None,
                  reachable: Optional[Callable] = None, brake: Optional[Callable] = None,
-                 peers=None):
+                 peers=None, stop: Optional[PrimitiveGenerator] = None):
         self.agent_id, self.slot = int(agent_id), int(slot)
         self.in_neighbors = frozenset(int(j) for j in in_neighbors)
         peers = (self.in_neighbors if peers is None
@@ -159,6 +178,8 @@ class CycleMachine:
         self._s_gen = PrimitiveGenerator(1, 1.0, 1.0, 1.0)
         self._streak = (0,) * len(formations)
         self.peer_plans = {}
+        self._stop_gen, self._committed = stop, {}
+        self.conflicts = 0
         self.rejected = 0
         self.merged_late = 0
         self.postponed = 0
@@ -276,7 +297,8 @@ class CycleMachine:
     def _iris(self, seed, own, obstacles, required=None):
         s = self.settings
         try:
-            return iris_region(seed, obstacles, s.bounds, sensing_radius=s.sensing_radius,
+            area = sensed_bounds(s.bounds, own[0], s.sensing_radius)
+            return iris_region(seed, obstacles, area, sensing_radius=s.sensing_radius,
                                sensing_centre=own[0], required=required, margin=s.agent_radius)
         except SeedInObstacle:
             return None
@@ -420,15 +442,17 @@ class CycleMachine:
             mode=self.mode, formation=self.formation, switching=self.transition is not None,
             agreed=run.best, has_region=run.region is not None,
             common_empty=bool(run.common_empty), fits=run.fits, streak=self._streak,
-            stale=self.liveness.stale, lost=self.liveness.lost, paused=self.paused)
+            stale=self.liveness.stale, lost=self.liveness.lost, paused=self.paused,
+            leader_at_rest=not self.leader_from(run.t0)[1] and not run.w0[1].any())
         current_fits = (run.fits is not None
                         and run.fits[self.formations.index(self.formation)]
                         if self.formation is not None else False)
         decision = decide_mode(
             inputs, settled=lambda name: self._settled(run, name),
-            start_switch=lambda target: start_switch(
+            start_switch=lambda target, strict=False: start_switch(
                 self._s_gen, run.t0, self.formations, self.formation, target, self._leader,
-                run.common, self.settings, current_fits))
+                run.common, self.settings, current_fits, strict=strict,
+                fallback=run.best.adopted and not run.best.feasible))
         self._streak = decision.streak
         if decision.switch is not None:
             self.transition = decision.switch
@@ -443,10 +467,27 @@ class CycleMachine:
                 hold_reason = own_plan_hold_reason(self.formation)
         elif mode == Mode.FORMATION:
             plan = self._plan_slot(run)
+        conflict = self._conflict(run, plan) if mode != Mode.HOLD else None
+        if conflict is not None:
+            j, cycle, gap = conflict
+            self.conflicts += 1
+            # the stop that keeps farthest from the silent peers' last plans: the rest of the
+            # own last plan (made before the peer counted as silent, so never checked against
+            # it) or a brake from here at the own limits
+            stops = [(self._continued(run), 'flying the rest of its own last plan'),
+                     (self._braked(run), 'braking from where it is')]
+            gaps = [self._conflict(run, p, first=False)[2] if p is not None else -np.inf
+                    for p, _ in stops]
+            (plan, how), kept = stops[int(np.argmax(gaps))], max(gaps)
+            mode, switch_start = Mode.HOLD, None
+            hold_reason = (f'its {decision.mode.name.lower()} plan would come to {gap:.2f} m of '
+                           f'agent {j}\'s last plan (cycle {cycle}; 2 r + margin = '
+                           f'{self._separation:.2f} m): {how} (keeps {kept:.2f} m)')
         if mode == Mode.HOLD and plan is None and self._brake is not None:
-            segments = as_segments(self._brake(run.own))
-            if segments:
-                plan = PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(), segments)
+            # published even at rest (no segments): a holding agent is an obstacle to the
+            # peers' own plans (25), wherever it stopped
+            plan = PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
+                            as_segments(self._brake(run.own)))
         self.mode = mode
         self.liveness.decided()
         reference = self._reference(run, mode, plan, switch_start)
@@ -456,6 +497,67 @@ class CycleMachine:
 
     def _offset(self, name):
         return np.asarray(self.formations[name].offsets, float)[self.slot]
+
+    @property
+    def _separation(self):
+        return 2 * self.settings.agent_radius + self.settings.separation_margin
+
+    def _commitment(self, plan):
+        """``(start_time, JerkTrajectory)`` of a plan continued by the followers' brake."""
+        return plan.start_time, trajectory_of(plan.start, self._with_stop(plan))
+
+    def _with_stop(self, plan):
+        if self._stop_gen is None:
+            return plan.segments
+        return with_stop(plan.start, plan.segments, self._stop_gen)
+
+    def _committed_plan(self, j, peer):
+        """Peer ``j``'s last plan continued by the followers' brake, a :class:`PlanData`
+        (computed once per plan received)."""
+        cached = self._committed.get(j)
+        if cached is None or cached[0] is not peer:
+            whole = replace(peer, segments=self._with_stop(peer))
+            cached = self._committed[j] = (peer, whole, (peer.start_time,
+                                                         trajectory_of(peer.start, whole.segments)))
+        return cached[1]
+
+    def _conflict(self, run, plan, first=True):
+        """The first silent peer whose last plan ``plan`` would come too close to, as
+        ``(agent, its plan's cycle, least gap [m])``, or None (also without a ``stop``
+        generator or plan); ``first=False``: the closest silent peer, too close or not
+        (``(None, None, inf)`` without one)."""
+        if self._stop_gen is None or plan is None:
+            return None if first else (None, None, np.inf)
+        mine = self._commitment(plan)
+        silent = self.liveness.silent()
+        worst = (None, None, np.inf)
+        for j, peer in sorted(self.peer_plans.items()):
+            if j not in silent:
+                continue              # heard of lately: it flies this cycle's agreement too
+            self._committed_plan(j, peer)
+            gap, _ = least_gap(mine, self._committed[j][2], run.t0)
+            if first and gap < self._separation:
+                return j, peer.cycle, gap
+            if gap < worst[2]:
+                worst = (j, peer.cycle, gap)
+        return None if first else worst
+
+    def _braked(self, run):
+        """A brake from the agent's state at t0 at its own limits, a :class:`PlanData` (None
+        without a ``brake``)."""
+        if self._brake is None:
+            return None
+        return PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
+                        as_segments(self._brake(run.own)))
+
+    def _continued(self, run):
+        """The rest from t0 of this agent's last plan, continued by the followers' brake (its
+        follower's motion if nothing new came): a :class:`PlanData`, or None before the first."""
+        prev = self.plan
+        if prev is None:
+            return None
+        start, pieces = sum_of(run.t0, [self._commitment(prev)])
+        return PlanData(self.agent_id, run.cycle, run.t0, start[:3], pieces)
 
     def _plan_switch(self, run):
         """The own plan of a switch: the moving slot, leader + offset, from t0 (the slot state,
@@ -497,15 +599,16 @@ class CycleMachine:
         if not plan.feasible and not plan.segments:
             return Mode.HOLD, None
         # an infeasible plan with segments is the agent's stop (HOLD), published for (25)
-        own_plan = PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
-                            as_segments(plan.segments))
+        start = run.own.copy() if plan.start is None else np.asarray(plan.start, float)[:3]
+        own_plan = PlanData(self.agent_id, run.cycle, run.t0, start, as_segments(plan.segments))
         return (mode if plan.feasible else Mode.HOLD), own_plan
 
     def _own_position_region(self, run):
         if run._own_region is False:
             s = self.settings
             try:
-                run._own_region = iris_region(run.own[0], run.obstacles, s.bounds,
+                area = sensed_bounds(s.bounds, run.own[0], s.sensing_radius)
+                run._own_region = iris_region(run.own[0], run.obstacles, area,
                                               sensing_radius=s.sensing_radius).polytope
             except SeedInObstacle:
                 run._own_region = None
