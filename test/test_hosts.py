@@ -163,6 +163,70 @@ def test_a_mission_across_three_hosts(hosts, tmp_path):
         min_clearance_m=m['min_obstacle_clearance'], deadline_misses=m['deadline_misses'])))
 
 
+@pytest.mark.xfail(strict=False, reason=(
+    'issue 15: not safe yet. 2026-12-23 (load ~5): 4/4 targets after the cut, but agents 3 and 4 '
+    'came to 0.162 m (< 2 r) 16 s after it, in the cross-host flight\'s late rounds (58 missed '
+    'deadlines, 32 disagreements), and the cut-off agent did not come to rest within the 3 s'))
+def test_a_host_cut_off_for_3_s_mid_flight(hosts, tmp_path):
+    """Issue 15, item 3, the partition: Scenario 1 across the three hosts (as above) with
+    ``peer_dead_s`` 6 (a 3 s silence must not count as a death), host 3 (agent 4) cut off for
+    3 s once the swarm has reached its first target and flies on. Asserted from the recording:
+    the swarm was moving at the cut, nobody comes closer than 2 r or r to an obstacle, the
+    swarm comes to rest during the cut (both sides stopped), it resumes
+    once the link is back and reaches every target, and every process exits 0. The time from
+    the cut to rest is reported (FIGURES)."""
+    import numpy as np
+    import yaml
+    from zeppelin_swarm.tools.replay import read_recording
+    doc = yaml.safe_load(SC1.read_text())
+    doc['planner']['peer_dead_s'] = 6.0
+    scenario = tmp_path / 'scenario1_dead6.yaml'
+    scenario.write_text(yaml.safe_dump(doc))
+    out = tmp_path / 'flight'
+    cmd = hosts.command(1, [sys.executable, '-m', 'zeppelin_swarm.cli', 'swarm', str(scenario),
+                            '--domain', DOMAIN + 2, '--out', out, '--json', out / 'm.json',
+                            '--host', '3=zt15-2', '--host', '4=zt15-3'])
+    log = tmp_path / 'swarm.log'
+    proc = processes.start(cmd, processes.node_env(DOMAIN + 2), open(log, 'wb'), cwd=ROOT)
+    try:
+        end = time.monotonic() + 300
+        while 'targets 1/' not in log.read_text(errors='replace'):      # on to target 2
+            assert proc.poll() is None and time.monotonic() < end, \
+                log.read_text(errors='replace')[-3000:]
+            time.sleep(0.1)
+        hosts.cut(3)
+        cut_wall = time.time()
+        time.sleep(3.0)
+        hosts.heal(3)
+        heal_wall = time.time()
+    finally:
+        hosts.heal(3)
+    rc = processes.wait_or_kill(proc, timeout=400)
+    text = log.read_text(errors='replace')
+    assert rc == 0, text[-4000:]
+    m = json.loads((out / 'm.json').read_text())
+    assert m['min_inter_agent_distance'] >= m['separation_required'], m
+    assert m['min_obstacle_clearance'] >= m['agent_radius'], m
+    assert set(m['exit_codes'].values()) == {0}, m['exit_codes']
+    rec = read_recording(out / 'flight.mcap')
+    t, V = np.array(rec.log['t']), np.array(rec.log['v'])
+    speed = np.linalg.norm(V, axis=2).max(axis=1)            # fastest agent at each sample
+    # mission time 0 is the wall time rec.origin (the DDS backend stamps with the wall clock)
+    cut, heal = cut_wall - rec.origin, heal_wall - rec.origin
+    during = (t >= cut) & (t <= heal)
+    assert during.any(), (cut, heal, t[0], t[-1])
+    assert speed[during][0] > 0.1, f'the swarm was not moving at the cut ({cut:.2f} s)'
+    rest = t[during & (speed < 0.02)]
+    assert rest.size, f'the swarm did not come to rest during the cut (speeds {speed[during]})'
+    assert m['reached_all_targets'], m['targets_reached_at_s']
+    assert m['mission_time_s'] > heal, 'the mission was over before the cut ended'
+    print('FIGURES ' + json.dumps(dict(
+        test='host cut off for 3 s', cut_at_s=round(cut, 2), at_rest_after_s=round(
+            float(rest[0] - cut), 2), mission_time_s=m['mission_time_s'],
+        min_distance_m=m['min_inter_agent_distance'],
+        min_clearance_m=m['min_obstacle_clearance'], deadline_misses=m['deadline_misses'])))
+
+
 def test_swarm_host_option_refuses_what_it_cannot_do(hosts, tmp_path, capsys):
     """``--host`` with no such namespace, a bad form or an agent not in the file: exit 2, one
     line naming the option."""
