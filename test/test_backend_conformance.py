@@ -321,6 +321,26 @@ def test_timers_fire_in_the_spinning_thread_and_cancel(make):
     assert len(fast) == n
 
 
+def test_a_quiet_subscription_is_taken_before_the_timer_without_waking(make):
+    """``wake=False``: samples waiting on such a subscription do not end a wait (the
+    spin_once that returns is the timer's) and are all taken before the timer callback runs,
+    so the timer reads the newest. (rclpy's executor, left to itself, returns from the first
+    spin_once with one sample taken, and runs a timer due at once before the samples.)"""
+    node = make('conf_quiet')
+    pub = node.publisher('/conf/quiet', HEADER)
+    log = []
+    node.subscription('/conf/quiet', HEADER, lambda m: log.append(m.frame_id), wake=False)
+    node.timer(0.05, lambda: log.append('tick'))
+    _spin_until(node, lambda: pub.subscription_count() == 1)
+    while 'tick' not in log:                    # the timer's phase known: just after a tick
+        node_api.spin_once(node, 1.0)
+    log.clear()
+    for k in range(5):                          # same process: in the reader when it returns
+        pub.publish(_stamped(node, k))
+    node_api.spin_once(node, 5.0)
+    assert log == ['m0', 'm1', 'm2', 'm3', 'm4', 'tick'], log
+
+
 @pytest.mark.parametrize('period', [0.0, -1.0])
 def test_timer_period_must_be_positive(make, period):
     node = make('conf_timer_bad')

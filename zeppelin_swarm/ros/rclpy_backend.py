@@ -14,6 +14,8 @@ import rclpy
 import rclpy.exceptions
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.callback_groups import CallbackGroup
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node as _RosNode
 from rclpy.parameter import Parameter
@@ -88,15 +90,57 @@ class _Publisher:
         return self._pub.get_subscription_count()
 
 
+class _Quiet(CallbackGroup):
+    """The callback group of ``wake=False`` subscriptions: never executable, so rclpy's
+    executor leaves them out of its wait set (a sample does not wake the process) and never
+    takes them; :func:`_take_quiet` does, before every timer callback (as the DDS backend
+    takes them at every wake-up, before its timers)."""
+
+    def can_execute(self, entity):
+        return False
+
+    def beginning_execution(self, entity):
+        return False
+
+    def ending_execution(self, entity):
+        pass
+
+
+_QUIET = _Quiet()
+_quiet = []     # the process's wake=False _Subscriptions, oldest first
+
+
+def _take_quiet():
+    for sub in list(_quiet):
+        sub.take_all()
+
+
 class _Subscription:
-    def __init__(self, node, topic, type_name, callback, qos):
-        self._node = node
+    def __init__(self, node, topic, type_name, callback, qos, wake=True):
+        self._node, self._callback, self.wakes = node, callback, bool(wake)
         try:
-            self._sub = node.create_subscription(message_class(type_name), topic, callback,
-                                                 _rclpy_qos(qos, writer=False))
+            self._sub = node.create_subscription(
+                message_class(type_name), topic, callback, _rclpy_qos(qos, writer=False),
+                **({} if wake else {'callback_group': _QUIET}))
         except rclpy.exceptions.NameValidationException as exc:
             raise _name_error(exc) from None
         self.topic, self.type_name = self._sub.topic_name, type_name
+        if not self.wakes:
+            _quiet.append(self)
+
+    def take_all(self):
+        """Run the callback on every sample waiting (a ``wake=False`` subscription), as the
+        executor's own take does (``Subscription.handle.take_message``)."""
+        sub = self._sub
+        while True:
+            try:
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            except InvalidHandle:           # destroyed (its node is being destroyed)
+                return
+            if taken is None:
+                return
+            self._callback(taken[0])
 
     def publisher_count(self):
         return self._node.count_publishers(self.topic)
@@ -174,6 +218,7 @@ class RclpyNode(OnceMixin):
         self.logger = self._node.get_logger()
         self.parameters = {}
         self._stop = False
+        self._subs = []
         self._once_state()
         _live.append(self)
         # one executor kept for the process, as the DDS backend's one wait set: rclpy.spin_once
@@ -238,9 +283,17 @@ class RclpyNode(OnceMixin):
         return _Publisher(self._node, topic, type_name, qos)
 
     def subscription(self, topic, type_name, callback, qos='default', wake=True):
-        # rclpy's executor runs every callback when its sample arrives: ``wake`` (a DDS
-        # backend saving) changes nothing the node can observe but the time it runs
-        return _Subscription(self._node, topic, type_name, callback, qos)
+        """As on the DDS backend: ``wake=False`` (a topic only a timer reads, e.g. a
+        controller's state at the plant rate) leaves the subscription out of the executor's
+        wait set; its samples are taken just before each timer callback of the process and at
+        the end of each :func:`spin_once`. Measured on the Jazzy build here (2 cores, load ~5): a
+        node with a 200 Hz timer reading a 400 Hz topic takes 0.25 of a core woken by each
+        sample and 0.12 not (the DDS backend: 0.05 / 0.036): an rclpy wake-up costs ~0.3 ms
+        (the executor rebuilds its wait set and runs each callback as a task), and follower 1
+        of the consensus study was woken ~1,000 times a second by its inputs."""
+        sub = _Subscription(self._node, topic, type_name, callback, qos, wake)
+        self._subs.append(sub)
+        return sub
 
     def service(self, name, srv_type, handler):
         """rclpy's service; ``handler`` as on the DDS backend (guarded, plain or async)."""
@@ -253,7 +306,11 @@ class RclpyNode(OnceMixin):
     def timer(self, period_s, callback):
         if not period_s > 0:            # rclpy takes 0 (fires on every spin): the API does not
             raise ValueError(f'timer period must be > 0 s, got {period_s}')
-        return self._node.create_timer(period_s, callback)
+
+        def fire():
+            _take_quiet()               # the samples the timer reads, taken first
+            callback()
+        return self._node.create_timer(period_s, fire)
 
     def message_class(self, type_name):
         return message_class(type_name)
@@ -272,6 +329,9 @@ class RclpyNode(OnceMixin):
 
     def destroy(self):
         if self._node is not None:
+            for sub in self._subs:
+                if sub in _quiet:
+                    _quiet.remove(sub)
             _the_executor().remove_node(self._node)
             self._node.destroy_node()
             self._node = None
@@ -283,8 +343,10 @@ class RclpyNode(OnceMixin):
 
 def spin_once(node, timeout_s=0.1):
     """Run a ready callback of any node of the process (one executor, as the DDS backend's one
-    wait set), waiting up to ``timeout_s`` for it; False once shut down."""
+    wait set), waiting up to ``timeout_s`` for it, then take the ``wake=False`` subscriptions'
+    samples (as the DDS backend does at every wake-up); False once shut down."""
     _the_executor().spin_once(timeout_sec=timeout_s)
+    _take_quiet()
     return rclpy.ok() and not node._stop
 
 
