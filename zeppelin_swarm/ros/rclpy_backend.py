@@ -219,6 +219,8 @@ class RclpyNode(OnceMixin):
         self.parameters = {}
         self._stop = False
         self._subs = []
+        # wakes a spin that waits without a timeout (see spin) when a shutdown is requested
+        self._wake = self._node.create_guard_condition(lambda: None)
         self._once_state()
         _live.append(self)
         # one executor kept for the process, as the DDS backend's one wait set: rclpy.spin_once
@@ -326,6 +328,8 @@ class RclpyNode(OnceMixin):
 
     def request_shutdown(self):
         self._stop = True
+        if self._node is not None:
+            self._wake.trigger()
 
     def destroy(self):
         if self._node is not None:
@@ -343,20 +347,32 @@ class RclpyNode(OnceMixin):
 
 def spin_once(node, timeout_s=0.1):
     """Run a ready callback of any node of the process (one executor, as the DDS backend's one
-    wait set), waiting up to ``timeout_s`` for it, then take the ``wake=False`` subscriptions'
-    samples (as the DDS backend does at every wake-up); False once shut down."""
+    wait set), waiting up to ``timeout_s`` (None: until one is ready) for it, then take the
+    ``wake=False`` subscriptions' samples (as the DDS backend does at every wake-up); False
+    once shut down."""
     _the_executor().spin_once(timeout_sec=timeout_s)
     _take_quiet()
     return rclpy.ok() and not node._stop
 
 
 def spin(node, until=None):
+    """Spin until shut down (a signal, :meth:`RclpyNode.request_shutdown`) or ``until()``.
+    Without ``until`` the executor waits without a timeout: its spin_once builds an rcl timer
+    for every timed wait (measured here: a node with a 200 Hz timer reading a 400 Hz topic,
+    wake=False, took 0.16-0.17 of a core spinning with a 0.5 s timeout, 0.09-0.13 without);
+    signals and request_shutdown wake it through guard conditions."""
     node.check_overrides()
     try:
-        while spin_once(node, 0.1 if until is not None else 0.5):
+        while spin_once(node, 0.1 if until is not None else None):
             if until is not None and until():
                 break
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:       # noqa: BLE001
+        # a signal's shutdown between the executor's check of the context and its next wait
+        # set raises RCLError ("the given context is not valid"): seen on Jazzy, once in ~25
+        # SIGTERMs of the conformance case; that is the stop asked for, not a failure
+        if rclpy.ok():
+            raise
     if not rclpy.ok():          # shut down by a signal: keep the exit clean on a second one
         ignore_stop_signals()
