@@ -133,6 +133,17 @@ def test_a_cut_link_stops_the_samples_until_healed(hosts, tmp_path):
         _stop([talker, near.proc, far.proc])
 
 
+def _start_swarm(hosts, scenario, domain, tmp_path):
+    """``zeppelin-swarm swarm SCENARIO`` on host 1 with agent 3 on host 2 and agent 4 on host 3;
+    returns ``(out dir, log path, process)``."""
+    out = tmp_path / 'flight'
+    cmd = hosts.command(1, [sys.executable, '-m', 'zeppelin_swarm.cli', 'swarm', str(scenario),
+                            '--domain', domain, '--out', out, '--json', out / 'm.json',
+                            '--host', '3=zt15-2', '--host', '4=zt15-3'])
+    log = tmp_path / 'swarm.log'
+    return out, log, processes.start(cmd, processes.node_env(domain), open(log, 'wb'), cwd=ROOT)
+
+
 def test_a_mission_across_three_hosts(hosts, tmp_path):
     """Scenario 1 with agents 1-2 and the recorder on host 1, agent 3 on host 2, agent 4 on
     host 3 (issue 15, item 2): ``zeppelin-swarm swarm --host`` run on host 1, so every peer
@@ -141,12 +152,7 @@ def test_a_mission_across_three_hosts(hosts, tmp_path):
     kept, the formation sequence of the in-process flight, every process exited 0. (The same
     flight with 30 % of every host's packets dropped by iptables is not safe yet: README,
     Status.)"""
-    out = tmp_path / 'flight'
-    cmd = hosts.command(1, [sys.executable, '-m', 'zeppelin_swarm.cli', 'swarm', str(SC1),
-                            '--domain', DOMAIN + 1, '--out', out, '--json', out / 'm.json',
-                            '--host', '3=zt15-2', '--host', '4=zt15-3'])
-    log = tmp_path / 'swarm.log'
-    proc = processes.start(cmd, processes.node_env(DOMAIN + 1), open(log, 'wb'), cwd=ROOT)
+    out, log, proc = _start_swarm(hosts, SC1, DOMAIN + 1, tmp_path)
     rc = processes.wait_or_kill(proc, timeout=400)
     text = log.read_text(errors='replace')
     assert rc == 0, text[-4000:]
@@ -181,12 +187,7 @@ def test_a_host_cut_off_for_3_s_mid_flight(hosts, tmp_path):
     doc['planner']['peer_dead_s'] = 6.0
     scenario = tmp_path / 'scenario1_dead6.yaml'
     scenario.write_text(yaml.safe_dump(doc))
-    out = tmp_path / 'flight'
-    cmd = hosts.command(1, [sys.executable, '-m', 'zeppelin_swarm.cli', 'swarm', str(scenario),
-                            '--domain', DOMAIN + 2, '--out', out, '--json', out / 'm.json',
-                            '--host', '3=zt15-2', '--host', '4=zt15-3'])
-    log = tmp_path / 'swarm.log'
-    proc = processes.start(cmd, processes.node_env(DOMAIN + 2), open(log, 'wb'), cwd=ROOT)
+    out, log, proc = _start_swarm(hosts, scenario, DOMAIN + 2, tmp_path)
     try:
         end = time.monotonic() + 300
         while 'targets 1/' not in log.read_text(errors='replace'):      # on to target 2
