@@ -478,7 +478,10 @@ class CycleMachine:
                      (self._braked(run), 'braking from where it is')]
             gaps = [self._conflict(run, p, first=False)[2] if p is not None else -np.inf
                     for p, _ in stops]
-            (plan, how), kept = stops[int(np.argmax(gaps))], max(gaps)
+            # the rest of the own last plan is what the peers expect of this agent (they have
+            # it): flown whenever it keeps 2 r + margin, the brake only when it does not
+            pick = 0 if gaps[0] >= self._separation else int(np.argmax(gaps))
+            (plan, how), kept = stops[pick], gaps[pick]
             mode, switch_start = Mode.HOLD, None
             hold_reason = (f'its {decision.mode.name.lower()} plan would come to {gap:.2f} m of '
                            f'agent {j}\'s last plan (cycle {cycle}; 2 r + margin = '

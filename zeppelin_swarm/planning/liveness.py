@@ -41,6 +41,7 @@ class PeerLiveness:
         self.stale = False
         self._t0 = None              # start of the cycle in progress (s)
         self._t0_before = None       # start of the cycle before it (s)
+        self._t0_earlier = None      # and of the one before that (s)
         self._last_heard = {}        # peer -> t0 of the cycle it was last heard in (s)
         self._t_decided = None       # t0 of the last cycle this agent decided (s)
 
@@ -48,7 +49,7 @@ class PeerLiveness:
         """A cycle starts at ``t0`` [s]: the first one starts every peer's clock; a gap of
         more than ``dead`` since the last decided cycle makes this agent stale."""
         if self._t0 is not None and float(t0) > self._t0:
-            self._t0_before = self._t0
+            self._t0_before, self._t0_earlier = self._t0, self._t0_before
         self._t0 = float(t0)
         for j in self.peers:
             self._last_heard.setdefault(j, self._t0)
@@ -61,12 +62,13 @@ class PeerLiveness:
             self._last_heard[sender] = self._t0
 
     def silent(self):
-        """The peers heard in neither the cycle in progress nor the one before it (a
-        frozenset): a peer's plan of a cycle may arrive after the next one started, so one
-        cycle without news is not yet silence."""
-        if self._t0_before is None:
+        """The peers heard in none of the cycle in progress and the two before it (a
+        frozenset): a peer's plan of a cycle may arrive after the next one started, and with
+        20 % of the messages lost two plans in a row go missing in 4 % of the cycles (three:
+        0.8 %), so a shorter silence is no sign of a dead planner."""
+        if self._t0_earlier is None:
             return frozenset()
-        return frozenset(j for j, t in self._last_heard.items() if t < self._t0_before)
+        return frozenset(j for j, t in self._last_heard.items() if t < self._t0_earlier)
 
     def check(self):
         """Find the lost and dead peers at the start of the cycle in progress; returns
