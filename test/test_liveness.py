@@ -70,3 +70,19 @@ def test_an_agent_silent_longer_than_peer_dead_is_stale_for_good():
     live.decided()
     live.start(3.5)
     assert live.stale                    # a latch
+
+
+def test_silent_after_three_cycles_without_news_not_before():
+    """PeerLiveness.silent: a peer heard in none of the cycle in progress and the two before it
+    (a plan may arrive a cycle late, and two lost in a row are common at 20 % loss)."""
+    live = PeerLiveness({2, 3}, timeout=np.inf, dead=np.inf)
+    cycles(live, [0.0, 0.25, 0.5], heard={2, 3})          # 3 last heard in the cycle at 0.5
+    for t, expected in ((0.75, set()), (1.0, set()), (1.25, {3}), (1.5, {3})):
+        live.start(t)
+        live.heard(2)
+        assert live.silent() == expected, t
+        live.decided()
+    live.start(1.75)
+    live.heard(3)
+    live.start(2.0)                                        # heard in the cycle before: not silent
+    assert live.silent() == frozenset()

@@ -120,14 +120,15 @@ class CycleMachine:
     stop : PrimitiveGenerator, optional
         The brake a follower flies where its reference's pieces run out (the virtual leader's
         limits). With it, every plan is checked before it is flown against the last plan of
-        every silent peer (heard nothing of in this cycle and the one before,
+        every silent peer (heard nothing of in this cycle and the two before,
         :meth:`PeerLiveness.silent`), continued by this brake (what that plan commits the peer
         to if nothing more comes from it,
         :func:`~zeppelin_swarm.planning.trajectories.with_stop`): a plan that comes within
         ``2 agent_radius + separation_margin`` of one is not flown; the agent holds on the
-        rest of its own last plan, which passed the same check when it was made. A peer whose
-        planner went silent is thus kept clear of where its last plan takes it from the
-        second or third cycle it is silent in, before the swarm finds it lost
+        rest of its own last plan if that keeps the distance, else on whichever keeps farther,
+        that or a brake from where it is. A peer whose planner went silent is thus kept clear
+        of where its last plan takes it from the third or fourth cycle it is silent in, before
+        the swarm finds it lost
         (``peer_timeout``). Peers heard of lately fly this cycle's agreement (a switch moves
         every slot at once; a lost plan is no sign of a dead planner), so they are not
         checked. Not caught (measured on random planner deaths, docs/planning.md): plans
