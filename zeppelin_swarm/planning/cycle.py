@@ -490,8 +490,7 @@ class CycleMachine:
         if mode == Mode.HOLD and plan is None and self._brake is not None:
             # published even at rest (no segments): a holding agent is an obstacle to the
             # peers' own plans (25), wherever it stopped
-            plan = PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
-                            as_segments(self._brake(run.own)))
+            plan = self._braked(run)
         self.mode = mode
         self.liveness.decided()
         reference = self._reference(run, mode, plan, switch_start)
@@ -515,14 +514,11 @@ class CycleMachine:
             return plan.segments
         return with_stop(plan.start, plan.segments, self._stop_gen)
 
-    def _committed_plan(self, j, peer):
-        """Peer ``j``'s last plan continued by the followers' brake, a :class:`PlanData`
-        (computed once per plan received)."""
+    def _peer_commitment(self, j, peer):
+        """:meth:`_commitment` of peer ``j``'s last plan, computed once per plan received."""
         cached = self._committed.get(j)
         if cached is None or cached[0] is not peer:
-            whole = replace(peer, segments=self._with_stop(peer))
-            cached = self._committed[j] = (peer, whole, (peer.start_time,
-                                                         trajectory_of(peer.start, whole.segments)))
+            cached = self._committed[j] = (peer, self._commitment(peer))
         return cached[1]
 
     def _conflict(self, run, plan, first=True):
@@ -538,8 +534,7 @@ class CycleMachine:
         for j, peer in sorted(self.peer_plans.items()):
             if j not in silent:
                 continue              # heard of lately: it flies this cycle's agreement too
-            self._committed_plan(j, peer)
-            gap, _ = least_gap(mine, self._committed[j][2], run.t0)
+            gap, _ = least_gap(mine, self._peer_commitment(j, peer), run.t0)
             if first and gap < self._separation:
                 return j, peer.cycle, gap
             if gap < worst[2]:
