@@ -8,3 +8,7 @@ bool feasible
 bool stop                   # a swarm-wide stop (the proposer lost a peer): wins the agreement
 float64[] start             # w(t0) of (18): [p, v, a, j] blocks, D each
 JerkSegment[] segments
+uint32 target               # index of the mission target the proposer aims at (0 = the first)
+string formation            # the template the proposer flies or switches to ("" individual)
+bool joining                # the proposer's planner (re)started and has not joined the swarm
+                            # yet: it proposes nothing of its own, and its peers stop for it

@@ -38,6 +38,7 @@ class CycleLog:
         self._proposal_ms = deque(maxlen=8)   # ms of the last decided cycles' proposals
         self._hold_reason = None
         self._lost = self._dead = frozenset()
+        self._joining = False
 
     def started(self, cycle, lag_ms):
         """Cycle ``cycle`` started ``lag_ms`` after its t0."""
@@ -103,11 +104,21 @@ class CycleLog:
             if back:
                 lines.append(('info', f'cycle {cycle}: peer(s) {back} heard again'))
             self._lost = live.lost
-        if live.dead != self._dead:
+        if live.dead - self._dead:
             lines.append(('error', f'cycle {cycle}: peer(s) {sorted(live.dead - self._dead)} '
                           f'lost for more than {s.peer_dead:g} s: the swarm stays stopped; '
                           'land it'))
-            self._dead = live.dead
+        if self._dead - live.dead:          # revived: its planner started again
+            lines.append(('warn', f'cycle {cycle}: peer(s) {sorted(self._dead - live.dead)} '
+                          'started again: no longer dead'))
+        self._dead = live.dead
+        if machine.joining:
+            rec['joining'] = True
+        if machine.joining != self._joining:
+            lines.append(('warn', f'cycle {cycle}: joining the swarm in flight') if machine.joining
+                         else ('info', f'cycle {cycle}: joined the swarm: on its slot, '
+                               'flying formation'))
+            self._joining = machine.joining
         if out.stopped:
             rec['stopped'] = True
             self.counts['stopped'] += 1

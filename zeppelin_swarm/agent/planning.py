@@ -15,7 +15,8 @@ from ..planning.pso import TrajectoryPSO, distance_to
 from ..scenario.mission import leader_start
 from .tracking import planner_bounds
 
-__all__ = ['PlanningAssembly', 'formation_navigation', 'navigation_function', 'measured_pva']
+__all__ = ['PlanningAssembly', 'RestartWatch', 'formation_navigation', 'navigation_function',
+           'measured_pva']
 
 
 class PlanningAssembly:
@@ -131,11 +132,13 @@ class PlanningAssembly:
         picks = [int(np.searchsorted(dist, x)) for x in (0.5, 1.0, 1.5) if x <= dist[-1]]
         return pts[sorted(set(picks))]
 
-    def plan_agent(self, t0, start, goal, region, peer_plans):
+    def plan_agent(self, t0, start, goal, region, peer_plans, stop=False):
         """The own MPC of an individual flight (and the way back to a slot): PSO towards
         ``goal`` following the slot it belongs to along the agreed leader trajectory, clear of
         the peers' plans (25); when nothing is feasible, the stop at the agent's limits (a
-        HOLD)."""
+        HOLD). With ``stop`` (the swarm rests while a planner joins) the cost-to-go is the
+        distance to ``goal`` and the plan ends at rest there, instead of heading on to the
+        target past a slot that does not move."""
         times = t0 + self.own_pso.times
         peers = [trajectory_of(p.start, p.segments).sample(times - p.start_time)[0]
                  for p in peer_plans.values()]
@@ -144,8 +147,9 @@ class PlanningAssembly:
         offset = goal[0] - lead.sample([t0 + self.sc.horizon - t_l])[0][0]
         track = lead.sample(times - t_l)[0] + offset
         reg = None if region is None else (region.A, region.b)
-        res = self.own_pso.plan(start, self.nf.point.value, region=reg, peers=peers,
-                                track=track)
+        progress = distance_to(goal[0]) if stop else self.nf.point.value
+        res = self.own_pso.plan(start, progress, region=reg, peers=peers, track=track,
+                                at_rest=stop)
         if res.feasible:
             return MPCResult(res.cost, True, res.trajectory.segments)
         return self._checked_stop(t0, start, res.cost)
@@ -164,6 +168,44 @@ class PlanningAssembly:
         w0, pieces = sum_of(t0, [(prev.start_time, trajectory_of(prev.start, prev.segments))])
         gen = self.leader_gen if mode == Mode.FORMATION else self.own_pso.gen
         return MPCResult(cost, False, with_stop(w0, pieces, gen), start=w0[:3])
+
+
+class RestartWatch:
+    """What tells a planner node that a peer's planner restarted, or that it itself started
+    while the swarm flies (``CycleMachine.peer_restarted`` and ``CycleMachine.join``).
+
+    Parameters
+    ----------
+    agent_id : int
+        This agent.
+    ids : iterable of int
+        The agents of the mission.
+    """
+
+    def __init__(self, agent_id, ids):
+        self.id, self.ids = int(agent_id), frozenset(int(i) for i in ids)
+        self._stamps = {}
+        self.peer_cycle = None        # the first peer plan's cycle heard
+
+    def start_heard(self, agent, stamp):
+        """A start of ``agent`` (``MissionStart``) stamped ``stamp`` [s] arrived: True when it
+        is stamped later than one it sent before, i.e. its planner is a new process (a planner
+        that only stalled never sends another)."""
+        before = self._stamps.get(agent)
+        self._stamps[agent] = stamp if before is None else max(stamp, before)
+        return (before is not None and stamp > before and agent != self.id
+                and agent in self.ids)
+
+    def plan_heard(self, cycle):
+        """A peer's plan of ``cycle`` arrived."""
+        if self.peer_cycle is None:
+            self.peer_cycle = int(cycle)
+
+    def flying(self, first_cycle):
+        """Whether the swarm was flying before this planner's ``first_cycle``: the first peer
+        plan heard is of an earlier cycle (at a start together, the peers' first plans are of
+        the first cycle or later; after a restart, of whatever cycle the swarm is in)."""
+        return self.peer_cycle is not None and self.peer_cycle < int(first_cycle)
 
 
 def formation_navigation(sc):

@@ -65,6 +65,19 @@ class TargetSequence:
         return True
 
 
+    def skip_to(self, index, aim):
+        """Make target ``index`` current (a planner that joined a swarm in flight takes its
+        peers' target; the ones before count as reached, at no known time); ``aim`` as in
+        :meth:`advance`. Returns whether the index moved."""
+        index = min(int(index), len(self.targets))
+        if index <= self.index:
+            return False
+        self.index = index
+        if not self.done:
+            aim(self.current)
+        return True
+
+
 def targets_reached(times, positions, targets, radius):
     """Times at which a leader at ``positions`` (each (D,) [m]) at the cycle starts ``times``
     reaches each target in order (the :class:`TargetSequence` rule, for a recorded flight)."""

@@ -43,7 +43,7 @@ from pathlib import Path
 
 from ..agent import display
 from ..agent.cycle_log import CycleLog
-from ..agent.planning import PlanningAssembly, measured_pva
+from ..agent.planning import PlanningAssembly, RestartWatch, measured_pva
 from ..agent.rounds import RoundScheduler, slot_end
 from ..agent.targets import TargetSequence, leader_position
 from ..errors import ZeppelinError
@@ -191,6 +191,7 @@ class PlannerNode:
         # the mission start: own proposal sent latched, everyone's collected (agreed_epoch)
         self.mission = Path(prm.scenario).stem
         self.epoch, self.starts = None, []
+        self.restarts = RestartWatch(i, sc.ids)
         if not self.wait:
             self.starts.append(StartData(i, self.mission,
                                          prm.epoch if prm.epoch > 0 else node.now()))
@@ -219,6 +220,8 @@ class PlannerNode:
                                 f'the start of mission {start.mission!r} (flying '
                                 f'{self.mission!r})')
             return
+        if self.restarts.start_heard(start.agent_id, convert.time_of(msg.header.stamp)):
+            self.ap.peer_restarted(start.agent_id)      # a new planner: revived, it joins
         if start not in self.starts:
             self.starts.append(start)
             self._agree()
@@ -275,6 +278,7 @@ class PlannerNode:
                                    f'{self.rounds.round})')
 
     def _on_plan(self, sender, msg, topic):
+        self.restarts.plan_heard(msg.cycle)
         if self.epoch is None:          # a peer already cycling; its next plan will do
             return
         try:
@@ -343,6 +347,8 @@ class PlannerNode:
             self.node.warn_once('no-state', f'cycle {c}: no fresh state on {self.state.topic}: '
                                 'cycles are skipped until it arrives')
             return
+        if self.restarts.flying(c) and not self.log.records:
+            self.ap.join()              # the swarm flies without it: join (the cycle log says)
         t0 = self._start_of(c)
         self._advance_target(t0)
         out = self.rounds.start(c, t0, self._pva(), self.sc.world.obstacle_vertices)
@@ -459,10 +465,13 @@ class PlannerNode:
     def _advance_target(self, t0):
         """Next target once the agreed leader is within target_radius (as the simulator)."""
         seq = self.targets
+        if seq.skip_to(self.ap.target, self.planning.nf.set_target):     # joined: the peers'
+            self.node.logger.info(f'joining at target {seq.index} (the peers\' one)')
         if seq.advance(t0, leader_position(self.ap.leader, t0), self.planning.nf.set_target):
             self.node.logger.info(f'target {seq.index - 1} reached at t = {t0:.2f} s')
             if seq.done:
                 self.node.logger.info('last target reached: the mission is complete')
+        self.ap.target = seq.index
 
     def report(self):
         """The exit line, and the timing file (one JSON object per cycle)."""

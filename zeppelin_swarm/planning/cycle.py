@@ -94,7 +94,9 @@ class CycleMachine:
         come to rest, inside ``region``, as soon as it can.
     plan_agent : callable ``(t0, start (3, D), goal (3, D), region: Polytope | None,
         peer_plans: dict[int, PlanData]) -> MPCResult``
-        The agent's own MPC (individual mode and the way back to a slot).
+        The agent's own MPC (individual mode and the way back to a slot); called with
+        ``stop=True`` in a stop for a joining planner (:meth:`join`): then the plan must end
+        at rest at ``goal``.
     leader_start : (float, array_like (4, D))
         Time and state w of the virtual leader before the first cycle (at rest: no segments).
     formation : str or None
@@ -184,6 +186,12 @@ class CycleMachine:
         self.rejected = 0
         self.merged_late = 0
         self.postponed = 0
+        # the mission target aimed at (set by the caller each cycle; sent with the proposal)
+        self.target = 0
+        # joining: this planner (re)started while its peers fly (:meth:`join`); the peers
+        # whose proposals said they join, seen in the cycle in progress and in the last one
+        self.joining, self._join_adopted = False, False
+        self._seen_joining, self.joining_peers = set(), frozenset()
         self.run: Optional[CycleRun] = None
         self.outcome: Optional[CycleOutcome] = None
 
@@ -245,6 +253,42 @@ class CycleMachine:
                if self.formation is not None else np.zeros((1, self.settings.dimension)))
         return np.broadcast_to(off, (len(times),) + off.shape)
 
+    # -- joining a swarm in flight -------------------------------------------------------------
+    def join(self):
+        """This planner (re)started while its peers fly: it knows nothing of their agreed
+        leader, template or target, and its vehicle stands where its follower stopped it.
+
+        Until it has joined it only listens: no region of its own (the area's bounds, which
+        shrink no peer's), a proposal that cannot win (infeasible, no pieces) flagged
+        ``joining`` and ``stop``, so that its peers stop the swarm for it. From the first agreed
+        proposal of a peer that is not joining it takes the leader, the template the proposer
+        flies (or switches to) and the proposer's target; it then flies back to its slot by
+        its own MPC, checked against the peers' plans (25), while the swarm rests (allowed in
+        this stop: every peer's plan is fresh, none is lost). Once settled on the slot it flies
+        FORMATION and proposes as any agent: the peers stop stopping for it a cycle later."""
+        self.joining, self._join_adopted = True, False
+
+    def peer_restarted(self, peer):
+        """``peer``'s planner announced a new start (a new process): it is revived from the
+        dead latch (:meth:`PeerLiveness.revive`); it joins by :meth:`join`."""
+        self.liveness.revive(peer)
+
+    @property
+    def listening(self):
+        """Whether this planner proposes nothing and sends no region: stale, or joining and
+        not yet holding the peers' agreement."""
+        return self.liveness.stale or (self.joining and not self._join_adopted)
+
+    def _adopt_swarm(self, agreed):
+        """A joining planner takes the template and target of an agreed proposal (the leader
+        is adopted as by any agent)."""
+        self.target = int(agreed.target)
+        self.formation = agreed.formation or None
+        if self.formation is not None:
+            self.formations.index(self.formation)        # KeyError: not a template of ours
+        self.transition, self._streak = None, (0,) * len(self.formations)
+        self._join_adopted = True
+
     # -- the cycle ---------------------------------------------------------------------------
     def start_cycle(self, cycle, t0, own_pva, obstacles):
         """Step 1: the own IRIS region; returns the new :class:`CycleRun` (its ``outgoing``:
@@ -264,13 +308,14 @@ class CycleMachine:
         tic = time.perf_counter()
         t0 = float(t0)
         self.liveness.start(t0)
+        self.joining_peers, self._seen_joining = frozenset(self._seen_joining), set()
         own = np.asarray(own_pva, float).reshape(3, s.dimension)
         obstacles = [np.asarray(V, float).reshape(-1, s.dimension) for V in obstacles]
         w0 = state_at(*self._leader, t0)
         if self.transition is not None and t0 >= self.transition.end_time:
             self.formation, self.mode = self.transition.target, Mode.FORMATION
             self.transition = None
-        stale = self.liveness.stale
+        stale = self.listening
         # The region is seeded at the virtual leader (the swarm's reference point, known alike
         # to all, so the regions overlap) and holds the footprint and the path ahead; at the
         # agent itself when the leader is blocked.
@@ -335,6 +380,9 @@ class CycleMachine:
         """
         run = self.run
         self.liveness.heard(sender)
+        if (isinstance(payload, ProposalData) and payload.joining and run is not None
+                and payload.cycle == run.cycle and payload.agent_id != self.agent_id):
+            self._seen_joining.add(int(payload.agent_id))     # direct or forwarded
         cur = run.round if run is not None else 0
         ok = (run is not None and 0 <= round_ <= cur < self.rounds(run.cycle)
               and self.phase(round_) == self.phase(cur)
@@ -399,8 +447,9 @@ class CycleMachine:
         tic = time.perf_counter()
         run.common = run.intersector.polytope
         lost = self.liveness.check()
-        stale = self.liveness.stale
-        stop = {'stop': True} if lost or self.paused else {}
+        stale = self.listening
+        joining = bool(self.joining_peers)
+        stop = {'stop': True} if lost or self.paused or joining else {}
         plan = MPCResult(np.inf, False, ())
         if not stale and run.region is not None:
             run.common_empty = run.common.is_empty()
@@ -409,7 +458,8 @@ class CycleMachine:
                                      **stop)
         run.best = ProposalData(self.agent_id, run.cycle, self.d, float(plan.cost),
                                 bool(plan.feasible), run.w0, as_segments(plan.segments),
-                                bool(lost) or stale or self.paused)
+                                bool(lost) or stale or self.paused or joining, self.target,
+                                self.heading or '', self.joining)
         run.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
 
     def _leader_after_agreement(self, run):
@@ -433,10 +483,16 @@ class CycleMachine:
         if self._reachable is not None:
             fits = tuple(ok and bool(self._reachable(name, p3[None])[0])
                          for ok, name in zip(fits, self.formations.names))
+        if self.joining and not self._join_adopted:
+            fits = (True,) * len(fits)      # its leader is not the swarm's: it vetoes nothing
         run.fits = fits
 
     def _decide(self, run):
         tic = time.perf_counter()
+        best = run.best
+        listened = self.joining and not self._join_adopted
+        if listened and best.adopted and not best.joining and best.agent_id != self.agent_id:
+            self._adopt_swarm(best)
         self._leader = self._leader_after_agreement(run)
         inputs = ModeInputs(
             formations=self.formations, upgrade_hold=self.settings.upgrade_hold,
@@ -444,7 +500,8 @@ class CycleMachine:
             agreed=run.best, has_region=run.region is not None,
             common_empty=bool(run.common_empty), fits=run.fits, streak=self._streak,
             stale=self.liveness.stale, lost=self.liveness.lost, paused=self.paused,
-            leader_at_rest=not self.leader_from(run.t0)[1] and not run.w0[1].any())
+            leader_at_rest=not self.leader_from(run.t0)[1] and not run.w0[1].any(),
+            joining=self._rejoin_stop(run))
         current_fits = (run.fits is not None
                         and run.fits[self.formations.index(self.formation)]
                         if self.formation is not None else False)
@@ -491,12 +548,28 @@ class CycleMachine:
             # published even at rest (no segments): a holding agent is an obstacle to the
             # peers' own plans (25), wherever it stopped
             plan = self._braked(run)
+        if self.joining and self._join_adopted and mode == Mode.FORMATION:
+            self.joining = False                 # on its slot: it proposes from now on
+        elif listened:
+            hold_reason = ('joining the swarm: ' + (
+                f'took agent {best.agent_id}\'s agreed leader, template '
+                f'{self.formation or "(individual)"} and target {self.target}'
+                if self._join_adopted else 'waiting for a peer\'s agreed leader'))
         self.mode = mode
         self.liveness.decided()
         reference = self._reference(run, mode, plan, switch_start)
         run.timings['decide_ms'] = 1e3 * (time.perf_counter() - tic)
         self.outcome = CycleOutcome(run.cycle, run.t0, reference, plan, decision, mode,
                                     hold_reason, run.best, run.region, run.common)
+
+    def _rejoin_stop(self, run):
+        """Whether this cycle's stop is one for a joining planner (this one, holding the
+        peers' agreement, or a peer whose proposal said it joins) with no peer lost and the
+        mission not paused: every peer's plan is fresh, so an agent off its slot flies back to
+        it, at rest, by its own MPC while the swarm rests."""
+        if self.liveness.lost or self.paused or self.liveness.stale:
+            return False
+        return (self.joining and self._join_adopted) or bool(self.joining_peers)
 
     def _offset(self, name):
         return np.asarray(self.formations[name].offsets, float)[self.slot]
@@ -594,7 +667,9 @@ class CycleMachine:
         if not region.contains(run.own[0], self.settings.agent_radius)[0]:
             region = self._own_position_region(run)
         fresh = {j: p for j, p in self.peer_plans.items() if p.cycle >= run.cycle - 1}
-        plan = self._plan_agent(run.t0, run.own, goal, region, fresh)
+        # in a stop for a joining planner the slot is where the own MPC comes to rest
+        rest = {'stop': True} if run.best.stop and self._rejoin_stop(run) else {}
+        plan = self._plan_agent(run.t0, run.own, goal, region, fresh, **rest)
         if not plan.feasible and not plan.segments:
             return Mode.HOLD, None
         # an infeasible plan with segments is the agent's stop (HOLD), published for (25)

@@ -61,6 +61,22 @@ class PeerLiveness:
         if self._t0 is not None and sender in self.peers:
             self._last_heard[sender] = self._t0
 
+    def revive(self, peer):
+        """``peer``'s planner started again (a new process: it announced a new start): it is
+        neither lost nor dead from now, as if heard in the cycle in progress. The one way out
+        of the dead latch: a planner that only stalled keeps its stale plan and never
+        announces a start, so it stays dead; a new one joins the swarm afresh (it adopts the
+        peers' agreement before it proposes anything, ``CycleMachine.join``)."""
+        peer = int(peer)
+        if peer not in self.peers:
+            return
+        if self._t0 is not None:
+            self._last_heard[peer] = self._t0
+        else:
+            self._last_heard.pop(peer, None)
+        self.dead = self.dead - {peer}
+        self.lost = self.lost - {peer}
+
     def silent(self):
         """The peers heard in none of the cycle in progress and the two before it (a
         frozenset): a peer's plan of a cycle may arrive after the next one started, and with

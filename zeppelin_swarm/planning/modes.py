@@ -28,7 +28,8 @@ The rules, in the order :func:`decide_mode` applies them:
    unless the leader is at rest, the agent settled on its slot and the vote chose another
    template: then that switch starts if ``start_switch(template, strict=True)`` allows it;
 4. a stale planner: HOLD; else a stop agreed, no switch running and not in FORMATION: HOLD
-   (in a stop only the slots brake, no own-MPC flight past a vehicle that may stand anywhere).
+   (in a stop only the slots brake, no own-MPC flight past a vehicle that may stand anywhere),
+   except in a stop for a joining planner with no peer lost (agents fly back to their slots).
 
 A fallback (an adopted infeasible proposal: the rest of the last agreed plan, braked) is no
 HOLD: the mode logic continues on it, so the leader stays continuous.
@@ -79,6 +80,10 @@ class ModeInputs:
     paused : bool
         This agent's mission is paused (``/mission_paused``; the other reason it proposes a
         stop). A stop neither reason explains was proposed by a peer.
+    joining : bool
+        The stop is one for a joining planner (this agent's, restarted and holding the peers'
+        agreement, or a peer's: ``CycleMachine.join``) and no peer is lost: every peer's plan
+        is fresh, so an agent off its slot flies back to it by the own MPC in the stop.
     """
     formations: Formations
     upgrade_hold: int
@@ -94,6 +99,7 @@ class ModeInputs:
     lost: frozenset
     leader_at_rest: bool = False
     paused: bool = False
+    joining: bool = False
 
 
 @dataclass(frozen=True)
@@ -199,7 +205,8 @@ def decide_mode(inputs: ModeInputs, settled: Callable[[str], bool],
         mode = Mode.HOLD
         hold_reason = ('this planner was silent for longer than peer_dead: holding where the '
                        'vehicle is (land the swarm)')
-    elif stopped and not x.switching and switch is None and mode != Mode.FORMATION:
+    elif (stopped and not x.switching and switch is None and mode != Mode.FORMATION
+          and not (x.joining and mode == Mode.TRANSITION)):
         # in a stop only the slots brake: no own-MPC flight back to a slot past a vehicle that
         # may stand anywhere
         mode = Mode.HOLD

@@ -52,6 +52,9 @@ class ProposalData:
     start: np.ndarray            # (4, D): w(t0) of (18), rows p, v, a, j
     segments: tuple              # of Segment
     stop: bool = False           # a swarm-wide stop: the proposer has lost a peer
+    target: int = 0              # the mission target the proposer aims at (its index)
+    formation: str = ''          # the template it flies or switches to ('' individual)
+    joining: bool = False        # its planner (re)started and has not joined yet
 
     def key(self):
         """Order of agreement: a stop first, then feasible, then least cost, then least

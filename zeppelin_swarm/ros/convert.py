@@ -170,7 +170,8 @@ def proposal_msg(mc, hdr, data):
         header=hdr, agent_id=int(data.agent_id), cycle=int(data.cycle), round=int(data.round),
         cost=float(data.cost), feasible=bool(data.feasible), stop=bool(data.stop),
         start=np.asarray(data.start, float).ravel().tolist(),
-        segments=_segments_msg(mc, data.segments))
+        segments=_segments_msg(mc, data.segments), target=int(data.target),
+        formation=str(data.formation), joining=bool(data.joining))
 
 
 def proposal_from_msg(msg, D):
@@ -180,7 +181,8 @@ def proposal_from_msg(msg, D):
         raise BadMessage('cost: expected a finite number for a feasible proposal')
     return ProposalData(int(msg.agent_id), int(msg.cycle), int(msg.round), cost,
                         bool(msg.feasible), _blocks(msg.start, 'start', 4, D),
-                        _segments_from(msg.segments, D), bool(msg.stop))
+                        _segments_from(msg.segments, D), bool(msg.stop), int(msg.target),
+                        str(msg.formation), bool(msg.joining))
 
 
 def vote_msg(mc, hdr, data):

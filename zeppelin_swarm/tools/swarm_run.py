@@ -135,6 +135,7 @@ class SwarmFlight:
             raise ValueError(f'hosts: agents {unknown} are not in {self.path} '
                              f'(agents: {list(self.sc.ids)})')
         self.procs = {}
+        self.killed = {}                 # label -> wall time of its last kill (a fault)
         self.epoch = None
         self.cpu, self.cpu_window, self.cpu_flying = {}, {}, {}
         self.wall_start = None
@@ -153,13 +154,39 @@ class SwarmFlight:
                        ZEPPELIN_DROP_TOPICS=','.join(PEER_TOPICS))
         return env
 
-    def _spawn(self, label, cmd, env, agent=None):
+    def _spawn(self, label, cmd, env, agent=None, mode='wb'):
         if agent in self.hosts:
             cmd = ['ip', 'netns', 'exec', self.hosts[agent], *cmd]
-        fh = open(self.logs / f'{label}.log', 'wb')
+        fh = open(self.logs / f'{label}.log', mode)
         proc = start(cmd, env, fh)
-        self.procs[label] = SimpleNamespace(popen=proc, fh=fh, t0=time.monotonic())
+        self.procs[label] = SimpleNamespace(popen=proc, fh=fh, t0=time.monotonic(),
+                                            spawn=(cmd, env))
         return proc
+
+    def kill(self, label):
+        """SIGKILL process ``label`` (a fault: no shutdown, no exit report) and reap it;
+        :meth:`restart` starts it again. Returns the wall time [s] of the kill."""
+        p = self.procs[label]
+        p.killed = True                   # check_running: not an early exit
+        p.popen.kill()
+        p.popen.wait()
+        p.fh.close()
+        self.killed[label] = time.time()
+        return self.killed[label]
+
+    def restart(self, label):
+        """Start killed process ``label`` again with the same command line and environment
+        (its log goes on in the same file). Returns the wall time [s] of the start."""
+        p = self.procs[label]
+        if p.popen.poll() is None:
+            raise RuntimeError(f'{label} is still running: kill it first')
+        cmd, env = p.spawn
+        fh = open(self.logs / f'{label}.log', 'ab')
+        fh.write(f'--- restarted at {time.time():.3f} ---\n'.encode())
+        fh.flush()
+        self.procs[label] = SimpleNamespace(popen=start(cmd, env, fh), fh=fh,
+                                            t0=time.monotonic(), spawn=p.spawn)
+        return time.time()
 
     def output(self, label):
         return (self.logs / f'{label}.log').read_text(errors='replace')
@@ -204,7 +231,9 @@ class SwarmFlight:
         return self
 
     def check_running(self):
-        for label, p in self.procs.items():
+        for label, p in list(self.procs.items()):
+            if getattr(p, 'killed', False):
+                continue                          # killed by a fault, not restarted yet
             if p.popen.poll() is not None:
                 raise RuntimeError(f'{label} exited early with status {p.popen.returncode}; '
                                    f'its log:\n{self.output(label)[-3000:]}')
@@ -305,7 +334,8 @@ class SwarmFlight:
             cpu = _cpu_seconds(p.popen.pid)
             if cpu is not None and label not in self.cpu:
                 self.cpu[label] = (cpu, now - p.t0)
-                if self.cpu_flying.get(label) is not None and self.wall_start is not None:
+                if (self.cpu_flying.get(label) is not None and self.wall_start is not None
+                        and label not in self.killed):      # a restarted one: a new process
                     self.cpu_window[label] = (cpu - self.cpu_flying[label],
                                               now - self.wall_start)
         codes = {}
