@@ -81,7 +81,7 @@ def _figures(flight, events, m):
                 moving_again_after_kill_s=round(float(t_move - kill), 2))
 
 
-@pytest.mark.parametrize('node', ['planner'])
+@pytest.mark.parametrize('node', ['planner', 'follower'])
 def test_a_process_killed_and_restarted_mid_flight(tmp_path, node):
     flight, events, logs, codes = _fly_with_a_kill(tmp_path, node, DOMAIN)
     assert all(code == 0 for code in codes.values()), codes
@@ -93,6 +93,12 @@ def test_a_process_killed_and_restarted_mid_flight(tmp_path, node):
     if node == 'planner':
         assert 'joining the swarm in flight' in again, again[-3000:]
         assert 'joined the swarm' in again, again[-3000:]
+    if node == 'follower':
+        assert 'brakes to rest by itself' in logs[f'plant_uav{AGENT}']
+        planner = logs[f'planner_uav{AGENT}']
+        assert 'its vehicle brakes to rest by itself' in planner, planner[-3000:]
+        assert 'joined the swarm' in planner, planner[-3000:]
+        assert 'reference: tracking' in again, again[-3000:]
     assert m['reached_all_targets'], m['targets_reached_at_s']
     report_figures(f'test_restarts: {node} of agent {AGENT} killed and restarted',
                    **_figures(flight, events, m), mission_time_s=m['mission_time_s'],

@@ -33,7 +33,10 @@ from enum import IntEnum
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
-__all__ = ['OpsState', 'VerticalLimits', 'HoldLimits', 'VehicleOps', 'agent_mask']
+from ..planning.primitives import PrimitiveGenerator
+
+__all__ = ['OpsState', 'VerticalLimits', 'HoldLimits', 'VehicleOps', 'CommandLossBrake',
+           'agent_mask']
 
 
 class OpsState(IntEnum):
@@ -302,3 +305,42 @@ def agent_mask(ids):
             raise ValueError(f'agent id {i}: a mask holds agents 1..32')
         mask |= 1 << (i - 1)
     return mask
+
+
+class CommandLossBrake:
+    """The failsafe of a flying UAV (19) whose follower's commands stopped (the follower
+    died): its autopilot brings it to rest by itself -- as PX4 holds when the offboard
+    setpoints stop -- here time-optimally and jerk-limited, per axis, from its p, v, a at the
+    loss, at ``limits``: the swarm's leader limits, at which its peers' slots brake when their
+    planners stop the swarm for it, so that the stops keep the formation's spacing.
+
+    Parameters
+    ----------
+    limits : (float, float, float)
+        v [m/s], a [m/s^2], j [m/s^3] of the stop.
+    dimension : int
+        D, the model's axes.
+    """
+
+    def __init__(self, limits, dimension):
+        self._gen = PrimitiveGenerator(int(dimension), *map(float, limits))
+        self.since, self._traj = None, None
+
+    @property
+    def active(self):
+        return self._traj is not None
+
+    def begin(self, t, pva):
+        """The commands stopped; the brake starts at time ``t`` [s] from ``pva`` (3, D)."""
+        self.since, self._traj = float(t), self._gen.brake(np.asarray(pva, float))
+
+    def end(self):
+        """Commands again: the follower drives the vehicle."""
+        self.since, self._traj = None, None
+
+    def state(self, t):
+        """p, v, a (each (D,)) of the brake at time ``t`` [s] (at rest once it is over)."""
+        p, v, a, _ = self._traj.sample([t - self.since])
+        if t - self.since >= self._traj.duration:
+            return p[0], np.zeros_like(v[0]), np.zeros_like(a[0])
+        return p[0], v[0], a[0]

@@ -338,7 +338,8 @@ class PlannerNode:
         return True
 
     def _pva(self):
-        _, x, s, _ = self.state.value
+        _, x, s, stale = self.state.value
+        self.ap.vehicle_lost = bool(stale)      # its vehicle flies its failsafe brake
         return measured_pva(x, s, self.sc.a_max)
 
     def _start(self, c, now):

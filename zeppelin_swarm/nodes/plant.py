@@ -31,6 +31,7 @@ from ..core.steppers import Plant as PlantStepper, sigma_p
 from ..errors import ParameterError, ZeppelinError
 from ..ros import convert
 from ..ros.topics import TYPES
+from ..agent.ops import CommandLossBrake
 from .common import (Latest, declare_agent_id, declare_scenario, fail, load_agent_model,
                      load_scenario_file, rejected_summary, run_node)
 from .vehicle_ops import HoldLimits, OpsServer, declare_ops
@@ -90,7 +91,7 @@ class PlantNode:
                                  lambda m: convert.leader_state_from_msg(m, d.S.shape[0]),
                                  wake=False)
             self.propagate = Propagator(d.S)
-        self.commanded = self.published = False
+        self.commanded = self.published = self.ever_commanded = False
         self.cls = node.message_class(TYPES['state'])
         self.pub = node.publisher('state', TYPES['state'], 'sensor')
         sc = load_scenario_file(node, prm.scenario)
@@ -110,6 +111,10 @@ class PlantNode:
                              if vertical else None)
         if vertical:              # the ground is under the start (its z, or start_height below)
             self.ops.ops.set_ground(self.x[2] - (0.0 if on_ground else height))
+        # a mission vehicle whose follower's commands stop brakes to rest by itself (and says
+        # so: state.stale), at the swarm's leader limits, as its peers' slots stop for it
+        self.failsafe = (CommandLossBrake(sc.leader_limits, self.D)
+                         if sc.kind == 'mission' and self.D else None)
         node.timer(self.dt, self.tick)
         node.logger.info(f'plant {prm.agent_id} of {prm.scenario}: n = {d.n}, q = {d.q}, '
                          f'p = {d.p:g}, r = {d.r:g}, {prm.rate_hz:g} Hz, x0 = '
@@ -135,6 +140,7 @@ class PlantNode:
             self.node.logger.info('command received: applying it' if fresh else
                                   f'no command for {self.params.command_timeout:g} s: zero input '
                                   '(actuator winding down)')
+        self.ever_commanded = self.ever_commanded or fresh
         return self.command.value[1] if fresh else None
 
     def _leader(self, t):
@@ -166,6 +172,18 @@ class PlantNode:
                 self.x[:self.D], self.x[self.D:], self.s[:] = ref
             self.t += steps * self.dt
             steps = 0
+        fs = self.failsafe
+        if (fs is not None and u is None and self.ever_commanded
+                and self.ops.ops.follower_drives):
+            if not fs.active:
+                fs.begin(self.t, self._pva())
+                self.node.logger.warn('no command: the vehicle brakes to rest by itself '
+                                      '(failsafe; its state is published stale)')
+            self.t += steps * self.dt
+            self.x[:self.D], self.x[self.D:], self.s[:] = fs.state(self.t)
+            steps = 0
+        elif fs is not None and fs.active:
+            fs.end()
         for _ in range(steps):
             # no fresh command: wind the actuator down to zero (sigma_r limits the rate)
             u_k = -self.s / self.dt if u is None else u
@@ -174,7 +192,8 @@ class PlantNode:
         d = self.design
         self.pub.publish(convert.agent_state_msg(
             self.cls, convert.header(self.node, self.t, self.params.frame_id),
-            self.params.agent_id, self.x, self.s, d.C @ self.x))
+            self.params.agent_id, self.x, self.s, d.C @ self.x,
+            stale=fs is not None and fs.active))
 
 
 # -- MAVLink mode (issue 6): the plant is the vehicle a ``bridge`` flies ---------------------

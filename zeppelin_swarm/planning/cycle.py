@@ -192,6 +192,10 @@ class CycleMachine:
         # whose proposals said they join, seen in the cycle in progress and in the last one
         self.joining, self._join_adopted = False, False
         self._seen_joining, self.joining_peers = set(), frozenset()
+        # set by the caller: the own vehicle reports a stale state (its follower's commands
+        # stopped and it brakes by itself): the agent holds on that brake, stops the swarm
+        # and, once commanded again, rejoins (back to its slot while the swarm rests)
+        self.vehicle_lost = False
         self.run: Optional[CycleRun] = None
         self.outcome: Optional[CycleOutcome] = None
 
@@ -448,7 +452,7 @@ class CycleMachine:
         run.common = run.intersector.polytope
         lost = self.liveness.check()
         stale = self.listening
-        joining = bool(self.joining_peers)
+        joining = bool(self.joining_peers) or self.joining or self.vehicle_lost
         stop = {'stop': True} if lost or self.paused or joining else {}
         plan = MPCResult(np.inf, False, ())
         if not stale and run.region is not None:
@@ -544,6 +548,12 @@ class CycleMachine:
             hold_reason = (f'its {decision.mode.name.lower()} plan would come to {gap:.2f} m of '
                            f'agent {j}\'s last plan (cycle {cycle}; 2 r + margin = '
                            f'{self._separation:.2f} m): {how} (keeps {kept:.2f} m)')
+        if self.vehicle_lost:
+            # what the vehicle flies: its failsafe brake at the leader's limits
+            mode, switch_start, plan = Mode.HOLD, None, self._failsafe(run)
+            hold_reason = ('its vehicle brakes to rest by itself (no commands from its '
+                           'follower): the swarm stops; it rejoins once commanded again')
+            self.joining, self._join_adopted = True, True
         if mode == Mode.HOLD and plan is None and self._brake is not None:
             # published even at rest (no segments): a holding agent is an obstacle to the
             # peers' own plans (25), wherever it stopped
@@ -621,6 +631,14 @@ class CycleMachine:
             return None
         return PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
                         as_segments(self._brake(run.own)))
+
+    def _failsafe(self, run):
+        """A brake from the agent's state at t0 at the leader's limits (the stop a vehicle
+        without commands flies), a :class:`PlanData`; :meth:`_braked` without ``stop``."""
+        if self._stop_gen is None:
+            return self._braked(run)
+        return PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
+                        as_segments(self._stop_gen.brake(run.own).segments))
 
     def _continued(self, run):
         """The rest from t0 of this agent's last plan, continued by the followers' brake (its
