@@ -55,7 +55,7 @@ def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hol
                              peer_timeout=peer_timeout, peer_dead=peer_dead)
     calls = []
 
-    def plan_agent(t0, start, goal, region, peers):
+    def plan_agent(t0, start, goal, region, peers, stop=False):
         calls.append((t0, goal, region, peers))
         return MPCResult(0.0, True, ((1.0, np.zeros(2)),))
 
@@ -286,6 +286,41 @@ def test_a_silent_peer_stops_the_swarm_until_it_is_heard_again():
         run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices)
     assert not any(ap.liveness.lost or ap.outcome.stopped for ap in planners.values())
     assert {ap.agreed.agent_id for ap in planners.values()} == {2}
+
+
+def test_a_restarted_planner_joins_the_swarm_in_flight():
+    """Agent 3's planner dies, is found dead, and a new one (the initial leader, target 0)
+    starts while its peers fly: its new start revives it; until it holds the peers' agreement
+    and is back on its slot every agent flies the stop (its own proposal can never win); it
+    takes the agreed leader, template and target, and once on its slot the swarm flies on."""
+    costs = {1: 3.0, 2: 1.0, 3: 2.0, 4: 4.0}
+    planners, _ = make(cost_of=costs.get, peer_timeout=0.6, peer_dead=1.5)
+    for ap in planners.values():
+        ap.target = 2
+    fly(planners, 3)
+    planners.pop(3)
+    for c in range(3, 12):
+        run_cycle(planners, c, 0.25 * c, on_slots(planners, 0.25 * c), WORLD.obstacle_vertices)
+    assert planners[4].liveness.dead == {3}
+    fresh = make(cost_of=costs.get, peer_timeout=0.6, peer_dead=1.5)[0][3]
+    fresh.join()
+    for i in (1, 2, 4):
+        planners[i].peer_restarted(3)
+    assert not planners[4].liveness.dead
+    planners[3] = fresh
+    stopped, joined_at = [], None
+    for c in range(12, 20):
+        t0 = 0.25 * c
+        run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices)
+        stopped.append(all(ap.outcome.stopped for ap in planners.values()))
+        assert fresh.agreed.agent_id != 3 or not fresh.agreed.adopted
+        if joined_at is None and not fresh.joining:
+            joined_at = c
+    assert joined_at is not None, 'never joined'
+    assert all(stopped[:joined_at - 12 + 1]), stopped        # stopped until it joined
+    assert not stopped[-1], stopped                          # and flies on after
+    assert fresh.target == 2 and fresh.formation == 'square' and fresh.mode == Mode.FORMATION
+    assert fresh.leader == planners[1].leader
 
 
 def test_a_peer_lost_for_longer_than_peer_dead_keeps_the_swarm_stopped():

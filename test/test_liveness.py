@@ -86,3 +86,18 @@ def test_silent_after_three_cycles_without_news_not_before():
     live.heard(3)
     live.start(2.0)                                        # heard in the cycle before: not silent
     assert live.silent() == frozenset()
+
+
+def test_revive_is_the_one_way_out_of_the_dead_latch():
+    """A new planner of a dead peer (it announced a new start): neither lost nor dead, its
+    clock restarted at the cycle in progress, so it is lost again only after a new timeout."""
+    live = PeerLiveness({2, 3}, timeout=0.6, dead=1.5)
+    cycles(live, [0.0], heard={2, 3})
+    cycles(live, np.arange(1, 9) * PERIOD, heard={2})
+    assert live.dead == {3}
+    live.start(2.25)
+    live.revive(3)
+    assert live.check() == frozenset() and live.dead == frozenset()
+    live.decided()
+    found = cycles(live, [2.5, 2.75, 3.0], heard={2})          # 3 quiet since 2.25
+    assert [lost for lost, _ in found] == [frozenset(), frozenset(), {3}]

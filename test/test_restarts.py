@@ -8,28 +8,36 @@ once the swarm has reached its first target and flies on.
   flying (a peer's plan before its first cycle) and joins: it listens until a peer's agreed
   proposal gives it the leader, template and target, flies back to its slot on its own MPC,
   checked against the peers' plans, while the swarm rests for it, and then flies formation.
-- follower: ...
+- follower: its plant gets no commands: the vehicle brakes to rest by itself at the leader's
+  limits (``CommandLossBrake``) and reports its state stale; its planner holds on that brake
+  and proposes the stop, and rejoins once the new follower commands the vehicle again (which
+  holds it where it is first, then tracks the planner's references).
+- plant: not killed. The simulated plant *is* the vehicle: a killed vehicle process restarted
+  with the same arguments would begin at the mission's start point, a jump no vehicle makes,
+  and one restarted from a saved state would have stood still in the air while it was dead.
+  The vehicle side's process that dies and comes back on a real vehicle is the bridge; the
+  vehicle flies on meanwhile (its link lost: item 3's SIGSTOP case).
 
 Asserted from the recording (hard): no two agents closer than 2 r over the whole flight, no
-agent closer than r to an obstacle, every target reached, every process (the restarted one
-included) exits 0, and the log of the restarted process shows it took over. The figures
-(the least distance while the process was dead and until it had joined, the time from the
-kill to the swarm at rest and to the swarm moving again) are reported.
+agent closer than r to an obstacle, the swarm at rest after the kill and moving again after
+the restart, every target reached, every process (the restarted one included) exits 0, and
+the logs show the rejoin. The fault summary (``fault_summary``: each planner's detection, the
+times to rest and to resume, the least distance from the kill to the resumption) is reported.
 """
 import threading
 import time
 
-import numpy as np
 import pytest
 
 from procs import ROOT, report_figures
 from zeppelin_swarm.tools.replay import read_recording
+from zeppelin_swarm.tools.faults import fault_summary
 from zeppelin_swarm.tools.swarm_run import SwarmFlight
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
 
 SC1 = ROOT / 'config' / 'scenarios' / 'paper_scenario1.yaml'
-DOMAIN = 150          # 150 .. 152: one per parametrised case
+DOMAIN = 150
 AGENT = 3
 DEAD_S = 2.0          # the killed process is restarted this long after the kill
 
@@ -60,27 +68,6 @@ def _fly_with_a_kill(tmp_path, node, domain):
     return flight, events, logs, codes
 
 
-def _figures(flight, events, m):
-    """Least distance [m] from the kill to the end, the time the swarm took to rest (all
-    agents below 0.05 m/s) after the kill and to move again (any above 0.1 m/s) after that."""
-    rec = read_recording(flight.mcap)
-    t, P, V = (np.array(rec.log[k]) for k in ('t', 'p', 'v'))
-    kill, restart = events['kill'] - rec.origin, events['restart'] - rec.origin
-    after = t >= kill
-    n = P.shape[1]
-    gaps = [np.linalg.norm(P[after, i] - P[after, j], axis=1) for i in range(n)
-            for j in range(i + 1, n)]
-    speed = np.linalg.norm(V, axis=2).max(axis=1)
-    rest = np.flatnonzero(after & (speed < 0.05))
-    t_rest = t[rest[0]] if rest.size else np.inf
-    moving = np.flatnonzero((t > t_rest) & (speed > 0.1))
-    t_move = t[moving[0]] if moving.size else np.inf
-    return dict(kill_at_s=round(kill, 2), restart_at_s=round(restart, 2),
-                min_distance_after_kill_m=round(float(np.min(gaps)), 3),
-                rest_after_kill_s=round(float(t_rest - kill), 2),
-                moving_again_after_kill_s=round(float(t_move - kill), 2))
-
-
 @pytest.mark.parametrize('node', ['planner', 'follower'])
 def test_a_process_killed_and_restarted_mid_flight(tmp_path, node):
     flight, events, logs, codes = _fly_with_a_kill(tmp_path, node, DOMAIN)
@@ -100,7 +87,12 @@ def test_a_process_killed_and_restarted_mid_flight(tmp_path, node):
         assert 'joined the swarm' in planner, planner[-3000:]
         assert 'reference: tracking' in again, again[-3000:]
     assert m['reached_all_targets'], m['targets_reached_at_s']
+    (fault,) = fault_summary(rec, flight.timing(), flight.faults)
+    # the swarm came to rest after the kill and moved again after the restart
+    assert fault['to_stop_s'] is not None and fault['to_resume_s'] is not None, fault
     report_figures(f'test_restarts: {node} of agent {AGENT} killed and restarted',
-                   **_figures(flight, events, m), mission_time_s=m['mission_time_s'],
+                   **fault, mission_time_s=m['mission_time_s'],
                    min_distance_m=m['min_inter_agent_distance'],
-                   min_clearance_m=m['min_obstacle_clearance'])
+                   min_clearance_m=m['min_obstacle_clearance'],
+                   deadline_misses=sum(t['summary'].get('summary', {}).get('deadline_misses', 0)
+                                       for t in flight.timing().values()))

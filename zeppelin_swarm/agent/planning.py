@@ -142,6 +142,10 @@ class PlanningAssembly:
         times = t0 + self.own_pso.times
         peers = [trajectory_of(p.start, p.segments).sample(times - p.start_time)[0]
                  for p in peer_plans.values()]
+        if stop:
+            peers = [_no_closer(start[0], q, trajectory_of(p.start, p.segments).sample(
+                [t0 - p.start_time])[0][0], self.own_pso.separation)
+                for q, p in zip(peers, peer_plans.values())]
         t_l, w_l, segs = self.machine.leader
         lead = trajectory_of(w_l, segs)
         offset = goal[0] - lead.sample([t0 + self.sc.horizon - t_l])[0][0]
@@ -206,6 +210,19 @@ class RestartWatch:
         plan heard is of an earlier cycle (at a start together, the peers' first plans are of
         the first cycle or later; after a restart, of whatever cycle the swarm is in)."""
         return self.peer_cycle is not None and self.peer_cycle < int(first_cycle)
+
+
+def _no_closer(p0, samples, q0, separation):
+    """A peer's planned positions ``samples`` (T, D) for (25) on the way back to a slot while
+    the swarm rests: when the agent at ``p0`` is already closer than ``separation`` to the peer
+    (at ``q0`` now) -- a vehicle that braked by itself stops where it stops -- every sample is
+    moved away from the agent by the shortfall, so that a plan is feasible as long as it comes
+    no closer to the peer than it is now (instead of no plan at all: a HOLD next to it)."""
+    away = np.asarray(q0, float) - np.asarray(p0, float)
+    d0 = float(np.linalg.norm(away))
+    if d0 >= separation or d0 == 0.0:
+        return samples
+    return samples + away / d0 * (separation - d0)
 
 
 def formation_navigation(sc):

@@ -189,9 +189,11 @@ class CycleMachine:
         # the mission target aimed at (set by the caller each cycle; sent with the proposal)
         self.target = 0
         # joining: this planner (re)started while its peers fly (:meth:`join`); the peers
-        # whose proposals said they join, seen in the cycle in progress and in the last one
+        # whose proposals said they join, with the t0 of the cycle each was last seen in
+        # (remembered for peer_timeout: a joiner that misses a cycle or two still stops the
+        # swarm; one silent for longer is lost, which stops it too)
         self.joining, self._join_adopted = False, False
-        self._seen_joining, self.joining_peers = set(), frozenset()
+        self._seen_joining, self.joining_peers = {}, frozenset()
         # set by the caller: the own vehicle reports a stale state (its follower's commands
         # stopped and it brakes by itself): the agent holds on that brake, stops the swarm
         # and, once commanded again, rejoins (back to its slot while the swarm rests)
@@ -274,8 +276,20 @@ class CycleMachine:
 
     def peer_restarted(self, peer):
         """``peer``'s planner announced a new start (a new process): it is revived from the
-        dead latch (:meth:`PeerLiveness.revive`); it joins by :meth:`join`."""
+        dead latch (:meth:`PeerLiveness.revive`); it joins by :meth:`join`, and this agent, if
+        off its slot (not in FORMATION), goes back to it first too (:meth:`_resettle`)."""
         self.liveness.revive(peer)
+        self._resettle()
+
+    def _resettle(self):
+        """A peer joins the swarm (restarted, or its vehicle back from a failsafe): an agent
+        not in FORMATION -- holding off its slot since the stop, say -- flags ``joining`` too
+        and flies back to its slot while the swarm rests, so that the swarm resumes with every
+        agent on its slot, not with some flying back by their own MPC past peers that fly
+        formation and do not avoid them. The flag rests on the agent's own state (it drops
+        once settled), so two agents cannot keep each other stopped."""
+        if self.mode != Mode.FORMATION and not self.joining and not self.liveness.stale:
+            self.joining, self._join_adopted = True, True
 
     @property
     def listening(self):
@@ -312,7 +326,9 @@ class CycleMachine:
         tic = time.perf_counter()
         t0 = float(t0)
         self.liveness.start(t0)
-        self.joining_peers, self._seen_joining = frozenset(self._seen_joining), set()
+        keep = (s.peer_timeout if np.isfinite(s.peer_timeout) else 1.0)
+        self._seen_joining = {j: t for j, t in self._seen_joining.items() if t0 - t <= keep}
+        self.joining_peers = frozenset(self._seen_joining)
         own = np.asarray(own_pva, float).reshape(3, s.dimension)
         obstacles = [np.asarray(V, float).reshape(-1, s.dimension) for V in obstacles]
         w0 = state_at(*self._leader, t0)
@@ -386,7 +402,7 @@ class CycleMachine:
         self.liveness.heard(sender)
         if (isinstance(payload, ProposalData) and payload.joining and run is not None
                 and payload.cycle == run.cycle and payload.agent_id != self.agent_id):
-            self._seen_joining.add(int(payload.agent_id))     # direct or forwarded
+            self._seen_joining[int(payload.agent_id)] = run.t0    # direct or forwarded
         cur = run.round if run is not None else 0
         ok = (run is not None and 0 <= round_ <= cur < self.rounds(run.cycle)
               and self.phase(round_) == self.phase(cur)
@@ -494,6 +510,8 @@ class CycleMachine:
     def _decide(self, run):
         tic = time.perf_counter()
         best = run.best
+        if self.joining_peers:
+            self._resettle()
         listened = self.joining and not self._join_adopted
         if listened and best.adopted and not best.joining and best.agent_id != self.agent_id:
             self._adopt_swarm(best)

@@ -38,6 +38,7 @@ from ..ros.topics import TYPES
 from ..scenario.mission import load_mission
 from ..sim.mission import formation_sequence
 from ..agent.targets import targets_reached
+from .faults import fault_summary
 from .replay import SCENARIO_ATTACHMENT, read_recording
 from .mission_cli import report_outcome
 from .plots import plot_mission
@@ -136,6 +137,7 @@ class SwarmFlight:
                              f'(agents: {list(self.sc.ids)})')
         self.procs = {}
         self.killed = {}                 # label -> wall time of its last kill (a fault)
+        self.faults = []                 # for fault_summary: {'fault', 'at', 'until'} (wall s)
         self.epoch = None
         self.cpu, self.cpu_window, self.cpu_flying = {}, {}, {}
         self.wall_start = None
@@ -172,6 +174,7 @@ class SwarmFlight:
         p.popen.wait()
         p.fh.close()
         self.killed[label] = time.time()
+        self.faults.append(dict(fault=f'kill -9 {label}', at=self.killed[label], until=None))
         return self.killed[label]
 
     def restart(self, label):
@@ -186,6 +189,9 @@ class SwarmFlight:
         fh.flush()
         self.procs[label] = SimpleNamespace(popen=start(cmd, env, fh), fh=fh,
                                             t0=time.monotonic(), spawn=p.spawn)
+        for f in self.faults:
+            if f['fault'] == f'kill -9 {label}' and f['until'] is None:
+                f['until'] = time.time()
         return time.time()
 
     def output(self, label):
@@ -433,6 +439,7 @@ def swarm_main(argv):
     rec = read_recording(flight.mcap, flight.sc)
     metrics = rec.metrics()
     metrics.update(planner_counts(flight.timing()), exit_codes=codes,
+                   faults=fault_summary(rec, flight.timing(), flight.faults),
                    cpu_share={k: round(v, 3) for k, v in flight.cpu_share().items()},
                    recording=str(flight.mcap))
     print(json.dumps(metrics))
