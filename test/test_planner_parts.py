@@ -45,7 +45,7 @@ def _machine(cycle, hold=None, lost=(), dead=(), stopped=False, mode=Mode.FORMAT
                                 agreed=SimpleNamespace(agent_id=1, cost=2.0)),
         liveness=SimpleNamespace(lost=frozenset(lost), dead=frozenset(dead)),
         run=SimpleNamespace(timings={'iris_ms': 1.0, 'proposal_ms': 5.0, 'decide_ms': 1.0}),
-        mode=mode, formation='square')
+        mode=mode, formation='square', joining=False)
 
 
 def test_the_cycle_log_reports_each_change_once():

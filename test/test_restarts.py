@@ -92,7 +92,7 @@ def test_a_process_killed_and_restarted_mid_flight(tmp_path, node):
     assert fault['to_stop_s'] is not None and fault['to_resume_s'] is not None, fault
     report_figures(f'test_restarts: {node} of agent {AGENT} killed and restarted',
                    **fault, mission_time_s=m['mission_time_s'],
-                   min_distance_m=m['min_inter_agent_distance'],
+                   flight_min_distance_m=m['min_inter_agent_distance'],
                    min_clearance_m=m['min_obstacle_clearance'],
                    deadline_misses=sum(t['summary'].get('summary', {}).get('deadline_misses', 0)
                                        for t in flight.timing().values()))

@@ -4,7 +4,10 @@ Integrates (2) (for the UAV case, (19)) at ``rate_hz`` with the core :class:`~ze
 core.steppers.Plant`, applying the newest ``command``; a command older than
 ``command_timeout`` counts as zero input: the actuator winds down to zero at its rate limit
 (the applied sigma_p(s) -> 0) and the vehicle coasts under its own dynamics (2), decelerating
-where they are damped (bringing it to rest is the follower's hold mode). Publishes ``state``
+where they are damped (bringing it to rest is the follower's hold mode); a mission vehicle that
+loses its commands in flight brakes to rest by itself instead (the failsafe,
+:class:`~zeppelin_swarm.agent.ops.CommandLossBrake`) and publishes its state stale meanwhile,
+so that its planner stops the swarm and rejoins when commands return. Publishes ``state``
 (sensor-data QoS) stamped with the time at which it holds. The plant's own time advances in
 whole steps locked to the ROS clock, so a late tick is caught up with several steps instead of
 stretching time.

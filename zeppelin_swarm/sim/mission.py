@@ -62,6 +62,13 @@ class _Agent:
         self.s = np.zeros(D)
         self.brake_at = np.inf        # a dead planner's follower brakes its reference then
 
+    def restart_planner(self):
+        """A new planner process: built afresh (the initial leader, target 0), joining."""
+        self.planning = PlanningAssembly(self.sc, self.id, self.nf)
+        self.machine = self.planning.machine
+        self.rounds = RoundScheduler(self.machine)
+        self.machine.join()
+
     def control_step(self, t):
         """One control tick: observer (5) fed by the reference, law (6) on (20), plant (19);
         at ``brake_at`` the follower node's reaction to a stale reference
@@ -86,6 +93,10 @@ class MissionSim:
         ``(agent_id, t)``: that agent's planner process dies at t (s): from its next cycle it
         sends and receives nothing, and its follower tracks the last reference it got for
         ``reference_timeout`` more seconds, then brakes it, as the follower node does.
+    planner_back : float, optional
+        With ``planner_dies``: a new planner of that agent starts at this time (s), as a
+        restarted process does: it joins the flying swarm (``CycleMachine.join``), and its
+        peers hear of its new start (``CycleMachine.peer_restarted``).
     reference_timeout : float, optional
         The follower node's ``reference_timeout`` parameter (s); default, as there: the
         scenario's ``peer_timeout`` plus one planner period.
@@ -96,7 +107,7 @@ class MissionSim:
     """
 
     def __init__(self, scenario, planner_dies=None, reference_timeout=None,
-                 cycle_clock=time.perf_counter):
+                 cycle_clock=time.perf_counter, planner_back=None):
         sc = self.sc = scenario
         self.cycle_clock = cycle_clock
         D, N = sc.dimension, len(sc.ids)
@@ -106,6 +117,7 @@ class MissionSim:
         self.agents = [_Agent(sc, k, self.nf) for k in range(N)]
         self.dies = (None, np.inf) if planner_dies is None else (int(planner_dies[0]),
                                                                    float(planner_dies[1]))
+        self.back = np.inf if planner_back is None else float(planner_back)
         self.reference_timeout = (reference_timeout_of(sc) if reference_timeout is None
                                   else float(reference_timeout))
         self.head = self.agents[0].machine          # a running agent's planner, for the logs
@@ -122,6 +134,13 @@ class MissionSim:
         network (:func:`~zeppelin_swarm.agent.rounds.run_cycle`)."""
         obstacles = self.sc.world.obstacle_vertices
         dead, t_dies = self.dies
+        if self.orphan is not None and t0 >= self.back:     # a new planner for it
+            self.orphan.restart_planner()
+            for a in self.agents:
+                if a is not self.orphan:
+                    a.machine.peer_restarted(dead)
+            self.orphan, self.back, self.dies = None, np.inf, (None, np.inf)
+            dead = None
         running = [a for a in self.agents if a.id != dead or t0 < t_dies]
         if len(running) < len(self.agents) and self.orphan is None:   # it has just died
             self.orphan = self.agents[self.sc.ids.index(dead)]
