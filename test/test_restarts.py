@@ -1,6 +1,8 @@
-"""``kill -9`` of one agent's process mid-flight, restarted 2 s later with the same arguments
-(issue 15, item 3): Scenario 1 as 12 processes (``SwarmFlight``), agent 3's process killed
-once the swarm has reached its first target and flies on.
+"""``kill -9`` of an agent's process mid-flight, restarted 2 s later with the same arguments
+(issue 15, item 3): Scenario 1 as 12 processes (``SwarmFlight``), one flight with two faults
+(one flight's worth of the suite's time): agent 3's follower killed once the swarm has reached
+its first target and flies on, and, once agent 3 has rejoined and the swarm has reached its
+second target, agent 2's planner.
 
 - planner: its peers find it lost after ``peer_timeout`` (1 s) and stop the swarm, and dead
   after ``peer_dead`` (3 s); its follower brakes the stale reference. The new planner announces
@@ -19,10 +21,11 @@ once the swarm has reached its first target and flies on.
   vehicle flies on meanwhile (its link lost: item 3's SIGSTOP case).
 
 Asserted from the recording (hard): no two agents closer than 2 r over the whole flight, no
-agent closer than r to an obstacle, the swarm at rest after the kill and moving again after
+agent closer than r to an obstacle, the swarm at rest after each kill and moving again after
 the restart, every target reached, every process (the restarted one included) exits 0, and
 the logs show the rejoin. The fault summary (``fault_summary``: each planner's detection, the
-times to rest and to resume, the least distance from the kill to the resumption) is reported.
+times to rest and to resume, the least distance from the kill to the resumption) is reported;
+a restarted planner's records are its new process's only (the killed one wrote none).
 """
 import threading
 import time
@@ -38,61 +41,66 @@ pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
 
 SC1 = ROOT / 'config' / 'scenarios' / 'paper_scenario1.yaml'
 DOMAIN = 150
-AGENT = 3
-DEAD_S = 2.0          # the killed process is restarted this long after the kill
+DEAD_S = 2.0          # a killed process is restarted this long after the kill
+#: (process killed, what must be in which log before: [(log label, text), ...])
+FAULTS = [('follower_uav3', [('planner_uav1', 'target 0 reached')]),
+          ('planner_uav2', [('planner_uav3', 'joined the swarm'),
+                            ('planner_uav1', 'target 1 reached')])]
 
 
-def _fly_with_a_kill(tmp_path, node, domain):
-    flight = SwarmFlight(SC1, tmp_path, domain, log=lambda text: None)
-    label = f'{node}_uav{AGENT}'
-    watch = tmp_path / 'logs' / 'planner_uav1.log'
-    events = {}
+def _fly_with_kills(tmp_path):
+    flight = SwarmFlight(SC1, tmp_path, DOMAIN, log=lambda text: None)
+    done = []
 
-    def fault():
-        end = time.monotonic() + 240
-        while time.monotonic() < end and not (watch.exists() and 'target 0 reached' in
-                                              watch.read_text(errors='replace')):
-            time.sleep(0.05)
-        events['kill'] = flight.kill(label)
-        time.sleep(DEAD_S)
-        events['restart'] = flight.restart(label)
+    def seen(label, text):
+        path = tmp_path / 'logs' / f'{label}.log'
+        return path.exists() and text in path.read_text(errors='replace')
+
+    def faults():
+        for label, before in FAULTS:
+            end = time.monotonic() + 240
+            while time.monotonic() < end and not all(seen(*w) for w in before):
+                time.sleep(0.05)
+            if time.monotonic() >= end:
+                return
+            flight.kill(label)
+            time.sleep(DEAD_S)
+            flight.restart(label)
+            done.append(label)
     with flight:
         flight.start()
-        killer = threading.Thread(target=fault, daemon=True)
+        killer = threading.Thread(target=faults, daemon=True)
         killer.start()
-        flight.fly(time_limit=90.0)
+        flight.fly(time_limit=120.0)
         killer.join(timeout=1.0)
         logs = {k: flight.output(k) for k in flight.procs}
         codes = flight.stop()
-    assert 'restart' in events, 'the process was never killed and restarted'
-    return flight, events, logs, codes
+    assert done == [label for label, _ in FAULTS], f'killed and restarted only {done}'
+    return flight, logs, codes
 
 
-@pytest.mark.parametrize('node', ['planner', 'follower'])
-def test_a_process_killed_and_restarted_mid_flight(tmp_path, node):
-    flight, events, logs, codes = _fly_with_a_kill(tmp_path, node, DOMAIN)
+def test_a_follower_and_a_planner_killed_and_restarted_mid_flight(tmp_path):
+    flight, logs, codes = _fly_with_kills(tmp_path)
     assert all(code == 0 for code in codes.values()), codes
     rec = read_recording(flight.mcap)
     m = rec.metrics()
     assert m['min_inter_agent_distance'] >= m['separation_required'], m
     assert m['min_obstacle_clearance'] >= m['agent_radius'], m
-    again = logs[f'{node}_uav{AGENT}'].split('--- restarted at', 1)[-1]
-    if node == 'planner':
-        assert 'joining the swarm in flight' in again, again[-3000:]
-        assert 'joined the swarm' in again, again[-3000:]
-    if node == 'follower':
-        assert 'brakes to rest by itself' in logs[f'plant_uav{AGENT}']
-        planner = logs[f'planner_uav{AGENT}']
-        assert 'its vehicle brakes to rest by itself' in planner, planner[-3000:]
-        assert 'joined the swarm' in planner, planner[-3000:]
-        assert 'reference: tracking' in again, again[-3000:]
+    # the follower: its vehicle braked by itself, the new follower took over, agent 3 rejoined
+    assert 'brakes to rest by itself' in logs['plant_uav3']
+    assert 'reference: tracking' in logs['follower_uav3'].split('--- restarted at', 1)[-1]
+    assert 'its vehicle brakes to rest by itself' in logs['planner_uav3']
+    assert 'joined the swarm' in logs['planner_uav3']
+    # the planner: the new one joined the flying swarm
+    again = logs['planner_uav2'].split('--- restarted at', 1)[-1]
+    assert 'joining the swarm in flight' in again and 'joined the swarm' in again, again[-3000:]
     assert m['reached_all_targets'], m['targets_reached_at_s']
-    (fault,) = fault_summary(rec, flight.timing(), flight.faults)
-    # the swarm came to rest after the kill and moved again after the restart
-    assert fault['to_stop_s'] is not None and fault['to_resume_s'] is not None, fault
-    report_figures(f'test_restarts: {node} of agent {AGENT} killed and restarted',
-                   **fault, mission_time_s=m['mission_time_s'],
-                   flight_min_distance_m=m['min_inter_agent_distance'],
+    faults = fault_summary(rec, flight.timing(), flight.faults)
+    # after each kill the swarm came to rest, and moved again after the restart
+    assert all(f['to_stop_s'] is not None and f['to_resume_s'] is not None for f in faults), faults
+    report_figures('test_restarts: follower 3, then planner 2 killed and restarted',
+                   faults=faults, mission_time_s=m['mission_time_s'],
+                   min_distance_m=m['min_inter_agent_distance'],
                    min_clearance_m=m['min_obstacle_clearance'],
                    deadline_misses=sum(t['summary'].get('summary', {}).get('deadline_misses', 0)
                                        for t in flight.timing().values()))

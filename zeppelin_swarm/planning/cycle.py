@@ -545,6 +545,7 @@ class CycleMachine:
             mode, plan = self._plan_own(run, mode)
             if mode == Mode.HOLD:
                 hold_reason = own_plan_hold_reason(self.formation)
+                plan = self._nearer_stop(run, plan)
         elif mode == Mode.FORMATION:
             plan = self._plan_slot(run)
         conflict = self._conflict(run, plan) if mode != Mode.HOLD else None
@@ -622,15 +623,15 @@ class CycleMachine:
             cached = self._committed[j] = (peer, self._commitment(peer))
         return cached[1]
 
-    def _conflict(self, run, plan, first=True):
+    def _conflict(self, run, plan, first=True, among=None):
         """The first silent peer whose last plan ``plan`` would come too close to, as
         ``(agent, its plan's cycle, least gap [m])``, or None (also without a ``stop``
         generator or plan); ``first=False``: the closest silent peer, too close or not
-        (``(None, None, inf)`` without one)."""
+        (``(None, None, inf)`` without one); ``among``: these peers instead of the silent."""
         if self._stop_gen is None or plan is None:
             return None if first else (None, None, np.inf)
         mine = self._commitment(plan)
-        silent = self.liveness.silent()
+        silent = self.liveness.silent() if among is None else among
         worst = (None, None, np.inf)
         for j, peer in sorted(self.peer_plans.items()):
             if j not in silent:
@@ -641,6 +642,20 @@ class CycleMachine:
             if gap < worst[2]:
                 worst = (j, peer.cycle, gap)
         return None if first else worst
+
+    def _nearer_stop(self, run, plan):
+        """The stop of an own MPC that found nothing (the rest of the plan flown, braked:
+        ``plan``) unless it would come within ``2 r + margin`` of a peer's fresh plan and a brake
+        from here keeps farther: a peer that left its plan (a vehicle braking by itself, a
+        peer's own stop) may stand where that rest leads, and nothing else checks it."""
+        brake = self._braked(run)
+        if plan is None or brake is None or self._stop_gen is None:
+            return plan
+        fresh = frozenset(j for j, p in self.peer_plans.items() if p.cycle >= run.cycle - 1)
+        kept = self._conflict(run, plan, first=False, among=fresh)[2]
+        if kept >= self._separation:
+            return plan
+        return brake if self._conflict(run, brake, first=False, among=fresh)[2] > kept else plan
 
     def _braked(self, run):
         """A brake from the agent's state at t0 at its own limits, a :class:`PlanData` (None

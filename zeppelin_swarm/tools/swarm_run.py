@@ -22,6 +22,7 @@ import importlib.util
 import json
 import os
 import sys
+import threading
 import time
 from collections import Counter
 from pathlib import Path
@@ -137,6 +138,8 @@ class SwarmFlight:
                              f'(agents: {list(self.sc.ids)})')
         self.procs = {}
         self.killed = {}                 # label -> wall time of its last kill (a fault)
+        self._faulting = threading.Lock()    # kill / restart (a test's thread) against stop
+        self._stopped = False
         self.faults = []                 # for fault_summary: {'fault', 'at', 'until'} (wall s)
         self.epoch = None
         self.cpu, self.cpu_window, self.cpu_flying = {}, {}, {}
@@ -168,11 +171,14 @@ class SwarmFlight:
     def kill(self, label):
         """SIGKILL process ``label`` (a fault: no shutdown, no exit report) and reap it;
         :meth:`restart` starts it again. Returns the wall time [s] of the kill."""
-        p = self.procs[label]
-        p.killed = True                   # check_running: not an early exit
-        p.popen.kill()
-        p.popen.wait()
-        p.fh.close()
+        with self._faulting:
+            if self._stopped:
+                raise RuntimeError(f'kill {label}: the flight is stopped')
+            p = self.procs[label]
+            p.killed = True                   # check_running: not an early exit
+            p.popen.kill()
+            p.popen.wait()
+            p.fh.close()
         self.killed[label] = time.time()
         self.faults.append(dict(fault=f'kill -9 {label}', at=self.killed[label], until=None))
         return self.killed[label]
@@ -180,15 +186,18 @@ class SwarmFlight:
     def restart(self, label):
         """Start killed process ``label`` again with the same command line and environment
         (its log goes on in the same file). Returns the wall time [s] of the start."""
-        p = self.procs[label]
-        if p.popen.poll() is None:
-            raise RuntimeError(f'{label} is still running: kill it first')
-        cmd, env = p.spawn
-        fh = open(self.logs / f'{label}.log', 'ab')
-        fh.write(f'--- restarted at {time.time():.3f} ---\n'.encode())
-        fh.flush()
-        self.procs[label] = SimpleNamespace(popen=start(cmd, env, fh), fh=fh,
-                                            t0=time.monotonic(), spawn=p.spawn)
+        with self._faulting:          # never after stop(): it would outlive the flight
+            if self._stopped:
+                raise RuntimeError(f'restart {label}: the flight is stopped')
+            p = self.procs[label]
+            if p.popen.poll() is None:
+                raise RuntimeError(f'{label} is still running: kill it first')
+            cmd, env = p.spawn
+            fh = open(self.logs / f'{label}.log', 'ab')
+            fh.write(f'--- restarted at {time.time():.3f} ---\n'.encode())
+            fh.flush()
+            self.procs[label] = SimpleNamespace(popen=start(cmd, env, fh), fh=fh,
+                                                t0=time.monotonic(), spawn=p.spawn)
         for f in self.faults:
             if f['fault'] == f'kill -9 {label}' and f['until'] is None:
                 f['until'] = time.time()
@@ -335,6 +344,8 @@ class SwarmFlight:
     def stop(self, timeout=20.0):
         """SIGINT every node (then the recorder, so it drains last); SIGKILL after ``timeout``.
         Returns ``{label: exit status}`` (see :func:`zeppelin_swarm.processes.stop_all`)."""
+        with self._faulting:
+            self._stopped = True
         now = time.monotonic()
         for label, p in self.procs.items():
             cpu = _cpu_seconds(p.popen.pid)
