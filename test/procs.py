@@ -16,7 +16,8 @@ from zeppelin_swarm import processes
 from zeppelin_swarm.processes import node_env
 from zeppelin_swarm.ros import node_api
 
-__all__ = ['ROOT', 'node_env', 'NodeProcess', 'Swarm', 'Probe', 'wait_until', 'jazzy_missing']
+__all__ = ['ROOT', 'node_env', 'NodeProcess', 'Swarm', 'Probe', 'wait_until', 'jazzy_missing',
+           'fly_with_fault']
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -215,6 +216,23 @@ class Probe:
                 os.environ.pop(key, None)
             else:
                 os.environ[key] = value
+
+
+def fly_with_fault(flight, fault, time_limit):
+    """Start ``flight`` (a :class:`~zeppelin_swarm.tools.swarm_run.SwarmFlight`), run
+    ``fault()`` on a thread of its own (it waits for its moment in the logs, then stalls,
+    kills or restarts processes) while the flight flies for at most ``time_limit`` s, and
+    stop every process; returns ``(logs {label: text}, exit codes {label: status})``."""
+    import threading
+    with flight:
+        flight.start()
+        worker = threading.Thread(target=fault, daemon=True)
+        worker.start()
+        flight.fly(time_limit=time_limit)
+        worker.join(timeout=1.0)
+        logs = {k: flight.output(k) for k in flight.procs}
+        codes = flight.stop()
+    return logs, codes
 
 
 def jazzy_missing(tools=()):

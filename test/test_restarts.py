@@ -27,12 +27,11 @@ the logs show the rejoin. The fault summary (``fault_summary``: each planner's d
 times to rest and to resume, the least distance from the kill to the resumption) is reported;
 a restarted planner's records are its new process's only (the killed one wrote none).
 """
-import threading
 import time
 
 import pytest
 
-from procs import ROOT, report_figures
+from procs import ROOT, fly_with_fault, report_figures
 from zeppelin_swarm.tools.replay import read_recording
 from zeppelin_swarm.tools.faults import fault_summary
 from zeppelin_swarm.tools.swarm_run import SwarmFlight
@@ -67,14 +66,7 @@ def _fly_with_kills(tmp_path):
             time.sleep(DEAD_S)
             flight.restart(label)
             done.append(label)
-    with flight:
-        flight.start()
-        killer = threading.Thread(target=faults, daemon=True)
-        killer.start()
-        flight.fly(time_limit=120.0)
-        killer.join(timeout=1.0)
-        logs = {k: flight.output(k) for k in flight.procs}
-        codes = flight.stop()
+    logs, codes = fly_with_fault(flight, faults, 120.0)
     assert done == [label for label, _ in FAULTS], f'killed and restarted only {done}'
     return flight, logs, codes
 

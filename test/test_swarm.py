@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from procs import report_figures
+from procs import fly_with_fault, report_figures
 from zeppelin_swarm.scenario.mission import load_mission
 from zeppelin_swarm.sim.mission import formation_sequence, run_mission
 from zeppelin_swarm.tools.replay import read_recording
@@ -111,7 +111,6 @@ def test_a_planner_stalled_mid_flight_stops_the_swarm_for_good(tmp_path):
     reference; after 3 s the loss is for good, so the resumed planner (whose plan the swarm has
     left) does not restart the mission. Nobody collides, every vehicle ends at rest."""
     import signal
-    import threading
     flight = SwarmFlight(SC1, tmp_path, 75, log=lambda text: None)
     log3 = tmp_path / 'logs' / 'planner_uav3.log'
 
@@ -125,14 +124,7 @@ def test_a_planner_stalled_mid_flight_stops_the_swarm_for_good(tmp_path):
         os.kill(pid, signal.SIGSTOP)
         time.sleep(8.0)
         os.kill(pid, signal.SIGCONT)
-    with flight:
-        flight.start()
-        staller = threading.Thread(target=stall, daemon=True)
-        staller.start()
-        flight.fly(time_limit=24.0)
-        staller.join(timeout=1.0)
-        logs = {k: flight.output(k) for k in flight.procs}
-        codes = flight.stop()
+    logs, codes = fly_with_fault(flight, stall, 24.0)
     assert all(code == 0 for code in codes.values()), codes
     for i in (1, 2, 4):
         assert 'peer(s) [3] lost (nothing heard' in logs[f'planner_uav{i}']
