@@ -7,6 +7,8 @@ import numpy as np
 from test_cycle import FORMS, fly, make
 from zeppelin_swarm.agent.cycle_log import CycleLog
 from zeppelin_swarm.agent.display import leader_path, plan_path, planning_shapes
+from zeppelin_swarm.agent.ops import CommandLossBrake
+from zeppelin_swarm.agent.planning import _no_closer
 from zeppelin_swarm.agent.targets import leader_position
 from zeppelin_swarm.planning.protocol import Mode
 from zeppelin_swarm.planning.trajectories import trajectory_of
@@ -79,3 +81,36 @@ def test_a_missed_cycle_is_recorded_and_counted():
     log.missed(_machine(9), 3, 1)
     assert log.counts['deadline_misses'] == 1
     assert log.records[-1]['miss'] and log.records[-1]['round'] == 3
+
+
+def test_a_vehicle_without_commands_brakes_to_rest_within_the_leader_limits():
+    """CommandLossBrake (the plant's failsafe): from the state at the loss, continuous in p, v,
+    a, every axis within v, a, j of the limits, and at rest where the brake ends."""
+    limits = (0.6, 0.35, 0.22)
+    fs = CommandLossBrake(limits, 2)
+    start = np.array([[1.0, 2.0], [0.5, -0.3], [0.2, 0.1]])
+    fs.begin(10.0, start)
+    t = 10.0 + np.arange(0, 8001) * 1e-3
+    p, v, a = (np.array(x) for x in zip(*[fs.state(x) for x in t]))
+    assert np.allclose(p[0], start[0]) and np.allclose(v[0], start[1])
+    assert np.allclose(a[0], start[2])
+    assert np.abs(v).max() <= limits[0] + 1e-9 and np.abs(a).max() <= limits[1] + 1e-9
+    jerk = np.diff(a, axis=0) / 1e-3
+    assert np.abs(jerk).max() <= limits[2] * (1 + 1e-6)
+    assert np.all(v[-1] == 0) and np.all(a[-1] == 0)
+    assert np.abs(np.diff(p[-100:], axis=0)).max() == 0.0     # at rest, not creeping
+
+
+def test_the_way_back_keeps_no_closer_to_a_peer_than_now():
+    """_no_closer: a peer already closer than the (25) separation is moved away by the
+    shortfall, so every point at least as far from the peer as the agent now satisfies (25)
+    against the moved samples, and no point closer does."""
+    p0, q0, sep = np.array([0.0, 0.0]), np.array([0.2, 0.0]), 0.27
+    moved = _no_closer(p0, q0[None], q0, sep)[0]
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-1, 1, (5000, 2))
+    ok = np.linalg.norm(pts - moved, axis=1) >= sep
+    assert not ok[np.linalg.norm(pts - q0, axis=1) < 0.2].any()   # never closer than now
+    assert ok[np.linalg.norm(pts - q0, axis=1) >= 0.2 + 2 * (sep - 0.2)].all()
+    far = np.array([1.0, 0.0])                                    # far enough: unchanged
+    assert np.array_equal(_no_closer(p0, far[None], far, sep), far[None])
