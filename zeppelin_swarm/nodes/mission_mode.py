@@ -74,6 +74,7 @@ class MissionFollower(FollowerOutput):
         self.reference = Latest(node, 'reference', REFERENCE,
                                 lambda m: convert.reference_from_msg(m, D), wake=False)
         self.hold_at, self.holds, self.braking = None, 0, False
+        self.hold_why = None          # why the follower holds (None: it tracks)
         self.cmd_cls = node.message_class(TYPES['command'])
         self.cmd_pub = node.publisher('command', TYPES['command'], 'default')
         node.timer(self.dt, self.clock.timed(self._step))
@@ -133,10 +134,15 @@ class MissionFollower(FollowerOutput):
                 else:
                     self.holds += 1
                     self.node.logger.warn(f'hold: {why}: bringing the vehicle to rest')
+            elif why == WAITING and self.hold_why != WAITING:
+                # a restarted follower whose vehicle braked by itself (its state was stale)
+                self.node.logger.info(f'{why} on {self.reference.topic}: holding the vehicle '
+                                      'where it is')
+            self.hold_why = why
             u, mode = hold_command(self.design, x, s, self.hold_at), self.cmd_cls.MODE_HOLD
         else:
             if self.hold_at is not None:
-                self.hold_at = None
+                self.hold_at, self.hold_why = None, None
                 self.node.logger.info('reference: tracking')
             u = self.tracker.command(x, s)
             mode = self.cmd_cls.MODE_HOLD if self.braking else self.cmd_cls.MODE_TRACK
