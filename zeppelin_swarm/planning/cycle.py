@@ -56,7 +56,7 @@ import numpy as np
 from .cycle_state import CycleOutcome, CycleRun, CycleSettings
 from .formations import Formations, slot_positions
 from .intersection import Intersector
-from .iris import SeedInObstacle, hull_distance, iris_region
+from .iris import SeedInObstacle, hulls_within, iris_region
 from .liveness import PeerLiveness
 from .modes import ModeInputs, decide_mode, own_plan_hold_reason
 from .primitives import PrimitiveGenerator
@@ -309,7 +309,9 @@ class CycleMachine:
         longest leading run of look-ahead points whose hull is clear of the seen obstacles by
         the agent radius (the footprint alone, or only the seed, when even that is not)."""
         r = self.settings.agent_radius
-        seen = [V for V in obstacles if hull_distance(V, own[:1]) < self.settings.sensing_radius]
+        seen = [V for V, near in zip(obstacles, hulls_within(obstacles, own[:1],
+                                                              self.settings.sensing_radius))
+                if near]
         foot = w0[0] + self._footprint()
         ahead = np.zeros((0, self.settings.dimension))
         if self._lookahead is not None:
@@ -317,7 +319,7 @@ class CycleMachine:
         required = None
         for k in range(len(ahead), -1, -1):
             pts = np.vstack([foot, ahead[:k]])
-            if all(hull_distance(V, pts) >= r for V in seen):
+            if not hulls_within(seen, pts, r).any():
                 required = pts
                 break
         region = self._iris(w0[0], own, obstacles, required)

@@ -36,7 +36,7 @@ from .conic import SOLVED, Pattern, settings, solve_conic
 from .intersection import Polytope, normalise
 
 __all__ = ['Region', 'SeedInObstacle', 'iris_region', 'min_norm_point', 'min_norm_points',
-           'stack_points', 'hull_distance', 'MaxVolumeEllipsoid', 'RegionCache']
+           'stack_points', 'hull_distance', 'hulls_within', 'MaxVolumeEllipsoid', 'RegionCache']
 
 
 class SeedInObstacle(ZeppelinError):
@@ -347,6 +347,19 @@ def hull_distance(P, Q):
     (Wolfe's algorithm on the Minkowski difference; 0 when they intersect)."""
     P, Q = np.atleast_2d(P), np.atleast_2d(Q)
     return float(np.linalg.norm(min_norm_point((P[:, None] - Q[None]).reshape(-1, P.shape[1]))))
+
+
+def hulls_within(obstacles, Q, limit):
+    """Which obstacles' hulls (vertex arrays (k, D)) lie closer than ``limit`` (m) to the hull
+    of ``Q`` (l, D): a bool per obstacle. The gap between bounding boxes is a lower bound of the
+    hull distance, so :func:`hull_distance` runs only where the boxes are closer than ``limit``."""
+    Q = np.atleast_2d(Q)
+    q_lo, q_hi = Q.min(axis=0), Q.max(axis=0)
+    near = np.zeros(len(obstacles), bool)
+    for n, V in enumerate(obstacles):
+        gap = np.maximum(np.maximum(V.min(axis=0) - q_hi, q_lo - V.max(axis=0)), 0.0)
+        near[n] = gap @ gap < limit * limit and hull_distance(V, Q) < limit
+    return near
 
 
 def _separating_planes(obstacles, C, d, keep, margin, gaps):

@@ -240,22 +240,41 @@ class NavigationFunction:
         """Cells visited by steepest descent over neighbours from ``start`` (m) to the target.
 
         Returns the path as cell indices ``(m, D)``; it stops at the target or where no
-        neighbour is lower (which a navigation function never has).
+        neighbour is lower (which a navigation function never has). Off the grid the NF is
+        ``inf``; ties go to the first neighbour in :func:`neighbour_offsets` order. Each step
+        is one gather from the NF padded by two ``inf`` cells (every neighbour of a cell at
+        most one off the grid is in it), flat.
         """
         cell = self.cell_of(start)[0]
-        offs = neighbour_offsets(len(self.shape), self.connectivity)
-        path = [cell]
+        shape = np.array(self.shape)
+        if np.any(cell < -1) or np.any(cell > shape):     # no finite neighbour: stays there
+            return cell[None]
+        table, strides = self._descent_table()
+        offs = neighbour_offsets(len(shape), self.connectivity)
+        steps = offs @ strides
+        here = int((cell + 2) @ strides)
+        goal = np.array(self._target_cell)
+        target = int((goal + 2) @ strides) if np.all((goal >= -2) & (goal < shape + 2)) else -1
+        flat = [here]
         for _ in range(max_steps or self.blocked.size):
-            if tuple(cell) == self._target_cell:
+            if here == target:
                 break
-            nbr = cell + offs
-            vals = self.cell_values(nbr)
+            vals = table[here + steps]
             k = int(np.argmin(vals))
-            if not vals[k] < self.cell_values(cell[None])[0]:
+            if not vals[k] < table[here]:
                 break
-            cell = nbr[k]
-            path.append(cell)
-        return np.array(path)
+            here += int(steps[k])
+            flat.append(here)
+        return np.stack(np.unravel_index(flat, shape + 4), axis=1) - 2
+
+    def _descent_table(self):
+        """:meth:`descend`'s flat NF padded by two ``inf`` cells, and its strides (rebuilt when
+        :attr:`values` is replaced)."""
+        if getattr(self, '_descent_of', None) is not self.values:
+            padded = np.pad(self.values, 2, constant_values=np.inf)
+            self._descent = (padded.ravel(), np.array(padded.strides) // padded.itemsize)
+            self._descent_of = self.values
+        return self._descent
 
 
 def _footprint_cells(offsets, resolution):
