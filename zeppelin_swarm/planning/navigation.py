@@ -196,7 +196,8 @@ class NavigationFunction:
             strides = np.array(edge.strides) // edge.itemsize
             finite = np.isfinite(edge)
             self._lookup = (np.where(finite, edge, 0.0).ravel(), ~finite.ravel(), outside.ravel(),
-                            strides, self._corners @ strides, np.array(self.shape))
+                            strides.astype(float), self._corners @ strides,
+                            np.array(self.shape))
             self._tables_of = self.values
         return self._lookup
 
@@ -213,14 +214,21 @@ class NavigationFunction:
         f = g - 0.5
         base = np.floor(f)
         frac = f - base
-        low = (np.minimum(np.maximum(base, -1), shape - 1) + 1).astype(np.intp) @ strides
+        # flat padded index of the low corner (whole numbers, exact in float)
+        low = ((np.minimum(np.maximum(base, -1), shape - 1) + 1) @ strides).astype(np.intp)
         idx = corners[:, None] + low                                       # (2**D, n)
-        frac = frac.T                                                      # (D, n)
-        weight = np.where(self._corners[:, :, None], frac, 1.0 - frac).prod(axis=1)
+        # corner weight: the product over axes of 1 - frac (low side) or frac (high side)
+        sides = np.stack([1.0 - frac.T, frac.T])                           # (2, D, n)
+        weight = sides[self._corners[:, 0], 0]                             # (2**D, n)
+        for d in range(1, frac.shape[1]):
+            weight *= sides[self._corners[:, d], d]
         total = (weight * edge[idx]).sum(axis=0)
-        own = outside[(np.minimum(np.maximum(np.floor(g), -1), shape) + 1).astype(np.intp) @ strides]
+        corner_inf = infinite[idx]
+        if not corner_inf.any() and g.min() >= 0 and (g - shape).max() < 0:
+            return total     # inside the grid the own cell is a corner: finite, not used
+        own = outside[((np.minimum(np.maximum(np.floor(g), -1), shape) + 1) @ strides).astype(np.intp)]
         # an inf corner with weight > 0 makes the interpolation infinite: the own cell's value
-        use_own = (infinite[idx] & (weight > 0)).any(axis=0) | ~np.isfinite(own)
+        use_own = (corner_inf & (weight > 0)).any(axis=0) | ~np.isfinite(own)
         return np.where(use_own, own, total)
 
     def gradient(self, points):

@@ -6,8 +6,6 @@ v/a/j limits, axes time-synchronised) exactly and in microseconds. Its per-axis 
 profiles are merged into one list of pieces of constant jerk vector, which is the virtual
 leader (18) with j_0 constant on each piece.
 """
-import itertools
-
 import numpy as np
 from ruckig import (ControlInterface, InputParameter, Result, Ruckig, RuckigError,
                     Synchronization, Trajectory)
@@ -111,12 +109,6 @@ class JerkTrajectory:
         durations = np.minimum(self.durations, np.maximum(ends - t, 0.0))
         keep = durations > 1e-12
         return JerkTrajectory(np.vstack([p, v, a]), durations[keep], self.jerks[keep])
-
-
-def _array(rows, shape):
-    """Rows of Python floats as one float array of ``shape`` (one pass, no nested lists)."""
-    return np.fromiter(itertools.chain.from_iterable(rows), float,
-                       int(np.prod(shape))).reshape(shape)
 
 
 def knot_states(start, durations, jerks):
@@ -323,27 +315,29 @@ class PrimitiveGenerator:
         inp.current_position, inp.current_velocity, inp.current_acceleration = start.tolist()
         inp.control_interface = ControlInterface.Position
         rest = [0.0] * dim
-        durations, jerks = [], []           # rows of 11 pieces per target and axis
+        durations, jerks = [], []           # 11 pieces per target and axis, flat
+        calculate = otg.calculate
         for pf, v, a in zip(targets[:, 0].tolist(), vf.tolist(), af.tolist()):
             inp.target_position, inp.target_velocity, inp.target_acceleration = pf, v, a
             try:
-                ok = otg.calculate(inp, traj) in _REACHED
+                ok = calculate(inp, traj) in _REACHED
             except RuckigError:          # rare numerical failures (e.g. |v_f| at the limit)
                 ok = False
             if not ok:
                 inp.control_interface = ControlInterface.Velocity       # brake to rest
                 inp.target_velocity = inp.target_acceleration = rest
-                otg.calculate(inp, traj)
+                calculate(inp, traj)
                 inp.control_interface = ControlInterface.Position
             total = traj.duration
             for prof in traj.profiles[0]:
                 t = prof.t
                 if abs(sum(t) - total) < 1e-12:       # no brake or accel phase (the rule)
-                    durations.append(_NONE + t + _NONE)
-                    jerks.append(_NONE + prof.j + _NONE)
+                    durations += _NONE + t + _NONE
+                    jerks += _NONE + prof.j + _NONE
                 else:
                     brake, accel = prof.brake, prof.accel
-                    durations.append(brake.t + t + accel.t)
-                    jerks.append(brake.j + prof.j + accel.j)
+                    durations += brake.t + t + accel.t
+                    jerks += brake.j + prof.j + accel.j
         shape = (len(targets), dim, 11)
-        return start, _array(durations, shape), _array(jerks, shape)
+        return (start, np.fromiter(durations, float, len(durations)).reshape(shape),
+                np.fromiter(jerks, float, len(jerks)).reshape(shape))

@@ -195,7 +195,17 @@ class TrajectoryPSO:
         region, peers, track = constants
         st, dur, jerk = self.gen.plan_batch(start, self._targets(x))
         n, D, T = len(x), self.dim, len(self.times)
-        pos, ends = sample_positions(st, dur, jerk, self.times)              # (P, T, D)
+        if region is None:
+            pos, ends = sample_positions(st, dur, jerk, self.times)          # (P, T, D)
+        else:
+            # the primitive past the horizon up to its terminal state is sampled too (its
+            # tail, M points), in the same product as the horizon's samples
+            ends = np.cumsum(dur, axis=-1)[..., -1].max(axis=1)
+            past = np.maximum(ends - self.horizon, 0.0)
+            times = np.concatenate([np.broadcast_to(self.times, (n, T)),
+                                    self.horizon + past[:, None] * self._tail], axis=1)
+            pos, _ = sample_positions(st, dur, jerk, times)                  # (P, T + M, D)
+            pos, tail = pos[:, :T], pos[:, T:]
         end_pos = x[:, :D]
         flat = pos.reshape(-1, D)
         togo = progress(np.concatenate([flat, end_pos]))
@@ -209,11 +219,9 @@ class TrajectoryPSO:
             viol += np.maximum(r - self.world.clearance(flat), 0.0).reshape(n, T).sum(axis=1)
         else:
             A, b_in, along, at_stop = region
-            # the primitive past the horizon up to its terminal state, and its stop point, in
-            # the region too (slots at their end-of-horizon and final offsets): a fallback
-            # flies them (the agreed plan, then the brake) when later cycles find nothing
-            past = np.maximum(ends - self.horizon, 0.0)
-            tail, _ = sample_positions(st, dur, jerk, self.horizon + past[:, None] * self._tail)
+            # the tail (its last sample if the primitive ends within the horizon) and the stop
+            # point in the region too (slots at their end-of-horizon and final offsets): a
+            # fallback flies them (the agreed plan, then the brake) when later cycles find nothing
             tail = np.concatenate([np.where((past > 0)[:, None, None], tail, pos[:, -1:]),
                                    self.stop_points(end_pos, x[:, D:])[:, None, :]], axis=1)
             pts = np.concatenate([(pos[:, :, None, :] + along).reshape(n, -1, D),
