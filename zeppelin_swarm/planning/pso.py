@@ -202,8 +202,9 @@ class TrajectoryPSO:
             # tail, M points), in the same product as the horizon's samples
             ends = np.cumsum(dur, axis=-1)[..., -1].max(axis=1)
             past = np.maximum(ends - self.horizon, 0.0)
-            times = np.concatenate([np.broadcast_to(self.times, (n, T)),
-                                    self.horizon + past[:, None] * self._tail], axis=1)
+            times = np.empty((n, T + len(self._tail)))
+            times[:, :T] = self.times
+            times[:, T:] = self.horizon + past[:, None] * self._tail
             pos, _ = sample_positions(st, dur, jerk, times)                  # (P, T + M, D)
             pos, tail = pos[:, :T], pos[:, T:]
         end_pos = x[:, :D]
