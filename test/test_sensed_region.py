@@ -54,3 +54,48 @@ def test_the_sensing_polytope_is_inscribed_in_the_ball():
     assert not poly.contains(ring).any()                     # nothing beyond R
     assert poly.contains(np.array([10.0, 10.0]) + 1.84 * np.stack(
         [np.cos(ang), np.sin(ang)], 1)).all()                # everything within R cos(pi/8)
+
+
+@pytest.mark.parametrize('seed', range(40))
+def test_sensing_shortfall_says_exactly_when_the_sensed_areas_can_hold_a_template(seed):
+    """With every agent at its slot, the intersection of the agents' sensed areas holds the
+    slots widened by r (the real fit test) if and only if the shortfall is 0; and the least
+    radius it names is the threshold."""
+    from zeppelin_swarm.planning.formations import fits
+    from zeppelin_swarm.planning.safety import sensing_shortfall
+    rng = np.random.default_rng(1000 + seed)
+    D = 2 if seed % 4 else 3
+    offsets = rng.uniform(-1.5, 1.5, (int(rng.integers(2, 9)), D))
+    r = float(rng.uniform(0.05, 0.3))
+    world = World([-50.0] * D, [50.0] * D)
+    p = rng.uniform(-5, 5, D)
+
+    def holds(R):
+        rows = [sensed_bounds(world.bounds, p + o, R) for o in offsets]
+        poly = Polytope(np.vstack([A for A, _ in rows]), np.concatenate([b for _, b in rows]))
+        return fits(offsets, poly, p, r)
+
+    R = float(rng.uniform(0.5, 6.0))
+    short, normal, width, least = sensing_shortfall(offsets, R, r)
+    assert holds(R) == (short == 0.0)
+    assert np.isclose(np.linalg.norm(normal), 1.0) and width > 0
+    assert holds(least * (1 + 1e-6)) and not holds(least * (1 - 1e-3))
+
+
+def test_a_mission_template_no_sensed_area_can_hold_is_refused_naming_it(tmp_path):
+    import yaml
+    from pathlib import Path
+    from zeppelin_swarm.errors import ScenarioError
+    from zeppelin_swarm.scenario.mission import load_mission
+    doc = yaml.safe_load((Path(__file__).resolve().parents[1]
+                          / 'config/scenarios/paper_scenario2.yaml').read_text())
+    doc['formations'][1]['offsets'] = [[-1.2, 0.0], [0.4, 0.0], [1.2, 0.0], [-0.4, 0.0]]
+    path = tmp_path / 'wide_line.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(ScenarioError) as err:
+        load_mission(path)
+    text = str(err.value)
+    assert 'formations[1].offsets' in text and "'line'" in text and 'sensing_radius >= 2.7' in text
+    doc['sensing_radius'] = 2.8
+    path.write_text(yaml.safe_dump(doc))
+    assert load_mission(path).sensing_radius == 2.8

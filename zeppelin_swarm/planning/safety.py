@@ -6,6 +6,8 @@ state of their own.
 - :func:`sensed_bounds` — the area cut to what an agent can see, so that an IRIS region (and a
   plan checked in it, its braking tail and its stop point) is free of *every* obstacle, not
   only the seen ones.
+- :func:`sensing_shortfall` — whether a template can ever fit what all its agents sense while
+  they fly it (the area of :func:`sensed_bounds` around each slot, intersected).
 - :func:`decided_template` — which template a cycle flies, given the vote's choice, when the
   agreed leader is a fallback (recursive feasibility) or the cycle is a HOLD.
 - :func:`least_switch_gap`, :func:`least_slot_gap` — the least distance between two slots
@@ -17,7 +19,7 @@ state of their own.
 """
 import numpy as np
 
-__all__ = ['sensed_bounds', 'decided_template', 'switch_check_times', 'least_switch_gap',
+__all__ = ['sensed_bounds', 'sensing_shortfall', 'decided_template', 'switch_check_times', 'least_switch_gap',
            'least_slot_gap']
 
 
@@ -46,15 +48,49 @@ def sensed_bounds(bounds, centre, sensing_radius):
     if not np.isfinite(R):
         return A, b
     c = np.asarray(centre, float).reshape(-1)
-    D = c.size
-    if D == 2:
+    N, inradius = _sensing_faces(c.size)
+    return np.vstack([A, N]), np.concatenate([b, N @ c + R * inradius])
+
+
+def _sensing_faces(dimension):
+    """Unit face normals of :func:`sensed_bounds`' polytope and its inradius per metre of R:
+    the octagon with vertices on the circle (2-D, ``cos(pi/8)``), the cube inscribed in the
+    ball (3-D, ``1/sqrt(3)``)."""
+    if dimension == 2:
         ang = np.arange(8) * np.pi / 4
-        N = np.stack([np.cos(ang), np.sin(ang)], 1)
-        off = N @ c + R * np.cos(np.pi / 8)
-    else:
-        N = np.vstack([np.eye(D), -np.eye(D)])
-        off = N @ c + R / np.sqrt(D)
-    return np.vstack([A, N]), np.concatenate([b, off])
+        return np.stack([np.cos(ang), np.sin(ang)], 1), np.cos(np.pi / 8)
+    return np.vstack([np.eye(dimension), -np.eye(dimension)]), 1.0 / np.sqrt(dimension)
+
+
+def sensing_shortfall(offsets, sensing_radius, agent_radius):
+    """How far a template is from ever fitting the area its agents all sense (m), 0 if it can.
+
+    Flown in the template, agent k at ``p + o_k`` senses the polytope of :func:`sensed_bounds`
+    (faces n at ``n.(p + o_k) + h``, inradius h = R * inradius); their intersection has, along a
+    face normal n, the width ``2 h - w_n`` with ``w_n = max_k n.o_k - min_k n.o_k``, and holding
+    the slots widened by ``agent_radius`` r takes ``w_n + 2 r``. Each IRIS region lies in its
+    agent's sensed area, so the common region can hold the template only if
+    ``w_n <= h - r`` for every n.
+
+    Returns
+    -------
+    shortfall : float
+        ``max_n (w_n + r - h)`` clipped at 0 (m).
+    normal : ndarray (D,)
+        The face normal where it falls shortest.
+    width : float
+        The template's width ``w_n`` along it (m).
+    least_radius : float
+        The least sensing radius R with no shortfall (m).
+    """
+    offsets = np.atleast_2d(np.asarray(offsets, float))
+    N, inradius = _sensing_faces(offsets.shape[1])
+    along = offsets @ N.T
+    width = along.max(axis=0) - along.min(axis=0)
+    k = int(np.argmax(width))
+    h = float(sensing_radius) * inradius
+    return (max(float(width[k] + agent_radius - h), 0.0), N[k], float(width[k]),
+            float((width[k] + agent_radius) / inradius))
 
 
 def decided_template(flown, voted, *, fallback, feasible, switching):

@@ -14,6 +14,7 @@ from ..core.graph import Graph
 from ..errors import ScenarioError
 from ..planning.formations import Formations, Template
 from ..planning.navigation import NavigationFunction
+from ..planning.safety import sensing_shortfall
 from ..planning.world import Obstacle, World, box_vertices
 
 __all__ = ['MissionScenario', 'load_mission', 'parse_mission', 'leader_start']
@@ -117,6 +118,16 @@ def parse_mission(doc: Section):
         raise doc.error('formations', f'template names must be unique, got {names}')
     formations = Formations(templates)
     formation = doc.string('formation', names[0], choices=names)
+    sensing = doc.number('sensing_radius', float('inf'), lo=0, lo_open=True)
+    for f, t in zip(doc.sections('formations'), templates):
+        short, normal, width, least = sensing_shortfall(t.offsets, sensing, radius)
+        if short > 0:
+            raise f.error('offsets', (
+                f"template '{t.name}' is {width:.2f} m wide along {np.round(normal, 3).tolist()};"
+                f" flown in it, the area all its agents sense (within sensing_radius "
+                f"{sensing:g} m of each) is too narrow there to hold it with agent_radius "
+                f"{radius:g} m, so no region could ever fit it: expected sensing_radius >= "
+                f"{least:.2f} m or a narrower template"))
 
     graph_sec = doc.section('graph').check_keys(required=('edges',))
     edges = graph_sec.matrix('edges', (None, 2)) if graph_sec.list('edges') else np.zeros((0, 2))
@@ -149,8 +160,7 @@ def parse_mission(doc: Section):
     scenario = MissionScenario(
         source=doc.source, world=world, resolution=res, targets=np.array(targets),
         target_radius=target_radius, v_max=v_max, a_max=a_max, j_max=j_max,
-        agent_radius=radius, sensing_radius=doc.number('sensing_radius', float('inf'), lo=0,
-                                                       lo_open=True),
+        agent_radius=radius, sensing_radius=sensing,
         formations=formations, formation=formation, ids=ids, starts=starts, graph=graph,
         epsilon=control.number('epsilon', 0.1, lo=0, lo_open=True, hi=1.0),
         mu=control.number('mu', 8.0, lo=0, lo_open=True),
