@@ -10,6 +10,7 @@ import json
 import os
 import platform
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -58,6 +59,31 @@ def parse_seeds(text):
     return out
 
 
+def _scenarios():
+    """The shipped mission and study files: the source tree's ``config/scenarios`` (this file
+    is ``zeppelin_swarm/tools/bench/__init__.py``), else the installed share directory."""
+    here = Path(__file__).resolve().parents[3] / 'config' / 'scenarios'
+    return here if here.is_dir() else Path(sys.prefix) / 'share/zeppelin_swarm/config/scenarios'
+
+
+SCENARIOS = _scenarios()
+AGENTS = {4: 'paper_scenario2.yaml', 8: 'eight_agents.yaml'}
+
+
+def mission_file(opts, default='paper_scenario2.yaml'):
+    """The mission a benchmark flies: ``--mission FILE``, else the shipped one of ``--agents N``
+    (:data:`AGENTS`), else ``config/scenarios/DEFAULT``."""
+    path, agents = getattr(opts, 'mission', None), getattr(opts, 'agents', None)
+    if path and agents:
+        raise ValueError('give --mission or --agents, not both')
+    if path:
+        return Path(path)
+    if agents is not None and agents not in AGENTS:
+        raise ValueError(f'--agents: expected one of {sorted(AGENTS)} (a shipped mission), got '
+                         f'{agents}; fly another with --mission FILE')
+    return SCENARIOS / (AGENTS[agents] if agents is not None else default)
+
+
 def machine():
     """What the benchmark ran on (goes in the README table beside the figures)."""
     model = ''
@@ -81,7 +107,11 @@ def main(argv):
     parser.add_argument('--quick', action='store_true',
                         help='fewer repetitions (used by the tests to check the command works)')
     parser.add_argument('--mission', metavar='MISSION.yaml',
-                        help='planner-cycle: fly this mission file (default: Scenario 2)')
+                        help='planner-cycle, mission, swarm: fly this mission file (default: '
+                             'Scenario 2)')
+    parser.add_argument('--agents', type=int, metavar='N',
+                        help='planner-cycle, mission, swarm: fly the shipped mission of N agents '
+                             '(4: Scenario 2, 8: config/scenarios/eight_agents.yaml)')
     parser.add_argument('--clock', choices=('wall', 'cpu'), default='wall',
                         help='planner-cycle: time each cycle by the wall clock (default) or by '
                              'the process\'s CPU time')

@@ -16,7 +16,7 @@ from ... import processes
 from ...ros import node_api
 from ...ros.topics import TYPES
 from ...scenario.consensus import load_scenario
-from . import summarize
+from . import SCENARIOS, summarize
 
 __all__ = ['dds_latency', 'control_loop']
 
@@ -96,14 +96,6 @@ _LOOP_DOMAIN = 230
 _LOOP_SCENARIO = 'hetero4.yaml'
 
 
-def _scenario_path(name):
-    from pathlib import Path
-    here = Path(__file__).resolve().parents[2] / 'config' / 'scenarios' / name
-    if here.exists():
-        return here
-    return Path(sys.prefix) / 'share' / 'zeppelin_swarm' / 'config' / 'scenarios' / name
-
-
 def _loop_run(rate_hz, seconds, scenario, workdir):
     """One swarm (leader + N x (follower, plant)) with the followers at ``rate_hz``.
 
@@ -171,7 +163,7 @@ def control_loop(opts):
     import tempfile
 
     seconds = 3.0 if opts.quick else 20.0
-    scenario = str(_scenario_path(_LOOP_SCENARIO))
+    scenario = str(SCENARIOS / _LOOP_SCENARIO)
     load = os.getloadavg()[0]
     runs = {}
     with tempfile.TemporaryDirectory() as work:

@@ -19,20 +19,19 @@ bridge sends the force-disarm again on every request). Also the round trip of th
 """
 import os
 import time
-from pathlib import Path
 
 import numpy as np
 
 from ... import processes
 from ...ros import convert, node_api
 from ...ros.topics import SERVICES, TYPES
-from . import summarize
+from . import SCENARIOS, summarize
 
 __all__ = ['estop']
 
 _DOMAIN = 130
 _PORT = 47390                 # stand-in UDP ports 47390..47393
-_SCENARIO = Path(__file__).resolve().parents[3] / 'config' / 'scenarios' / 'paper_scenario1.yaml'
+_SCENARIO = SCENARIOS / 'paper_scenario1.yaml'
 _IDS = (1, 2, 3, 4)
 _STOPPED, _FLYING = 5, 2
 

@@ -12,7 +12,7 @@ from ...planning.world import World, box_vertices
 from ...scenario.mission import load_mission
 from ...sim.mission import MissionSim, run_mission
 
-from . import parse_seeds, summarize
+from . import SCENARIOS, mission_file, parse_seeds, summarize
 
 __all__ = ['iris', 'navigation_function', 'planner_cycle', 'mission']
 
@@ -101,7 +101,7 @@ def planner_cycle(opts):
     proposal and own MPC, with its navigation-function lookups) per agent cycle. ``--clock cpu``
     times each cycle by the process's CPU time instead of the wall clock (the figure a loaded
     shared host does not inflate by waiting; the PSO figures stay wall time)."""
-    path = getattr(opts, 'mission', None) or _scenario('paper_scenario2.yaml')
+    path = mission_file(opts)
     sc = replace(load_mission(path), duration=4.0 if opts.quick else 30.0)
     cpu = getattr(opts, 'clock', 'wall') == 'cpu'
     sim = MissionSim(sc, cycle_clock=time.process_time if cpu else time.perf_counter)
@@ -118,22 +118,24 @@ def planner_cycle(opts):
 
 
 def mission(opts):
-    """The whole Scenario 2 in one process (4 agents): real-time factor sim time / wall time
-    (goal >= 5)."""
-    sc = load_mission(_scenario('paper_scenario2.yaml'))
+    """A whole mission in one process (Scenario 2, or ``--mission`` / ``--agents``): real-time
+    factor sim time / wall time (goal >= 5), and what the swarm did (its outcome: targets,
+    separation, clearance)."""
+    path = mission_file(opts)
+    sc = load_mission(path)
     if opts.quick:
         sc = replace(sc, duration=3.0)
     metrics, _ = run_mission(sc)
     factor = metrics['sim_time_s'] / metrics['wall_time_s']
-    return summarize('mission', 'x real time', [factor], goal=5.0,
-                     sim_time_s=metrics['sim_time_s'], wall_time_s=metrics['wall_time_s'],
+    outcome = metrics['outcome']
+    return summarize('mission', 'x real time', [factor], goal=5.0, mission=Path(path).name,
+                     agents=len(sc.ids), sim_time_s=metrics['sim_time_s'],
+                     wall_time_s=metrics['wall_time_s'],
                      reached_all_targets=metrics['reached_all_targets'],
+                     mission_time_s=metrics['mission_time_s'], safe=outcome['safe'],
+                     min_separation_m=outcome['separation']['value'],
+                     min_clearance_m=outcome['clearance']['value'],
                      planner_cycle_ms=metrics['planner_cycle_ms'])
-
-
-def _scenario(name):
-    """``config/scenarios/NAME`` of the source tree (this file is zeppelin_swarm/tools/bench/)."""
-    return Path(__file__).resolve().parents[3] / 'config' / 'scenarios' / name
 
 
 def planner_deaths(opts):
@@ -147,7 +149,7 @@ def planner_deaths(opts):
         seeds = seeds[:1]
     flights = []
     for name in ('paper_scenario1.yaml', 'paper_scenario2.yaml'):
-        base = load_mission(_scenario(name))
+        base = load_mission(SCENARIOS / name)
         for seed in seeds:
             rng = np.random.default_rng(seed)
             who, when = int(rng.choice(base.ids)), float(rng.uniform(2.0, 14.0))

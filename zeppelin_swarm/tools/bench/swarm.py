@@ -8,24 +8,21 @@ decision), deadline misses (goal: 0 at 4 Hz with 4 agents on 2 cores), peers lef
 and the CPU share (CPU s / wall s) of every process.
 """
 import tempfile
-from pathlib import Path
 
 import numpy as np
 
 from ..swarm_run import SwarmFlight, planner_counts
 
-from . import summarize
+from . import mission_file, summarize
 
 __all__ = ['swarm']
 
-ROOT = Path(__file__).resolve().parents[2]
 _PHASES = dict(regions='iris_ms', rounds='wait_ms', pso='proposal_ms', formation='decide_ms')
 
 
 def swarm(opts):
     quick = getattr(opts, 'quick', False)
-    scenario = ROOT / 'config/scenarios' / ('paper_scenario1.yaml' if quick
-                                            else 'paper_scenario2.yaml')
+    scenario = mission_file(opts, 'paper_scenario1.yaml' if quick else 'paper_scenario2.yaml')
     with tempfile.TemporaryDirectory() as out:
         with SwarmFlight(scenario, out, 88, log=lambda text: None) as flight:
             flight.start()

@@ -12,7 +12,6 @@ import json
 import os
 import socket
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -22,12 +21,12 @@ from ...ros import convert, node_api
 from ...ros.topics import SERVICES, TYPES
 from ..swarm_run import _cpu_seconds
 from ..ws_client import FoxgloveClient
-from . import summarize
+from . import SCENARIOS, summarize
 
 __all__ = ['view', 'FakeSwarm', 'free_port']
 
 _DOMAIN = 131
-SCENARIO = Path(__file__).resolve().parents[3] / 'config' / 'scenarios' / 'paper_scenario2.yaml'
+SCENARIO = SCENARIOS / 'paper_scenario2.yaml'
 
 
 def free_port():
