@@ -171,6 +171,41 @@ def test_scenario1_with_20_percent_loss_stays_safe(seed):
     assert set(modes) == {int(Mode.FORMATION)} or sum(a.machine.conflicts for a in sim.agents)
 
 
+def test_a_switch_slot_reference_starts_where_the_vehicle_is():
+    """A running template switch hands an agent its moving slot only where the agent is (within
+    settle_tol, settle_speed of the slot at the cycle start): one that held off it (a silent
+    peer's conflict, three cycles) flies back by the own MPC. Scenario 2 at 30 % loss, seed 2:
+    agent 2 held at 6.25-7.0 s while the square -> line switch ran, then got its moving slot
+    0.056 m and 0.2 m/s ahead of it; the low-gain loop grew that to 0.36 m of slot error and
+    took it to 0.09 m of agent 4."""
+    import dataclasses
+    from zeppelin_swarm.agent.planning import measured_pva
+    from zeppelin_swarm.sim.mission import MissionSim
+    sc = load_mission('config/scenarios/paper_scenario2.yaml')
+    sc = dataclasses.replace(sc, network=dict(sc.network, loss=0.3, seed=2), duration=9.0)
+    sim = MissionSim(sc)
+    cycle = sim.planner_cycle
+    checked = []
+
+    def checking(k, t0):
+        states = {a.id: measured_pva(a.x, a.s, sc.a_max) for a in sim.agents}
+        head = cycle(k, t0)
+        for a in sim.agents:
+            ref, m = a.machine.reference, a.machine
+            if m.transition is not None and ref.mode == Mode.TRANSITION:
+                p, v = ref.start[0] + ref.offset, ref.start[1]
+                checked.append((t0, a.id, float(np.linalg.norm(p - states[a.id][0])),
+                                float(np.linalg.norm(v - states[a.id][1]))))
+        return head
+
+    sim.planner_cycle = checking
+    sim.run()
+    assert len(checked) > 20 and sim.net.lost > 0.25 * sim.net.sent
+    s = sim.agents[0].machine.settings
+    jumps = [c for c in checked if c[2] > s.settle_tol + 1e-9 or c[3] > s.settle_speed + 1e-9]
+    assert not jumps, jumps
+
+
 def test_an_infeasible_leader_proposal_falls_back_on_the_agreed_plan_then_brakes():
     """Nothing feasible: the proposal is the rest of the agreed leader plan (whose samples and
     stop point were checked in its region) braking where its primitive ends -- not a brake

@@ -137,8 +137,9 @@ class PlanningAssembly:
         the peers' plans (25); when nothing is feasible, the stop at the agent's limits (a
         HOLD)."""
         times = t0 + self.own_pso.times
-        peers = [trajectory_of(p.start, p.segments).sample(times - p.start_time)[0]
-                 for p in peer_plans.values()]
+        # each peer's last plan as its vehicle flies it: braked where its pieces end
+        peers = [trajectory_of(p.start, with_stop(p.start, p.segments, self.leader_gen))
+                 .sample(times - p.start_time)[0] for p in peer_plans.values()]
         t_l, w_l, segs = self.machine.leader
         lead = trajectory_of(w_l, segs)
         offset = goal[0] - lead.sample([t0 + self.sc.horizon - t_l])[0][0]

@@ -184,6 +184,7 @@ class CycleMachine:
         self.rejected = 0
         self.merged_late = 0
         self.postponed = 0
+        self._on_switch_slot = False    # the last decided cycle flew the running switch's slot
         self.run: Optional[CycleRun] = None
         self.outcome: Optional[CycleOutcome] = None
 
@@ -268,7 +269,11 @@ class CycleMachine:
         obstacles = [np.asarray(V, float).reshape(-1, s.dimension) for V in obstacles]
         w0 = state_at(*self._leader, t0)
         if self.transition is not None and t0 >= self.transition.end_time:
-            self.formation, self.mode = self.transition.target, Mode.FORMATION
+            # the switch is over: FORMATION for an agent that flew its moving slot; one off it
+            # (it held, or flew back by the own MPC) goes on by the own MPC until settled
+            self.formation = self.transition.target
+            if self.mode == Mode.TRANSITION and self._on_switch_slot:
+                self.mode = Mode.FORMATION
             self.transition = None
         stale = self.liveness.stale
         # The region is seeded at the virtual leader (the swarm's reference point, known alike
@@ -462,8 +467,10 @@ class CycleMachine:
         self.postponed += decision.postponed
         self.formation = decision.formation
         mode, hold_reason, plan, switch_start = decision.mode, decision.hold_reason, None, None
-        if mode == Mode.TRANSITION and self.transition is not None:
+        self._on_switch_slot = False
+        if mode == Mode.TRANSITION and self.transition is not None and self._near_switch_slot(run):
             plan, switch_start = self._plan_switch(run)
+            self._on_switch_slot = True
         elif mode in (Mode.TRANSITION, Mode.INDIVIDUAL):
             mode, plan = self._plan_own(run, mode)
             if mode == Mode.HOLD:
@@ -584,19 +591,34 @@ class CycleMachine:
         return (np.linalg.norm(run.own[0] - slot) <= self.settings.settle_tol
                 and np.linalg.norm(run.own[1] - w[1]) <= self.settings.settle_speed)
 
+    def _near_switch_slot(self, run):
+        """The agent is where its moving slot of the running switch is at t0 (``settle_tol``,
+        ``settle_speed``), so that the slot's reference starts at the vehicle: it flew the
+        slot until now. One that held, or flies back by the own MPC, is not; it would have a
+        reference jump ahead of it (a HOLD's 3 cycles off a moving slot: 0.06 m and 0.2 m/s,
+        grown by the low-gain loop to 0.36 m of slot error, 0.09 m from a peer, seen at 30 %
+        loss)."""
+        trans = self.transition
+        p, v, _, _ = trans.offset_trajectory(self.slot).sample([run.t0 - trans.start_time])
+        return (np.linalg.norm(run.own[0] - (run.w0[0] + p[0])) <= self.settings.settle_tol
+                and np.linalg.norm(run.own[1] - (run.w0[1] + v[0])) <= self.settings.settle_speed)
+
     def _plan_own(self, run, mode):
         """Own MPC to the slot at t0 + horizon (back to a template: that one; individual: the
         top-priority one), inside the common region when the agent is in it, else its own;
         returns ``(mode, plan)`` (HOLD when nothing feasible was found)."""
         name = self.formation if mode == Mode.TRANSITION else self.formations.names[0]
-        w = state_at(*self._leader, run.t0 + self.settings.horizon)
+        t_goal = run.t0 + self.settings.horizon
+        w = state_at(*self._leader, t_goal)
         goal = w[:3].copy()
-        goal[0] = goal[0] + self._offset(name)
+        goal[0] = goal[0] + (self.transition.offsets(np.array([t_goal]))[0][self.slot]
+                             if self.transition is not None and mode == Mode.TRANSITION
+                             else self._offset(name))       # a running switch: its moving slot
         region = run.common
         if not region.contains(run.own[0], self.settings.agent_radius)[0]:
             region = self._own_position_region(run)
-        fresh = {j: p for j, p in self.peer_plans.items() if p.cycle >= run.cycle - 1}
-        plan = self._plan_agent(run.t0, run.own, goal, region, fresh)
+        # every peer's last plan, however old (one lost at 30 % loss left the peer out of (25))
+        plan = self._plan_agent(run.t0, run.own, goal, region, self.peer_plans)
         if not plan.feasible and not plan.segments:
             return Mode.HOLD, None
         # an infeasible plan with segments is the agent's stop (HOLD), published for (25)
@@ -627,7 +649,7 @@ class CycleMachine:
             return ReferenceData(self.agent_id, run.cycle, mode, self.formation or '', zero,
                                  run.t0, start, ())
         segs = plan.segments
-        if mode == Mode.TRANSITION and self.transition is not None:
+        if switch_start is not None:                       # the moving slot of a switch
             start = switch_start
         else:
             start = np.vstack([plan.start, segs[0].jerk if segs else zero])
