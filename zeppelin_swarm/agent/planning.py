@@ -140,12 +140,14 @@ class PlanningAssembly:
         distance to ``goal`` and the plan ends at rest there, instead of heading on to the
         target past a slot that does not move."""
         times = t0 + self.own_pso.times
-        peers = [trajectory_of(p.start, p.segments).sample(times - p.start_time)[0]
+        # each peer's last plan as its vehicle flies it: braked where its pieces end
+        flown = [(p.start_time, trajectory_of(p.start, with_stop(p.start, p.segments,
+                                                                 self.leader_gen)))
                  for p in peer_plans.values()]
+        peers = [traj.sample(times - t_p)[0] for t_p, traj in flown]
         if stop:
-            peers = [_no_closer(start[0], q, trajectory_of(p.start, p.segments).sample(
-                [t0 - p.start_time])[0][0], self.own_pso.separation)
-                for q, p in zip(peers, peer_plans.values())]
+            peers = [_no_closer(start[0], q, traj.sample([t0 - t_p])[0][0],
+                                self.own_pso.separation) for q, (t_p, traj) in zip(peers, flown)]
         t_l, w_l, segs = self.machine.leader
         lead = trajectory_of(w_l, segs)
         offset = goal[0] - lead.sample([t0 + self.sc.horizon - t_l])[0][0]

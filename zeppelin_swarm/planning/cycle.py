@@ -56,7 +56,7 @@ import numpy as np
 from .cycle_state import CycleOutcome, CycleRun, CycleSettings
 from .formations import Formations, slot_positions
 from .intersection import Intersector
-from .iris import SeedInObstacle, hull_distance, iris_region
+from .iris import SeedInObstacle, hulls_within, iris_region
 from .liveness import PeerLiveness
 from .modes import ModeInputs, decide_mode, own_plan_hold_reason
 from .primitives import PrimitiveGenerator
@@ -198,6 +198,7 @@ class CycleMachine:
         # stopped and it brakes by itself): the agent holds on that brake, stops the swarm
         # and, once commanded again, rejoins (back to its slot while the swarm rests)
         self.vehicle_lost = False
+        self._on_switch_slot = False    # the last decided cycle flew the running switch's slot
         self.run: Optional[CycleRun] = None
         self.outcome: Optional[CycleOutcome] = None
 
@@ -333,7 +334,11 @@ class CycleMachine:
         obstacles = [np.asarray(V, float).reshape(-1, s.dimension) for V in obstacles]
         w0 = state_at(*self._leader, t0)
         if self.transition is not None and t0 >= self.transition.end_time:
-            self.formation, self.mode = self.transition.target, Mode.FORMATION
+            # the switch is over: FORMATION for an agent that flew its moving slot; one off it
+            # (it held, or flew back by the own MPC) goes on by the own MPC until settled
+            self.formation = self.transition.target
+            if self.mode == Mode.TRANSITION and self._on_switch_slot:
+                self.mode = Mode.FORMATION
             self.transition = None
         stale = self.listening
         # The region is seeded at the virtual leader (the swarm's reference point, known alike
@@ -374,7 +379,9 @@ class CycleMachine:
         longest leading run of look-ahead points whose hull is clear of the seen obstacles by
         the agent radius (the footprint alone, or only the seed, when even that is not)."""
         r = self.settings.agent_radius
-        seen = [V for V in obstacles if hull_distance(V, own[:1]) < self.settings.sensing_radius]
+        seen = [V for V, near in zip(obstacles, hulls_within(obstacles, own[:1],
+                                                              self.settings.sensing_radius))
+                if near]
         foot = w0[0] + self._footprint()
         ahead = np.zeros((0, self.settings.dimension))
         if self._lookahead is not None:
@@ -382,7 +389,7 @@ class CycleMachine:
         required = None
         for k in range(len(ahead), -1, -1):
             pts = np.vstack([foot, ahead[:k]])
-            if all(hull_distance(V, pts) >= r for V in seen):
+            if not hulls_within(seen, pts, r).any():
                 required = pts
                 break
         region = self._iris(w0[0], own, obstacles, required)
@@ -539,8 +546,10 @@ class CycleMachine:
         self.postponed += decision.postponed
         self.formation = decision.formation
         mode, hold_reason, plan, switch_start = decision.mode, decision.hold_reason, None, None
-        if mode == Mode.TRANSITION and self.transition is not None:
+        self._on_switch_slot = False
+        if mode == Mode.TRANSITION and self.transition is not None and self._near_switch_slot(run):
             plan, switch_start = self._plan_switch(run)
+            self._on_switch_slot = True
         elif mode in (Mode.TRANSITION, Mode.INDIVIDUAL):
             mode, plan = self._plan_own(run, mode)
             if mode == Mode.HOLD:
@@ -706,21 +715,36 @@ class CycleMachine:
         return (np.linalg.norm(run.own[0] - slot) <= self.settings.settle_tol
                 and np.linalg.norm(run.own[1] - w[1]) <= self.settings.settle_speed)
 
+    def _near_switch_slot(self, run):
+        """The agent is where its moving slot of the running switch is at t0 (``settle_tol``,
+        ``settle_speed``), so that the slot's reference starts at the vehicle: it flew the
+        slot until now. One that held, or flies back by the own MPC, is not; it would have a
+        reference jump ahead of it (a HOLD's 3 cycles off a moving slot: 0.06 m and 0.2 m/s,
+        grown by the low-gain loop to 0.36 m of slot error, 0.09 m from a peer, seen at 30 %
+        loss)."""
+        trans = self.transition
+        p, v, _, _ = trans.offset_trajectory(self.slot).sample([run.t0 - trans.start_time])
+        return (np.linalg.norm(run.own[0] - (run.w0[0] + p[0])) <= self.settings.settle_tol
+                and np.linalg.norm(run.own[1] - (run.w0[1] + v[0])) <= self.settings.settle_speed)
+
     def _plan_own(self, run, mode):
         """Own MPC to the slot at t0 + horizon (back to a template: that one; individual: the
         top-priority one), inside the common region when the agent is in it, else its own;
         returns ``(mode, plan)`` (HOLD when nothing feasible was found)."""
         name = self.formation if mode == Mode.TRANSITION else self.formations.names[0]
-        w = state_at(*self._leader, run.t0 + self.settings.horizon)
+        t_goal = run.t0 + self.settings.horizon
+        w = state_at(*self._leader, t_goal)
         goal = w[:3].copy()
-        goal[0] = goal[0] + self._offset(name)
+        goal[0] = goal[0] + (self.transition.offsets(np.array([t_goal]))[0][self.slot]
+                             if self.transition is not None and mode == Mode.TRANSITION
+                             else self._offset(name))       # a running switch: its moving slot
         region = run.common
         if not region.contains(run.own[0], self.settings.agent_radius)[0]:
             region = self._own_position_region(run)
-        fresh = {j: p for j, p in self.peer_plans.items() if p.cycle >= run.cycle - 1}
+        # every peer's last plan, however old (one lost at 30 % loss left the peer out of (25))
         # in a stop for a joining planner the slot is where the own MPC comes to rest
         rest = {'stop': True} if run.best.stop and self._rejoin_stop(run) else {}
-        plan = self._plan_agent(run.t0, run.own, goal, region, fresh, **rest)
+        plan = self._plan_agent(run.t0, run.own, goal, region, self.peer_plans, **rest)
         if not plan.feasible and not plan.segments:
             return Mode.HOLD, None
         # an infeasible plan with segments is the agent's stop (HOLD), published for (25)
@@ -751,7 +775,7 @@ class CycleMachine:
             return ReferenceData(self.agent_id, run.cycle, mode, self.formation or '', zero,
                                  run.t0, start, ())
         segs = plan.segments
-        if mode == Mode.TRANSITION and self.transition is not None:
+        if switch_start is not None:                       # the moving slot of a switch
             start = switch_start
         else:
             start = np.vstack([plan.start, segs[0].jerk if segs else zero])

@@ -196,7 +196,8 @@ class NavigationFunction:
             strides = np.array(edge.strides) // edge.itemsize
             finite = np.isfinite(edge)
             self._lookup = (np.where(finite, edge, 0.0).ravel(), ~finite.ravel(), outside.ravel(),
-                            strides, self._corners @ strides, np.array(self.shape))
+                            strides.astype(float), self._corners @ strides,
+                            np.array(self.shape))
             self._tables_of = self.values
         return self._lookup
 
@@ -213,14 +214,21 @@ class NavigationFunction:
         f = g - 0.5
         base = np.floor(f)
         frac = f - base
-        low = (np.minimum(np.maximum(base, -1), shape - 1) + 1).astype(np.intp) @ strides
+        # flat padded index of the low corner (whole numbers, exact in float)
+        low = ((np.minimum(np.maximum(base, -1), shape - 1) + 1) @ strides).astype(np.intp)
         idx = corners[:, None] + low                                       # (2**D, n)
-        frac = frac.T                                                      # (D, n)
-        weight = np.where(self._corners[:, :, None], frac, 1.0 - frac).prod(axis=1)
+        # corner weight: the product over axes of 1 - frac (low side) or frac (high side)
+        sides = np.stack([1.0 - frac.T, frac.T])                           # (2, D, n)
+        weight = sides[self._corners[:, 0], 0]                             # (2**D, n)
+        for d in range(1, frac.shape[1]):
+            weight *= sides[self._corners[:, d], d]
         total = (weight * edge[idx]).sum(axis=0)
-        own = outside[(np.minimum(np.maximum(np.floor(g), -1), shape) + 1).astype(np.intp) @ strides]
+        corner_inf = infinite[idx]
+        if not corner_inf.any() and g.min() >= 0 and (g - shape).max() < 0:
+            return total     # inside the grid the own cell is a corner: finite, not used
+        own = outside[((np.minimum(np.maximum(np.floor(g), -1), shape) + 1) @ strides).astype(np.intp)]
         # an inf corner with weight > 0 makes the interpolation infinite: the own cell's value
-        use_own = (infinite[idx] & (weight > 0)).any(axis=0) | ~np.isfinite(own)
+        use_own = (corner_inf & (weight > 0)).any(axis=0) | ~np.isfinite(own)
         return np.where(use_own, own, total)
 
     def gradient(self, points):
@@ -240,22 +248,41 @@ class NavigationFunction:
         """Cells visited by steepest descent over neighbours from ``start`` (m) to the target.
 
         Returns the path as cell indices ``(m, D)``; it stops at the target or where no
-        neighbour is lower (which a navigation function never has).
+        neighbour is lower (which a navigation function never has). Off the grid the NF is
+        ``inf``; ties go to the first neighbour in :func:`neighbour_offsets` order. Each step
+        is one gather from the NF padded by two ``inf`` cells (every neighbour of a cell at
+        most one off the grid is in it), flat.
         """
         cell = self.cell_of(start)[0]
-        offs = neighbour_offsets(len(self.shape), self.connectivity)
-        path = [cell]
+        shape = np.array(self.shape)
+        if np.any(cell < -1) or np.any(cell > shape):     # no finite neighbour: stays there
+            return cell[None]
+        table, strides = self._descent_table()
+        offs = neighbour_offsets(len(shape), self.connectivity)
+        steps = offs @ strides
+        here = int((cell + 2) @ strides)
+        goal = np.array(self._target_cell)
+        target = int((goal + 2) @ strides) if np.all((goal >= -2) & (goal < shape + 2)) else -1
+        flat = [here]
         for _ in range(max_steps or self.blocked.size):
-            if tuple(cell) == self._target_cell:
+            if here == target:
                 break
-            nbr = cell + offs
-            vals = self.cell_values(nbr)
+            vals = table[here + steps]
             k = int(np.argmin(vals))
-            if not vals[k] < self.cell_values(cell[None])[0]:
+            if not vals[k] < table[here]:
                 break
-            cell = nbr[k]
-            path.append(cell)
-        return np.array(path)
+            here += int(steps[k])
+            flat.append(here)
+        return np.stack(np.unravel_index(flat, shape + 4), axis=1) - 2
+
+    def _descent_table(self):
+        """:meth:`descend`'s flat NF padded by two ``inf`` cells, and its strides (rebuilt when
+        :attr:`values` is replaced)."""
+        if getattr(self, '_descent_of', None) is not self.values:
+            padded = np.pad(self.values, 2, constant_values=np.inf)
+            self._descent = (padded.ravel(), np.array(padded.strides) // padded.itemsize)
+            self._descent_of = self.values
+        return self._descent
 
 
 def _footprint_cells(offsets, resolution):
