@@ -41,11 +41,13 @@ regions, agreement, hold reason). The mode rules are the pure
 :mod:`~zeppelin_swarm.planning.transition`'s; the data classes live in
 :mod:`~zeppelin_swarm.planning.cycle_state`.
 
-Length (~520 lines): what is left here are the steps of one cycle (region seeding, proposal,
-vote, decision, the plan of each mode, the reference), each reading and writing the machine's
-cross-cycle state (leader, template, switch); splitting them further would pass that state
-around as arguments without making a step testable on its own that is not already (the mode
-rules are :mod:`~zeppelin_swarm.planning.modes`, tested as a table).
+Length (~780 lines; ~520 before joining, issue 15): what is left here are the steps of one
+cycle (region seeding, proposal, vote, decision, the plan of each mode, the reference) and
+joining a swarm in flight (:meth:`CycleMachine.join`), each reading and writing the machine's
+cross-cycle state (leader, template, switch, joining); splitting them further would pass that
+state around as arguments without making a step testable on its own that is not already (the
+mode rules are :mod:`~zeppelin_swarm.planning.modes`, tested as a table). The join's few
+methods could move to a mixin if it grows.
 """
 import time
 from dataclasses import replace
