@@ -586,8 +586,10 @@ class CycleMachine:
             self.joining, self._join_adopted = True, True
         if mode == Mode.HOLD and plan is None and self._brake is not None:
             # published even at rest (no segments): a holding agent is an obstacle to the
-            # peers' own plans (25), wherever it stopped
-            plan = self._braked(run)
+            # peers' own plans (25), wherever it stopped; a listening joiner goes on braking
+            # at the leader's limits, as its follower braked the stale reference and as the
+            # peers' slots stop (a brake at its own limits stopped it short of them: 0.168 m)
+            plan = self._failsafe(run) if listened else self._braked(run)
         if self.joining and self._join_adopted and mode == Mode.FORMATION:
             self.joining = False                 # on its slot: it proposes from now on
         elif listened:
