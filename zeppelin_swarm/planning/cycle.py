@@ -41,8 +41,8 @@ regions, agreement, hold reason). The mode rules are the pure
 :mod:`~zeppelin_swarm.planning.transition`'s; the data classes live in
 :mod:`~zeppelin_swarm.planning.cycle_state`.
 
-Length (~780 lines; ~520 before joining, issue 15): what is left here are the steps of one
-cycle (region seeding, proposal, vote, decision, the plan of each mode, the reference) and
+Length (~790 lines): what is left here (~520 lines before joining, issue 15) are the steps
+of one cycle (region seeding, proposal, vote, decision, the plan of each mode, the reference) and
 joining a swarm in flight (:meth:`CycleMachine.join`), each reading and writing the machine's
 cross-cycle state (leader, template, switch, joining); splitting them further would pass that
 state around as arguments without making a step testable on its own that is not already (the
