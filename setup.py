@@ -6,7 +6,7 @@ from setuptools import find_packages, setup
 
 package_name = 'zeppelin_swarm'
 
-NODES = ['leader', 'follower', 'plant', 'planner', 'bridge', 'ops']
+NODES = ['leader', 'follower', 'plant', 'planner', 'bridge', 'ops', 'container']
 # The dependencies, listed once in requirements.txt (a ROS 2 user pip-installs that file).
 REQUIRES = [line.strip() for line in
             (Path(__file__).resolve().parent / 'requirements.txt').read_text().splitlines()

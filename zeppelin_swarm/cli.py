@@ -24,6 +24,8 @@ COMMANDS = {
                'compute one IRIS region of a mission map from a seed point'),
     'topic': ('zeppelin_swarm.ros.topic_cli:main',
               'list, echo and measure topics over DDS without ROS 2'),
+    'node': ('zeppelin_swarm.ros.topic_cli:node_main',
+             'list the nodes over DDS without ROS 2 (as ros2 node list)'),
     'record': ('zeppelin_swarm.ros.recording:record_main',
                'record topics to an MCAP file'),
     'plot': ('zeppelin_swarm.tools.replay:plot_main',
@@ -34,6 +36,8 @@ COMMANDS = {
              'a live view of the flight: a local web page and a Foxglove WebSocket'),
     'ops': ('zeppelin_swarm.tools.ops_cli:main',
             'take off, land, emergency-stop; start, pause, resume, abort the mission'),
+    'container': ('zeppelin_swarm.nodes.container:main',
+                  'run several nodes in one process (--node NAME [--ros-args ...] ...)'),
     'bench': ('zeppelin_swarm.tools.bench:main', 'run a benchmark and print JSON'),
 }
 

@@ -30,7 +30,7 @@ from ..vehicles.bridge_loop import BridgeConfig, BridgeLoop, uav_axes
 from .common import run_node
 from .vehicle_ops import HoldLimits, OpsServer, declare_ops
 
-__all__ = ['main', 'read_limits', 'make_link']
+__all__ = ['build', 'main', 'read_limits', 'make_link']
 
 STATE, COMMAND = TYPES['state'], TYPES['command']
 
@@ -115,10 +115,10 @@ def _declare(node):
 
 
 def main(args=None):
-    return run_node('bridge', args, __doc__, _start)
+    return run_node('bridge', args, __doc__, build)
 
 
-def _start(node):
+def build(node):
     """The bridge's link, loop, operation services and topics; returns what closes the link and
     reports at exit."""
     P = _declare(node)

@@ -14,7 +14,7 @@ from ..errors import ZeppelinError
 from ..ros import convert, node_api
 from ..ros.base import exit_on_parameter_error
 
-__all__ = ['run_node', 'declare_scenario', 'declare_agent_id', 'load_scenario_file',
+__all__ = ['run_node', 'run_nodes', 'declare_scenario', 'declare_agent_id', 'load_scenario_file',
            'load_design', 'load_agent_model', 'Latest', 'LoopClock', 'FollowerOutput', 'fail',
            'rejected_summary']
 
@@ -28,13 +28,27 @@ def run_node(name, args, doc, build):
     work, spin until SIGINT/SIGTERM, then call what ``build`` returned (its exit report and
     clean-up; None: nothing), also when spinning ended by an exception. Exit status 0 (a bad
     parameter has exited 2 inside ``build``)."""
-    node = node_api.create_node(name, args, doc=doc)
-    at_exit = build(node)
+    return run_nodes([(name, args, doc, build)])
+
+
+def run_nodes(specs, check=None):
+    """:func:`run_node` for several nodes in one process (a container): ``specs`` is a list of
+    ``(name, args, doc, build)``; each node is created and built in turn (``check(node, name)``,
+    when given, sees each one first: e.g. refusing a name taken), then all spin together, and their
+    exit reports run last node first."""
+    nodes, at_exits = [], []
+    for name, args, doc, build in specs:
+        node = node_api.create_node(name, args, doc=doc)
+        if check is not None:
+            check(node, name)
+        nodes.append(node)
+        at_exits.append(build(node))
     try:
-        node_api.spin(node)
+        node_api.spin(nodes)
     finally:
-        if at_exit is not None:
-            at_exit()
+        for at_exit in reversed(at_exits):
+            if at_exit is not None:
+                at_exit()
     return 0
 
 

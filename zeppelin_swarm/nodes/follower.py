@@ -38,7 +38,7 @@ from .common import (FollowerOutput, Latest, LoopClock, declare_agent_id, declar
                      load_design, run_node)
 from .mission_mode import MissionFollower
 
-__all__ = ['FollowerParams', 'FollowerNode', 'main']
+__all__ = ['FollowerParams', 'FollowerNode', 'build', 'main']
 
 
 @dataclass(frozen=True)
@@ -205,12 +205,15 @@ class FollowerNode(FollowerOutput):
         self.publish_command(self.t_eta, u, mode)
 
 
+def build(node):
+    """Set up the follower on ``node``; returns its exit report."""
+    prm = FollowerParams.declare(node)
+    # A kind: mission scenario: track the planner's reference (mission_mode.py).
+    mission = kind_of(prm.scenario) == 'mission'
+    return (MissionFollower(node, prm) if mission else FollowerNode(node, prm)).report
+
+
 def main(args=None):
-    def build(node):
-        prm = FollowerParams.declare(node)
-        # A kind: mission scenario: track the planner's reference (mission_mode.py).
-        mission = kind_of(prm.scenario) == 'mission'
-        return (MissionFollower(node, prm) if mission else FollowerNode(node, prm)).report
     return run_node('follower', args, __doc__, build)
 
 

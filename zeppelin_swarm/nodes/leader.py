@@ -17,7 +17,7 @@ from ..ros import convert
 from ..ros.topics import TYPES
 from .common import declare_scenario, fail, load_design, run_node
 
-__all__ = ['LeaderParams', 'Leader', 'main']
+__all__ = ['LeaderParams', 'Leader', 'build', 'main']
 
 
 @dataclass(frozen=True)
@@ -90,9 +90,12 @@ class Leader:
             self.cls, convert.header(self.node, t, self.params.frame_id), w))
 
 
+def build(node):
+    """Set up the leader on ``node`` (its timer publishes; nothing to report at exit)."""
+    Leader(node)
+
+
 def main(args=None):
-    def build(node):
-        Leader(node)                # its timer publishes; nothing to report at exit
     return run_node('leader', args, __doc__, build)
 
 

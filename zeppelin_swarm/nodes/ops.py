@@ -29,7 +29,7 @@ from .common import fail, load_scenario_file, rejected_summary, run_node
 from ..ros.topics import MISSION_PAUSED, MISSION_START, SERVICES, TYPES
 from .vehicle_ops import LAND, OPS_STATE, TAKEOFF, TRIGGER
 
-__all__ = ['OpsNode', 'main', 'ALL']
+__all__ = ['OpsNode', 'build', 'main', 'ALL']
 
 ALL = '/all'
 STATE = TYPES['state']
@@ -241,8 +241,13 @@ class OpsNode:
             c.call_async(c.Request(duration=self.land_duration, agent_mask=0))
 
 
+def build(node):
+    """Set up the swarm operations node on ``node``; returns its exit report."""
+    return OpsNode(node).report
+
+
 def main(args=None):
-    return run_node('ops', args, __doc__, lambda node: OpsNode(node).report)
+    return run_node('ops', args, __doc__, build)
 
 
 if __name__ == '__main__':

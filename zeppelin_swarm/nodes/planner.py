@@ -53,7 +53,7 @@ from ..ros.topics import MISSION_PAUSED, MISSION_START, TYPES
 from ..scenario.mission import load_mission
 from .common import Latest, declare_agent_id, fail, rejected_summary, run_node
 
-__all__ = ['PlannerParams', 'PlannerNode', 'PUBLISHES', 'main']
+__all__ = ['PlannerParams', 'PlannerNode', 'PUBLISHES', 'build', 'main']
 
 #: The planner's own topics (relative; peers' under /uav<j>/); types in ``ros.topics.TYPES``.
 PUBLISHES = ('reference', 'hyperplanes', 'leader_proposal', 'formation_vote', 'plan', 'pose',
@@ -481,8 +481,13 @@ class PlannerNode:
                               + rejected_summary(self.node))
 
 
+def build(node):
+    """Set up the planner on ``node``; returns its exit report."""
+    return PlannerNode(node).report
+
+
 def main(args=None):
-    return run_node('planner', args, __doc__, lambda node: PlannerNode(node).report)
+    return run_node('planner', args, __doc__, build)
 
 
 if __name__ == '__main__':

@@ -36,7 +36,7 @@ from .common import (Latest, declare_agent_id, declare_scenario, fail, load_agen
 from .vehicle_ops import HoldLimits, OpsServer, declare_ops
 from ..vehicles.bridge_loop import uav_axes
 
-__all__ = ['PlantParams', 'PlantNode', 'main']
+__all__ = ['PlantParams', 'PlantNode', 'build', 'main']
 
 
 @dataclass(frozen=True)
@@ -227,12 +227,16 @@ def _save_setpoints(path, log):
              seq=np.array([r[4] for r in rows], int), time_boot_ms=np.array([r[5] for r in rows], int))
 
 
+def build(node):
+    """Set up the plant on ``node`` (simulated, or a MAVLink stand-in); returns its exit
+    report."""
+    url = node.declare('mavlink', '', 'MAVLink mode: a URL (e.g. udpout:127.0.0.1:14540) '
+                       'on which this plant is the vehicle a bridge flies; "" = simulated '
+                       'plant publishing state', kind='str')
+    return mavlink_mode(node, url) if url else PlantNode(node).report
+
+
 def main(args=None):
-    def build(node):
-        url = node.declare('mavlink', '', 'MAVLink mode: a URL (e.g. udpout:127.0.0.1:14540) '
-                           'on which this plant is the vehicle a bridge flies; "" = simulated '
-                           'plant publishing state', kind='str')
-        return mavlink_mode(node, url) if url else PlantNode(node).report
     return run_node('plant', args, __doc__, build)
 
 

@@ -9,8 +9,20 @@ deleted when the last node is destroyed.
 Execution is single-threaded like rclpy's executor: :func:`spin` waits on one wait set (all
 readers plus a guard condition) until the next timer is due, then runs the callbacks of every
 sample taken and of every due timer, in the spinning thread. Nothing runs in DDS threads.
+
+Intra-process delivery: the nodes of one process (a container) share one participant, and a
+sample published to a subscription of the same process is handed to it as the message object,
+never serialised; it is written to DDS only for readers elsewhere (or a latched writer's late
+joiners). Subscriptions' readers ignore the participant's own writers (Cyclone's
+``IgnoreLocal.Participant``, as rmw_cyclonedds_cpp sets for rclcpp's intra-process
+subscriptions), so no sample comes twice. QoS kept and what differs: ``docs/middleware.md``,
+"Containers". A message must not be changed after ``publish`` nor by a subscriber.
+
+Length (~510 lines): the participant's context, its endpoints, timers, wait set and the
+intra-process queues share one state and one spin loop; split, each part would reach into it.
 """
 import atexit
+import collections
 import heapq
 import math
 import os
@@ -45,7 +57,8 @@ _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 
 def _dds_qos(qos, type_name, writer):
     p = profile(qos)
-    policies = [
+    policies = [] if writer else [Policy.IgnoreLocal.Participant]   # local ones: intra-process
+    policies += [
         Policy.Reliability.Reliable(duration(infinite=True)) if p.reliable
         else Policy.Reliability.BestEffort,
         Policy.Durability.TransientLocal if p.transient_local else Policy.Durability.Volatile,
@@ -77,6 +90,11 @@ class _Context:
         self.waitset.attach(self.guard)
         self.timers = []            # heap of (due, seq, Timer)
         self.subscriptions = []
+        self.local = {}             # (topic, type) -> local Subscriptions (intra-process)
+        self.local_pubs = {}        # (topic, type) -> local Publishers
+        self.local_gen = 0          # bumped when a local subscription comes or goes
+        self.local_ready = False    # a local sample waits for a waking subscription
+        self.spin_thread = None     # ident of the thread in spin (None: not spinning)
         self.stop = self.closed = False
         self._seq = 0
         info = 'rmw_dds_common/msg/ParticipantEntitiesInfo'
@@ -119,15 +137,17 @@ class _Context:
         """Wait up to ``timeout_s`` for data or a timer, run what is ready; False when stopped."""
         if self.stop:
             return False
+        self.spin_thread = threading.get_ident()
         while self.timers and self.timers[0][2].cancelled:
             heapq.heappop(self.timers)
         now = time.monotonic()
         wait = timeout_s
         if self.timers:
             wait = min(wait, max(0.0, self.timers[0][0] - now))
-        if wait > 0:
+        if wait > 0 and not self.local_ready:
             self.waitset.wait(int(wait * 1e9))
         self.guard.set(False)
+        self.local_ready = False
         for sub in list(self.subscriptions):
             sub.take_all()
         now = time.monotonic()
@@ -138,6 +158,23 @@ class _Context:
             timer.fire(now)
             self.add_timer(timer, wake=False)
         return not self.stop
+
+    def add_local(self, sub):
+        self.local.setdefault((sub.topic, sub.type_name), []).append(sub)
+        self.local_gen += 1
+
+    def remove_local(self, sub):
+        subs = self.local.get((sub.topic, sub.type_name), [])
+        if sub in subs:
+            subs.remove(sub)
+            self.local_gen += 1
+
+    def local_wake(self):
+        """A local sample for a waking subscription: the next wait does not block (and a wait
+        under way in the spinning thread ends, when the sample came from another thread)."""
+        self.local_ready = True
+        if self.spin_thread is not None and threading.get_ident() != self.spin_thread:
+            self.wake()
 
     def close(self):
         """Delete the participant (and with it every entity), so peers forget us at once."""
@@ -201,26 +238,66 @@ def message_class(type_name):
             'a directory of <pkg>/msg/<Name>.msg)'))
 
 
+def _matches(writer, reader):
+    """DDS's request-offered rule for the two policies our profiles differ in."""
+    return (writer.reliable or not reader.reliable) and (writer.transient_local
+                                                         or not reader.transient_local)
+
+
 class Publisher:
-    """A typed writer on one topic; ``publish(msg)`` with an instance of the message class."""
+    """A typed writer on one topic; ``publish(msg)`` with an instance of the message class.
+
+    The message is handed to the matched subscriptions of this process as it is (see the
+    module's "Intra-process delivery") and written to DDS when something outside them reads the
+    topic: it must not be changed after ``publish``.
+    """
 
     def __init__(self, node, topic, type_name, qos):
         self.topic, self.type_name, self.qos = topic, type_name, profile(qos).name
+        self.profile = p = profile(qos)
         self.msg_class = message_class(type_name)
-        ctx = node._ctx
+        self._ctx = ctx = node._ctx
         self._writer = DataWriter(ctx.participant, ctx.topic('rt' + topic, type_name),
                                   qos=_dds_qos(qos, type_name, writer=True))
         self.gid = self._writer.guid.bytes
+        self._local, self._local_gen = (), -1
+        # a transient-local writer's last samples, for local subscriptions that come later
+        self.history = collections.deque(maxlen=p.history(True)) if p.transient_local else None
+        ctx.local_pubs.setdefault((topic, type_name), []).append(self)
+
+    def _match_local(self):
+        subs = self._ctx.local.get((self.topic, self.type_name), ())
+        self._local = tuple(s for s in subs if _matches(self.profile, s.profile))
+        self._local_gen = self._ctx.local_gen
 
     def publish(self, msg):
         if type(msg) is not self.msg_class:
             raise TypeError(f'{self.topic}: expected a {self.type_name} message, got '
                             f'{type(msg).__name__}')
-        self._writer.write(msg)
+        if self._local_gen != self._ctx.local_gen:
+            self._match_local()
+        for sub in self._local:
+            sub.deliver(msg)
+        if self.history is not None:
+            self.history.append(msg)
+            self._writer.write(msg)
+        elif self._writer.get_matched_subscriptions():     # remote (or raw local) readers
+            self._writer.write(msg)
+
+    def close(self):
+        pubs = self._ctx.local_pubs.get((self.topic, self.type_name), [])
+        if self in pubs:
+            pubs.remove(self)
+
+    def local_count(self):
+        """Number of matched subscriptions of this process (delivered intra-process)."""
+        if self._local_gen != self._ctx.local_gen:
+            self._match_local()
+        return len(self._local)
 
     def subscription_count(self):
-        """Number of matched readers (for readiness checks)."""
-        return len(self._writer.get_matched_subscriptions())
+        """Number of matched readers (for readiness checks): DDS's and this process's."""
+        return len(self._writer.get_matched_subscriptions()) + self.local_count()
 
 
 class Subscription:
@@ -234,9 +311,11 @@ class Subscription:
 
     def __init__(self, node, topic, type_name, callback, qos, wake=True):
         self.topic, self.type_name, self.qos = topic, type_name, profile(qos).name
+        self.profile = profile(qos)
         self.msg_class = message_class(type_name)
         self.node, self.callback = node, callback
-        ctx = node._ctx
+        self._ctx = ctx = node._ctx
+        self._queue = collections.deque(maxlen=self.profile.history(False))   # local samples
         self._reader = DataReader(ctx.participant, ctx.topic('rt' + topic, type_name),
                                   qos=_dds_qos(qos, type_name, writer=False))
         self.gid = self._reader.guid.bytes
@@ -246,8 +325,26 @@ class Subscription:
         if self.wakes:
             ctx.waitset.attach(self.condition)
         ctx.subscriptions.append(self)
+        ctx.add_local(self)
+        if self.profile.transient_local:        # local writers' history, as DDS gives it
+            for pub in ctx.local_pubs.get((topic, type_name), ()):
+                if pub.history and _matches(pub.profile, self.profile):
+                    for msg in pub.history:
+                        self.deliver(msg)
+
+    def deliver(self, msg):
+        """A sample of a publisher of this process (intra-process, not serialised)."""
+        self._queue.append(msg)
+        if self.wakes:
+            self._ctx.local_wake()
 
     def take_all(self):
+        queue = self._queue
+        while queue:
+            msg = queue.popleft()
+            if self._drop and self.node._drop.drop():
+                continue
+            self.callback(msg)
         for data, _ in valid_samples(self._reader):
             if self._drop and self.node._drop.drop():
                 continue
@@ -260,8 +357,10 @@ class Subscription:
             self.callback(msg)
 
     def publisher_count(self):
-        """Number of matched writers (for readiness checks)."""
-        return len(self._reader.get_matched_publications())
+        """Number of matched writers (for readiness checks): DDS's and this process's."""
+        local = sum(_matches(p.profile, self.profile)
+                    for p in self._ctx.local_pubs.get((self.topic, self.type_name), ()))
+        return len(self._reader.get_matched_publications()) + local
 
 
 class Timer:
@@ -346,10 +445,13 @@ class DdsNode(NodeBase):
         for t in self.timers:
             t.cancel()
         for sub in self.subscriptions:
+            ctx.remove_local(sub)
             if sub in ctx.subscriptions:
                 ctx.subscriptions.remove(sub)
                 if sub.wakes:
                     ctx.waitset.detach(sub.condition)
+        for pub in self.publishers:
+            pub.close()
         ctx.nodes.remove(self)
         for endpoint in self.services + self.clients:
             endpoint.close()
@@ -371,11 +473,13 @@ def spin_once(node, timeout_s=0.1):
 def spin(node, until=None):
     """Run callbacks until SIGINT/SIGTERM, :meth:`DdsNode.request_shutdown` or ``until()``.
 
-    In the main thread SIGINT and SIGTERM are handled while spinning (they stop the loop); after
-    a stop by signal both stay ignored until the process ends (:func:`.base.ignore_stop_signals`),
-    otherwise the previous handlers are restored.
+    ``node`` may be a list of nodes (a container): the process's one wait set serves them all
+    and each has its overrides checked. In the main thread SIGINT and SIGTERM are handled while
+    spinning (they stop the loop); after a stop by signal both stay ignored until the process
+    ends (:func:`.base.ignore_stop_signals`), otherwise the previous handlers are restored.
     """
-    ctx = node._ctx
+    nodes = list(node) if isinstance(node, (list, tuple)) else [node]
+    ctx = nodes[0]._ctx
     previous, signalled = {}, []
 
     def handler(signum, frame):
@@ -387,7 +491,8 @@ def spin(node, until=None):
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, handler)
     try:
-        node.check_overrides()
+        for n in nodes:
+            n.check_overrides()
         ctx.spinning = True         # a blocking service call inside a callback is refused
         while ctx.spin_once(0.5 if until is None else 0.05):
             if until is not None and until():

@@ -80,13 +80,18 @@ def create_node(name, argv=None, doc=None):
 def spin(node, until=None):
     """Run the node's callbacks until SIGINT/SIGTERM (or ``node.request_shutdown()``, or
     ``until()`` returning true), then destroy the node. Returns normally (exit status 0); after
-    a stop by signal, further SIGINT/SIGTERM are ignored so that the exit stays clean."""
+    a stop by signal, further SIGINT/SIGTERM are ignored so that the exit stays clean.
+
+    ``node`` may be a list of the process's nodes (a container): one wait set (DDS) or one
+    executor (rclpy) runs them all; they are destroyed last first."""
+    nodes = list(node) if isinstance(node, (list, tuple)) else [node]
     try:
-        importlib.import_module(type(node).__module__).spin(node, until)
+        importlib.import_module(type(nodes[0]).__module__).spin(node, until)
     except KeyboardInterrupt:       # a SIGINT before the backend had its handler in place
         ignore_stop_signals()
     finally:
-        node.destroy()
+        for n in reversed(nodes):
+            n.destroy()
 
 
 def spin_once(node, timeout_s=0.1):

@@ -349,21 +349,26 @@ def spin_once(node, timeout_s=0.1):
     """Run a ready callback of any node of the process (one executor, as the DDS backend's one
     wait set), waiting up to ``timeout_s`` (None: until one is ready) for it, then take the
     ``wake=False`` subscriptions' samples (as the DDS backend does at every wake-up); False
-    once shut down."""
+    once shut down (``node`` may be a list: False once any of them asked for it)."""
     _the_executor().spin_once(timeout_sec=timeout_s)
     _take_quiet()
-    return rclpy.ok() and not node._stop
+    nodes = node if isinstance(node, (list, tuple)) else (node,)
+    return rclpy.ok() and not any(n._stop for n in nodes)
 
 
 def spin(node, until=None):
-    """Spin until shut down (a signal, :meth:`RclpyNode.request_shutdown`) or ``until()``.
-    Without ``until`` the executor waits without a timeout: its spin_once builds an rcl timer
-    for every timed wait (measured here: a node with a 200 Hz timer reading a 400 Hz topic,
-    wake=False, took 0.16-0.17 of a core spinning with a 0.5 s timeout, 0.09-0.13 without);
-    signals and request_shutdown wake it through guard conditions."""
-    node.check_overrides()
+    """Spin until shut down (a signal, :meth:`RclpyNode.request_shutdown`) or ``until()``;
+    ``node`` may be a list of nodes (a container: all are in the process's one executor, each
+    has its overrides checked). Without ``until`` the executor waits without a timeout: its
+    spin_once builds an rcl timer for every timed wait (measured here: a node with a 200 Hz
+    timer reading a 400 Hz topic, wake=False, took 0.16-0.17 of a core spinning with a 0.5 s
+    timeout, 0.09-0.13 without); signals and request_shutdown wake it through guard
+    conditions."""
+    nodes = list(node) if isinstance(node, (list, tuple)) else [node]
+    for n in nodes:
+        n.check_overrides()
     try:
-        while spin_once(node, 0.1 if until is not None else None):
+        while spin_once(nodes, 0.1 if until is not None else None):
             if until is not None and until():
                 break
     except (KeyboardInterrupt, ExternalShutdownException):

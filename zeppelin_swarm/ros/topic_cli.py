@@ -1,10 +1,14 @@
-"""``zeppelin-swarm topic list|echo|hz``: watch ROS 2 topics over DDS without ROS 2.
+"""``zeppelin-swarm topic list|echo|hz`` and ``node list``: watch ROS 2 topics and nodes over
+DDS without ROS 2.
 
 Like ``ros2 topic list -t``, ``ros2 topic echo`` (samples as YAML, ``---`` between them) and
 ``ros2 topic hz``, for the topics of this project's nodes (types known from the ``.msg`` files).
 Uses the same environment as the nodes: ``ROS_DOMAIN_ID`` (or ``--domain``) and, on machines
 without multicast, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. ``echo`` and ``hz`` pick the
 QoS of the topic's publishers (as ``ros2 topic echo`` does) unless ``--qos`` is given.
+``node list`` prints the fully qualified name of every node, as ``ros2 node list`` does: the
+nodes each live participant announces on ``ros_discovery_info`` (several per process when
+nodes are composed in a container; ``ROS2_WIRE.md``).
 """
 import argparse
 import math
@@ -15,7 +19,7 @@ import time
 from . import rosargs
 from .msgdefs import load_spec, ros_type_of_dds
 
-__all__ = ['main', 'to_yaml', 'choose_qos']
+__all__ = ['main', 'node_main', 'node_names', 'to_yaml', 'choose_qos']
 
 _HINT = ('(nothing discovered: on a machine without multicast set '
          'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, as the nodes do)')
@@ -168,6 +172,59 @@ def _hz(opts):
             tick.done = bool(opts.count and tick.reports >= opts.count)
     tick.reports, tick.done = 0, False
     return _subscribe(opts, tick)
+
+
+def node_names(node, graph, seconds):
+    """Fully qualified names of the nodes of every live participant but ``node``'s own, from
+    ``ros_discovery_info`` read for ``seconds``, sorted."""
+    from cyclonedds.core import Policy, Qos
+    from cyclonedds.sub import DataReader
+    from . import dds_backend           # lazy: cyclonedds (see _node)
+    ctx = node._ctx
+    # unkeyed (one instance for every participant's writer): a deep history keeps each one's
+    reader = DataReader(ctx.participant, ctx.topic(
+        'ros_discovery_info', 'rmw_dds_common/msg/ParticipantEntitiesInfo'),
+        qos=Qos(Policy.Reliability.Reliable(10**9), Policy.Durability.TransientLocal,
+                Policy.History.KeepLast(256)))
+    infos = {}
+    try:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            for sample in reader.take(64):
+                infos[bytes(sample.gid.data)] = sample      # the newest of each participant
+            dds_backend.spin_once(node, 0.05)
+        alive = {ep.participant for ep in graph.poll().values()}
+    finally:
+        reader.__del__()
+    return sorted(rosargs._join(e.node_namespace, e.node_name) for gid, info in infos.items()
+                  if gid in alive and gid != ctx.gid for e in info.node_entities_info_seq)
+
+
+def _node_list(opts):
+    node, graph = _node(opts)
+    try:
+        names = node_names(node, graph, opts.wait)
+    finally:
+        graph.close()
+        node.destroy()
+    if not names:
+        print(_HINT, file=sys.stderr)
+    for name in names:
+        print(name)
+    return 0
+
+
+def node_main(argv):
+    """``zeppelin-swarm node list [--domain N] [--wait S]``."""
+    parser = argparse.ArgumentParser(prog='zeppelin-swarm node',
+                                     description='List ROS 2 nodes over DDS without ROS 2.')
+    parser.add_argument('--domain', type=int, default=None,
+                        help='DDS domain (default: ROS_DOMAIN_ID, else 0)')
+    sub = parser.add_subparsers(dest='verb', required=True)
+    p = sub.add_parser('list', help='list the nodes (fully qualified names), as ros2 node list')
+    p.add_argument('--wait', type=float, default=2.0, help='seconds of discovery (default 2)')
+    opts = parser.parse_args(argv)
+    return _node_list(opts)
 
 
 def main(argv):
