@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Start one agent, each node a separate OS process in namespace /uavID: its vehicle (the
 # simulated plant, or a bridge to a real one), its follower and, for a kind: mission file, its
-# planner.
+# planner. With --container they run as one process instead (the `container` node: one spin
+# loop, messages between them handed over without serialisation on the DDS backend).
 #
-#   scripts/run_agent.sh ID SCENARIO [--link plant|MAVLINK_URL|CRAZYFLIE_URI] [name:=value | node:name:=value ...]
+#   scripts/run_agent.sh ID SCENARIO [--link plant|MAVLINK_URL|CRAZYFLIE_URI] [--container] [name:=value | node:name:=value ...]
 #
 # SCENARIO is a consensus or mission file (the form `scenario:=FILE` among the arguments also
 # works). --link chooses the vehicle: plant (default, the simulated plant), a MAVLink URL such
@@ -24,7 +25,7 @@
 # Ctrl-C (SIGINT) or SIGTERM stops every node cleanly; the exit status is 0 when all exit 0.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage="usage: $0 ID SCENARIO [--link plant|URL|URI] [name:=value | follower:name:=value | plant:name:=value | planner:name:=value ...]"
+usage="usage: $0 ID SCENARIO [--link plant|URL|URI] [--container] [name:=value | follower:name:=value | plant:name:=value | planner:name:=value ...]"
 if [ $# -lt 1 ] || ! [[ "$1" =~ ^[1-9][0-9]*$ ]]; then
     echo "$usage" >&2
     exit 2
@@ -35,12 +36,17 @@ if [ $# -ge 1 ] && [ "${1#--}" = "$1" ] && [ "${1%%:=*}" = "$1" ]; then
     SCENARIO=$1; shift
 fi
 PARAMS_FILE="${ZEPPELIN_PARAMS:-$ROOT/config/swarm.yaml}"
-VEHICLE=plant LINK=plant
-if [ "${1:-}" = "--link" ]; then
-    [ $# -ge 2 ] || { echo "$0: --link needs plant, a MAVLink URL or a Crazyflie URI" >&2; exit 2; }
-    LINK=$2; shift 2
-    [ "$LINK" = plant ] || VEHICLE=bridge
-fi
+VEHICLE=plant LINK=plant CONTAINER=""
+while [ $# -ge 1 ]; do
+    case "$1" in
+        --link)
+            [ $# -ge 2 ] || { echo "$0: --link needs plant, a MAVLink URL or a Crazyflie URI" >&2; exit 2; }
+            LINK=$2; shift 2
+            [ "$LINK" = plant ] || VEHICLE=bridge ;;
+        --container) CONTAINER=1; shift ;;
+        *) break ;;
+    esac
+done
 args=()
 for arg in "$@"; do
     case "$arg" in
@@ -77,11 +83,20 @@ done
 
 set -m   # each node in its own process group: Ctrl-C reaches this script, which forwards it
 source "$ROOT/scripts/_nodes.sh"
-for n in "${NODES[@]}"; do
-    # shellcheck disable=SC2086  # word splitting of the command and the -p list is intended
-    start_child $(node_cmd "$n") --ros-args -r __ns:=/uav"$ID" --params-file "$PARAMS_FILE" \
-        -p agent_id:="$ID" -p scenario:="$SCENARIO" ${extra[$n]}
-done
+common=(--ros-args -r __ns:=/uav"$ID" --params-file "$PARAMS_FILE" -p agent_id:="$ID"
+        -p scenario:="$SCENARIO")
+if [ -n "$CONTAINER" ]; then
+    each=()
+    # shellcheck disable=SC2206  # word splitting of the -p list is intended
+    for n in "${NODES[@]}"; do each+=(--node "$n" --ros-args ${extra[$n]}); done
+    # shellcheck disable=SC2046
+    start_child $(node_cmd container) "${common[@]}" "${each[@]}"
+else
+    for n in "${NODES[@]}"; do
+        # shellcheck disable=SC2086  # word splitting of the command and the -p list is intended
+        start_child $(node_cmd "$n") "${common[@]}" ${extra[$n]}
+    done
+fi
 status=0
 wait_children || status=$?
 exit "$status"

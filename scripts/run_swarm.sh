@@ -3,10 +3,11 @@
 # scenario scripts/run_agent.sh ID SCENARIO (vehicle + follower, + planner for a mission file),
 # the leader for a consensus file, and optionally an MCAP recorder.
 #
-#   scripts/run_swarm.sh SCENARIO [--record FILE.mcap] [name:=value | node:name:=value ...]
+#   scripts/run_swarm.sh SCENARIO [--record FILE.mcap] [--container] [name:=value | node:name:=value ...]
 #
 # Arguments after SCENARIO go to every agent (see run_agent.sh); leader:name:=value to the
 # leader. --record FILE.mcap starts `zeppelin-swarm record -o FILE.mcap` (every topic) first.
+# --container runs each agent's nodes as one process (run_agent.sh --container).
 # With `ros2` on PATH every node starts with `ros2 run zeppelin_swarm <node>`.
 # Every process runs on one host, so ROS_AUTOMATIC_DISCOVERY_RANGE defaults to LOCALHOST here
 # (unicast discovery on loopback) unless it is already set; ROS_DOMAIN_ID is used as set.
@@ -14,15 +15,20 @@
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 if [ $# -lt 1 ]; then
-    echo "usage: $0 SCENARIO [--record FILE.mcap] [name:=value | follower:name:=value | plant:name:=value | planner:name:=value | leader:name:=value ...]" >&2
+    echo "usage: $0 SCENARIO [--record FILE.mcap] [--container] [name:=value | follower:name:=value | plant:name:=value | planner:name:=value | leader:name:=value ...]" >&2
     exit 2
 fi
 SCENARIO=$1; shift
-RECORD=""
-if [ "${1:-}" = "--record" ]; then
-    [ $# -ge 2 ] || { echo "$0: --record needs FILE.mcap" >&2; exit 2; }
-    RECORD=$2; shift 2
-fi
+RECORD="" CONTAINER=()
+while [ $# -ge 1 ]; do
+    case "$1" in
+        --record)
+            [ $# -ge 2 ] || { echo "$0: --record needs FILE.mcap" >&2; exit 2; }
+            RECORD=$2; shift 2 ;;
+        --container) CONTAINER=(--container); shift ;;
+        *) break ;;
+    esac
+done
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 PY="$ROOT/.venv/bin/python"; [ -x "$PY" ] || PY=python3
 PARAMS_FILE="${ZEPPELIN_PARAMS:-$ROOT/config/swarm.yaml}"
@@ -52,9 +58,9 @@ if [ "$KIND" = consensus ]; then
     started="leader and $started"
 fi
 for id in $IDS; do
-    start_child "$ROOT/scripts/run_agent.sh" "$id" "$SCENARIO" "${agent_args[@]}"
+    start_child "$ROOT/scripts/run_agent.sh" "$id" "$SCENARIO" "${CONTAINER[@]}" "${agent_args[@]}"
 done
-echo "run_swarm: $started started (${KIND}, ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}${RECORD:+, recording to $RECORD}); Ctrl-C stops them" >&2
+echo "run_swarm: $started started (${KIND}${CONTAINER:+, one process per agent}, ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}${RECORD:+, recording to $RECORD}); Ctrl-C stops them" >&2
 status=0
 wait_children || status=$?
 exit "$status"
