@@ -105,8 +105,8 @@ def test_a_local_subscriber_gets_each_sample_once_as_the_object_published(two_no
     listener.subscription('/c/estimate', TYPES['leader_estimate'], got.append)
     assert pub.subscription_count() == 1
     written = []
-    write = pub._writer.write
-    pub._writer.write = lambda msg: (written.append(msg), write(msg))
+    write = pub._write                  # what serialises a sample and hands it to DDS
+    pub._write = lambda msg: (written.append(msg), write(msg))
     sent = [_estimate(talker, k) for k in range(5)]
     for msg in sent:
         pub.publish(msg)

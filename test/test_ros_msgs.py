@@ -11,6 +11,7 @@ import struct
 import typing
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip('cyclonedds')
@@ -275,3 +276,58 @@ def test_dds_node_without_a_definition_exits_2_in_one_line(capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith('zeppelin_swarm_msgs/msg/Nope: error: ') \
         and 'no Nope.msg' in err[0], err
+
+
+# -- the fast codec (ros/cdr.py) gives the binding's bytes, both ways ----------------------
+_INT_RANGE = {'byte': (0, 255), 'char': (0, 255), 'uint8': (0, 255), 'int8': (-128, 127),
+              'int16': (-2**15, 2**15 - 1), 'uint16': (0, 2**16 - 1),
+              'int32': (-2**31, 2**31 - 1), 'uint32': (0, 2**32 - 1),
+              'int64': (-2**63, 2**63 - 1), 'uint64': (0, 2**64 - 1)}
+
+
+def _random_value(rng, ftype, depth=0):
+    """A random value of ``ftype`` as the binding holds it (fixed octet arrays as bytes)."""
+    def one(element):
+        base = element.base
+        if not element.is_primitive:
+            return _random_sample(rng, base, depth + 1)
+        if base == 'bool':
+            return bool(rng.integers(2))
+        if base in ('float32', 'float64'):
+            x = float(rng.normal() * 10.0 ** rng.integers(-3, 4))
+            return float(np.float32(x)) if base == 'float32' else x
+        if base == 'string':
+            n = int(rng.integers(0, (element.string_bound or 12) + 1))
+            return ''.join(rng.choice(list('abcxyz_/ é€'), n))
+        lo, hi = _INT_RANGE[base]
+        return int(rng.integers(lo, hi, endpoint=True, dtype=np.int64 if lo < 0 else np.uint64))
+    if ftype.array is None:
+        return one(ftype)
+    n = ftype.size if ftype.array == 'fixed' else int(rng.integers(0, min(ftype.size or 5, 5) + 1))
+    values = [one(ftype.element()) for _ in range(n)]
+    octet = ftype.base in ('byte', 'char', 'uint8') and ftype.array == 'fixed'
+    return bytes(values) if octet else values           # the binding's octet arrays: bytes
+
+
+def _random_sample(rng, type_name, depth=0):
+    cls = idl.struct_class(type_name)
+    return cls(**{f.name: _random_value(rng, f.type, depth)
+                  for f in msgdefs.load_spec(type_name).fields})
+
+
+@pytest.mark.parametrize('type_name', ALL)
+def test_fast_codec_bytes_equal_the_bindings_both_ways(type_name):
+    """For 25 random samples of every message type (empty and full sequences, every numeric
+    range, multi-byte UTF-8): cdr.codec(cls).encode(msg) == msg.serialize() (XCDR1), and
+    decoding the binding's bytes gives the sample back."""
+    from zeppelin_swarm.ros import cdr
+    cls = idl.struct_class(type_name)
+    codec = cdr.codec(cls)
+    assert codec is not None, f'{type_name}: no fast codec'
+    rng = np.random.default_rng(abs(hash(type_name)) % 2**32)
+    for _ in range(25):
+        msg = _random_sample(rng, type_name)
+        wire = msg.serialize(use_version_2=False)
+        assert codec.encode(msg) == wire, msg
+        assert codec.decode(wire) == cls.deserialize(wire) == msg
+    assert codec.decode(b'\x00\x00\x00\x00' + wire[4:]) is None     # big-endian: the binding's

@@ -165,26 +165,34 @@ class Latest:
 
 
 class LoopClock:
-    """Start and end times of the last ``capacity`` ticks of a periodic loop (monotonic clock).
+    """Start and end times of the last ``capacity`` ticks of a periodic loop (monotonic clock),
+    and the CPU time each tick took (the spinning thread's, ``time.thread_time``).
 
     Gives the period error (actual minus nominal period) and the work time of a tick for the
-    exit report and, when ``dump_path`` is set, saves both as a (K, 2) ``.npy`` array of
-    [start, end] at exit (used by the ``control-loop`` benchmark).
+    exit report and, when ``dump_path`` is set, saves them as a (K, 3) ``.npy`` array of
+    [start, end, cpu] (s) at exit (used by the ``control-loop`` benchmark). The CPU time leaves
+    out waiting for the CPU (which the work time includes) and other threads' work.
     """
 
     def __init__(self, rate_hz, dump_path='', capacity=1 << 18):
         self.period = 1.0 / rate_hz
         self.dump_path = dump_path
-        self._ticks = np.zeros((capacity, 2))
+        self._ticks = np.zeros((capacity, 3))
         self._n = 0
+        self._cpu = 0.0
 
     def tick(self):
         """Call at the start of a tick."""
         self._ticks[self._n % len(self._ticks), 0] = time.monotonic()
+        if self.dump_path:          # a system call (~2 us here): only when it is saved
+            self._cpu = time.thread_time()
 
     def done(self):
         """Call at the end of a tick."""
-        self._ticks[self._n % len(self._ticks), 1] = time.monotonic()
+        row = self._ticks[self._n % len(self._ticks)]
+        if self.dump_path:
+            row[2] = time.thread_time() - self._cpu
+        row[1] = time.monotonic()
         self._n += 1
 
     def timed(self, step):
@@ -196,7 +204,7 @@ class LoopClock:
         return tick
 
     def records(self):
-        """(K, 2) [start, end] of the completed ticks, oldest first."""
+        """(K, 3) [start, end, cpu] of the completed ticks, oldest first."""
         n, size = self._n, len(self._ticks)
         if n <= size:
             return self._ticks[:n].copy()

@@ -15,6 +15,7 @@ __all__ = ['Logger', 'OnceMixin', 'NodeBase', 'exit_on_parameter_error', 'declar
            'checked_set', 'checked_override', 'node_names', 'ignore_stop_signals', 'time_parts']
 
 _LEVELS = {name: i for i, name in enumerate(rosargs.LOG_LEVELS)}
+_TIME = 'builtin_interfaces/msg/Time'
 
 
 class Logger:
@@ -264,7 +265,7 @@ class NodeBase(OnceMixin):
             sec, nanosec = ns // 10**9, ns % 10**9
         else:
             sec, nanosec = time_parts(t)
-        return self.message_class('builtin_interfaces/msg/Time')(sec=sec, nanosec=nanosec)
+        return self.message_class(_TIME)(sec=sec, nanosec=nanosec)
 
     def message_class(self, type_name):
         raise NotImplementedError

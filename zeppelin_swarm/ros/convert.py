@@ -42,7 +42,7 @@ def checked_vector(values, name, length):
     arr = np.asarray(values, dtype=float)
     if arr.shape != (length,):
         raise BadMessage(f'{name}: {arr.size} values, expected {length}')
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():     # (the method: np.all's dispatch costs ~4 us)
         raise BadMessage(f'{name}: NaN or infinity')
     return arr
 

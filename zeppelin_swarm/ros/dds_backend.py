@@ -35,6 +35,7 @@ from fnmatch import fnmatch
 import numpy as np
 from cyclonedds.core import GuardCondition, InstanceState, Policy, Qos, ReadCondition, \
     SampleState, ViewState, WaitSet
+from cyclonedds._clayer import ddspy_write
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
@@ -42,7 +43,7 @@ from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
 from ..errors import ParameterError
-from . import discovery
+from . import cdr, discovery
 from .base import NodeBase, exit_on_parameter_error, ignore_stop_signals
 from .dds_services import Client, Service, valid_samples
 from .idl import struct_class
@@ -260,6 +261,8 @@ class Publisher:
         self._writer = DataWriter(ctx.participant, ctx.topic('rt' + topic, type_name),
                                   qos=_dds_qos(qos, type_name, writer=True))
         self.gid = self._writer.guid.bytes
+        # the same XCDR1 bytes as DataWriter.write, serialised by the fast codec (cdr.py)
+        self._codec = cdr.codec(self.msg_class) if self._writer._use_version_2 is False else None
         self._local, self._local_gen = (), -1
         # a transient-local writer's last samples, for local subscriptions that come later
         self.history = collections.deque(maxlen=p.history(True)) if p.transient_local else None
@@ -280,9 +283,18 @@ class Publisher:
             sub.deliver(msg)
         if self.history is not None:
             self.history.append(msg)
-            self._writer.write(msg)
+            self._write(msg)
         elif self._writer.get_matched_subscriptions():     # remote (or raw local) readers
+            self._write(msg)
+
+    def _write(self, msg):
+        if self._codec is None:
             self._writer.write(msg)
+            return
+        data = self._codec.encode(msg)
+        pad = -len(data) % 4                # as DataWriter.write pads the sample
+        if ddspy_write(self._writer._ref, data + bytes(pad) if pad else data) < 0:
+            self._writer.write(msg)         # the binding raises with DDS's own error
 
     def close(self):
         pubs = self._ctx.local_pubs.get((self.topic, self.type_name), [])
@@ -313,6 +325,7 @@ class Subscription:
         self.topic, self.type_name, self.qos = topic, type_name, profile(qos).name
         self.profile = profile(qos)
         self.msg_class = message_class(type_name)
+        self._codec = cdr.codec(self.msg_class)
         self.node, self.callback = node, callback
         self._ctx = ctx = node._ctx
         self._queue = collections.deque(maxlen=self.profile.history(False))   # local samples
@@ -339,6 +352,7 @@ class Subscription:
             self._ctx.local_wake()
 
     def take_all(self):
+        codec = self._codec
         queue = self._queue
         while queue:
             msg = queue.popleft()
@@ -349,7 +363,9 @@ class Subscription:
             if self._drop and self.node._drop.drop():
                 continue
             try:
-                msg = self.msg_class.deserialize(data)
+                msg = codec.decode(data) if codec is not None else None
+                if msg is None:
+                    msg = self.msg_class.deserialize(data)
             except Exception as exc:    # noqa: BLE001 - any decoding failure is a bad sample
                 self.node.reject(self.topic, f'cannot decode a {self.type_name} '
                                              f'({type(exc).__name__})')
@@ -394,6 +410,7 @@ class DdsNode(NodeBase):
         self._drop = _DropFilter(self.fqn)
         self.publishers, self.subscriptions, self.timers = [], [], []
         self.services, self.clients = [], []
+        self._classes = {}
         self._ctx.nodes.append(self)
         self._ctx.announce()
 
@@ -431,7 +448,10 @@ class DdsNode(NodeBase):
         return t
 
     def message_class(self, type_name):
-        return message_class(type_name)
+        cls = self._classes.get(type_name)      # every stamp and header asks (~2 us saved)
+        if cls is None:
+            cls = self._classes[type_name] = message_class(type_name)
+        return cls
 
     def request_shutdown(self):
         self._ctx.stop = True
