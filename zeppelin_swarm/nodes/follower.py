@@ -74,8 +74,8 @@ class FollowerParams:
                                       '(heard when a_i0 = 1)', kind='str'),
             peer_topic=node.declare('peer_topic', '/uav{id}/leader_estimate', 'topic of '
                                     'in-neighbour {id}\'s estimate', kind='str'),
-            timing_file=node.declare('timing_file', '', 'when set, [start, end] of every tick '
-                                     '(monotonic s) are saved there as .npy at exit',
+            timing_file=node.declare('timing_file', '', 'when set, [start, end, cpu] of every tick '
+                                     '(s; monotonic, thread CPU) are saved there as .npy at exit',
                                      kind='str'),
             frame_id=node.declare('frame_id', 'world', 'frame_id of the headers', kind='str'))
 

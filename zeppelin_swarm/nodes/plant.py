@@ -31,7 +31,7 @@ from ..core.steppers import Plant as PlantStepper, sigma_p
 from ..errors import ParameterError, ZeppelinError
 from ..ros import convert
 from ..ros.topics import TYPES
-from .common import (Latest, declare_agent_id, declare_scenario, fail, load_agent_model,
+from .common import (Latest, LoopClock, declare_agent_id, declare_scenario, fail, load_agent_model,
                      load_scenario_file, rejected_summary, run_node)
 from .vehicle_ops import HoldLimits, OpsServer, declare_ops
 from ..vehicles.bridge_loop import uav_axes
@@ -48,6 +48,7 @@ class PlantParams:
     command_timeout: float
     leader_topic: str
     frame_id: str
+    timing_file: str
 
     @classmethod
     def declare(cls, node):
@@ -63,14 +64,17 @@ class PlantParams:
                                       'only for the disturbance W w when W is not zero',
                                       kind='str'),
             frame_id=node.declare('frame_id', 'world', 'frame_id of the state header',
-                                  kind='str'))
+                                  kind='str'),
+            timing_file=node.declare('timing_file', '', 'when set, [start, end, cpu] of every '
+                                     'tick (s) are saved there as .npy at exit', kind='str'))
 
 
 class PlantNode:
     """State and wiring of one simulated vehicle."""
 
     def report(self):
-        """The exit line: the messages refused."""
+        """The exit line: the messages refused (and the tick timing saved, when asked)."""
+        self.clock.save()
         self.node.logger.info(rejected_summary(self.node))
 
     def __init__(self, node):
@@ -110,7 +114,8 @@ class PlantNode:
                              if vertical else None)
         if vertical:              # the ground is under the start (its z, or start_height below)
             self.ops.ops.set_ground(self.x[2] - (0.0 if on_ground else height))
-        node.timer(self.dt, self.tick)
+        self.clock = LoopClock(prm.rate_hz, prm.timing_file)
+        node.timer(self.dt, self.clock.timed(self.tick))
         node.logger.info(f'plant {prm.agent_id} of {prm.scenario}: n = {d.n}, q = {d.q}, '
                          f'p = {d.p:g}, r = {d.r:g}, {prm.rate_hz:g} Hz, x0 = '
                          f'{np.round(self.x, 4).tolist()}')

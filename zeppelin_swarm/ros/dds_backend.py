@@ -54,6 +54,7 @@ from .typehash import user_data
 __all__ = ['DdsNode', 'spin', 'spin_once', 'shutdown_all']
 
 _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
+ALIGN_S = 0.02          # timers of at most this period share a phase per period (50 Hz and up)
 
 
 def _dds_qos(qos, type_name, writer):
@@ -90,6 +91,7 @@ class _Context:
         self.guard = GuardCondition(self.participant)
         self.waitset.attach(self.guard)
         self.timers = []            # heap of (due, seq, Timer)
+        self.phases = {}            # period -> the due time of its first timer (the grid)
         self.subscriptions = []
         self.local = {}             # (topic, type) -> local Subscriptions (intra-process)
         self.local_pubs = {}        # (topic, type) -> local Publishers
@@ -123,6 +125,18 @@ class _Context:
             for n in self.nodes]
         self._info_writer.write(self._info_cls(gid=gid(data=self.gid),
                                                node_entities_info_seq=nodes))
+
+    def first_due(self, period):
+        """The first due time of a new timer of ``period``: one period from now; for a fast
+        timer (period <= ``ALIGN_S``) the first point at least one period away on the grid of
+        the process's first timer of that period, so that the control loops of one rate in a
+        container (every plant, every follower) fire in one wake-up instead of one each
+        (``docs/middleware.md``, "Containers")."""
+        now = time.monotonic()
+        if period > ALIGN_S:
+            return now + period
+        anchor = self.phases.setdefault(period, now + period)
+        return anchor + period * max(0, math.ceil((now + period - anchor) / period - 1e-9))
 
     def add_timer(self, timer, wake=True):
         self._seq += 1
@@ -386,7 +400,7 @@ class Timer:
         if not period_s > 0:
             raise ValueError(f'timer period must be > 0 s, got {period_s}')
         self.period, self.callback, self.cancelled = float(period_s), callback, False
-        self.due = time.monotonic() + self.period
+        self.due = ctx.first_due(self.period)
         ctx.add_timer(self)
 
     def fire(self, now):

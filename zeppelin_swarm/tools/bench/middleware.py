@@ -94,99 +94,183 @@ def dds_latency(opts):
 # --- control_loop (nodes work) ---------------------------------------------------------------
 _LOOP_DOMAIN = 230
 _LOOP_SCENARIO = 'hetero4.yaml'
+#: (label, agents, agents per process; 0: one process per node), all at 500 Hz
+_LOOP_MODES = (('processes', 4, 0), ('container-1', 4, 1), ('container-4', 4, 4),
+               ('container-8', 8, 8))
 
 
 def _scenario_path(name):
     from pathlib import Path
-    here = Path(__file__).resolve().parents[2] / 'config' / 'scenarios' / name
+    here = Path(__file__).resolve().parents[3] / 'config' / 'scenarios' / name
     if here.exists():
         return here
     return Path(sys.prefix) / 'share' / 'zeppelin_swarm' / 'config' / 'scenarios' / name
 
 
-def _loop_run(rate_hz, seconds, scenario, workdir):
-    """One swarm (leader + N x (follower, plant)) with the followers at ``rate_hz``.
+def _doubled(scenario, workdir):
+    """An 8-follower consensus scenario: ``scenario``'s four followers twice over (ids 5-8 copy
+    1-4, with the same edges among them and their own edge from the leader)."""
+    import yaml
+    raw = yaml.safe_load(open(scenario))
+    n = len(raw['followers'])
+    raw['followers'] += [dict(f, id=f['id'] + n) for f in raw['followers']]
+    raw['graph']['edges'] += [[j + n if j else 0, i + n] for j, i in raw['graph']['edges']]
+    path = os.path.join(workdir, 'doubled.yaml')
+    with open(path, 'w') as fh:
+        yaml.safe_dump(raw, fh)
+    return path
 
-    Returns the |period error| and tick work-time samples (us) of every follower inside the
-    measurement window, the count of periods longer than 1.5 nominal, and the exit status of
-    every process.
+
+def _cpu_s(pid):
+    """User + system CPU time of process ``pid`` so far [s] (``/proc/PID/stat``)."""
+    with open(f'/proc/{pid}/stat') as fh:
+        fields = fh.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def _loop_run(rate_hz, seconds, scenario, workdir, per_process=0):
+    """One swarm (leader + N x (follower, plant)) with the followers at ``rate_hz``: one process
+    per node (``per_process`` 0) or containers of ``per_process`` agents each.
+
+    Returns the window's samples: |period error| of every follower (us), the tick work time
+    and thread CPU time of followers and plants (us), the count of follower periods longer
+    than 1.5 nominal, the CPU time of the agents' processes over the window (cores: s per s;
+    by node kind when one process per node), the number of processes and every exit status.
+    The readiness probe leaves before the window, so that no reader outside the containers
+    makes them write what stays inside.
     """
     import numpy as np
 
-
     N = load_scenario(scenario).N
     env = _join_domain(_LOOP_DOMAIN)
+    plant_hz = max(400.0, rate_hz)
+    tag = f'{rate_hz:g}_{per_process}'
+    dumps = {(kind, i): os.path.join(workdir, f'ticks_{tag}_{kind}{i}.npy')
+             for kind in ('follower', 'plant') for i in range(1, N + 1)}
 
-    def start(node, *args):
+    def node_args(kind, i):
+        return ['-r', f'__ns:=/uav{i}', '-p',
+                f'rate_hz:={float(rate_hz if kind == "follower" else plant_hz):.1f}',
+                '-p', f'timing_file:={dumps[kind, i]}']
+
+    def start(module, *args):
         return processes.start(processes.module_command(
-            f'zeppelin_swarm.nodes.{node}', '--ros-args', '-p', f'scenario:={scenario}', *args),
-            env)
+            f'zeppelin_swarm.nodes.{module}', '--ros-args', '-p', f'scenario:={scenario}',
+            *args), env)
 
-    dumps = [os.path.join(workdir, f'ticks_{rate_hz:g}_{i}.npy') for i in range(1, N + 1)]
     procs = {'leader': start('leader')}
-    for i in range(1, N + 1):
-        ns = ('-r', f'__ns:=/uav{i}')
-        procs[f'plant{i}'] = start('plant', *ns, '-p', f'rate_hz:={max(400.0, rate_hz):.1f}')
-        procs[f'follower{i}'] = start('follower', *ns, '-p', f'rate_hz:={float(rate_hz):.1f}',
-                                      '-p', f'timing_file:={dumps[i - 1]}')
+    if per_process == 0:
+        for i in range(1, N + 1):
+            for kind in ('plant', 'follower'):
+                procs[f'{kind}{i}'] = start(kind, *node_args(kind, i))
+    else:
+        for first in range(1, N + 1, per_process):
+            args = []
+            for i in range(first, min(N, first + per_process - 1) + 1):
+                for kind in ('plant', 'follower'):
+                    args += ['--node', kind, '--ros-args', *node_args(kind, i)]
+            procs[f'container{first}'] = start('container', *args)
     node = node_api.create_node('control_loop_probe', ['--ros-args'])
     seen = set()
     for i in range(1, N + 1):
         node.subscription(f'/uav{i}/command', TYPES['command'],
                           lambda m, i=i: seen.add(i))
+    agents = [label for label in procs if label != 'leader']
     try:
-        deadline = time.monotonic() + 120.0
-        while len(seen) < N:                       # ready: every follower has commanded
-            if time.monotonic() > deadline or any(p.poll() is not None for p in procs.values()):
-                raise RuntimeError('control-loop: the swarm did not come up within 120 s')
-            node_api.spin_once(node, 0.05)
-        t0 = time.monotonic() + 1.0                # one settling second, then the window
-        end = t0 + seconds
-        while time.monotonic() < end:
-            node_api.spin_once(node, 0.1)
+        try:
+            deadline = time.monotonic() + 120.0
+            while len(seen) < N:                       # ready: every follower has commanded
+                if time.monotonic() > deadline or any(p.poll() is not None
+                                                      for p in procs.values()):
+                    raise RuntimeError('control-loop: the swarm did not come up within 120 s')
+                node_api.spin_once(node, 0.05)
+        finally:
+            node.destroy()
+        time.sleep(1.0)                            # one settling second, then the window
+        t0 = time.monotonic()
+        cpu0 = {label: _cpu_s(procs[label].pid) for label in agents}
+        time.sleep(seconds)
+        end = time.monotonic()
+        cpu = {label: (_cpu_s(procs[label].pid) - cpu0[label]) / (end - t0) for label in agents}
     finally:
-        node.destroy()
         codes = dict(zip(procs, processes.stop_all(procs.values(), timeout=15)))
-    errors, work, late = [], [], 0
-    for path in dumps:
+    errors, work, late = [], {'follower': [], 'plant': []}, 0
+    tick_cpu = {'follower': [], 'plant': []}
+    for (kind, i), path in dumps.items():
         rec = np.load(path)
         rec = rec[(rec[:, 0] >= t0) & (rec[:, 0] <= end)]
-        periods = np.diff(rec[:, 0])
-        errors.append(np.abs(periods - 1.0 / rate_hz) * 1e6)
-        work.append((rec[:, 1] - rec[:, 0]) * 1e6)
-        late += int(np.sum(periods > 1.5 / rate_hz))
-    return np.concatenate(errors), np.concatenate(work), late, codes
+        work[kind].append((rec[:, 1] - rec[:, 0]) * 1e6)
+        tick_cpu[kind].append(rec[:, 2] * 1e6)
+        if kind == 'follower':
+            periods = np.diff(rec[:, 0])
+            errors.append(np.abs(periods - 1.0 / rate_hz) * 1e6)
+            late += int(np.sum(periods > 1.5 / rate_hz))
+    by_kind = ({kind: sum(c for label, c in cpu.items() if label.startswith(kind)) / N
+                for kind in ('follower', 'plant')} if per_process == 0 else None)
+    return dict(errors=np.concatenate(errors), late=late, codes=codes,
+                work={k: np.concatenate(v) for k, v in work.items()},
+                tick_cpu={k: np.concatenate(v) for k, v in tick_cpu.items()},
+                cpu_per_agent=sum(cpu.values()) / N, cpu_by_kind=by_kind,
+                processes=len(procs), agents=N)
+
+
+def _mode_result(label, run, per_process):
+    """One mode's figures: period error (us), ticks' work and CPU time (us), CPU per agent."""
+    def stats(samples):
+        w = summarize('', 'us', samples)
+        return {k: w[k] for k in ('median', 'p99', 'max')}
+    out = summarize(f'control-loop:{label}', 'us', run['errors'], agents=run['agents'],
+                    agents_per_process=per_process or None, processes=run['processes'],
+                    late_periods=run['late'],
+                    tick_work={k: stats(v) for k, v in run['work'].items()},
+                    tick_cpu={k: stats(v) for k, v in run['tick_cpu'].items()},
+                    cpu_per_agent_cores=round(run['cpu_per_agent'], 4),
+                    exit_codes_ok=all(c == 0 for c in run['codes'].values()))
+    if run['cpu_by_kind'] is not None:
+        out['cpu_per_node_cores'] = {k: round(v, 4) for k, v in run['cpu_by_kind'].items()}
+    return out
 
 
 def control_loop(opts):
-    """Period error of the follower loop (|actual - nominal period|, us) with the leader,
-    4 followers and 4 plants as 9 processes on hetero4.yaml, at 200 Hz and at 500 Hz.
+    """Period error of the follower loop (|actual - nominal period|, us) on hetero4.yaml, one
+    process per node (leader, 4 followers, 4 plants: 9 processes) at 200 Hz and at 500 Hz, and
+    at 500 Hz with the agents' nodes in containers: 1 and 4 agents per process (4 agents) and
+    8 agents in one process (hetero4's followers twice over), all in one run.
 
-    Each follower records the monotonic start and end of every tick (``timing_file``) and saves
-    them at exit (``tick_work`` is the time a tick itself takes, apart from waiting for the
-    CPU); the window starts one second after every follower has commanded. Plants run at
-    max(400 Hz, follower rate), the leader at 200 Hz. The headline figures are the 500 Hz run
-    (goal p99 <= 1 ms); the 200 Hz run is under ``at_200hz``.
+    Each follower and plant records the monotonic start and end and the thread CPU time of every
+    tick (``timing_file``) and saves them at exit (``tick_work`` is the time a tick takes,
+    waiting for the CPU included; ``tick_cpu`` its own CPU); the window starts one second after
+    every follower has commanded. ``cpu_per_agent_cores`` is the CPU time of the agents'
+    processes (followers and plants, or containers) over the window per agent, in cores; with one
+    process per node also by node (``cpu_per_node_cores``). Plants run at max(400 Hz, follower
+    rate), the leader at 200 Hz in its own process. The headline figures are the 500 Hz run
+    with one process per node (goal p99 <= 1 ms); ``at_200hz`` the 200 Hz one; ``modes`` every
+    500 Hz run and ``ratios`` the containers' against one process per node (same run).
     """
     import tempfile
 
     seconds = 3.0 if opts.quick else 20.0
     scenario = str(_scenario_path(_LOOP_SCENARIO))
     load = os.getloadavg()[0]
-    runs = {}
+    modes = {}
     with tempfile.TemporaryDirectory() as work:
-        for rate in (200.0, 500.0):
-            runs[rate] = _loop_run(rate, seconds, scenario, work)
-    def work_stats(samples):
-        w = summarize('tick-work', 'us', samples)
-        return {k: w[k] for k in ('median', 'p99', 'max')}
-
-    errors, work, late, codes = runs[500.0]
-    low = summarize('control-loop@200Hz', 'us', runs[200.0][0], late_periods=runs[200.0][2],
-                    tick_work=work_stats(runs[200.0][1]))
-    ok = all(c == 0 for run in runs.values() for c in run[3].values())
-    return summarize('control-loop', 'us', errors, rate_hz=500.0, late_periods=late,
-                     tick_work=work_stats(work),
-                     window_s=seconds, at_200hz=low, goal={'p99': 1000.0}, processes=9,
-                     scenario=_LOOP_SCENARIO, load_average_1min_at_start=load,
-                     exit_codes_ok=ok)
+        low = _loop_run(200.0, seconds, scenario, work)
+        eight = _doubled(scenario, work)
+        for label, agents, per_process in _LOOP_MODES:
+            run = _loop_run(500.0, seconds, eight if agents == 8 else scenario, work,
+                            per_process)
+            modes[label] = _mode_result(label, run, per_process)
+    base = modes['processes']
+    ratios = {label: dict(cpu_per_agent=round(m['cpu_per_agent_cores']
+                                              / base['cpu_per_agent_cores'], 3),
+                          period_error_p99=round(m['p99'] / base['p99'], 3))
+              for label, m in modes.items() if label != 'processes'}
+    at_200 = _mode_result('processes@200Hz', low, 0)
+    ok = all(m['exit_codes_ok'] for m in modes.values()) and at_200['exit_codes_ok']
+    headline = {k: base[k] for k in ('n', 'median', 'p95', 'p99', 'max')}
+    return dict(name='control-loop', unit='us', **headline, rate_hz=500.0,
+                late_periods=base['late_periods'], tick_work=base['tick_work']['follower'],
+                window_s=seconds, at_200hz=at_200, modes=list(modes.values()), ratios=ratios,
+                goal={'p99': 1000.0}, processes=base['processes'], scenario=_LOOP_SCENARIO,
+                load_average_1min_at_start=load,
+                load_average_1min_at_end=round(os.getloadavg()[0], 2), exit_codes_ok=ok)
