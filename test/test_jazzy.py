@@ -12,7 +12,7 @@ asserts what the DDS-backend tests assert (test_nodes_swarm.py, test_swarm.py), 
 Needs rclpy, ``ros2`` and ``colcon`` (``source /root/ros2_jazzy/env.sh`` and
 ``export CYCLONEDDS_URI=file:///root/ros2_jazzy/interop/cyclonedds_lo.xml`` here), the Python
 dependencies installed into the Python that runs ROS (README), and is run with that Python:
-``python3 -m pytest test/test_jazzy.py``. Skips with the reason elsewhere (CI). Domains 142-144.
+``python3 -m pytest test/test_jazzy.py``. Skips with the reason elsewhere (CI). Domains 142-144 and 147.
 The colcon build of the interface package takes minutes (16 on a loaded 2-core host):
 ``ZEPPELIN_JAZZY_WS=DIR`` reuses a workspace built before by the same command (the source tree is
 copied in again and built incrementally).
@@ -112,12 +112,15 @@ def _assert_graph(env, rclpy_nodes, dds_nodes=()):
 
 
 # -- (a) the consensus study --------------------------------------------------------------------
-def test_consensus_study_every_node_on_rclpy(workspace, tmp_path):
+@pytest.mark.parametrize('flags, domain', [((), 142), (('--container',), 147)],
+                         ids=['processes', 'containers'])
+def test_consensus_study_every_node_on_rclpy(workspace, tmp_path, flags, domain):
     """hetero4.yaml by run_swarm.sh, all 9 nodes ``ros2 run`` on rclpy: every follower tracks,
     its tail error equals the simulator's within the scenario tolerance (as
-    test_nodes_swarm.py), ``ros2 node list`` shows all 9, one SIGINT stops all, exit 0."""
+    test_nodes_swarm.py), ``ros2 node list`` shows all 9, one SIGINT stops all, exit 0. With
+    ``--container`` each agent's plant and follower are one ``ros2 run zeppelin_swarm
+    container`` process (one rclpy executor), and the graph is the same."""
     from test_nodes_swarm import SENSOR_DEEP, T, last_mode_is, leader_output, states
-    domain = 142
     scenario = workspace['src'] / 'config' / 'scenarios' / 'hetero4.yaml'
     des = design_of(load_scenario(scenario))
     sc, N = des.scenario, des.scenario.N
@@ -128,8 +131,8 @@ def test_consensus_study_every_node_on_rclpy(workspace, tmp_path):
     probe.record('/leader_state', T['leader'])
     env = _env(workspace, domain)
     log_path = tmp_path / 'run_swarm.log'
-    script = processes.start([workspace['src'] / 'scripts' / 'run_swarm.sh', scenario], env,
-                             open(log_path, 'w'), cwd=workspace['src'])
+    script = processes.start([workspace['src'] / 'scripts' / 'run_swarm.sh', scenario, *flags],
+                             env, open(log_path, 'w'), cwd=workspace['src'])
     try:
         probe.spin_until(lambda: last_mode_is(probe, N, 0) or script.poll() is not None, 240,
                          'every follower tracking the leader')

@@ -29,7 +29,7 @@ import importlib
 import sys
 
 from ..errors import ParameterError
-from ..ros import rosargs
+from ..ros import node_api, rosargs
 from ..ros.base import exit_on_parameter_error
 from .common import run_nodes
 
@@ -85,7 +85,8 @@ def main(args=None):
     head = argv[:argv.index('--node')] if '--node' in argv else argv
     if {'-h', '--help'} & set(head[:head.index('--ros-args')] if '--ros-args' in head
                               else head):
-        print(_USAGE + '\n\n' + __doc__.split('\n', 1)[1].strip())
+        body = __doc__.split('Each ``--node NAME``', 1)[1]
+        print(_USAGE + '\n\n' + node_api._plain('Each --node NAME' + body).strip())
         return 0
     try:
         nodes = parse(argv)

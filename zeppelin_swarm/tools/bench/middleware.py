@@ -195,12 +195,13 @@ def _loop_run(rate_hz, seconds, scenario, workdir, per_process=0):
     finally:
         codes = dict(zip(procs, processes.stop_all(procs.values(), timeout=15)))
     errors, work, late = [], {'follower': [], 'plant': []}, 0
-    tick_cpu = {'follower': [], 'plant': []}
+    tick_cpu, ticks = {'follower': [], 'plant': []}, {'follower': 0, 'plant': 0}
     for (kind, i), path in dumps.items():
         rec = np.load(path)
         rec = rec[(rec[:, 0] >= t0) & (rec[:, 0] <= end)]
         work[kind].append((rec[:, 1] - rec[:, 0]) * 1e6)
         tick_cpu[kind].append(rec[:, 2] * 1e6)
+        ticks[kind] += len(rec)
         if kind == 'follower':
             periods = np.diff(rec[:, 0])
             errors.append(np.abs(periods - 1.0 / rate_hz) * 1e6)
@@ -211,6 +212,8 @@ def _loop_run(rate_hz, seconds, scenario, workdir, per_process=0):
                 work={k: np.concatenate(v) for k, v in work.items()},
                 tick_cpu={k: np.concatenate(v) for k, v in tick_cpu.items()},
                 cpu_per_agent=sum(cpu.values()) / N, cpu_by_kind=by_kind,
+                rates={k: n / N / (end - t0) for k, n in ticks.items()},
+                cpu_per_tick_us=sum(cpu.values()) * (end - t0) / max(1, ticks['follower']) * 1e6,
                 processes=len(procs), agents=N)
 
 
@@ -225,6 +228,8 @@ def _mode_result(label, run, per_process):
                     tick_work={k: stats(v) for k, v in run['work'].items()},
                     tick_cpu={k: stats(v) for k, v in run['tick_cpu'].items()},
                     cpu_per_agent_cores=round(run['cpu_per_agent'], 4),
+                    rate_hz_achieved={k: round(v, 1) for k, v in run['rates'].items()},
+                    cpu_us_per_agent_tick=round(run['cpu_per_tick_us'], 1),
                     exit_codes_ok=all(c == 0 for c in run['codes'].values()))
     if run['cpu_by_kind'] is not None:
         out['cpu_per_node_cores'] = {k: round(v, 4) for k, v in run['cpu_by_kind'].items()}
@@ -242,7 +247,10 @@ def control_loop(opts):
     waiting for the CPU included; ``tick_cpu`` its own CPU); the window starts one second after
     every follower has commanded. ``cpu_per_agent_cores`` is the CPU time of the agents'
     processes (followers and plants, or containers) over the window per agent, in cores; with one
-    process per node also by node (``cpu_per_node_cores``). Plants run at max(400 Hz, follower
+    process per node also by node (``cpu_per_node_cores``); ``cpu_us_per_agent_tick`` the same
+    time per follower tick done (its plant's ticks and every wake-up included): a loop starved
+    of CPU skips periods, and then uses less CPU per second without being cheaper.
+    ``rate_hz_achieved``: ticks per second per node. Plants run at max(400 Hz, follower
     rate), the leader at 200 Hz in its own process. The headline figures are the 500 Hz run
     with one process per node (goal p99 <= 1 ms); ``at_200hz`` the 200 Hz one; ``modes`` every
     500 Hz run and ``ratios`` the containers' against one process per node (same run).
@@ -261,8 +269,8 @@ def control_loop(opts):
                             per_process)
             modes[label] = _mode_result(label, run, per_process)
     base = modes['processes']
-    ratios = {label: dict(cpu_per_agent=round(m['cpu_per_agent_cores']
-                                              / base['cpu_per_agent_cores'], 3),
+    ratios = {label: dict(cpu_per_agent_tick=round(m['cpu_us_per_agent_tick']
+                                                   / base['cpu_us_per_agent_tick'], 3),
                           period_error_p99=round(m['p99'] / base['p99'], 3))
               for label, m in modes.items() if label != 'processes'}
     at_200 = _mode_result('processes@200Hz', low, 0)
