@@ -41,9 +41,33 @@ def _resolved(m):
     return m
 
 
+_FIXED = (PrimitiveMachine, PlainCdrV2ArrayOfPrimitiveMachine)
+
+
+def _fixed(m):
+    """``(Struct, alignment, is_array)`` of a primitive or a fixed array of primitives."""
+    return (struct.Struct('<' + m.code), min(m.alignment, _MAX_ALIGN),
+            isinstance(m, PlainCdrV2ArrayOfPrimitiveMachine))
+
+
+def _align(out, align):
+    """Pad ``out`` to a multiple of ``align`` counted from the end of the 4-byte header."""
+    pad = -(len(out) - 4) % align
+    if pad:
+        out += _ZEROS[:pad]
+
+
+def _count(out, n, bound, what):
+    """The uint32 length of a string, sequence or octet sequence, at 4-byte alignment."""
+    if bound and n > bound:
+        raise ValueError(f'{what} longer than bound.')
+    _align(out, 4)
+    out += _U32.pack(n)
+
+
 def _encoder(m):
     """``enc(out, value)`` appending ``value`` as machine ``m`` would (``out`` holds the
-    4-byte header first, hence the ``- 4``)."""
+    4-byte header first)."""
     m = _resolved(m)
     if isinstance(m, StructMachine):
         members = [(name, _encoder(sub)) for name, sub in m.members_machines.items()]
@@ -52,15 +76,11 @@ def _encoder(m):
             for name, sub in members:
                 sub(out, getattr(value, name))
         return enc
-    if isinstance(m, (PrimitiveMachine, PlainCdrV2ArrayOfPrimitiveMachine)):
-        code = struct.Struct('<' + m.code)
-        align = min(m.alignment, _MAX_ALIGN)
-        many = isinstance(m, PlainCdrV2ArrayOfPrimitiveMachine)
+    if isinstance(m, _FIXED):
+        code, align, many = _fixed(m)
 
         def enc(out, value):
-            pad = -(len(out) - 4) % align
-            if pad:
-                out += _ZEROS[:pad]
+            _align(out, align)
             out += code.pack(*value) if many else code.pack(value)
         return enc
     if isinstance(m, StringMachine):
@@ -69,43 +89,27 @@ def _encoder(m):
         def enc(out, value):
             if bound and len(value) > bound:
                 raise ValueError('String longer than bound.')
-            pad = -(len(out) - 4) % 4
-            if pad:
-                out += _ZEROS[:pad]
             data = value.encode('utf-8')
-            out += _U32.pack(len(data) + 1)
+            _count(out, len(data) + 1, None, 'String')
             out += data
             out += b'\0'
         return enc
     if isinstance(m, PlainCdrV2SequenceOfPrimitiveMachine):
-        code, size = m.code, m.size
+        code, bound = m.code, m.max_length
         align = min(m.alignment, _MAX_ALIGN)
-        bound = m.max_length
 
         def enc(out, value):
             n = len(value)
-            if bound is not None and n > bound:
-                raise ValueError('Sequence longer than bound.')
-            pad = -(len(out) - 4) % 4
-            if pad:
-                out += _ZEROS[:pad]
-            out += _U32.pack(n)
+            _count(out, n, bound, 'Sequence')
             if n:
-                pad = -(len(out) - 4) % align
-                if pad:
-                    out += _ZEROS[:pad]
+                _align(out, align)
                 out += struct.pack(f'<{n}{code}', *value)
         return enc
     if isinstance(m, BytesMachine):
         bound = m.bound
 
         def enc(out, value):
-            if bound and len(value) > bound:
-                raise ValueError('Bytes longer than bound.')
-            pad = -(len(out) - 4) % 4
-            if pad:
-                out += _ZEROS[:pad]
-            out += _U32.pack(len(value))
+            _count(out, len(value), bound, 'Bytes')
             out += value
         return enc
     if isinstance(m, ByteArrayMachine):
@@ -124,17 +128,18 @@ def _encoder(m):
         def enc(out, value):
             if fixed is not None and len(value) != fixed:
                 raise ValueError('Incorrectly sized array.')
-            if bound is not None and len(value) > bound:
-                raise ValueError('Sequence longer than bound.')
             if fixed is None:
-                pad = -(len(out) - 4) % 4
-                if pad:
-                    out += _ZEROS[:pad]
-                out += _U32.pack(len(value))
+                _count(out, len(value), bound, 'Sequence')
             for v in value:
                 sub(out, v)
         return enc
     raise _Unsupported(type(m).__name__)
+
+
+def _read_count(data, pos):
+    """``(n, pos)``: a uint32 length at 4-byte alignment (as :func:`_count` wrote it)."""
+    pos += -(pos - 4) % 4
+    return _U32.unpack_from(data, pos)[0], pos + 4
 
 
 def _decoder(m):
@@ -151,10 +156,8 @@ def _decoder(m):
                 values[name], pos = sub(data, pos)
             return cls(**values), pos
         return dec
-    if isinstance(m, (PrimitiveMachine, PlainCdrV2ArrayOfPrimitiveMachine)):
-        code = struct.Struct('<' + m.code)
-        align = min(m.alignment, _MAX_ALIGN)
-        many = isinstance(m, PlainCdrV2ArrayOfPrimitiveMachine)
+    if isinstance(m, _FIXED):
+        code, align, many = _fixed(m)
 
         def dec(data, pos):
             pos += -(pos - 4) % align
@@ -163,9 +166,7 @@ def _decoder(m):
         return dec
     if isinstance(m, StringMachine):
         def dec(data, pos):
-            pos += -(pos - 4) % 4
-            (n,) = _U32.unpack_from(data, pos)
-            pos += 4
+            n, pos = _read_count(data, pos)
             return data[pos:pos + n - 1].decode('utf-8'), pos + n
         return dec
     if isinstance(m, PlainCdrV2SequenceOfPrimitiveMachine):
@@ -173,9 +174,7 @@ def _decoder(m):
         align = min(m.alignment, _MAX_ALIGN)
 
         def dec(data, pos):
-            pos += -(pos - 4) % 4
-            (n,) = _U32.unpack_from(data, pos)
-            pos += 4
+            n, pos = _read_count(data, pos)
             if not n:
                 return [], pos
             pos += -(pos - 4) % align
@@ -183,9 +182,7 @@ def _decoder(m):
         return dec
     if isinstance(m, BytesMachine):
         def dec(data, pos):
-            pos += -(pos - 4) % 4
-            (n,) = _U32.unpack_from(data, pos)
-            pos += 4
+            n, pos = _read_count(data, pos)
             return bytes(data[pos:pos + n]), pos + n
         return dec
     if isinstance(m, ByteArrayMachine):
@@ -199,12 +196,7 @@ def _decoder(m):
         fixed = m.size if isinstance(m, ArrayMachine) else None
 
         def dec(data, pos):
-            if fixed is None:
-                pos += -(pos - 4) % 4
-                (n,) = _U32.unpack_from(data, pos)
-                pos += 4
-            else:
-                n = fixed
+            n, pos = _read_count(data, pos) if fixed is None else (fixed, pos)
             out = []
             for _ in range(n):
                 value, pos = sub(data, pos)
