@@ -33,8 +33,8 @@ import zlib
 from fnmatch import fnmatch
 
 import numpy as np
-from cyclonedds.core import GuardCondition, InstanceState, Policy, Qos, ReadCondition, \
-    SampleState, ViewState, WaitSet
+from cyclonedds.core import DDSException, GuardCondition, InstanceState, Policy, Qos, \
+    ReadCondition, SampleState, ViewState, WaitSet
 from cyclonedds._clayer import ddspy_write
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter
@@ -307,8 +307,9 @@ class Publisher:
             return
         data = self._codec.encode(msg)
         pad = -len(data) % 4                # as DataWriter.write pads the sample
-        if ddspy_write(self._writer._ref, data + bytes(pad) if pad else data) < 0:
-            self._writer.write(msg)         # the binding raises with DDS's own error
+        ret = ddspy_write(self._writer._ref, data + bytes(pad) if pad else data)
+        if ret < 0:                         # as DataWriter.write reports it
+            raise DDSException(ret, f'Occurred while writing sample in {self._writer!r}')
 
     def close(self):
         pubs = self._ctx.local_pubs.get((self.topic, self.type_name), [])
