@@ -16,7 +16,7 @@ from ... import processes
 from ...ros import node_api
 from ...ros.topics import TYPES
 from ...scenario.consensus import load_scenario
-from . import summarize
+from . import SCENARIOS, summarize
 
 __all__ = ['dds_latency', 'control_loop']
 
@@ -97,14 +97,6 @@ _LOOP_SCENARIO = 'hetero4.yaml'
 #: (label, agents, agents per process; 0: one process per node), all at 500 Hz
 _LOOP_MODES = (('processes', 4, 0), ('container-1', 4, 1), ('container-4', 4, 4),
                ('container-8', 8, 8))
-
-
-def _scenario_path(name):
-    from pathlib import Path
-    here = Path(__file__).resolve().parents[3] / 'config' / 'scenarios' / name
-    if here.exists():
-        return here
-    return Path(sys.prefix) / 'share' / 'zeppelin_swarm' / 'config' / 'scenarios' / name
 
 
 def _doubled(scenario, workdir):
@@ -258,7 +250,7 @@ def control_loop(opts):
     import tempfile
 
     seconds = 3.0 if opts.quick else 20.0
-    scenario = str(_scenario_path(_LOOP_SCENARIO))
+    scenario = str(SCENARIOS / _LOOP_SCENARIO)
     load = os.getloadavg()[0]
     modes = {}
     with tempfile.TemporaryDirectory() as work:
