@@ -14,7 +14,7 @@ from ..errors import ZeppelinError
 from ..ros import convert, node_api
 from ..ros.base import exit_on_parameter_error
 
-__all__ = ['run_node', 'declare_scenario', 'declare_agent_id', 'load_scenario_file',
+__all__ = ['run_node', 'run_nodes', 'declare_scenario', 'declare_agent_id', 'load_scenario_file',
            'load_design', 'load_agent_model', 'Latest', 'LoopClock', 'FollowerOutput', 'fail',
            'rejected_summary']
 
@@ -28,13 +28,27 @@ def run_node(name, args, doc, build):
     work, spin until SIGINT/SIGTERM, then call what ``build`` returned (its exit report and
     clean-up; None: nothing), also when spinning ended by an exception. Exit status 0 (a bad
     parameter has exited 2 inside ``build``)."""
-    node = node_api.create_node(name, args, doc=doc)
-    at_exit = build(node)
+    return run_nodes([(name, args, doc, build)])
+
+
+def run_nodes(specs, check=None):
+    """:func:`run_node` for several nodes in one process (a container): ``specs`` is a list of
+    ``(name, args, doc, build)``; each node is created and built in turn (``check(node, name)``,
+    when given, sees each one first: e.g. refusing a name taken), then all spin together, and their
+    exit reports run last node first."""
+    nodes, at_exits = [], []
+    for name, args, doc, build in specs:
+        node = node_api.create_node(name, args, doc=doc)
+        if check is not None:
+            check(node, name)
+        nodes.append(node)
+        at_exits.append(build(node))
     try:
-        node_api.spin(node)
+        node_api.spin(nodes)
     finally:
-        if at_exit is not None:
-            at_exit()
+        for at_exit in reversed(at_exits):
+            if at_exit is not None:
+                at_exit()
     return 0
 
 
@@ -151,26 +165,34 @@ class Latest:
 
 
 class LoopClock:
-    """Start and end times of the last ``capacity`` ticks of a periodic loop (monotonic clock).
+    """Start and end times of the last ``capacity`` ticks of a periodic loop (monotonic clock),
+    and the CPU time each tick took (the spinning thread's, ``time.thread_time``).
 
     Gives the period error (actual minus nominal period) and the work time of a tick for the
-    exit report and, when ``dump_path`` is set, saves both as a (K, 2) ``.npy`` array of
-    [start, end] at exit (used by the ``control-loop`` benchmark).
+    exit report and, when ``dump_path`` is set, saves them as a (K, 3) ``.npy`` array of
+    [start, end, cpu] (s) at exit (used by the ``control-loop`` benchmark). The CPU time leaves
+    out waiting for the CPU (which the work time includes) and other threads' work.
     """
 
     def __init__(self, rate_hz, dump_path='', capacity=1 << 18):
         self.period = 1.0 / rate_hz
         self.dump_path = dump_path
-        self._ticks = np.zeros((capacity, 2))
+        self._ticks = np.zeros((capacity, 3))
         self._n = 0
+        self._cpu = 0.0
 
     def tick(self):
         """Call at the start of a tick."""
         self._ticks[self._n % len(self._ticks), 0] = time.monotonic()
+        if self.dump_path:          # a system call (~2 us here): only when it is saved
+            self._cpu = time.thread_time()
 
     def done(self):
         """Call at the end of a tick."""
-        self._ticks[self._n % len(self._ticks), 1] = time.monotonic()
+        row = self._ticks[self._n % len(self._ticks)]
+        if self.dump_path:
+            row[2] = time.thread_time() - self._cpu
+        row[1] = time.monotonic()
         self._n += 1
 
     def timed(self, step):
@@ -182,7 +204,7 @@ class LoopClock:
         return tick
 
     def records(self):
-        """(K, 2) [start, end] of the completed ticks, oldest first."""
+        """(K, 3) [start, end, cpu] of the completed ticks, oldest first."""
         n, size = self._n, len(self._ticks)
         if n <= size:
             return self._ticks[:n].copy()
