@@ -4,6 +4,8 @@
 # agent 8 places on (both ways): follower diameter 5, so 10 rounds a cycle (15 on formation
 # cycles), against 16 for the ring alone. sensing_radius: the block is 3.5 m wide, so a region
 # can hold it only with R >= 3.9 m (planning.safety.sensing_shortfall); 5 m.
+# Known to stall (2026-12-23): the leader rests at (5.28, 5.04) from 10 s on, no target reached
+# in 60 s (docs/scaling.md).
 kind: mission
 area: {min: [0.0, 0.0], max: [16.0, 10.0]}
 resolution: 0.1
