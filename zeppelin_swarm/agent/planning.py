@@ -193,19 +193,32 @@ class RestartWatch:
         self._stamps = {}
         self.peer_cycle = None        # the first peer plan's cycle heard
 
-    def start_heard(self, agent, stamp):
-        """A start of ``agent`` (``MissionStart``) stamped ``stamp`` [s] arrived: True when it
-        is stamped later than one it sent before, i.e. its planner is a new process (a planner
-        that only stalled never sends another)."""
+    def start_heard(self, agent, stamp, machine):
+        """A start of ``agent`` (``MissionStart``) stamped ``stamp`` [s] arrived: when it is
+        stamped later than one it sent before, its planner is a new process (a planner that
+        only stalled never sends another): ``machine.peer_restarted`` (returns True)."""
         before = self._stamps.get(agent)
         self._stamps[agent] = stamp if before is None else max(stamp, before)
-        return (before is not None and stamp > before and agent != self.id
-                and agent in self.ids)
+        restarted = (before is not None and stamp > before and agent != self.id
+                     and agent in self.ids)
+        if restarted:
+            machine.peer_restarted(agent)
+        return restarted
 
     def plan_heard(self, cycle):
         """A peer's plan of ``cycle`` arrived."""
         if self.peer_cycle is None:
             self.peer_cycle = int(cycle)
+
+    def cycle_starts(self, planning, cycle, first, targets):
+        """Cycle ``cycle`` starts (``first``: this planner's first) for the agent of
+        ``planning`` (a :class:`PlanningAssembly`): it joins the swarm when the swarm flies
+        without it (``CycleMachine.join``), and the target its machine holds -- a joiner's,
+        adopted from the peers -- becomes current in ``targets`` (a ``TargetSequence``), its
+        navigation functions aimed there."""
+        if first and self.flying(cycle):
+            planning.machine.join()
+        targets.skip_to(planning.machine.target, planning.nf.set_target)
 
     def flying(self, first_cycle):
         """Whether the swarm was flying before this planner's ``first_cycle``: the first peer

@@ -38,7 +38,7 @@ from .common import (FollowerOutput, Latest, LoopClock, declare_agent_id, declar
                      load_design, run_node)
 from .mission_mode import MissionFollower
 
-__all__ = ['FollowerParams', 'FollowerNode', 'main']
+__all__ = ['FollowerParams', 'FollowerNode', 'build', 'main']
 
 
 @dataclass(frozen=True)
@@ -74,8 +74,8 @@ class FollowerParams:
                                       '(heard when a_i0 = 1)', kind='str'),
             peer_topic=node.declare('peer_topic', '/uav{id}/leader_estimate', 'topic of '
                                     'in-neighbour {id}\'s estimate', kind='str'),
-            timing_file=node.declare('timing_file', '', 'when set, [start, end] of every tick '
-                                     '(monotonic s) are saved there as .npy at exit',
+            timing_file=node.declare('timing_file', '', 'when set, [start, end, cpu] of every tick '
+                                     '(s; monotonic, thread CPU) are saved there as .npy at exit',
                                      kind='str'),
             frame_id=node.declare('frame_id', 'world', 'frame_id of the headers', kind='str'))
 
@@ -205,12 +205,15 @@ class FollowerNode(FollowerOutput):
         self.publish_command(self.t_eta, u, mode)
 
 
+def build(node):
+    """Set up the follower on ``node``; returns its exit report."""
+    prm = FollowerParams.declare(node)
+    # A kind: mission scenario: track the planner's reference (mission_mode.py).
+    mission = kind_of(prm.scenario) == 'mission'
+    return (MissionFollower(node, prm) if mission else FollowerNode(node, prm)).report
+
+
 def main(args=None):
-    def build(node):
-        prm = FollowerParams.declare(node)
-        # A kind: mission scenario: track the planner's reference (mission_mode.py).
-        mission = kind_of(prm.scenario) == 'mission'
-        return (MissionFollower(node, prm) if mission else FollowerNode(node, prm)).report
     return run_node('follower', args, __doc__, build)
 
 

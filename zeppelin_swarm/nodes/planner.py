@@ -53,7 +53,7 @@ from ..ros.topics import MISSION_PAUSED, MISSION_START, TYPES
 from ..scenario.mission import load_mission
 from .common import Latest, declare_agent_id, fail, rejected_summary, run_node
 
-__all__ = ['PlannerParams', 'PlannerNode', 'PUBLISHES', 'main']
+__all__ = ['PlannerParams', 'PlannerNode', 'PUBLISHES', 'build', 'main']
 
 #: The planner's own topics (relative; peers' under /uav<j>/); types in ``ros.topics.TYPES``.
 PUBLISHES = ('reference', 'hyperplanes', 'leader_proposal', 'formation_vote', 'plan', 'pose',
@@ -220,8 +220,7 @@ class PlannerNode:
                                 f'the start of mission {start.mission!r} (flying '
                                 f'{self.mission!r})')
             return
-        if self.restarts.start_heard(start.agent_id, convert.time_of(msg.header.stamp)):
-            self.ap.peer_restarted(start.agent_id)      # a new planner: revived, it joins
+        self.restarts.start_heard(start.agent_id, convert.time_of(msg.header.stamp), self.ap)
         if start not in self.starts:
             self.starts.append(start)
             self._agree()
@@ -348,8 +347,7 @@ class PlannerNode:
             self.node.warn_once('no-state', f'cycle {c}: no fresh state on {self.state.topic}: '
                                 'cycles are skipped until it arrives')
             return
-        if self.restarts.flying(c) and not self.log.records:
-            self.ap.join()              # the swarm flies without it: join (the cycle log says)
+        self.restarts.cycle_starts(self.planning, c, not self.log.records, self.targets)
         t0 = self._start_of(c)
         self._advance_target(t0)
         out = self.rounds.start(c, t0, self._pva(), self.sc.world.obstacle_vertices)
@@ -466,8 +464,6 @@ class PlannerNode:
     def _advance_target(self, t0):
         """Next target once the agreed leader is within target_radius (as the simulator)."""
         seq = self.targets
-        if seq.skip_to(self.ap.target, self.planning.nf.set_target):     # joined: the peers'
-            self.node.logger.info(f'joining at target {seq.index} (the peers\' one)')
         if seq.advance(t0, leader_position(self.ap.leader, t0), self.planning.nf.set_target):
             self.node.logger.info(f'target {seq.index - 1} reached at t = {t0:.2f} s')
             if seq.done:
@@ -491,8 +487,13 @@ class PlannerNode:
                               + rejected_summary(self.node))
 
 
+def build(node):
+    """Set up the planner on ``node``; returns its exit report."""
+    return PlannerNode(node).report
+
+
 def main(args=None):
-    return run_node('planner', args, __doc__, lambda node: PlannerNode(node).report)
+    return run_node('planner', args, __doc__, build)
 
 
 if __name__ == '__main__':
