@@ -72,11 +72,11 @@ def _fly_with_kills(tmp_path):
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    'issue 15: not safe on a starved host yet. 2026-12-23, load 8-12 on 2 cores: this flight 0 of '
-    '4 (both processes rejoined in 2 of them, 4/4 targets in 1; least distances 0.036-0.158 m: an '
-    'agent off its slot flying its own MPC when the stop came; planners starved 3 s by a '
-    'restart latched stale); the two faults flown apart: 10 of 15 safe (0.202-0.523 m), README '
-    'Status'))
+    'issue 15: not safe yet. 2026-12-23, final code, load 4-9: 1 of 3 flights safe (0.261 m); in '
+    'the two others 0.185 / 0.178 m between agents 3 and 4 in the stop after planner 2 died, before '
+    'its new process started (agent 3, whose one in-neighbour it is, flew its own stop: two '
+    'leaders, the known planner-death limit); both faults rejoined and 4/4 targets in all three. '
+    'At load 8-12 earlier code: 0 of 4; README Status'))
 def test_a_follower_and_a_planner_killed_and_restarted_mid_flight(tmp_path):
     flight, logs, codes = _fly_with_kills(tmp_path)
     assert all(code == 0 for code in codes.values()), codes
