@@ -43,7 +43,7 @@ from pathlib import Path
 
 from ..agent import display
 from ..agent.cycle_log import CycleLog
-from ..agent.planning import PlanningAssembly, measured_pva
+from ..agent.planning import PlanningAssembly, RestartWatch, measured_pva
 from ..agent.rounds import RoundScheduler, slot_end
 from ..agent.targets import TargetSequence, leader_position
 from ..errors import ZeppelinError
@@ -191,6 +191,7 @@ class PlannerNode:
         # the mission start: own proposal sent latched, everyone's collected (agreed_epoch)
         self.mission = Path(prm.scenario).stem
         self.epoch, self.starts = None, []
+        self.restarts = RestartWatch(i, sc.ids)
         if not self.wait:
             self.starts.append(StartData(i, self.mission,
                                          prm.epoch if prm.epoch > 0 else node.now()))
@@ -219,6 +220,7 @@ class PlannerNode:
                                 f'the start of mission {start.mission!r} (flying '
                                 f'{self.mission!r})')
             return
+        self.restarts.start_heard(start.agent_id, convert.time_of(msg.header.stamp), self.ap)
         if start not in self.starts:
             self.starts.append(start)
             self._agree()
@@ -275,6 +277,7 @@ class PlannerNode:
                                    f'{self.rounds.round})')
 
     def _on_plan(self, sender, msg, topic):
+        self.restarts.plan_heard(msg.cycle)
         if self.epoch is None:          # a peer already cycling; its next plan will do
             return
         try:
@@ -334,7 +337,8 @@ class PlannerNode:
         return True
 
     def _pva(self):
-        _, x, s, _ = self.state.value
+        _, x, s, stale = self.state.value
+        self.ap.vehicle_lost = bool(stale)      # its vehicle flies its failsafe brake
         return measured_pva(x, s, self.sc.a_max)
 
     def _start(self, c, now):
@@ -343,6 +347,7 @@ class PlannerNode:
             self.node.warn_once('no-state', f'cycle {c}: no fresh state on {self.state.topic}: '
                                 'cycles are skipped until it arrives')
             return
+        self.restarts.cycle_starts(self.planning, c, not self.log.records, self.targets)
         t0 = self._start_of(c)
         self._advance_target(t0)
         out = self.rounds.start(c, t0, self._pva(), self.sc.world.obstacle_vertices)
@@ -463,6 +468,7 @@ class PlannerNode:
             self.node.logger.info(f'target {seq.index - 1} reached at t = {t0:.2f} s')
             if seq.done:
                 self.node.logger.info('last target reached: the mission is complete')
+        self.ap.target = seq.index
 
     def report(self):
         """The exit line, and the timing file (one JSON object per cycle)."""

@@ -41,11 +41,13 @@ regions, agreement, hold reason). The mode rules are the pure
 :mod:`~zeppelin_swarm.planning.transition`'s; the data classes live in
 :mod:`~zeppelin_swarm.planning.cycle_state`.
 
-Length (~520 lines): what is left here are the steps of one cycle (region seeding, proposal,
-vote, decision, the plan of each mode, the reference), each reading and writing the machine's
-cross-cycle state (leader, template, switch); splitting them further would pass that state
-around as arguments without making a step testable on its own that is not already (the mode
-rules are :mod:`~zeppelin_swarm.planning.modes`, tested as a table).
+Length (~790 lines): what is left here (~520 lines before joining, issue 15) are the steps
+of one cycle (region seeding, proposal, vote, decision, the plan of each mode, the reference) and
+joining a swarm in flight (:meth:`CycleMachine.join`), each reading and writing the machine's
+cross-cycle state (leader, template, switch, joining); splitting them further would pass that
+state around as arguments without making a step testable on its own that is not already (the
+mode rules are :mod:`~zeppelin_swarm.planning.modes`, tested as a table). The join's few
+methods could move to a mixin if it grows.
 """
 import time
 from dataclasses import replace
@@ -94,7 +96,9 @@ class CycleMachine:
         come to rest, inside ``region``, as soon as it can.
     plan_agent : callable ``(t0, start (3, D), goal (3, D), region: Polytope | None,
         peer_plans: dict[int, PlanData]) -> MPCResult``
-        The agent's own MPC (individual mode and the way back to a slot).
+        The agent's own MPC (individual mode and the way back to a slot); called with
+        ``stop=True`` in a stop for a joining planner (:meth:`join`): then the plan must end
+        at rest at ``goal``.
     leader_start : (float, array_like (4, D))
         Time and state w of the virtual leader before the first cycle (at rest: no segments).
     formation : str or None
@@ -184,6 +188,18 @@ class CycleMachine:
         self.rejected = 0
         self.merged_late = 0
         self.postponed = 0
+        # the mission target aimed at (set by the caller each cycle; sent with the proposal)
+        self.target = 0
+        # joining: this planner (re)started while its peers fly (:meth:`join`); the peers
+        # whose proposals said they join, with the t0 of the cycle each was last seen in
+        # (remembered for peer_timeout: a joiner that misses a cycle or two still stops the
+        # swarm; one silent for longer is lost, which stops it too)
+        self.joining, self._join_adopted = False, False
+        self._seen_joining, self.joining_peers = {}, frozenset()
+        # set by the caller: the own vehicle reports a stale state (its follower's commands
+        # stopped and it brakes by itself): the agent holds on that brake, stops the swarm
+        # and, once commanded again, rejoins (back to its slot while the swarm rests)
+        self.vehicle_lost = False
         self._on_switch_slot = False    # the last decided cycle flew the running switch's slot
         self.run: Optional[CycleRun] = None
         self.outcome: Optional[CycleOutcome] = None
@@ -246,6 +262,54 @@ class CycleMachine:
                if self.formation is not None else np.zeros((1, self.settings.dimension)))
         return np.broadcast_to(off, (len(times),) + off.shape)
 
+    # -- joining a swarm in flight -------------------------------------------------------------
+    def join(self):
+        """This planner (re)started while its peers fly: it knows nothing of their agreed
+        leader, template or target, and its vehicle stands where its follower stopped it.
+
+        Until it has joined it only listens: no region of its own (the area's bounds, which
+        shrink no peer's), a proposal that cannot win (infeasible, no pieces) flagged
+        ``joining`` and ``stop``, so that its peers stop the swarm for it. From the first agreed
+        proposal of a peer that is not joining it takes the leader, the template the proposer
+        flies (or switches to) and the proposer's target; it then flies back to its slot by
+        its own MPC, checked against the peers' plans (25), while the swarm rests (allowed in
+        this stop: every peer's plan is fresh, none is lost). Once settled on the slot it flies
+        FORMATION and proposes as any agent: the peers stop stopping for it a cycle later."""
+        self.joining, self._join_adopted = True, False
+
+    def peer_restarted(self, peer):
+        """``peer``'s planner announced a new start (a new process): it is revived from the
+        dead latch (:meth:`PeerLiveness.revive`); it joins by :meth:`join`, and this agent, if
+        off its slot (not in FORMATION), goes back to it first too (:meth:`_resettle`)."""
+        self.liveness.revive(peer)
+        self._resettle()
+
+    def _resettle(self):
+        """A peer joins the swarm (restarted, or its vehicle back from a failsafe): an agent
+        not in FORMATION -- holding off its slot since the stop, say -- flags ``joining`` too
+        and flies back to its slot while the swarm rests, so that the swarm resumes with every
+        agent on its slot, not with some flying back by their own MPC past peers that fly
+        formation and do not avoid them. The flag rests on the agent's own state (it drops
+        once settled), so two agents cannot keep each other stopped."""
+        if self.mode != Mode.FORMATION and not self.joining and not self.liveness.stale:
+            self.joining, self._join_adopted = True, True
+
+    @property
+    def listening(self):
+        """Whether this planner proposes nothing and sends no region: stale, or joining and
+        not yet holding the peers' agreement."""
+        return self.liveness.stale or (self.joining and not self._join_adopted)
+
+    def _adopt_swarm(self, agreed):
+        """A joining planner takes the template and target of an agreed proposal (the leader
+        is adopted as by any agent)."""
+        self.target = int(agreed.target)
+        self.formation = agreed.formation or None
+        if self.formation is not None:
+            self.formations.index(self.formation)        # KeyError: not a template of ours
+        self.transition, self._streak = None, (0,) * len(self.formations)
+        self._join_adopted = True
+
     # -- the cycle ---------------------------------------------------------------------------
     def start_cycle(self, cycle, t0, own_pva, obstacles):
         """Step 1: the own IRIS region; returns the new :class:`CycleRun` (its ``outgoing``:
@@ -265,6 +329,9 @@ class CycleMachine:
         tic = time.perf_counter()
         t0 = float(t0)
         self.liveness.start(t0)
+        keep = (s.peer_timeout if np.isfinite(s.peer_timeout) else 1.0)
+        self._seen_joining = {j: t for j, t in self._seen_joining.items() if t0 - t <= keep}
+        self.joining_peers = frozenset(self._seen_joining)
         own = np.asarray(own_pva, float).reshape(3, s.dimension)
         obstacles = [np.asarray(V, float).reshape(-1, s.dimension) for V in obstacles]
         w0 = state_at(*self._leader, t0)
@@ -275,7 +342,7 @@ class CycleMachine:
             if self.mode == Mode.TRANSITION and self._on_switch_slot:
                 self.mode = Mode.FORMATION
             self.transition = None
-        stale = self.liveness.stale
+        stale = self.listening
         # The region is seeded at the virtual leader (the swarm's reference point, known alike
         # to all, so the regions overlap) and holds the footprint and the path ahead; at the
         # agent itself when the leader is blocked.
@@ -342,6 +409,9 @@ class CycleMachine:
         """
         run = self.run
         self.liveness.heard(sender)
+        if (isinstance(payload, ProposalData) and payload.joining and run is not None
+                and payload.cycle == run.cycle and payload.agent_id != self.agent_id):
+            self._seen_joining[int(payload.agent_id)] = run.t0    # direct or forwarded
         cur = run.round if run is not None else 0
         ok = (run is not None and 0 <= round_ <= cur < self.rounds(run.cycle)
               and self.phase(round_) == self.phase(cur)
@@ -406,8 +476,9 @@ class CycleMachine:
         tic = time.perf_counter()
         run.common = run.intersector.polytope
         lost = self.liveness.check()
-        stale = self.liveness.stale
-        stop = {'stop': True} if lost or self.paused else {}
+        stale = self.listening
+        joining = bool(self.joining_peers) or self.joining or self.vehicle_lost
+        stop = {'stop': True} if lost or self.paused or joining else {}
         plan = MPCResult(np.inf, False, ())
         if not stale and run.region is not None:
             run.common_empty = run.common.is_empty()
@@ -416,7 +487,8 @@ class CycleMachine:
                                      **stop)
         run.best = ProposalData(self.agent_id, run.cycle, self.d, float(plan.cost),
                                 bool(plan.feasible), run.w0, as_segments(plan.segments),
-                                bool(lost) or stale or self.paused)
+                                bool(lost) or stale or self.paused or joining, self.target,
+                                self.heading or '', self.joining)
         run.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
 
     def _leader_after_agreement(self, run):
@@ -440,10 +512,18 @@ class CycleMachine:
         if self._reachable is not None:
             fits = tuple(ok and bool(self._reachable(name, p3[None])[0])
                          for ok, name in zip(fits, self.formations.names))
+        if self.joining and not self._join_adopted:
+            fits = (True,) * len(fits)      # its leader is not the swarm's: it vetoes nothing
         run.fits = fits
 
     def _decide(self, run):
         tic = time.perf_counter()
+        best = run.best
+        if self.joining_peers:
+            self._resettle()
+        listened = self.joining and not self._join_adopted
+        if listened and best.adopted and not best.joining and best.agent_id != self.agent_id:
+            self._adopt_swarm(best)
         self._leader = self._leader_after_agreement(run)
         inputs = ModeInputs(
             formations=self.formations, upgrade_hold=self.settings.upgrade_hold,
@@ -451,7 +531,8 @@ class CycleMachine:
             agreed=run.best, has_region=run.region is not None,
             common_empty=bool(run.common_empty), fits=run.fits, streak=self._streak,
             stale=self.liveness.stale, lost=self.liveness.lost, paused=self.paused,
-            leader_at_rest=not self.leader_from(run.t0)[1] and not run.w0[1].any())
+            leader_at_rest=not self.leader_from(run.t0)[1] and not run.w0[1].any(),
+            joining=self._rejoin_stop(run))
         current_fits = (run.fits is not None
                         and run.fits[self.formations.index(self.formation)]
                         if self.formation is not None else False)
@@ -475,6 +556,7 @@ class CycleMachine:
             mode, plan = self._plan_own(run, mode)
             if mode == Mode.HOLD:
                 hold_reason = own_plan_hold_reason(self.formation)
+                plan = self._nearer_stop(run, plan)
         elif mode == Mode.FORMATION:
             plan = self._plan_slot(run)
         conflict = self._conflict(run, plan) if mode != Mode.HOLD else None
@@ -496,16 +578,40 @@ class CycleMachine:
             hold_reason = (f'its {decision.mode.name.lower()} plan would come to {gap:.2f} m of '
                            f'agent {j}\'s last plan (cycle {cycle}; 2 r + margin = '
                            f'{self._separation:.2f} m): {how} (keeps {kept:.2f} m)')
+        if self.vehicle_lost:
+            # what the vehicle flies: its failsafe brake at the leader's limits
+            mode, switch_start, plan = Mode.HOLD, None, self._failsafe(run)
+            hold_reason = ('its vehicle brakes to rest by itself (no commands from its '
+                           'follower): the swarm stops; it rejoins once commanded again')
+            self.joining, self._join_adopted = True, True
         if mode == Mode.HOLD and plan is None and self._brake is not None:
             # published even at rest (no segments): a holding agent is an obstacle to the
-            # peers' own plans (25), wherever it stopped
-            plan = self._braked(run)
+            # peers' own plans (25), wherever it stopped; a listening joiner goes on braking
+            # at the leader's limits, as its follower braked the stale reference and as the
+            # peers' slots stop (a brake at its own limits stopped it short of them: 0.168 m)
+            plan = self._failsafe(run) if listened else self._braked(run)
+        if self.joining and self._join_adopted and mode == Mode.FORMATION:
+            self.joining = False                 # on its slot: it proposes from now on
+        elif listened:
+            hold_reason = ('joining the swarm: ' + (
+                f'took agent {best.agent_id}\'s agreed leader, template '
+                f'{self.formation or "(individual)"} and target {self.target}'
+                if self._join_adopted else 'waiting for a peer\'s agreed leader'))
         self.mode = mode
         self.liveness.decided()
         reference = self._reference(run, mode, plan, switch_start)
         run.timings['decide_ms'] = 1e3 * (time.perf_counter() - tic)
         self.outcome = CycleOutcome(run.cycle, run.t0, reference, plan, decision, mode,
                                     hold_reason, run.best, run.region, run.common)
+
+    def _rejoin_stop(self, run):
+        """Whether this cycle's stop is one for a joining planner (this one, holding the
+        peers' agreement, or a peer whose proposal said it joins) with no peer lost and the
+        mission not paused: every peer's plan is fresh, so an agent off its slot flies back to
+        it, at rest, by its own MPC while the swarm rests."""
+        if self.liveness.lost or self.paused or self.liveness.stale:
+            return False
+        return (self.joining and self._join_adopted) or bool(self.joining_peers)
 
     def _offset(self, name):
         return np.asarray(self.formations[name].offsets, float)[self.slot]
@@ -530,15 +636,15 @@ class CycleMachine:
             cached = self._committed[j] = (peer, self._commitment(peer))
         return cached[1]
 
-    def _conflict(self, run, plan, first=True):
+    def _conflict(self, run, plan, first=True, among=None):
         """The first silent peer whose last plan ``plan`` would come too close to, as
         ``(agent, its plan's cycle, least gap [m])``, or None (also without a ``stop``
         generator or plan); ``first=False``: the closest silent peer, too close or not
-        (``(None, None, inf)`` without one)."""
+        (``(None, None, inf)`` without one); ``among``: these peers instead of the silent."""
         if self._stop_gen is None or plan is None:
             return None if first else (None, None, np.inf)
         mine = self._commitment(plan)
-        silent = self.liveness.silent()
+        silent = self.liveness.silent() if among is None else among
         worst = (None, None, np.inf)
         for j, peer in sorted(self.peer_plans.items()):
             if j not in silent:
@@ -550,6 +656,20 @@ class CycleMachine:
                 worst = (j, peer.cycle, gap)
         return None if first else worst
 
+    def _nearer_stop(self, run, plan):
+        """The stop of an own MPC that found nothing (the rest of the plan flown, braked:
+        ``plan``) unless it would come within ``2 r + margin`` of a peer's fresh plan and a brake
+        from here keeps farther: a peer that left its plan (a vehicle braking by itself, a
+        peer's own stop) may stand where that rest leads, and nothing else checks it."""
+        brake = self._braked(run)
+        if plan is None or brake is None or self._stop_gen is None:
+            return plan
+        fresh = frozenset(j for j, p in self.peer_plans.items() if p.cycle >= run.cycle - 1)
+        kept = self._conflict(run, plan, first=False, among=fresh)[2]
+        if kept >= self._separation:
+            return plan
+        return brake if self._conflict(run, brake, first=False, among=fresh)[2] > kept else plan
+
     def _braked(self, run):
         """A brake from the agent's state at t0 at its own limits, a :class:`PlanData` (None
         without a ``brake``)."""
@@ -557,6 +677,14 @@ class CycleMachine:
             return None
         return PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
                         as_segments(self._brake(run.own)))
+
+    def _failsafe(self, run):
+        """A brake from the agent's state at t0 at the leader's limits (the stop a vehicle
+        without commands flies), a :class:`PlanData`; :meth:`_braked` without ``stop``."""
+        if self._stop_gen is None:
+            return self._braked(run)
+        return PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
+                        as_segments(self._stop_gen.brake(run.own).segments))
 
     def _continued(self, run):
         """The rest from t0 of this agent's last plan, continued by the followers' brake (its
@@ -618,7 +746,9 @@ class CycleMachine:
         if not region.contains(run.own[0], self.settings.agent_radius)[0]:
             region = self._own_position_region(run)
         # every peer's last plan, however old (one lost at 30 % loss left the peer out of (25))
-        plan = self._plan_agent(run.t0, run.own, goal, region, self.peer_plans)
+        # in a stop for a joining planner the slot is where the own MPC comes to rest
+        rest = {'stop': True} if run.best.stop and self._rejoin_stop(run) else {}
+        plan = self._plan_agent(run.t0, run.own, goal, region, self.peer_plans, **rest)
         if not plan.feasible and not plan.segments:
             return Mode.HOLD, None
         # an infeasible plan with segments is the agent's stop (HOLD), published for (25)

@@ -22,6 +22,7 @@ import importlib.util
 import json
 import os
 import sys
+import threading
 import time
 from collections import Counter
 from pathlib import Path
@@ -38,6 +39,7 @@ from ..ros.topics import TYPES
 from ..scenario.mission import load_mission
 from ..sim.mission import formation_sequence
 from ..agent.targets import targets_reached
+from .faults import fault_summary
 from .replay import SCENARIO_ATTACHMENT, read_recording
 from .mission_cli import report_outcome
 from .plots import plot_mission
@@ -135,6 +137,10 @@ class SwarmFlight:
             raise ValueError(f'hosts: agents {unknown} are not in {self.path} '
                              f'(agents: {list(self.sc.ids)})')
         self.procs = {}
+        self.killed = {}                 # label -> wall time of its last kill (a fault)
+        self._faulting = threading.Lock()    # kill / restart (a test's thread) against stop
+        self._stopped = False
+        self.faults = []                 # for fault_summary: {'fault', 'at', 'until'} (wall s)
         self.epoch = None
         self.cpu, self.cpu_window, self.cpu_flying = {}, {}, {}
         self.wall_start = None
@@ -153,13 +159,49 @@ class SwarmFlight:
                        ZEPPELIN_DROP_TOPICS=','.join(PEER_TOPICS))
         return env
 
-    def _spawn(self, label, cmd, env, agent=None):
+    def _spawn(self, label, cmd, env, agent=None, mode='wb'):
         if agent in self.hosts:
             cmd = ['ip', 'netns', 'exec', self.hosts[agent], *cmd]
-        fh = open(self.logs / f'{label}.log', 'wb')
+        fh = open(self.logs / f'{label}.log', mode)
         proc = start(cmd, env, fh)
-        self.procs[label] = SimpleNamespace(popen=proc, fh=fh, t0=time.monotonic())
+        self.procs[label] = SimpleNamespace(popen=proc, fh=fh, t0=time.monotonic(),
+                                            spawn=(cmd, env))
         return proc
+
+    def kill(self, label):
+        """SIGKILL process ``label`` (a fault: no shutdown, no exit report) and reap it;
+        :meth:`restart` starts it again. Returns the wall time [s] of the kill."""
+        with self._faulting:
+            if self._stopped:
+                raise RuntimeError(f'kill {label}: the flight is stopped')
+            p = self.procs[label]
+            p.killed = True                   # check_running: not an early exit
+            p.popen.kill()
+            p.popen.wait()
+            p.fh.close()
+        self.killed[label] = time.time()
+        self.faults.append(dict(fault=f'kill -9 {label}', at=self.killed[label], until=None))
+        return self.killed[label]
+
+    def restart(self, label):
+        """Start killed process ``label`` again with the same command line and environment
+        (its log goes on in the same file). Returns the wall time [s] of the start."""
+        with self._faulting:          # never after stop(): it would outlive the flight
+            if self._stopped:
+                raise RuntimeError(f'restart {label}: the flight is stopped')
+            p = self.procs[label]
+            if p.popen.poll() is None:
+                raise RuntimeError(f'{label} is still running: kill it first')
+            cmd, env = p.spawn
+            fh = open(self.logs / f'{label}.log', 'ab')
+            fh.write(f'--- restarted at {time.time():.3f} ---\n'.encode())
+            fh.flush()
+            self.procs[label] = SimpleNamespace(popen=start(cmd, env, fh), fh=fh,
+                                                t0=time.monotonic(), spawn=p.spawn)
+        for f in self.faults:
+            if f['fault'] == f'kill -9 {label}' and f['until'] is None:
+                f['until'] = time.time()
+        return time.time()
 
     def output(self, label):
         return (self.logs / f'{label}.log').read_text(errors='replace')
@@ -204,7 +246,9 @@ class SwarmFlight:
         return self
 
     def check_running(self):
-        for label, p in self.procs.items():
+        for label, p in list(self.procs.items()):
+            if getattr(p, 'killed', False):
+                continue                          # killed by a fault, not restarted yet
             if p.popen.poll() is not None:
                 raise RuntimeError(f'{label} exited early with status {p.popen.returncode}; '
                                    f'its log:\n{self.output(label)[-3000:]}')
@@ -300,12 +344,15 @@ class SwarmFlight:
     def stop(self, timeout=20.0):
         """SIGINT every node (then the recorder, so it drains last); SIGKILL after ``timeout``.
         Returns ``{label: exit status}`` (see :func:`zeppelin_swarm.processes.stop_all`)."""
+        with self._faulting:
+            self._stopped = True
         now = time.monotonic()
         for label, p in self.procs.items():
             cpu = _cpu_seconds(p.popen.pid)
             if cpu is not None and label not in self.cpu:
                 self.cpu[label] = (cpu, now - p.t0)
-                if self.cpu_flying.get(label) is not None and self.wall_start is not None:
+                if (self.cpu_flying.get(label) is not None and self.wall_start is not None
+                        and label not in self.killed):      # a restarted one: a new process
                     self.cpu_window[label] = (cpu - self.cpu_flying[label],
                                               now - self.wall_start)
         codes = {}
@@ -403,6 +450,7 @@ def swarm_main(argv):
     rec = read_recording(flight.mcap, flight.sc)
     metrics = rec.metrics()
     metrics.update(planner_counts(flight.timing()), exit_codes=codes,
+                   faults=fault_summary(rec, flight.timing(), flight.faults),
                    cpu_share={k: round(v, 3) for k, v in flight.cpu_share().items()},
                    recording=str(flight.mcap))
     print(json.dumps(metrics))

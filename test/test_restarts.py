@@ -1,0 +1,104 @@
+"""``kill -9`` of an agent's process mid-flight, restarted 2 s later with the same arguments
+(issue 15, item 3): Scenario 1 as 12 processes (``SwarmFlight``), one flight with two faults
+(one flight's worth of the suite's time): agent 3's follower killed once the swarm has reached
+its first target and flies on, and, once agent 3 has rejoined and the swarm has reached its
+second target, agent 2's planner.
+
+- planner: its peers find it lost after ``peer_timeout`` (1 s) and stop the swarm, and dead
+  after ``peer_dead`` (3 s); its follower brakes the stale reference. The new planner announces
+  its start (``/mission_starts``), which revives it from the dead latch; it finds the swarm
+  flying (a peer's plan before its first cycle) and joins: it listens until a peer's agreed
+  proposal gives it the leader, template and target, flies back to its slot on its own MPC,
+  checked against the peers' plans, while the swarm rests for it, and then flies formation.
+- follower: its plant gets no commands: the vehicle brakes to rest by itself at the leader's
+  limits (``CommandLossBrake``) and reports its state stale; its planner holds on that brake
+  and proposes the stop, and rejoins once the new follower commands the vehicle again (which
+  holds it where it is first, then tracks the planner's references).
+- plant: not killed. The simulated plant *is* the vehicle: a killed vehicle process restarted
+  with the same arguments would begin at the mission's start point, a jump no vehicle makes,
+  and one restarted from a saved state would have stood still in the air while it was dead.
+  The vehicle side's process that dies and comes back on a real vehicle is the bridge; the
+  vehicle flies on meanwhile (its link lost: item 3's SIGSTOP case).
+
+Asserted from the recording (hard): no two agents closer than 2 r over the whole flight, no
+agent closer than r to an obstacle, the swarm at rest after each kill and moving again after
+the restart, every target reached, every process (the restarted one included) exits 0, and
+the logs show the rejoin. The fault summary (``fault_summary``: each planner's detection, the
+times to rest and to resume, the least distance from the kill to the resumption) is reported;
+a restarted planner's records are its new process's only (the killed one wrote none).
+"""
+import time
+
+import pytest
+
+from procs import ROOT, fly_with_fault, report_figures
+from zeppelin_swarm.tools.replay import read_recording
+from zeppelin_swarm.tools.faults import fault_summary
+from zeppelin_swarm.tools.swarm_run import SwarmFlight
+
+pytestmark = [pytest.mark.multiprocess, pytest.mark.slow]
+
+SC1 = ROOT / 'config' / 'scenarios' / 'paper_scenario1.yaml'
+DOMAIN = 150
+DEAD_S = 2.0          # a killed process is restarted this long after the kill
+#: (process killed, what must be in which log before: [(log label, text), ...])
+FAULTS = [('follower_uav3', [('planner_uav1', 'target 0 reached')]),
+          ('planner_uav2', [('planner_uav3', 'joined the swarm'),
+                            ('planner_uav1', 'target 1 reached')])]
+
+
+def _fly_with_kills(tmp_path):
+    flight = SwarmFlight(SC1, tmp_path, DOMAIN, log=lambda text: None)
+    done = []
+
+    def seen(label, text):
+        path = tmp_path / 'logs' / f'{label}.log'
+        return path.exists() and text in path.read_text(errors='replace')
+
+    def faults():
+        for label, before in FAULTS:
+            end = time.monotonic() + 240
+            while time.monotonic() < end and not all(seen(*w) for w in before):
+                time.sleep(0.05)
+            if time.monotonic() >= end:
+                return
+            flight.kill(label)
+            time.sleep(DEAD_S)
+            flight.restart(label)
+            done.append(label)
+    logs, codes = fly_with_fault(flight, faults, 120.0)
+    assert done == [label for label, _ in FAULTS], f'killed and restarted only {done}'
+    return flight, logs, codes
+
+
+@pytest.mark.xfail(strict=False, reason=(
+    'issue 15: not safe yet. 2026-12-23, final code, load 4-9: 1 of 3 flights safe (0.261 m); in '
+    'the two others 0.185 / 0.178 m between agents 3 and 4 in the stop after planner 2 died, before '
+    'its new process started (agent 3, whose one in-neighbour it is, flew its own stop: two '
+    'leaders, the known planner-death limit); both faults rejoined and 4/4 targets in all three. '
+    'At load 8-12 earlier code: 0 of 4; README Status'))
+def test_a_follower_and_a_planner_killed_and_restarted_mid_flight(tmp_path):
+    flight, logs, codes = _fly_with_kills(tmp_path)
+    assert all(code == 0 for code in codes.values()), codes
+    rec = read_recording(flight.mcap)
+    m = rec.metrics()
+    assert m['min_inter_agent_distance'] >= m['separation_required'], m
+    assert m['min_obstacle_clearance'] >= m['agent_radius'], m
+    # the follower: its vehicle braked by itself, the new follower took over, agent 3 rejoined
+    assert 'brakes to rest by itself' in logs['plant_uav3']
+    assert 'reference: tracking' in logs['follower_uav3'].split('--- restarted at', 1)[-1]
+    assert 'its vehicle brakes to rest by itself' in logs['planner_uav3']
+    assert 'joined the swarm' in logs['planner_uav3']
+    # the planner: the new one joined the flying swarm
+    again = logs['planner_uav2'].split('--- restarted at', 1)[-1]
+    assert 'joining the swarm in flight' in again and 'joined the swarm' in again, again[-3000:]
+    assert m['reached_all_targets'], m['targets_reached_at_s']
+    faults = fault_summary(rec, flight.timing(), flight.faults)
+    # after each kill the swarm came to rest, and moved again after the restart
+    assert all(f['to_stop_s'] is not None and f['to_resume_s'] is not None for f in faults), faults
+    report_figures('test_restarts: follower 3, then planner 2 killed and restarted',
+                   faults=faults, mission_time_s=m['mission_time_s'],
+                   min_distance_m=m['min_inter_agent_distance'],
+                   min_clearance_m=m['min_obstacle_clearance'],
+                   deadline_misses=sum(t['summary'].get('summary', {}).get('deadline_misses', 0)
+                                       for t in flight.timing().values()))
