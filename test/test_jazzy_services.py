@@ -56,14 +56,24 @@ def _ros(cmd, domain, timeout=120, check=True):
     return out
 
 
+def _same_tree(a, b):
+    """Whether directories ``a`` and ``b`` hold the same files with the same bytes."""
+    def files(root):
+        return {p.relative_to(root): p.read_bytes() for p in root.rglob('*') if p.is_file()}
+    return a.is_dir() and files(a) == files(b)
+
+
 @pytest.fixture(scope='module')
 def jazzy():
     if not (JAZZY / 'env.sh').exists():
         pytest.skip(f'no ROS 2 Jazzy at {JAZZY} (env.sh missing; set ZEPPELIN_JAZZY)')
     if _ros('python3 -c "import rclpy"', 0, check=False).returncode != 0:
         pytest.skip(f'rclpy does not import in {JAZZY}/env.sh')
-    if not (WS / 'install' / 'setup.bash').exists():
-        src = WS / 'src' / 'zeppelin_swarm_msgs'
+    src = WS / 'src' / 'zeppelin_swarm_msgs'
+    if not (WS / 'install' / 'setup.bash').exists() or not _same_tree(src, ROOT / 'msg_defs'):
+        # (re)built when missing or when the interfaces changed since (a stale build keeps
+        # the old type hashes: LeaderProposal's new fields failed the hash test that way)
+        subprocess.run(['rm', '-rf', str(WS / 'build'), str(WS / 'install')], check=True)
         src.parent.mkdir(parents=True, exist_ok=True)
         subprocess.run(['rm', '-rf', str(src)], check=True)
         subprocess.run(['cp', '-r', str(ROOT / 'msg_defs'), str(src)], check=True)
@@ -110,6 +120,7 @@ def test_ros2_cli_lists_and_calls_a_dds_backend_service(jazzy, tmp_path):
 
 RCLPY_SERVICE = '''
 import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 rclpy.init()
@@ -123,8 +134,8 @@ node.create_service(Trigger, "/j/trigger", cb)
 print("serving", flush=True)
 try:
     rclpy.spin(node)
-except KeyboardInterrupt:
-    pass
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass        # SIGINT: rclpy's handler shuts the context down, spin ends either way
 '''
 
 
