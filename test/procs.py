@@ -12,6 +12,8 @@ import signal
 import time
 from pathlib import Path
 
+import pytest
+
 from zeppelin_swarm import processes
 from zeppelin_swarm.processes import node_env
 from zeppelin_swarm.ros import node_api
@@ -251,3 +253,12 @@ def jazzy_missing(tools=()):
         if shutil.which(tool) is None:
             return f'{tool} is not on PATH: source a ROS 2 Jazzy (README, Jazzy section)'
     return None
+
+
+#: A fault flight that is a non-strict xfail (it reports figures, it cannot fail the suite) and
+#: takes 50-160 s: run only with ZEPPELIN_FAULT_FLIGHTS=1, to keep ./scripts/test.sh within its
+#: 15 minutes on the 2-core host.
+fault_flight = pytest.mark.skipif(os.environ.get('ZEPPELIN_FAULT_FLIGHTS') != '1', reason=(
+    'a fault flight that is a non-strict xfail and takes 50-160 s on a 2-core host; the suite '
+    'keeps its 15-minute budget without it: run it with ZEPPELIN_FAULT_FLIGHTS=1 ./scripts/test.sh '
+    'FILE'))

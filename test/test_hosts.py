@@ -12,7 +12,7 @@ import time
 import pytest
 
 from hosts import Hosts, hosts_missing
-from procs import ROOT
+from procs import ROOT, fault_flight
 from zeppelin_swarm import processes
 from zeppelin_swarm.sim.mission import formation_sequence
 
@@ -169,6 +169,7 @@ def test_a_mission_across_three_hosts(hosts, tmp_path):
         min_clearance_m=m['min_obstacle_clearance'], deadline_misses=m['deadline_misses'])))
 
 
+@fault_flight
 @pytest.mark.xfail(strict=False, reason=(
     'issue 15: not safe yet. 2026-12-23 (load ~5): 4/4 targets after the cut, but agents 3 and 4 '
     'came to 0.162 m (< 2 r) 16 s after it, in the cross-host flight\'s late rounds (58 missed '

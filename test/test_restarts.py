@@ -27,12 +27,11 @@ the logs show the rejoin. The fault summary (``fault_summary``: each planner's d
 times to rest and to resume, the least distance from the kill to the resumption) is reported;
 a restarted planner's records are its new process's only (the killed one wrote none).
 """
-import os
 import time
 
 import pytest
 
-from procs import ROOT, fly_with_fault, report_figures
+from procs import ROOT, fault_flight, fly_with_fault, report_figures
 from zeppelin_swarm.tools.replay import read_recording
 from zeppelin_swarm.tools.faults import fault_summary
 from zeppelin_swarm.tools.swarm_run import SwarmFlight
@@ -72,10 +71,7 @@ def _fly_with_kills(tmp_path):
     return flight, logs, codes
 
 
-@pytest.mark.skipif(os.environ.get('ZEPPELIN_FAULT_FLIGHTS') != '1', reason=(
-    'the kill -9 and restart flight takes 80-160 s on this 2-core host and is a non-strict xfail '
-    '(below), which would take the suite past its 15-minute budget: run it with '
-    'ZEPPELIN_FAULT_FLIGHTS=1 ./scripts/test.sh test/test_restarts.py'))
+@fault_flight
 @pytest.mark.xfail(strict=False, reason=(
     'issue 15: not safe yet. 2026-12-23, final code, load 4-9: 1 of 3 flights safe (0.261 m); in '
     'the two others 0.185 / 0.178 m between agents 3 and 4 in the stop after planner 2 died, before '
