@@ -714,10 +714,14 @@ class CycleMachine:
         return PlanData(self.agent_id, run.cycle, run.t0, start, segments)
 
     def _settled(self, run, name):
-        w = run.w0
-        slot = slot_positions(self._offset(name)[None, :], w[0])[0]
-        return (np.linalg.norm(run.own[0] - slot) <= self.settings.settle_tol
-                and np.linalg.norm(run.own[1] - w[1]) <= self.settings.settle_speed)
+        slot = slot_positions(self._offset(name)[None, :], run.w0[0])[0]
+        return self._within_settle(run, slot, run.w0[1])
+
+    def _within_settle(self, run, p, v):
+        """The agent is within ``settle_tol`` of position ``p`` and ``settle_speed`` of velocity
+        ``v`` at t0: a slot reference started there starts at the vehicle."""
+        return (np.linalg.norm(run.own[0] - p) <= self.settings.settle_tol
+                and np.linalg.norm(run.own[1] - v) <= self.settings.settle_speed)
 
     def _near_switch_slot(self, run):
         """The agent is where its moving slot of the running switch is at t0 (``settle_tol``,
@@ -728,8 +732,7 @@ class CycleMachine:
         loss)."""
         trans = self.transition
         p, v, _, _ = trans.offset_trajectory(self.slot).sample([run.t0 - trans.start_time])
-        return (np.linalg.norm(run.own[0] - (run.w0[0] + p[0])) <= self.settings.settle_tol
-                and np.linalg.norm(run.own[1] - (run.w0[1] + v[0])) <= self.settings.settle_speed)
+        return self._within_settle(run, run.w0[0] + p[0], run.w0[1] + v[0])
 
     def _plan_own(self, run, mode):
         """Own MPC to the slot at t0 + horizon (back to a template: that one; individual: the
