@@ -73,6 +73,10 @@ def test_scenario1_keeps_the_square_and_reaches_every_target():
     # their design, covers it (observer (5) at mu = 8; at mu = 2 the slot error reached 0.1 m)
     assert max(errs) <= planner_bounds(sc).own, 'slot error beyond the bound the planner keeps'
     assert metrics['reached_all_targets']
+    # the flight ends settle_s after the swarm (not its leader) reached the last target, at the
+    # first planner cycle from then on
+    end, period = metrics['mission_time_s'] + sc.settle, 1.0 / sc.planner_rate
+    assert end - 1e-9 <= sim.sim_s <= end + period + 1e-9, (sim.sim_s, end)
 
 
 def test_scenario2_square_line_square_through_the_corridor():

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from zeppelin_swarm.planning.world import World, box_vertices
-from zeppelin_swarm.sim.outcome import failure_line, failures, flight_outcome, swarm_reached
+from zeppelin_swarm.sim.outcome import (SwarmProgress, failure_line, failures, flight_outcome,
+                                        swarm_reached)
 
 WORLD = World([0.0, 0.0], [6.0, 4.0], [box_vertices([2.8, 0.0], [3.2, 1.5])])
 TARGETS = np.array([[1.0, 3.0], [5.0, 3.0]])
@@ -76,6 +77,25 @@ def test_targets_count_only_in_order():
                    straight(TARGETS[1], TARGETS[0], 40)])
     assert swarm_reached(0.1 * np.arange(len(c)), c, TARGETS, 0.25)[1] is None
     assert swarm_reached(0.1 * np.arange(len(c)), c, TARGETS[::-1], 0.25)[1] is not None
+
+
+@pytest.mark.parametrize('seed', [11, 12, 13])
+def test_progress_sample_by_sample_is_the_judgement_of_the_whole_flight(seed):
+    """A flight in progress (SwarmProgress, what ends a flight) and the recording scored
+    afterwards (swarm_reached) agree at every sample: random walks past random targets, some
+    samples reaching two targets at once."""
+    rng = np.random.default_rng(seed)
+    c = np.cumsum(rng.normal(0.0, 0.15, (400, 2)), axis=0)
+    targets = c[np.sort(rng.choice(400, 4, replace=False))] + rng.normal(0.0, 0.1, (4, 2))
+    targets[2] = targets[1]                     # reached at the sample that reaches target 1
+    t = 0.1 * np.arange(len(c))
+    progress = SwarmProgress(targets, 0.3)
+    for n in range(len(c)):
+        progress.update(t[n], c[n])
+        whole = swarm_reached(t[:n + 1], c[:n + 1], targets, 0.3)
+        assert progress.reached == [x for x in whole if x is not None], n
+        assert progress.done == (None not in whole)
+    assert len(progress.reached) >= 3
 
 
 def test_the_radius_includes_the_tracking_tolerance():

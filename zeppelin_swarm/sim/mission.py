@@ -19,7 +19,7 @@ from ..agent.tracking import (ReferenceTracker, reference_timeout_of, tracking_b
                               tracking_tolerance)
 from ..core.steppers import Plant, sigma_p, sigma_r
 from ..planning.protocol import majority_mode
-from .outcome import flight_outcome
+from .outcome import SwarmProgress, flight_outcome
 
 __all__ = ['MissionSim', 'mission_metrics', 'run_mission', 'formation_sequence', 'log_timeline']
 
@@ -167,18 +167,21 @@ class MissionSim:
         return p
 
     def run(self):
-        """Fly until the last target is reached (plus ``settle_s``) or ``sim.duration``."""
+        """Fly until ``settle_s`` after the swarm reached the last target (its centroid, the
+        rule of :func:`~zeppelin_swarm.sim.outcome.swarm_reached`; the virtual leader's arrival
+        only hands out the next target) or ``sim.duration``."""
         sc = self.sc
         dt = 1.0 / sc.control_rate
         per_cycle = int(round(sc.control_rate / sc.planner_rate))
         steps = int(round(sc.duration * sc.control_rate))
         cycle, end_at = 0, None
+        swarm = SwarmProgress(sc.targets, sc.target_radius + tracking_tolerance(sc))
         wall = time.perf_counter()
         for n in range(steps):
             t = n * dt
             if n % per_cycle == 0:
                 lead_p = self._advance_target(t)
-                if end_at is None and self.targets.done:
+                if end_at is None and swarm.done:
                     end_at = t + sc.settle
                 if end_at is not None and t >= end_at:
                     break
@@ -187,6 +190,7 @@ class MissionSim:
                 cycle += 1
             jerks = [a.control_step(t) for a in self.agents]
             self._log_state(t + dt, jerks)
+            swarm.update(t + dt, np.mean(self.log['p'][-1], axis=0))
         self.wall_s = time.perf_counter() - wall
         self.sim_s = t
         return self.metrics()

@@ -20,14 +20,53 @@ line the commands print before they exit 1. Pure numpy; positions are metres in 
 """
 import numpy as np
 
-__all__ = ['flight_outcome', 'failures', 'failure_line', 'swarm_reached']
+__all__ = ['SwarmProgress', 'flight_outcome', 'failures', 'failure_line', 'swarm_reached']
 
 #: Slack on the limit checks (floating-point sums of saturated values).
 _LIMIT_TOL = 1e-6
 
 
+class SwarmProgress:
+    """Which targets the swarm has reached so far, fed one sample at a time (the rule of
+    :func:`swarm_reached`, for a flight in progress: the simulator and the process watcher
+    end a flight ``settle_s`` after the swarm, not its virtual leader, reached the last one).
+
+    Parameters
+    ----------
+    targets : array_like, (K, D)
+        Targets in the order they must be reached [m].
+    radius : float
+        Distance of the agents' centroid at which a target counts as reached [m].
+
+    Attributes
+    ----------
+    reached : list of float
+        Sample time [s] at which each target reached so far was reached.
+    """
+
+    def __init__(self, targets, radius):
+        self.targets = np.asarray(targets, float).reshape(len(targets), -1)
+        self.radius = float(radius)
+        self.reached = []
+
+    @property
+    def done(self):
+        return len(self.reached) == len(self.targets)
+
+    def update(self, t, centroid):
+        """Take the centroid [m] at time ``t`` [s]; one sample may reach several targets in
+        turn. Returns :attr:`done`."""
+        c = np.asarray(centroid, float)
+        while not self.done:
+            target = self.targets[len(self.reached)]
+            if np.linalg.norm(c[:target.size] - target) > self.radius:
+                break
+            self.reached.append(float(t))
+        return self.done
+
+
 def swarm_reached(times, centroids, targets, radius):
-    """When the swarm reached each target, in order.
+    """When the swarm reached each target, in order (:class:`SwarmProgress` over a flight).
 
     Parameters
     ----------
@@ -46,22 +85,11 @@ def swarm_reached(times, centroids, targets, radius):
         Per target the first sample time at which the centroid is within ``radius`` of it, not
         earlier than the time of the target before; ``None`` from the first target missed on.
     """
-    t = np.asarray(times, float)
-    c = np.asarray(centroids, float)
-    out, n = [], 0
-    for target in np.asarray(targets, float):
-        if n >= len(t):
-            out.append(None)
-            continue
-        d = np.linalg.norm(c[n:, :target.size] - target, axis=1)
-        hit = np.flatnonzero(d <= radius)
-        if hit.size == 0:
-            n = len(t)
-            out.append(None)
-            continue
-        n += int(hit[0])
-        out.append(float(t[n]))
-    return out
+    progress = SwarmProgress(targets, radius)
+    for t, c in zip(np.asarray(times, float), np.asarray(centroids, float)):
+        if progress.update(t, c):
+            break
+    return progress.reached + [None] * (len(progress.targets) - len(progress.reached))
 
 
 def flight_outcome(times, P, V, A, J, *, targets, target_radius, tolerance, agent_radius,

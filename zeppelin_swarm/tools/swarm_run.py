@@ -6,7 +6,7 @@ reference) and ``planner`` (the Section 4.4 cycle); plus one ``zeppelin-swarm re
 writing every topic to MCAP. All on loopback DDS (``ros.discovery.localhost_env``) in one
 ``ROS_DOMAIN_ID``, or spread over test hosts (``hosts``: network namespaces made by
 ``scripts/hosts.sh``; discovery then by multicast on their segment). Nothing central: the orchestrator only starts the processes, watches the
-published leader path to know when the mission is over, and stops everything with SIGINT.
+agents' states to know when the swarm reached the last target, and stops everything with SIGINT.
 
 The metrics are those of the in-process mission simulator (:func:`.mission.mission_metrics`,
 the same code), computed from the recording by :func:`.replay.read_recording` (the same reader
@@ -33,11 +33,13 @@ import numpy as np
 from ..planning.protocol import Mode
 from ..processes import module_command, node_env, start, stop_all
 from ..ros import node_api
-from ..ros.convert import path_points, reference_from_msg
+from ..agent.tracking import tracking_tolerance
+from ..ros.convert import agent_position_from_msg, path_points, reference_from_msg
 from ..ros.discovery import domain_id
 from ..ros.topics import TYPES
 from ..scenario.mission import load_mission
 from ..sim.mission import formation_sequence
+from ..sim.outcome import SwarmProgress
 from ..agent.targets import targets_reached
 from .faults import fault_summary
 from .replay import SCENARIO_ATTACHMENT, read_recording
@@ -263,10 +265,14 @@ class SwarmFlight:
 
     # -- flying ------------------------------------------------------------------------------
     def fly(self, time_limit=None, ready_timeout=180.0, progress_every=2.0):
-        """Watch the flight until the last target is reached (+ ``settle_s``) or ``time_limit``
+        """Watch the flight until ``settle_s`` after the swarm reached the last target (the
+        agents' centroid from their ``state``, the rule the recording is scored by:
+        :class:`~zeppelin_swarm.sim.outcome.SwarmProgress`; the virtual leader's arrival only
+        hands out the next target, and agents that held lag behind it) or ``time_limit``
         seconds (default: the scenario's ``sim.duration``) after the first cycle.
 
-        Returns the watcher's view: ``{'reached': [t...], 'first_cycle_time': ..., ...}``.
+        Returns the watcher's view: ``{'reached': [t...], 'leader_reached': [t...],
+        'first_cycle_time': ...}`` (times s after the epoch; ``reached`` the swarm's).
         """
         sc = self.sc
         limit = sc.duration if time_limit is None else time_limit
@@ -280,7 +286,16 @@ class SwarmFlight:
             else:
                 os.environ.pop(k, None)
         node = node_api.create_node('swarm_watch', ['--ros-args'])
-        lead, refs = [], {}
+        lead, refs, where = [], {}, {}
+        swarm = SwarmProgress(sc.targets, sc.target_radius + tracking_tolerance(sc))
+
+        def on_state(msg, i):
+            try:
+                where[i] = agent_position_from_msg(msg, sc.dimension)[1]
+            except ValueError:
+                return
+            if len(where) == len(sc.ids):
+                swarm.update(time.time() - self.epoch, np.mean(list(where.values()), axis=0))
 
         def on_path(msg):
             times, pts = path_points(msg)
@@ -297,6 +312,7 @@ class SwarmFlight:
         for i in sc.ids:
             node.subscription(f'/uav{i}/reference', TYPES['reference'],
                               lambda m, i=i: on_ref(m, i))
+            node.subscription(f'/uav{i}/state', TYPES['state'], lambda m, i=i: on_state(m, i))
         try:
             end = time.monotonic() + ready_timeout
             while len(refs) < len(sc.ids):
@@ -317,16 +333,17 @@ class SwarmFlight:
                 node_api.spin_once(node, 0.05)
                 self.check_running()
                 t = time.time() - self.epoch
-                reached = targets_reached([x[0] for x in lead], [x[1] for x in lead],
-                                          sc.targets, sc.target_radius)
-                if done_at is None and len(reached) == len(sc.targets):
+                reached = swarm.reached
+                if done_at is None and swarm.done:
                     done_at = t + sc.settle
                 if time.monotonic() - last_print >= progress_every:
                     last_print = time.monotonic()
                     modes = Counter(Mode(r.mode).name.lower() for r in refs.values())
                     p = lead[-1][1] if lead else None
+                    led = targets_reached([x[0] for x in lead], [x[1] for x in lead],
+                                          sc.targets, sc.target_radius)
                     self.log(f'[swarm] t = {t - t_first:5.1f} s  targets {len(reached)}/'
-                             f'{len(sc.targets)}  formation {refs[head].formation or "-"}  '
+                             f'{len(sc.targets)} (leader {len(led)})  formation {refs[head].formation or "-"}  '
                              f'modes {dict(modes)}  leader '
                              f'{np.round(p, 2).tolist() if p is not None else "-"}')
                 if (done_at is not None and t >= done_at) or t - t_first >= limit:
@@ -339,7 +356,9 @@ class SwarmFlight:
                 else:
                     os.environ[k] = v
         self.wall_s = time.monotonic() - self.wall_start
-        return dict(reached=reached, first_cycle_time=t_first)
+        return dict(reached=list(swarm.reached), first_cycle_time=t_first,
+                    leader_reached=targets_reached([x[0] for x in lead], [x[1] for x in lead],
+                                                   sc.targets, sc.target_radius))
 
     def stop(self, timeout=20.0):
         """SIGINT every node (then the recorder, so it drains last); SIGKILL after ``timeout``.

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..planning.cycle import trajectory_of
 from ..planning.protocol import Mode, agreed_epoch
-from ..sim.outcome import swarm_reached
+from ..sim.outcome import SwarmProgress
 
 __all__ = ['ViewModel', 'AgentView', 'OPS_NAMES']
 
@@ -113,7 +113,7 @@ class ViewModel:
         self.epoch = None
         self.paused = False
         self.centroids = deque()            # (t, centroid) not yet judged against the targets
-        self._reached, self._judged_targets = [], None   # times of the targets reached so far
+        self._progress = None                  # the targets reached so far (SwarmProgress)
         self.series = dict(t=deque(), ref_error={}, separation=deque(), clearance=deque())
         self.cycles = {}                     # id -> deque of (t, cycle_ms)
         self.flights = getattr(self, 'flights', 0)
@@ -284,26 +284,27 @@ class ViewModel:
     def reached(self):
         """Per target: ROS s at which the swarm reached it, or None (swarm_reached).
 
-        Judged incrementally: swarm_reached is sequential (target k's hit is the first sample
-        at or after target k-1's within the radius), so the samples it has scanned are never
-        needed again: only those since the last call are judged, against the targets not yet
-        reached, and then dropped (the cost per tick does not grow with the flight's length).
-        Targets that change (from markers) start the judgement again from the next sample."""
+        Judged incrementally by a :class:`~zeppelin_swarm.sim.outcome.SwarmProgress` (the rule
+        is sequential, so a sample judged is never needed again): the samples since the last
+        call are fed to it and dropped (the cost per tick does not grow with the flight's
+        length). Targets that change (from markers) start the judgement again from the next
+        sample."""
         targets = self.mission_targets()
         if targets is None:
             return []
         targets = np.asarray(targets, float)
-        if self._judged_targets is None or not np.array_equal(self._judged_targets, targets):
-            self._judged_targets, self._reached = targets, []
-        k = len(self._reached)
-        if self.reach_radius is not None and self.centroids and k < len(targets):
-            t = [x[0] for x in self.centroids]
-            c = np.array([x[1] for x in self.centroids])
-            got = swarm_reached(t, c, targets[k:], self.reach_radius)
-            self._reached += [x for x in got[:next((j for j, x in enumerate(got) if x is None),
-                                                    len(got))]]
+        if self.reach_radius is None:
+            self.centroids.clear()
+            return [None] * len(targets)
+        if self._progress is None or not np.array_equal(self._progress.targets,
+                                                        targets.reshape(len(targets), -1)):
+            self._progress = SwarmProgress(targets, self.reach_radius)
+        for t, c in self.centroids:
+            if self._progress.update(t, c):
+                break
         self.centroids.clear()
-        return self._reached + [None] * (len(targets) - len(self._reached))
+        done = self._progress.reached
+        return done + [None] * (len(targets) - len(done))
 
     def snapshot(self, now, full_plots=True):
         """The scene at ``now`` (ROS s) as plain JSON-ready data (lists, floats, str).
