@@ -7,7 +7,7 @@ import numpy as np
 from ..core.steppers import sigma_p
 from ..planning.cycle import CycleMachine
 from ..planning.cycle_state import CycleSettings
-from ..planning.trajectories import sum_of, trajectory_of, with_stop
+from ..planning.trajectories import bisector_halfspaces, sum_of, trajectory_of, with_stop
 from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
 from ..planning.protocol import Mode, MPCResult
@@ -145,9 +145,18 @@ class PlanningAssembly:
                                                                  self.leader_gen)))
                  for p in peer_plans.values()]
         peers = [traj.sample(times - t_p)[0] for t_p, traj in flown]
+        planes = None
         if stop:
             peers = [_no_closer(start[0], q, traj.sample([t0 - t_p])[0][0],
                                 self.own_pso.separation) for q, (t_p, traj) in zip(peers, flown)]
+        elif flown and self.machine.plan is not None:
+            # (25) reciprocal: also on its own side of the bisector of its last plan and each
+            # peer's, so that two agents replanning in the same cycle cannot both close in
+            # (each kept 2 (r + bound) from the other's *last* plan only: seen 0.012 m apart)
+            own = self.machine.commitment(self.machine.plan)
+            half = [bisector_halfspaces(own, peer, times, self.own_pso.separation / 2)
+                    for peer in flown]
+            planes = (np.stack([n for n, _ in half]), np.stack([c for _, c in half]))
         t_l, w_l, segs = self.machine.leader
         lead = trajectory_of(w_l, segs)
         offset = goal[0] - lead.sample([t0 + self.sc.horizon - t_l])[0][0]
@@ -155,7 +164,7 @@ class PlanningAssembly:
         reg = None if region is None else (region.A, region.b)
         progress = distance_to(goal[0]) if stop else self.nf.point.value
         res = self.own_pso.plan(start, progress, region=reg, peers=peers, track=track,
-                                at_rest=stop)
+                                at_rest=stop, planes=planes)
         if res.feasible:
             return MPCResult(res.cost, True, res.trajectory.segments)
         return self._checked_stop(t0, start, res.cost)
