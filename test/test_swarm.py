@@ -31,10 +31,10 @@ SC2 = ROOT / 'config/scenarios/paper_scenario2.yaml'
 def _fly(path, out, domain, **kw):
     with SwarmFlight(path, out, domain, log=lambda text: None, **kw) as flight:
         flight.start()
-        flight.fly()
+        watch = flight.fly()
         codes = flight.stop()
     rec = read_recording(flight.mcap)                 # the scenario attached to the recording
-    return dict(codes=codes, rec=rec, metrics=rec.metrics(), sc=flight.sc,
+    return dict(codes=codes, rec=rec, metrics=rec.metrics(), sc=flight.sc, watch=watch,
                 counts=planner_counts(flight.timing()), spread=rec.leader_spread())
 
 
@@ -64,6 +64,8 @@ def test_scenario1_as_12_processes(flight1):
     m = flight1['metrics']
     assert all(code == 0 for code in flight1['codes'].values()), flight1['codes']
     assert m['reached_all_targets'], m['targets_reached_at_s']
+    # the watcher ended the flight on the swarm's arrival, judged as the recording is
+    assert len(flight1['watch']['reached']) == len(flight1['sc'].targets), flight1['watch']
     _no_collision(m)
     assert _sequence(m['formation_timeline']) == ['square'], m['formation_timeline']
     # a missed cycle never sends agents along diverging leaders

@@ -286,16 +286,17 @@ class SwarmFlight:
             else:
                 os.environ.pop(k, None)
         node = node_api.create_node('swarm_watch', ['--ros-args'])
-        lead, refs, where = [], {}, {}
+        lead, refs, positions = [], {}, {}
         swarm = SwarmProgress(sc.targets, sc.target_radius + tracking_tolerance(sc))
 
         def on_state(msg, i):
             try:
-                where[i] = agent_position_from_msg(msg, sc.dimension)[1]
+                positions[i] = agent_position_from_msg(msg, sc.dimension)[1]
             except ValueError:
                 return
-            if len(where) == len(sc.ids):
-                swarm.update(time.time() - self.epoch, np.mean(list(where.values()), axis=0))
+            if len(positions) == len(sc.ids):
+                swarm.update(time.time() - self.epoch,
+                             np.mean(list(positions.values()), axis=0))
 
         def on_path(msg):
             times, pts = path_points(msg)
@@ -312,7 +313,8 @@ class SwarmFlight:
         for i in sc.ids:
             node.subscription(f'/uav{i}/reference', TYPES['reference'],
                               lambda m, i=i: on_ref(m, i))
-            node.subscription(f'/uav{i}/state', TYPES['state'], lambda m, i=i: on_state(m, i))
+            node.subscription(f'/uav{i}/state', TYPES['state'], lambda m, i=i: on_state(m, i),
+                              'sensor')            # as published (best effort)
         try:
             end = time.monotonic() + ready_timeout
             while len(refs) < len(sc.ids):
