@@ -143,36 +143,3 @@ def test_with_stop_ends_at_rest_within_the_limits_and_least_gap_finds_the_closes
     peer = (0.0, trajectory_of(np.vstack([end[0] + [0.0, 0.3], np.zeros((2, 2))]), ()))
     gap, at = least_gap((0.0, traj), peer, 0.0)
     assert abs(gap - 0.3) < 1e-6 and at >= traj.duration - 0.05
-
-
-@pytest.mark.parametrize('seed', [5, 6, 7, 8])
-def test_agents_each_on_their_side_of_the_bisectors_keep_the_separation(seed):
-    """The reciprocal (25): two agents that each pick any positions inside their half-spaces of
-    the same pair of last motions are 2 half_gap apart at every time, whatever the other
-    picked; a last motion keeps its own half-spaces wherever the two motions were 2 half_gap
-    apart (flying on it stays feasible), and crosses them where they were closer."""
-    from zeppelin_swarm.planning.trajectories import bisector_halfspaces
-    rng = np.random.default_rng(seed)
-    gen = PrimitiveGenerator(2, 0.6, 0.35, 0.22)
-    # motions that end at rest (as committed ones do) from random moving starts; the second
-    # stops 0.1 m from where the first does, so they come closer than 2 half_gap
-    first = gen.plan(_random_state(rng, 2, 0.2), _random_state(rng, 2, 0.0))
-    goal = np.vstack([first.end[0] + [0.1, 0.0], np.zeros((2, 2))])
-    motions = [(0.0, first), (0.0, gen.plan(_random_state(rng, 2, 0.2), goal))]
-    times = np.linspace(0.0, max(m.duration for _, m in motions) + 1.0, 31)
-    half = 0.135
-    n_i, c_i = bisector_halfspaces(motions[0], motions[1], times, half)
-    n_j, c_j = bisector_halfspaces(motions[1], motions[0], times, half)
-    assert np.allclose(np.linalg.norm(n_i, axis=1), 1.0) and np.allclose(n_i, -n_j)
-    for _ in range(200):
-        # random points, projected into each one's half-spaces where they fall outside
-        p = rng.uniform(-4, 4, (31, 2))
-        q = rng.uniform(-4, 4, (31, 2))
-        p -= np.maximum(np.einsum('td,td->t', n_i, p) - c_i, 0.0)[:, None] * n_i
-        q -= np.maximum(np.einsum('td,td->t', n_j, q) - c_j, 0.0)[:, None] * n_j
-        assert np.linalg.norm(p - q, axis=1).min() >= 2 * half - 1e-9
-    o = motions[0][1].sample(times)[0]
-    d = np.linalg.norm(motions[1][1].sample(times)[0] - o, axis=1)
-    inside = np.einsum('td,td->t', n_i, o) <= c_i + 1e-12
-    assert np.array_equal(inside, d >= 2 * half - 1e-12)
-    assert inside.any() and not inside.all()

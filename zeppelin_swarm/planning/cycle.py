@@ -64,8 +64,7 @@ from .modes import ModeInputs, decide_mode, own_plan_hold_reason
 from .primitives import PrimitiveGenerator
 from .protocol import (HyperplanesData, Mode, MPCResult, PlanData, ProposalData,
                        ReferenceData, VoteData, agreed_proposal, as_segments)
-from .trajectories import (bisector_halfspaces, least_gap, state_at, sum_of, trajectory_of,
-                           with_stop)
+from .trajectories import least_gap, state_at, sum_of, trajectory_of, with_stop
 from .safety import sensed_bounds
 from .transition import Transition, start_switch
 
@@ -133,14 +132,12 @@ class CycleMachine:
         rest of its own last plan if that keeps the distance, else on whichever keeps farther,
         that or a brake from where it is. A peer whose planner went silent is thus kept clear
         of where its last plan takes it from the third or fourth cycle it is silent in, before
-        the swarm finds it lost (``peer_timeout``). A slot plan (formation, a switch's moving
-        slot) is also checked against the last plan of every peer off its slot (its own MPC,
-        a hold, a brake: ``PlanData.on_slot`` false), which a slot path does not avoid.
-        Peers heard of lately that fly slots fly this cycle's agreement (a switch moves every
-        slot at once; a lost plan is no sign of a dead planner), so they are not checked.
-        Not caught (measured on random planner deaths, docs/planning.md): plans made in the
-        cycles before a peer counts as silent, and a disagreement that gives two agents
-        different leaders.
+        the swarm finds it lost
+        (``peer_timeout``). Peers heard of lately fly this cycle's agreement (a switch moves
+        every slot at once; a lost plan is no sign of a dead planner), so they are not
+        checked. Not caught (measured on random planner deaths, docs/planning.md): plans
+        made in the cycles before a peer counts as silent, a holding agent's plan by peers
+        that do not hold, and a disagreement that gives two agents different leaders.
 
     Attributes
     ----------
@@ -562,10 +559,7 @@ class CycleMachine:
                 plan = self._nearer_stop(run, plan)
         elif mode == Mode.FORMATION:
             plan = self._plan_slot(run)
-        # a slot plan (formation, a switch's moving slot) is checked against the peers off
-        # their slots too: it avoids nobody, and their own plans avoided its last one only
-        sided = self._sided_peers(plan)
-        conflict = self._conflict(run, plan, sided=sided) if mode != Mode.HOLD else None
+        conflict = self._conflict(run, plan) if mode != Mode.HOLD else None
         if conflict is not None:
             j, cycle, gap = conflict
             self.conflicts += 1
@@ -574,16 +568,15 @@ class CycleMachine:
             # it) or a brake from here at the own limits
             stops = [(self._continued(run), 'flying the rest of its own last plan'),
                      (self._braked(run), 'braking from where it is')]
-            gaps = [self._conflict(run, p, first=False, sided=sided)[2] if p is not None
-                    else -np.inf for p, _ in stops]
+            gaps = [self._conflict(run, p, first=False)[2] if p is not None else -np.inf
+                    for p, _ in stops]
             # the rest of the own last plan is what the peers expect of this agent (they have
             # it): flown whenever it keeps 2 r + margin, the brake only when it does not
             pick = 0 if gaps[0] >= self._separation else int(np.argmax(gaps))
             (plan, how), kept = stops[pick], gaps[pick]
             mode, switch_start = Mode.HOLD, None
-            whose = 'last' if j in self.liveness.silent() else 'own'     # silent, or off-slot
             hold_reason = (f'its {decision.mode.name.lower()} plan would come to {gap:.2f} m of '
-                           f'agent {j}\'s {whose} plan (cycle {cycle}; 2 r + margin = '
+                           f'agent {j}\'s last plan (cycle {cycle}; 2 r + margin = '
                            f'{self._separation:.2f} m): {how} (keeps {kept:.2f} m)')
         if self.vehicle_lost:
             # what the vehicle flies: its failsafe brake at the leader's limits
@@ -627,7 +620,7 @@ class CycleMachine:
     def _separation(self):
         return 2 * self.settings.agent_radius + self.settings.separation_margin
 
-    def commitment(self, plan):
+    def _commitment(self, plan):
         """``(start_time, JerkTrajectory)`` of a plan continued by the followers' brake."""
         return plan.start_time, trajectory_of(plan.start, self._with_stop(plan))
 
@@ -640,66 +633,28 @@ class CycleMachine:
         """:meth:`_commitment` of peer ``j``'s last plan, computed once per plan received."""
         cached = self._committed.get(j)
         if cached is None or cached[0] is not peer:
-            cached = self._committed[j] = (peer, self.commitment(peer))
+            cached = self._committed[j] = (peer, self._commitment(peer))
         return cached[1]
 
-    def _conflict(self, run, plan, first=True, among=None, sided=frozenset()):
-        """The first peer ``plan`` would come too close to, as ``(agent, its plan's cycle,
-        gap [m])``, or None (also without a ``stop`` generator or plan); ``first=False``: the
-        closest one, too close or not (``(None, None, inf)`` without one).
-
-        Checked: the silent peers (``among``: these instead), by the least distance to their
-        last plan; and the peers in ``sided`` (:meth:`_sided_peers`), by the reciprocal (25):
-        ``plan`` must keep to this agent's side of the bisector of its own last plan and the
-        peer's (:func:`~zeppelin_swarm.planning.trajectories.bisector_halfspaces`) over the
-        horizon, the side the peer's own MPC keeps off; the gap reported is the separation
-        that guarantees (``2 r + margin`` when ``plan`` just keeps its side)."""
+    def _conflict(self, run, plan, first=True, among=None):
+        """The first silent peer whose last plan ``plan`` would come too close to, as
+        ``(agent, its plan's cycle, least gap [m])``, or None (also without a ``stop``
+        generator or plan); ``first=False``: the closest silent peer, too close or not
+        (``(None, None, inf)`` without one); ``among``: these peers instead of the silent."""
         if self._stop_gen is None or plan is None:
             return None if first else (None, None, np.inf)
-        mine = self.commitment(plan)
+        mine = self._commitment(plan)
         silent = self.liveness.silent() if among is None else among
-        last = self.commitment(self.plan) if sided and self.plan is not None else None
         worst = (None, None, np.inf)
         for j, peer in sorted(self.peer_plans.items()):
-            if j in silent:
-                gap, _ = least_gap(mine, self._peer_commitment(j, peer), run.t0)
-            elif j in sided and last is not None:
-                gap = self._sided_gap(run, mine, last, self._peer_commitment(j, peer))
-            else:
+            if j not in silent:
                 continue              # heard of lately: it flies this cycle's agreement too
-            if first and gap < self._separation - 1e-9:
+            gap, _ = least_gap(mine, self._peer_commitment(j, peer), run.t0)
+            if first and gap < self._separation:
                 return j, peer.cycle, gap
             if gap < worst[2]:
                 worst = (j, peer.cycle, gap)
         return None if first else worst
-
-    def _sided_gap(self, run, mine, last, peer):
-        """The separation [m] that ``mine`` guarantees from a peer that keeps to its side of
-        the bisector of ``last`` (this agent's last motion) and ``peer`` (its last one), over
-        the horizon: ``2 r + margin`` plus twice the least depth of ``mine`` inside its own
-        half-spaces (less when it crosses them)."""
-        half = self._separation / 2
-        times = run.t0 + np.linspace(0.0, self.settings.horizon, 21)
-        n, c = bisector_halfspaces(last, peer, times, half)
-        t_m, traj = mine
-        p = traj.sample(np.maximum(times - t_m, 0.0))[0]
-        active = np.abs(n).sum(axis=1) > 0
-        if not active.any():
-            return np.inf
-        depth = (c - np.einsum('td,td->t', n, p))[active].min()
-        return float(2 * (half + depth))
-
-    def _sided_peers(self, plan):
-        """The peers a slot plan (formation, a switch's moving slot) is checked against by the
-        reciprocal (25) (:meth:`_conflict`): those whose last plan is their own (not on a slot:
-        an own MPC, a hold, a brake). A slot path follows the agreed leader and avoids nobody;
-        an off-slot agent's own MPC keeps to its side of the bisector of its last plan and this
-        agent's, which the new agreement may have moved this slot across (seen at 20 % loss
-        under load: a FORMATION slot flown into a peer that held, 0.02 m from it). Peers on
-        their slots keep the template's spacing; an own plan is held to its side by its MPC."""
-        if plan is None or not plan.on_slot:
-            return frozenset()
-        return frozenset(j for j, p in self.peer_plans.items() if not p.on_slot)
 
     def _nearer_stop(self, run, plan):
         """The stop of an own MPC that found nothing (the rest of the plan flown, braked:
@@ -732,23 +687,12 @@ class CycleMachine:
                         as_segments(self._stop_gen.brake(run.own).segments))
 
     def _continued(self, run):
-        """The rest from t0 of this agent's last plan, braked where it ends: a slot plan by the
-        followers' brake (the leader's limits, whose stop the leader's PSO checked in its
-        region), an own plan by the agent's own brake (the limits its MPC checked the stop
-        point with; the followers' slower brake ran one 0.11 m into a box). A
-        :class:`PlanData`, or None before the first."""
+        """The rest from t0 of this agent's last plan, continued by the followers' brake (its
+        follower's motion if nothing new came): a :class:`PlanData`, or None before the first."""
         prev = self.plan
         if prev is None:
             return None
-        if prev.on_slot or self._brake is None:
-            motion = self.commitment(prev)
-        else:
-            end = trajectory_of(prev.start, prev.segments).end
-            pieces = as_segments(prev.segments)
-            if np.abs(end[1:]).max() > 1e-9:
-                pieces = pieces + as_segments(self._brake(end))
-            motion = (prev.start_time, trajectory_of(prev.start, pieces))
-        start, pieces = sum_of(run.t0, [motion])
+        start, pieces = sum_of(run.t0, [self._commitment(prev)])
         return PlanData(self.agent_id, run.cycle, run.t0, start[:3], pieces)
 
     def _plan_switch(self, run):
@@ -758,8 +702,7 @@ class CycleMachine:
         start, segments = sum_of(run.t0, [(t_l, trajectory_of(w_l, segs)),
                                           (self.transition.start_time,
                                            self.transition.offset_trajectory(self.slot))])
-        return PlanData(self.agent_id, run.cycle, run.t0, start[:3].copy(), segments,
-                        on_slot=True), start
+        return PlanData(self.agent_id, run.cycle, run.t0, start[:3].copy(), segments), start
 
     def _plan_slot(self, run):
         """The own plan in FORMATION: the slot ``leader + Δp_i`` from t0, published like the
@@ -768,7 +711,7 @@ class CycleMachine:
         start, segments = self.leader_from(run.t0)
         start = start[:3].copy()
         start[0] = start[0] + self._offset(self.formation)
-        return PlanData(self.agent_id, run.cycle, run.t0, start, segments, on_slot=True)
+        return PlanData(self.agent_id, run.cycle, run.t0, start, segments)
 
     def _settled(self, run, name):
         slot = slot_positions(self._offset(name)[None, :], run.w0[0])[0]

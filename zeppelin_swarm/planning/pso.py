@@ -144,10 +144,10 @@ class TrajectoryPSO:
         dist = np.where(s <= a * a / j, s * np.sqrt(s / j), s * (s / a + a / j) / 2)
         return p + np.sign(v) * dist
 
-    def _constraints(self, region, peers, slots, track, start=None, planes=None):
+    def _constraints(self, region, peers, slots, track, start=None):
         """Per-plan constants of :meth:`evaluate`: the region shrunk by ``agent_radius`` (less
         what the ``start`` lacks of it, down to ``min_radius``) and the slot offsets of every
-        checked point, the peers stacked ``(Q, T, D)``, the track, the half-spaces."""
+        checked point, the peers stacked ``(Q, T, D)``, the track."""
         r = self.agent_radius
         if region is not None:
             A, b = region
@@ -169,14 +169,9 @@ class TrajectoryPSO:
         peers = (np.stack([np.asarray(q, float) for q in peers]) if len(peers)
                  else None)
         track = None if track is None else np.asarray(track, float)
-        if planes is not None:
-            planes = (np.asarray(planes[0], float), np.asarray(planes[1], float))
-            if not planes[1].size:
-                planes = None
-        return region, peers, track, planes
+        return region, peers, track
 
-    def evaluate(self, start, x, progress, region=None, peers=(), slots=None, track=None,
-                 planes=None):
+    def evaluate(self, start, x, progress, region=None, peers=(), slots=None, track=None):
         """Cost (21) and constraint violation of decision vectors ``x`` (P, 2 D), all particles
         in one batch: one call to ``progress`` for every sample and end point, the region test
         as one product of the slot points with ``A``.
@@ -185,7 +180,7 @@ class TrajectoryPSO:
         ----------
         start, x, progress, region, peers
             See :meth:`plan`.
-        slots, track, planes : optional
+        slots, track : optional
             See :meth:`plan`.
 
         Returns
@@ -193,11 +188,11 @@ class TrajectoryPSO:
         cost, violation : ndarray, (P,)
         """
         return self._evaluate(start, x, progress, self._constraints(region, peers, slots, track,
-                                                                      start, planes))
+                                                                      start))
 
     def _evaluate(self, start, x, progress, constants):
         """:meth:`evaluate` with the constants of :meth:`_constraints`."""
-        region, peers, track, planes = constants
+        region, peers, track = constants
         st, dur, jerk = self.gen.plan_batch(start, self._targets(x))
         n, D, T = len(x), self.dim, len(self.times)
         if region is None:
@@ -239,10 +234,6 @@ class TrajectoryPSO:
         if peers is not None:                                              # (25)
             gap = np.linalg.norm(pos[:, None] - peers, axis=-1)            # (P, Q, T)
             viol += np.maximum(self.separation - gap, 0.0).sum(axis=(1, 2))
-        if planes is not None:                         # (25), reciprocal: own side of bisectors
-            normals, offsets = planes                                      # (Q, T, D), (Q, T)
-            excess = np.einsum('ptd,qtd->pqt', pos, normals) - offsets
-            viol += np.maximum(excess, 0.0).sum(axis=(1, 2))
         if track is not None:                          # follow a moving goal (a slot)
             togo = togo + np.linalg.norm(pos - track, axis=2)
         finite, finite_end = np.isfinite(togo), np.isfinite(togo_end)
@@ -261,7 +252,7 @@ class TrajectoryPSO:
 
     # -- search ------------------------------------------------------------------------------
     def plan(self, start, progress, region=None, peers=(), warm=True, slots=None, track=None,
-             at_rest=False, planes=None):
+             at_rest=False):
         """Best terminal boundary state from ``start`` by PSO.
 
         Parameters
@@ -287,9 +278,6 @@ class TrajectoryPSO:
             distance is added to the cost-to-go at every sample.
         at_rest : bool
             Terminal states at rest only (v_f = 0): a stop.
-        planes : (ndarray (Q, T, D), ndarray (Q, T)), optional
-            Half-spaces ``n . p <= c`` each sample must keep at ``t0 + self.times`` (the
-            reciprocal (25): :func:`~zeppelin_swarm.planning.trajectories.bisector_halfspaces`).
 
         Returns
         -------
@@ -307,7 +295,7 @@ class TrajectoryPSO:
         if warm and self._warm is not None:
             x[1] = np.clip(self._warm, lo, hi)
         vel = (self.rng.random(x.shape) - 0.5) * span * 0.2
-        consts = self._constraints(region, peers, slots, track, start, planes)
+        consts = self._constraints(region, peers, slots, track, start)
         cost, viol = self._evaluate(start, x, progress, consts)
         best_x, best_c, best_v = x.copy(), cost.copy(), viol.copy()
         g = int(np.argmin(best_c))

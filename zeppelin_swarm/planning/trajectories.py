@@ -10,7 +10,7 @@ import numpy as np
 from .primitives import JerkTrajectory
 from .protocol import Segment, as_segments
 
-__all__ = ['trajectory_of', 'state_at', 'sum_of', 'with_stop', 'least_gap', 'bisector_halfspaces']
+__all__ = ['trajectory_of', 'state_at', 'sum_of', 'with_stop', 'least_gap']
 
 
 def trajectory_of(start, segments):
@@ -102,43 +102,3 @@ def least_gap(a, b, t0, step=0.05):
     gaps = np.linalg.norm(pa - pb, axis=1)
     k = int(np.argmin(gaps))
     return float(gaps[k]), float(times[k])
-
-
-def bisector_halfspaces(own, peer, times, half_gap):
-    """Time-aligned half-spaces on an agent's own side of the bisector of two committed
-    motions, the reciprocal form of the inter-agent constraint (25).
-
-    At each time t_k, with o_k and q_k the positions of the agent's and the peer's last
-    published motions, ``n_k = (q_k - o_k) / |q_k - o_k|`` and the half-space is
-    ``n_k . p <= n_k . (o_k + q_k) / 2 - half_gap``. Two agents that each plan inside their
-    half-spaces of the same pair of motions are ``2 half_gap`` apart at every t_k, whatever
-    the other one chose (the distance to the peer's *last* plan alone does not give this: both
-    may move towards each other). A motion keeps its own half-space where the two motions are
-    ``2 half_gap`` apart, so flying on the last plan stays feasible.
-
-    Parameters
-    ----------
-    own, peer : (start_time [s], JerkTrajectory)
-        The committed motions (:func:`with_stop`); after its end each stays where it stopped.
-    times : array_like (T,)
-        Absolute times [s].
-    half_gap : float
-        Distance [m] kept from the bisector: half the separation required.
-
-    Returns
-    -------
-    normals : ndarray (T, D)
-        Unit normals pointing to the peer (zero where the motions coincide: no constraint).
-    offsets : ndarray (T,)
-        ``c_k`` (``0`` where the normal is zero).
-    """
-    times = np.asarray(times, float)
-    (to, jo), (tq, jq) = own, peer
-    o = jo.sample(np.maximum(times - to, 0.0))[0]
-    q = jq.sample(np.maximum(times - tq, 0.0))[0]
-    a = q - o
-    d = np.linalg.norm(a, axis=1)
-    ok = d > 1e-9
-    n = np.where(ok[:, None], a / np.where(ok, d, 1.0)[:, None], 0.0)
-    c = np.where(ok, np.einsum('td,td->t', n, (o + q) / 2) - half_gap, 0.0)
-    return n, c
