@@ -114,3 +114,25 @@ def test_the_way_back_keeps_no_closer_to_a_peer_than_now():
     assert ok[np.linalg.norm(pts - q0, axis=1) >= 0.2 + 2 * (sep - 0.2)].all()
     far = np.array([1.0, 0.0])                                    # far enough: unchanged
     assert np.array_equal(_no_closer(p0, far[None], far, sep), far[None])
+
+
+def test_a_planner_that_starts_within_the_grace_starts_with_its_peers_not_as_a_joiner():
+    """RestartWatch: the first peer plan heard of cycle c; a planner whose first cycle is at
+    most ``grace`` cycles later starts with the swarm (its machine holds the start, which the
+    swarm has barely left); one later than that joins (CycleMachine.join)."""
+    from zeppelin_swarm.agent.planning import RestartWatch
+    for grace in (0, 4):
+        watch = RestartWatch(1, [1, 2, 3], grace)
+        assert not watch.flying(70)                   # nothing heard: a start together
+        watch.plan_heard(69)
+        watch.plan_heard(60)                          # only the first plan heard counts
+        for first in range(66, 80):
+            assert watch.flying(first) == (first > 69 + grace), (grace, first)
+        machine = SimpleNamespace(joined=0, target=0,
+                                  join=lambda: setattr(machine, 'joined', machine.joined + 1))
+        planning = SimpleNamespace(machine=machine, nf=SimpleNamespace(set_target=print))
+        targets = SimpleNamespace(skip_to=lambda k, f: None)
+        watch.cycle_starts(planning, 69 + grace, True, targets)
+        assert machine.joined == 0
+        watch.cycle_starts(planning, 70 + grace, True, targets)
+        assert machine.joined == 1

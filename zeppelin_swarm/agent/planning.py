@@ -7,7 +7,7 @@ import numpy as np
 from ..core.steppers import sigma_p
 from ..planning.cycle import CycleMachine
 from ..planning.cycle_state import CycleSettings
-from ..planning.trajectories import bisector_halfspaces, sum_of, trajectory_of, with_stop
+from ..planning.trajectories import sum_of, trajectory_of, with_stop
 from ..planning.navigation import FormationNavigation, NavigationFunction
 from ..planning.primitives import PrimitiveGenerator
 from ..planning.protocol import Mode, MPCResult
@@ -145,18 +145,9 @@ class PlanningAssembly:
                                                                  self.leader_gen)))
                  for p in peer_plans.values()]
         peers = [traj.sample(times - t_p)[0] for t_p, traj in flown]
-        planes = None
         if stop:
             peers = [_no_closer(start[0], q, traj.sample([t0 - t_p])[0][0],
                                 self.own_pso.separation) for q, (t_p, traj) in zip(peers, flown)]
-        elif flown and self.machine.plan is not None:
-            # (25) reciprocal: also on its own side of the bisector of its last plan and each
-            # peer's, so that two agents replanning in the same cycle cannot both close in
-            # (each kept 2 (r + bound) from the other's *last* plan only: seen 0.012 m apart)
-            own = self.machine.commitment(self.machine.plan)
-            half = [bisector_halfspaces(own, peer, times, self.own_pso.separation / 2)
-                    for peer in flown]
-            planes = (np.stack([n for n, _ in half]), np.stack([c for _, c in half]))
         t_l, w_l, segs = self.machine.leader
         lead = trajectory_of(w_l, segs)
         offset = goal[0] - lead.sample([t0 + self.sc.horizon - t_l])[0][0]
@@ -164,7 +155,7 @@ class PlanningAssembly:
         reg = None if region is None else (region.A, region.b)
         progress = distance_to(goal[0]) if stop else self.nf.point.value
         res = self.own_pso.plan(start, progress, region=reg, peers=peers, track=track,
-                                at_rest=stop, planes=planes)
+                                at_rest=stop)
         if res.feasible:
             return MPCResult(res.cost, True, res.trajectory.segments)
         return self._checked_stop(t0, start, res.cost)
@@ -195,10 +186,18 @@ class RestartWatch:
         This agent.
     ids : iterable of int
         The agents of the mission.
+    grace : int
+        Cycles a planner may start after its peers and still start with them, not join: those
+        within which the peers do not find a silent peer lost (``peer_timeout`` in cycles). In
+        them the swarm has barely left the start (from rest at the leader's jerk limit, 2 cm
+        in 1 s), and this planner's machine holds that start; as a joiner it would listen at
+        rest while its peers' slots flew past it (seen on three hosts, one planner a cycle
+        late: the trailing slot came to 0.24 m of it, and the swarm to 0.135 m).
     """
 
-    def __init__(self, agent_id, ids):
+    def __init__(self, agent_id, ids, grace=0):
         self.id, self.ids = int(agent_id), frozenset(int(i) for i in ids)
+        self.grace = max(0, int(grace))
         self._stamps = {}
         self.peer_cycle = None        # the first peer plan's cycle heard
 
@@ -231,9 +230,10 @@ class RestartWatch:
 
     def flying(self, first_cycle):
         """Whether the swarm was flying before this planner's ``first_cycle``: the first peer
-        plan heard is of an earlier cycle (at a start together, the peers' first plans are of
-        the first cycle or later; after a restart, of whatever cycle the swarm is in)."""
-        return self.peer_cycle is not None and self.peer_cycle < int(first_cycle)
+        plan heard is of a cycle more than ``grace`` cycles earlier (at a start together, the
+        peers' first plans are of the first cycle or a few before; after a restart, of
+        whatever cycle the swarm is in, seconds later)."""
+        return self.peer_cycle is not None and self.peer_cycle < int(first_cycle) - self.grace
 
 
 def _no_closer(p0, samples, q0, separation):
