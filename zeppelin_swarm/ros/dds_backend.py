@@ -298,7 +298,7 @@ class Publisher:
         if self.history is not None:
             self.history.append(msg)
             self._write(msg)
-        elif self._writer.get_matched_subscriptions():     # remote (or raw local) readers
+        elif _matched(self._writer, '_get_matched_subscriptions'):   # remote (or raw local)
             self._write(msg)
 
     def _write(self, msg):
@@ -324,7 +324,18 @@ class Publisher:
 
     def subscription_count(self):
         """Number of matched readers (for readiness checks): DDS's and this process's."""
-        return len(self._writer.get_matched_subscriptions()) + self.local_count()
+        return _matched(self._writer, '_get_matched_subscriptions') + self.local_count()
+
+
+def _matched(entity, call):
+    """Number of DDS endpoints matched by a writer (``call`` '_get_matched_subscriptions') or
+    a reader ('_get_matched_publications'): the count alone. The binding's
+    ``get_matched_subscriptions()`` counts, allocates, then fills, and raises IndexError when
+    an endpoint matches in between (a plant crashed so when a watcher subscribed mid-flight)."""
+    n = getattr(entity, call)(entity._ref, None, 0)
+    if n < 0:
+        raise DDSException(n, f'Occurred when counting the matched endpoints of {entity!r}')
+    return int(n)
 
 
 class Subscription:
@@ -391,7 +402,7 @@ class Subscription:
         """Number of matched writers (for readiness checks): DDS's and this process's."""
         local = sum(_matches(p.profile, self.profile)
                     for p in self._ctx.local_pubs.get((self.topic, self.type_name), ()))
-        return len(self._reader.get_matched_publications()) + local
+        return _matched(self._reader, '_get_matched_publications') + local
 
 
 class Timer:
