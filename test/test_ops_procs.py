@@ -213,8 +213,11 @@ def test_takeoff_mission_pause_resume_abort_land(tmp_path):
                     t, p = positions(probe, ids[0], since)
                     if t.size < 2 or t[-1] - t[0] < 1.0:
                         return False
+                    # at rest: under 5 mm of path in the last second (the low-gain loop
+                    # settles asymptotically; at 1 cm a vehicle still creeping 1 cm/s passed
+                    # this and then failed the hold below by 0.05 mm)
                     return all(np.abs(np.diff(positions(probe, i, time.time() - 1.0)[1],
-                                              axis=0)).sum() < 0.01 for i in ids)
+                                              axis=0)).sum() < 0.005 for i in ids)
                 return check
 
             probe.spin_until(at_rest(t_pause), 30, 'the paused swarm at rest', swarm)
