@@ -9,6 +9,9 @@
 # first part in one process too. A part that collects no test is a failure.
 source "$(dirname "$0")/_venv.sh"
 cd "$ROOT"
+# byte-compile the package once: with PYTHONDONTWRITEBYTECODE set (as on these machines) every
+# node process of every multi-process test would compile it again at start (~0.2 s CPU each)
+python -m compileall -q zeppelin_swarm >/dev/null || true
 run() {
     set +e
     python -m pytest "$@"
