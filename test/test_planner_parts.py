@@ -136,3 +136,8 @@ def test_a_planner_that_starts_within_the_grace_starts_with_its_peers_not_as_a_j
         assert machine.joined == 0
         watch.cycle_starts(planning, 70 + grace, True, targets)
         assert machine.joined == 1
+    # a mission's watch: peer_timeout in cycles (1 s at 4 Hz: 4), none when it is off
+    sc = SimpleNamespace(ids=[1, 2], peer_timeout=1.0, planner_rate=4.0)
+    assert RestartWatch.of(1, sc).grace == 4
+    off = SimpleNamespace(**{**vars(sc), 'peer_timeout': float('inf')})
+    assert RestartWatch.of(1, off).grace == 0

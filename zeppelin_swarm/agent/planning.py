@@ -2,6 +2,8 @@
 :class:`~zeppelin_swarm.planning.cycle.CycleMachine`, composed from a mission scenario the same
 way for the mission simulator and the planner node (one per process there).
 """
+import math
+
 import numpy as np
 
 from ..core.steppers import sigma_p
@@ -200,6 +202,14 @@ class RestartWatch:
         self.grace = max(0, int(grace))
         self._stamps = {}
         self.peer_cycle = None        # the first peer plan's cycle heard
+
+    @classmethod
+    def of(cls, agent_id, sc):
+        """The watch of ``agent_id`` in mission ``sc``: ``grace`` is ``peer_timeout`` in cycles
+        (none when the timeout is off)."""
+        grace = (math.ceil(sc.peer_timeout * sc.planner_rate - 1e-9)
+                 if math.isfinite(sc.peer_timeout) else 0)
+        return cls(agent_id, sc.ids, grace)
 
     def start_heard(self, agent, stamp, machine):
         """A start of ``agent`` (``MissionStart``) stamped ``stamp`` [s] arrived: when it is

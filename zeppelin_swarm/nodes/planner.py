@@ -191,10 +191,7 @@ class PlannerNode:
         # the mission start: own proposal sent latched, everyone's collected (agreed_epoch)
         self.mission = Path(prm.scenario).stem
         self.epoch, self.starts = None, []
-        # a planner up to peer_timeout late starts with its peers (RestartWatch)
-        grace = (math.ceil(sc.peer_timeout * sc.planner_rate - 1e-9)
-                 if math.isfinite(sc.peer_timeout) else 0)
-        self.restarts = RestartWatch(i, sc.ids, grace)
+        self.restarts = RestartWatch.of(i, sc)
         if not self.wait:
             self.starts.append(StartData(i, self.mission,
                                          prm.epoch if prm.epoch > 0 else node.now()))
