@@ -142,6 +142,9 @@ def test_a_planner_stalled_mid_flight_stops_the_swarm_for_good(tmp_path):
 
 @pytest.mark.slow
 def test_scenario2_square_line_square(tmp_path):
+    """Scenario 2 as processes: every target, the square -> line -> square switches, nobody
+    too close. (The comparison with the in-process flight is Scenario 1's, above: flying
+    Scenario 2 in-process here too cost 17 s of the suite's serial part.)"""
     res = _fly(SC2, tmp_path, 74)
     m = res['metrics']
     assert all(code == 0 for code in res['codes'].values()), res['codes']
@@ -150,9 +153,6 @@ def test_scenario2_square_line_square(tmp_path):
     seq = _sequence(m['formation_timeline'])
     assert seq[:3] == ['square', 'line', 'square'], m['formation_timeline']
     assert res['spread'] <= LEADER_SPREAD, (res['spread'], res['counts'])
-    sim, _ = run_mission(load_mission(SC2))
-    assert _sequence(sim['formation_timeline'])[:3] == seq[:3]
-    assert abs(sim['min_obstacle_clearance'] - m['min_obstacle_clearance']) <= 0.1
 
 
 def test_bad_mission_file_exits_2(tmp_path):
