@@ -95,3 +95,54 @@ def test_dds_node_parameter_errors_exit_2(dds_node, capsys, extra, declare, need
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert needle in err and err.count('\n') == 1
+
+
+def test_matched_endpoints_are_counted_while_readers_come_and_go(monkeypatch):
+    """dds_matched: the count and the handles of a writer's readers (and a reader's writers)
+    agree with what matched, and neither raises while readers match and leave meanwhile (the
+    binding's list raises IndexError when one matches between its count and its fill)."""
+    pytest.importorskip('cyclonedds')
+    import threading
+    import time
+    from cyclonedds.domain import DomainParticipant
+    from cyclonedds.idl import IdlStruct
+    from cyclonedds.pub import DataWriter
+    from cyclonedds.sub import DataReader
+    from cyclonedds.topic import Topic
+    from zeppelin_swarm.ros import discovery
+    from zeppelin_swarm.ros.dds_matched import matched_count, matched_handles
+    for k, v in discovery.localhost_env(19, {}).items():
+        monkeypatch.setenv(k, v)
+
+    class Probe(IdlStruct, typename='test::Probe'):
+        n: int
+    dp = DomainParticipant(19)
+    topic = Topic(dp, 'rt/matched_probe', Probe)
+    writer = DataWriter(dp, topic)
+    readers = [DataReader(dp, topic) for _ in range(3)]
+    end = time.monotonic() + 10.0
+    while matched_count(writer) < 3 and time.monotonic() < end:
+        time.sleep(0.01)
+    assert matched_count(writer) == len(matched_handles(writer)) == 3
+    assert all(matched_count(r) == len(matched_handles(r)) == 1 for r in readers)
+    stop, errors = threading.Event(), []
+
+    def churn():
+        while not stop.is_set():
+            r = DataReader(dp, topic)
+            time.sleep(0.002)
+            del r
+    t = threading.Thread(target=churn)
+    t.start()
+    try:
+        until = time.monotonic() + 1.0
+        while time.monotonic() < until:
+            try:
+                assert matched_count(writer) >= 3
+                assert len(matched_handles(writer)) >= 3
+            except Exception as exc:           # noqa: BLE001 - collected for the assert below
+                errors.append(repr(exc))
+    finally:
+        stop.set()
+        t.join()
+    assert not errors, errors[:3]

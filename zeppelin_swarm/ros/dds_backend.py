@@ -45,6 +45,7 @@ from cyclonedds.util import duration
 from ..errors import ParameterError
 from . import cdr, discovery
 from .base import NodeBase, exit_on_parameter_error, ignore_stop_signals
+from .dds_matched import matched_count
 from .dds_services import Client, Service, valid_samples
 from .idl import struct_class
 from .msgdefs import MsgDefinitionError
@@ -298,7 +299,7 @@ class Publisher:
         if self.history is not None:
             self.history.append(msg)
             self._write(msg)
-        elif _matched(self._writer, '_get_matched_subscriptions'):   # remote (or raw local)
+        elif matched_count(self._writer):            # remote (or raw local) readers
             self._write(msg)
 
     def _write(self, msg):
@@ -324,18 +325,7 @@ class Publisher:
 
     def subscription_count(self):
         """Number of matched readers (for readiness checks): DDS's and this process's."""
-        return _matched(self._writer, '_get_matched_subscriptions') + self.local_count()
-
-
-def _matched(entity, call):
-    """Number of DDS endpoints matched by a writer (``call`` '_get_matched_subscriptions') or
-    a reader ('_get_matched_publications'): the count alone. The binding's
-    ``get_matched_subscriptions()`` counts, allocates, then fills, and raises IndexError when
-    an endpoint matches in between (a plant crashed so when a watcher subscribed mid-flight)."""
-    n = getattr(entity, call)(entity._ref, None, 0)
-    if n < 0:
-        raise DDSException(n, f'Occurred when counting the matched endpoints of {entity!r}')
-    return int(n)
+        return matched_count(self._writer) + self.local_count()
 
 
 class Subscription:
@@ -402,7 +392,7 @@ class Subscription:
         """Number of matched writers (for readiness checks): DDS's and this process's."""
         local = sum(_matches(p.profile, self.profile)
                     for p in self._ctx.local_pubs.get((self.topic, self.type_name), ()))
-        return _matched(self._reader, '_get_matched_publications') + local
+        return matched_count(self._reader) + local
 
 
 class Timer:

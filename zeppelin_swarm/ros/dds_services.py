@@ -35,6 +35,7 @@ from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 from cyclonedds._clayer import ddspy_take
 
+from .dds_matched import matched_handles
 from .idl import service_wire_class
 from .msgdefs import split_service_name
 from .services import ServiceTimeout, guarded
@@ -223,7 +224,7 @@ class Service(_Endpoints):
             cid = None
         deadline = time.monotonic() + CLIENT_MATCH_S
         while cid is not None:
-            for h in self._writer.get_matched_subscriptions():
+            for h in matched_handles(self._writer):
                 try:
                     if _user_data_id(self._writer.get_matched_subscription_data(h),
                                      'clientid') == cid:
@@ -286,8 +287,8 @@ class Client(_Endpoints):
     def service_is_ready(self):
         """rmw's rule: a request reader and a reply writer matched, with the same serviceid
         when the request readers carry one."""
-        readers = self._writer.get_matched_subscriptions()
-        writers = self._reader.get_matched_publications()
+        readers = matched_handles(self._writer)
+        writers = matched_handles(self._reader)
         if not readers or not writers:
             return False
         sids = {_user_data_id(self._writer.get_matched_subscription_data(h), 'serviceid')
