@@ -137,8 +137,9 @@ class PlanningAssembly:
     def plan_agent(self, t0, start, goal, region, peer_plans, stop=False):
         """The own MPC of an individual flight (and the way back to a slot): PSO towards
         ``goal`` following the slot it belongs to along the agreed leader trajectory, clear of
-        the peers' plans (25); when nothing is feasible, the stop at the agent's limits (a
-        HOLD). With ``stop`` (the swarm rests while a planner joins) the cost-to-go is the
+        the peers' plans (25); when nothing is feasible, the nearest stop at the agent's
+        limits that keeps (25) and the region (PSO at rest), else the unchecked stop of
+        :meth:`_checked_stop` (a HOLD either way). With ``stop`` (the swarm rests while a planner joins) the cost-to-go is the
         distance to ``goal`` and the plan ends at rest there, instead of heading on to the
         target past a slot that does not move."""
         times = t0 + self.own_pso.times
@@ -160,6 +161,15 @@ class PlanningAssembly:
                                 at_rest=stop)
         if res.feasible:
             return MPCResult(res.cost, True, res.trajectory.segments)
+        if not stop and peers:
+            # nothing towards the slot: the nearest stop that keeps (25) and the region, a
+            # HOLD the peers get as a plan (the rest of the last plan, or a brake, is checked
+            # against no peer: two agents off their slots after Scenario 2's line -> square
+            # switch, processes, held 0.135 m apart)
+            rest = self.own_pso.plan(start, distance_to(self.own_pso.gen.brake(start).end[0]),
+                                     region=reg, peers=peers, at_rest=True, warm=False)
+            if rest.feasible:
+                return MPCResult(res.cost, False, rest.trajectory.segments)
         return self._checked_stop(t0, start, res.cost)
 
     def _checked_stop(self, t0, start, cost):
