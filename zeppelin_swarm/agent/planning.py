@@ -139,9 +139,9 @@ class PlanningAssembly:
         ``goal`` following the slot it belongs to along the agreed leader trajectory, clear of
         the peers' plans (25); when nothing is feasible, the nearest stop at the agent's
         limits that keeps (25) and the region (PSO at rest), else the unchecked stop of
-        :meth:`_checked_stop` (a HOLD either way). With ``stop`` (the swarm rests while a planner joins) the cost-to-go is the
-        distance to ``goal`` and the plan ends at rest there, instead of heading on to the
-        target past a slot that does not move."""
+        :meth:`_checked_stop` (a HOLD either way). With ``stop`` (the swarm rests while a
+        planner joins) the cost-to-go is the distance to ``goal`` and the plan ends at rest
+        there, instead of heading on to the target past a slot that does not move."""
         times = t0 + self.own_pso.times
         # each peer's last plan as its vehicle flies it: braked where its pieces end
         flown = [(p.start_time, trajectory_of(p.start, with_stop(p.start, p.segments,

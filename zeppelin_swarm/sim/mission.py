@@ -190,7 +190,8 @@ class MissionSim:
                 cycle += 1
             jerks = [a.control_step(t) for a in self.agents]
             self._log_state(t + dt, jerks)
-            swarm.update(t + dt, np.mean(self.log['p'][-1], axis=0))
+            if not swarm.done:              # (a mean per control step only until then)
+                swarm.update(t + dt, np.mean(self.log['p'][-1], axis=0))
         self.wall_s = time.perf_counter() - wall
         self.sim_s = t
         return self.metrics()

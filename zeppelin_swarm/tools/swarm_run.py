@@ -5,8 +5,9 @@ Per agent i of a ``kind: mission`` scenario three processes in namespace ``/uav<
 reference) and ``planner`` (the Section 4.4 cycle); plus one ``zeppelin-swarm record`` process
 writing every topic to MCAP. All on loopback DDS (``ros.discovery.localhost_env``) in one
 ``ROS_DOMAIN_ID``, or spread over test hosts (``hosts``: network namespaces made by
-``scripts/hosts.sh``; discovery then by multicast on their segment). Nothing central: the orchestrator only starts the processes, watches the
-agents' states to know when the swarm reached the last target, and stops everything with SIGINT.
+``scripts/hosts.sh``; discovery then by multicast on their segment). Nothing central: the
+orchestrator only starts the processes, watches the agents' states to know when the swarm
+reached the last target, and stops everything with SIGINT.
 
 The metrics are those of the in-process mission simulator (:func:`.mission.mission_metrics`,
 the same code), computed from the recording by :func:`.replay.read_recording` (the same reader
