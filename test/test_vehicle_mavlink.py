@@ -120,6 +120,20 @@ def test_stale_is_decided_by_the_half_second_timeout():
     assert not link.stale and link.stale_events[-1] == (100.6, 'back')
 
 
+def test_a_heartbeat_gap_no_watchdog_tick_saw_is_still_a_loss():
+    """On a loaded host the beat that ends a gap may be read before the watchdog's next tick:
+    the gap is still logged and counted as a loss (then the link is back)."""
+    link = MavlinkLink('udpin:127.0.0.1:47199', clock=lambda: 0.0)
+    link.mavlink = mavutil().mavlink
+    hb = link.mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3)
+    hb._header = type('H', (), {'srcSystem': 1, 'srcComponent': 1})()
+    link.handle(hb, 100.0)
+    link.handle(hb, 100.4)                    # within the timeout: nothing
+    assert link.stale_events == [(100.0, 'back')]
+    link.handle(hb, 101.0)                    # 0.6 s without a beat, no tick in between
+    assert link.stale_events[1:] == [(101.0, 'lost'), (101.0, 'back')] and not link.stale
+
+
 def test_tracking_dynamics_error_vanishes_on_a_consistent_setpoint_stream():
     dt = 1 / 400
     dyn = TrackingDynamics([0.3, -0.2, 1.0], [0, 0, 0], dt)

@@ -549,6 +549,9 @@ class MavlinkLink(MavlinkEndpoint):
         if kind == 'HEARTBEAT':
             if msg.type == self.mavlink.MAV_TYPE_GCS:
                 return
+            # a gap the watchdog thread did not get to see (a loaded host: the beat that ends
+            # it may be read before the next tick) is still a loss, logged and counted
+            self.tick(t)
             self.last_heartbeat = t
             self.armed = bool(msg.base_mode & self.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             self.custom_mode = msg.custom_mode
