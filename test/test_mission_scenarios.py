@@ -245,42 +245,6 @@ def test_an_infeasible_leader_proposal_falls_back_on_the_agreed_plan_then_brakes
     assert np.abs(j).max() <= lim[2] + 1e-9
 
 
-def test_the_leader_keeps_every_slot_clear_of_an_agent_off_its_slot():
-    """(25) between slots and a peer that flies its own plan (here one at rest ahead of the
-    square, where agent 3's slot was): the agreed leader's slot plans avoid nobody, so the
-    leader's PSO keeps every other slot 2 (r + bound) from that peer's plan at its samples,
-    tail and stop. Over the whole plan, sampled finely, no slot comes within the separation
-    safety needs (2 r + both tracking bounds) -- while the same peer counted as on its slot
-    is flown into."""
-    from zeppelin_swarm.agent.planning import PlanningAssembly
-    from zeppelin_swarm.planning.intersection import Polytope
-    from zeppelin_swarm.planning.protocol import PlanData, Segment
-    from zeppelin_swarm.planning.trajectories import trajectory_of
-    sc = load_mission('config/scenarios/paper_scenario1.yaml')
-    lo, hi = sc.world.lo, sc.world.hi
-    area = Polytope(np.vstack([np.eye(2), -np.eye(2)]), np.concatenate([hi, -lo]))
-    offsets = np.asarray(sc.formations['square'].offsets, float)
-    holder = np.zeros((3, 2))
-    holder[0] = [1.45, 0.5]          # 0.35 m ahead of agent 2's slot, in the way to target 1
-    least = {}
-    for on_slot in (False, True):
-        ap = PlanningAssembly(sc, 1)
-        m = ap.machine
-        m.peer_plans[3] = PlanData(3, 0, 0.0, holder, (), on_slot)
-        t0, w0 = m.leader[0], m.leader[1]
-        plan = ap.propose_leader(t0, w0, area, 'square', m.offsets_at)
-        traj = trajectory_of(w0[:3], tuple(Segment(float(d), np.asarray(j))
-                                          for d, j in plan.segments))
-        w = traj.sample(np.linspace(0.0, traj.duration + 1.0, 3000))[0]
-        assert np.linalg.norm(w[-1] - w0[0]) > 0.5         # it flies on, not a stop
-        least[on_slot] = min(np.linalg.norm(w + offsets[k] - holder[0], axis=1).min()
-                             for k in (0, 1, 3))
-    b = ap.bounds
-    needed = 2 * sc.agent_radius + b.formation + b.own
-    assert least[False] >= needed, least
-    assert least[True] < needed, least        # the check is what keeps it clear
-
-
 def survivors_stop_clear_of(sc, sim, dead):
     """Positions (T, N, D), times; asserts no two vehicles closer than 2 r after the death
     and every vehicle at rest at the end."""

@@ -50,12 +50,11 @@ def test_every_payload_survives_the_round_trip():
     assert back == vote
 
     epoch = 1_700_000_000.0
-    for on_slot in (False, True):
-        plan = PlanData(1, 41, 10.25, start[:3], SEGS, on_slot)
-        back = convert.plan_from_msg(_wire(convert.plan_msg(struct_class, _header(), plan,
-                                                            epoch)), D, epoch)
-        assert abs(back.start_time - 10.25) < 1e-6 and back.on_slot is on_slot
-        np.testing.assert_array_equal(back.start, plan.start)
+    plan = PlanData(1, 41, 10.25, start[:3], SEGS)
+    back = convert.plan_from_msg(_wire(convert.plan_msg(struct_class, _header(), plan, epoch)),
+                                 D, epoch)
+    assert abs(back.start_time - 10.25) < 1e-6
+    np.testing.assert_array_equal(back.start, plan.start)
 
     ref = ReferenceData(1, 41, Mode.TRANSITION, 'line', np.array([0.15, 0.0]), 10.25, start,
                         SEGS)

@@ -62,9 +62,7 @@ class PlanningAssembly:
         # come back to formation from its own plan still carries that plan's error
         kept = r + max(b.formation, b.own) + b.margin
         # the slots keep it from the region faces; a leader that came to rest inside that
-        # margin may move out of it (never below r); and every slot keeps 2 (r + bound) from
-        # the plan of an agent off its slot at the samples (safety needs 2 r and both
-        # tracking errors, the slot's and the own plan's; the rest covers between samples)
+        # margin may move out of it (never below r)
         self.leader_pso = TrajectoryPSO(self.leader_gen, sc.world, rng,
                                         **dict(common, agent_radius=kept, min_radius=r))
         # the own MPC keeps it from the faces, and (25) with the bound of both agents:
@@ -110,54 +108,14 @@ class PlanningAssembly:
         """
         pso = self.leader_pso
         along = offsets(t0 + pso.times)
-        final = offsets([np.inf])[0]
-        at_stop = np.vstack([along[-1], final])
-        peers, rests = self._off_slot_for_leader(t0, along, final)
-        brake_end = distance_to(self.leader_gen.brake(start[:3]).end[0])
-        progress = brake_end if stop else self.nf[formation].value
-        reg, slots = (region.A, region.b), (along, at_stop)
-        res = pso.plan(start[:3], progress, region=reg, slots=slots, at_rest=stop,
-                       peers=peers, rests=rests)
+        at_stop = np.vstack([along[-1], offsets([np.inf])[0]])
+        progress = (distance_to(self.leader_gen.brake(start[:3]).end[0]) if stop
+                    else self.nf[formation].value)
+        res = pso.plan(start[:3], progress, region=(region.A, region.b),
+                       slots=(along, at_stop), at_rest=stop)
         if res.feasible:
             return MPCResult(res.cost, True, res.trajectory.segments)
-        if peers and not stop:
-            # nothing that goes on and keeps the slots clear of the agents off them: the
-            # nearest stop that does, a fallback (infeasible, so any peer's feasible plan wins)
-            rest = pso.plan(start[:3], brake_end, region=reg, slots=slots, at_rest=True,
-                            peers=peers, rests=rests, warm=False)
-            if rest.feasible:
-                return MPCResult(rest.cost, False, rest.trajectory.segments)
         return MPCResult(res.cost, False, self._agreed_then_brake(t0, start))
-
-    def _as_flown(self, plan):
-        """A peer's :class:`PlanData` as its vehicle flies it: braked at the leader's limits
-        where its pieces end (a follower's reference running out), a ``JerkTrajectory`` from
-        ``plan.start_time``."""
-        return trajectory_of(plan.start, with_stop(plan.start, plan.segments, self.leader_gen))
-
-    def _off_slot_for_leader(self, t0, along, final):
-        """(25) between the slots and the agents off theirs, as constraints on the leader w:
-        agent j's last plan q_j (braked where it ends) and the slot Δp_k of every agent k on
-        its slot give ``|w(t) - (q_j(t) - Δp_k(t))| >= 2 (r + bound)``: the shifted points
-        ``(T, D)`` at the PSO's sample times (one per pair) and the shifted rest points for
-        the tail and stop (``along`` (T, K, D), ``final`` (K, D): the offsets at the samples
-        and at the end). ``([], None)`` outside a template."""
-        ids = self.sc.ids
-        if along.shape[1] != len(ids):
-            return [], None
-        off = self.machine.off_slot
-        times = t0 + self.leader_pso.times
-        peers, rests = [], []
-        for j, p in off.items():
-            traj = self._as_flown(p)
-            q = traj.sample(times - p.start_time)[0]
-            q_end = traj.end[0]
-            for k, agent in enumerate(ids):
-                if agent in off:
-                    continue
-                peers.append(q - along[:, k])
-                rests.extend([q_end - along[-1, k], q_end - final[k]])
-        return peers, (np.array(rests) if rests else None)
 
     def _agreed_then_brake(self, t0, start):
         """Segments from t0 of the agreed leader plan followed by the brake from its end."""
@@ -186,7 +144,9 @@ class PlanningAssembly:
         there, instead of heading on to the target past a slot that does not move."""
         times = t0 + self.own_pso.times
         # each peer's last plan as its vehicle flies it: braked where its pieces end
-        flown = [(p.start_time, self._as_flown(p)) for p in peer_plans.values()]
+        flown = [(p.start_time, trajectory_of(p.start, with_stop(p.start, p.segments,
+                                                                 self.leader_gen)))
+                 for p in peer_plans.values()]
         peers = [traj.sample(times - t_p)[0] for t_p, traj in flown]
         if stop:
             peers = [_no_closer(start[0], q, traj.sample([t0 - t_p])[0][0],
@@ -216,14 +176,12 @@ class PlanningAssembly:
         """The HOLD of an own MPC that found nothing: the plan the agent flew until t0 (its
         own MPC plan, whose tail and stop point the PSO checked inside its region, or its slot
         along the agreed leader, checked by the leader's PSO), continued from t0 and braked at
-        its end at the limits it was planned with; in a HOLD that goes on, the rest of the
-        hold's own stop. A brake straight from the current state is checked against nothing
-        (seen carrying agents into a wall; re-made from the measured state every cycle of a
-        long HOLD, an agent with a tracking error drifted 1.4 m into a box at 20 % loss): it
-        is the stop only when there is no plan of the last cycle to continue."""
+        its end at the limits it was planned with. A brake straight from the current state is
+        checked against nothing (seen carrying agents into a wall); it is the stop only when
+        there is no plan of the last cycle to continue."""
         prev, mode = self.machine.plan, self.machine.mode      # of the last decided cycle
         fresh = prev is not None and t0 - prev.start_time <= 1.5 / self.sc.planner_rate
-        if not fresh:
+        if not fresh or mode == Mode.HOLD:
             return MPCResult(cost, False, self.own_pso.gen.brake(start).segments)
         w0, pieces = sum_of(t0, [(prev.start_time, trajectory_of(prev.start, prev.segments))])
         gen = self.leader_gen if mode == Mode.FORMATION else self.own_pso.gen

@@ -232,16 +232,6 @@ class CycleMachine:
         return None if self.outcome is None else self.outcome.plan
 
     @property
-    def off_slot(self):
-        """The last plans, ``{agent: PlanData}``, of the agents (this one too) that fly their
-        own (an own MPC, a hold, a brake) rather than their slot along the agreed leader: the
-        ones the leader's slots must keep (25) from, since a slot plan avoids nobody."""
-        plans = dict(self.peer_plans)
-        if self.plan is not None:
-            plans[self.agent_id] = self.plan
-        return {j: p for j, p in plans.items() if not p.on_slot}
-
-    @property
     def agreed(self):
         """The proposal the last decided cycle agreed on (:class:`ProposalData`)."""
         return None if self.outcome is None else self.outcome.agreed
@@ -712,8 +702,7 @@ class CycleMachine:
         start, segments = sum_of(run.t0, [(t_l, trajectory_of(w_l, segs)),
                                           (self.transition.start_time,
                                            self.transition.offset_trajectory(self.slot))])
-        return (PlanData(self.agent_id, run.cycle, run.t0, start[:3].copy(), segments, True),
-                start)
+        return PlanData(self.agent_id, run.cycle, run.t0, start[:3].copy(), segments), start
 
     def _plan_slot(self, run):
         """The own plan in FORMATION: the slot ``leader + Δp_i`` from t0, published like the
@@ -722,7 +711,7 @@ class CycleMachine:
         start, segments = self.leader_from(run.t0)
         start = start[:3].copy()
         start[0] = start[0] + self._offset(self.formation)
-        return PlanData(self.agent_id, run.cycle, run.t0, start, segments, True)
+        return PlanData(self.agent_id, run.cycle, run.t0, start, segments)
 
     def _settled(self, run, name):
         slot = slot_positions(self._offset(name)[None, :], run.w0[0])[0]

@@ -80,14 +80,12 @@ class VoteData:
 
 @dataclass(frozen=True)
 class PlanData:
-    """``PlannedTrajectory``: what an agent flies from ``start_time`` (s), for (25)."""
+    """``PlannedTrajectory``: an agent's own MPC plan from ``start_time`` (s)."""
     agent_id: int
     cycle: int
     start_time: float
     start: np.ndarray            # (3, D): p, v, a
     segments: tuple
-    on_slot: bool = False        # its slot along the agreed leader (formation, a switch's
-                                 # moving slot); False: its own plan (own MPC, hold, brake)
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,7 @@ is given: IRIS regions are obstacle-free) and inside the area; samples,
 the rest of the primitive past the horizon and its terminal stop point (see
 :meth:`TrajectoryPSO.stop_points`) inside the common convex region
 ``A x <= b``, with a formation's slots around each sample when given (the leader); and at
-least ``separation`` from every peer's planned positions at the same times (25), and the
-tail and stop point from where the peers come to rest.
+least ``separation`` from every peer's planned positions at the same times (25).
 """
 import time
 from dataclasses import dataclass
@@ -145,11 +144,10 @@ class TrajectoryPSO:
         dist = np.where(s <= a * a / j, s * np.sqrt(s / j), s * (s / a + a / j) / 2)
         return p + np.sign(v) * dist
 
-    def _constraints(self, region, peers, slots, track, start=None, rests=None):
+    def _constraints(self, region, peers, slots, track, start=None):
         """Per-plan constants of :meth:`evaluate`: the region shrunk by ``agent_radius`` (less
         what the ``start`` lacks of it, down to ``min_radius``) and the slot offsets of every
-        checked point, the peers stacked ``(Q, T, D)`` with their rest points ``(R, D)``, the
-        track."""
+        checked point, the peers stacked ``(Q, T, D)``, the track."""
         r = self.agent_radius
         if region is not None:
             A, b = region
@@ -170,13 +168,10 @@ class TrajectoryPSO:
             region = (A, (b - margin * norms)[:, None], along, at_stop)
         peers = (np.stack([np.asarray(q, float) for q in peers]) if len(peers)
                  else None)
-        rests = (np.asarray(rests, float).reshape(-1, self.dim)
-                 if rests is not None and len(rests) else None)
         track = None if track is None else np.asarray(track, float)
-        return region, (peers, rests), track
+        return region, peers, track
 
-    def evaluate(self, start, x, progress, region=None, peers=(), slots=None, track=None,
-                 rests=None):
+    def evaluate(self, start, x, progress, region=None, peers=(), slots=None, track=None):
         """Cost (21) and constraint violation of decision vectors ``x`` (P, 2 D), all particles
         in one batch: one call to ``progress`` for every sample and end point, the region test
         as one product of the slot points with ``A``.
@@ -185,7 +180,7 @@ class TrajectoryPSO:
         ----------
         start, x, progress, region, peers
             See :meth:`plan`.
-        slots, track, rests : optional
+        slots, track : optional
             See :meth:`plan`.
 
         Returns
@@ -193,16 +188,15 @@ class TrajectoryPSO:
         cost, violation : ndarray, (P,)
         """
         return self._evaluate(start, x, progress, self._constraints(region, peers, slots, track,
-                                                                      start, rests))
+                                                                      start))
 
     def _evaluate(self, start, x, progress, constants):
         """:meth:`evaluate` with the constants of :meth:`_constraints`."""
-        region, (peers, rests), track = constants
+        region, peers, track = constants
         st, dur, jerk = self.gen.plan_batch(start, self._targets(x))
         n, D, T = len(x), self.dim, len(self.times)
         if region is None:
             pos, ends = sample_positions(st, dur, jerk, self.times)          # (P, T, D)
-            tail = pos[:, -1:]
         else:
             # the primitive past the horizon up to its terminal state is sampled too (its
             # tail, M points), in the same product as the horizon's samples
@@ -240,9 +234,6 @@ class TrajectoryPSO:
         if peers is not None:                                              # (25)
             gap = np.linalg.norm(pos[:, None] - peers, axis=-1)            # (P, Q, T)
             viol += np.maximum(self.separation - gap, 0.0).sum(axis=(1, 2))
-        if rests is not None:             # (25) past the horizon: where the peers stop
-            gap = np.linalg.norm(tail[:, :, None] - rests, axis=-1)        # (P, M + 1, R)
-            viol += np.maximum(self.separation - gap, 0.0).sum(axis=(1, 2))
         if track is not None:                          # follow a moving goal (a slot)
             togo = togo + np.linalg.norm(pos - track, axis=2)
         finite, finite_end = np.isfinite(togo), np.isfinite(togo_end)
@@ -261,7 +252,7 @@ class TrajectoryPSO:
 
     # -- search ------------------------------------------------------------------------------
     def plan(self, start, progress, region=None, peers=(), warm=True, slots=None, track=None,
-             at_rest=False, rests=None):
+             at_rest=False):
         """Best terminal boundary state from ``start`` by PSO.
 
         Parameters
@@ -287,10 +278,6 @@ class TrajectoryPSO:
             distance is added to the cost-to-go at every sample.
         at_rest : bool
             Terminal states at rest only (v_f = 0): a stop.
-        rests : array_like (R, D), optional
-            Points the primitive past the horizon (with a region: its tail samples and stop
-            point; else its last sample) keeps ``separation`` from: where the peers of (25)
-            come to rest.
 
         Returns
         -------
@@ -308,7 +295,7 @@ class TrajectoryPSO:
         if warm and self._warm is not None:
             x[1] = np.clip(self._warm, lo, hi)
         vel = (self.rng.random(x.shape) - 0.5) * span * 0.2
-        consts = self._constraints(region, peers, slots, track, start, rests)
+        consts = self._constraints(region, peers, slots, track, start)
         cost, viol = self._evaluate(start, x, progress, consts)
         best_x, best_c, best_v = x.copy(), cost.copy(), viol.copy()
         g = int(np.argmin(best_c))

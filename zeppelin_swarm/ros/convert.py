@@ -206,14 +206,13 @@ def plan_msg(mc, hdr, data, epoch=0.0):
         header=hdr, agent_id=int(data.agent_id), cycle=int(data.cycle),
         start_time=_time_msg(mc, epoch + data.start_time),
         start=np.asarray(data.start, float).ravel().tolist(),
-        segments=_segments_msg(mc, data.segments), on_slot=bool(data.on_slot))
+        segments=_segments_msg(mc, data.segments))
 
 
 def plan_from_msg(msg, D, epoch=0.0):
     """:class:`PlanData` of a ``PlannedTrajectory`` (start_time in seconds after ``epoch``)."""
     return PlanData(int(msg.agent_id), int(msg.cycle), time_of(msg.start_time) - epoch,
-                    _blocks(msg.start, 'start', 3, D), _segments_from(msg.segments, D),
-                    bool(msg.on_slot))
+                    _blocks(msg.start, 'start', 3, D), _segments_from(msg.segments, D))
 
 
 def reference_msg(mc, hdr, data, epoch=0.0):
