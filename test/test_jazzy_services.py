@@ -3,7 +3,8 @@ rmw_cyclonedds_cpp) on loopback: ``ros2 service list -t`` / ``call`` / ``node in
 DDS-backend service, and the DDS backend's client calling an rclpy service. Marked ``jazzy``;
 skipped, saying why, where no Jazzy is built (``ZEPPELIN_JAZZY``, default /root/ros2_jazzy, with
 ``env.sh``). ``zeppelin_swarm_msgs`` is built with colcon into a scratch workspace outside the
-repository (``ZEPPELIN_JAZZY_WS``, default /tmp/zeppelin_swarm_msgs_ws) once. Domains 134..136.
+repository (``ZEPPELIN_JAZZY_MSGS_WS``, default /tmp/zeppelin_swarm_msgs_ws; not test_jazzy.py's
+``ZEPPELIN_JAZZY_WS``, a workspace of another layout) once. Domains 134..136.
 """
 import os
 import shlex
@@ -20,7 +21,7 @@ from zeppelin_swarm import processes
 from zeppelin_swarm.processes import node_env
 
 JAZZY = Path(os.environ.get('ZEPPELIN_JAZZY', '/root/ros2_jazzy'))
-WS = Path(os.environ.get('ZEPPELIN_JAZZY_WS', '/tmp/zeppelin_swarm_msgs_ws'))
+WS = Path(os.environ.get('ZEPPELIN_JAZZY_MSGS_WS', '/tmp/zeppelin_swarm_msgs_ws'))
 URI = f'file://{JAZZY}/interop/cyclonedds_lo.xml'
 
 pytestmark = [pytest.mark.jazzy, pytest.mark.multiprocess]
