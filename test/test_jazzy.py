@@ -12,7 +12,7 @@ asserts what the DDS-backend tests assert (test_nodes_swarm.py, test_swarm.py), 
 Needs rclpy, ``ros2`` and ``colcon`` (``source /root/ros2_jazzy/env.sh`` and
 ``export CYCLONEDDS_URI=file:///root/ros2_jazzy/interop/cyclonedds_lo.xml`` here), the Python
 dependencies installed into the Python that runs ROS (README), and is run with that Python:
-``python3 -m pytest test/test_jazzy.py``. Skips with the reason elsewhere (CI). Domains 142-144 and 147.
+``python3 -m pytest test/test_jazzy.py``. Skips with the reason elsewhere (CI). Domains 142-144, 147 and 148.
 The colcon build of the interface package takes minutes (16 on a loaded 2-core host):
 ``ZEPPELIN_JAZZY_WS=DIR`` reuses a workspace built before by the same command (the source tree is
 copied in again and built incrementally).
@@ -160,7 +160,7 @@ def test_consensus_study_every_node_on_rclpy(workspace, tmp_path, flags, domain)
 
 
 # -- (b), (c) Scenario 2 ------------------------------------------------------------------------
-def _fly_scenario2(workspace, tmp_path, domain, backend):
+def _fly_scenario2(workspace, tmp_path, domain, backend, container=False):
     from test_swarm import LEADER_SPREAD, _no_collision, _sequence
     from zeppelin_swarm.tools.replay import read_recording
     from zeppelin_swarm.tools.swarm_run import SwarmFlight, planner_counts
@@ -172,7 +172,7 @@ def _fly_scenario2(workspace, tmp_path, domain, backend):
         os.environ['CYCLONEDDS_URI'] = URI
     try:
         with SwarmFlight(path, tmp_path, domain, backend=backend, scripts=workspace['src'],
-                         log=print) as flight:
+                         log=print, container=container) as flight:
             flight.start()
             flight.fly()
             ids = flight.sc.ids
@@ -203,6 +203,12 @@ def _fly_scenario2(workspace, tmp_path, domain, backend):
 
 def test_scenario2_every_node_on_rclpy(workspace, tmp_path):
     _fly_scenario2(workspace, tmp_path, 143, 'rclpy')
+
+
+def test_scenario2_every_node_on_rclpy_one_container_per_agent(workspace, tmp_path):
+    """The same with each agent's plant, follower and planner composed in one rclpy process
+    (``run_agent.sh --container``): 4 processes instead of 12 on the host."""
+    _fly_scenario2(workspace, tmp_path, 148, 'rclpy', container=True)
 
 
 def test_scenario2_mixed_rclpy_and_dds(workspace, tmp_path):

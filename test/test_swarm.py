@@ -167,3 +167,10 @@ def test_bad_mission_file_exits_2(tmp_path):
                               'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
     assert out.returncode == 2, out.stderr
     assert 'v_max' in out.stderr and 'Traceback' not in out.stderr
+
+
+def test_a_container_flight_needs_the_agents_scripts(tmp_path):
+    """``container`` composes what ``run_agent.sh`` starts: without a source tree it is refused
+    with the reason, before any process starts."""
+    with pytest.raises(ValueError, match='container: .*scripts'):
+        SwarmFlight(SC2, tmp_path, 77, container=True)

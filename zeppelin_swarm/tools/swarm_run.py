@@ -116,11 +116,14 @@ class SwarmFlight:
         and the agents not listed run where this object runs. With hosts every process
         discovers the others by multicast on the segment (``ROS_AUTOMATIC_DISCOVERY_RANGE=
         SUBNET``) instead of on loopback.
+    container : bool
+        With ``scripts``: each agent's nodes composed in one process (``run_agent.sh
+        --container``, the ``container`` node), not one process per node.
     """
 
     def __init__(self, scenario, out_dir, domain_id, drop_rate=0.0, drop_seed=0,
                  planner_args=(), follower_args=(), plant_args=(), log=None, backend='dds',
-                 scripts=None, hosts=None):
+                 scripts=None, hosts=None, container=False):
         self.path = str(scenario)
         self.sc = load_mission(self.path)
         self.out = Path(out_dir)
@@ -134,6 +137,10 @@ class SwarmFlight:
         self.backends = (dict(backend) if isinstance(backend, dict)
                          else {i: backend for i in self.sc.ids})
         self.scripts = None if scripts is None else Path(scripts)
+        if container and self.scripts is None:
+            raise ValueError('container: composes the nodes of run_agent.sh, so it needs '
+                             'scripts (a source tree)')
+        self.container = bool(container)
         self.hosts = {int(i): str(ns) for i, ns in (hosts or {}).items()}
         unknown = sorted(set(self.hosts) - set(self.sc.ids))
         if unknown:
@@ -244,6 +251,7 @@ class SwarmFlight:
         for i in self.sc.ids:
             self._spawn(f'agent_uav{i}', [
                 str(self.scripts / 'scripts' / 'run_agent.sh'), str(i), self.path,
+                *(['--container'] if self.container else []),
                 f'planner:timing_file:={self.logs / f"planner_uav{i}.jsonl"}', *extra],
                 self._env(drop=True, agent=i), agent=i)
         return self
