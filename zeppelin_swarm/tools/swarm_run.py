@@ -117,8 +117,7 @@ class SwarmFlight:
         discovers the others by multicast on the segment (``ROS_AUTOMATIC_DISCOVERY_RANGE=
         SUBNET``) instead of on loopback.
     container : bool
-        With ``scripts``: each agent's nodes composed in one process (``run_agent.sh
-        --container``, the ``container`` node), not one process per node.
+        With ``scripts``: each agent's nodes in one process (``run_agent.sh --container``).
     """
 
     def __init__(self, scenario, out_dir, domain_id, drop_rate=0.0, drop_seed=0,
@@ -138,8 +137,7 @@ class SwarmFlight:
                          else {i: backend for i in self.sc.ids})
         self.scripts = None if scripts is None else Path(scripts)
         if container and self.scripts is None:
-            raise ValueError('container: composes the nodes of run_agent.sh, so it needs '
-                             'scripts (a source tree)')
+            raise ValueError('container: needs scripts (a source tree with run_agent.sh)')
         self.container = bool(container)
         self.hosts = {int(i): str(ns) for i, ns in (hosts or {}).items()}
         unknown = sorted(set(self.hosts) - set(self.sc.ids))
