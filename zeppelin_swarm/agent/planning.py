@@ -144,9 +144,7 @@ class PlanningAssembly:
         there, instead of heading on to the target past a slot that does not move."""
         times = t0 + self.own_pso.times
         # each peer's last plan as its vehicle flies it: braked where its pieces end
-        flown = [(p.start_time, trajectory_of(p.start, with_stop(p.start, p.segments,
-                                                                 self.leader_gen)))
-                 for p in peer_plans.values()]
+        flown = [self.machine.peer_commitment(j, p) for j, p in peer_plans.items()]
         peers = [traj.sample(times - t_p)[0] for t_p, traj in flown]
         if stop:
             peers = [_no_closer(start[0], q, traj.sample([t0 - t_p])[0][0],

@@ -629,8 +629,10 @@ class CycleMachine:
             return plan.segments
         return with_stop(plan.start, plan.segments, self._stop_gen)
 
-    def _peer_commitment(self, j, peer):
-        """:meth:`_commitment` of peer ``j``'s last plan, computed once per plan received."""
+    def peer_commitment(self, j, peer):
+        """``(start_time, JerkTrajectory)`` of peer ``j``'s plan ``peer`` as its vehicle flies
+        it, continued by the followers' brake (:meth:`_commitment`), computed once per plan
+        received."""
         cached = self._committed.get(j)
         if cached is None or cached[0] is not peer:
             cached = self._committed[j] = (peer, self._commitment(peer))
@@ -649,7 +651,7 @@ class CycleMachine:
         for j, peer in sorted(self.peer_plans.items()):
             if j not in silent:
                 continue              # heard of lately: it flies this cycle's agreement too
-            gap, _ = least_gap(mine, self._peer_commitment(j, peer), run.t0)
+            gap, _ = least_gap(mine, self.peer_commitment(j, peer), run.t0)
             if first and gap < self._separation:
                 return j, peer.cycle, gap
             if gap < worst[2]:
