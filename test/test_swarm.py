@@ -141,18 +141,24 @@ def test_a_planner_stalled_mid_flight_stops_the_swarm_for_good(tmp_path):
 
 
 @pytest.mark.slow
-def test_scenario2_square_line_square(tmp_path):
-    """Scenario 2 as processes: every target, the square -> line -> square switches, nobody
-    too close. (The comparison with the in-process flight is Scenario 1's, above: flying
-    Scenario 2 in-process here too cost 17 s of the suite's serial part.)"""
-    res = _fly(SC2, tmp_path, 74)
+def test_scenario2_square_line_square_one_container_per_agent(tmp_path):
+    """Scenario 2 with each agent's plant, follower and planner composed in one process (the
+    ``container`` node, ``SwarmFlight(container=True)``; the flights above are one process per
+    node): every target, the square -> line -> square switches, nobody too close, every
+    container exits 0. (The comparison with the in-process flight is Scenario 1's, above:
+    flying Scenario 2 in-process here too cost 17 s of the suite's serial part.)"""
+    res = _fly(SC2, tmp_path, 74, container=True)
     m = res['metrics']
+    assert sorted(res['codes']) == ['agent_uav1', 'agent_uav2', 'agent_uav3', 'agent_uav4',
+                                    'recorder'], res['codes']
     assert all(code == 0 for code in res['codes'].values()), res['codes']
     assert m['reached_all_targets'], m['targets_reached_at_s']
     _no_collision(m)
     seq = _sequence(m['formation_timeline'])
     assert seq[:3] == ['square', 'line', 'square'], m['formation_timeline']
     assert res['spread'] <= LEADER_SPREAD, (res['spread'], res['counts'])
+    assert res['counts']['cycles'] > 0, res['counts']      # every planner's timing file
+    report_figures('test_swarm: scenario 2, one container per agent', **res['counts'])
 
 
 def test_bad_mission_file_exits_2(tmp_path):
@@ -167,10 +173,3 @@ def test_bad_mission_file_exits_2(tmp_path):
                               'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
     assert out.returncode == 2, out.stderr
     assert 'v_max' in out.stderr and 'Traceback' not in out.stderr
-
-
-def test_a_container_flight_needs_the_agents_scripts(tmp_path):
-    """``container`` composes what ``run_agent.sh`` starts: without a source tree it is refused
-    with the reason, before any process starts."""
-    with pytest.raises(ValueError, match='container: .*scripts'):
-        SwarmFlight(SC2, tmp_path, 77, container=True)

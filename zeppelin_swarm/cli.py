@@ -30,7 +30,7 @@ COMMANDS = {
                'record topics to an MCAP file'),
     'plot': ('zeppelin_swarm.tools.replay:plot_main',
              'draw a mission recording (MCAP)'),
-    'swarm': ('zeppelin_swarm.tools.swarm_run:swarm_main',
+    'swarm': ('zeppelin_swarm.tools.swarm_cli:swarm_main',
               'fly a mission as separate processes over DDS; record, score and plot it'),
     'view': ('zeppelin_swarm.tools.view:view_main',
              'a live view of the flight: a local web page and a Foxglove WebSocket'),

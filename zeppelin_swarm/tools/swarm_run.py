@@ -15,14 +15,10 @@ as ``zeppelin-swarm plot``), plus the flight's own counts from the planners' tim
 (:func:`planner_counts`: cycle deadline misses, peers left out of rounds), exit
 statuses and CPU share per process.
 
-``zeppelin-swarm swarm FILE [--out DIR] [--domain N] [--drop-rate R] [--host ID=NETNS ...]
-[--json] [--plot PNG]``.
+The command ``zeppelin-swarm swarm`` is :mod:`.swarm_cli`.
 """
-import argparse
-import importlib.util
 import json
 import os
-import sys
 import threading
 import time
 from collections import Counter
@@ -36,18 +32,13 @@ from ..processes import module_command, node_env, start, stop_all
 from ..ros import node_api
 from ..agent.tracking import tracking_tolerance
 from ..ros.convert import agent_position_from_msg, path_points, reference_from_msg
-from ..ros.discovery import domain_id
 from ..ros.topics import TYPES
 from ..scenario.mission import load_mission
-from ..sim.mission import formation_sequence
 from ..sim.outcome import SwarmProgress
 from ..agent.targets import targets_reached
-from .faults import fault_summary
-from .replay import SCENARIO_ATTACHMENT, read_recording
-from .mission_cli import report_outcome
-from .plots import plot_mission
+from .replay import SCENARIO_ATTACHMENT
 
-__all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts', 'swarm_main']
+__all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts']
 
 #: Resolved names of the peer protocol topics (what ``drop_rate`` drops).
 PEER_TOPICS = ('/uav*/hyperplanes', '/uav*/leader_proposal', '/uav*/formation_vote', '/uav*/plan')
@@ -117,7 +108,8 @@ class SwarmFlight:
         discovers the others by multicast on the segment (``ROS_AUTOMATIC_DISCOVERY_RANGE=
         SUBNET``) instead of on loopback.
     container : bool
-        With ``scripts``: each agent's nodes in one process (``run_agent.sh --container``).
+        Each agent's nodes in one process, the ``container`` node (composition; with
+        ``scripts`` by ``run_agent.sh --container``); its label is ``agent_uav<i>``.
     """
 
     def __init__(self, scenario, out_dir, domain_id, drop_rate=0.0, drop_seed=0,
@@ -136,8 +128,6 @@ class SwarmFlight:
         self.backends = (dict(backend) if isinstance(backend, dict)
                          else {i: backend for i in self.sc.ids})
         self.scripts = None if scripts is None else Path(scripts)
-        if container and self.scripts is None:
-            raise ValueError('container: needs scripts (a source tree with run_agent.sh)')
         self.container = bool(container)
         self.hosts = {int(i): str(ns) for i, ns in (hosts or {}).items()}
         unknown = sorted(set(self.hosts) - set(self.sc.ids))
@@ -228,6 +218,7 @@ class SwarmFlight:
             return self._start_scripts()
         rate = f'rate_hz:={float(sc.control_rate)}'
         for i in sc.ids:
+            args = {}
             for node in _NODES:
                 params = [f'scenario:={self.path}', f'agent_id:={i}']
                 if node == 'planner':
@@ -236,10 +227,18 @@ class SwarmFlight:
                 else:
                     params.append(rate)
                 params += self.extra[node]
-                args = [a for p in params for a in ('-p', p)]
-                self._spawn(f'{node}_uav{i}', module_command(
-                    f'zeppelin_swarm.nodes.{node}', '--ros-args', '-r', f'__ns:=/uav{i}', *args),
-                    self._env(drop=node == 'planner', agent=i), agent=i)
+                args[node] = [a for p in params for a in ('-p', p)]
+            ns = ['--ros-args', '-r', f'__ns:=/uav{i}']
+            if self.container:        # the namespace common, the parameters each node's own
+                each = [a for node in _NODES for a in ('--node', node, '--ros-args', *args[node])]
+                self._spawn(f'agent_uav{i}', module_command('zeppelin_swarm.nodes.container',
+                                                            *ns, *each),
+                            self._env(drop=True, agent=i), agent=i)
+                continue
+            for node in _NODES:
+                self._spawn(f'{node}_uav{i}', module_command(f'zeppelin_swarm.nodes.{node}',
+                                                             *ns, *args[node]),
+                            self._env(drop=node == 'planner', agent=i), agent=i)
         return self
 
     def _start_scripts(self):
@@ -335,7 +334,8 @@ class SwarmFlight:
             self.cpu_flying = {k: _cpu_seconds(p.popen.pid) for k, p in self.procs.items()}
             where = (f', agents {sorted(self.hosts)} on hosts '
                      f'{sorted(set(self.hosts.values()))}' if self.hosts else '')
-            self.log(f'[swarm] {len(sc.ids)} agents flying ({3 * len(sc.ids)} node processes, '
+            procs = len(sc.ids) * (1 if self.container else 3)
+            self.log(f'[swarm] {len(sc.ids)} agents flying ({procs} node processes, '
                      f'ROS_DOMAIN_ID={self.domain_id}{where}); first cycle at t = {t_first:.2f} s')
             last_print, done_at = 0.0, None
             while True:
@@ -416,85 +416,3 @@ class SwarmFlight:
                 out[i] = dict(cycles=[x for x in lines if 'cycle' in x],
                               summary=next((x for x in lines if 'summary' in x), {}))
         return out
-
-
-# -- command -----------------------------------------------------------------------------------
-def swarm_main(argv):
-    """Fly a kind: mission scenario as separate processes over DDS; record, score and plot it."""
-    ap = argparse.ArgumentParser(prog='zeppelin-swarm swarm', description=swarm_main.__doc__)
-    ap.add_argument('file', help='mission scenario YAML')
-    ap.add_argument('--out', metavar='DIR', default='results',
-                    help='output folder (default: results)')
-    ap.add_argument('--domain', metavar='N', type=int,
-                    help='ROS_DOMAIN_ID 0..232 of the flight (default: $ROS_DOMAIN_ID or 0)')
-    ap.add_argument('--drop-rate', metavar='R', type=float, default=0.0,
-                    help='fraction of peer protocol messages each planner drops (test hook)')
-    ap.add_argument('--time-limit', metavar='S', type=float, help='seconds of flight at most '
-                    '(default: the scenario\'s sim.duration)')
-    ap.add_argument('--json', metavar='FILE.json', help='write the metrics there (always '
-                    'printed as one JSON line too)')
-    ap.add_argument('--plot', metavar='FILE.png', help='draw the flight from the recording')
-    ap.add_argument('--host', metavar='ID=NETNS', action='append', default=[],
-                    help="run agent ID's processes on a test host, the network namespace NETNS "
-                    '(scripts/hosts.sh); repeatable; discovery is then by multicast on the '
-                    "hosts' segment")
-    ap.add_argument('--backend', choices=('rclpy', 'dds'), help='middleware of the node '
-                    'processes (default: rclpy when it imports, as on a sourced ROS 2 Jazzy, '
-                    'else dds); the recorder and the watcher are DDS either way')
-    opts = ap.parse_args(argv)
-    if not 0.0 <= opts.drop_rate <= 1.0:
-        ap.error(f'--drop-rate: expected a number in [0, 1], got {opts.drop_rate}')
-    try:
-        domain = domain_id(None if opts.domain is None else {'ROS_DOMAIN_ID': str(opts.domain)})
-    except ValueError as exc:
-        ap.error(f'--domain: {exc}')
-    hosts = {}
-    for item in opts.host:
-        agent, _, netns = item.partition('=')
-        if not agent.isdigit() or not netns:
-            ap.error(f'--host: expected ID=NETNS (e.g. 3=zhost-2), got {item!r}')
-        if not Path('/var/run/netns', netns).exists():
-            ap.error(f'--host {item}: no network namespace {netns!r} on this machine '
-                     '(make test hosts with scripts/hosts.sh up N)')
-        hosts[int(agent)] = netns
-    backend = opts.backend or ('rclpy' if importlib.util.find_spec('rclpy') else 'dds')
-    try:
-        flight = SwarmFlight(opts.file, opts.out, domain, drop_rate=opts.drop_rate,
-                             backend=backend, hosts=hosts)
-    except ValueError as exc:
-        ap.error(f'--host: {exc}')
-    interrupted = False
-    try:
-        with flight:
-            flight.start()
-            try:
-                flight.fly(opts.time_limit)
-            except KeyboardInterrupt:
-                interrupted = True
-            codes = flight.stop()
-    except RuntimeError as exc:
-        print(f'zeppelin-swarm swarm: error: {exc}', file=sys.stderr)
-        return 1
-    rec = read_recording(flight.mcap, flight.sc)
-    metrics = rec.metrics()
-    metrics.update(planner_counts(flight.timing()), exit_codes=codes,
-                   faults=fault_summary(rec, flight.timing(), flight.faults),
-                   cpu_share={k: round(v, 3) for k, v in flight.cpu_share().items()},
-                   recording=str(flight.mcap))
-    print(json.dumps(metrics))
-    if opts.json:
-        Path(opts.json).write_text(json.dumps(metrics, indent=1) + '\n')
-    if opts.plot:
-        plot_mission(rec, opts.plot)
-    bad = {k: v for k, v in codes.items() if v != 0}
-    print(f'[swarm] targets {len(metrics["targets_reached_at_s"])}/{len(flight.sc.targets)} '
-          f'reached by the swarm (leader {len(rec.reached)}; mission time '
-          f'{metrics["mission_time_s"]}), formations '
-          f'{" -> ".join(formation_sequence(metrics["formation_timeline"]))}, '
-          f'min distance {metrics["min_inter_agent_distance"]:.3f} m (need '
-          f'{metrics["separation_required"]:.2f}), min clearance '
-          f'{metrics["min_obstacle_clearance"]:.3f} m, deadline misses '
-          f'{metrics["deadline_misses"]}, exit codes ' + ('all 0' if not bad else str(bad)),
-          file=sys.stderr)
-    flown = report_outcome(metrics['outcome'], 'zeppelin-swarm swarm') == 0
-    return 0 if flown and not bad and not interrupted else 1

@@ -1,11 +1,13 @@
-"""``bench swarm``: the planner cycle in the multi-process flight (4 agents, 13 processes).
+"""``bench swarm``: the planner cycle in the multi-process flight (4 agents, 13 processes; with
+``--container`` one process per agent).
 
-Flies Scenario 2 (``--quick``: Scenario 1 for 8 s) with :class:`~zeppelin_swarm.tools.swarm_run.
-SwarmFlight` and reads the planners' timing files: the wall time of each phase of every cycle
-(regions = IRIS, rounds = time spent waiting in the communication rounds, pso = the leader
-proposal, formation = the decision incl. the own MPC), the whole cycle (cycle start to
-decision), deadline misses (goal: 0 at 4 Hz with 4 agents on 2 cores), peers left out of rounds,
-and the CPU share (CPU s / wall s) of every process.
+Flies Scenario 2 (``--quick``: Scenario 1 for 8 s; ``--agents 8``, ``--mission FILE``) with
+:class:`~zeppelin_swarm.tools.swarm_run.SwarmFlight` and reads the planners' timing files: the
+wall time of each phase of every cycle (regions = IRIS, rounds = time spent waiting in the
+communication rounds, pso = the leader proposal, formation = the decision incl. the own MPC),
+the whole cycle (cycle start to decision), deadline misses (goal: 0 at 4 Hz on 2 cores), peers
+left out of rounds, and the CPU share (CPU s / wall s) of every process (``agent`` for a
+container).
 """
 import tempfile
 
@@ -24,7 +26,9 @@ def swarm(opts):
     quick = getattr(opts, 'quick', False)
     scenario = mission_file(opts, 'paper_scenario1.yaml' if quick else 'paper_scenario2.yaml')
     with tempfile.TemporaryDirectory() as out:
-        with SwarmFlight(scenario, out, 88, log=lambda text: None) as flight:
+        container = bool(getattr(opts, 'container', False))
+        with SwarmFlight(scenario, out, 88, log=lambda text: None,
+                         container=container) as flight:
             flight.start()
             watch = flight.fly(time_limit=8.0 if quick else None)
             codes = flight.stop()
@@ -35,11 +39,12 @@ def swarm(opts):
               for name, key in _PHASES.items()}
     cpu = flight.cpu_share()
     by_node = {node: float(np.mean([v for k, v in cpu.items() if k.startswith(node)]))
-               for node in ('plant', 'follower', 'planner', 'recorder')
+               for node in ('plant', 'follower', 'planner', 'agent', 'recorder')
                if any(k.startswith(node) for k in cpu)}
     return summarize(
         'swarm', 'ms', [c['cycle_ms'] for c in cycles if 'cycle_ms' in c],
-        scenario=scenario.name, agents=len(flight.sc.ids), cycles=len(cycles),
+        scenario=scenario.name, agents=len(flight.sc.ids), container=container,
+        processes=len(cpu), cycles=len(cycles),
         rate_hz=flight.sc.planner_rate,
         deadline_misses=counts['deadline_misses'], left_out=counts['left_out'],
         late_payloads=counts['late'], merged_late=counts['merged_late'],
