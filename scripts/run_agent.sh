@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Start one agent, each node a separate OS process in namespace /uavID: its vehicle (the
 # simulated plant, or a bridge to a real one), its follower and, for a kind: mission file, its
-# planner. With --container they run as one process instead (the `container` node: one spin
-# loop, messages between them handed over without serialisation on the DDS backend).
+# planner. With --container the vehicle and the follower run as one process instead (the
+# `container` node: one spin loop, messages between them handed over without serialisation on
+# the DDS backend); a mission's planner stays a process of its own: composed with them, its
+# cycle (tens of ms of PSO in one callback) held their 100 Hz loop up to 90 ms (docs/nodes.md).
 #
 #   scripts/run_agent.sh ID SCENARIO [--link plant|MAVLINK_URL|CRAZYFLIE_URI] [--container] [name:=value | node:name:=value ...]
 #
@@ -88,9 +90,13 @@ common=(--ros-args -r __ns:=/uav"$ID" --params-file "$PARAMS_FILE" -p agent_id:=
 if [ -n "$CONTAINER" ]; then
     each=()
     # shellcheck disable=SC2206  # word splitting of the -p list is intended
-    for n in "${NODES[@]}"; do each+=(--node "$n" --ros-args ${extra[$n]}); done
+    for n in "$VEHICLE" follower; do each+=(--node "$n" --ros-args ${extra[$n]}); done
     # shellcheck disable=SC2046
     start_child $(node_cmd container) "${common[@]}" "${each[@]}"
+    if [ "$KIND" = mission ]; then
+        # shellcheck disable=SC2086  # word splitting of the command and the -p list is intended
+        start_child $(node_cmd planner) "${common[@]}" ${extra[planner]}
+    fi
 else
     for n in "${NODES[@]}"; do
         # shellcheck disable=SC2086  # word splitting of the command and the -p list is intended

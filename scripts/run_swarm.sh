@@ -7,7 +7,8 @@
 #
 # Arguments after SCENARIO go to every agent (see run_agent.sh); leader:name:=value to the
 # leader. --record FILE.mcap starts `zeppelin-swarm record -o FILE.mcap` (every topic) first.
-# --container runs each agent's nodes as one process (run_agent.sh --container).
+# --container runs each agent's vehicle and follower as one process, its planner apart
+# (run_agent.sh --container).
 # With `ros2` on PATH every node starts with `ros2 run zeppelin_swarm <node>`.
 # Every process runs on one host, so ROS_AUTOMATIC_DISCOVERY_RANGE defaults to LOCALHOST here
 # (unicast discovery on loopback) unless it is already set; ROS_DOMAIN_ID is used as set.
@@ -60,7 +61,7 @@ fi
 for id in $IDS; do
     start_child "$ROOT/scripts/run_agent.sh" "$id" "$SCENARIO" "${CONTAINER[@]}" "${agent_args[@]}"
 done
-echo "run_swarm: $started started (${KIND}${CONTAINER:+, one process per agent}, ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}${RECORD:+, recording to $RECORD}); Ctrl-C stops them" >&2
+echo "run_swarm: $started started (${KIND}${CONTAINER:+, vehicle and follower of each agent in one process}, ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}${RECORD:+, recording to $RECORD}); Ctrl-C stops them" >&2
 status=0
 wait_children || status=$?
 exit "$status"

@@ -206,8 +206,8 @@ def test_scenario2_every_node_on_rclpy(workspace, tmp_path):
 
 
 def test_scenario2_every_node_on_rclpy_one_container_per_agent(workspace, tmp_path):
-    """The same with each agent's plant, follower and planner composed in one rclpy process
-    (``run_agent.sh --container``): 4 processes instead of 12 on the host."""
+    """The same with each agent's plant and follower composed in one rclpy process, its
+    planner apart (``run_agent.sh --container``): 8 processes instead of 12 on the host."""
     _fly_scenario2(workspace, tmp_path, 148, 'rclpy', container=True)
 
 

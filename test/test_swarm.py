@@ -142,15 +142,15 @@ def test_a_planner_stalled_mid_flight_stops_the_swarm_for_good(tmp_path):
 
 @pytest.mark.slow
 def test_scenario2_square_line_square_one_container_per_agent(tmp_path):
-    """Scenario 2 with each agent's plant, follower and planner composed in one process (the
-    ``container`` node, ``SwarmFlight(container=True)``; the flights above are one process per
-    node): every target, the square -> line -> square switches, nobody too close, every
-    container exits 0. (The comparison with the in-process flight is Scenario 1's, above:
-    flying Scenario 2 in-process here too cost 17 s of the suite's serial part.)"""
+    """Scenario 2 with each agent's plant and follower composed in one process (the
+    ``container`` node, ``SwarmFlight(container=True)``), its planner apart; the flights above
+    are one process per node: every target, the square -> line -> square switches, nobody too
+    close, every process exits 0. (The comparison with the in-process flight is Scenario 1's,
+    above: flying Scenario 2 in-process here too cost 17 s of the suite's serial part.)"""
     res = _fly(SC2, tmp_path, 74, container=True)
     m = res['metrics']
-    assert sorted(res['codes']) == ['agent_uav1', 'agent_uav2', 'agent_uav3', 'agent_uav4',
-                                    'recorder'], res['codes']
+    assert sorted(res['codes']) == sorted([f'{kind}_uav{i}' for kind in ('agent', 'planner')
+                                           for i in (1, 2, 3, 4)] + ['recorder']), res['codes']
     assert all(code == 0 for code in res['codes'].values()), res['codes']
     assert m['reached_all_targets'], m['targets_reached_at_s']
     _no_collision(m)

@@ -40,8 +40,8 @@ def swarm_main(argv):
                     help="run agent ID's processes on a test host, the network namespace NETNS "
                     '(scripts/hosts.sh); repeatable; discovery is then by multicast on the '
                     "hosts' segment")
-    ap.add_argument('--container', action='store_true', help="each agent's nodes in one "
-                    'process (the container node) instead of one process per node')
+    ap.add_argument('--container', action='store_true', help="each agent's plant and "
+                    'follower in one process (the container node), its planner apart')
     ap.add_argument('--backend', choices=('rclpy', 'dds'), help='middleware of the node '
                     'processes (default: rclpy when it imports, as on a sourced ROS 2 Jazzy, '
                     'else dds); the recorder and the watcher are DDS either way')

@@ -108,8 +108,10 @@ class SwarmFlight:
         discovers the others by multicast on the segment (``ROS_AUTOMATIC_DISCOVERY_RANGE=
         SUBNET``) instead of on loopback.
     container : bool
-        Each agent's nodes in one process, the ``container`` node (composition; with
-        ``scripts`` by ``run_agent.sh --container``); its label is ``agent_uav<i>``.
+        Each agent's plant and follower in one process, the ``container`` node (composition;
+        label ``agent_uav<i>``), its planner a process of its own (``planner_uav<i>``): composed
+        with them, the planner's cycle held their control loop for up to 90 ms. With
+        ``scripts``: ``run_agent.sh --container``.
     """
 
     def __init__(self, scenario, out_dir, domain_id, drop_rate=0.0, drop_seed=0,
@@ -229,13 +231,15 @@ class SwarmFlight:
                 params += self.extra[node]
                 args[node] = [a for p in params for a in ('-p', p)]
             ns = ['--ros-args', '-r', f'__ns:=/uav{i}']
+            alone = _NODES
             if self.container:        # the namespace common, the parameters each node's own
-                each = [a for node in _NODES for a in ('--node', node, '--ros-args', *args[node])]
+                each = [a for node in _NODES[:2] for a in ('--node', node, '--ros-args',
+                                                           *args[node])]
                 self._spawn(f'agent_uav{i}', module_command('zeppelin_swarm.nodes.container',
-                                                            *ns, *each),
-                            self._env(drop=True, agent=i), agent=i)
-                continue
-            for node in _NODES:
+                                                            *ns, *each), self._env(agent=i),
+                            agent=i)
+                alone = _NODES[2:]
+            for node in alone:
                 self._spawn(f'{node}_uav{i}', module_command(f'zeppelin_swarm.nodes.{node}',
                                                              *ns, *args[node]),
                             self._env(drop=node == 'planner', agent=i), agent=i)
@@ -334,7 +338,7 @@ class SwarmFlight:
             self.cpu_flying = {k: _cpu_seconds(p.popen.pid) for k, p in self.procs.items()}
             where = (f', agents {sorted(self.hosts)} on hosts '
                      f'{sorted(set(self.hosts.values()))}' if self.hosts else '')
-            procs = len(sc.ids) * (1 if self.container else 3)
+            procs = len(sc.ids) * (2 if self.container else 3)
             self.log(f'[swarm] {len(sc.ids)} agents flying ({procs} node processes, '
                      f'ROS_DOMAIN_ID={self.domain_id}{where}); first cycle at t = {t_first:.2f} s')
             last_print, done_at = 0.0, None

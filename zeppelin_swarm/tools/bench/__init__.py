@@ -113,8 +113,9 @@ def main(argv):
                         help='planner-cycle, mission, swarm: fly the shipped mission of N agents '
                              '(4: Scenario 2, 8: config/scenarios/eight_agents.yaml)')
     parser.add_argument('--container', action='store_true',
-                        help="swarm: each agent's nodes in one process (the container node), "
-                             'instead of one process per node')
+                        help="swarm: each agent's plant and follower in one process (the "
+                             'container node), its planner apart, instead of one process per '
+                             'node')
     parser.add_argument('--clock', choices=('wall', 'cpu'), default='wall',
                         help='planner-cycle: time each cycle by the wall clock (default) or by '
                              'the process\'s CPU time')

@@ -1,13 +1,13 @@
 """``bench swarm``: the planner cycle in the multi-process flight (4 agents, 13 processes; with
-``--container`` one process per agent).
+``--container`` the plant and follower of each agent in one process).
 
 Flies Scenario 2 (``--quick``: Scenario 1 for 8 s; ``--agents 8``, ``--mission FILE``) with
 :class:`~zeppelin_swarm.tools.swarm_run.SwarmFlight` and reads the planners' timing files: the
 wall time of each phase of every cycle (regions = IRIS, rounds = time spent waiting in the
 communication rounds, pso = the leader proposal, formation = the decision incl. the own MPC),
 the whole cycle (cycle start to decision), deadline misses (goal: 0 at 4 Hz on 2 cores), peers
-left out of rounds, and the CPU share (CPU s / wall s) of every process (``agent`` for a
-container).
+left out of rounds, and the CPU share (CPU s / wall s) of every process (``agent``: a
+container of plant and follower).
 """
 import tempfile
 
