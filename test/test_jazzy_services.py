@@ -137,6 +137,12 @@ try:
     rclpy.spin(node)
 except (KeyboardInterrupt, ExternalShutdownException):
     pass        # SIGINT: rclpy's handler shuts the context down, spin ends either way
+except Exception:   # noqa: BLE001
+    # the SIGINT's shutdown between the executor's check of the context and its next wait set
+    # raises RCLError ("the given context is not valid"; seen once in a fresh-clone run,
+    # 2026-12-24): the stop asked for (the backend's spin treats it so too)
+    if rclpy.ok():
+        raise
 '''
 
 
