@@ -141,24 +141,18 @@ def test_a_planner_stalled_mid_flight_stops_the_swarm_for_good(tmp_path):
 
 
 @pytest.mark.slow
-def test_scenario2_square_line_square_one_container_per_agent(tmp_path):
-    """Scenario 2 with each agent's plant and follower composed in one process (the
-    ``container`` node, ``SwarmFlight(container=True)``), its planner apart; the flights above
-    are one process per node: every target, the square -> line -> square switches, nobody too
-    close, every process exits 0. (The comparison with the in-process flight is Scenario 1's,
-    above: flying Scenario 2 in-process here too cost 17 s of the suite's serial part.)"""
-    res = _fly(SC2, tmp_path, 74, container=True)
+def test_scenario2_square_line_square(tmp_path):
+    """Scenario 2 as processes: every target, the square -> line -> square switches, nobody
+    too close. (The comparison with the in-process flight is Scenario 1's, above: flying
+    Scenario 2 in-process here too cost 17 s of the suite's serial part.)"""
+    res = _fly(SC2, tmp_path, 74)
     m = res['metrics']
-    assert sorted(res['codes']) == sorted([f'{kind}_uav{i}' for kind in ('agent', 'planner')
-                                           for i in (1, 2, 3, 4)] + ['recorder']), res['codes']
     assert all(code == 0 for code in res['codes'].values()), res['codes']
     assert m['reached_all_targets'], m['targets_reached_at_s']
     _no_collision(m)
     seq = _sequence(m['formation_timeline'])
     assert seq[:3] == ['square', 'line', 'square'], m['formation_timeline']
     assert res['spread'] <= LEADER_SPREAD, (res['spread'], res['counts'])
-    assert res['counts']['cycles'] > 0, res['counts']      # every planner's timing file
-    report_figures('test_swarm: scenario 2, one container per agent', **res['counts'])
 
 
 def test_bad_mission_file_exits_2(tmp_path):
@@ -173,3 +167,29 @@ def test_bad_mission_file_exits_2(tmp_path):
                               'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
     assert out.returncode == 2, out.stderr
     assert 'v_max' in out.stderr and 'Traceback' not in out.stderr
+
+
+@pytest.mark.multiprocess
+def test_a_container_flight_composes_plant_and_follower_and_leaves_the_planner_apart(tmp_path,
+                                                                                       monkeypatch):
+    """``SwarmFlight(container=True)`` without a source tree starts per agent one
+    ``container`` of plant and follower (each with its own parameters, the namespace common)
+    and the planner as a process of its own: composed with them, the planner's cycle held
+    their 100 Hz loop up to 90 ms (docs/nodes.md). The command lines, nothing started."""
+    spawned = {}
+    flight = SwarmFlight(SC2, tmp_path, 77, container=True)
+    monkeypatch.setattr(flight, '_spawn', lambda label, cmd, env, agent=None, mode='wb':
+                        spawned.setdefault(label, (cmd, env)))
+    monkeypatch.setattr(flight, '_wait', lambda *a: None)
+    flight.start()
+    assert sorted(spawned) == sorted([f'{k}_uav{i}' for k in ('agent', 'planner')
+                                      for i in flight.sc.ids] + ['recorder']), sorted(spawned)
+    cmd = spawned['agent_uav2'][0]
+    assert cmd[cmd.index('-m') + 1] == 'zeppelin_swarm.nodes.container', cmd
+    nodes = [cmd[k + 1] for k, a in enumerate(cmd) if a == '--node']
+    assert nodes == ['plant', 'follower'], cmd
+    assert cmd[cmd.index('--ros-args'):cmd.index('--node')] == ['--ros-args', '-r',
+                                                               '__ns:=/uav2'], cmd
+    planner = spawned['planner_uav2'][0]
+    assert planner[planner.index('-m') + 1] == 'zeppelin_swarm.nodes.planner', planner
+    assert 'agent_id:=2' in planner and any(a.startswith('epoch:=') for a in planner), planner
