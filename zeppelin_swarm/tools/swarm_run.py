@@ -43,6 +43,8 @@ __all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts']
 #: Resolved names of the peer protocol topics (what ``drop_rate`` drops).
 PEER_TOPICS = ('/uav*/hyperplanes', '/uav*/leader_proposal', '/uav*/formation_vote', '/uav*/plan')
 _NODES = ('plant', 'follower', 'planner')
+#: What ``container`` composes per agent; the planner always runs as a process of its own.
+_COMPOSED = ('plant', 'follower')
 _COUNTS = ('cycles', 'deadline_misses', 'left_out', 'late', 'merged_late', 'skipped', 'stopped')
 
 
@@ -231,15 +233,13 @@ class SwarmFlight:
                 params += self.extra[node]
                 args[node] = [a for p in params for a in ('-p', p)]
             ns = ['--ros-args', '-r', f'__ns:=/uav{i}']
-            alone = _NODES
             if self.container:        # the namespace common, the parameters each node's own
-                each = [a for node in _NODES[:2] for a in ('--node', node, '--ros-args',
-                                                           *args[node])]
+                each = [a for node in _COMPOSED for a in ('--node', node, '--ros-args',
+                                                          *args[node])]
                 self._spawn(f'agent_uav{i}', module_command('zeppelin_swarm.nodes.container',
                                                             *ns, *each), self._env(agent=i),
                             agent=i)
-                alone = _NODES[2:]
-            for node in alone:
+            for node in (n for n in _NODES if not (self.container and n in _COMPOSED)):
                 self._spawn(f'{node}_uav{i}', module_command(f'zeppelin_swarm.nodes.{node}',
                                                              *ns, *args[node]),
                             self._env(drop=node == 'planner', agent=i), agent=i)
