@@ -126,6 +126,44 @@ def test_blocked_unreachable_and_inflation():
     assert np.isinf(nf.value([[1.25, 1.0]]))[0]                   # within the agent radius
 
 
+@pytest.mark.parametrize('dim', [2, 3])
+def test_value_is_multilinear_between_cell_centres(dim):
+    """The compiled lookup against its definition, point by point: the 2**D cell centres
+    around the point (indices clamped to the grid), weights the product of the per-axis
+    fractions; the own cell's value where a corner of non-zero weight or the own cell is
+    ``inf`` (blocked, unreachable, outside the grid)."""
+    rng = np.random.default_rng(40 + dim)
+    world = _random_world(rng, dim, n_obs=4)
+    res = 0.1 if dim == 2 else 0.15
+    nf = NavigationFunction(world.rasterise(res), res, world.lo, world.hi * 0.8, inflate=0.05)
+    shape = np.array(nf.shape)
+    points = rng.uniform(world.lo - 0.2, world.hi + 0.2, (300, dim))
+    got = nf.value(points)
+
+    def at(cell):
+        cell = np.asarray(cell)
+        return nf.values[tuple(cell)] if np.all((cell >= 0) & (cell < shape)) else np.inf
+
+    for p, value in zip(points, got):
+        g = (p - nf.origin) / res
+        low = np.floor(g - 0.5)
+        frac = g - 0.5 - low
+        own = at(np.floor(g).astype(int))
+        total, blocked = 0.0, False
+        for bits in itertools.product((0, 1), repeat=dim):
+            cell = np.clip(low + bits, 0, shape - 1).astype(int)
+            weight = np.prod(np.where(bits, frac, 1.0 - frac))
+            corner = nf.values[tuple(cell)]
+            blocked |= bool(np.isinf(corner) and weight > 0)
+            total += 0.0 if np.isinf(corner) else weight * corner
+        expected = own if blocked or np.isinf(own) else total
+        if np.isinf(expected):
+            assert np.isinf(value), p
+        else:
+            assert value == pytest.approx(expected, rel=1e-12, abs=1e-12), p
+    assert 20 < np.count_nonzero(np.isinf(got)) < 280
+
+
 def test_recomputes_only_on_change():
     world = _random_world(np.random.default_rng(5), 2)
     grid = world.rasterise(0.1)

@@ -92,6 +92,29 @@ def test_batch_equals_single_and_after_is_a_tail():
     assert all(dur > 0 for dur, _ in merged.segments)
 
 
+def test_batch_keeps_ruckigs_brake_phases_when_the_start_is_past_the_limits(monkeypatch):
+    """A clamped start never needs one; an unclamped one (the clamp switched off here) makes
+    ruckig brake into the limits first: plan_batch's pieces must carry that phase, i.e.
+    sample where ruckig's own trajectory is."""
+    import zeppelin_swarm.planning.primitives as prims
+    monkeypatch.setattr(prims, 'clamp_boundary_state', lambda v, a, *_, **__: (v, a, False))
+    gen = PrimitiveGenerator(2, V, A, J)
+    start = np.array([[0.0, 0.0], [2.6, -0.3], [0.4, 0.0]])              # |v| > V: a brake
+    targets = np.array([[[3.0, 1.0], [0.5, 0.0], [0.0, 0.0]],
+                        [[-2.0, 2.0], [0.0, 1.4], [0.0, 0.0]]])
+    s, d, j = gen.plan_batch(start, targets)
+    assert np.all(d[:, 0, :2].sum(axis=1) > 0.1)
+    inp = gen._inp
+    for n, target in enumerate(targets):
+        inp.current_position, inp.current_velocity, inp.current_acceleration = start.tolist()
+        inp.target_position, inp.target_velocity, inp.target_acceleration = target.tolist()
+        gen._otg.calculate(inp, gen._traj)
+        times = np.linspace(0.0, gen._traj.duration, 9)
+        ref = np.array([gen._traj.at_time(t)[0] for t in times])
+        np.testing.assert_allclose(sample_positions(s, d[n:n + 1], j[n:n + 1], times)[0][0],
+                                   ref, atol=1e-8)
+
+
 @pytest.mark.parametrize('dim', [2, 3])
 def test_brake_stops_every_axis_at_its_own_stop_distance(dim):
     """The brake is time-optimal per axis (not time-synchronised): from ``a = 0`` each axis

@@ -178,3 +178,58 @@ def test_a_plan_flown_to_rest_keeps_its_slots_in_the_region():
         pts = (path[:, None, :] + offsets[None]).reshape(-1, 2)
         assert np.all(pts @ A_.T <= b_ - r + 0.02), seed
     assert checked >= 6
+
+
+def test_cost_and_violation_are_their_definitions():
+    """The compiled evaluation against (21)-(25) written out, each particle on its own
+    trajectory (``gen.plan`` sampled, not the batch form). Violation: the slots at the
+    horizon's samples, at the tail samples past the horizon (the last sample when the
+    primitive ends within it) and at the stop point (where the brake from the end state comes
+    to rest), each outside ``A x <= b - r`` by the largest face excess; the area bounds of
+    the samples; how much closer than ``separation`` they come to a peer's (25). Cost: the
+    cost-to-go at the end and its mean over the samples with the distance to the track, the
+    integral of |j|^2 and the duration, weighted, plus the penalty where infeasible."""
+    world = World([0, 0], [6, 5], [])
+    planner = _planner(world, seed=8, agent_radius=0.12, samples=10, tail_samples=4)
+    rng = np.random.default_rng(21)
+    region = (np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [0.6, 0.8]]),
+              np.array([3.2, 3.0, -0.4, -0.3, 3.6]))
+    T, r = len(planner.times), planner.agent_radius
+    along = rng.uniform(-0.3, 0.3, (T, 3, 2))                 # slots that move along the horizon
+    at_stop = rng.uniform(-0.3, 0.3, (4, 2))
+    start = np.array([[1.5, 1.2], [0.5, -0.3], [0.2, 0.1]])
+    lo, hi = planner._bounds(start)
+    x = lo + rng.random((16, lo.size)) * (hi - lo)
+    x[:4] = [[1.9, 1.1, 0.0, 0.0], [2.1, 1.3, 0.0, 0.0], [2.0, 1.0, 0.1, 0.0],
+             [2.2, 1.4, 0.0, 0.1]]                         # near the start, slowing down
+    goal = np.array([5.0, 4.0])
+    peers = [np.column_stack([np.linspace(2.6, 1.6, T), np.linspace(1.0, 1.5, T)])]
+    track = np.column_stack([np.linspace(1.6, 2.4, T), np.linspace(1.2, 1.6, T)])
+    cost, viol = planner.evaluate(start, x, distance_to(goal), region=region, peers=peers,
+                                  slots=(along, at_stop), track=track)
+    A_, b_ = region
+    w_end, w_path, w_jerk, w_time = planner.w
+
+    def outside(points):
+        return np.maximum((points @ A_.T - (b_ - r)).max(axis=1), 0.0).sum()
+
+    assert np.count_nonzero(viol) > 4 and np.count_nonzero(viol == 0) > 0, viol
+    for n in range(len(x)):
+        traj = planner.gen.plan(start, planner._targets(x[n:n + 1])[0])
+        pos = traj.sample(planner.times)[0]
+        past = max(traj.duration - planner.horizon, 0.0)
+        tail = (traj.sample(planner.horizon + past * planner._tail)[0] if past > 0
+                else np.repeat(pos[-1:], len(planner._tail), axis=0))
+        stop = planner.gen.brake(traj.end).end[0]
+        gap = np.linalg.norm(pos - peers[0], axis=1)
+        expected = (outside((pos[:, None] + along).reshape(-1, 2))
+                    + outside((np.vstack([tail, stop])[:, None] + at_stop).reshape(-1, 2))
+                    + np.maximum(np.maximum(world.lo + r - pos, pos - world.hi + r), 0).sum()
+                    + np.maximum(planner.separation - gap, 0.0).sum())
+        np.testing.assert_allclose(viol[n], expected, rtol=1e-9, atol=1e-9)
+        effort = sum(d * float(j @ j) for d, j in traj.segments)
+        togo = np.linalg.norm(pos - goal, axis=1) + np.linalg.norm(pos - track, axis=1)
+        value = (w_end * np.linalg.norm(traj.end[0] - goal) + w_path * togo.mean()
+                 + w_jerk * effort + w_time * traj.duration
+                 + (1e3 + 10.0 * expected if expected > 0 else 0.0))
+        np.testing.assert_allclose(cost[n], value, rtol=1e-9)

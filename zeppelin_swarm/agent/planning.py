@@ -89,6 +89,8 @@ class PlanningAssembly:
                                     lookahead=self.lookahead, reachable=self.nf.reachable,
                                     brake=lambda start: self.own_pso.gen.brake(start).segments,
                                     peers=sc.ids, stop=self.leader_gen)
+        # the PSO's and the NF's compiled kernels ready before the first cycle (planning/compiled)
+        self.leader_pso.warm_up(self.nf.point.value)
 
     # planner callables (cycle.CycleMachine) ------------------------------------------------
     def propose_leader(self, t0, start, region, formation, offsets, stop=False):

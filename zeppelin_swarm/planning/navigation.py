@@ -17,6 +17,8 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import Delaunay, QhullError
 
+from .compiled import kernel
+
 __all__ = ['NavigationFunction', 'FormationNavigation', 'footprint_grid', 'neighbour_offsets']
 
 
@@ -188,48 +190,29 @@ class NavigationFunction:
     def _tables(self):
         """Lookup tables of :meth:`value`, rebuilt when :attr:`values` is replaced: the NF padded
         by one cell repeating the edge (interpolation clamped to the grid) and padded by ``inf``
-        (outside the grid), flat, with their strides and the flat offsets of a cell's corners;
-        the edge table holds 0 for ``inf`` and a separate mask marks those cells."""
+        (outside the grid), flat, with their strides; the edge table holds 0 for ``inf`` and a
+        separate mask marks those cells."""
         if getattr(self, '_tables_of', None) is not self.values:
             edge = np.pad(self.values, 1, mode='edge')
             outside = np.pad(self.values, 1, constant_values=np.inf)
-            strides = np.array(edge.strides) // edge.itemsize
             finite = np.isfinite(edge)
             self._lookup = (np.where(finite, edge, 0.0).ravel(), ~finite.ravel(), outside.ravel(),
-                            strides.astype(float), self._corners @ strides,
-                            np.array(self.shape))
+                            np.array(edge.strides, np.int64) // edge.itemsize,
+                            np.array(self.shape, np.int64))
             self._tables_of = self.values
         return self._lookup
 
     def value(self, points):
-        """NF at continuous ``points`` (n, D), multilinear between cell centres.
+        """NF at continuous ``points`` (n, D), multilinear between cell centres (compiled).
 
-        Where a surrounding cell is ``inf`` the value of the cell holding the point is used;
-        ``inf`` outside the grid, in blocked cells or where the target cannot be reached.
-        One gather of the ``2**D`` corners of every point from the padded flat tables.
+        Where a surrounding cell of non-zero weight is ``inf`` the value of the cell holding
+        the point is used; ``inf`` outside the grid, in blocked cells, where the target cannot
+        be reached (the own cell ``inf``) and at points that are not finite.
         """
-        p = np.atleast_2d(np.asarray(points, float))
-        edge, infinite, outside, strides, corners, shape = self._tables()
-        g = (p - self.origin) / self.resolution
-        f = g - 0.5
-        base = np.floor(f)
-        frac = f - base
-        # flat padded index of the low corner (whole numbers, exact in float)
-        low = ((np.minimum(np.maximum(base, -1), shape - 1) + 1) @ strides).astype(np.intp)
-        idx = corners[:, None] + low                                       # (2**D, n)
-        # corner weight: the product over axes of 1 - frac (low side) or frac (high side)
-        sides = np.stack([1.0 - frac.T, frac.T])                           # (2, D, n)
-        weight = sides[self._corners[:, 0], 0]                             # (2**D, n)
-        for d in range(1, frac.shape[1]):
-            weight *= sides[self._corners[:, d], d]
-        total = (weight * edge[idx]).sum(axis=0)
-        corner_inf = infinite[idx]
-        if not corner_inf.any() and g.min() >= 0 and (g - shape).max() < 0:
-            return total     # inside the grid the own cell is a corner: finite, not used
-        own = outside[((np.minimum(np.maximum(np.floor(g), -1), shape) + 1) @ strides).astype(np.intp)]
-        # an inf corner with weight > 0 makes the interpolation infinite: the own cell's value
-        use_own = (corner_inf & (weight > 0)).any(axis=0) | ~np.isfinite(own)
-        return np.where(use_own, own, total)
+        p = np.ascontiguousarray(np.atleast_2d(np.asarray(points, float)))
+        edge, infinite, outside, strides, shape = self._tables()
+        return _multilinear(p, self.origin, self.resolution, edge, infinite, outside, strides,
+                            shape, self._corners)
 
     def gradient(self, points):
         """Central-difference gradient of :meth:`value` (n, D), zero where the NF is not finite."""
@@ -367,3 +350,39 @@ class FormationNavigation:
     # the point NF's interface (value, descend, resolution, origin, target, ...)
     def __getattr__(self, attr):
         return getattr(self.__dict__['point'], attr)
+
+
+@kernel
+def _multilinear(points, origin, resolution, edge, infinite, outside, strides, shape, corners):
+    """:meth:`NavigationFunction.value` on its tables: per point the ``2**D`` cell centres
+    around it (clamped to the grid), weighted by the product over axes of ``1 - frac`` (low
+    side) or ``frac`` (high side); the own cell's value where a weighted corner or the own
+    cell is ``inf``."""
+    n, dim = points.shape
+    out = np.empty(n)
+    low_frac = np.empty(dim)
+    for i in range(n):
+        if not np.isfinite(points[i]).all():
+            out[i] = np.inf
+            continue
+        low, own = 0, 0
+        for d in range(dim):
+            g = (points[i, d] - origin[d]) / resolution
+            base = np.floor(g - 0.5)
+            low_frac[d] = g - 0.5 - base
+            low += int(min(max(base, -1.0), shape[d] - 1.0) + 1.0) * strides[d]
+            own += int(min(max(np.floor(g), -1.0), float(shape[d])) + 1.0) * strides[d]
+        total, blocked = 0.0, False
+        for c in range(corners.shape[0]):
+            weight, index = 1.0, low
+            for d in range(dim):
+                if corners[c, d]:
+                    weight *= low_frac[d]
+                    index += strides[d]
+                else:
+                    weight *= 1.0 - low_frac[d]
+            total += weight * edge[index]
+            blocked = blocked or (infinite[index] and weight > 0.0)
+        mine = outside[own]
+        out[i] = mine if blocked or not np.isfinite(mine) else total
+    return out

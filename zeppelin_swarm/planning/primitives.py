@@ -10,6 +10,8 @@ import numpy as np
 from ruckig import (ControlInterface, InputParameter, Result, Ruckig, RuckigError,
                     Synchronization, Trajectory)
 
+from .compiled import kernel
+
 __all__ = ['JerkTrajectory', 'PrimitiveGenerator', 'clamp_boundary_state', 'knot_states',
            'sample_pieces', 'sample_positions']
 
@@ -158,7 +160,7 @@ def sample_pieces(knots, states, jerks, t):
 
 
 def sample_positions(start, durations, jerks, t):
-    """Positions of many piecewise-constant-jerk primitives at common times, in one product.
+    """Positions of many piecewise-constant-jerk primitives at common times (compiled).
 
     With ``T_k`` the piece starts and ``dj_k = j_k - j_(k-1)`` the jerk steps (the jerk
     returns to zero at the end), integrating (18) three times gives
@@ -179,19 +181,41 @@ def sample_positions(start, durations, jerks, t):
     ends : ndarray, (P,)
         Duration of each primitive (its longest axis) (s).
     """
+    durations = np.ascontiguousarray(durations, float)
     t = np.asarray(t, float)
-    ends = np.cumsum(durations, axis=-1)
-    starts = ends - durations                                                  # T_k, (P, D, K)
-    steps = np.zeros(jerks.shape[:-1] + (jerks.shape[-1] + 1,))              # (P, D, K + 1)
-    steps[..., :-1] = jerks
-    steps[..., 1:] -= jerks
-    knots = np.concatenate([starts, ends[..., -1:]], axis=-1)
-    tt = t[:, None, None, :] if t.ndim == 2 else t                             # (P, 1, 1, T)
-    tau = np.maximum(tt - knots[..., None], 0.0)                                # (P, D, K+1, T)
-    cubes = tau * tau * tau
-    p = np.einsum('pdk,pdkt->ptd', steps, cubes) / 6.0
-    p += start[0] + t[..., None] * start[1] + (t * t / 2.0)[..., None] * start[2]
-    return p, ends[..., -1].max(axis=1)
+    t = np.ascontiguousarray(np.broadcast_to(t, (len(durations), t.shape[-1])))
+    return _truncated_powers(np.ascontiguousarray(start, float), durations,
+                             np.ascontiguousarray(jerks, float), t)
+
+
+@kernel
+def _truncated_powers(start, durations, jerks, t):
+    """:func:`sample_positions` for per-primitive times ``t`` (P, T), C-contiguous float64."""
+    n, dim, pieces = durations.shape
+    pos = np.empty((n, t.shape[1], dim))
+    ends = np.zeros(n)
+    knots, steps = np.empty(pieces + 1), np.empty(pieces + 1)
+    for p in range(n):
+        for d in range(dim):
+            clock, jerk = 0.0, 0.0
+            for k in range(pieces):
+                knots[k] = clock
+                steps[k] = jerks[p, d, k] - jerk
+                jerk = jerks[p, d, k]
+                clock += durations[p, d, k]
+            knots[pieces], steps[pieces] = clock, -jerk
+            ends[p] = max(ends[p], clock)
+            p0, v0, a0 = start[0, d], start[1, d], start[2, d]
+            for i in range(t.shape[1]):
+                ti = t[p, i]
+                cubes = 0.0
+                for k in range(pieces + 1):
+                    late = ti - knots[k]
+                    if late <= 0.0:         # the knots ascend: none later has begun
+                        break
+                    cubes += steps[k] * late * late * late
+                pos[p, i, d] = p0 + v0 * ti + a0 * ti * ti / 2.0 + cubes / 6.0
+    return pos, ends
 
 
 def clamp_boundary_state(v, a, v_max, a_max, j_max, terminal=True):

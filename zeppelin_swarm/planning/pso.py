@@ -17,11 +17,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .compiled import kernel
 from .primitives import JerkTrajectory, sample_positions
 
 __all__ = ['TrajectoryPSO', 'PSOResult', 'distance_to']
 
 INFEASIBLE = 1e3            # added to the cost of any particle that breaks a constraint
+_EMPTY_PEERS, _EMPTY_TRACK = np.zeros((0, 1, 1)), np.zeros((1, 1))   # "none" for the kernels
 
 
 def distance_to(goal):
@@ -140,9 +142,9 @@ class TrajectoryPSO:
         condition that keeps the receding horizon recursively feasible: the next cycle can
         always brake inside the region it had.
         """
-        s, a, j = np.abs(v), self.gen.a_max, self.gen.j_max
-        dist = np.where(s <= a * a / j, s * np.sqrt(s / j), s * (s / a + a / j) / 2)
-        return p + np.sign(v) * dist
+        p, v = np.broadcast_arrays(np.asarray(p, float), np.asarray(v, float))
+        return _stop_points(np.ascontiguousarray(p), np.ascontiguousarray(v), self.gen.a_max,
+                            self.gen.j_max)
 
     def _constraints(self, region, peers, slots, track, start=None):
         """Per-plan constants of :meth:`evaluate`: the region shrunk by ``agent_radius`` (less
@@ -165,10 +167,13 @@ class TrajectoryPSO:
                 # per face, the margin the start's slots keep (m; unit normals)
                 kept = ((b[:, None] - A @ (start[0] + along[0]).T) / norms[:, None]).min(axis=1)
                 margin = np.clip(kept - 1e-6, self.min_radius, r)
-            region = (A, (b - margin * norms)[:, None], along, at_stop)
-        peers = (np.stack([np.asarray(q, float) for q in peers]) if len(peers)
-                 else None)
-        track = None if track is None else np.asarray(track, float)
+            b = b - margin * norms
+            # the room each slot offset leaves on each face, b - A o: (T, K, m) and (L, m)
+            region = (np.array(A, order='C'), np.ascontiguousarray(b - along @ A.T),
+                      np.ascontiguousarray(b - at_stop @ A.T))
+        peers = (np.ascontiguousarray(np.stack([np.asarray(q, float) for q in peers]))
+                 if len(peers) else None)
+        track = None if track is None else np.ascontiguousarray(track, float)
         return region, peers, track
 
     def evaluate(self, start, x, progress, region=None, peers=(), slots=None, track=None):
@@ -199,56 +204,50 @@ class TrajectoryPSO:
             pos, ends = sample_positions(st, dur, jerk, self.times)          # (P, T, D)
         else:
             # the primitive past the horizon up to its terminal state is sampled too (its
-            # tail, M points), in the same product as the horizon's samples
+            # tail, M points), in the same call as the horizon's samples
             ends = np.cumsum(dur, axis=-1)[..., -1].max(axis=1)
             past = np.maximum(ends - self.horizon, 0.0)
             times = np.empty((n, T + len(self._tail)))
             times[:, :T] = self.times
             times[:, T:] = self.horizon + past[:, None] * self._tail
-            pos, _ = sample_positions(st, dur, jerk, times)                  # (P, T + M, D)
-            pos, tail = pos[:, :T], pos[:, T:]
+            samples, _ = sample_positions(st, dur, jerk, times)              # (P, T + M, D)
+            pos = samples[:, :T]
         end_pos = x[:, :D]
-        flat = pos.reshape(-1, D)
-        togo = progress(np.concatenate([flat, end_pos]))
-        togo, togo_end = togo[:-n].reshape(n, T), togo[-n:]
+        togo = progress(np.concatenate([pos.reshape(-1, D), end_pos]))
         r = self.agent_radius
         # inside a region (obstacle-free by construction, IRIS) the clearance (24) holds with
         # the margin; without one it is checked against the map
-        out = np.maximum(self.world.lo + r - pos, pos - self.world.hi + r)
-        viol = np.maximum(out, 0.0).sum(axis=(1, 2))
         if region is None:
-            viol += np.maximum(r - self.world.clearance(flat), 0.0).reshape(n, T).sum(axis=1)
+            viol = np.maximum(r - self.world.clearance(pos.reshape(-1, D)), 0.0)
+            viol = viol.reshape(n, T).sum(axis=1)
         else:
-            A, b_in, along, at_stop = region
-            # the tail (its last sample if the primitive ends within the horizon) and the stop
-            # point in the region too (slots at their end-of-horizon and final offsets): a
-            # fallback flies them (the agreed plan, then the brake) when later cycles find nothing
-            tail = np.concatenate([np.where((past > 0)[:, None, None], tail, pos[:, -1:]),
-                                   self.stop_points(end_pos, x[:, D:])[:, None, :]], axis=1)
-            pts = np.concatenate([(pos[:, :, None, :] + along).reshape(n, -1, D),
-                                  (tail[:, :, None, :] + at_stop).reshape(n, -1, D)],
-                                 axis=1)                            # (P, T K + (M + 1) L, D)
-            # faces along the first axis: the max over faces is then an elementwise maximum
-            excess = (A @ pts.reshape(-1, D).T - b_in).max(axis=0)
-            viol += np.maximum(excess, 0.0).reshape(n, -1).sum(axis=1)
-        if peers is not None:                                              # (25)
-            gap = np.linalg.norm(pos[:, None] - peers, axis=-1)            # (P, Q, T)
-            viol += np.maximum(self.separation - gap, 0.0).sum(axis=(1, 2))
-        if track is not None:                          # follow a moving goal (a slot)
-            togo = togo + np.linalg.norm(pos - track, axis=2)
-        finite, finite_end = np.isfinite(togo), np.isfinite(togo_end)
-        unreachable = 0.0
-        if not (finite.all() and finite_end.all()):    # unreachable points: a stand-in cost
-            unreachable = ~finite.all(axis=1) | ~finite_end
-            big = togo[finite].max(initial=0.0) + 10.0
-            togo = np.where(finite, togo, big)
-            togo_end = np.where(finite_end, togo_end, big)
-        w_end, w_path, w_jerk, w_time = self.w
-        cost = (w_end * togo_end + w_path * togo.mean(axis=1)
-                + w_jerk * np.einsum('pdk,pdk->p', jerk * jerk, dur) + w_time * ends)
-        viol = viol + unreachable
+            # the tail (the last sample again if the primitive ends within the horizon) and
+            # the stop point in the region too (slots at their end-of-horizon and final
+            # offsets): a fallback flies them (the agreed plan, then the brake) when later
+            # cycles find nothing
+            viol = _region_excess(samples, T, self.stop_points(end_pos, x[:, D:]), *region)
         self.evaluations += n
-        return cost + INFEASIBLE * (viol > 0) + 10.0 * viol, viol
+        return _score(samples if region is not None else pos, T,
+                      np.ascontiguousarray(togo, float), viol, self.world.lo, self.world.hi, r,
+                      _EMPTY_PEERS if peers is None else peers, self.separation,
+                      _EMPTY_TRACK if track is None else track, track is not None, jerk, dur,
+                      ends, np.array(self.w, float))
+
+    def warm_up(self, progress=None):
+        """Run the compiled kernels once, so that numba compiles them (or loads them from its
+        cache) now and not in a first planning cycle, which it would delay by seconds: two
+        particles at rest at the area's centre, in a box region with a slot, beside a peer,
+        following a track, costed by ``progress`` (default: the distance to the centre).
+        Leaves no trace (the random generator, the warm start and the counters unchanged)."""
+        D, T = self.dim, len(self.times)
+        centre, rest = (self.world.lo + self.world.hi) / 2, np.zeros(self.dim)
+        start = np.vstack([centre, rest, rest])
+        box = (np.vstack([np.eye(D), -np.eye(D)]), np.concatenate([centre + 1, 1 - centre]))
+        self.evaluate(start, np.tile(np.concatenate([centre, rest]), (2, 1)),
+                      progress or distance_to(centre), region=box,
+                      peers=[np.tile(centre + 1, (T, 1))],
+                      slots=(np.zeros((T, 1, D)), np.zeros((1, D))), track=np.tile(centre, (T, 1)))
+        self.evaluations -= 2
 
     # -- search ------------------------------------------------------------------------------
     def plan(self, start, progress, region=None, peers=(), warm=True, slots=None, track=None,
@@ -314,3 +313,107 @@ class TrajectoryPSO:
         traj = self.gen.plan(start, terminal)
         self.seconds += time.perf_counter() - tic
         return PSOResult(traj, float(best_c[g]), bool(best_v[g] == 0), traj.end, float(best_v[g]))
+
+
+@kernel
+def _score(samples, horizon, togo, violation, lo, hi, r, peers, separation, track, tracking,
+           jerk, dur, ends, weights):
+    """Cost (21) with penalties, and violation, per particle, from its first ``horizon``
+    samples (of ``samples`` (P, >= T, D)) and their cost-to-go ``togo`` (P T + P: the
+    samples', then the end points').
+
+    Violation: ``violation`` (P,) (region or obstacles) plus how far samples lie outside the
+    area shrunk by ``r``, plus how much closer than ``separation`` they come to the peers'
+    positions at the same times (25), plus 1 for a particle with an unreachable point (whose
+    cost-to-go is then the batch's largest finite one + 10 m). Cost: ``w_end`` cost-to-go at
+    the end + ``w_path`` its mean over the samples (plus the distance to ``track`` when
+    ``tracking``) + ``w_jerk`` integral of |j|^2 + ``w_time`` duration; ``INFEASIBLE`` + 10
+    per metre of violation is added where the violation is not zero."""
+    n, dim = samples.shape[0], samples.shape[2]
+    w_end, w_path, w_jerk, w_time = weights[0], weights[1], weights[2], weights[3]
+    path = togo[:n * horizon].copy().reshape(n, horizon)
+    end = togo[n * horizon:].copy()
+    viol = violation.copy()
+    for p in range(n):
+        for i in range(horizon):
+            for d in range(dim):
+                over = max(lo[d] + r - samples[p, i, d], samples[p, i, d] - hi[d] + r)
+                if over > 0.0:
+                    viol[p] += over
+            for q in range(peers.shape[0]):
+                gap = 0.0
+                for d in range(dim):
+                    gap += (samples[p, i, d] - peers[q, i, d]) ** 2
+                gap = np.sqrt(gap)
+                if gap < separation:
+                    viol[p] += separation - gap
+            if tracking:                             # follow a moving goal (a slot)
+                off = 0.0
+                for d in range(dim):
+                    off += (samples[p, i, d] - track[i, d]) ** 2
+                path[p, i] += np.sqrt(off)
+    finite = np.isfinite(path)
+    if not (finite.all() and np.isfinite(end).all()):   # unreachable points: a stand-in cost
+        big = 10.0
+        for p in range(n):
+            for i in range(horizon):
+                if finite[p, i]:
+                    big = max(big, path[p, i] + 10.0)
+        for p in range(n):
+            unreachable = not np.isfinite(end[p])
+            if unreachable:
+                end[p] = big
+            for i in range(horizon):
+                if not finite[p, i]:
+                    unreachable, path[p, i] = True, big
+            if unreachable:
+                viol[p] += 1.0
+    cost = np.empty(n)
+    for p in range(n):
+        effort = 0.0
+        for d in range(jerk.shape[1]):
+            for k in range(jerk.shape[2]):
+                effort += jerk[p, d, k] * jerk[p, d, k] * dur[p, d, k]
+        cost[p] = (w_end * end[p] + w_path * path[p].mean() + w_jerk * effort + w_time * ends[p]
+                   + (INFEASIBLE + 10.0 * viol[p] if viol[p] > 0.0 else 0.0))
+    return cost, viol
+
+
+@kernel
+def _stop_points(p, v, a_max, j_max):
+    """:meth:`TrajectoryPSO.stop_points` for ``p``, ``v`` (n, D), limits (D,)."""
+    out = np.empty(p.shape)
+    for i in range(p.shape[0]):
+        for d in range(p.shape[1]):
+            s, a, j = abs(v[i, d]), a_max[d], j_max[d]
+            dist = s * np.sqrt(s / j) if s <= a * a / j else s * (s / a + a / j) / 2
+            out[i, d] = p[i, d] + np.sign(v[i, d]) * dist
+    return out
+
+
+@kernel
+def _region_excess(samples, horizon, stops, A, room_along, room_stop):
+    """Per particle, the sum over checked points of how far each lies outside the region
+    ``A x <= b`` (m, unit normals): the slots around the first ``horizon`` samples, and the
+    slots around the later (tail) samples and around the stop point ``stops`` (P, D). The
+    slot offsets ``o`` enter as the room they leave on each face, ``b - A o``: ``room_along``
+    (T, K, F) per horizon sample, ``room_stop`` (L, F) after it."""
+    n, total, dim = samples.shape
+    faces = A.shape[0]
+    excess = np.zeros(n)
+    side = np.empty(faces)
+    for p in range(n):
+        for i in range(total + 1):
+            point = stops[p] if i == total else samples[p, i]
+            for f in range(faces):
+                side[f] = 0.0
+                for d in range(dim):
+                    side[f] += A[f, d] * point[d]
+            room = room_along[i] if i < horizon else room_stop
+            for k in range(room.shape[0]):
+                worst = side[0] - room[k, 0]
+                for f in range(1, faces):
+                    worst = max(worst, side[f] - room[k, f])
+                if worst > 0.0:
+                    excess[p] += worst
+    return excess

@@ -1,0 +1,29 @@
+"""Kernels compiled by numba on first call.
+
+The planner's inner loops (the PSO's sampling, region test and cost, the navigation function's
+lookup) run on arrays of a few thousand numbers, where numpy's per-call overhead, not the
+arithmetic, sets the time: as plain loops compiled by numba they are several times cheaper.
+numba is imported, and a kernel compiled (or loaded from its on-disk cache, ``__pycache__``),
+only when a kernel is first called, so the nodes that never plan (followers, plants) never
+load it.
+"""
+import functools
+
+__all__ = ['kernel']
+
+
+def kernel(function):
+    """Decorate a function of numbers and numpy arrays to run compiled (``numba.njit``,
+    cached on disk); the plain Python function stays at ``.py_func``."""
+    compiled = None
+
+    @functools.wraps(function)
+    def call(*args):
+        nonlocal compiled
+        if compiled is None:
+            from numba import njit
+            compiled = njit(cache=True)(function)
+        return compiled(*args)
+
+    call.py_func = function
+    return call
