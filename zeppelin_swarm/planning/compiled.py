@@ -1,6 +1,6 @@
 """Kernels compiled by numba on first call.
 
-The planner's inner loops (the PSO's sampling, region test and cost, the navigation function's
+The planner's inner loops (the PSO's sampling, region test, cost and search step, the NF's
 lookup) run on arrays of a few thousand numbers, where numpy's per-call overhead, not the
 arithmetic, sets the time: as plain loops compiled by numba they are several times cheaper.
 numba is imported, and a kernel compiled (or loaded from its on-disk cache, ``__pycache__``),

@@ -237,17 +237,22 @@ class TrajectoryPSO:
         """Run the compiled kernels once, so that numba compiles them (or loads them from its
         cache) now and not in a first planning cycle, which it would delay by seconds: two
         particles at rest at the area's centre, in a box region with a slot, beside a peer,
-        following a track, costed by ``progress`` (default: the distance to the centre).
-        Leaves no trace (the random generator, the warm start and the counters unchanged)."""
+        following a track, costed by ``progress`` (default: the distance to the centre), and
+        one step of the search on copies. Leaves no trace (the random generator, the warm start and the counters unchanged)."""
         D, T = self.dim, len(self.times)
         centre, rest = (self.world.lo + self.world.hi) / 2, np.zeros(self.dim)
         start = np.vstack([centre, rest, rest])
         box = (np.vstack([np.eye(D), -np.eye(D)]), np.concatenate([centre + 1, 1 - centre]))
-        self.evaluate(start, np.tile(np.concatenate([centre, rest]), (2, 1)),
-                      progress or distance_to(centre), region=box,
-                      peers=[np.tile(centre + 1, (T, 1))],
-                      slots=(np.zeros((T, 1, D)), np.zeros((1, D))), track=np.tile(centre, (T, 1)))
+        x = np.tile(np.concatenate([centre, rest]), (2, 1))
+        cost, viol = self.evaluate(start, x, progress or distance_to(centre), region=box,
+                                   peers=[np.tile(centre + 1, (T, 1))],
+                                   slots=(np.zeros((T, 1, D)), np.zeros((1, D))),
+                                   track=np.tile(centre, (T, 1)))
         self.evaluations -= 2
+        lo, hi = self._bounds(start)
+        zeros = np.zeros_like(x)
+        _move(x, zeros.copy(), x.copy(), 0, zeros, zeros, 0.0, 0.0, 0.0, hi - lo, lo, hi)
+        _keep_better(x, cost, viol, x.copy(), cost.copy(), viol.copy())
 
     # -- search ------------------------------------------------------------------------------
     def plan(self, start, progress, region=None, peers=(), warm=True, slots=None, track=None,
@@ -300,19 +305,41 @@ class TrajectoryPSO:
         g = int(np.argmin(best_c))
         for _ in range(self.iterations - 1):
             r1, r2 = self.rng.random(x.shape), self.rng.random(x.shape)
-            vel = (self.inertia * vel + self.c_own * r1 * (best_x - x)
-                   + self.c_swarm * r2 * (best_x[g] - x))
-            vel = np.minimum(np.maximum(vel, -0.5 * span), 0.5 * span)
-            x = np.minimum(np.maximum(x + vel, lo), hi)
+            _move(x, vel, best_x, g, r1, r2, self.inertia, self.c_own, self.c_swarm, span, lo, hi)
             cost, viol = self._evaluate(start, x, progress, consts)
-            better = cost < best_c
-            best_x[better], best_c[better], best_v[better] = x[better], cost[better], viol[better]
-            g = int(np.argmin(best_c))
+            g = _keep_better(x, cost, viol, best_x, best_c, best_v)
         self._warm = best_x[g].copy()
         terminal = self._targets(best_x[g:g + 1])[0]
         traj = self.gen.plan(start, terminal)
         self.seconds += time.perf_counter() - tic
         return PSOResult(traj, float(best_c[g]), bool(best_v[g] == 0), traj.end, float(best_v[g]))
+
+
+@kernel
+def _move(x, vel, best_x, g, r1, r2, inertia, c_own, c_swarm, span, lo, hi):
+    """One PSO step, in place: each particle's velocity pulled towards its own best and the
+    swarm's best ``best_x[g]`` with the random weights ``r1``, ``r2`` (P, 2 D), clamped to
+    half the search span; the position moved by it and clamped to ``[lo, hi]``."""
+    for p in range(x.shape[0]):
+        for k in range(x.shape[1]):
+            v = (inertia * vel[p, k] + c_own * r1[p, k] * (best_x[p, k] - x[p, k])
+                 + c_swarm * r2[p, k] * (best_x[g, k] - x[p, k]))
+            v = min(max(v, -0.5 * span[k]), 0.5 * span[k])
+            vel[p, k] = v
+            x[p, k] = min(max(x[p, k] + v, lo[k]), hi[k])
+
+
+@kernel
+def _keep_better(x, cost, viol, best_x, best_c, best_v):
+    """Each particle's best so far updated, in place, where its new ``cost`` is lower; returns
+    the index of the swarm's best (the first of equal ones)."""
+    g = 0
+    for p in range(x.shape[0]):
+        if cost[p] < best_c[p]:
+            best_x[p], best_c[p], best_v[p] = x[p], cost[p], viol[p]
+        if best_c[p] < best_c[g]:
+            g = p
+    return g
 
 
 @kernel
