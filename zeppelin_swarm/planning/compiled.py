@@ -9,7 +9,13 @@ load it.
 """
 import functools
 
-__all__ = ['kernel']
+from ..errors import ZeppelinError
+
+__all__ = ['kernel', 'MissingNumba']
+
+
+class MissingNumba(ZeppelinError):
+    """numba, which the planner's kernels need, cannot be imported."""
 
 
 def kernel(function):
@@ -21,7 +27,13 @@ def kernel(function):
     def call(*args):
         nonlocal compiled
         if compiled is None:
-            from numba import njit
+            try:
+                from numba import njit
+            except ImportError as exc:
+                raise MissingNumba(
+                    f'the planner needs numba ({exc}): install the dependencies of '
+                    'requirements.txt into this Python, e.g. python3 -m pip install '
+                    '"numba>=0.59" (README, "On a ROS 2 Jazzy machine")') from None
             compiled = njit(cache=True)(function)
         return compiled(*args)
 
