@@ -201,7 +201,8 @@ class TrajectoryPSO:
         st, dur, jerk = self.gen.plan_batch(start, self._targets(x))
         n, D, T = len(x), self.dim, len(self.times)
         if region is None:
-            pos, ends = sample_positions(st, dur, jerk, self.times)          # (P, T, D)
+            samples, ends = sample_positions(st, dur, jerk, self.times)      # (P, T, D)
+            pos = samples
         else:
             # the primitive past the horizon up to its terminal state is sampled too (its
             # tail, M points), in the same call as the horizon's samples
@@ -227,11 +228,10 @@ class TrajectoryPSO:
             # cycles find nothing
             viol = _region_excess(samples, T, self.stop_points(end_pos, x[:, D:]), *region)
         self.evaluations += n
-        return _score(samples if region is not None else pos, T,
-                      np.ascontiguousarray(togo, float), viol, self.world.lo, self.world.hi, r,
-                      _EMPTY_PEERS if peers is None else peers, self.separation,
-                      _EMPTY_TRACK if track is None else track, track is not None, jerk, dur,
-                      ends, np.array(self.w, float))
+        return _score(samples, T, np.ascontiguousarray(togo, float), viol, self.world.lo,
+                      self.world.hi, r, _EMPTY_PEERS if peers is None else peers,
+                      self.separation, _EMPTY_TRACK if track is None else track,
+                      track is not None, jerk, dur, ends, np.array(self.w, float))
 
     def warm_up(self, progress=None):
         """Run the compiled kernels once, so that numba compiles them (or loads them from its
