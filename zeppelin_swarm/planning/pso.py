@@ -23,7 +23,7 @@ from .primitives import JerkTrajectory, sample_positions
 __all__ = ['TrajectoryPSO', 'PSOResult', 'distance_to']
 
 INFEASIBLE = 1e3            # added to the cost of any particle that breaks a constraint
-_EMPTY_PEERS, _EMPTY_TRACK = np.zeros((0, 1, 1)), np.zeros((1, 1))   # "none" for the kernels
+_EMPTY_PEERS, _EMPTY_TRACK = np.zeros((0, 1, 1)), np.zeros((0, 1))   # "none" for the kernels
 
 
 def distance_to(goal):
@@ -179,7 +179,7 @@ class TrajectoryPSO:
     def evaluate(self, start, x, progress, region=None, peers=(), slots=None, track=None):
         """Cost (21) and constraint violation of decision vectors ``x`` (P, 2 D), all particles
         in one batch: one call to ``progress`` for every sample and end point, the region test
-        as one product of the slot points with ``A``.
+        in one pass of the compiled region test over the slot points.
 
         Parameters
         ----------
@@ -230,15 +230,16 @@ class TrajectoryPSO:
         self.evaluations += n
         return _score(samples, T, np.ascontiguousarray(togo, float), viol, self.world.lo,
                       self.world.hi, r, _EMPTY_PEERS if peers is None else peers,
-                      self.separation, _EMPTY_TRACK if track is None else track,
-                      track is not None, jerk, dur, ends, np.array(self.w, float))
+                      self.separation, _EMPTY_TRACK if track is None else track, jerk,
+                      dur, ends, np.array(self.w, float))
 
     def warm_up(self, progress=None):
         """Run the compiled kernels once, so that numba compiles them (or loads them from its
         cache) now and not in a first planning cycle, which it would delay by seconds: two
         particles at rest at the area's centre, in a box region with a slot, beside a peer,
         following a track, costed by ``progress`` (default: the distance to the centre), and
-        one step of the search on copies. Leaves no trace (the random generator, the warm start and the counters unchanged)."""
+        one step of the search on copies. Leaves no trace (the random generator, the warm
+        start and the counters unchanged)."""
         D, T = self.dim, len(self.times)
         centre, rest = (self.world.lo + self.world.hi) / 2, np.zeros(self.dim)
         start = np.vstack([centre, rest, rest])
@@ -343,8 +344,8 @@ def _keep_better(x, cost, viol, best_x, best_c, best_v):
 
 
 @kernel
-def _score(samples, horizon, togo, violation, lo, hi, r, peers, separation, track, tracking,
-           jerk, dur, ends, weights):
+def _score(samples, horizon, togo, violation, lo, hi, r, peers, separation, track, jerk, dur,
+           ends, weights):
     """Cost (21) with penalties, and violation, per particle, from its first ``horizon``
     samples (of ``samples`` (P, >= T, D)) and their cost-to-go ``togo`` (P T + P: the
     samples', then the end points').
@@ -353,8 +354,8 @@ def _score(samples, horizon, togo, violation, lo, hi, r, peers, separation, trac
     area shrunk by ``r``, plus how much closer than ``separation`` they come to the peers'
     positions at the same times (25), plus 1 for a particle with an unreachable point (whose
     cost-to-go is then the batch's largest finite one + 10 m). Cost: ``w_end`` cost-to-go at
-    the end + ``w_path`` its mean over the samples (plus the distance to ``track`` when
-    ``tracking``) + ``w_jerk`` integral of |j|^2 + ``w_time`` duration; ``INFEASIBLE`` + 10
+    the end + ``w_path`` its mean over the samples (plus the distance to ``track`` (T, D) at
+    each, unless it has no rows) + ``w_jerk`` integral of |j|^2 + ``w_time`` duration; ``INFEASIBLE`` + 10
     per metre of violation is added where the violation is not zero."""
     n, dim = samples.shape[0], samples.shape[2]
     w_end, w_path, w_jerk, w_time = weights[0], weights[1], weights[2], weights[3]
@@ -374,7 +375,7 @@ def _score(samples, horizon, togo, violation, lo, hi, r, peers, separation, trac
                 gap = np.sqrt(gap)
                 if gap < separation:
                     viol[p] += separation - gap
-            if tracking:                             # follow a moving goal (a slot)
+            if track.shape[0]:                       # follow a moving goal (a slot)
                 off = 0.0
                 for d in range(dim):
                     off += (samples[p, i, d] - track[i, d]) ** 2
@@ -421,7 +422,7 @@ def _stop_points(p, v, a_max, j_max):
 @kernel
 def _region_excess(samples, horizon, stops, A, room_along, room_stop):
     """Per particle, the sum over checked points of how far each lies outside the region
-    ``A x <= b`` (m, unit normals): the slots around the first ``horizon`` samples, and the
+    ``A x <= b`` (in units of ``A x``: m for unit normals): the slots around the first ``horizon`` samples, and the
     slots around the later (tail) samples and around the stop point ``stops`` (P, D). The
     slot offsets ``o`` enter as the room they leave on each face, ``b - A o``: ``room_along``
     (T, K, F) per horizon sample, ``room_stop`` (L, F) after it."""
