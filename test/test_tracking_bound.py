@@ -8,7 +8,8 @@ from ruckig import InputParameter, OutputParameter, Result, Ruckig
 
 from zeppelin_swarm.core.lowgain import design_follower
 from zeppelin_swarm.core.models import uav_follower, uav_leader
-from zeppelin_swarm.core.tracking_bound import tracking_bound, tracking_errors
+from zeppelin_swarm.core.tracking_bound import (_motions, reference_motions, tracking_bound,
+                                                tracking_errors)
 
 EPS, MU, DT, A_MAX, J_MAX = 0.1, 8.0, 0.01, 2.0, 1.0
 
@@ -62,6 +63,22 @@ def test_the_bound_holds_for_motions_outside_its_family(limits):
     assert errors.max() >= per_axis / 3
     assert tracking_bound(EPS, MU, DT, A_MAX, J_MAX, limits, dimension=2) == \
         pytest.approx(np.sqrt(2) * per_axis)
+
+
+@pytest.mark.parametrize('limits', [(0.6, 0.35, 0.22), (1.0164, 1.0164, 0.5082), (1.8, 1.2, 0.4)])
+def test_the_scaled_motions_are_ruckigs_motions_at_those_limits(limits):
+    """reference_motions computes the family once at v = 1 and scales it by v (homogeneity of
+    time-optimal jerk-limited motion): ruckig run at the limits themselves gives the same
+    states, and every motion keeps the limits."""
+    w = reference_motions(limits, DT)
+    direct = _motions(limits, DT, 12.0, None, 6, 0)
+    assert w.shape == direct.shape
+    scale = np.array([1.0, *limits])                  # p is compared on the v scale per second
+    assert np.abs(w - direct).max(axis=(0, 1)) == pytest.approx(0.0, abs=1e-9 * scale.max())
+    for k, lim in enumerate(limits, start=1):
+        assert np.abs(w[:, :, k]).max() <= lim * (1 + 1e-9) + (1e-9 if k == 3 else 0.0)
+    assert reference_motions(limits, DT) is not w     # the cached family is not handed out
+    assert not np.shares_memory(reference_motions(limits, DT), w)
 
 
 def test_the_bound_grows_with_the_reference_limits():

@@ -51,7 +51,7 @@ class ReferenceTracker:
         self.reference = self.traj = None
         self._past = deque(maxlen=int(np.ceil(memory / dt)) + 1)    # (t, eta before step t)
         # the brake of a stale reference flies the leader's limits as the planners fly them
-        # (computed, maybe derated: ~1 s of CPU for the tracking bounds); computed here, at
+        # (computed, maybe derated: ~0.5 s of CPU for the tracking bounds); computed here, at
         # start, not in the control loop at the moment the vehicle must brake
         self._stop_gen = PrimitiveGenerator(self.D, *planner_bounds(sc).leader_limits)
 

@@ -35,6 +35,12 @@ SAFETY_FACTOR = 1.1
 def reference_motions(limits, dt, duration=12.0, dwells=None, random_sequences=6, seed=0):
     """Reference states ``w = (p, v, a, j)`` of 1-D motions within ``limits``.
 
+    The family is homogeneous in the limits: with ``(v, a, j)`` all scaled by c, every
+    time-optimal velocity change keeps its switching times and its states scale by c (the
+    random targets are ``v`` times seeded draws in [-1, 1]). So the motions are computed once
+    per ratio ``(a / v, j / v)`` at ``v = 1`` and scaled: the bisection of the derated limits
+    (:func:`zeppelin_swarm.agent.tracking.planner_bounds`) asks for one ratio nine times.
+
     Parameters
     ----------
     limits : (float, float, float)
@@ -54,6 +60,23 @@ def reference_motions(limits, dt, duration=12.0, dwells=None, random_sequences=6
     ndarray, (T, M, 4)
         T samples of M motions; every motion starts at rest at 0.
     """
+    v, a, j = (float(x) for x in limits)
+    if not v > 0:
+        raise ValueError(f'reference limits: v must be > 0, got {v}')
+    dwells = None if dwells is None else tuple(float(d) for d in dwells)
+    return v * _unit_motions(a / v, j / v, float(dt), float(duration), dwells,
+                             int(random_sequences), int(seed))
+
+
+@lru_cache(maxsize=16)
+def _unit_motions(a, j, dt, duration, dwells, random_sequences, seed):
+    out = _motions((1.0, a, j), dt, duration, dwells, random_sequences, seed)
+    out.flags.writeable = False
+    return out
+
+
+def _motions(limits, dt, duration, dwells, random_sequences, seed):
+    """The family of :func:`reference_motions` at ``limits``, computed by ruckig."""
     v, a, j = (float(x) for x in limits)
     if dwells is None:
         dwells = 0.25 * 2.0 ** np.arange(5)

@@ -244,13 +244,17 @@ def _as_point(sec, lst, k, D):
 
 
 def _check_reachable(doc, sc):
-    """Every target must be reachable (navigation function finite) from the previous one."""
+    """Every target must be reachable (navigation function finite) from the previous one.
+
+    The NF is finite at a point exactly where it is finite in the point's own cell
+    (:meth:`NavigationFunction.value`), so the cell's value is read: the check needs no compiled
+    kernel, and the nodes that only read the file (plants, followers) do not load numba."""
     nf = NavigationFunction(sc.world.rasterise(sc.resolution), sc.resolution, sc.world.lo,
                             inflate=sc.agent_radius)
     here = leader_start(sc)
     for k, target in enumerate(sc.targets):
         nf.set_target(target)
-        if not np.isfinite(nf.value(here[None])[0]):
+        if not np.isfinite(nf.cell_values(nf.cell_of(here))[0]):
             raise ScenarioError(doc.source, f'targets[{k}]', 'target unreachable from '
                                 + ('the start' if k == 0 else f'targets[{k - 1}]')
                                 + ' for an agent of agent_radius')
