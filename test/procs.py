@@ -19,7 +19,7 @@ from zeppelin_swarm.processes import node_env
 from zeppelin_swarm.ros import node_api
 
 __all__ = ['ROOT', 'node_env', 'NodeProcess', 'Swarm', 'Probe', 'wait_until', 'jazzy_missing',
-           'fly_with_fault']
+           'fly_with_fault', 'fly_swarm', 'scenario1_flight']
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -235,6 +235,73 @@ def fly_with_fault(flight, fault, time_limit):
         logs = {k: flight.output(k) for k in flight.procs}
         codes = flight.stop()
     return logs, codes
+
+
+def fly_swarm(path, out, domain, **kw):
+    """Fly the mission ``path`` as processes on this host (``SwarmFlight(**kw)``), scored from
+    its recording; returns ``codes, rec, metrics, sc, watch, counts, spread``."""
+    from zeppelin_swarm.tools.replay import read_recording
+    from zeppelin_swarm.tools.swarm_run import SwarmFlight, planner_counts
+    with SwarmFlight(path, out, domain, log=lambda text: None, **kw) as flight:
+        flight.start()
+        watch = flight.fly()
+        codes = flight.stop()
+    rec = read_recording(flight.mcap)                 # the scenario attached to the recording
+    return dict(codes=codes, rec=rec, metrics=rec.metrics(), sc=flight.sc, watch=watch,
+                counts=planner_counts(flight.timing()), spread=rec.leader_spread(), hosts=None,
+                log='')
+
+
+_SCENARIO1 = {}
+SC1 = ROOT / 'config/scenarios/paper_scenario1.yaml'
+
+
+def scenario1_flight(tmp_path_factory):
+    """Scenario 1 flown once per test session, lossless, for ``test_swarm``'s assertions on
+    a flight of 12 node processes and ``test_hosts``' on one across hosts: where network
+    namespaces can be made, across three test hosts (agents 1-2 and the recorder on host 1,
+    agent 3 on host 2, agent 4 on host 3: ``zeppelin-swarm swarm --host`` run on host 1, so
+    every peer message, reference and state between them crosses the bridge), else on this
+    host. Returns :func:`fly_swarm`'s keys, ``hosts`` (the netns of agents 3 and 4, or None)
+    and ``log`` (the command's output; '' on one host)."""
+    if 'flight' not in _SCENARIO1:
+        from hosts import Hosts, hosts_missing
+        tmp = tmp_path_factory.mktemp('scenario1')
+        if hosts_missing() is None:
+            _SCENARIO1['flight'] = _fly_across_hosts(Hosts('zs1f', net='10.232.0'), tmp)
+        else:
+            _SCENARIO1['flight'] = fly_swarm(SC1, tmp, 70)
+    return _SCENARIO1['flight']
+
+
+def _fly_across_hosts(hosts, tmp):
+    import json
+    import sys
+    from zeppelin_swarm.scenario.mission import load_mission
+    from zeppelin_swarm.tools.replay import read_recording
+    from zeppelin_swarm.tools.swarm_run import planner_counts, read_timing
+    out, log = tmp / 'flight', tmp / 'swarm.log'
+    hosts.up(3)
+    where = {3: f'{hosts.prefix}-2', 4: f'{hosts.prefix}-3'}
+    try:
+        cmd = hosts.command(1, [sys.executable, '-m', 'zeppelin_swarm.cli', 'swarm', str(SC1),
+                                '--domain', 70, '--out', out, '--json', out / 'm.json',
+                                *[a for i, ns in where.items() for a in ('--host', f'{i}={ns}')]])
+        with open(log, 'wb') as fh:
+            proc = processes.start(cmd, processes.node_env(70), fh, cwd=ROOT)
+            rc = processes.wait_or_kill(proc, timeout=400)
+    finally:
+        hosts.down()
+    text = log.read_text(errors='replace')
+    if not (out / 'm.json').exists():
+        raise RuntimeError(f'zeppelin-swarm swarm across hosts exited {rc} without its JSON:\n'
+                           + text[-4000:])
+    m = json.loads((out / 'm.json').read_text())
+    rec = read_recording(out / 'flight.mcap')
+    sc = load_mission(SC1)
+    return dict(codes=m['exit_codes'], rec=rec, metrics=rec.metrics(), sc=sc,
+                watch=m['watched'], counts=planner_counts(read_timing(out / 'logs', sc.ids)),
+                spread=rec.leader_spread(), hosts=where, log=text, rc=rc)
 
 
 def jazzy_missing(tools=()):

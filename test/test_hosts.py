@@ -12,7 +12,7 @@ import time
 import pytest
 
 from hosts import Hosts, hosts_missing
-from procs import ROOT, fault_flight
+from procs import ROOT, fault_flight, scenario1_flight
 from zeppelin_swarm import processes
 from zeppelin_swarm.sim.mission import formation_sequence
 
@@ -144,29 +144,31 @@ def _start_swarm(hosts, scenario, domain, tmp_path):
     return out, log, processes.start(cmd, processes.node_env(domain), open(log, 'wb'), cwd=ROOT)
 
 
-def test_a_mission_across_three_hosts(hosts, tmp_path):
+def test_a_mission_across_three_hosts(tmp_path_factory):
     """Scenario 1 with agents 1-2 and the recorder on host 1, agent 3 on host 2, agent 4 on
     host 3 (issue 15, item 2): ``zeppelin-swarm swarm --host`` run on host 1, so every peer
-    message, reference and state between the hosts crosses the bridge. Asserted from the
-    recording, as on one host: every target reached by the agents, 2 r and obstacle clearance
-    kept, the formation sequence of the in-process flight, every process exited 0. (The same
-    flight with 30 % of every host's packets dropped by iptables is not safe yet: README,
-    Status.)"""
-    out, log, proc = _start_swarm(hosts, SC1, DOMAIN + 1, tmp_path)
-    rc = processes.wait_or_kill(proc, timeout=400)
-    text = log.read_text(errors='replace')
-    assert rc == 0, text[-4000:]
-    m = json.loads((out / 'm.json').read_text())
+    message, reference and state between the hosts crosses the bridge (the session's one
+    lossless Scenario 1 flight, :func:`procs.scenario1_flight`; test_swarm asserts the rest of
+    what a flight of 12 processes must show on it). Asserted from the recording, as on one
+    host: every target reached by the agents, 2 r and obstacle clearance kept, the formation
+    sequence of the in-process flight, every process exited 0. (The same flight with 30 % of
+    every host's packets dropped by iptables is not safe yet: README, Status.)"""
+    flight = scenario1_flight(tmp_path_factory)
+    assert flight['hosts'] == {3: 'zs1f-2', 4: 'zs1f-3'}, flight['hosts']
+    text = flight['log']
+    assert flight['rc'] == 0, text[-4000:]
+    m = flight['metrics']
     assert m['reached_all_targets'], m['targets_reached_at_s']
     assert m['min_inter_agent_distance'] >= m['separation_required'], m
     assert m['min_obstacle_clearance'] >= m['agent_radius'], m
     assert formation_sequence(m['formation_timeline'], individual=None) == ['square']
-    assert set(m['exit_codes'].values()) == {0}, m['exit_codes']
+    assert set(flight['codes'].values()) == {0}, flight['codes']
     assert 'agents [3, 4] on hosts' in text, text[-2000:]
     print('FIGURES ' + json.dumps(dict(
         test='mission across three hosts', mission_time_s=m['mission_time_s'],
         min_distance_m=m['min_inter_agent_distance'],
-        min_clearance_m=m['min_obstacle_clearance'], deadline_misses=m['deadline_misses'])))
+        min_clearance_m=m['min_obstacle_clearance'],
+        deadline_misses=flight['counts']['deadline_misses'])))
 
 
 @fault_flight

@@ -5,6 +5,8 @@ Launch-free: :class:`zeppelin_swarm.sim.swarm_run.SwarmFlight` starts every node
 by discovery (planners) and first messages (the watcher), teardown SIGINT -> wait -> kill with
 every exit status asserted. Each flight is flown once per module and scored from its MCAP
 recording with the mission simulator's own metrics. These are the heaviest tests of the suite.
+The lossless Scenario 1 flight is shared with test_hosts: where network namespaces can be
+made it is flown across three test hosts (still 12 node processes), else on this host.
 """
 import os
 import subprocess
@@ -15,27 +17,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from procs import fly_with_fault, report_figures
+from procs import fly_swarm, fly_with_fault, report_figures, scenario1_flight
 from zeppelin_swarm.scenario.mission import load_mission
 from zeppelin_swarm.sim.mission import formation_sequence, run_mission
 from zeppelin_swarm.tools.replay import read_recording
-from zeppelin_swarm.tools.swarm_run import SwarmFlight, planner_counts
+from zeppelin_swarm.tools.swarm_run import SwarmFlight
 
 pytestmark = pytest.mark.multiprocess
 
 ROOT = Path(__file__).resolve().parents[1]
 SC1 = ROOT / 'config/scenarios/paper_scenario1.yaml'
 SC2 = ROOT / 'config/scenarios/paper_scenario2.yaml'
-
-
-def _fly(path, out, domain, **kw):
-    with SwarmFlight(path, out, domain, log=lambda text: None, **kw) as flight:
-        flight.start()
-        watch = flight.fly()
-        codes = flight.stop()
-    rec = read_recording(flight.mcap)                 # the scenario attached to the recording
-    return dict(codes=codes, rec=rec, metrics=rec.metrics(), sc=flight.sc, watch=watch,
-                counts=planner_counts(flight.timing()), spread=rec.leader_spread())
 
 
 def _sequence(timeline):
@@ -57,7 +49,9 @@ LEADER_SPREAD_LOSSY = 0.1
 
 @pytest.fixture(scope='module')
 def flight1(tmp_path_factory):
-    return _fly(SC1, tmp_path_factory.mktemp('scenario1'), 70)
+    """Scenario 1, lossless: one flight for this module and test_hosts (across three test
+    hosts where namespaces can be made, else on this host: :func:`procs.scenario1_flight`)."""
+    return scenario1_flight(tmp_path_factory)
 
 
 def test_scenario1_as_12_processes(flight1):
@@ -76,7 +70,8 @@ def test_scenario1_as_12_processes(flight1):
     # `bench swarm` does, not a gate. What a miss must never do is asserted above (spread).
     c = flight1['counts']
     assert c['cycles'] > 0, c
-    report_figures('test_swarm: scenario 1 as 12 processes', **c)
+    report_figures('test_swarm: scenario 1 as 12 processes'
+                   + (' across three hosts' if flight1['hosts'] else ''), **c)
 
 
 def test_flight_agrees_with_the_simulator(flight1):
@@ -98,7 +93,7 @@ def test_flight_agrees_with_the_simulator(flight1):
 def test_scenario1_with_20_percent_of_peer_messages_dropped(tmp_path):
     """Scenario 1 as shipped (no slack round), 20 % of the peer messages dropped by the DDS
     backend's drop option."""
-    res = _fly(SC1, tmp_path, 72, drop_rate=0.2, drop_seed=3)
+    res = fly_swarm(SC1, tmp_path, 72, drop_rate=0.2, drop_seed=3)
     m = res['metrics']
     assert all(code == 0 for code in res['codes'].values()), res['codes']
     assert m['reached_all_targets'], m['targets_reached_at_s']
@@ -145,7 +140,7 @@ def test_scenario2_square_line_square(tmp_path):
     """Scenario 2 as processes: every target, the square -> line -> square switches, nobody
     too close. (The comparison with the in-process flight is Scenario 1's, above: flying
     Scenario 2 in-process here too cost 17 s of the suite's serial part.)"""
-    res = _fly(SC2, tmp_path, 74)
+    res = fly_swarm(SC2, tmp_path, 74)
     m = res['metrics']
     assert all(code == 0 for code in res['codes'].values()), res['codes']
     assert m['reached_all_targets'], m['targets_reached_at_s']

@@ -67,12 +67,12 @@ def swarm_main(argv):
                              backend=backend, hosts=hosts, container=opts.container)
     except ValueError as exc:
         ap.error(f'--host: {exc}')
-    interrupted = False
+    interrupted, watched = False, None
     try:
         with flight:
             flight.start()
             try:
-                flight.fly(opts.time_limit)
+                watched = flight.fly(opts.time_limit)
             except KeyboardInterrupt:
                 interrupted = True
             codes = flight.stop()
@@ -84,7 +84,7 @@ def swarm_main(argv):
     metrics.update(planner_counts(flight.timing()), exit_codes=codes,
                    faults=fault_summary(rec, flight.timing(), flight.faults),
                    cpu_share={k: round(v, 3) for k, v in flight.cpu_share().items()},
-                   recording=str(flight.mcap))
+                   watched=watched, recording=str(flight.mcap))
     print(json.dumps(metrics))
     if opts.json:
         Path(opts.json).write_text(json.dumps(metrics, indent=1) + '\n')

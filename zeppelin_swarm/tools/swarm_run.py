@@ -38,7 +38,7 @@ from ..sim.outcome import SwarmProgress
 from ..agent.targets import targets_reached
 from .replay import SCENARIO_ATTACHMENT
 
-__all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts']
+__all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts', 'read_timing']
 
 #: Resolved names of the peer protocol topics (what ``drop_rate`` drops).
 PEER_TOPICS = ('/uav*/hyperplanes', '/uav*/leader_proposal', '/uav*/formation_vote', '/uav*/plan')
@@ -46,6 +46,19 @@ _NODES = ('plant', 'follower', 'planner')
 #: What ``container`` composes per agent; the planner always runs as a process of its own.
 _COMPOSED = ('plant', 'follower')
 _COUNTS = ('cycles', 'deadline_misses', 'left_out', 'late', 'merged_late', 'skipped', 'stopped')
+
+
+def read_timing(logs, ids):
+    """``{agent: {'cycles': [...], 'summary': {...}}}`` from the planners' timing files
+    ``logs/planner_uav<i>.jsonl`` of a flight (those that exist)."""
+    out = {}
+    for i in ids:
+        path = Path(logs) / f'planner_uav{i}.jsonl'
+        if path.exists():
+            lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+            out[i] = dict(cycles=[x for x in lines if 'cycle' in x],
+                          summary=next((x for x in lines if 'summary' in x), {}))
+    return out
 
 
 def planner_counts(timing):
@@ -412,11 +425,4 @@ class SwarmFlight:
 
     def timing(self):
         """Per-agent planner timing records (the planners' ``timing_file`` s)."""
-        out = {}
-        for i in self.sc.ids:
-            path = self.logs / f'planner_uav{i}.jsonl'
-            if path.exists():
-                lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
-                out[i] = dict(cycles=[x for x in lines if 'cycle' in x],
-                              summary=next((x for x in lines if 'summary' in x), {}))
-        return out
+        return read_timing(self.logs, self.sc.ids)
