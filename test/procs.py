@@ -19,7 +19,7 @@ from zeppelin_swarm.processes import node_env
 from zeppelin_swarm.ros import node_api
 
 __all__ = ['ROOT', 'node_env', 'NodeProcess', 'Swarm', 'Probe', 'wait_until', 'jazzy_missing',
-           'fly_with_fault', 'fly_swarm', 'scenario1_flight']
+           'fly_with_fault', 'fly_swarm', 'scenario1_flight', 'start_swarm_across']
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -274,22 +274,27 @@ def scenario1_flight(tmp_path_factory):
     return _SCENARIO1['flight']
 
 
+def start_swarm_across(hosts, scenario, domain, tmp_path):
+    """``zeppelin-swarm swarm SCENARIO`` on host 1 of ``hosts`` (up, 3 hosts) with agent 3 on
+    host 2 and agent 4 on host 3; returns ``(out dir, log path, process)``."""
+    import sys
+    out, log = tmp_path / 'flight', tmp_path / 'swarm.log'
+    cmd = hosts.command(1, [sys.executable, '-m', 'zeppelin_swarm.cli', 'swarm', str(scenario),
+                            '--domain', domain, '--out', out, '--json', out / 'm.json',
+                            '--host', f'3={hosts.prefix}-2', '--host', f'4={hosts.prefix}-3'])
+    return out, log, processes.start(cmd, processes.node_env(domain), open(log, 'wb'), cwd=ROOT)
+
+
 def _fly_across_hosts(hosts, tmp):
     import json
-    import sys
     from zeppelin_swarm.scenario.mission import load_mission
     from zeppelin_swarm.tools.replay import read_recording
     from zeppelin_swarm.tools.swarm_run import planner_counts, read_timing
-    out, log = tmp / 'flight', tmp / 'swarm.log'
     hosts.up(3)
     where = {3: f'{hosts.prefix}-2', 4: f'{hosts.prefix}-3'}
     try:
-        cmd = hosts.command(1, [sys.executable, '-m', 'zeppelin_swarm.cli', 'swarm', str(SC1),
-                                '--domain', 70, '--out', out, '--json', out / 'm.json',
-                                *[a for i, ns in where.items() for a in ('--host', f'{i}={ns}')]])
-        with open(log, 'wb') as fh:
-            proc = processes.start(cmd, processes.node_env(70), fh, cwd=ROOT)
-            rc = processes.wait_or_kill(proc, timeout=400)
+        out, log, proc = start_swarm_across(hosts, SC1, 70, tmp)
+        rc = processes.wait_or_kill(proc, timeout=400)
     finally:
         hosts.down()
     text = log.read_text(errors='replace')

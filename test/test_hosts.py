@@ -12,7 +12,7 @@ import time
 import pytest
 
 from hosts import Hosts, hosts_missing
-from procs import ROOT, fault_flight, scenario1_flight
+from procs import ROOT, fault_flight, scenario1_flight, start_swarm_across
 from zeppelin_swarm import processes
 from zeppelin_swarm.sim.mission import formation_sequence
 
@@ -133,17 +133,6 @@ def test_a_cut_link_stops_the_samples_until_healed(hosts, tmp_path):
         _stop([talker, near.proc, far.proc])
 
 
-def _start_swarm(hosts, scenario, domain, tmp_path):
-    """``zeppelin-swarm swarm SCENARIO`` on host 1 with agent 3 on host 2 and agent 4 on host 3;
-    returns ``(out dir, log path, process)``."""
-    out = tmp_path / 'flight'
-    cmd = hosts.command(1, [sys.executable, '-m', 'zeppelin_swarm.cli', 'swarm', str(scenario),
-                            '--domain', domain, '--out', out, '--json', out / 'm.json',
-                            '--host', '3=zt15-2', '--host', '4=zt15-3'])
-    log = tmp_path / 'swarm.log'
-    return out, log, processes.start(cmd, processes.node_env(domain), open(log, 'wb'), cwd=ROOT)
-
-
 def test_a_mission_across_three_hosts(tmp_path_factory):
     """Scenario 1 with agents 1-2 and the recorder on host 1, agent 3 on host 2, agent 4 on
     host 3 (issue 15, item 2): ``zeppelin-swarm swarm --host`` run on host 1, so every peer
@@ -190,7 +179,7 @@ def test_a_host_cut_off_for_3_s_mid_flight(hosts, tmp_path):
     doc['planner']['peer_dead_s'] = 6.0
     scenario = tmp_path / 'scenario1_dead6.yaml'
     scenario.write_text(yaml.safe_dump(doc))
-    out, log, proc = _start_swarm(hosts, scenario, DOMAIN + 2, tmp_path)
+    out, log, proc = start_swarm_across(hosts, scenario, DOMAIN + 2, tmp_path)
     try:
         end = time.monotonic() + 300
         while 'targets 1/' not in log.read_text(errors='replace'):      # on to target 2
