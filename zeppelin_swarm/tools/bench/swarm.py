@@ -6,13 +6,16 @@ Flies Scenario 2 (``--quick``: Scenario 1 for 8 s; ``--agents 8``, ``--mission F
 wall time of each phase of every cycle (regions = IRIS, rounds = time spent waiting in the
 communication rounds, pso = the leader proposal, formation = the decision incl. the own MPC),
 the whole cycle (cycle start to decision), deadline misses (goal: 0 at 4 Hz on 2 cores), peers
-left out of rounds, and the CPU share (CPU s / wall s) of every process (``agent``: a
-container of plant and follower).
+left out of rounds, the CPU share (CPU s / wall s) of every process (``agent``: a
+container of plant and follower), and the swarm's outcome scored from the recording as
+``zeppelin-swarm swarm`` scores it (targets reached by the agents' centroid, least separation
+against 2 r, least clearance, limits: ``safe`` and ``complete``).
 """
 import tempfile
 
 import numpy as np
 
+from ..replay import read_recording
 from ..swarm_run import SwarmFlight, planner_counts
 
 from . import mission_file, summarize
@@ -33,6 +36,7 @@ def swarm(opts):
             watch = flight.fly(time_limit=8.0 if quick else None)
             codes = flight.stop()
         timing = flight.timing()
+        outcome = read_recording(flight.mcap, flight.sc).metrics()['outcome']
     cycles = [c for t in timing.values() for c in t['cycles']]
     counts = {k: v or 0 for k, v in planner_counts(timing).items()}
     phases = {name: summarize(name, 'ms', [c[key] for c in cycles if key in c])
@@ -51,7 +55,12 @@ def swarm(opts):
         skipped_cycles=counts['skipped'], disagreements=counts['disagreements'],
         phases={k: {x: v[x] for x in ('n', 'median', 'p95', 'p99', 'max')}
                 for k, v in phases.items()},
-        targets_reached=len(watch['reached']),
+        targets_watched=len(watch['reached']),
+        targets_reached=sum(t['reached'] for t in outcome['targets']),
+        targets=len(outcome['targets']), safe=outcome['safe'], complete=outcome['complete'],
+        min_separation=round(outcome['separation']['value'], 4),
+        separation_required=outcome['separation']['limit'],
+        min_clearance=round(outcome['clearance']['value'], 4),
         cpu_share_mean={k: round(v, 4) for k, v in by_node.items()},
         cpu_share_total=round(float(sum(cpu.values())), 3),
         exit_codes_ok=all(c == 0 for c in codes.values()))
