@@ -6,7 +6,8 @@
 #   scripts/run_swarm.sh SCENARIO [--record FILE.mcap] [--container] [name:=value | node:name:=value ...]
 #
 # Arguments after SCENARIO go to every agent (see run_agent.sh); leader:name:=value to the
-# leader. --record FILE.mcap starts `zeppelin-swarm record -o FILE.mcap` (every topic) first.
+# leader. --record FILE.mcap starts `zeppelin-swarm record -o FILE.mcap --scenario SCENARIO`
+# (every topic, and the scenario for `zeppelin-swarm plot`) first.
 # --container runs each agent's vehicle and follower as one process, its planner apart
 # (run_agent.sh --container).
 # With `ros2` on PATH every node starts with `ros2 run zeppelin_swarm <node>`.
@@ -49,7 +50,7 @@ set -m   # each child in its own process group; this script forwards Ctrl-C to a
 source "$ROOT/scripts/_nodes.sh"
 if [ -n "$RECORD" ]; then
     # shellcheck disable=SC2046  # word splitting of the command is intended
-    start_child $(node_cmd zeppelin-swarm) record -o "$RECORD"
+    start_child $(node_cmd zeppelin-swarm) record -o "$RECORD" --scenario "$SCENARIO"
 fi
 started="agents $IDS"
 if [ "$KIND" = consensus ]; then

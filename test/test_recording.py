@@ -23,7 +23,8 @@ from mcap.reader import make_reader  # noqa: E402
 from zeppelin_swarm import processes  # noqa: E402
 from zeppelin_swarm.ros import convert, msgdefs  # noqa: E402
 from zeppelin_swarm.ros.qos import QosProfile  # noqa: E402
-from zeppelin_swarm.ros.recording import Recorder, full_definition  # noqa: E402
+from zeppelin_swarm.ros.recording import (Recorder, SCENARIO_ATTACHMENT,  # noqa: E402
+                                         full_definition)
 from zeppelin_swarm.ros.typehash import type_hash  # noqa: E402
 
 from procs import ROOT, Probe, node_env, wait_until  # noqa: E402
@@ -251,3 +252,24 @@ def test_record_duration_must_be_positive():
     res = subprocess.run(_record_cmd('--duration', '0'), env=node_env(95), cwd=ROOT,
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 2 and '--duration' in res.stderr
+
+
+def test_record_scenario_is_the_attachment_plot_reads(tmp_path):
+    """``--scenario FILE`` stores FILE's bytes as ``scenario.yaml`` (what ``plot`` looks
+    for, whatever FILE is called); an unreadable one is one line naming the flag, exit 2."""
+    scenario = ROOT / 'config' / 'scenarios' / 'paper_scenario2.yaml'
+    path = tmp_path / 'sc.mcap'
+    res = subprocess.run(_record_cmd('-o', str(path), '--duration', '0.5', '--scenario',
+                                     str(scenario), '/uav1/state'), env=node_env(96), cwd=ROOT,
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    with open(path, 'rb') as f:
+        attached = {a.name: a.data for a in make_reader(f).iter_attachments()}
+    assert attached == {SCENARIO_ATTACHMENT: scenario.read_bytes()}
+    missing = tmp_path / 'nope.yaml'
+    res = subprocess.run(_record_cmd('-o', str(tmp_path / 'x.mcap'), '--duration', '0.5',
+                                     '--scenario', str(missing)), env=node_env(96), cwd=ROOT,
+                         capture_output=True, text=True, timeout=60)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1, res.stderr
+    assert '--scenario' in lines[0] and str(missing) in lines[0]

@@ -445,6 +445,11 @@ def _library():
 
 
 # -- command --------------------------------------------------------------------------------------
+#: Name of the attachment holding the scenario flown (``record --scenario``), which
+#: ``zeppelin-swarm plot`` reads.
+SCENARIO_ATTACHMENT = 'scenario.yaml'
+
+
 def record_main(argv):
     """Record topics of the DDS domain (ROS_DOMAIN_ID) to MCAP until Ctrl-C or --duration."""
     ap = argparse.ArgumentParser(prog='zeppelin-swarm record', description=record_main.__doc__)
@@ -455,19 +460,23 @@ def record_main(argv):
                     help='output file (default: recording_YYYYmmdd_HHMMSS.mcap here)')
     ap.add_argument('--duration', type=float, metavar='S',
                     help='stop after S seconds (default: run until Ctrl-C)')
+    ap.add_argument('--scenario', metavar='FILE.yaml',
+                    help=f'the scenario flown: stored in the recording as the attachment '
+                         f'{SCENARIO_ATTACHMENT}, which `zeppelin-swarm plot` reads')
     ap.add_argument('--attach', action='append', default=[], metavar='FILE',
-                    help='store FILE in the recording as an attachment under its base name '
-                         '(e.g. the mission scenario, which the plot command reads); repeatable')
+                    help='store FILE in the recording as an attachment under its base name; '
+                         'repeatable')
     opts = ap.parse_args(argv)
     if opts.duration is not None and not opts.duration > 0:
         ap.error(f'--duration: expected a number of seconds > 0, got {opts.duration}')
     path = opts.output or datetime.now().strftime('recording_%Y%m%d_%H%M%S.mcap')
     attachments = []
-    for name in opts.attach:
+    given = [('--scenario', opts.scenario, SCENARIO_ATTACHMENT)] if opts.scenario else []
+    for flag, name, stored in given + [('--attach', n, os.path.basename(n)) for n in opts.attach]:
         try:
-            attachments.append((os.path.basename(name), Path(name).read_bytes()))
+            attachments.append((stored, Path(name).read_bytes()))
         except OSError as exc:
-            raise ParameterError(f'--attach {name}: cannot read ({exc.strerror or exc})') from None
+            raise ParameterError(f'{flag} {name}: cannot read ({exc.strerror or exc})') from None
     rec = Recorder(path, opts.topics)
     rec.start(thread=False)
     for name, data in attachments:

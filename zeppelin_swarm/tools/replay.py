@@ -52,13 +52,12 @@ from ..ros import convert
 from ..scenario.mission import leader_start, load_mission, parse_mission
 from ..sim.mission import formation_sequence, log_timeline, mission_metrics
 from .mission_cli import report_outcome
+from ..ros.recording import SCENARIO_ATTACHMENT
 from .plots import plot_mission
 
 __all__ = ['RecordedMission', 'read_recording', 'recording_metrics',
            'plot_main', 'SCENARIO_ATTACHMENT']
 
-#: Name of the attachment holding the mission scenario (``zeppelin-swarm record --attach``).
-SCENARIO_ATTACHMENT = 'scenario.yaml'
 _TOPICS = ('state', 'command', 'reference', 'hyperplanes', 'leader_proposal')
 _PEER = ('hyperplanes', 'leader_proposal', 'formation_vote', 'plan')
 

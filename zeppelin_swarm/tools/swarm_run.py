@@ -36,7 +36,6 @@ from ..ros.topics import TYPES
 from ..scenario.mission import load_mission
 from ..sim.outcome import SwarmProgress
 from ..agent.targets import targets_reached
-from .replay import SCENARIO_ATTACHMENT
 
 __all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts', 'read_timing']
 
@@ -225,10 +224,8 @@ class SwarmFlight:
         """Start the recorder (awaited until it records; the scenario goes into the recording
         for ``zeppelin-swarm plot``), then every agent's three nodes."""
         sc = self.sc
-        attached = self.logs / SCENARIO_ATTACHMENT
-        attached.write_text(Path(self.path).read_text())
         self._spawn('recorder', module_command('zeppelin_swarm.cli', 'record', '-o', self.mcap,
-                                               '--attach', attached), self._env())
+                                               '--scenario', self.path), self._env())
         self._wait(lambda: 'recording to' in self.output('recorder'), 60, 'the recorder')
         self.epoch = time.time()
         if self.scripts is not None:
