@@ -64,7 +64,7 @@ from .graph import INFINITE_NS, GraphReader
 from .msgdefs import MsgDefinitionError, find_msg_file, load_spec, ros_type_of_dds, split_type_name
 from .typehash import type_hash, user_data
 
-__all__ = ['Recorder', 'full_definition', 'record_main']
+__all__ = ['Recorder', 'full_definition', 'record_main', 'SCENARIO_ATTACHMENT']
 
 _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 _TAKE_MAX = 256
@@ -78,6 +78,7 @@ _SEPARATOR = '=' * 80 + '\n'
 _HEADER = 'std_msgs/msg/Header'
 _ROS_DISTRO = 'jazzy'
 _BAG_VERSION = 8                        # rosbag2 metadata version of Jazzy (integer QoS enums)
+SCENARIO_ATTACHMENT = 'scenario.yaml'   #: the file ``record --scenario`` attaches, ``plot`` reads
 
 
 # -- what goes in the schema --------------------------------------------------------------------
@@ -445,11 +446,6 @@ def _library():
 
 
 # -- command --------------------------------------------------------------------------------------
-#: Name of the attachment holding the scenario flown (``record --scenario``), which
-#: ``zeppelin-swarm plot`` reads.
-SCENARIO_ATTACHMENT = 'scenario.yaml'
-
-
 def record_main(argv):
     """Record topics of the DDS domain (ROS_DOMAIN_ID) to MCAP until Ctrl-C or --duration."""
     ap = argparse.ArgumentParser(prog='zeppelin-swarm record', description=record_main.__doc__)
@@ -460,12 +456,10 @@ def record_main(argv):
                     help='output file (default: recording_YYYYmmdd_HHMMSS.mcap here)')
     ap.add_argument('--duration', type=float, metavar='S',
                     help='stop after S seconds (default: run until Ctrl-C)')
-    ap.add_argument('--scenario', metavar='FILE.yaml',
-                    help=f'the scenario flown: stored in the recording as the attachment '
-                         f'{SCENARIO_ATTACHMENT}, which `zeppelin-swarm plot` reads')
+    ap.add_argument('--scenario', metavar='FILE.yaml', help='the scenario flown, attached as '
+                    f'{SCENARIO_ATTACHMENT} (what `zeppelin-swarm plot` reads)')
     ap.add_argument('--attach', action='append', default=[], metavar='FILE',
-                    help='store FILE in the recording as an attachment under its base name; '
-                         'repeatable')
+                    help='store FILE as an attachment under its base name; repeatable')
     opts = ap.parse_args(argv)
     if opts.duration is not None and not opts.duration > 0:
         ap.error(f'--duration: expected a number of seconds > 0, got {opts.duration}')
