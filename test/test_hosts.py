@@ -164,7 +164,9 @@ def test_a_mission_across_three_hosts(tmp_path_factory):
 @pytest.mark.xfail(strict=False, reason=(
     'issue 15: not safe yet. 2026-12-23 (load ~5): 4/4 targets after the cut, but agents 3 and 4 '
     'came to 0.162 m (< 2 r) 16 s after it, in the cross-host flight\'s late rounds (58 missed '
-    'deadlines, 32 disagreements); a second run was safe (0.541 m)'))
+    'deadlines, 32 disagreements); a second run was safe (0.541 m). 2026-12-24, quiet VM: passed '
+    'three runs in a row (0.535 m, 0 missed deadlines, mission 28 s): safe when the rounds keep '
+    'time, not yet when they are late'))
 def test_a_host_cut_off_for_3_s_mid_flight(hosts, tmp_path):
     """Issue 15, item 3, the partition: Scenario 1 across the three hosts (as above) with
     ``peer_dead_s`` 6 (a 3 s silence must not count as a death), host 3 (agent 4) cut off for
