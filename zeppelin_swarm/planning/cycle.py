@@ -548,8 +548,16 @@ class CycleMachine:
         self.postponed += decision.postponed
         self.formation = decision.formation
         mode, hold_reason, plan, switch_start = decision.mode, decision.hold_reason, None, None
+        # an agent that flew its slot last cycle (FORMATION, or the switch's moving slot) flies
+        # the moving slot on whatever its tracking error, as FORMATION does: that reference
+        # continues the one its follower tracks (the old offsets at the switch's start, along
+        # the same leader). Eight agents as processes, 0.07 m behind their line slots: seven
+        # of eight failed the settle test at the switch, held beside each other and collided.
+        flew_slot = (self.mode == Mode.FORMATION
+                     or (self.mode == Mode.TRANSITION and self._on_switch_slot))
         self._on_switch_slot = False
-        if mode == Mode.TRANSITION and self.transition is not None and self._near_switch_slot(run):
+        if (mode == Mode.TRANSITION and self.transition is not None
+                and (flew_slot or self._near_switch_slot(run))):
             plan, switch_start = self._plan_switch(run)
             self._on_switch_slot = True
         elif mode in (Mode.TRANSITION, Mode.INDIVIDUAL):
