@@ -146,3 +146,23 @@ def test_matched_endpoints_are_counted_while_readers_come_and_go(monkeypatch):
         stop.set()
         t.join()
     assert not errors, errors[:3]
+
+
+def test_a_stop_signal_wrapped_by_native_code_is_told_from_a_failure():
+    """rclpy's spin ends cleanly on a SIGINT that native code re-raised as another error
+    (numba: SystemError from the KeyboardInterrupt), and still raises real failures."""
+    from zeppelin_swarm.ros.base import interrupted
+
+    def wrapped():
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError('returned a result with an exception set') from exc
+    with pytest.raises(SystemError) as info:
+        wrapped()
+    assert interrupted(info.value) and interrupted(KeyboardInterrupt())
+    plain = RuntimeError('a real failure')
+    assert not interrupted(plain) and not interrupted(None)
+    a, b = ValueError('a'), ValueError('b')
+    a.__context__, b.__context__ = b, a          # a cycle ends the walk
+    assert not interrupted(a)

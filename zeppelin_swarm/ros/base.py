@@ -12,7 +12,8 @@ from . import rosargs
 from .params import check_value, kind_of
 
 __all__ = ['Logger', 'OnceMixin', 'NodeBase', 'exit_on_parameter_error', 'declared',
-           'checked_set', 'checked_override', 'node_names', 'ignore_stop_signals', 'time_parts']
+           'checked_set', 'checked_override', 'node_names', 'ignore_stop_signals', 'interrupted',
+           'time_parts']
 
 _LEVELS = {name: i for i, name in enumerate(rosargs.LOG_LEVELS)}
 _TIME = 'builtin_interfaces/msg/Time'
@@ -125,6 +126,19 @@ def ignore_stop_signals():
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
+
+
+def interrupted(exc):
+    """Whether ``exc`` is, or was caused by, a KeyboardInterrupt: a SIGINT that arrived in
+    native code comes out wrapped (numba's kernels raise SystemError from it; seen on Jazzy
+    as a planner's stop at the end of a flight, exit 1 with a traceback)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def declared(node, name, value, kind, description, lo, hi, read_only, source=''):

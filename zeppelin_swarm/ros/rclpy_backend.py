@@ -24,7 +24,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ..errors import ParameterError
 from . import rosargs
 from .base import (OnceMixin, checked_override, checked_set, declared, exit_on_parameter_error,
-                   ignore_stop_signals, node_names, time_parts)
+                   ignore_stop_signals, interrupted, node_names, time_parts)
 from .messages import message_class as _message_class
 from .params import kind_of
 from .qos import profile
@@ -373,11 +373,12 @@ def spin(node, until=None):
                 break
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception:       # noqa: BLE001
+    except Exception as exc:       # noqa: BLE001
         # a signal's shutdown between the executor's check of the context and its next wait
         # set raises RCLError ("the given context is not valid"): seen on Jazzy, once in ~25
-        # SIGTERMs of the conformance case; that is the stop asked for, not a failure
-        if rclpy.ok():
+        # SIGTERMs of the conformance case; a SIGINT inside native code comes out wrapped
+        # (base.interrupted); either is the stop asked for, not a failure
+        if rclpy.ok() and not interrupted(exc):
             raise
     if not rclpy.ok():          # shut down by a signal: keep the exit clean on a second one
         ignore_stop_signals()
