@@ -23,8 +23,8 @@ from mcap.reader import make_reader  # noqa: E402
 from zeppelin_swarm import processes  # noqa: E402
 from zeppelin_swarm.ros import convert, msgdefs  # noqa: E402
 from zeppelin_swarm.ros.qos import QosProfile  # noqa: E402
-from zeppelin_swarm.ros.recording import (Recorder, SCENARIO_ATTACHMENT,  # noqa: E402
-                                         full_definition)
+from zeppelin_swarm.ros.recording import Recorder, full_definition  # noqa: E402
+from zeppelin_swarm.ros.topics import SCENARIO_ATTACHMENT  # noqa: E402
 from zeppelin_swarm.ros.typehash import type_hash  # noqa: E402
 
 from procs import ROOT, Probe, node_env, wait_until  # noqa: E402

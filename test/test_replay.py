@@ -175,3 +175,13 @@ def test_plot_of_a_bad_file_is_one_line_and_exit_2(tmp_path):
                              cwd=ROOT, capture_output=True, text=True, timeout=120)
         assert res.returncode == 2
         assert len(res.stderr.strip().splitlines()) == 1 and args[0] in res.stderr
+
+
+def test_reading_a_recording_loads_no_dds():
+    """``plot`` and ``read_recording`` need only mcap (the module docstring's promise): the
+    recording's names come from ``ros.topics``, not from the DDS recorder."""
+    import subprocess
+    import sys
+    code = ('import sys, zeppelin_swarm.tools.replay; '
+            'sys.exit(1 if "cyclonedds" in sys.modules else 0)')
+    assert subprocess.run([sys.executable, '-c', code], timeout=120).returncode == 0

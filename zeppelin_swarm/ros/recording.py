@@ -62,9 +62,10 @@ from ..errors import ParameterError
 from .dds_backend import DdsNode
 from .graph import INFINITE_NS, GraphReader
 from .msgdefs import MsgDefinitionError, find_msg_file, load_spec, ros_type_of_dds, split_type_name
+from .topics import SCENARIO_ATTACHMENT
 from .typehash import type_hash, user_data
 
-__all__ = ['Recorder', 'full_definition', 'record_main', 'SCENARIO_ATTACHMENT']
+__all__ = ['Recorder', 'full_definition', 'record_main']
 
 _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 _TAKE_MAX = 256
@@ -78,7 +79,6 @@ _SEPARATOR = '=' * 80 + '\n'
 _HEADER = 'std_msgs/msg/Header'
 _ROS_DISTRO = 'jazzy'
 _BAG_VERSION = 8                        # rosbag2 metadata version of Jazzy (integer QoS enums)
-SCENARIO_ATTACHMENT = 'scenario.yaml'   #: the file ``record --scenario`` attaches, ``plot`` reads
 
 
 # -- what goes in the schema --------------------------------------------------------------------

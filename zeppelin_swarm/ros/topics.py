@@ -4,7 +4,11 @@ Nodes, tools and tests look the type of a topic up here (``TYPES['state']``) rat
 ``zeppelin_swarm_msgs/msg/AgentState`` themselves; the types are those of ``msg_defs/`` and of
 the standard interfaces the DDS backend ships.
 """
-__all__ = ['TYPES', 'SERVICES', 'MISSION_START', 'MISSION_PAUSED']
+__all__ = ['TYPES', 'SERVICES', 'MISSION_START', 'MISSION_PAUSED', 'SCENARIO_ATTACHMENT']
+
+#: the recording's attachment holding the scenario flown (``record --scenario`` writes it,
+#: ``plot`` reads it)
+SCENARIO_ATTACHMENT = 'scenario.yaml'
 
 #: relative topic name -> ROS type name (agents' topics under ``/uavN/``, the leader's at root).
 TYPES = dict(

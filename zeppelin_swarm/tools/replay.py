@@ -49,10 +49,10 @@ from ..planning.trajectories import trajectory_of
 from ..planning.intersection import Polytope
 from ..planning.protocol import Mode, agreed_proposal
 from ..ros import convert
+from ..ros.topics import SCENARIO_ATTACHMENT
 from ..scenario.mission import leader_start, load_mission, parse_mission
 from ..sim.mission import formation_sequence, log_timeline, mission_metrics
 from .mission_cli import report_outcome
-from ..ros.recording import SCENARIO_ATTACHMENT
 from .plots import plot_mission
 
 __all__ = ['RecordedMission', 'read_recording', 'recording_metrics',
