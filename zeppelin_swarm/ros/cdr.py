@@ -21,7 +21,7 @@ from cyclonedds.idl._machinery import (ArrayMachine, ByteArrayMachine, BytesMach
                                        PlainCdrV2SequenceOfPrimitiveMachine, PrimitiveMachine,
                                        SequenceMachine, StringMachine, StructMachine)
 
-__all__ = ['Codec', 'codec']
+__all__ = ['Codec', 'codec', 'sample_bytes']
 
 _U32 = struct.Struct('<I')
 _MAX_ALIGN = 8                  # XCDR1
@@ -222,6 +222,13 @@ class Codec:
         self._enc(out, msg)
         return bytes(out)
 
+    def sample(self, msg):
+        """The bytes a DDS writer sends for ``msg``: :meth:`encode` padded with zeros to a
+        multiple of 4, as the binding's ``DataWriter.write`` pads a sample."""
+        data = self.encode(msg)
+        pad = -len(data) % 4
+        return data + _ZEROS[:pad] if pad else data
+
     def decode(self, data):
         """The message of ``data``; None when ``data`` is not in this codec's encoding (another
         endianness or XCDR2 from a foreign writer: the binding then decodes it)."""
@@ -242,3 +249,13 @@ def codec(cls):
         except _Unsupported:
             _codecs[cls] = None
     return _codecs[cls]
+
+
+def sample_bytes(msg):
+    """The bytes a writer of the DDS backend sends for ``msg`` (XCDR1 with its encapsulation
+    header, padded to 4 bytes): the codec's, or the binding's where there is no codec."""
+    c = codec(type(msg))
+    if c is not None:
+        return c.sample(msg)
+    data = bytes(msg.serialize(use_version_2=False))
+    return data + _ZEROS[:-len(data) % 4]

@@ -306,9 +306,7 @@ class Publisher:
         if self._codec is None:
             self._writer.write(msg)
             return
-        data = self._codec.encode(msg)
-        pad = -len(data) % 4                # as DataWriter.write pads the sample
-        ret = ddspy_write(self._writer._ref, data + bytes(pad) if pad else data)
+        ret = ddspy_write(self._writer._ref, self._codec.sample(msg))
         if ret < 0:                         # as DataWriter.write reports it
             raise DDSException(ret, f'Occurred while writing sample in {self._writer!r}')
 

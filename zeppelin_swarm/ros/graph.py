@@ -15,6 +15,8 @@ from cyclonedds.builtin import BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubs
 from cyclonedds.core import InstanceState, SampleState, ViewState
 from cyclonedds.internal import dds_c_t, load_cyclonedds
 
+from .qos import INFINITE_NS
+
 __all__ = ['Endpoint', 'GraphReader', 'INFINITE_NS']
 
 _lib = load_cyclonedds()
@@ -54,7 +56,6 @@ _lib.dds_delete.argtypes = [ct.c_int32]
 _ALIVE = int(InstanceState.Alive)
 _ANY_STATE = int(SampleState.Any | ViewState.Any | InstanceState.Any)
 _BATCH = 64
-INFINITE_NS = 2**63 - 1                  # DDS_INFINITY: a duration policy that is absent or unset
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,10 @@ a transient-local reader does not match a volatile writer).
 """
 from dataclasses import dataclass
 
-__all__ = ['QosProfile', 'PROFILES', 'profile']
+__all__ = ['QosProfile', 'PROFILES', 'profile', 'INFINITE_NS']
+
+#: DDS_INFINITY [ns]: a duration policy (deadline, lifespan, lease) that is absent or unset
+INFINITE_NS = 2**63 - 1
 
 
 @dataclass(frozen=True)

@@ -1,23 +1,10 @@
 """Record DDS topics to MCAP the way ``ros2 bag record -s mcap`` does, without ROS 2.
 
-What the file holds (the MCAP ``ros2`` profile, as ``rosbag2_storage_mcap`` of Jazzy writes it):
-
-- header profile ``ros2``;
-- one Schema per message type: name ``pkg/msg/Name``, encoding ``ros2msg``, data = the ``.msg``
-  text followed, for each nested type in first-seen depth-first order (the dependencies of one
-  file sorted by name), by a line of 80 ``=``, a line ``MSG: pkg/Name`` and that type's ``.msg``
-  text — the concatenated form rosbag2's local message definition source produces;
-- one Channel per topic: the ROS name (``/uav1/state``), message encoding ``cdr``, metadata
-  ``offered_qos_profiles`` (the publishers' QoS in rosbag2's YAML, metadata version 8 as Jazzy
-  writes it) and ``topic_type_hash`` (``RIHS01_...``);
-- one Message per sample: the CDR bytes exactly as received (with the 4-byte encapsulation
-  header), ``log_time`` = the DDS source timestamp (ns since the epoch: when the publisher wrote
-  it; samples are taken in batches, so the recorder's own clock would be up to 50 ms late;
-  the drain time when the source stamp is missing or ahead of it), ``publish_time`` = the message's
-  ``header.stamp`` when its first field is a ``std_msgs/Header`` with a stamp set, else the DDS
-  source timestamp (what rosbag2 stores), ``sequence`` = per-channel count;
-- a Metadata record ``rosbag2`` with ``serialized_metadata`` (the bag metadata YAML), so
-  ``ros2 bag info`` / ``ros2 bag play`` show the distro, topics and QoS.
+The file is written by :class:`.bag.BagWriter` (its docstring says what it holds); per sample,
+the CDR bytes exactly as received, ``log_time`` = the DDS source timestamp (ns since the epoch:
+when the publisher wrote it; samples are taken in batches, so the recorder's own clock would be
+up to 50 ms late; the drain time when the source stamp is missing or ahead of it) and
+``publish_time`` the header stamp, else that source timestamp (what rosbag2 stores).
 
 Which topics: DDS built-in discovery (``DCPSPublication``, read by :class:`.graph.GraphReader`)
 reports every writer on the domain;
@@ -41,29 +28,25 @@ import argparse
 import fnmatch
 import os
 import signal
-import struct
 import threading
 import time
 from dataclasses import dataclass, field
 from datetime import datetime
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-import yaml
 from cyclonedds.core import GuardCondition, InstanceState, Policy, Qos, \
     SampleState, ViewState, WaitSet
 from cyclonedds.sub import DataReader
 from cyclonedds.util import duration
 from cyclonedds._clayer import ddspy_take
-from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
-from mcap.writer import CompressionType, Writer
 
 from ..errors import ParameterError
+from .bag import BagWriter, Offer, full_definition, known_type
 from .dds_backend import DdsNode
-from .graph import INFINITE_NS, GraphReader
-from .msgdefs import MsgDefinitionError, find_msg_file, load_spec, ros_type_of_dds, split_type_name
+from .graph import GraphReader
+from .msgdefs import ros_type_of_dds
 from .topics import SCENARIO_ATTACHMENT
-from .typehash import type_hash, user_data
+from .typehash import user_data
 
 __all__ = ['Recorder', 'full_definition', 'record_main']
 
@@ -74,105 +57,17 @@ _DEPTH = 1000                           # reader history: room for bursts betwee
 # in a 4-agent flight; a wake-up costs ~0.2 ms CPU on this VM): the recorder's CPU share falls
 # from ~0.2 to a few % of a core.
 _DRAIN_S = 0.05
-_RMW_INF = {'sec': 9223372036, 'nsec': 854775807}   # RMW_DURATION_INFINITE as rosbag2 writes it
-_SEPARATOR = '=' * 80 + '\n'
-_HEADER = 'std_msgs/msg/Header'
-_ROS_DISTRO = 'jazzy'
-_BAG_VERSION = 8                        # rosbag2 metadata version of Jazzy (integer QoS enums)
 
 
-# -- what goes in the schema --------------------------------------------------------------------
-def _short(type_name):
-    package, name = split_type_name(type_name)
-    return f'{package}/{name}'
-
-
-def full_definition(type_name):
-    """The ``ros2msg`` schema text of ``type_name``: its ``.msg`` plus every nested definition.
-
-    The root file's text, then for each dependency not yet included — depth first, each file's
-    dependencies in sorted ``pkg/Name`` order — ``'\\n'``, 80 ``=``, ``MSG: pkg/Name`` and the
-    dependency's own text (with its dependencies after it), as ``ros2 bag record`` stores it.
-    """
-    seen = set()
-
-    def text_of(tname):
-        text = find_msg_file(tname).read_text()
-        deps = sorted({_short(f.type.base) for f in load_spec(tname).fields
-                       if not f.type.is_primitive})
-        for dep in deps:
-            if dep not in seen:
-                seen.add(dep)
-                text += '\n' + _SEPARATOR + f'MSG: {dep}\n' + text_of(dep)
-        return text
-    return text_of(type_name)
-
-
-def _known(type_name):
-    try:
-        load_spec(type_name)
-        return True
-    except MsgDefinitionError:
-        return False
-
-
-# -- QoS as rosbag2 writes it ---------------------------------------------------------------------
-def _rmw_time(ns):
-    return dict(_RMW_INF) if ns >= INFINITE_NS else {'sec': ns // 10**9, 'nsec': ns % 10**9}
-
-
-@dataclass(frozen=True)
-class _Offer:
-    """The QoS a publisher offers, in the terms rosbag2 stores (rmw enum values)."""
-    reliable: bool
-    transient_local: bool
-    deadline_ns: int = INFINITE_NS
-    lifespan_ns: int = INFINITE_NS
-    lease_ns: int = INFINITE_NS
-
-    @classmethod
-    def of(cls, writer):
-        """The offer of a discovered writer (a :class:`.graph.Endpoint`)."""
-        return cls(writer.reliable, writer.transient_local, writer.deadline_ns,
-                   writer.lifespan_ns, writer.lease_ns)
-
-    def as_rosbag2(self):
-        # rmw enums: history UNKNOWN=3 (not discoverable; rmw reports depth 0), reliability
-        # RELIABLE=1 / BEST_EFFORT=2, durability TRANSIENT_LOCAL=1 / VOLATILE=2, liveliness
-        # AUTOMATIC=1.
-        return {'history': 3, 'depth': 0, 'reliability': 1 if self.reliable else 2,
-                'durability': 1 if self.transient_local else 2,
-                'deadline': _rmw_time(self.deadline_ns), 'lifespan': _rmw_time(self.lifespan_ns),
-                'liveliness': 1, 'liveliness_lease_duration': _rmw_time(self.lease_ns),
-                'avoid_ros_namespace_conventions': False}
-
-
-def _qos_yaml(offers):
-    return yaml.safe_dump([o.as_rosbag2() for o in offers], sort_keys=False)
-
-
-# -- one recorded topic ---------------------------------------------------------------------------
 @dataclass
 class _Topic:
+    """One recorded topic: the publishers' offers and the reader adapted to them."""
     name: str                          # ROS name, /uav1/state
     type_name: str                     # pkg/msg/Name
-    offers: dict = field(default_factory=dict)     # writer key -> _Offer
+    offers: dict = field(default_factory=dict)     # writer key -> Offer
     reader: object = None
     qos: tuple = None                  # (reliable, transient_local) of the reader
-    channel: int = None
     count: int = 0
-    stamped: bool = False              # first field is a std_msgs/Header
-    first_ns: int = None
-    last_ns: int = None
-
-
-def _stamp_ns(data):
-    """``header.stamp`` (ns) of a CDR sample whose first field is a Header; 0 when unset."""
-    if len(data) < 12:
-        return 0
-    fmt = '<iI' if data[1] & 1 else '>iI'         # encapsulation 00 01: little endian
-    sec, nsec = struct.unpack_from(fmt, data, 4)
-    return sec * 10**9 + nsec if sec > 0 or nsec > 0 else 0
 
 
 class Recorder:
@@ -197,11 +92,9 @@ class Recorder:
         self._node_name, self._argv = node_name, list(argv or [])
         self.topics = {}                   # ROS name -> _Topic
         self.skipped = {}                  # ROS name -> why not recorded
-        self._schemas = {}                 # type -> schema id
         self._stop = threading.Event()
-        self._lock = threading.Lock()         # the MCAP writer is used by two threads
         self._thread = None
-        self._writer = self._file = self.node = None
+        self._bag = self.node = None
         self.started_ns = self.stopped_ns = None
 
     # -- life cycle -------------------------------------------------------------------------
@@ -213,13 +106,7 @@ class Recorder:
         ParameterError
             The output file cannot be created (the message names it).
         """
-        try:
-            self._file = open(self.path, 'wb')
-        except OSError as exc:
-            raise ParameterError(f'{self.path}: cannot write the recording '
-                                 f'({exc.strerror or exc})') from None
-        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
-        self._writer.start(profile=Profile.ROS2, library=_library())
+        self._bag = BagWriter(self.path, 'recorder')
         self.node = DdsNode(self._node_name, self._argv)
         participant = self.node._ctx.participant
         self._participant = participant
@@ -238,10 +125,7 @@ class Recorder:
     def attach(self, name, data, media_type='application/yaml'):
         """Store a file in the recording as an MCAP attachment (e.g. the mission scenario as
         ``scenario.yaml``, which ``zeppelin-swarm plot`` reads). Call between start and stop."""
-        now = time.time_ns()
-        with self._lock:
-            self._writer.add_attachment(now, now, name, media_type,
-                                        data.encode() if isinstance(data, str) else bytes(data))
+        self._bag.attach(name, data, time.time_ns(), media_type)
 
     def run(self, until=None):
         """Record in the calling thread until :meth:`request_stop` or ``until()`` is true."""
@@ -250,7 +134,7 @@ class Recorder:
     def request_stop(self):
         """Make the recording loop return (safe from a signal handler or another thread)."""
         self._stop.set()
-        if self._writer is not None:
+        if self._bag is not None:
             self._guard.set(True)
 
     def stop(self):
@@ -259,14 +143,14 @@ class Recorder:
         if self._thread is not None:
             self._thread.join()
             self._thread = None
-        if self._writer is None:
+        if self._bag is None:
             return self.summary()
         self.stopped_ns = time.time_ns()
-        with self._lock:
-            self._writer.add_metadata('rosbag2', {'serialized_metadata': self._bag_metadata()})
-            self._writer.finish()
-            self._file.close()
-            self._writer = None
+        for t in self.topics.values():             # the offers as they are now, for the metadata
+            if t.name in self._bag.channels:
+                self._bag.channel(t.name, t.type_name, list(t.offers.values()))
+        self._bag.finish(self.started_ns)
+        self._bag = None
         for t in self.topics.values():
             self._drop_reader(t)
         self._graph.close()
@@ -329,17 +213,15 @@ class Recorder:
                 continue
             topic = self.topics.get(ros)
             if topic is None:
-                if tname is None or not _known(tname):
+                if tname is None or not known_type(tname):
                     self._skip(ros, f'type {writer.type_name} has no .msg definition here')
                     continue
                 topic = self.topics[ros] = _Topic(ros, tname)
-                topic.stamped = bool(load_spec(tname).fields) and \
-                    load_spec(tname).fields[0].type.base == _HEADER
             elif tname != topic.type_name:
                 self._skip(ros + f' [{tname}]', f'published with a second type besides '
                                                 f'{topic.type_name}; only that one is recorded')
                 continue
-            topic.offers[writer.key] = _Offer.of(writer)
+            topic.offers[writer.key] = Offer.of(writer)
             self._subscribe(topic)
 
     def _skip(self, ros, why):
@@ -366,25 +248,13 @@ class Recorder:
         dds_topic = self.node._ctx.topic('rt' + topic.name, topic.type_name)
         topic.reader = DataReader(self._participant, dds_topic, qos=qos)
         topic.qos = want
-        if topic.channel is None:
-            with self._lock:
-                topic.channel = self._writer.register_channel(
-                    topic=topic.name, message_encoding=MessageEncoding.CDR,
-                    schema_id=self._schema(topic.type_name),
-                    metadata={'offered_qos_profiles': _qos_yaml(offers),
-                              'topic_type_hash': type_hash(topic.type_name)})
+        self._bag.channel(topic.name, topic.type_name, list(offers))
 
     def _drop_reader(self, topic):
         if topic.reader is None:
             return
         topic.reader.__del__()
         topic.reader = None
-
-    def _schema(self, type_name):
-        if type_name not in self._schemas:
-            self._schemas[type_name] = self._writer.register_schema(
-                type_name, SchemaEncoding.ROS2, full_definition(type_name).encode())
-        return self._schemas[type_name]
 
     def _drain(self, topic):
         if topic.reader is None:
@@ -394,55 +264,13 @@ class Recorder:
             if isinstance(samples, int) or not samples:
                 return
             now = time.time_ns()
-            with self._lock:
-                for data, info in samples:
-                    if not info.valid_data:
-                        continue
+            for data, info in samples:
+                if info.valid_data:
                     sent = info.source_timestamp if 0 < info.source_timestamp <= now else now
-                    published = (_stamp_ns(data) if topic.stamped else 0) or sent
-                    self._writer.add_message(channel_id=topic.channel, log_time=sent,
-                                             publish_time=published, data=bytes(data),
-                                             sequence=topic.count)
+                    self._bag.write(topic.name, data, sent)
                     topic.count += 1
-                    topic.first_ns = topic.first_ns or now
-                    topic.last_ns = now
             if len(samples) < _TAKE_MAX:
                 return
-
-    # -- rosbag2 metadata -------------------------------------------------------------------
-    def _bag_metadata(self):
-        firsts = [t.first_ns for t in self.topics.values() if t.first_ns]
-        lasts = [t.last_ns for t in self.topics.values() if t.last_ns]
-        start = min(firsts) if firsts else self.started_ns
-        dur = (max(lasts) - start) if lasts else 0
-        total = sum(t.count for t in self.topics.values())
-        rel = self.path.rsplit('/', 1)[-1]
-        meta = {
-            'version': _BAG_VERSION, 'storage_identifier': 'mcap',
-            'duration': {'nanoseconds': dur}, 'starting_time': {'nanoseconds_since_epoch': start},
-            'message_count': total,
-            'topics_with_message_count': [
-                {'topic_metadata': {'name': t.name, 'type': t.type_name,
-                                    'serialization_format': 'cdr',
-                                    'offered_qos_profiles': _qos_yaml(t.offers.values()),
-                                    'type_description_hash': type_hash(t.type_name)},
-                 'message_count': t.count}
-                for _, t in sorted(self.topics.items()) if t.channel is not None],
-            'compression_format': '', 'compression_mode': '',
-            'relative_file_paths': [rel],
-            'files': [{'path': rel, 'starting_time': {'nanoseconds_since_epoch': start},
-                       'duration': {'nanoseconds': dur}, 'message_count': total}],
-            'custom_data': {}, 'ros_distro': _ROS_DISTRO,
-        }
-        return yaml.safe_dump(meta, sort_keys=False)
-
-
-def _library():
-    try:
-        mine = version('zeppelin_swarm')
-    except PackageNotFoundError:
-        mine = 'dev'
-    return f'zeppelin_swarm-recorder/{mine}; mcap-python/{version("mcap")}'
 
 
 # -- command --------------------------------------------------------------------------------------
