@@ -25,7 +25,7 @@ from ..ros import convert
 from ..ros.base import exit_on_parameter_error
 from .. import scenario
 from ..agent.design import agent_model
-from ..ros.topics import TYPES
+from ..ros.topics import QOS, TYPES
 from ..vehicles.bridge_loop import BridgeConfig, BridgeLoop, uav_axes
 from .common import run_node
 from .vehicle_ops import HoldLimits, OpsServer, declare_ops
@@ -160,7 +160,7 @@ def build(node):
         ground[0] = P['hold_position'][2] - height
         ops.ops.set_ground(ground[0])
     State = node.message_class(STATE)
-    pub = node.publisher('state', STATE, 'sensor')
+    pub = node.publisher('state', STATE, QOS['state'])
     command_topic = node.resolve('command')
 
     def on_command(msg):

@@ -26,7 +26,7 @@ import numpy as np
 from ..agent.ops import OpsState
 from ..errors import ZeppelinError
 from .common import fail, load_scenario_file, rejected_summary, run_node
-from ..ros.topics import MISSION_PAUSED, MISSION_START, SERVICES, TYPES
+from ..ros.topics import MISSION_PAUSED, MISSION_START, QOS, SERVICES, TYPES
 from .vehicle_ops import LAND, OPS_STATE, TAKEOFF, TRIGGER
 
 __all__ = ['OpsNode', 'build', 'main', 'ALL']
@@ -82,8 +82,8 @@ class OpsNode:
             # read only by the 20 Hz abort timer: no wake-up per sample (4 x the control rate)
             node.subscription(f'{ns}/state', STATE, lambda m, i=i: self._on_state(i, m),
                               'sensor', wake=False)
-        self.start_pub = node.publisher(MISSION_START, TYPES['mission_start'], 'latched')
-        self.pause_pub = node.publisher(MISSION_PAUSED, TYPES['mission_paused'], 'latched')
+        self.start_pub = node.publisher(MISSION_START, TYPES['mission_start'], QOS['mission_start'])
+        self.pause_pub = node.publisher(MISSION_PAUSED, TYPES['mission_paused'], QOS['mission_paused'])
         self.Bool = node.message_class(TYPES['mission_paused'])
         self.pause_pub.publish(self.Bool(data=False))
         for name, handler in (

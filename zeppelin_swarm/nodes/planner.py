@@ -41,7 +41,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..agent import display
 from ..agent.cycle_log import CycleLog
 from ..agent.planning import PlanningAssembly, RestartWatch, measured_pva
 from ..agent.rounds import RoundScheduler, slot_end
@@ -49,9 +48,11 @@ from ..agent.targets import TargetSequence, leader_position
 from ..errors import ZeppelinError
 from ..planning.protocol import StartData, agreed_epoch
 from ..ros import convert
-from ..ros.topics import MISSION_PAUSED, MISSION_START, TYPES
+from ..ros.topics import MISSION_PAUSED, MISSION_START, QOS, TYPES
 from ..scenario.mission import load_mission
 from .common import Latest, declare_agent_id, fail, rejected_summary, run_node
+from .planner_messages import (PATH_SAMPLES, PHASE_TOPIC, POSE_HZ, payload_message,
+                               pose_message, result_messages)
 
 __all__ = ['PlannerParams', 'PlannerNode', 'PUBLISHES', 'build', 'main']
 
@@ -59,7 +60,6 @@ __all__ = ['PlannerParams', 'PlannerNode', 'PUBLISHES', 'build', 'main']
 PUBLISHES = ('reference', 'hyperplanes', 'leader_proposal', 'formation_vote', 'plan', 'pose',
              'plan_path', 'leader_path', 'markers')
 START_TYPE = TYPES['mission_starts']
-_PHASE_TOPIC = dict(hyperplanes='hyperplanes', proposal='leader_proposal', vote='formation_vote')
 
 
 @dataclass(frozen=True)
@@ -121,9 +121,9 @@ class PlannerParams:
                                     'agent {id}', kind='str'),
             tick_hz=node.declare('tick_hz', 100.0, 'rate at which cycle starts and round '
                                  'deadlines are checked [Hz]', lo=10.0, hi=2000.0),
-            pose_hz=node.declare('pose_hz', 10.0, 'rate of the PoseStamped for viewers [Hz]',
+            pose_hz=node.declare('pose_hz', POSE_HZ, 'rate of the PoseStamped for viewers [Hz]',
                                  lo=0.1, hi=100.0),
-            path_samples=node.declare('path_samples', 20, 'poses per nav_msgs/Path',
+            path_samples=node.declare('path_samples', PATH_SAMPLES, 'poses per nav_msgs/Path',
                                       lo=2, hi=1000),
             timing_file=node.declare('timing_file', '', 'when set, one JSON line per cycle '
                                      '(phase times, misses) is written there at exit',
@@ -170,9 +170,9 @@ class PlannerNode:
         self.peer_subs = []
         for j in sorted(ap.in_neighbors):
             for phase, parse in readers.items():
-                topic = prm.peer_topic.format(id=j, topic=_PHASE_TOPIC[phase])
+                topic = prm.peer_topic.format(id=j, topic=PHASE_TOPIC[phase])
                 self.peer_subs.append(node.subscription(
-                    topic, TYPES[_PHASE_TOPIC[phase]],
+                    topic, TYPES[PHASE_TOPIC[phase]],
                     lambda m, j=j, parse=parse, topic=topic: self._on_payload(j, m, parse,
                                                                               topic)))
         self.plan_subs = []
@@ -195,7 +195,7 @@ class PlannerNode:
         if not self.wait:
             self.starts.append(StartData(i, self.mission,
                                          prm.epoch if prm.epoch > 0 else node.now()))
-            self.start_pub = node.publisher(prm.start_topic, START_TYPE, 'gathered')
+            self.start_pub = node.publisher(prm.start_topic, START_TYPE, QOS['mission_starts'])
             self.start_pub.publish(convert.start_msg(mc, self._header(), self.starts[0]))
             self.start_sub = node.subscription(prm.start_topic, START_TYPE, self._on_start,
                                                'gathered')
@@ -305,8 +305,8 @@ class PlannerNode:
         if now - self._last_pose >= 1.0 / self.params.pose_hz and self.state.value is not None:
             self._last_pose = now
             _, x, _, _ = self.state.value
-            self.pub['pose'].publish(convert.pose_stamped_msg(
-                self.mc, self._header(self.state.t), x[:self.D]))
+            topic, msg = pose_message(self.mc, self._header(self.state.t), x, self.D)
+            self.pub[topic].publish(msg)
 
     def _ready(self, now):
         """Start cycling once the own state and every peer are there (or ``ready_timeout``):
@@ -369,15 +369,8 @@ class PlannerNode:
                               self.params.cycle_budget * self.period))
 
     def _publish_payload(self, k, out):
-        phase = self.ap.phase(k)
-        hdr = self._header()
-        if phase == 'hyperplanes':
-            msg = convert.hyperplanes_msg(self.mc, hdr, out)
-        elif phase == 'proposal':
-            msg = convert.proposal_msg(self.mc, hdr, out)
-        else:
-            msg = convert.vote_msg(self.mc, hdr, out)
-        self.pub[_PHASE_TOPIC[phase]].publish(msg)
+        topic, msg = payload_message(self.mc, self._header(), self.ap.phase(k), out)
+        self.pub[topic].publish(msg)
 
     def _pump(self):
         """Close rounds that are complete (or past their deadline)."""
@@ -440,26 +433,10 @@ class PlannerNode:
                               self.params.frame_id)
 
     def _publish_results(self):
-        ap, mc, e, out = self.ap, self.mc, self.epoch, self.ap.outcome
-        horizon, samples = self.sc.horizon, self.params.path_samples
-        self.pub['reference'].publish(convert.reference_msg(mc, self._header(), out.reference, e))
-        if out.plan is not None:
-            self.pub['plan'].publish(convert.plan_msg(mc, self._header(), out.plan, e))
-            self.pub['plan_path'].publish(self._path(*display.plan_path(out.plan, horizon,
-                                                                        samples)))
-        self.pub['leader_path'].publish(self._path(*display.leader_path(
-            ap.leader, self._start_of(out.cycle), horizon, samples)))
-        shapes = display.planning_shapes(out, ap.leader, self.sc.formations, ap.formation,
-                                         self._start_of(out.cycle), self.sc.targets,
-                                         self.sc.agent_radius, self.D)
-        hdr = self._header()
-        self.pub['markers'].publish(convert.marker_array_msg(mc, [
-            convert.marker_msg(mc, hdr, sh.name, ap.agent_id, sh.kind, sh.points, sh.scale,
-                               sh.rgba) for sh in shapes]))
-
-    def _path(self, times, points):
-        """A Path through ``points`` at mission ``times`` [s]."""
-        return convert.path_msg(self.mc, self._header(), times + self.epoch, points)
+        out = self.ap.outcome
+        for topic, msg in result_messages(self.mc, self._header, self.ap, self.sc, self.epoch,
+                                          self._start_of(out.cycle), self.params.path_samples):
+            self.pub[topic].publish(msg)
 
     def _advance_target(self, t0):
         """Next target once the agreed leader is within target_radius (as the simulator)."""

@@ -33,7 +33,7 @@ from ..core.latency import MOTION_CATCH_UP_S, Propagator, catch_up
 from ..core.steppers import Plant as PlantStepper, sigma_p
 from ..errors import ParameterError, ZeppelinError
 from ..ros import convert
-from ..ros.topics import TYPES
+from ..ros.topics import QOS, TYPES
 from ..agent.ops import CommandLossBrake
 from .common import (Latest, LoopClock, declare_agent_id, declare_scenario, fail, load_agent_model,
                      load_scenario_file, rejected_summary, run_node)
@@ -100,7 +100,7 @@ class PlantNode:
             self.propagate = Propagator(d.S)
         self.commanded = self.published = self.ever_commanded = False
         self.cls = node.message_class(TYPES['state'])
-        self.pub = node.publisher('state', TYPES['state'], 'sensor')
+        self.pub = node.publisher('state', TYPES['state'], QOS['state'])
         sc = load_scenario_file(node, prm.scenario)
         vmax = sc.v_max if sc.kind == 'mission' else 1.0
         limits, on_ground, height = declare_ops(

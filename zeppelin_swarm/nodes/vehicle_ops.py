@@ -13,7 +13,7 @@ import time
 
 from ..agent.ops import HoldLimits, OpsState, VehicleOps, VerticalLimits
 from ..ros import convert
-from ..ros.topics import SERVICES, TYPES
+from ..ros.topics import QOS, SERVICES, TYPES
 
 __all__ = ['OPS_STATE', 'TAKEOFF', 'LAND', 'TRIGGER', 'declare_ops', 'OpsServer', 'HoldLimits']
 
@@ -59,7 +59,7 @@ class OpsServer:
         self.height_of = height_of      # measured height [m] (a real vehicle), else the primitive
         self.stopped_at = None          # time.time() of the emergency stop
         self.cls = node.message_class(OPS_STATE)
-        self.pub = node.publisher('ops_state', OPS_STATE, 'latched')
+        self.pub = node.publisher('ops_state', OPS_STATE, QOS['ops_state'])
         node.service('takeoff', TAKEOFF, self._takeoff)
         node.service('land', LAND, self._land)
         node.service('emergency_stop', TRIGGER, self._estop)

@@ -20,7 +20,7 @@ What the file holds (the MCAP ``ros2`` profile, as ``rosbag2_storage_mcap`` writ
 - a Metadata record ``rosbag2`` with ``serialized_metadata`` (the bag metadata YAML), so
   ``ros2 bag info`` / ``ros2 bag play`` show the distro, topics and QoS.
 
-Only ``mcap`` and the ``.msg`` files are needed here (no DDS); :func:`sample_bytes` encodes a
+Only ``mcap`` and the ``.msg`` files are needed here (no DDS); :func:`.cdr.sample_bytes` encodes a
 message of the DDS backend's classes.
 """
 import struct

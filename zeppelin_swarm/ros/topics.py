@@ -4,7 +4,7 @@ Nodes, tools and tests look the type of a topic up here (``TYPES['state']``) rat
 ``zeppelin_swarm_msgs/msg/AgentState`` themselves; the types are those of ``msg_defs/`` and of
 the standard interfaces the DDS backend ships.
 """
-__all__ = ['TYPES', 'SERVICES', 'MISSION_START', 'MISSION_PAUSED', 'SCENARIO_ATTACHMENT']
+__all__ = ['TYPES', 'QOS', 'SERVICES', 'MISSION_START', 'MISSION_PAUSED', 'SCENARIO_ATTACHMENT']
 
 #: the recording's attachment holding the scenario flown (``record --scenario`` writes it,
 #: ``plot`` reads it)
@@ -32,6 +32,11 @@ TYPES = dict(
     ping='zeppelin_swarm_msgs/msg/LeaderState',             # the echo node's pair (ros/echo.py,
     pong='zeppelin_swarm_msgs/msg/LeaderEstimate',          # bench dds-latency)
 )
+
+#: the QoS profile (:mod:`.qos`) each topic is published with, where it is not ``default``
+#: (``QOS.get(name, 'default')``; readers choose theirs, e.g. ``newest`` on ``state``)
+QOS = dict(state='sensor', ops_state='latched', mission_start='latched',
+           mission_starts='gathered', mission_paused='latched')
 
 #: the swarm-wide mission topics (at the root)
 MISSION_START, MISSION_PAUSED = '/mission_start', '/mission_paused'
