@@ -239,7 +239,7 @@ def fly_with_fault(flight, fault, time_limit):
 
 def fly_swarm(path, out, domain, **kw):
     """Fly the mission ``path`` as processes on this host (``SwarmFlight(**kw)``), scored from
-    its recording; returns ``codes, rec, metrics, sc, watch, counts, spread``."""
+    its recording; returns ``codes, rec, metrics, sc, watch, counts, spread, mcap``."""
     from zeppelin_swarm.tools.replay import read_recording
     from zeppelin_swarm.tools.swarm_run import SwarmFlight, planner_counts
     with SwarmFlight(path, out, domain, log=lambda text: None, **kw) as flight:
@@ -249,7 +249,7 @@ def fly_swarm(path, out, domain, **kw):
     rec = read_recording(flight.mcap)                 # the scenario attached to the recording
     return dict(codes=codes, rec=rec, metrics=rec.metrics(), sc=flight.sc, watch=watch,
                 counts=planner_counts(flight.timing()), spread=rec.leader_spread(), hosts=None,
-                log='')
+                log='', mcap=Path(flight.mcap))
 
 
 _SCENARIO1 = {}
@@ -306,7 +306,7 @@ def _fly_across_hosts(hosts, tmp):
     sc = load_mission(SC1)
     return dict(codes=m['exit_codes'], rec=rec, metrics=rec.metrics(), sc=sc,
                 watch=m['watched'], counts=planner_counts(read_timing(out / 'logs', sc.ids)),
-                spread=rec.leader_spread(), hosts=where, log=text, rc=rc)
+                spread=rec.leader_spread(), hosts=where, log=text, rc=rc, mcap=out / 'flight.mcap')
 
 
 def jazzy_missing(tools=()):
@@ -334,3 +334,19 @@ fault_flight = pytest.mark.skipif(os.environ.get('ZEPPELIN_FAULT_FLIGHTS') != '1
     'a fault flight that is a non-strict xfail and takes 50-160 s on a 2-core host; the suite '
     'keeps its 15-minute budget without it: run it with ZEPPELIN_FAULT_FLIGHTS=1 ./scripts/test.sh '
     'FILE'))
+
+
+def recording_channels(path):
+    """``{topic: (type, schema text, type hash, [(reliability, durability) per offer])}`` of an
+    MCAP recording: what ``ros2 bag`` and Foxglove know a topic by."""
+    import yaml
+    from mcap.reader import make_reader
+    with open(path, 'rb') as f:
+        summary = make_reader(f).get_summary()
+    out = {}
+    for ch in summary.channels.values():
+        schema = summary.schemas[ch.schema_id]
+        offers = yaml.safe_load(ch.metadata['offered_qos_profiles'])
+        out[ch.topic] = (schema.name, schema.data.decode(), ch.metadata['topic_type_hash'],
+                         sorted({(o['reliability'], o['durability']) for o in offers}))
+    return out

@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from procs import fly_swarm, fly_with_fault, report_figures, scenario1_flight
+from procs import fly_swarm, fly_with_fault, recording_channels, report_figures, scenario1_flight
 from zeppelin_swarm.scenario.mission import load_mission
-from zeppelin_swarm.sim.mission import formation_sequence, run_mission
+from zeppelin_swarm.sim.mission import MissionSim, formation_sequence
+from zeppelin_swarm.tools.flight_bag import FlightBag
 from zeppelin_swarm.tools.replay import read_recording
 from zeppelin_swarm.tools.swarm_run import SwarmFlight
 
@@ -74,13 +75,23 @@ def test_scenario1_as_12_processes(flight1):
                    + (' across three hosts' if flight1['hosts'] else ''), **c)
 
 
-def test_flight_agrees_with_the_simulator(flight1):
+def test_flight_agrees_with_the_simulator(flight1, tmp_path):
     """Same outcome in processes over DDS and in one process: every target reached, the same
     formation sequence, obstacle clearance within 0.1 m (the follower's tracking error under
     the different timing of real processes), and both keep 2 r between agents. (The minimum
     distance itself is not compared: in the square it is a slot spacing of 0.6 m in the
-    simulator, and a busy host's stalls of the control loops took one CI flight to 0.48 m.)"""
-    sim, _ = run_mission(load_mission(SC1))
+    simulator, and a busy host's stalls of the control loops took one CI flight to 0.48 m.)
+    The in-process flight recorded (``mission --record``) has the recording's topics, each
+    with its type, schema, type hash and QoS offer (``ops_state`` aside: the simulator flies
+    no take-off or landing)."""
+    sc = load_mission(SC1)
+    bag = FlightBag(tmp_path / 'sim.mcap', sc, SC1)
+    sim = MissionSim(sc, recorder=bag).run()
+    bag.close()
+    mine, theirs = recording_channels(tmp_path / 'sim.mcap'), recording_channels(flight1['mcap'])
+    theirs = {k: v for k, v in theirs.items() if not k.endswith('/ops_state')}
+    assert mine == theirs, sorted(set(mine) ^ set(theirs)) or \
+        [(k, mine[k][0], mine[k][3], theirs[k][3]) for k in mine if mine[k] != theirs.get(k)]
     fl = flight1['metrics']
     assert sim['reached_all_targets'] and fl['reached_all_targets']
     assert _sequence(sim['formation_timeline']) == _sequence(fl['formation_timeline'])

@@ -115,7 +115,7 @@ class RoundScheduler:
 
 
 def run_cycle(schedulers, cycle, t0, states, obstacles, deliver=None, deliver_plan=None,
-              clock=None, spent=None):
+              clock=None, spent=None, sent=None):
     """One cycle of every agent in one process, round by round in lock step.
 
     Parameters
@@ -138,6 +138,9 @@ def run_cycle(schedulers, cycle, t0, states, obstacles, deliver=None, deliver_pl
     clock : callable, optional
         A monotonic clock (s); with ``spent``, each agent's compute time is added there.
     spent : dict[int, float], optional
+    sent : callable ``(round, sender, payload)``, optional
+        Sees every payload an agent sends, as its planner node publishes it (e.g. to record
+        the flight).
 
     Returns
     -------
@@ -156,6 +159,12 @@ def run_cycle(schedulers, cycle, t0, states, obstacles, deliver=None, deliver_pl
     out = {i: timed(i, lambda s=s, i=i: s.start(
         cycle, t0, states[i], obstacles[i] if isinstance(obstacles, dict) else obstacles))
         for i, s in schedulers.items()}
+    def announce(k, out):
+        if sent is not None:
+            for i, payload in out.items():
+                if payload is not None:
+                    sent(k, i, payload)
+    announce(0, out)
     rounds = {s.machine.rounds(cycle) for s in schedulers.values()}
     if len(rounds) != 1:
         raise ValueError(f'agents disagree on the rounds of cycle {cycle}: {sorted(rounds)}')
@@ -167,6 +176,7 @@ def run_cycle(schedulers, cycle, t0, states, obstacles, deliver=None, deliver_pl
                         s.receive(j, out[j])
             timed(i, receive_all)
         out = {i: timed(i, s.close) for i, s in schedulers.items()}
+        announce(k + 1, out)
     for i, s in schedulers.items():
         if s.machine.plan is not None:
             for j, peer in schedulers.items():

@@ -60,7 +60,9 @@ class _Agent:
         self.plant = Plant.from_design(self.tracker.design, dt)
         self.x = np.concatenate([sc.starts[k], np.zeros(D)])
         self.s = np.zeros(D)
+        self.u = np.zeros(D)          # the follower's last command (before sigma_r)
         self.brake_at = np.inf        # a dead planner's follower brakes its reference then
+        self.braking = False          # ... and has (its commands are MODE_HOLD)
 
     def restart_planner(self):
         """A new planner process: built afresh (the initial leader, target 0), joining."""
@@ -75,9 +77,9 @@ class _Agent:
         (:meth:`ReferenceTracker.brake`)."""
         if t >= self.brake_at:
             self.tracker.brake(t)
-            self.brake_at = np.inf
+            self.brake_at, self.braking = np.inf, True
         self.tracker.step(t)
-        u = self.tracker.command(self.x, self.s)
+        self.u = u = self.tracker.command(self.x, self.s)
         jerk = sigma_r(u, self.sc.j_max)
         self.x, self.s = self.plant.step(self.x, self.s, u)
         return jerk
@@ -104,11 +106,20 @@ class MissionSim:
         The clock (s) each agent's planner cycle is timed with (``log['cycle_ms']``): default
         ``time.perf_counter`` (wall time, load-sensitive); ``time.process_time`` gives the
         process's CPU time, what a cycle costs whatever else the host runs.
+    recorder : object, optional
+        Sees the flight as the nodes publish it: ``payload(t0, agent, round, payload,
+        spent)`` for every round payload an agent sends in the cycle opened at t0 [s] (after
+        ``spent`` s of its compute), ``decided(t0, agent, cycle_s)`` for every agent that
+        decided it (``cycle_s``: its compute time),
+        ``control(t, agent)`` after every agent's control tick at t (the agent's ``x``,
+        ``s`` are the plant's state after it, ``u`` the command, ``braking`` its mode);
+        e.g. :class:`zeppelin_swarm.tools.flight_bag.FlightBag`.
     """
 
     def __init__(self, scenario, planner_dies=None, reference_timeout=None,
-                 cycle_clock=time.perf_counter, planner_back=None):
+                 cycle_clock=time.perf_counter, planner_back=None, recorder=None):
         sc = self.sc = scenario
+        self.recorder = recorder
         self.cycle_clock = cycle_clock
         D, N = sc.dimension, len(sc.ids)
         self.nf = formation_navigation(sc)
@@ -150,12 +161,18 @@ class MissionSim:
                                     + self.reference_timeout)
         spent = {}
         states = {a.id: measured_pva(a.x, a.s, self.sc.a_max) for a in running}
+        rec = self.recorder
         run_cycle({a.id: a.rounds for a in running}, cycle, t0, states, obstacles,
                   deliver=lambda k, j, i: self.net.delivered(),
                   deliver_plan=lambda i, j: self.net.delivered(),
-                  clock=self.cycle_clock, spent=spent)
+                  clock=self.cycle_clock, spent=spent,
+                  sent=None if rec is None else lambda k, i, p: rec.payload(
+                      t0, self.agents[self.sc.ids.index(i)], k, p, spent.get(i, 0.0)))
         for a in running:
             a.tracker.set_reference(a.machine.reference)
+            a.braking = False
+            if rec is not None:
+                rec.decided(t0, a, spent[a.id])
         self.log['cycle_ms'] += [1e3 * spent[a.id] for a in running]
         self.head = running[0].machine
         return self.head
@@ -189,11 +206,14 @@ class MissionSim:
                 self._log_cycle(t, head, lead_p)
                 cycle += 1
             jerks = [a.control_step(t) for a in self.agents]
+            if self.recorder is not None:
+                for a in self.agents:
+                    self.recorder.control(t, a)
             self._log_state(t + dt, jerks)
             if not swarm.done:              # (a mean per control step only until then)
                 swarm.update(t + dt, np.mean(self.log['p'][-1], axis=0))
         self.wall_s = time.perf_counter() - wall
-        self.sim_s = t
+        self.sim_s = self.log['t'][-1] if self.log['t'] else 0.0      # the last state flown
         return self.metrics()
 
     # logging and metrics ---------------------------------------------------------------------

@@ -20,6 +20,10 @@ def mission_main(argv):
     ap.add_argument('file', help='mission scenario YAML')
     ap.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
     ap.add_argument('--plot', metavar='FILE.png', help='draw regions, slots, trajectories, modes')
+    ap.add_argument('--record', metavar='FILE.mcap',
+                    help='write the flight as a multi-process flight records it (the nodes\' '
+                         'topics, types and QoS, the scenario attached): zeppelin-swarm plot, '
+                         'Foxglove and ros2 bag open it')
     ap.add_argument('--planner-dies', metavar='ID@T',
                     help='fault: agent ID\'s planner dies at T s (its follower brakes its last '
                          'reference after the follower node\'s reference_timeout); the metrics '
@@ -36,10 +40,22 @@ def mission_main(argv):
         if dies[0] not in scenario.ids or not dies[1] >= 0:
             ap.error(f'--planner-dies: expected an agent id in {scenario.ids} and T >= 0, '
                      f'got {opts.planner_dies!r}')
-    sim = MissionSim(scenario, planner_dies=dies)
+    bag = None
+    if opts.record is not None:
+        # lazy: the DDS message classes (cyclonedds), which plot (replay) imports this module
+        # without and must not load
+        from .flight_bag import FlightBag
+        bag = FlightBag(opts.record, scenario, opts.file)
+    sim = MissionSim(scenario, planner_dies=dies, recorder=bag)
     # the room the planner keeps for the followers' tracking error, computed (issue 11)
     print(sim.agents[0].planning.bounds.line(), file=sys.stderr)
-    metrics = sim.run()
+    try:
+        metrics = sim.run()
+    finally:
+        if bag is not None:
+            counts = bag.close()
+            print(f'{opts.record}: {sum(counts.values())} messages on {len(counts)} topics',
+                  file=sys.stderr)
     if opts.json:
         print(json.dumps(metrics))
     else:
