@@ -213,3 +213,56 @@ def test_scenario2_every_node_on_rclpy_one_container_per_agent(workspace, tmp_pa
 
 def test_scenario2_mixed_rclpy_and_dds(workspace, tmp_path):
     _fly_scenario2(workspace, tmp_path, 144, {1: 'rclpy', 2: 'dds', 3: 'rclpy', 4: 'dds'})
+
+
+# -- (d) ros2 bag on an in-process flight's recording ----------------------------------------------
+#: rosbag2 is not part of ../shared/jazzy/build.sh (it needs rclcpp); ZEPPELIN_ROSBAG2 names the
+#: setup.bash of an overlay that has it (built here by /root/rosbag2_ws/build_rosbag2.sh)
+ROSBAG2 = os.environ.get('ZEPPELIN_ROSBAG2', '')
+
+
+@pytest.mark.skipif(not (ROSBAG2 and Path(ROSBAG2).is_file()),
+                    reason='no rosbag2 overlay: set ZEPPELIN_ROSBAG2 to the setup.bash of a '
+                           'workspace with ros2bag and rosbag2_storage_mcap (README, Jazzy)')
+def test_ros2_bag_reads_and_plays_an_in_process_flight(workspace, tmp_path):
+    """``ros2 run zeppelin_swarm zeppelin-swarm mission SC1 --record F.mcap`` (the simulator,
+    recorded as a multi-process flight records it): ``ros2 bag info`` lists its 45 topics with
+    the counts written, and ``ros2 bag play`` republishes it so that an rclpy ``ros2 topic
+    echo`` decodes a Reference and an AgentState from it (the bytes are what rclpy reads)."""
+    bag = tmp_path / 'sc1.mcap'
+    setup = f'source {ROSBAG2} && source {workspace["ws"]}/install/setup.bash'
+    env = _env(workspace, 149)
+
+    def sh(cmd, timeout=300):
+        return subprocess.run(['bash', '-c', f'{setup} && {cmd}'], env=env, capture_output=True,
+                              text=True, timeout=timeout)
+    fly = sh(f'ros2 run zeppelin_swarm zeppelin-swarm mission '
+             f'{workspace["src"]}/config/scenarios/paper_scenario1.yaml --record {bag}')
+    assert fly.returncode == 0, fly.stderr[-3000:]
+    info = sh(f'ros2 bag info {bag}')
+    assert info.returncode == 0, info.stderr
+    with open(bag, 'rb') as f:
+        from mcap.reader import make_reader
+        summary = make_reader(f).get_summary()
+    counts = {summary.channels[c].topic: n
+              for c, n in summary.statistics.channel_message_counts.items()}
+    assert len(counts) == 45 and f'Messages:          {sum(counts.values())}' in info.stdout
+    for topic in ('/uav1/state', '/uav3/reference', '/mission_starts', '/uav2/markers'):
+        assert f'Topic: {topic} |' in info.stdout and f'Count: {counts[topic]} |' in \
+            info.stdout.split(f'Topic: {topic} |')[1].split('\n')[0], info.stdout
+    echoes = [subprocess.Popen(['bash', '-c', f'{setup} && exec ros2 topic echo --once {t} {ty}'],
+                               env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               text=True)
+              for t, ty in (('/uav1/reference', 'zeppelin_swarm_msgs/msg/Reference'),
+                            ('/uav2/state', 'zeppelin_swarm_msgs/msg/AgentState'))]
+    try:
+        time.sleep(5)                     # the echo nodes discovered before the play starts
+        play = sh(f'ros2 bag play {bag} --topics /uav1/reference /uav2/state -r 4', timeout=120)
+        assert play.returncode == 0, play.stderr[-2000:]
+        outs = [e.communicate(timeout=30)[0] for e in echoes]
+    finally:
+        for e in echoes:
+            if e.poll() is None:
+                e.kill()
+    assert 'formation: square' in outs[0] and 'agent_id: 1' in outs[0], outs[0]
+    assert 'agent_id: 2' in outs[1] and 'actuator:' in outs[1], outs[1]
