@@ -282,3 +282,31 @@ def test_a_dead_planner_stops_the_swarm_and_its_vehicle_brakes_on_its_slot():
     assert ref.start_time == pytest.approx(15.75 + sim.reference_timeout, abs=0.01)
     rest = dead.tracker.traj.end[0] + ref.offset
     assert np.linalg.norm(P[-1, 0] - rest) < 0.05
+
+
+_DRAWN = np.random.default_rng(20261224)
+#: the case found (agent 1's planner dead at 18 s) and three drawn: (agent, time of death)
+RESTARTS = [(1, 18.0)] + [(int(_DRAWN.integers(1, 5)), round(float(_DRAWN.uniform(4, 22)), 2))
+                          for _ in range(3)]
+
+
+@pytest.mark.parametrize('who, at', RESTARTS)
+def test_a_restarted_planner_rejoins_on_its_slot_without_a_collision(who, at):
+    """Scenario 1, a planner dead at ``at`` and a new one started 2 s later
+    (``MissionSim(planner_dies=..., planner_back=...)``, as a restarted process joins): the swarm
+    stops, the new planner flies its vehicle back to its slot and the swarm flies on in
+    formation to every target; no two discs ever overlap, no disc touches an obstacle. Agent 1
+    at 18 s, before (session 17): its way back circled the slot (+-0.05 m, +-0.1 m/s), it
+    entered FORMATION moving 0.2 m/s against the slot, strayed 0.17 m from it and its disc
+    went 0.028 m into an obstacle."""
+    from zeppelin_swarm.sim.mission import MissionSim
+    sc = load_mission('config/scenarios/paper_scenario1.yaml')
+    sim = MissionSim(sc, planner_dies=(who, at), planner_back=at + 2.0)
+    m = sim.run()
+    assert m['min_inter_agent_distance'] >= 2 * sc.agent_radius, m['min_inter_agent_distance']
+    assert m['min_obstacle_clearance'] >= sc.agent_radius, m['min_obstacle_clearance']
+    assert m['reached_all_targets'], m['targets_reached_at_s']
+    assert all(a.machine.mode == Mode.FORMATION for a in sim.agents)
+    # the swarm did stop for the fault and start again
+    modes = [c[1] for c in sim.log['cycles'] if at < c[0] < at + 6]
+    assert any(m_ != [0, 0, 0, 0] for m_ in modes), 'the fault left no trace'

@@ -233,3 +233,36 @@ def test_cost_and_violation_are_their_definitions():
                  + w_jerk * effort + w_time * traj.duration
                  + (1e3 + 10.0 * expected if expected > 0 else 0.0))
         np.testing.assert_allclose(cost[n], value, rtol=1e-9)
+
+
+def test_a_stop_at_an_exact_point_ends_there_at_rest_when_it_keeps_every_constraint():
+    """``plan(at_rest=True, exact=goal)``: a receding-horizon stop at a slot, flown cycle by
+    cycle from the plan's own state, ends on the slot at rest (to 1e-9 m) from seeded random
+    starts moving up to 0.4 m/s; the search alone ends centimetres off it. When a peer sits on
+    the point, the exact stop breaks (25) and the search runs instead (a feasible plan that
+    keeps the peer's distance)."""
+    world = World([0, 0], [6, 5], [])
+    rng = np.random.default_rng(1224)
+    for _ in range(4):
+        goal = rng.uniform([2.0, 1.5], [4.0, 3.5])
+        s = np.vstack([goal + rng.uniform(-0.5, 0.5, 2), rng.uniform(-0.4, 0.4, 2),
+                       np.zeros(2)])
+        exact, search = _planner(world, seed=3), _planner(world, seed=3)
+        for _ in range(12):                    # 4 Hz, 3 s: the plan's state 0.25 s on
+            res = exact.plan(s, distance_to(goal), at_rest=True, exact=goal)
+            p, v, a, _ = res.trajectory.sample([0.25])
+            s = np.vstack([p[0], v[0], a[0]])
+        end = res.trajectory.end
+        assert res.feasible and np.abs(end[0] - goal).max() < 1e-9
+        assert np.abs(end[1:]).max() < 1e-9
+        off = search.plan(np.vstack([goal + 0.3, np.zeros((2, 2))]), distance_to(goal),
+                          at_rest=True)
+        assert np.linalg.norm(off.trajectory.end[0] - goal) > 1e-6
+    goal = np.array([3.0, 2.5])
+    planner = _planner(world, seed=4)
+    peer = np.tile(goal, (len(planner.times), 1))
+    start = np.vstack([goal - [0.6, 0.0], np.zeros((2, 2))])
+    res = planner.plan(start, distance_to(goal), peers=[peer], at_rest=True, exact=goal)
+    assert res.feasible
+    assert np.linalg.norm(res.trajectory.sample(planner.times)[0] - peer, axis=1).min() >= \
+        planner.separation - 1e-9

@@ -157,8 +157,12 @@ class PlanningAssembly:
         track = lead.sample(times - t_l)[0] + offset
         reg = None if region is None else (region.A, region.b)
         progress = distance_to(goal[0]) if stop else self.nf.point.value
+        # in a stop the slot at rest itself, when that plan keeps every constraint: the
+        # search's best overshot the slot (its cost counts the mean distance over the
+        # horizon) and the next cycle came back, a rejoining agent circling its slot by
+        # +-0.05 m at +-0.1 m/s for 10 s
         res = self.own_pso.plan(start, progress, region=reg, peers=peers, track=track,
-                                at_rest=stop)
+                                at_rest=stop, exact=goal[0] if stop else None)
         if res.feasible:
             return MPCResult(res.cost, True, res.trajectory.segments)
         if not stop and peers:

@@ -761,13 +761,30 @@ class CycleMachine:
         # every peer's last plan, however old (one lost at 30 % loss left the peer out of (25))
         # in a stop for a joining planner the slot is where the own MPC comes to rest
         rest = {'stop': True} if run.best.stop and self._rejoin_stop(run) else {}
-        plan = self._plan_agent(run.t0, run.own, goal, region, self.peer_plans, **rest)
+        own = self._own_start(run)
+        plan = self._plan_agent(run.t0, own, goal, region, self.peer_plans, **rest)
         if not plan.feasible and not plan.segments:
             return Mode.HOLD, None
         # an infeasible plan with segments is the agent's stop (HOLD), published for (25)
-        start = run.own.copy() if plan.start is None else np.asarray(plan.start, float)[:3]
+        start = own.copy() if plan.start is None else np.asarray(plan.start, float)[:3]
         own_plan = PlanData(self.agent_id, run.cycle, run.t0, start, as_segments(plan.segments))
         return (mode if plan.feasible else Mode.HOLD), own_plan
+
+    def _own_start(self, run):
+        """Where the own MPC starts: the last own plan's state at t0 while the vehicle flies
+        it (within the room kept for the tracking error, ``slot_margin``), so the follower's
+        reference is continuous; else the measured state. (Replanned from the measured state
+        every cycle, the follower's lag was fed back into each plan: time-optimal approaches
+        ride the edge of what can still stop, a few mm of lag put the stop past the slot, and
+        a rejoining agent circled its slot at +-0.05 m and +-0.1 m/s for 10 s.)"""
+        prev, out = self.plan, self.outcome
+        if (prev is None or out is None or self.transition is not None
+                or out.reference.mode not in (Mode.TRANSITION, Mode.INDIVIDUAL)):
+            return run.own
+        state = state_at(prev.start_time, prev.start, prev.segments, run.t0)[:3]
+        if np.linalg.norm(state[0] - run.own[0]) > self.settings.slot_margin:
+            return run.own
+        return state
 
     def _own_position_region(self, run):
         if run._own_region is False:

@@ -257,7 +257,7 @@ class TrajectoryPSO:
 
     # -- search ------------------------------------------------------------------------------
     def plan(self, start, progress, region=None, peers=(), warm=True, slots=None, track=None,
-             at_rest=False):
+             at_rest=False, exact=None):
         """Best terminal boundary state from ``start`` by PSO.
 
         Parameters
@@ -283,6 +283,9 @@ class TrajectoryPSO:
             distance is added to the cost-to-go at every sample.
         at_rest : bool
             Terminal states at rest only (v_f = 0): a stop.
+        exact : array_like (D,), optional
+            With ``at_rest``: a terminal position taken as it is, without a search, when the
+            stop there keeps every constraint (a slot at rest the own MPC flies back to).
 
         Returns
         -------
@@ -299,8 +302,15 @@ class TrajectoryPSO:
         x[0] = np.concatenate([self.gen.brake(start).end[0], np.zeros(self.dim)])   # stop
         if warm and self._warm is not None:
             x[1] = np.clip(self._warm, lo, hi)
-        vel = (self.rng.random(x.shape) - 0.5) * span * 0.2
         consts = self._constraints(region, peers, slots, track, start)
+        if exact is not None and at_rest:
+            there = np.concatenate([np.asarray(exact, float), np.zeros(self.dim)])[None]
+            cost, viol = self._evaluate(start, there, progress, consts)
+            if viol[0] == 0:
+                traj = self.gen.plan(start, self._targets(there)[0])
+                self.seconds += time.perf_counter() - tic
+                return PSOResult(traj, float(cost[0]), True, traj.end, 0.0)
+        vel = (self.rng.random(x.shape) - 0.5) * span * 0.2
         cost, viol = self._evaluate(start, x, progress, consts)
         best_x, best_c, best_v = x.copy(), cost.copy(), viol.copy()
         g = int(np.argmin(best_c))
