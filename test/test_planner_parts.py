@@ -1,17 +1,22 @@
 """What the planner node shows and records, as plain data (agent.display, agent.cycle_log):
 region outlines on the regions' faces, slots on the agreed leader, one log line per change."""
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from test_cycle import FORMS, fly, make
 from zeppelin_swarm.agent.cycle_log import CycleLog
 from zeppelin_swarm.agent.display import leader_path, plan_path, planning_shapes
 from zeppelin_swarm.agent.ops import CommandLossBrake
 from zeppelin_swarm.agent.planning import _no_closer
+from zeppelin_swarm.agent.tracking import planner_bounds
 from zeppelin_swarm.agent.targets import leader_position
 from zeppelin_swarm.planning.protocol import Mode
 from zeppelin_swarm.planning.trajectories import trajectory_of
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_marker_shapes_outline_the_regions_and_put_the_slots_on_the_leader():
@@ -137,7 +142,28 @@ def test_a_planner_that_starts_within_the_grace_starts_with_its_peers_not_as_a_j
         watch.cycle_starts(planning, 70 + grace, True, targets)
         assert machine.joined == 1
     # a mission's watch: peer_timeout in cycles (1 s at 4 Hz: 4), none when it is off
-    sc = SimpleNamespace(ids=[1, 2], peer_timeout=1.0, planner_rate=4.0)
+    from dataclasses import replace
+    from zeppelin_swarm.scenario.mission import load_mission
+    sc = load_mission(ROOT / 'config/scenarios/paper_scenario1.yaml')
+    assert (sc.peer_timeout, sc.planner_rate) == (1.0, 4.0)
     assert RestartWatch.of(1, sc).grace == 4
-    off = SimpleNamespace(**{**vars(sc), 'peer_timeout': float('inf')})
-    assert RestartWatch.of(1, off).grace == 0
+    assert RestartWatch.of(1, replace(sc, peer_timeout=float('inf'))).grace == 0
+
+
+def test_a_planner_that_hears_a_peer_away_from_its_start_joins_however_recent_the_plan():
+    """A planner restarted in a second hears plans only a cycle or two before its first: by
+    their cycle it would start as if with the swarm (seen as 12 processes: the new planner
+    flew at target 0 while its peers were at target 2). A peer plan that starts farther from
+    that peer's start than the leader flies from rest in the grace time plus the room kept
+    for the tracking error says the swarm has left: it joins. Plans near the starts do not."""
+    from zeppelin_swarm.agent.planning import RestartWatch
+    from zeppelin_swarm.scenario.mission import load_mission
+    sc = load_mission(ROOT / 'config/scenarios/paper_scenario1.yaml')
+    watch = RestartWatch.of(1, sc)
+    b = planner_bounds(sc)
+    assert watch.moved == pytest.approx(b.leader_limits[2] / 6 + b.own)   # 1 s of grace
+    home = dict(zip(sc.ids, sc.starts))
+    watch.plan_heard(115, 2, home[2] + [0.5 * watch.moved, 0.0])
+    assert not watch.flying(116)
+    watch.plan_heard(116, 3, home[3] + [0.0, 1.01 * watch.moved])
+    assert watch.flying(116) and watch.peer_cycle == 115

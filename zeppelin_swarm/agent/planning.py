@@ -209,21 +209,35 @@ class RestartWatch:
         in 1 s), and this planner's machine holds that start; as a joiner it would listen at
         rest while its peers' slots flew past it (seen on three hosts, one planner a cycle
         late: the trailing slot came to 0.24 m of it, and the swarm to 0.135 m).
+    homes : dict[int, array_like (D,)], optional
+        Each agent's start position [m]: a peer whose plan starts farther than ``moved``
+        from its own has left the start, so the swarm flies, however few cycles the plans
+        heard are old (a planner restarted in 1 s heard plans one or two cycles before its
+        first and started as if with the swarm, at target 0, as 12 processes).
+    moved : float
+        That distance [m].
     """
 
-    def __init__(self, agent_id, ids, grace=0):
+    def __init__(self, agent_id, ids, grace=0, homes=None, moved=np.inf):
         self.id, self.ids = int(agent_id), frozenset(int(i) for i in ids)
         self.grace = max(0, int(grace))
         self._stamps = {}
         self.peer_cycle = None        # the first peer plan's cycle heard
+        self.homes = {int(i): np.asarray(p, float) for i, p in (homes or {}).items()}
+        self.moved, self.farthest = float(moved), 0.0
 
     @classmethod
     def of(cls, agent_id, sc):
         """The watch of ``agent_id`` in mission ``sc``: ``grace`` is ``peer_timeout`` in cycles
-        (none when the timeout is off)."""
+        (none when the timeout is off); ``moved`` what the leader can fly from rest in that
+        time at its jerk limit, ``j t^3 / 6``, plus the room kept for the tracking error (a
+        peer at its start before the swarm has left it is within that)."""
         grace = (math.ceil(sc.peer_timeout * sc.planner_rate - 1e-9)
                  if math.isfinite(sc.peer_timeout) else 0)
-        return cls(agent_id, sc.ids, grace)
+        b = planner_bounds(sc)
+        moved = (b.leader_limits[2] * (grace / sc.planner_rate) ** 3 / 6
+                 + max(b.formation, b.own) + b.margin)
+        return cls(agent_id, sc.ids, grace, dict(zip(sc.ids, sc.starts)), moved)
 
     def start_heard(self, agent, stamp, machine):
         """A start of ``agent`` (``MissionStart``) stamped ``stamp`` [s] arrived: when it is
@@ -237,10 +251,13 @@ class RestartWatch:
             machine.peer_restarted(agent)
         return restarted
 
-    def plan_heard(self, cycle):
-        """A peer's plan of ``cycle`` arrived."""
+    def plan_heard(self, cycle, sender=None, position=None):
+        """A peer's plan of ``cycle`` arrived (from ``sender``, starting at ``position``)."""
         if self.peer_cycle is None:
             self.peer_cycle = int(cycle)
+        if position is not None and sender in self.homes:
+            gap = float(np.linalg.norm(np.asarray(position, float) - self.homes[sender]))
+            self.farthest = max(self.farthest, gap)
 
     def cycle_starts(self, planning, cycle, first, targets):
         """Cycle ``cycle`` starts (``first``: this planner's first) for the agent of
@@ -256,8 +273,10 @@ class RestartWatch:
         """Whether the swarm was flying before this planner's ``first_cycle``: the first peer
         plan heard is of a cycle more than ``grace`` cycles earlier (at a start together, the
         peers' first plans are of the first cycle or a few before; after a restart, of
-        whatever cycle the swarm is in, seconds later)."""
-        return self.peer_cycle is not None and self.peer_cycle < int(first_cycle) - self.grace
+        whatever cycle the swarm is in, seconds later), or a peer's plan started more than
+        ``moved`` from that peer's start."""
+        return self.peer_cycle is not None and (self.peer_cycle < int(first_cycle) - self.grace
+                                                or self.farthest > self.moved)
 
 
 def _no_closer(p0, samples, q0, separation):

@@ -277,13 +277,13 @@ class PlannerNode:
                                    f'{self.rounds.round})')
 
     def _on_plan(self, sender, msg, topic):
-        self.restarts.plan_heard(msg.cycle)
-        if self.epoch is None:          # a peer already cycling; its next plan will do
-            return
         try:
-            plan = convert.plan_from_msg(msg, self.D, self.epoch)
+            plan = convert.plan_from_msg(msg, self.D, self.epoch or 0.0)
         except convert.BadMessage as exc:
             self.node.reject(topic, str(exc))
+            return
+        self.restarts.plan_heard(plan.cycle, sender, plan.start[0])
+        if self.epoch is None:          # a peer already cycling; its next plan will do
             return
         self.ap.receive_plan(sender, plan)
 
