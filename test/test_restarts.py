@@ -80,7 +80,8 @@ def _fly_with_kills(tmp_path):
     'At load 8-12 earlier code: 0 of 4. 2026-12-24, quiet VM: 0 of 4 (one: 0.155 m, 2/4 '
     'targets); 13:00, after the converging way back (b4af3cb): 4/4 targets, 0.178 m between 3 '
     'and 4 while planner 2 was dead: agent 3, its only in-neighbour gone, flew its own leader '
-    'and found 2 lost a cycle after 1 and 4 did; README Status'))
+    'and found 2 lost a cycle after 1 and 4 did; after the join fix (15481de) 1 of 3 passed '
+    '(0.529 m), two at 0.182 / 0.181 m, the same isolated agent 3; README Status'))
 def test_a_follower_and_a_planner_killed_and_restarted_mid_flight(tmp_path):
     flight, logs, codes = _fly_with_kills(tmp_path)
     assert all(code == 0 for code in codes.values()), codes
