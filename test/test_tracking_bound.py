@@ -124,3 +124,51 @@ def test_the_planner_keeps_the_computed_bound_and_derates_its_limits_to_fit_the_
     gen = pa.own_pso.gen
     assert np.allclose(np.stack([gen.v_max, gen.a_max, gen.j_max]),
                        np.array(b.own_limits)[:, None])
+
+
+def _deployed_errors(sc, w):
+    """Per motion the largest |p - slot| of one axis of the follower as the mission simulator
+    runs it (``sim.mission._Agent.control_step``: ``ReferenceTracker.step`` then ``.command``,
+    on ``Plant``), fed the references ``w`` (T, M, 4) as jerk pieces from their start."""
+    from zeppelin_swarm.agent.tracking import ReferenceTracker
+    from zeppelin_swarm.core.steppers import Plant
+    from zeppelin_swarm.planning.protocol import Mode, ReferenceData, Segment
+    dt = 1.0 / sc.control_rate
+    worst = []
+    for m in range(w.shape[1]):
+        ref = np.zeros((w.shape[0], 4, sc.dimension))
+        ref[:, :, 0] = w[:, m]
+        segs = tuple(Segment(dt, ref[k + 1, 3].copy()) for k in range(len(ref) - 1))
+        tracker = ReferenceTracker(sc, sc.ids[0], dt, ref[0].ravel())
+        tracker.set_reference(ReferenceData(sc.ids[0], 0, Mode.FORMATION, '',
+                                            np.zeros(sc.dimension), 0.0, ref[0].copy(), segs))
+        plant = Plant.from_design(tracker.design, dt)
+        x = np.concatenate([ref[0, 0], ref[0, 1]])
+        s = ref[0, 2].copy()
+        e = 0.0
+        for n in range(len(ref) - 1):
+            e = max(e, abs(x[0] - tracker.traj.sample([n * dt])[0][0][0]))
+            tracker.step(n * dt)                 # the order of _Agent.control_step
+            u = tracker.command(x, s)
+            x, s = plant.step(x, s, u)
+        worst.append(e)
+    return np.array(worst)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    'found 2026-12-24 (session 17): the bound models law (6) before observer (5) steps, the '
+    'follower runs (5) first and strays 57 % more on the same motion (0.0147 vs 0.0093 m per '
+    'axis); docs/planning.md "Tracking bound" has two fixes and their flights; this xfail turns '
+    'into a failure (strict) when one lands'))
+def test_the_bound_holds_for_the_follower_as_the_simulator_runs_it():
+    """Issue 11, item 2a: the computed bound is a bound of the deployed follower: per axis, the
+    follower the simulator and the nodes run (``ReferenceTracker`` on ``Plant``) never strays
+    from its slot beyond ``tracking_bound / sqrt(D)`` on the bound's own family of motions at
+    Scenario 1's leader limits."""
+    from pathlib import Path
+    from zeppelin_swarm.agent.tracking import planner_bounds
+    from zeppelin_swarm.scenario.mission import load_mission
+    sc = load_mission(Path(__file__).resolve().parents[1] / 'config/scenarios/paper_scenario1.yaml')
+    b = planner_bounds(sc)
+    w = reference_motions(b.leader_limits, 1.0 / sc.control_rate, duration=8.0)[:, ::4]
+    assert _deployed_errors(sc, w).max() <= b.formation / np.sqrt(sc.dimension)
