@@ -18,7 +18,7 @@ from ..planning.protocol import (HyperplanesData, Mode, PlanData, ProposalData, 
                                  Segment, StartData, VoteData)
 from .base import time_parts
 
-__all__ = ['BadMessage', 'time_of', 'checked_vector', 'header',
+__all__ = ['BadMessage', 'time_of', 'checked_vector', 'header', 'header_msg',
            'agent_state_msg', 'agent_state_from_msg', 'agent_position_from_msg', 'command_msg', 'command_from_msg',
            'leader_state_msg', 'leader_state_from_msg', 'leader_estimate_msg',
            'leader_estimate_from_msg', 'hyperplanes_msg', 'hyperplanes_from_msg', 'proposal_msg',
@@ -57,6 +57,12 @@ def _stamp_of(msg):
 def header(node, t, frame_id='world'):
     """A ``std_msgs/Header`` stamped ``t`` (s) in ``frame_id``."""
     return node.message_class('std_msgs/msg/Header')(stamp=node.stamp(t), frame_id=frame_id)
+
+
+def header_msg(mc, t, frame_id='world'):
+    """The same from the message classes ``mc`` alone (no node: a file's messages, a path's
+    poses)."""
+    return mc('std_msgs/msg/Header')(stamp=_time_msg(mc, t), frame_id=frame_id)
 
 
 # -- AgentState ----------------------------------------------------------------------------
@@ -266,8 +272,7 @@ def pose_stamped_msg(mc, hdr, p):
 
 def path_msg(mc, hdr, times, points):
     """``nav_msgs/Path`` through ``points`` (T, D), pose k stamped ``times[k]`` (ROS s)."""
-    poses = [pose_stamped_msg(mc, mc('std_msgs/msg/Header')(stamp=_time_msg(mc, t),
-                                                             frame_id=hdr.frame_id), p)
+    poses = [pose_stamped_msg(mc, header_msg(mc, t, hdr.frame_id), p)
              for t, p in zip(times, points)]
     return mc('nav_msgs/msg/Path')(header=hdr, poses=poses)
 

@@ -40,16 +40,6 @@ from ..ros.topics import QOS, SCENARIO_ATTACHMENT, TYPES
 __all__ = ['FlightBag']
 
 
-class _Stamps:
-    """What :func:`zeppelin_swarm.ros.convert.header` needs of a node, on a file's clock."""
-    message_class = staticmethod(struct_class)
-
-    @staticmethod
-    def stamp(t):
-        sec, nanosec = time_parts(t)
-        return struct_class('builtin_interfaces/msg/Time')(sec=sec, nanosec=nanosec)
-
-
 class FlightBag:
     """Record a :class:`~zeppelin_swarm.sim.mission.MissionSim` flight as ``path`` (MCAP).
 
@@ -126,7 +116,7 @@ class FlightBag:
         return sec * 10**9 + nanosec
 
     def _header(self, t):
-        return convert.header(_Stamps, self.epoch + t, self.frame_id)
+        return convert.header_msg(struct_class, self.epoch + t, self.frame_id)
 
     def _agent_topic(self, agent_id, topic):
         return f'{self.namespace.format(id=agent_id)}/{topic}'
