@@ -67,7 +67,6 @@ class _Topic:
     offers: dict = field(default_factory=dict)     # writer key -> Offer
     reader: object = None
     qos: tuple = None                  # (reliable, transient_local) of the reader
-    count: int = 0
 
 
 class Recorder:
@@ -95,6 +94,7 @@ class Recorder:
         self._stop = threading.Event()
         self._thread = None
         self._bag = self.node = None
+        self._channels = {}                # ROS name -> the file's channel (counts), kept after stop
         self.started_ns = self.stopped_ns = None
 
     # -- life cycle -------------------------------------------------------------------------
@@ -107,6 +107,7 @@ class Recorder:
             The output file cannot be created (the message names it).
         """
         self._bag = BagWriter(self.path, 'recorder')
+        self._channels = self._bag.channels
         self.node = DdsNode(self._node_name, self._argv)
         participant = self.node._ctx.participant
         self._participant = participant
@@ -168,7 +169,11 @@ class Recorder:
     @property
     def counts(self):
         """Messages recorded so far per topic (read from another thread: a snapshot)."""
-        return {name: t.count for name, t in sorted(self.topics.items())}
+        return {name: self._count(name) for name in sorted(self.topics)}
+
+    def _count(self, name):
+        channel = self._channels.get(name)         # (the file's count: one per sample written)
+        return 0 if channel is None else channel.count
 
     def summary(self):
         """``{'path', 'duration_s', 'messages', 'topics': {name: {'type', 'count'}}, 'skipped'}``."""
@@ -176,8 +181,8 @@ class Recorder:
         return {
             'path': self.path,
             'duration_s': (end - self.started_ns) / 1e9 if self.started_ns else 0.0,
-            'messages': sum(t.count for t in self.topics.values()),
-            'topics': {n: {'type': t.type_name, 'count': t.count}
+            'messages': sum(self._count(n) for n in self.topics),
+            'topics': {n: {'type': t.type_name, 'count': self._count(n)}
                        for n, t in sorted(self.topics.items())},
             'skipped': dict(sorted(self.skipped.items())),
         }
@@ -268,7 +273,6 @@ class Recorder:
                 if info.valid_data:
                     sent = info.source_timestamp if 0 < info.source_timestamp <= now else now
                     self._bag.write(topic.name, data, sent)
-                    topic.count += 1
             if len(samples) < _TAKE_MAX:
                 return
 
