@@ -161,13 +161,13 @@ class MissionSim:
                                     + self.reference_timeout)
         spent = {}
         states = {a.id: measured_pva(a.x, a.s, self.sc.a_max) for a in running}
-        rec = self.recorder
+        rec, by_id = self.recorder, {a.id: a for a in running}
         run_cycle({a.id: a.rounds for a in running}, cycle, t0, states, obstacles,
                   deliver=lambda k, j, i: self.net.delivered(),
                   deliver_plan=lambda i, j: self.net.delivered(),
                   clock=self.cycle_clock, spent=spent,
                   sent=None if rec is None else lambda k, i, p: rec.payload(
-                      t0, self.agents[self.sc.ids.index(i)], k, p, spent.get(i, 0.0)))
+                      t0, by_id[i], k, p, spent.get(i, 0.0)))
         for a in running:
             a.tracker.set_reference(a.machine.reference)
             a.braking = False
