@@ -323,6 +323,38 @@ def test_a_restarted_planner_joins_the_swarm_in_flight():
     assert fresh.leader == planners[1].leader
 
 
+def test_a_joiner_takes_the_agreement_of_a_peer_that_flies_back_to_its_slot_too():
+    """A peer off its slot when a planner restarts flies back to its slot too and flags
+    ``joining`` (``_resettle``), but it holds the swarm's leader: the joiner adopts its agreed
+    proposal when that one wins. Found in-process (Scenario 1, agent 1 dead at 18 s): the
+    winning proposal was such a peer's, the joiner waited for one not flagged joining, and
+    the two kept each other stopped for the rest of the flight."""
+    costs = {1: 3.0, 2: 1.0, 3: 2.0, 4: 4.0}
+    planners, _ = make(cost_of=costs.get, peer_timeout=0.6, peer_dead=1.5)
+    for ap in planners.values():
+        ap.target = 2
+    fly(planners, 3)
+    planners.pop(3)
+    for c in range(3, 12):
+        run_cycle(planners, c, 0.25 * c, on_slots(planners, 0.25 * c), WORLD.obstacle_vertices)
+    fresh = make(cost_of=costs.get, peer_timeout=0.6, peer_dead=1.5)[0][3]
+    fresh.join()
+    planners[2].mode = Mode.HOLD                 # agent 2, the cheapest proposer, off its slot
+    for i in (1, 2, 4):
+        planners[i].peer_restarted(3)
+    assert planners[2].joining                   # it flies back to its slot first too
+    planners[3] = fresh
+    adopted_from = set()
+    for c in range(12, 20):
+        t0 = 0.25 * c
+        run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices)
+        if fresh.listening is False and not adopted_from:
+            adopted_from.add(fresh.agreed.agent_id)
+    assert adopted_from == {2}, adopted_from
+    assert not fresh.joining and fresh.mode == Mode.FORMATION, 'never joined'
+    assert fresh.target == 2 and fresh.leader == planners[1].leader
+
+
 def test_a_peer_lost_for_longer_than_peer_dead_keeps_the_swarm_stopped():
     """Back after more than ``peer_dead`` (resumed from a stall, with a plan the swarm has
     left): the stop stays, and the returning agent, which hears its peers again at once, takes

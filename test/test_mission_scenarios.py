@@ -285,9 +285,10 @@ def test_a_dead_planner_stops_the_swarm_and_its_vehicle_brakes_on_its_slot():
 
 
 _DRAWN = np.random.default_rng(20261224)
-#: the case found (agent 1's planner dead at 18 s) and three drawn: (agent, time of death)
-RESTARTS = [(1, 18.0)] + [(int(_DRAWN.integers(1, 5)), round(float(_DRAWN.uniform(4, 22)), 2))
-                          for _ in range(3)]
+#: the cases found (agent 1's planner dead at 18 s; the deadlocks of agent 2 at 6 s and agent
+#: 4 at 12 s) and three drawn: (agent, time of death)
+RESTARTS = [(1, 18.0), (2, 6.0), (4, 12.0)] + [
+    (int(_DRAWN.integers(1, 5)), round(float(_DRAWN.uniform(4, 22)), 2)) for _ in range(3)]
 
 
 @pytest.mark.parametrize('who, at', RESTARTS)
@@ -298,7 +299,11 @@ def test_a_restarted_planner_rejoins_on_its_slot_without_a_collision(who, at):
     formation to every target; no two discs ever overlap, no disc touches an obstacle. Agent 1
     at 18 s, before (session 17): its way back circled the slot (+-0.05 m, +-0.1 m/s), it
     entered FORMATION moving 0.2 m/s against the slot, strayed 0.17 m from it and its disc
-    went 0.028 m into an obstacle."""
+    went 0.028 m into an obstacle; with the bound of the deployed loop (session 18) it
+    deadlocked: the joiner waited for a proposal from a peer not joining, and the peer whose
+    proposal won was flying back to its slot too (so it flags joining); adopting from it, the
+    joiner entered its resting slot at 0.13 m/s, strayed 0.08 m and its disc went 2 mm into
+    an obstacle. Agent 2 at 6 s and agent 4 at 12 s deadlocked alike (session 17)."""
     from zeppelin_swarm.sim.mission import MissionSim
     sc = load_mission('config/scenarios/paper_scenario1.yaml')
     sim = MissionSim(sc, planner_dies=(who, at), planner_back=at + 2.0)

@@ -155,11 +155,6 @@ def _deployed_errors(sc, w):
     return np.array(worst)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'found 2026-12-24 (session 17): the bound models law (6) before observer (5) steps, the '
-    'follower runs (5) first and strays 57 % more on the same motion (0.0147 vs 0.0093 m per '
-    'axis); docs/planning.md "Tracking bound" has two fixes and their flights; this xfail turns '
-    'into a failure (strict) when one lands'))
 def test_the_bound_holds_for_the_follower_as_the_simulator_runs_it():
     """Issue 11, item 2a: the computed bound is a bound of the deployed follower: per axis, the
     follower the simulator and the nodes run (``ReferenceTracker`` on ``Plant``) never strays

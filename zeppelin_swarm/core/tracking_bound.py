@@ -149,12 +149,13 @@ def tracking_errors(design, mu, dt, w):
     worst = np.zeros(M)
     for n in range(w.shape[0]):
         np.maximum(worst, np.abs(x[0] - w[n, :, 0]), out=worst)
+        # the follower steps observer (5) on w(t) first, then law (6) takes eta(t + dt)
+        eta = Phi @ eta + Psi @ w[n].T
         u = Keta @ eta - Kx @ x - ks * s
         s_new = s + dt * np.clip(u, -design.r, design.r)
         v0, v1 = np.clip(s, -design.p, design.p), np.clip(s_new, -design.p, design.p)
         x = Ad @ x + G0 @ v0 + G1 @ (v1 - v0)
         s = s_new
-        eta = Phi @ eta + Psi @ w[n].T
     return worst
 
 

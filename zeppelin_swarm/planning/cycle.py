@@ -68,7 +68,13 @@ from .trajectories import least_gap, state_at, sum_of, trajectory_of, with_stop
 from .safety import sensed_bounds
 from .transition import Transition, start_switch
 
-__all__ = ['CycleMachine']
+__all__ = ['CycleMachine', 'AT_REST']
+
+#: A reference is at rest on a slot within this [m, m/s, m/s^2] (:meth:`CycleMachine._reference_on`):
+#: entered from there, the low-gain loop strays by at most ~1.1 + 1.3 + 0.18 = 2.6 mm (its
+#: free-response gains from a position, velocity and acceleration error, Scenario 1's
+#: follower; docs/planning.md "The way back to a slot converges").
+AT_REST = 1e-3
 
 
 class CycleMachine:
@@ -270,11 +276,13 @@ class CycleMachine:
         Until it has joined it only listens: no region of its own (the area's bounds, which
         shrink no peer's), a proposal that cannot win (infeasible, no pieces) flagged
         ``joining`` and ``stop``, so that its peers stop the swarm for it. From the first agreed
-        proposal of a peer that is not joining it takes the leader, the template the proposer
-        flies (or switches to) and the proposer's target; it then flies back to its slot by
-        its own MPC, checked against the peers' plans (25), while the swarm rests (allowed in
-        this stop: every peer's plan is fresh, none is lost). Once settled on the slot it flies
-        FORMATION and proposes as any agent: the peers stop stopping for it a cycle later."""
+        proposal of a peer that carries a leader (not a listener like itself; a peer that
+        flies back to its slot for it flags ``joining`` too and holds the swarm's leader) it
+        takes the leader, the template the proposer flies (or switches to) and the proposer's
+        target; it then flies back to its slot by its own MPC, checked against the peers'
+        plans (25), while the swarm rests (allowed in this stop: every peer's plan is fresh,
+        none is lost). Once its way back is at rest on the slot it flies FORMATION and proposes
+        as any agent: the peers stop stopping for it a cycle later."""
         self.joining, self._join_adopted = True, False
 
     def peer_restarted(self, peer):
@@ -522,7 +530,7 @@ class CycleMachine:
         if self.joining_peers:
             self._resettle()
         listened = self.joining and not self._join_adopted
-        if listened and best.adopted and not best.joining and best.agent_id != self.agent_id:
+        if listened and best.adopted and best.agent_id != self.agent_id:
             self._adopt_swarm(best)
         self._leader = self._leader_after_agreement(run)
         inputs = ModeInputs(
@@ -725,7 +733,31 @@ class CycleMachine:
 
     def _settled(self, run, name):
         slot = slot_positions(self._offset(name)[None, :], run.w0[0])[0]
-        return self._within_settle(run, slot, run.w0[1])
+        if not self._within_settle(run, slot, run.w0[1]):
+            return False
+        return not self._stop_at_slot(run) or self._reference_on(run, slot)
+
+    def _stop_at_slot(self, run):
+        """A stop for a joining planner (:meth:`_rejoin_stop`) in the agreement: the slots come
+        to rest, and the own MPC's way back ends at rest on its slot."""
+        return bool(run.best.stop) and self._rejoin_stop(run)
+
+    def _reference_on(self, run, slot):
+        """The reference the follower tracks is at rest on ``slot`` at t0 (within
+        :data:`AT_REST`), so that the slot's reference continues it. In a stop at the slot the
+        agent enters FORMATION only then: entered within ``settle_tol`` / ``settle_speed``, the
+        reference jumps from the way back to the resting slot and the low-gain loop carries the
+        vehicle on by up to ~1.3 s times its speed (Scenario 1, a joiner entered at 0.13 m/s:
+        0.08 m of stray, its disc 2 mm into an obstacle)."""
+        ref = self.outcome.reference if self.outcome is not None else None
+        if ref is None:
+            return True
+        if ref.segments:
+            w = state_at(ref.start_time, ref.start, ref.segments, run.t0)
+        else:                                       # a HOLD at rest where it began
+            w = np.vstack([ref.start[:1], np.zeros_like(ref.start[1:])])
+        return (np.linalg.norm(w[0] + ref.offset - slot) <= AT_REST
+                and np.linalg.norm(w[1]) <= AT_REST and np.linalg.norm(w[2]) <= AT_REST)
 
     def _within_settle(self, run, p, v):
         """The agent is within ``settle_tol`` of position ``p`` and ``settle_speed`` of velocity
@@ -760,7 +792,7 @@ class CycleMachine:
             region = self._own_position_region(run)
         # every peer's last plan, however old (one lost at 30 % loss left the peer out of (25))
         # in a stop for a joining planner the slot is where the own MPC comes to rest
-        rest = {'stop': True} if run.best.stop and self._rejoin_stop(run) else {}
+        rest = {'stop': True} if self._stop_at_slot(run) else {}
         own = self._own_start(run)
         plan = self._plan_agent(run.t0, own, goal, region, self.peer_plans, **rest)
         if not plan.feasible and not plan.segments:

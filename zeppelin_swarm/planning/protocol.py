@@ -54,7 +54,7 @@ class ProposalData:
     stop: bool = False           # a swarm-wide stop: the proposer has lost a peer
     target: int = 0              # the mission target the proposer aims at (its index)
     formation: str = ''          # the template it flies or switches to ('' individual)
-    joining: bool = False        # its planner (re)started and has not joined yet
+    joining: bool = False        # it (re)started, or flies back to its slot for one that did
 
     def key(self):
         """Order of agreement: a stop first, then feasible, then least cost, then least
