@@ -113,6 +113,15 @@ def test_a_recorded_mission_replays_as_the_flight_the_simulator_flew(tmp_path):
         assert m.log_time_ns >= last.get(topic, 0), topic
         last[topic] = m.log_time_ns
     assert set(last) == set(counts)
+    # the slot error read back from the references and states: lossless, every agent flew its
+    # slots within the formation tracking bound (0.013 m against 0.023 m; a reference evaluated
+    # a cycle off, 0.25 s at the leader's 0.6 m/s, would be 0.15 m off)
+    from zeppelin_swarm.agent.tracking import planner_bounds
+    from zeppelin_swarm.scenario.mission import load_mission
+    sc = load_mission(SC1)
+    errors = read_recording(bag).slot_errors()
+    assert set(errors) == set(sc.ids)
+    assert all(0.0 < e <= planner_bounds(sc).formation for e in errors.values()), errors
 
 
 def test_a_dead_planner_is_recorded_as_the_nodes_would_show_it(tmp_path):

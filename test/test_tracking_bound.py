@@ -126,11 +126,14 @@ def test_the_planner_keeps_the_computed_bound_and_derates_its_limits_to_fit_the_
                        np.array(b.own_limits)[:, None])
 
 
-def _deployed_errors(sc, w):
+def _deployed_errors(sc, w, delay=0, predict=False, plant_steps=1):
     """Per motion the largest |p - slot| of one axis of the follower as the mission simulator
     runs it (``sim.mission._Agent.control_step``: ``ReferenceTracker.step`` then ``.command``,
-    on ``Plant``), fed the references ``w`` (T, M, 4) as jerk pieces from their start."""
-    from zeppelin_swarm.agent.tracking import ReferenceTracker
+    on ``Plant``), fed the references ``w`` (T, M, 4) as jerk pieces from their start. With
+    ``delay`` k: law (6) gets the vehicle's state of k ticks before (as across processes),
+    carried to now by ``StatePredictor`` when ``predict``; ``plant_steps`` plant steps per
+    tick (4: the plant node's 400 Hz beside a 100 Hz follower)."""
+    from zeppelin_swarm.agent.tracking import ReferenceTracker, StatePredictor
     from zeppelin_swarm.core.steppers import Plant
     from zeppelin_swarm.planning.protocol import Mode, ReferenceData, Segment
     dt = 1.0 / sc.control_rate
@@ -142,15 +145,23 @@ def _deployed_errors(sc, w):
         tracker = ReferenceTracker(sc, sc.ids[0], dt, ref[0].ravel())
         tracker.set_reference(ReferenceData(sc.ids[0], 0, Mode.FORMATION, '',
                                             np.zeros(sc.dimension), 0.0, ref[0].copy(), segs))
-        plant = Plant.from_design(tracker.design, dt)
+        plant = Plant.from_design(tracker.design, dt / plant_steps)
+        predictor = StatePredictor(tracker.design, dt, max_age=0.05)
         x = np.concatenate([ref[0, 0], ref[0, 1]])
         s = ref[0, 2].copy()
+        past = [(x, s)] * (delay + 1)           # the states of the last delay + 1 ticks
         e = 0.0
         for n in range(len(ref) - 1):
             e = max(e, abs(x[0] - tracker.traj.sample([n * dt])[0][0][0]))
             tracker.step(n * dt)                 # the order of _Agent.control_step
-            u = tracker.command(x, s)
-            x, s = plant.step(x, s, u)
+            seen = past[0]
+            if predict:
+                seen = predictor.predict(max(n - delay, 0) * dt, *seen, n * dt)
+            u = tracker.command(*seen)
+            predictor.sent(n * dt, u)
+            for _ in range(plant_steps):
+                x, s = plant.step(x, s, u)
+            past = past[1:] + [(x, s)]
         worst.append(e)
     return np.array(worst)
 
@@ -167,3 +178,28 @@ def test_the_bound_holds_for_the_follower_as_the_simulator_runs_it():
     b = planner_bounds(sc)
     w = reference_motions(b.leader_limits, 1.0 / sc.control_rate, duration=8.0)[:, ::4]
     assert _deployed_errors(sc, w).max() <= b.formation / np.sqrt(sc.dimension)
+
+
+def test_a_follower_on_a_delayed_state_keeps_the_bound_by_predicting_it():
+    """Across processes the state law (6) reads is 1-3 control ticks old; the bound models no
+    delay. Per axis, on the bound's family at Scenario 1's leader limits, the plant stepped at
+    400 Hz as the plant node does: fed the state k ticks old the follower strays beyond
+    ``tracking_bound / sqrt(D)`` (0.020 / 0.026 / 0.033 m against 0.016 m at k = 1 / 2 / 3),
+    and carried to now over the commands it sent
+    (``StatePredictor``, as the follower node does) it stays within it, as undelayed, for
+    k = 1, 2, 3."""
+    from pathlib import Path
+    from zeppelin_swarm.agent.tracking import planner_bounds
+    from zeppelin_swarm.scenario.mission import load_mission
+    sc = load_mission(Path(__file__).resolve().parents[1] / 'config/scenarios/paper_scenario1.yaml')
+    per_axis = planner_bounds(sc).formation / np.sqrt(sc.dimension)
+    w = reference_motions(planner_bounds(sc).leader_limits, 1.0 / sc.control_rate,
+                          duration=8.0)[:, ::4]
+    undelayed = _deployed_errors(sc, w, plant_steps=4).max()
+    assert undelayed <= per_axis
+    for k in (1, 2, 3):
+        delayed = _deployed_errors(sc, w, delay=k, plant_steps=4).max()
+        predicted = _deployed_errors(sc, w, delay=k, predict=True, plant_steps=4).max()
+        assert delayed > per_axis, (k, delayed, per_axis)
+        assert predicted <= per_axis, (k, predicted, per_axis)
+        assert predicted == pytest.approx(undelayed, rel=1e-6), (k, predicted, undelayed)

@@ -8,7 +8,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..core.models import formation_shift
-from ..core.steppers import ConsensusLaw, Observer, sigma_p
+from ..core.steppers import ConsensusLaw, Observer, Plant, sigma_p
 from ..core.tracking_bound import tracking_bound
 from ..planning.trajectories import trajectory_of, with_stop
 from ..planning.primitives import PrimitiveGenerator
@@ -16,7 +16,7 @@ from ..planning.protocol import Mode, as_segments
 from ..planning.safety import least_slot_gap
 from .design import agent_design
 
-__all__ = ['ReferenceTracker', 'PlannerBounds', 'planner_bounds', 'SWITCH_SHARE', 'reference_timeout_of',
+__all__ = ['ReferenceTracker', 'StatePredictor', 'PlannerBounds', 'planner_bounds', 'SWITCH_SHARE', 'reference_timeout_of',
            'tracking_bounds', 'tracking_tolerance']
 
 
@@ -120,6 +120,59 @@ class ReferenceTracker:
     def command(self, x, s):
         """Law (6) on the shifted output (20): u (D,) from the state x (2 D,), actuator s (D,)."""
         return self.law.command(formation_shift(x, self.reference.offset), s, self.eta)
+
+
+class StatePredictor:
+    """The vehicle's state carried from its stamp to now over the commands the follower sent.
+
+    Across processes the state a follower reads is one to three control ticks old (the plant's
+    publication, the transport, the follower's timer phase), and law (6) on a delayed state
+    strays beyond the tracking bound, which models none (Scenario 1's follower on the bound's
+    family, the plant at 400 Hz: 0.020 / 0.026 / 0.033 m per axis at 1 / 2 / 3 ticks, 0.014 m
+    undelayed, the bound 0.016 m per axis). Plant (19) is known and so are the commands: the
+    state is stepped from its stamp on, in steps of ``dt / substeps``, each under the command
+    last sent at or before it (a command is taken as applied from its stamp on, the plant's
+    zero-order hold; the transport of a command, well under a step on one host, is not
+    modelled).
+
+    Parameters
+    ----------
+    design : FollowerDesign
+        The agent's design (its plant (19), ``p``, ``r``).
+    dt : float
+        Control step [s]; commands are recorded once per step.
+    max_age : float
+        A state older than this [s] is carried only this far (an unsynchronised clock across
+        hosts must not run the prediction away); 0 turns prediction off.
+    substeps : int
+        Steps of the prediction per control step (4: the plant node's default 400 Hz at
+        100 Hz).
+    """
+
+    def __init__(self, design, dt, max_age, substeps=4):
+        self.h = float(dt) / int(substeps)
+        self.max_steps = int(np.floor(max_age / self.h + 1e-9))
+        self.plant = Plant.from_design(design, self.h)
+        self._sent = deque(maxlen=int(np.ceil(max_age / dt)) + 2)     # (t, u)
+
+    def sent(self, t, u):
+        """Record the command ``u`` (q,) published with stamp ``t`` [s]."""
+        self._sent.append((float(t), np.asarray(u, float).copy()))
+
+    def predict(self, t_state, x, s, t):
+        """``(x, s)`` carried from ``t_state`` to ``t`` [s] (as they are if the state is not
+        older than half a step, or no command recorded before it is known)."""
+        n = min(int(round((t - t_state) / self.h)), self.max_steps)
+        sent = self._sent
+        if n <= 0 or not sent or sent[0][0] > t_state + 0.5 * self.h:
+            return x, s
+        k = 0
+        for i in range(n):
+            tau = t - (n - i) * self.h + 0.5 * self.h      # the middle of step i
+            while k + 1 < len(sent) and sent[k + 1][0] <= tau:
+                k += 1
+            x, s = self.plant.step(x, s, sent[k][1])
+        return x, s
 
 
 def reference_timeout_of(sc):

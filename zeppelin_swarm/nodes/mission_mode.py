@@ -13,13 +13,16 @@ agent's ``start`` at rest, with p = a_max, r = j_max:
   vehicle's own state (``ReferenceTracker.restart``), so a follower restarted mid-flight takes
   the vehicle over where it is. A reference older than ``reference_timeout`` (its planner
   died) is braked (``ReferenceTracker.brake``): the slot comes to rest at the leader's limits,
-  as the peers' slots do when their planners stop the swarm for the lost one.
+  as the peers' slots do when their planners stop the swarm for the lost one. The vehicle's
+  state is carried from its stamp to the tick over the commands sent
+  (:class:`~zeppelin_swarm.agent.tracking.StatePredictor`, up to ``state_prediction_s`` old):
+  across processes it is 1-3 ticks old, and law (6) on it strayed beyond the tracking bound.
 
 It builds its design with :func:`zeppelin_swarm.agent.design.agent_design`, as the simulator does.
 """
 import numpy as np
 
-from ..agent.tracking import ReferenceTracker, reference_timeout_of
+from ..agent.tracking import ReferenceTracker, StatePredictor, reference_timeout_of
 from ..core.latency import catch_up
 from ..core.lowgain import hold_target
 from ..core.steppers import hold_command
@@ -57,6 +60,10 @@ class MissionFollower(FollowerOutput):
             'reference when the newest is older than this [s] (default: the mission file\'s '
             'planner.peer_timeout_s plus one planner period, when the peers stop the swarm)',
             lo=1e-3, hi=60.0)
+        max_age = node.declare(
+            'state_prediction_s', 0.05, 'mission mode: carry the vehicle\'s state from its '
+            'stamp to now over the commands sent, for a state up to this old [s] (older: this '
+            'far); 0 turns it off', lo=0.0, hi=1.0)
         self.D = D = sc.dimension
         self.dt = 1.0 / prm.rate_hz
         w0 = np.zeros((4, D))
@@ -66,6 +73,7 @@ class MissionFollower(FollowerOutput):
         # the first reference is then tracked from the vehicle's own state, as after a hold
         self.tracker = ReferenceTracker(sc, prm.agent_id, self.dt, w0)
         self.design = d = self.tracker.design
+        self.predictor = StatePredictor(d, self.dt, max_age)
         self.t_eta = None
         self.clock = LoopClock(prm.rate_hz, prm.timing_file)
         self.state = Latest(node, 'state', TYPES['state'],
@@ -122,7 +130,8 @@ class MissionFollower(FollowerOutput):
             self.node.warn_once('no-state', f'no fresh state on {self.state.topic}: no command '
                                 'until it arrives')
             return
-        _, x, s, stale = self.state.value
+        t_state, x, s, stale = self.state.value
+        x, s = self.predictor.predict(t_state, x, s, self.t_eta)
         if stale:
             why = 'the vehicle reports a stale state'
         if why is not None:
@@ -147,3 +156,4 @@ class MissionFollower(FollowerOutput):
             u = self.tracker.command(x, s)
             mode = self.cmd_cls.MODE_HOLD if self.braking else self.cmd_cls.MODE_TRACK
         self.publish_command(self.t_eta, u, mode)
+        self.predictor.sent(self.t_eta, u)

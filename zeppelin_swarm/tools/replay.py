@@ -111,6 +111,33 @@ class RecordedMission:
             worst = max(worst, float(gaps.max()))
         return worst
 
+    def slot_errors(self, reference_timeout=1.0, every=4):
+        """Per agent id the largest distance [m] of its vehicle from the FORMATION reference it
+        tracks (slot = leader + offset (20)): at every ``every``-th recorded state time, the
+        agent's latest ``reference`` received by then, if FORMATION and not older than
+        ``reference_timeout``, at that time. What the formation tracking bound is for (an entry
+        into a slot within ``settle_tol`` counts too); 0 for an agent that never flew one."""
+        shift = self.origin - self.epoch              # mission time 0, s after the epoch
+        t = np.asarray(self.log['t'])[::every]
+        P = np.asarray(self.log['p'])[::every]
+        out = {}
+        for k, i in enumerate(self.sc.ids):
+            got = sorted(((tm, c) for c, refs in self.references.items()
+                          for a, (tm, _) in refs.items() if a == i))
+            at = np.searchsorted(np.array([tm for tm, _ in got]), t, side='right') - 1
+            worst = 0.0
+            for j in np.unique(at[at >= 0]):
+                tm, c = got[j]
+                ref = self.references[c][i][1]
+                sel = (at == j) & (t - tm <= reference_timeout)
+                if ref.mode != Mode.FORMATION or not sel.any():
+                    continue
+                slot = trajectory_of(ref.start, ref.segments).sample(
+                    t[sel] + shift - ref.start_time)[0] + ref.offset
+                worst = max(worst, float(np.linalg.norm(P[sel, k] - slot, axis=1).max()))
+            out[i] = worst
+        return out
+
     def metrics(self):
         """The ``zeppelin-swarm mission --json`` metrics (messages lost: unknown, None)."""
         return mission_metrics(self.sc, self.log, self.reached, self.sent, None, self.sim_s,

@@ -15,6 +15,7 @@ import tempfile
 
 import numpy as np
 
+from ...agent.tracking import planner_bounds
 from ..replay import read_recording
 from ..swarm_run import SwarmFlight, planner_counts
 
@@ -36,7 +37,9 @@ def swarm(opts):
             watch = flight.fly(time_limit=8.0 if quick else None)
             codes = flight.stop()
         timing = flight.timing()
-        outcome = read_recording(flight.mcap, flight.sc).metrics()['outcome']
+        rec = read_recording(flight.mcap, flight.sc)
+        outcome = rec.metrics()['outcome']
+        slot_errors = rec.slot_errors()
     cycles = [c for t in timing.values() for c in t['cycles']]
     counts = {k: v or 0 for k, v in planner_counts(timing).items()}
     phases = {name: summarize(name, 'ms', [c[key] for c in cycles if key in c])
@@ -58,6 +61,8 @@ def swarm(opts):
         targets_watched=len(watch['reached']),
         targets_reached=sum(t['reached'] for t in outcome['targets']),
         targets=len(outcome['targets']), safe=outcome['safe'], complete=outcome['complete'],
+        slot_error_m={str(i): round(e, 4) for i, e in slot_errors.items()},
+        formation_bound_m=planner_bounds(flight.sc).formation,
         min_separation=round(outcome['separation']['value'], 4),
         separation_required=outcome['separation']['limit'],
         min_clearance=round(outcome['clearance']['value'], 4),
