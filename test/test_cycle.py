@@ -288,11 +288,10 @@ def test_a_silent_peer_stops_the_swarm_until_it_is_heard_again():
     assert {ap.agreed.agent_id for ap in planners.values()} == {2}
 
 
-def test_a_restarted_planner_joins_the_swarm_in_flight():
-    """Agent 3's planner dies, is found dead, and a new one (the initial leader, target 0)
-    starts while its peers fly: its new start revives it; until it holds the peers' agreement
-    and is back on its slot every agent flies the stop (its own proposal can never win); it
-    takes the agreed leader, template and target, and once on its slot the swarm flies on."""
+def _agent_3_dead_and_a_new_planner():
+    """Agent 3's planner dead (found dead by cycle 12) while its peers fly towards target 2,
+    and a new planner for it (the initial leader, target 0) that joins: ``(planners without
+    3, the new one)``; agent 2 proposes the cheapest leader."""
     costs = {1: 3.0, 2: 1.0, 3: 2.0, 4: 4.0}
     planners, _ = make(cost_of=costs.get, peer_timeout=0.6, peer_dead=1.5)
     for ap in planners.values():
@@ -301,9 +300,18 @@ def test_a_restarted_planner_joins_the_swarm_in_flight():
     planners.pop(3)
     for c in range(3, 12):
         run_cycle(planners, c, 0.25 * c, on_slots(planners, 0.25 * c), WORLD.obstacle_vertices)
-    assert planners[4].liveness.dead == {3}
     fresh = make(cost_of=costs.get, peer_timeout=0.6, peer_dead=1.5)[0][3]
     fresh.join()
+    return planners, fresh
+
+
+def test_a_restarted_planner_joins_the_swarm_in_flight():
+    """Agent 3's planner dies, is found dead, and a new one (the initial leader, target 0)
+    starts while its peers fly: its new start revives it; until it holds the peers' agreement
+    and is back on its slot every agent flies the stop (its own proposal can never win); it
+    takes the agreed leader, template and target, and once on its slot the swarm flies on."""
+    planners, fresh = _agent_3_dead_and_a_new_planner()
+    assert planners[4].liveness.dead == {3}
     for i in (1, 2, 4):
         planners[i].peer_restarted(3)
     assert not planners[4].liveness.dead
@@ -329,16 +337,7 @@ def test_a_joiner_takes_the_agreement_of_a_peer_that_flies_back_to_its_slot_too(
     proposal when that one wins. Found in-process (Scenario 1, agent 1 dead at 18 s): the
     winning proposal was such a peer's, the joiner waited for one not flagged joining, and
     the two kept each other stopped for the rest of the flight."""
-    costs = {1: 3.0, 2: 1.0, 3: 2.0, 4: 4.0}
-    planners, _ = make(cost_of=costs.get, peer_timeout=0.6, peer_dead=1.5)
-    for ap in planners.values():
-        ap.target = 2
-    fly(planners, 3)
-    planners.pop(3)
-    for c in range(3, 12):
-        run_cycle(planners, c, 0.25 * c, on_slots(planners, 0.25 * c), WORLD.obstacle_vertices)
-    fresh = make(cost_of=costs.get, peer_timeout=0.6, peer_dead=1.5)[0][3]
-    fresh.join()
+    planners, fresh = _agent_3_dead_and_a_new_planner()
     planners[2].mode = Mode.HOLD                 # agent 2, the cheapest proposer, off its slot
     for i in (1, 2, 4):
         planners[i].peer_restarted(3)
