@@ -47,13 +47,12 @@ def ahead(t0, w0, formation):
 
 
 def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hold=2,
-         peer_timeout=np.inf, peer_dead=np.inf, start_delay=0.0, speed=SPEED, propose=None):
+         peer_timeout=np.inf, peer_dead=np.inf):
     settings = CycleSettings(dimension=2, bounds=WORLD.bounds, agent_radius=RADIUS,
                              sensing_radius=SENSING, formation_every=2, dt3=0.5,
                              horizon=HORIZON,
                              upgrade_hold=upgrade_hold, transition_limits=(2.0, 4.0, 8.0),
-                             peer_timeout=peer_timeout, peer_dead=peer_dead,
-                             start_delay=start_delay)
+                             peer_timeout=peer_timeout, peer_dead=peer_dead)
     calls = []
 
     def plan_agent(t0, start, goal, region, peers, stop=False):
@@ -61,8 +60,8 @@ def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hol
         return MPCResult(0.0, True, ((1.0, np.zeros(2)),))
 
     w0 = np.zeros((4, 2))
-    w0[0], w0[1, 0] = [1.0, 0.0], speed
-    propose = propose or cruise(cost_of)
+    w0[0], w0[1, 0] = [1.0, 0.0], SPEED
+    propose = cruise(cost_of)
     planners = {}
     for i in ins:
         leader = (propose(i) if feasible
@@ -243,30 +242,6 @@ def test_after_a_hold_an_agent_off_its_slot_flies_back_by_its_own_mpc():
     assert planners[2].mode == Mode.TRANSITION and planners[2].plan is not None
     assert len(calls) == 1                            # only agent 2 plans its way back
     assert all(planners[i].mode == Mode.FORMATION for i in (1, 3, 4))
-
-
-def test_the_mission_s_first_motion_starts_a_period_after_its_cycle_start():
-    """Across processes a cycle's reference reaches the followers only after the cycle's
-    compute and rounds; a leader that starts moving at t0 from rest leaves the vehicles, held
-    at rest until it comes, behind (eight agents as processes: 0.043 m of slot error in the
-    first seconds). The mission's first agreed leader rests for ``start_delay`` (one period)
-    first, the proposer's plan unchanged after it; the next cycle's adds none."""
-    def accelerate(agent_id):
-        def f(t0, start, region, formation, offsets, stop=False):
-            return MPCResult(1.0, True, ((1.0, np.array([0.5, 0.0])),))
-        return f
-    planners, _ = make(start_delay=0.25, speed=0.0, propose=accelerate)
-    fly(planners, 1)
-    leaders = {ap.leader[0]: ap.leader for ap in planners.values()}
-    assert len(leaders) == 1                          # every agent the same leader
-    t, w, segs = leaders[0.0]
-    assert segs[0].duration == 0.25 and not segs[0].jerk.any()
-    assert segs[1].duration == 1.0 and np.array_equal(segs[1].jerk, [0.5, 0.0])
-    p, v, _, _ = trajectory_of(w, segs).sample([0.25, 0.5])
-    assert np.array_equal(p[0], w[0]) and not v[0].any() and v[1][0] > 0
-    run_cycle(planners, 1, 0.25, on_slots(planners, 0.25), WORLD.obstacle_vertices)
-    t, w, segs = planners[1].leader
-    assert t == 0.25 and np.array_equal(segs[0].jerk, [0.5, 0.0])     # under way: no rest
 
 
 def test_stale_or_foreign_payloads_are_refused():

@@ -77,8 +77,7 @@ class PlanningAssembly:
                                  formation_every=int(round(sc.planner_rate / sc.formation_rate)),
                                  dt3=sc.dt3, horizon=sc.horizon, transition_limits=transition,
                                  slot_margin=kept - r, separation_margin=2 * (kept - r),
-                                 peer_timeout=sc.peer_timeout, peer_dead=sc.peer_dead,
-                                 start_delay=1.0 / sc.planner_rate)
+                                 peer_timeout=sc.peer_timeout, peer_dead=sc.peer_dead)
         w0 = np.zeros((4, D))
         w0[0] = leader_start(sc)
         # d rounds per phase reach everyone on a lossless network (Algorithm 2); the slack

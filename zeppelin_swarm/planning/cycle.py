@@ -62,7 +62,7 @@ from .iris import SeedInObstacle, hulls_within, iris_region
 from .liveness import PeerLiveness
 from .modes import ModeInputs, decide_mode, own_plan_hold_reason
 from .primitives import PrimitiveGenerator
-from .protocol import (HyperplanesData, Mode, MPCResult, PlanData, ProposalData, Segment,
+from .protocol import (HyperplanesData, Mode, MPCResult, PlanData, ProposalData,
                        ReferenceData, VoteData, agreed_proposal, as_segments)
 from .trajectories import least_gap, state_at, sum_of, trajectory_of, with_stop
 from .safety import sensed_bounds
@@ -493,23 +493,11 @@ class CycleMachine:
             if not run.common_empty:
                 plan = self._propose(run.t0, run.w0, run.common, self.heading, self.offsets_at,
                                      **stop)
-        segments = as_segments(plan.segments)
-        if plan.feasible and not stop and segments and self._starts_from_rest(run):
-            # its reference reaches the followers before the motion starts (see start_delay)
-            segments = (Segment(self.settings.start_delay, np.zeros(self.settings.dimension)),
-                        ) + segments
         run.best = ProposalData(self.agent_id, run.cycle, self.d, float(plan.cost),
-                                bool(plan.feasible), run.w0, segments,
+                                bool(plan.feasible), run.w0, as_segments(plan.segments),
                                 bool(lost) or stale or self.paused or joining, self.target,
                                 self.heading or '', self.joining)
         run.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
-
-    def _starts_from_rest(self, run):
-        """The mission's first motion: the agreed leader is still the initial one (at rest,
-        no pieces) and no switch runs; it starts after ``start_delay`` (the PSO's plan from
-        rest, unchanged, then begins)."""
-        return (self.settings.start_delay > 0 and self.transition is None
-                and self._leader[0] == 0.0 and not self._leader[2] and not run.w0[1:].any())
 
     def _leader_after_agreement(self, run):
         if run.best.adopted:

@@ -53,10 +53,6 @@ class CycleSettings:
         formation flight, which trusts every slot to be flown, would run into it. The agent
         then proposes a stop, which wins the agreement, so the whole swarm comes to rest in
         formation until the peer is heard again (s; ``inf``: never).
-    start_delay : float
-        The mission's first motion starts this long after its cycle's t0 (s; the planner
-        period): that reference reaches the followers within the cycle, before the motion
-        starts, so the vehicles held at rest until it comes are not left behind (0: at t0).
     peer_dead : float
         A peer lost for longer than this (s) is *dead* for good: the stop stays even when it
         is heard again, since a planner that comes back after that long (restarted, or
@@ -78,7 +74,6 @@ class CycleSettings:
     slot_margin: float = 0.0
     peer_timeout: float = np.inf
     peer_dead: float = np.inf
-    start_delay: float = 0.0
 
 
 
