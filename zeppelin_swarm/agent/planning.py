@@ -60,7 +60,7 @@ class PlanningAssembly:
         r = sc.agent_radius
         # one room for every mode, the larger bound (the own one): an agent that has just
         # come back to formation from its own plan still carries that plan's error
-        kept = r + max(b.formation, b.own) + b.margin
+        kept = r + b.kept
         # the slots keep it from the region faces; a leader that came to rest inside that
         # margin may move out of it (never below r)
         self.leader_pso = TrajectoryPSO(self.leader_gen, sc.world, rng,
@@ -236,7 +236,7 @@ class RestartWatch:
                  if math.isfinite(sc.peer_timeout) else 0)
         b = planner_bounds(sc)
         moved = (b.leader_limits[2] * (grace / sc.planner_rate) ** 3 / 6
-                 + max(b.formation, b.own) + b.margin)
+                 + b.kept)
         return cls(agent_id, sc.ids, grace, dict(zip(sc.ids, sc.starts)), moved)
 
     def start_heard(self, agent, stamp, machine):

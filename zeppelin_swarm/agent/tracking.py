@@ -230,6 +230,13 @@ class PlannerBounds:
     room: float
     margin: float
 
+    @property
+    def kept(self):
+        """The room [m] every mode keeps beyond the agent radius for the tracking error: the
+        larger bound (an agent just back from its own plan still carries its error) plus
+        ``margin``."""
+        return max(self.formation, self.own) + self.margin
+
     def line(self):
         """The one line the mission command and the planner node print at start."""
         o, ld = self.own_limits, self.leader_limits
