@@ -17,7 +17,8 @@ setup(
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
     # Standard ROS 2 interface definitions the DDS backend parses (std_msgs/Header, ...).
-    package_data={'zeppelin_swarm.ros': ['interfaces/*/msg/*.msg', 'interfaces/*/srv/*.srv'],
+    package_data={'zeppelin_swarm.ros': ['interfaces/*/msg/*.msg', 'interfaces/*/srv/*.srv',
+                                        'cyclonedds_links.xml'],
                   # the live view's page (zeppelin-swarm view): HTML, CSS, JavaScript
                   'zeppelin_swarm.tools': ['view_static/*']},
     data_files=[

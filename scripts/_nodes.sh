@@ -9,6 +9,15 @@
 #                    status).
 # From the moment this file is sourced, SIGINT (Ctrl-C) and SIGTERM are forwarded, as received,
 # to every child's process group (each node then exits 0 by itself).
+# Sourcing it also puts the Cyclone timing for lossy links (zeppelin_swarm/ros/cyclonedds_links.xml,
+# docs/middleware.md "Lossy links") first in CYCLONEDDS_URI, before any files of the user's,
+# which win; either backend reads it there.
+
+_links="file://$ROOT/zeppelin_swarm/ros/cyclonedds_links.xml"
+case ",${CYCLONEDDS_URI:-}," in
+    *",$_links,"*) ;;
+    *) export CYCLONEDDS_URI="$_links${CYCLONEDDS_URI:+,$CYCLONEDDS_URI}" ;;
+esac
 
 node_cmd() {
     if command -v ros2 >/dev/null 2>&1; then

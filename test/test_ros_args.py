@@ -143,8 +143,11 @@ def test_discovery_config_from_ros_env():
     assert '<Peer address="192.0.2.7"/>' in xml and 'name="lo"' not in xml
     off = discovery.cyclone_config({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF'})
     assert '127.0.0.1' not in off and 'AllowMulticast>false' in off
-    assert discovery.cyclone_config({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-                                     'CYCLONEDDS_URI': 'file:///x.xml'}) is None
+    # CYCLONEDDS_URI after the ROS fragment, as rmw_cyclonedds_cpp builds it (later wins)
+    both = discovery.cyclone_config({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                                     'CYCLONEDDS_URI': 'file:///x.xml'})
+    assert both.startswith('<CycloneDDS>') and both.endswith('</CycloneDDS>,file:///x.xml')
+    assert discovery.cyclone_config({'CYCLONEDDS_URI': 'file:///x.xml'}) == 'file:///x.xml'
     assert discovery.domain_id({'ROS_DOMAIN_ID': '17'}) == 17
     with pytest.raises(ValueError, match='ROS_DOMAIN_ID'):
         discovery.domain_id({'ROS_DOMAIN_ID': 'x'})

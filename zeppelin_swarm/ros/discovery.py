@@ -13,11 +13,30 @@ same by generating the Cyclone XML below (``ROS2_WIRE.md``, "Discovery"):
 - ``SUBNET`` / ``SYSTEM_DEFAULT`` / unset: Cyclone's own defaults (multicast on the default
   interface), plus the static peers when there are any — as on a ROS 2 machine.
 
-A user-given ``CYCLONEDDS_URI`` always wins: nothing is generated then.
+``CYCLONEDDS_URI`` (files and XML fragments, ``,``-separated) comes after that fragment, as in
+``rmw_cyclonedds_cpp`` (``rmw_node.cpp``, ``check_create_domain``): Cyclone merges them in order,
+later settings win.
+
+:data:`LINKS` (``cyclonedds_links.xml`` beside this module) is the Cyclone timing for the swarm's
+links: fast repair of lost samples (docs/middleware.md, "Lossy links"). :func:`localhost_env`
+puts it in ``CYCLONEDDS_URI`` of every process that the package's tools start, whichever
+backend (rclpy's rmw_cyclonedds_cpp reads the same variable); ``python -m
+zeppelin_swarm.ros.discovery --links`` prints its URI for a shell.
 """
 import os
+import sys
+from pathlib import Path
 
-__all__ = ['domain_id', 'discovery_range', 'cyclone_config', 'localhost_env']
+__all__ = ['domain_id', 'discovery_range', 'cyclone_config', 'localhost_env', 'LINKS',
+           'links_uri']
+
+#: The Cyclone settings for lossy links (heartbeat and NACK timing only, nothing on the wire).
+LINKS = Path(__file__).resolve().with_name('cyclonedds_links.xml')
+
+
+def links_uri():
+    """``file://`` URI of :data:`LINKS`, for ``CYCLONEDDS_URI``."""
+    return LINKS.as_uri()
 
 _RANGES = ('SUBNET', 'LOCALHOST', 'OFF', 'SYSTEM_DEFAULT')
 
@@ -51,13 +70,18 @@ def _is_loopback(addr):
 
 
 def cyclone_config(env=None):
-    """Cyclone XML for the environment, or None when Cyclone's defaults (or CYCLONEDDS_URI) apply."""
+    """The Cyclone configuration for the environment: the discovery fragment of the ROS_*
+    variables (if any), then ``CYCLONEDDS_URI`` (if set), ``,``-separated as Cyclone reads
+    them; None when neither (Cyclone's defaults)."""
     env = os.environ if env is None else env
-    if env.get('CYCLONEDDS_URI', '').strip():
-        return None
+    parts = [_discovery_xml(env), env.get('CYCLONEDDS_URI', '').strip()]
+    return ','.join(p for p in parts if p) or None
+
+
+def _discovery_xml(env):
     rng, peers = discovery_range(env), _static_peers(env)
     if rng in ('SUBNET', 'SYSTEM_DEFAULT') and not peers:
-        return None
+        return ''
     general = ''
     if rng in ('LOCALHOST', 'OFF'):
         if rng == 'LOCALHOST':
@@ -78,14 +102,15 @@ def cyclone_config(env=None):
 def localhost_env(domain, base=None):
     """A copy of ``base`` (default ``os.environ``) set for loopback discovery on ``domain``.
 
-    For tests and scripts that start nodes as separate processes.
+    For tests and scripts that start nodes as separate processes: ``CYCLONEDDS_URI`` is
+    :data:`LINKS` alone (a URI of ``base`` is dropped).
     """
     env = dict(os.environ if base is None else base)
     env.update(ROS_DOMAIN_ID=str(int(domain)), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONUNBUFFERED='1')
-    env.pop('CYCLONEDDS_URI', None)
+               PYTHONUNBUFFERED='1', CYCLONEDDS_URI=links_uri())
     return env
 
 
-if __name__ == '__main__':      # print the generated Cyclone XML (for CYCLONEDDS_URI)
-    print(cyclone_config() or '')
+if __name__ == '__main__':
+    # --links: the URI of LINKS; else the Cyclone configuration of this environment
+    print(links_uri() if sys.argv[1:] == ['--links'] else cyclone_config() or '')
