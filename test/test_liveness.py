@@ -101,3 +101,21 @@ def test_revive_is_the_one_way_out_of_the_dead_latch():
     live.decided()
     found = cycles(live, [2.5, 2.75, 3.0], heard={2})          # 3 quiet since 2.25
     assert [lost for lost, _ in found] == [frozenset(), frozenset(), {3}]
+
+
+def test_a_peer_never_heard_is_lost_from_the_second_cycle_but_never_dead():
+    """A peer not heard in this agent's first cycle (its planner starts cycling later: across
+    hosts with 30 % loss discovery took 5 s longer on some hosts) is lost from the second
+    cycle on, without waiting for peer_timeout (so the swarm holds at the start for it), but
+    never latched dead: once heard it is back; heard once, then silent, it is dead after
+    peer_dead as before. With the timeout off nobody is ever lost."""
+    live = PeerLiveness({2, 3}, timeout=0.6, dead=1.5)
+    found = cycles(live, np.arange(0, 20) * PERIOD, heard={2})      # 3 silent for 4.75 s
+    assert found[0] == (frozenset(), frozenset())
+    assert all(f == ({3}, frozenset()) for f in found[1:]), found
+    assert live.unheard == {3}
+    assert cycles(live, [5.0], heard={2, 3}) == [(frozenset(), frozenset())]
+    found = cycles(live, 5.0 + np.arange(1, 9) * PERIOD, heard={2})
+    assert found[-1] == ({3}, {3})
+    off = PeerLiveness({2, 3}, timeout=np.inf, dead=np.inf)
+    assert all(f == (frozenset(), frozenset()) for f in cycles(off, np.arange(5) * PERIOD))

@@ -72,3 +72,23 @@ def test_a_round_closes_at_its_deadline_and_a_late_payload_of_its_phase_is_merge
     assert not s.busy and s.receive(1, outs[1]) == 'buffered'
     s.start(1, 0.25, on_slots(planners, 0.25)[2], WORLD.obstacle_vertices)
     assert all(cycle >= 1 for cycle, _ in s.buffer)
+
+
+def test_a_payload_late_for_its_cycle_still_shows_the_sender_runs():
+    """A payload of a cycle already over is dropped ('late'), but its sender's planner runs:
+    the liveness hears it (at 30 % loss across hosts every payload of a peer came after its
+    round for a second, and the peer was found lost for that)."""
+    planners, _ = make(peer_timeout=0.6)
+    live = planners[2].liveness
+    s = RoundScheduler(planners[2])
+    other = RoundScheduler(planners[1])
+    old = other.start(0, 0.0, on_slots(planners, 0.0)[1], WORLD.obstacle_vertices)
+    s.start(0, 0.0, on_slots(planners, 0.0)[2], WORLD.obstacle_vertices)
+    s.abandon()
+    for c in range(1, 5):                             # agent 1 heard of in none of these
+        s.start(c, 0.25 * c, on_slots(planners, 0.25 * c)[2], WORLD.obstacle_vertices)
+        if c < 4:
+            s.abandon()
+    assert 1 in live.check()
+    assert s.receive(1, old) == 'late'                # cycle 0's round 0, long over
+    assert 1 not in live.check()

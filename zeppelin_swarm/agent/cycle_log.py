@@ -98,6 +98,11 @@ class CycleLog:
             self._hold_reason = out.hold_reason
         if live.lost != self._lost:                    # a peer lost or back
             gone, back = sorted(live.lost - self._lost), sorted(self._lost - live.lost)
+            unheard = [j for j in gone if j in live.unheard]
+            gone = [j for j in gone if j not in live.unheard]
+            if unheard:
+                lines.append(('warn', f'cycle {cycle}: peer(s) {unheard} not heard since this '
+                              'planner started cycling: proposing a stop until they are'))
             if gone:
                 lines.append(('warn', f'cycle {cycle}: peer(s) {gone} lost (nothing heard for '
                               f'{s.peer_timeout:g} s): proposing a stop of the swarm'))

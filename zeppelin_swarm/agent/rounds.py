@@ -74,7 +74,11 @@ class RoundScheduler:
         """A peer's payload, whenever it arrives. Returns what became of it: ``'taken'`` (for
         the open round), ``'refused'`` (the planner refused it: wrong phase, duplicate, size),
         ``'buffered'`` (for a round not yet open), ``'merged'`` (late for its round, not for its
-        phase: the planner merges it, ``machine.merged_late``) or ``'late'`` (dropped)."""
+        phase: the planner merges it, ``machine.merged_late``) or ``'late'`` (dropped). Every
+        one of them shows that the sender's planner runs (``machine.liveness``): at 30 % loss
+        across hosts a peer's payloads can all come after their rounds for a second, and it is
+        not lost for that."""
+        self.machine.liveness.heard(sender)
         key = (payload.cycle, payload.round)
         if self.cycle is not None and key == (self.cycle, self.round):
             return 'taken' if self.machine.receive(self.round, sender, payload) else 'refused'
