@@ -23,7 +23,8 @@ still undecided when the next one is due is a *deadline miss*: it is abandoned (
 logged; no late PSO, no decision on partial information), the previously agreed reference stays
 in force, and the new cycle starts on time.
 
-Subscribes: ``/mission_starts`` (latched); own ``state`` (sensor QoS); ``/uav<j>/hyperplanes``, ``/uav<j>/leader_proposal``,
+Subscribes: ``/mission_starts`` (latched); own ``state`` (sensor QoS); own ``command`` (sensor
+QoS: the start waits for the follower's first); ``/uav<j>/hyperplanes``, ``/uav<j>/leader_proposal``,
 ``/uav<j>/formation_vote`` of its in-neighbours j and ``/uav<j>/plan`` of every other agent.
 Publishes: its start on ``/mission_starts`` (latched); ``reference`` (what the follower tracks), ``hyperplanes``, ``leader_proposal``,
 ``formation_vote``, ``plan``; for people ``pose`` (geometry_msgs/PoseStamped), ``plan_path`` and
@@ -162,6 +163,9 @@ class PlannerNode:
         self.state = Latest(node, 'state', TYPES['state'],
                             lambda m: convert.agent_state_from_msg(m, 2 * D, D), 'sensor',
                             wake=False)
+        # its follower drives the vehicle once a command of it is seen: the start waits for it
+        self.commanded = False
+        node.subscription('command', TYPES['command'], self._on_command, 'sensor', wake=False)
         self.pub = {k: node.publisher(k, TYPES[k]) for k in PUBLISHES}
         readers = dict(
             hyperplanes=lambda m: convert.hyperplanes_from_msg(m, D),
@@ -308,15 +312,24 @@ class PlannerNode:
             topic, msg = pose_message(self.mc, self._header(self.state.t), x, self.D)
             self.pub[topic].publish(msg)
 
+    def _on_command(self, msg):
+        self.commanded = True
+
     def _ready(self, now):
-        """Start cycling once the own state and every peer are there (or ``ready_timeout``):
-        the first cycle is the first one ``start_delay`` after that, so that agents that become
-        ready together (discovery is symmetric) begin with the same cycle."""
+        """Start cycling once the own state, a command of the own follower and every peer are
+        there (or ``ready_timeout``): the first cycle is the first one ``start_delay`` after
+        that, so that agents that become ready together (discovery is symmetric) begin with
+        the same cycle. (Across hosts with 30 % loss two followers got their vehicle's state
+        7 s after their planners did; the swarm flew off and one slot ran into a vehicle
+        still at rest at its start, 0.04 m. A planner that waits for its follower starts
+        later than its peers: they hold at the start for it, ``PeerLiveness``.)"""
         prm = self.params
         if self._t_created is None:
             self._t_created = now
         absent = sorted({sub.topic for sub in self.peer_subs + self.plan_subs
                          if sub.publisher_count() == 0})
+        if not self.commanded:
+            absent.insert(0, f'{self.node.resolve("command")} (its follower)')
         if self.state.value is None:
             absent.insert(0, self.state.topic)
         if self.epoch is None:
