@@ -5,13 +5,14 @@ stops the samples until it is healed; and Scenario 1 flown with its agents on th
 ``scripts/hosts.sh`` makes the hosts (issue 15, items 1 and 2).
 """
 import json
+import re
 import sys
 import textwrap
 import time
 
 import pytest
 
-from hosts import Hosts, hosts_missing
+from hosts import Hosts, hosts_missing, iptables_missing
 from procs import ROOT, fault_flight, scenario1_flight, start_swarm_across
 from zeppelin_swarm import processes
 from zeppelin_swarm.sim.mission import formation_sequence
@@ -223,6 +224,40 @@ def test_a_host_cut_off_for_3_s_mid_flight(hosts, tmp_path):
         mission_time_s=m['mission_time_s'],
         min_distance_m=m['min_inter_agent_distance'],
         min_clearance_m=m['min_obstacle_clearance'], deadline_misses=m['deadline_misses'])))
+
+
+@fault_flight
+@pytest.mark.skipif(iptables_missing() is not None, reason=iptables_missing() or '')
+@pytest.mark.parametrize('loss', [0.1, 0.3], ids=['10%', '30%'])
+def test_a_mission_across_three_hosts_with_packet_loss(hosts, tmp_path, loss):
+    """Issue 15, item 3, packet loss: Scenario 1 across the three hosts (as above) with
+    ``loss`` of every packet each host receives dropped by iptables (``hosts.sh loss``: the
+    peers' messages, references and states alike, not the planner's test hook), for the
+    whole flight. Asserted from the recording: every target reached by the agents, nobody
+    closer than 2 r to another or r to an obstacle, every process exited 0. What loss costs
+    (the start held for planners discovered late, the rounds' left-out and late payloads,
+    cycles stopped) is reported (FIGURES)."""
+    for i in (1, 2, 3):
+        hosts.loss(i, loss)
+    out, log, proc = start_swarm_across(hosts, SC1, DOMAIN + 3 + int(loss * 10), tmp_path)
+    rc = processes.wait_or_kill(proc, timeout=400)
+    text = log.read_text(errors='replace')
+    assert (out / 'm.json').exists(), text[-4000:]
+    m = json.loads((out / 'm.json').read_text())
+    firsts = [int(c) for f in sorted((out / 'logs').glob('planner_uav*.log'))
+              for c in re.findall(r'first cycle (\d+) at t', f.read_text(errors='replace'))]
+    print('FIGURES ' + json.dumps(dict(
+        test=f'mission across three hosts, {loss:.0%} loss', mission_time_s=m['mission_time_s'],
+        targets_reached_at_s=m['targets_reached_at_s'], first_cycles=firsts,
+        min_distance_m=m['min_inter_agent_distance'],
+        min_clearance_m=m['min_obstacle_clearance'],
+        **{k: m[k] for k in ('cycles', 'left_out', 'late', 'stopped', 'disagreements',
+                             'deadline_misses')})))
+    assert m['min_inter_agent_distance'] >= m['separation_required'], m
+    assert m['min_obstacle_clearance'] >= m['agent_radius'], m
+    assert m['reached_all_targets'], m['targets_reached_at_s']
+    assert set(m['exit_codes'].values()) == {0}, m['exit_codes']
+    assert rc == 0, text[-4000:]
 
 
 def test_swarm_host_option_refuses_what_it_cannot_do(hosts, tmp_path, capsys):
