@@ -46,11 +46,13 @@ def test_marker_shapes_outline_the_regions_and_put_the_slots_on_the_leader():
     np.testing.assert_allclose(pts, trajectory_of(w, segs).sample(times - t_l)[0])
 
 
-def _machine(cycle, hold=None, lost=(), dead=(), stopped=False, mode=Mode.FORMATION):
+def _machine(cycle, hold=None, lost=(), dead=(), stopped=False, mode=Mode.FORMATION,
+             unheard=()):
     return SimpleNamespace(
         outcome=SimpleNamespace(cycle=cycle, hold_reason=hold, stopped=stopped,
                                 agreed=SimpleNamespace(agent_id=1, cost=2.0)),
-        liveness=SimpleNamespace(lost=frozenset(lost), dead=frozenset(dead)),
+        liveness=SimpleNamespace(lost=frozenset(lost) | frozenset(unheard),
+                                 dead=frozenset(dead), unheard=frozenset(unheard)),
         run=SimpleNamespace(timings={'iris_ms': 1.0, 'proposal_ms': 5.0, 'decide_ms': 1.0}),
         mode=mode, formation='square', joining=False)
 
@@ -61,7 +63,8 @@ def test_the_cycle_log_reports_each_change_once():
              _machine(2, hold='no region', mode=Mode.HOLD), _machine(3),
              _machine(4, lost={3}, stopped=True), _machine(5),
              _machine(6, lost={3}, dead={3}, stopped=True),
-             _machine(7, lost={3}, dead={3}, stopped=True)]
+             _machine(7, lost={3}, dead={3}, stopped=True),
+             _machine(8, lost={3}, dead={3}, unheard={2}, stopped=True)]
     said = []
     for m in steps:
         log.started(m.outcome.cycle, 0.5)
@@ -73,7 +76,9 @@ def test_the_cycle_log_reports_each_change_once():
     assert [lv for lv, _ in said[4]] == ['warn'] and 'peer(s) [3] lost' in said[4][0][1]
     assert [lv for lv, _ in said[5]] == ['info'] and 'heard again' in said[5][0][1]
     assert [lv for lv, _ in said[6]] == ['warn', 'error'] and 'land it' in said[6][1][1]
-    assert log.counts['cycles'] == 8 and log.counts['stopped'] == 3
+    # a peer not heard since the start is named as such, not as lost after the timeout
+    assert [lv for lv, _ in said[8]] == ['warn'] and 'peer(s) [2] not heard since' in said[8][0][1]
+    assert log.counts['cycles'] == 9 and log.counts['stopped'] == 4
     assert log.counts['left_out'] == 1 and log.records[2]['left_out'] == [[0, [4]]]
     assert [r.get('hold_reason') for r in log.records[:3]] == [None, 'no region', 'no region']
     # the proposal estimate: the median of the last ones (5 ms) against the time left
