@@ -148,6 +148,14 @@ def test_discovery_config_from_ros_env():
                                      'CYCLONEDDS_URI': 'file:///x.xml'})
     assert both.startswith('<CycloneDDS>') and both.endswith('</CycloneDDS>,file:///x.xml')
     assert discovery.cyclone_config({'CYCLONEDDS_URI': 'file:///x.xml'}) == 'file:///x.xml'
+    # a URI that chooses the interfaces itself: the generated lo is not selected twice
+    chosen = ('<CycloneDDS><Domain><General><Interfaces><NetworkInterface name="lo"/>'
+              '</Interfaces></General></Domain></CycloneDDS>')
+    merged = discovery.cyclone_config({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                                       'CYCLONEDDS_URI': chosen})
+    assert merged.count('NetworkInterface') == 1 and merged.endswith(chosen)
+    assert 'name="lo"' in discovery.cyclone_config(
+        {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'CYCLONEDDS_URI': discovery.links_uri()})
     assert discovery.domain_id({'ROS_DOMAIN_ID': '17'}) == 17
     with pytest.raises(ValueError, match='ROS_DOMAIN_ID'):
         discovery.domain_id({'ROS_DOMAIN_ID': 'x'})

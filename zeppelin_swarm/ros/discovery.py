@@ -69,6 +69,22 @@ def _is_loopback(addr):
     return addr in ('localhost', '::1') or addr.startswith('127.')
 
 
+def _sets_interfaces(uri):
+    """Whether the ``CYCLONEDDS_URI`` files or fragments choose the network interfaces (Cyclone
+    refuses an interface selected twice, so the generated ``lo`` is left out then)."""
+    for item in (part.strip() for part in uri.split(',')):
+        text = item
+        if not item.startswith('<'):
+            path = Path(item[len('file://'):] if item.startswith('file://') else item)
+            try:
+                text = path.read_text(errors='replace')
+            except OSError:
+                continue
+        if '<Interfaces' in text or 'NetworkInterfaceAddress' in text:
+            return True
+    return False
+
+
 def cyclone_config(env=None):
     """The Cyclone configuration for the environment: the discovery fragment of the ROS_*
     variables (if any), then ``CYCLONEDDS_URI`` (if set), ``,``-separated as Cyclone reads
@@ -86,7 +102,8 @@ def _discovery_xml(env):
     if rng in ('LOCALHOST', 'OFF'):
         if rng == 'LOCALHOST':
             peers = ['127.0.0.1'] + [p for p in peers if p != '127.0.0.1']
-        if all(_is_loopback(p) for p in peers):
+        if all(_is_loopback(p) for p in peers) and not _sets_interfaces(
+                env.get('CYCLONEDDS_URI', '')):
             general = '<Interfaces><NetworkInterface name="lo"/></Interfaces>'
         general += '<AllowMulticast>false</AllowMulticast>'
     max_index = int(env.get('ZEPPELIN_MAX_PARTICIPANTS', '100'))
