@@ -9,15 +9,17 @@
 #                    status).
 # From the moment this file is sourced, SIGINT (Ctrl-C) and SIGTERM are forwarded, as received,
 # to every child's process group (each node then exits 0 by itself).
-# Sourcing it also puts the Cyclone timing for lossy links (zeppelin_swarm/ros/cyclonedds_links.xml,
-# docs/middleware.md "Lossy links") first in CYCLONEDDS_URI, before any files of the user's,
-# which win; either backend reads it there.
+# With ZEPPELIN_LINKS=1, sourcing it also puts the Cyclone timing for lossy links
+# (zeppelin_swarm/ros/cyclonedds_links.xml, docs/middleware.md "Lossy links") first in
+# CYCLONEDDS_URI, before any files of the user's, which win; either backend reads it there.
 
 _links="file://$ROOT/zeppelin_swarm/ros/cyclonedds_links.xml"
-case ",${CYCLONEDDS_URI:-}," in
-    *",$_links,"*) ;;
-    *) export CYCLONEDDS_URI="$_links${CYCLONEDDS_URI:+,$CYCLONEDDS_URI}" ;;
-esac
+if [ "${ZEPPELIN_LINKS:-}" = 1 ]; then
+    case ",${CYCLONEDDS_URI:-}," in
+        *",$_links,"*) ;;
+        *) export CYCLONEDDS_URI="$_links${CYCLONEDDS_URI:+,$CYCLONEDDS_URI}" ;;
+    esac
+fi
 
 node_cmd() {
     if command -v ros2 >/dev/null 2>&1; then

@@ -274,15 +274,19 @@ def scenario1_flight(tmp_path_factory):
     return _SCENARIO1['flight']
 
 
-def start_swarm_across(hosts, scenario, domain, tmp_path):
+def start_swarm_across(hosts, scenario, domain, tmp_path, links=False):
     """``zeppelin-swarm swarm SCENARIO`` on host 1 of ``hosts`` (up, 3 hosts) with agent 3 on
-    host 2 and agent 4 on host 3; returns ``(out dir, log path, process)``."""
+    host 2 and agent 4 on host 3 (``links``: every process with the Cyclone timing for lossy
+    links, ``ZEPPELIN_LINKS=1``); returns ``(out dir, log path, process)``."""
     import sys
     out, log = tmp_path / 'flight', tmp_path / 'swarm.log'
     cmd = hosts.command(1, [sys.executable, '-m', 'zeppelin_swarm.cli', 'swarm', str(scenario),
                             '--domain', domain, '--out', out, '--json', out / 'm.json',
                             '--host', f'3={hosts.prefix}-2', '--host', f'4={hosts.prefix}-3'])
-    return out, log, processes.start(cmd, processes.node_env(domain), open(log, 'wb'), cwd=ROOT)
+    env = processes.node_env(domain)
+    if links:
+        env['ZEPPELIN_LINKS'] = '1'
+    return out, log, processes.start(cmd, env, open(log, 'wb'), cwd=ROOT)
 
 
 def _fly_across_hosts(hosts, tmp):

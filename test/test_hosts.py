@@ -245,7 +245,9 @@ def test_a_mission_across_three_hosts_with_packet_loss(hosts, tmp_path, loss):
     cycles stopped) is reported (FIGURES)."""
     for i in (1, 2, 3):
         hosts.loss(i, loss)
-    out, log, proc = start_swarm_across(hosts, SC1, DOMAIN + 3 + int(loss * 10), tmp_path)
+    # every process with the Cyclone timing for lossy links (docs/middleware.md)
+    out, log, proc = start_swarm_across(hosts, SC1, DOMAIN + 3 + int(loss * 10), tmp_path,
+                                        links=True)
     rc = processes.wait_or_kill(proc, timeout=400)
     text = log.read_text(errors='replace')
     assert (out / 'm.json').exists(), text[-4000:]

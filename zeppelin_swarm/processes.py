@@ -46,10 +46,11 @@ def node_env(domain_id, base=None, backend='dds'):
     A copy of ``base`` (default ``os.environ``) through
     :func:`~zeppelin_swarm.ros.discovery.localhost_env` (``ROS_DOMAIN_ID``,
     ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, ``PYTHONUNBUFFERED=1``, ``CYCLONEDDS_URI`` the
-    links' timing :data:`~zeppelin_swarm.ros.discovery.LINKS`), with ``ZEPPELIN_BACKEND=backend``
-    (``dds`` or ``rclpy``) and no ``ROS_STATIC_PEERS``. With ``backend='rclpy'`` a
-    ``CYCLONEDDS_URI`` of ``base`` is kept after it (and then rules discovery for every process,
-    the DDS-backend ones too): rmw_cyclonedds_cpp is configured through it.
+    links' timing :data:`~zeppelin_swarm.ros.discovery.LINKS` with ``ZEPPELIN_LINKS=1``), with
+    ``ZEPPELIN_BACKEND=backend`` (``dds`` or ``rclpy``) and no ``ROS_STATIC_PEERS``. With
+    ``backend='rclpy'`` a ``CYCLONEDDS_URI`` of ``base`` is kept after it (and then rules
+    discovery for every process, the DDS-backend ones too): rmw_cyclonedds_cpp is configured
+    through it.
     """
     if backend not in ('dds', 'rclpy'):
         raise ValueError(f'backend: expected dds or rclpy, got {backend!r}')
@@ -59,7 +60,7 @@ def node_env(domain_id, base=None, backend='dds'):
     env['ZEPPELIN_BACKEND'] = backend
     env.pop('ROS_STATIC_PEERS', None)
     if uri:
-        env['CYCLONEDDS_URI'] = f'{env["CYCLONEDDS_URI"]},{uri}'
+        env['CYCLONEDDS_URI'] = ','.join(u for u in (env.get('CYCLONEDDS_URI'), uri) if u)
         env.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
     return env
 

@@ -18,10 +18,12 @@ same by generating the Cyclone XML below (``ROS2_WIRE.md``, "Discovery"):
 later settings win.
 
 :data:`LINKS` (``cyclonedds_links.xml`` beside this module) is the Cyclone timing for the swarm's
-links: fast repair of lost samples (docs/middleware.md, "Lossy links"). :func:`localhost_env`
-puts it in ``CYCLONEDDS_URI`` of every process that the package's tools start, whichever
-backend (rclpy's rmw_cyclonedds_cpp reads the same variable); ``python -m
-zeppelin_swarm.ros.discovery --links`` prints its URI for a shell.
+links: fast repair of lost samples (docs/middleware.md, "Lossy links"). With
+``ZEPPELIN_LINKS=1`` :func:`localhost_env` puts it in ``CYCLONEDDS_URI`` of every process that
+the package's tools start, whichever backend (rclpy's rmw_cyclonedds_cpp reads the same
+variable); ``python -m zeppelin_swarm.ros.discovery --links`` prints its URI for a shell. It is
+not the default: its heartbeats cost CPU on a loaded host (the fresh-clone suite's lossless
+three-host flight missed 56 and 90 deadlines with it, none before).
 """
 import os
 import sys
@@ -120,11 +122,15 @@ def localhost_env(domain, base=None):
     """A copy of ``base`` (default ``os.environ``) set for loopback discovery on ``domain``.
 
     For tests and scripts that start nodes as separate processes: ``CYCLONEDDS_URI`` is
-    :data:`LINKS` alone (a URI of ``base`` is dropped).
+    :data:`LINKS` alone with ``ZEPPELIN_LINKS=1`` in ``base``, else unset (a URI of ``base`` is
+    dropped either way).
     """
     env = dict(os.environ if base is None else base)
     env.update(ROS_DOMAIN_ID=str(int(domain)), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONUNBUFFERED='1', CYCLONEDDS_URI=links_uri())
+               PYTHONUNBUFFERED='1')
+    env.pop('CYCLONEDDS_URI', None)
+    if env.get('ZEPPELIN_LINKS', '').strip() == '1':
+        env['CYCLONEDDS_URI'] = links_uri()
     return env
 
 

@@ -28,7 +28,8 @@ def _join_domain(domain_id):
     environment for the node processes it starts."""
     env = processes.node_env(domain_id)
     os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
-                                           'ZEPPELIN_BACKEND', 'CYCLONEDDS_URI')})
+                                           'ZEPPELIN_BACKEND')})
+    os.environ.pop('CYCLONEDDS_URI', None)
     return env
 
 
