@@ -166,35 +166,3 @@ def test_with_stop_ends_at_rest_within_the_limits_and_least_gap_finds_the_closes
     peer = (0.0, trajectory_of(np.vstack([end[0] + [0.0, 0.3], np.zeros((2, 2))]), ()))
     gap, at = least_gap((0.0, traj), peer, 0.0)
     assert abs(gap - 0.3) < 1e-6 and at >= traj.duration - 0.05
-
-
-def test_with_stop_within_is_the_follower_that_brakes_a_stale_reference():
-    """with_stop(..., within=T): the pieces for T seconds, then the brake from the state there,
-    as the follower flies a reference that is T old (its reference_timeout) and was not
-    replaced: ReferenceTracker.brake at T on the whole pieces gives the same motion."""
-    from pathlib import Path
-    from zeppelin_swarm.agent.tracking import ReferenceTracker
-    from zeppelin_swarm.planning.protocol import Mode, ReferenceData, as_segments
-    from zeppelin_swarm.planning.trajectories import trajectory_of, with_stop
-    from zeppelin_swarm.scenario.mission import load_mission
-    sc = load_mission(Path(__file__).resolve().parents[1] / 'config/scenarios/paper_scenario1.yaml')
-    tracker = ReferenceTracker(sc, sc.ids[0], 0.01, np.zeros(4 * sc.dimension))
-    gen = tracker._stop_gen                                  # the leader's limits
-    start = np.array([[0.0, 0.0], [0.2, 0.1], [0.05, 0.0]])
-    pieces = as_segments([(0.7, np.array([0.1, -0.05])), (1.3, np.array([-0.1, 0.02]))])
-    T = 1.25
-    cut = trajectory_of(start, with_stop(start, pieces, gen, within=T))
-    full = trajectory_of(start, with_stop(start, pieces, gen))
-    ts = np.linspace(0.0, T, 50)
-    np.testing.assert_allclose(cut.sample(ts)[0], full.sample(ts)[0], atol=1e-12)
-    assert np.abs(cut.end[1:]).max() < 1e-6
-    assert np.linalg.norm(cut.end[0] - full.end[0]) > 0.05       # it stops short of the pieces
-    tracker.set_reference(ReferenceData(1, 0, Mode.FORMATION, 'square', np.zeros(2), 0.0,
-                                        np.vstack([start, np.zeros((1, 2))]), pieces))
-    tracker.brake(T)
-    t = np.linspace(0.0, cut.duration - T, 60)
-    np.testing.assert_allclose(tracker.traj.sample(t)[0], cut.sample(T + t)[0], atol=1e-9)
-    # no cut within the pieces: the same as without
-    same = trajectory_of(start, with_stop(start, pieces, gen, within=5.0))
-    assert same.duration == full.duration
-    np.testing.assert_array_equal(same.sample(ts)[0], full.sample(ts)[0])

@@ -643,8 +643,7 @@ class CycleMachine:
     def _with_stop(self, plan):
         if self._stop_gen is None:
             return plan.segments
-        return with_stop(plan.start, plan.segments, self._stop_gen,
-                         self.settings.reference_timeout)
+        return with_stop(plan.start, plan.segments, self._stop_gen)
 
     def peer_commitment(self, j, peer):
         """``(start_time, JerkTrajectory)`` of peer ``j``'s plan ``peer`` as its vehicle flies
@@ -690,23 +689,12 @@ class CycleMachine:
         return brake if self._conflict(run, brake, first=False, among=fresh)[2] > kept else plan
 
     def _braked(self, run):
-        """A brake at the agent's own limits from where its follower's reference is at t0 (the
-        last own plan as its vehicle flies it, :meth:`_commitment`) while the vehicle is
-        within ``slot_margin`` of it, else from the measured state: a :class:`PlanData` (None
-        without a ``brake``). Braked from the measured state every cycle, a HOLD restarted the
-        deceleration from the vehicle's lagging acceleration each time and hardly slowed
-        (Scenario 2, a peer's planner dead: 0.45 m/s for 1.5 s of "braking", into the dead
-        peer's vehicle, which braked as committed: 0.03 m)."""
+        """A brake from the agent's state at t0 at its own limits, a :class:`PlanData` (None
+        without a ``brake``)."""
         if self._brake is None:
             return None
-        start = run.own
-        if self.plan is not None:
-            t_p, traj = self._commitment(self.plan)
-            ref = np.vstack([x[0] for x in traj.sample([run.t0 - t_p])])[:3]
-            if np.linalg.norm(ref[0] - run.own[0]) <= self.settings.slot_margin:
-                start = ref
-        return PlanData(self.agent_id, run.cycle, run.t0, start.copy(),
-                        as_segments(self._brake(start)))
+        return PlanData(self.agent_id, run.cycle, run.t0, run.own.copy(),
+                        as_segments(self._brake(run.own)))
 
     def _failsafe(self, run):
         """A brake from the agent's state at t0 at the leader's limits (the stop a vehicle

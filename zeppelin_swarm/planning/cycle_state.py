@@ -58,10 +58,6 @@ class CycleSettings:
         is heard again, since a planner that comes back after that long (restarted, or
         resumed after a stall) holds a plan its peers have long left and cannot rejoin safely
         (``inf``: never). Land the swarm then.
-    reference_timeout : float
-        The followers brake a reference this old (s; their ``reference_timeout``): a peer's
-        plan commits its vehicle to its pieces for at most that long, then to the brake
-        (``inf``: to all its pieces).
     """
     dimension: int
     bounds: tuple
@@ -78,7 +74,6 @@ class CycleSettings:
     slot_margin: float = 0.0
     peer_timeout: float = np.inf
     peer_dead: float = np.inf
-    reference_timeout: float = np.inf
 
 
 

@@ -55,13 +55,11 @@ def sum_of(t0, parts):
     return start, tuple(Segment(float(d), j) for d, j in zip(np.diff(knots), np.atleast_2d(jerks)))
 
 
-def with_stop(start, segments, generator, within=np.inf):
-    """``segments`` up to ``within`` seconds, followed by ``generator``'s time-optimal brake
-    from where they end: the whole motion a follower flies on a reference no later one
-    replaces (it brakes where the pieces run out, or once the reference is ``within`` old, its
-    ``reference_timeout``: :class:`~zeppelin_swarm.agent.tracking.ReferenceTracker`), so the
-    motion a published plan commits its agent to. Pieces that end at rest are returned as they
-    are.
+def with_stop(start, segments, generator):
+    """``segments`` followed by ``generator``'s time-optimal brake from where they end: the
+    whole motion a follower flies on a reference no later one replaces (it brakes where the
+    pieces run out, :class:`~zeppelin_swarm.agent.tracking.ReferenceTracker`), so the motion a
+    published plan commits its agent to. Pieces that end at rest are returned as they are.
 
     Parameters
     ----------
@@ -70,18 +68,8 @@ def with_stop(start, segments, generator, within=np.inf):
     segments : sequence of Segment or (duration, jerk)
     generator : PrimitiveGenerator
         The limits of the brake (the followers': the virtual leader's).
-    within : float
-        Seconds of the pieces flown before the brake at the latest (``inf``: all of them).
     """
     segments = as_segments(segments)
-    if np.isfinite(within):
-        kept, left = [], float(within)
-        for seg in segments:
-            if left <= 0.0:
-                break
-            kept.append(seg if seg.duration <= left else Segment(left, seg.jerk))
-            left -= seg.duration
-        segments = tuple(kept)
     end = trajectory_of(start, segments).end
     if not np.abs(end[1:]).max() > 1e-9:
         return segments
