@@ -230,10 +230,11 @@ def test_a_host_cut_off_for_3_s_mid_flight(hosts, tmp_path):
 @pytest.mark.skipif(iptables_missing() is not None, reason=iptables_missing() or '')
 @pytest.mark.xfail(strict=False, reason=(
     'issue 15: safe and complete on a host that keeps time, not yet on a starved one. '
-    '2026-12-24 (session 19, final code): 30 % six of seven runs safe and complete, 10 % three '
-    'of four; the failing run (load 9.4, 139 missed deadlines at 30 %, 807 late payloads at '
-    '10 %): 10 % came to 0.036 m among peers found lost again and again for a second without '
-    'CPU, 30 % reached no target (stopped, safe)'))
+    '2026-12-24 (session 19): 30 % safe and complete in all five runs of the final code (three '
+    'by hand), 10 % in one of one; with a change since reverted two of three each, the third '
+    'on a starved host (load 9.4, 139 missed deadlines at 30 %, 807 late payloads at 10 %): '
+    '10 % came to 0.036 m among peers found lost again and again for a second without CPU, '
+    '30 % reached no target (stopped, safe)'))
 @pytest.mark.parametrize('loss', [0.1, 0.3], ids=['10%', '30%'])
 def test_a_mission_across_three_hosts_with_packet_loss(hosts, tmp_path, loss):
     """Issue 15, item 3, packet loss: Scenario 1 across the three hosts (as above) with
