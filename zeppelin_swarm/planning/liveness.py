@@ -7,11 +7,11 @@ lost for longer than ``dead`` after it had been heard; dead is a latch (the peer
 when heard again: a planner back after that long holds a plan its peers have long left). A peer
 not heard in this agent's first cycle is lost from the next one on, without waiting for the
 timeout, but never dead: its planner has not started cycling yet (across hosts with 30 % loss
-discovery took up to 5 s longer on some hosts than on others, and an agent that started alone
+discovery took 4-16 s longer on some hosts than on others, and an agent that started alone
 flew its slot for the timeout, 0.8 m, into a peer at rest at its start), so the swarm holds at
-the start for it, and it starts with the swarm once heard. The agent itself is *stale* when its own last decided cycle lies
-more than ``dead`` before the cycle it starts (it stalled: its peers found it dead), also a
-latch. The cycle (:class:`~zeppelin_swarm.planning.cycle.CycleMachine`) owns one per agent, so
+the start for it, and it starts with the swarm once heard. The agent itself is *stale* when its
+own last decided cycle lies more than ``dead`` before the cycle it starts (it stalled: its
+peers found it dead), also a latch. The cycle (:class:`~zeppelin_swarm.planning.cycle.CycleMachine`) owns one per agent, so
 the mission simulator and the planner node judge liveness by the same rule.
 """
 import math
