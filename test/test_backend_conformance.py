@@ -341,6 +341,32 @@ def test_a_quiet_subscription_is_taken_before_the_timer_without_waking(make):
     assert log == ['m0', 'm1', 'm2', 'm3', 'm4', 'tick'], log
 
 
+@pytest.mark.parametrize('wake', [True, False])
+def test_a_subscription_destroyed_in_its_callback_takes_no_more(make, wake):
+    """``destroy_subscription`` from the subscription's own callback: of five samples waiting,
+    the callback sees the first only; the publisher then has no subscriber, and later samples
+    reach nobody (what a node does with a topic it needs once, e.g. the planner's first
+    command of its follower). A second destroy does nothing."""
+    node = make('conf_once')
+    pub = node.publisher('/conf/once', HEADER)
+    got = []
+
+    def once(msg):
+        got.append(msg.frame_id)
+        node.destroy_subscription(sub)
+    sub = node.subscription('/conf/once', HEADER, once, wake=wake)
+    node.timer(0.05, lambda: None)              # what takes a wake=False subscription
+    assert _spin_until(node, lambda: pub.subscription_count() == 1)
+    for k in range(5):
+        pub.publish(_stamped(node, k))
+    assert _spin_until(node, lambda: got, 5.0)
+    assert _spin_until(node, lambda: pub.subscription_count() == 0, 5.0)
+    pub.publish(_stamped(node, 9))
+    _spin_for(node, 0.3)
+    assert got == ['m0'], got
+    node.destroy_subscription(sub)
+
+
 @pytest.mark.parametrize('period', [0.0, -1.0])
 def test_timer_period_must_be_positive(make, period):
     node = make('conf_timer_bad')

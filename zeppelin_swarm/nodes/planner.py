@@ -24,8 +24,8 @@ logged; no late PSO, no decision on partial information), the previously agreed 
 in force, and the new cycle starts on time.
 
 Subscribes: ``/mission_starts`` (latched); own ``state`` (sensor QoS); own ``command`` (sensor
-QoS: the start waits for the follower's first); ``/uav<j>/hyperplanes``, ``/uav<j>/leader_proposal``,
-``/uav<j>/formation_vote`` of its in-neighbours j and ``/uav<j>/plan`` of every other agent.
+QoS: the start waits for the follower's first, then unsubscribes); ``/uav<j>/hyperplanes``,
+``/uav<j>/leader_proposal``, ``/uav<j>/formation_vote`` of its in-neighbours j and ``/uav<j>/plan`` of every other agent.
 Publishes: its start on ``/mission_starts`` (latched); ``reference`` (what the follower tracks), ``hyperplanes``, ``leader_proposal``,
 ``formation_vote``, ``plan``; for people ``pose`` (geometry_msgs/PoseStamped), ``plan_path`` and
 ``leader_path`` (nav_msgs/Path), ``markers`` (visualization_msgs/MarkerArray: common region, own
@@ -163,9 +163,11 @@ class PlannerNode:
         self.state = Latest(node, 'state', TYPES['state'],
                             lambda m: convert.agent_state_from_msg(m, 2 * D, D), 'sensor',
                             wake=False)
-        # its follower drives the vehicle once a command of it is seen: the start waits for it
+        # its follower drives the vehicle once a command of it is seen: the start waits for it;
+        # one is enough (the subscription goes then: the follower sends 100 a second)
         self.commanded = False
-        node.subscription('command', TYPES['command'], self._on_command, 'sensor', wake=False)
+        self._command_sub = node.subscription('command', TYPES['command'], self._on_command,
+                                              'sensor', wake=False)
         self.pub = {k: node.publisher(k, TYPES[k]) for k in PUBLISHES}
         readers = dict(
             hyperplanes=lambda m: convert.hyperplanes_from_msg(m, D),
@@ -314,6 +316,7 @@ class PlannerNode:
 
     def _on_command(self, msg):
         self.commanded = True
+        self.node.destroy_subscription(self._command_sub)
 
     def _ready(self, now):
         """Start cycling once the own state, a command of the own follower and every peer are

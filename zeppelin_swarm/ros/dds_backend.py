@@ -348,7 +348,7 @@ class Subscription:
         self.gid = self._reader.guid.bytes
         self.condition = ReadCondition(self._reader, _ANY)
         self._drop = node._drop.applies(topic)
-        self.wakes = bool(wake)
+        self.wakes, self.closed = bool(wake), False
         if self.wakes:
             ctx.waitset.attach(self.condition)
         ctx.subscriptions.append(self)
@@ -368,12 +368,14 @@ class Subscription:
     def take_all(self):
         codec = self._codec
         queue = self._queue
-        while queue:
+        while queue and not self.closed:
             msg = queue.popleft()
             if self._drop and self.node._drop.drop():
                 continue
             self.callback(msg)
-        for data, _ in valid_samples(self._reader):
+        for data, _ in ([] if self.closed else valid_samples(self._reader)):
+            if self.closed:                 # its callback destroyed it
+                return
             if self._drop and self.node._drop.drop():
                 continue
             try:
@@ -385,6 +387,21 @@ class Subscription:
                                              f'({type(exc).__name__})')
                 continue
             self.callback(msg)
+
+    def close(self, delete=True):
+        """Leave the process's wait set and local delivery; ``delete``: delete the reader."""
+        if self.closed:
+            return
+        self.closed = True
+        ctx = self._ctx
+        ctx.remove_local(self)
+        if self in ctx.subscriptions:
+            ctx.subscriptions.remove(self)
+            if self.wakes:
+                ctx.waitset.detach(self.condition)
+        self._queue.clear()
+        if delete:
+            self._reader.__del__()
 
     def publisher_count(self):
         """Number of matched writers (for readiness checks): DDS's and this process's."""
@@ -441,6 +458,14 @@ class DdsNode(NodeBase):
         self._ctx.announce()
         return sub
 
+    def destroy_subscription(self, sub):
+        """Remove ``sub`` (as rclpy's ``Node.destroy_subscription``): its callback is not called
+        again, also when it is the callback that destroys it. Idempotent."""
+        if sub in self.subscriptions:
+            self.subscriptions.remove(sub)
+            sub.close()
+            self._ctx.announce()
+
     def service(self, name, srv_type, handler):
         """Serve ``name`` (``pkg/srv/Name``): ``handler(request, response) -> response``
         (plain or ``async``) runs in the spinning thread (:mod:`.dds_services`)."""
@@ -479,11 +504,7 @@ class DdsNode(NodeBase):
         for t in self.timers:
             t.cancel()
         for sub in self.subscriptions:
-            ctx.remove_local(sub)
-            if sub in ctx.subscriptions:
-                ctx.subscriptions.remove(sub)
-                if sub.wakes:
-                    ctx.waitset.detach(sub.condition)
+            sub.close(delete=False)
         for pub in self.publishers:
             pub.close()
         ctx.nodes.remove(self)

@@ -125,14 +125,23 @@ class _Subscription:
         except rclpy.exceptions.NameValidationException as exc:
             raise _name_error(exc) from None
         self.topic, self.type_name = self._sub.topic_name, type_name
+        self.closed = False
         if not self.wakes:
             _quiet.append(self)
+
+    def close(self):
+        """Leave the quiet takes and destroy rclpy's subscription."""
+        if not self.closed:
+            self.closed = True
+            if self in _quiet:
+                _quiet.remove(self)
+            self._node.destroy_subscription(self._sub)
 
     def take_all(self):
         """Run the callback on every sample waiting (a ``wake=False`` subscription), as the
         executor's own take does (``Subscription.handle.take_message``)."""
         sub = self._sub
-        while True:
+        while not self.closed:
             try:
                 with sub.handle:
                     taken = sub.handle.take_message(sub.msg_type, sub.raw)
@@ -296,6 +305,12 @@ class RclpyNode(OnceMixin):
         sub = _Subscription(self._node, topic, type_name, callback, qos, wake)
         self._subs.append(sub)
         return sub
+
+    def destroy_subscription(self, sub):
+        """rclpy's ``Node.destroy_subscription``; also for a ``wake=False`` one. Idempotent."""
+        if sub in self._subs:
+            self._subs.remove(sub)
+            sub.close()
 
     def service(self, name, srv_type, handler):
         """rclpy's service; ``handler`` as on the DDS backend (guarded, plain or async)."""
