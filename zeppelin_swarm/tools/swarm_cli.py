@@ -40,6 +40,10 @@ def swarm_main(argv):
                     help="run agent ID's processes on a test host, the network namespace NETNS "
                     '(scripts/hosts.sh); repeatable; discovery is then by multicast on the '
                     "hosts' segment")
+    ap.add_argument('--standin', metavar='ID', type=int, action='append', default=[],
+                    help="agent ID's vehicle is the MAVLink stand-in flown by a bridge over UDP "
+                    'loopback (plant in MAVLink mode + bridge, as a PX4-class vehicle is '
+                    'flown); repeatable')
     ap.add_argument('--container', action='store_true', help="each agent's plant and "
                     'follower in one process (the container node), its planner apart')
     ap.add_argument('--backend', choices=('rclpy', 'dds'), help='middleware of the node '
@@ -64,9 +68,11 @@ def swarm_main(argv):
     backend = opts.backend or ('rclpy' if importlib.util.find_spec('rclpy') else 'dds')
     try:
         flight = SwarmFlight(opts.file, opts.out, domain, drop_rate=opts.drop_rate,
-                             backend=backend, hosts=hosts, container=opts.container)
+                             backend=backend, hosts=hosts, container=opts.container,
+                             standins=opts.standin)
     except ValueError as exc:
-        ap.error(f'--host: {exc}')
+        flag = {'standins': '--standin'}.get(str(exc).split(':')[0], '--host')
+        ap.error(f'{flag}: {exc}')
     interrupted, watched = False, None
     try:
         with flight:

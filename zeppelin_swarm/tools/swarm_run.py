@@ -19,6 +19,7 @@ The command ``zeppelin-swarm swarm`` is :mod:`.swarm_cli`.
 """
 import json
 import os
+import signal
 import threading
 import time
 from collections import Counter
@@ -37,7 +38,7 @@ from ..scenario.mission import load_mission
 from ..sim.outcome import SwarmProgress
 from ..agent.targets import targets_reached
 
-__all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts', 'read_timing']
+__all__ = ['PEER_TOPICS', 'SwarmFlight', 'planner_counts', 'read_timing', 'standin_port']
 
 #: Resolved names of the peer protocol topics (what ``drop_rate`` drops).
 PEER_TOPICS = ('/uav*/hyperplanes', '/uav*/leader_proposal', '/uav*/formation_vote', '/uav*/plan')
@@ -45,6 +46,12 @@ _NODES = ('plant', 'follower', 'planner')
 #: What ``container`` composes per agent; the planner always runs as a process of its own.
 _COMPOSED = ('plant', 'follower')
 _COUNTS = ('cycles', 'deadline_misses', 'left_out', 'late', 'merged_late', 'skipped', 'stopped')
+
+
+def standin_port(domain_id, agent_id):
+    """UDP port of agent ``agent_id``'s MAVLink stand-in in a flight on ROS domain
+    ``domain_id`` (40000 + 20 domain + id: flights on other domains never share one)."""
+    return 40000 + 20 * int(domain_id) + int(agent_id)
 
 
 def read_timing(logs, ids):
@@ -126,11 +133,17 @@ class SwarmFlight:
         label ``agent_uav<i>``), its planner a process of its own (``planner_uav<i>``): composed
         with them, the planner's cycle held their control loop for up to 90 ms. With
         ``scripts``: ``run_agent.sh --container``.
+    standins : iterable of int
+        Agents whose vehicle is the MAVLink stand-in (``plant`` in MAVLink mode, label
+        ``plant_uav<i>``) flown by a ``bridge`` (``bridge_uav<i>``) over MAVLink 2 on UDP
+        loopback of the agent's host (port :func:`standin_port`), as a PX4-class vehicle is
+        flown (docs/vehicles.md); the bridge publishes the agent's ``state``. :meth:`pause`
+        of the plant is the vehicle link lost.
     """
 
     def __init__(self, scenario, out_dir, domain_id, drop_rate=0.0, drop_seed=0,
                  planner_args=(), follower_args=(), plant_args=(), log=None, backend='dds',
-                 scripts=None, hosts=None, container=False):
+                 scripts=None, hosts=None, container=False, standins=()):
         self.path = str(scenario)
         self.sc = load_mission(self.path)
         self.out = Path(out_dir)
@@ -150,7 +163,16 @@ class SwarmFlight:
         if unknown:
             raise ValueError(f'hosts: agents {unknown} are not in {self.path} '
                              f'(agents: {list(self.sc.ids)})')
+        self.standins = sorted({int(i) for i in standins})
+        unknown = sorted(set(self.standins) - set(self.sc.ids))
+        if unknown:
+            raise ValueError(f'standins: agents {unknown} are not in {self.path} '
+                             f'(agents: {list(self.sc.ids)})')
+        if self.standins and (self.container or self.scripts is not None):
+            raise ValueError('standins: not with container or scripts (run_agent.sh --link '
+                             'starts a bridge itself)')
         self.procs = {}
+        self.paused = {}                 # label -> wall time of its SIGSTOP (a fault)
         self.killed = {}                 # label -> wall time of its last kill (a fault)
         self._faulting = threading.Lock()    # kill / restart (a test's thread) against stop
         self._stopped = False
@@ -217,6 +239,29 @@ class SwarmFlight:
                 f['until'] = time.time()
         return time.time()
 
+    def pause(self, label):
+        """SIGSTOP process ``label`` (a fault: a stand-in paused is its vehicle link lost, a
+        planner paused is a starved or hung computer); :meth:`resume` continues it. Returns the
+        wall time [s] of the pause."""
+        with self._faulting:
+            if self._stopped:
+                raise RuntimeError(f'pause {label}: the flight is stopped')
+            self.procs[label].popen.send_signal(signal.SIGSTOP)
+            self.paused[label] = time.time()
+        self.faults.append(dict(fault=f'SIGSTOP {label}', at=self.paused[label], until=None))
+        return self.paused[label]
+
+    def resume(self, label):
+        """SIGCONT process ``label`` paused by :meth:`pause`; returns the wall time [s]."""
+        with self._faulting:
+            if self.paused.pop(label, None) is None:
+                raise RuntimeError(f'resume {label}: it is not paused')
+            self.procs[label].popen.send_signal(signal.SIGCONT)
+        for f in self.faults:
+            if f['fault'] == f'SIGSTOP {label}' and f['until'] is None:
+                f['until'] = time.time()
+        return time.time()
+
     def output(self, label):
         return (self.logs / f'{label}.log').read_text(errors='replace')
 
@@ -249,10 +294,21 @@ class SwarmFlight:
                 self._spawn(f'agent_uav{i}', module_command('zeppelin_swarm.nodes.container',
                                                             *ns, *each), self._env(agent=i),
                             agent=i)
+            if i in self.standins:
+                port = standin_port(self.domain_id, i)
+                args['plant'] += ['-p', f'mavlink:=udpout:127.0.0.1:{port}']
+                args['bridge'] = [a for p in (f'scenario:={self.path}', f'agent_id:={i}',
+                                              f'link:=udpin:127.0.0.1:{port}',
+                                              'arm_on_start:=true', 'offboard_on_start:=true')
+                                  for a in ('-p', p)]
             for node in (n for n in _NODES if not (self.container and n in _COMPOSED)):
                 self._spawn(f'{node}_uav{i}', module_command(f'zeppelin_swarm.nodes.{node}',
                                                              *ns, *args[node]),
                             self._env(drop=node == 'planner', agent=i), agent=i)
+            if i in self.standins:
+                self._spawn(f'bridge_uav{i}', module_command('zeppelin_swarm.nodes.bridge', *ns,
+                                                             *args['bridge']),
+                            self._env(agent=i), agent=i)
         return self
 
     def _start_scripts(self):
@@ -388,6 +444,9 @@ class SwarmFlight:
         Returns ``{label: exit status}`` (see :func:`zeppelin_swarm.processes.stop_all`)."""
         with self._faulting:
             self._stopped = True
+            for label in list(self.paused):       # a stopped process cannot take SIGINT
+                self.procs[label].popen.send_signal(signal.SIGCONT)
+                self.paused.pop(label)
         now = time.monotonic()
         for label, p in self.procs.items():
             cpu = _cpu_seconds(p.popen.pid)
