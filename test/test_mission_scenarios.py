@@ -315,3 +315,41 @@ def test_a_restarted_planner_rejoins_on_its_slot_without_a_collision(who, at):
     # the swarm did stop for the fault and start again
     modes = [c[1] for c in sim.log['cycles'] if at < c[0] < at + 6]
     assert any(m_ != [0, 0, 0, 0] for m_ in modes), 'the fault left no trace'
+
+
+_LOST = np.random.default_rng(20261225)
+#: drawn: (scenario, agent whose vehicle link is lost for 3 s, time of the loss)
+VEHICLE_LOSSES = [(f'paper_scenario{int(_LOST.integers(1, 3))}', int(_LOST.integers(1, 5)),
+                   round(float(_LOST.uniform(4, 16)), 2)) for _ in range(4)]
+
+
+@pytest.mark.parametrize('name, who, at', VEHICLE_LOSSES)
+def test_a_vehicle_with_its_link_lost_stops_the_swarm_clear_of_it_then_rejoins(name, who, at):
+    """A vehicle's link lost for 3 s (``MissionSim(vehicle_lost=...)``: the vehicle stops dead,
+    as the MAVLink stand-in paused and PX4 holding position do; its planner gets the state
+    stale 0.5 s later): its planner holds on that brake and stops the swarm, and rejoins once
+    the link is back. Whenever the other agents could stop 2 r clear of it by braking once the
+    loss can be known (``brake_gaps`` at ``loss_known_at``: 0.5 s of stale link, a cycle for
+    its planner, one for theirs), nobody comes within 2 r or within r of an obstacle and the
+    mission completes; a dead stop inside another agent's braking distance by then (no brake
+    avoids it) is reported as the xfail it is (README, Limits)."""
+    from zeppelin_swarm.sim.mission import MissionSim
+    from zeppelin_swarm.tools.faults import brake_gaps_when_known
+    sc = load_mission(f'config/scenarios/{name}.yaml')
+    sim = MissionSim(sc, vehicle_lost=(who, at, at + 3.0))
+    m = sim.run()
+    k = sc.ids.index(who)
+    t, P = np.array(sim.log['t']), np.array(sim.log['p'])
+    during = (t > at + 0.01) & (t < at + 3.0)
+    assert np.ptp(P[during, k], axis=0).max() < 1e-9, 'the lost vehicle moved'
+    held = [c[1][k] for c in sim.log['cycles'] if at + 0.75 <= c[0] < at + 3.0]
+    assert held and all(mode == int(Mode.HOLD) for mode in held), held
+    gaps = brake_gaps_when_known(sc, sim.log, at, who, sim.link_timeout)
+    if min(gaps.values()) < 2 * sc.agent_radius:
+        pytest.xfail(f'beyond braking: braking once the loss can be known, agents {gaps} (m) of the stopped '
+                     f'vehicle; the flight came to {m["min_inter_agent_distance"]:.3f} m')
+    assert m['min_inter_agent_distance'] >= 2 * sc.agent_radius, (m['min_inter_agent_distance'],
+                                                                  gaps)
+    assert m['min_obstacle_clearance'] >= sc.agent_radius, m['min_obstacle_clearance']
+    assert m['reached_all_targets'], m['targets_reached_at_s']
+    assert all(a.machine.mode == Mode.FORMATION for a in sim.agents)

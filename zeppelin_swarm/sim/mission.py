@@ -63,6 +63,7 @@ class _Agent:
         self.u = np.zeros(D)          # the follower's last command (before sigma_r)
         self.brake_at = np.inf        # a dead planner's follower brakes its reference then
         self.braking = False          # ... and has (its commands are MODE_HOLD)
+        self.link_lost = False        # its vehicle link is down: the vehicle stands still
 
     def restart_planner(self):
         """A new planner process: built afresh (the initial leader, target 0), joining."""
@@ -80,6 +81,10 @@ class _Agent:
             self.brake_at, self.braking = np.inf, True
         self.tracker.step(t)
         self.u = u = self.tracker.command(self.x, self.s)
+        if self.link_lost:            # nothing reaches the vehicle: it stays where it stopped
+            D = self.sc.dimension
+            self.x[D:], self.s[:] = 0.0, 0.0
+            return np.zeros(D)
         jerk = sigma_r(u, self.sc.j_max)
         self.x, self.s = self.plant.step(self.x, self.s, u)
         return jerk
@@ -106,6 +111,15 @@ class MissionSim:
         The clock (s) each agent's planner cycle is timed with (``log['cycle_ms']``): default
         ``time.perf_counter`` (wall time, load-sensitive); ``time.process_time`` gives the
         process's CPU time, what a cycle costs whatever else the host runs.
+    vehicle_lost : (int, float, float), optional
+        ``(agent_id, t_from, t_until)``: that agent's vehicle link is down from ``t_from`` to
+        ``t_until`` (s). The vehicle stops dead where it is and stays (the MAVLink stand-in
+        paused with SIGSTOP in ``test/test_restarts.py``; PX4 holds position when its offboard
+        setpoints stop); its planner gets its state stale from ``t_from + link_timeout`` (the
+        bridge's ``heartbeat_timeout``) until ``t_until`` and, as the planner node does
+        without telemetry, takes the vehicle at rest where it was last seen.
+    link_timeout : float, optional
+        [s] see ``vehicle_lost`` (default 0.5, the bridge's).
     recorder : object, optional
         Sees the flight as the nodes publish it: ``payload(t0, agent, round, payload,
         spent)`` for every round payload an agent sends in the cycle opened at t0 [s] (after
@@ -117,7 +131,8 @@ class MissionSim:
     """
 
     def __init__(self, scenario, planner_dies=None, reference_timeout=None,
-                 cycle_clock=time.perf_counter, planner_back=None, recorder=None):
+                 cycle_clock=time.perf_counter, planner_back=None, recorder=None,
+                 vehicle_lost=None, link_timeout=0.5):
         sc = self.sc = scenario
         self.recorder = recorder
         self.cycle_clock = cycle_clock
@@ -129,6 +144,9 @@ class MissionSim:
         self.dies = (None, np.inf) if planner_dies is None else (int(planner_dies[0]),
                                                                    float(planner_dies[1]))
         self.back = np.inf if planner_back is None else float(planner_back)
+        self.link = None if vehicle_lost is None else (
+            int(vehicle_lost[0]), float(vehicle_lost[1]), float(vehicle_lost[2]))
+        self.link_timeout = float(link_timeout)
         self.reference_timeout = (reference_timeout_of(sc) if reference_timeout is None
                                   else float(reference_timeout))
         self.head = self.agents[0].machine          # a running agent's planner, for the logs
@@ -159,7 +177,13 @@ class MissionSim:
             # is older than reference_timeout
             self.orphan.brake_at = (self.orphan.tracker.reference.start_time
                                     + self.reference_timeout)
+        if self.link is not None:
+            lost, t_from, t_until = self.link
+            for a in running:
+                if a.id == lost:
+                    a.machine.vehicle_lost = t_from + self.link_timeout <= t0 < t_until
         spent = {}
+        # a lost vehicle's planner has it at rest where it was last seen, as the node does
         states = {a.id: measured_pva(a.x, a.s, self.sc.a_max) for a in running}
         rec, by_id = self.recorder, {a.id: a for a in running}
         run_cycle({a.id: a.rounds for a in running}, cycle, t0, states, obstacles,
@@ -205,6 +229,10 @@ class MissionSim:
                 head = self.planner_cycle(cycle, t)
                 self._log_cycle(t, head, lead_p)
                 cycle += 1
+            if self.link is not None:
+                for a in self.agents:
+                    a.link_lost = a.id == self.link[0] and self.link[1] <= t < self.link[2]
+
             jerks = [a.control_step(t) for a in self.agents]
             if self.recorder is not None:
                 for a in self.agents:

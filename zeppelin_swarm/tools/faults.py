@@ -6,7 +6,12 @@ metrics are.
 """
 import numpy as np
 
-__all__ = ['fault_summary']
+from ..agent.planning import planner_bounds
+from ..planning.primitives import PrimitiveGenerator
+from ..planning.protocol import as_segments
+from ..planning.trajectories import trajectory_of
+
+__all__ = ['brake_gaps', 'brake_gaps_when_known', 'fault_summary', 'loss_known_at']
 
 
 def fault_summary(rec, timing, faults, rest_speed=0.05, moving_speed=0.1):
@@ -62,3 +67,44 @@ def fault_summary(rec, timing, faults, rest_speed=0.05, moving_speed=0.1):
             to_resume_s=None if t_move is None else round(float(t_move - at), 3),
             min_distance_m=round(float(min(gaps)), 4) if gaps else None))
     return out
+
+
+def loss_known_at(sc, t_loss, link_timeout=0.5):
+    """When [s] the peers of a vehicle whose link went down at ``t_loss`` can know it at the
+    earliest: its state is stale after ``link_timeout`` (the bridge's heartbeat_timeout), its
+    planner's next cycle decides the hold and sends its plan, and the peers decide on it the
+    cycle after."""
+    period = 1.0 / sc.planner_rate
+    return (np.ceil((t_loss + link_timeout) / period - 1e-9) + 1) * period
+
+
+def brake_gaps(sc, p, v, a, lost):
+    """How close each other agent comes to a vehicle that stopped dead where its link was
+    lost, braking from ``(p, v, a)`` (rows per agent in ``sc.ids`` order, [m], [m/s],
+    [m/s^2]: the states when the loss is known, :func:`loss_known_at`): per agent id, the
+    least distance [m] from position ``p[lost]`` of the brake that agent flies from its state
+    at its own limits (``planner_bounds(sc).own_limits``, jerk-limited). Below 2 r no
+    reaction of that agent once it can know could keep the separation by braking: only by
+    flying aside. A lost vehicle stops dead: the MAVLink stand-in paused, PX4 holding
+    position when its offboard setpoints stop."""
+    D = sc.dimension
+    gen = PrimitiveGenerator(D, *planner_bounds(sc).own_limits)
+    q = np.asarray(p, float)[lost]
+    out = {}
+    for k, i in enumerate(sc.ids):
+        if k == lost:
+            continue
+        start = np.vstack([p[k], v[k], a[k]]).astype(float)
+        brake = trajectory_of(start, as_segments(gen.brake(start).segments))
+        path = brake.sample(np.linspace(0.0, brake.duration, 200))[0]
+        out[i] = float(np.linalg.norm(path - q, axis=1).min())
+    return out
+
+
+def brake_gaps_when_known(sc, log, t_loss, lost_id, link_timeout=0.5):
+    """:func:`brake_gaps` of agent ``lost_id``'s vehicle stopped at ``t_loss`` [s], from the
+    states of a flight's ``log`` (keys ``t``, ``p``, ``v``, ``a``: the simulator's or a
+    recording's) at :func:`loss_known_at`."""
+    t = np.asarray(log['t'])
+    n = min(int(np.searchsorted(t, loss_known_at(sc, t_loss, link_timeout))), t.size - 1)
+    return brake_gaps(sc, *(np.asarray(log[k][n]) for k in 'pva'), sc.ids.index(lost_id))

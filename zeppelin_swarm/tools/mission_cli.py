@@ -28,6 +28,10 @@ def mission_main(argv):
                     help='fault: agent ID\'s planner dies at T s (its follower brakes its last '
                          'reference after the follower node\'s reference_timeout); the metrics '
                          'include it')
+    ap.add_argument('--vehicle-lost', metavar='ID@T1-T2',
+                    help='fault: agent ID\'s vehicle link is down from T1 to T2 s (the vehicle '
+                         'stops dead where it is; its planner gets the state stale 0.5 s '
+                         'later); the metrics include it')
     opts = ap.parse_args(argv)
     scenario = load_mission(opts.file)
     dies = None
@@ -40,13 +44,25 @@ def mission_main(argv):
         if dies[0] not in scenario.ids or not dies[1] >= 0:
             ap.error(f'--planner-dies: expected an agent id in {scenario.ids} and T >= 0, '
                      f'got {opts.planner_dies!r}')
+    lost = None
+    if opts.vehicle_lost is not None:
+        try:
+            who, span = opts.vehicle_lost.split('@')
+            t1, t2 = span.split('-')
+            lost = (int(who), float(t1), float(t2))
+        except ValueError:
+            ap.error(f'--vehicle-lost: expected ID@T1-T2 (e.g. 3@12-15), got '
+                     f'{opts.vehicle_lost!r}')
+        if lost[0] not in scenario.ids or not 0 <= lost[1] < lost[2]:
+            ap.error(f'--vehicle-lost: expected an agent id in {scenario.ids} and 0 <= T1 < T2, '
+                     f'got {opts.vehicle_lost!r}')
     bag = None
     if opts.record is not None:
         # lazy: the DDS message classes (cyclonedds), which plot (replay) imports this module
         # without and must not load
         from .flight_bag import FlightBag
         bag = FlightBag(opts.record, scenario, opts.file)
-    sim = MissionSim(scenario, planner_dies=dies, recorder=bag)
+    sim = MissionSim(scenario, planner_dies=dies, recorder=bag, vehicle_lost=lost)
     # the room the planner keeps for the followers' tracking error, computed (issue 11)
     print(sim.agents[0].planning.bounds.line(), file=sys.stderr)
     try:

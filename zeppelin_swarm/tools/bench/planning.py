@@ -11,6 +11,7 @@ from ...planning.navigation import NavigationFunction
 from ...planning.world import World, box_vertices
 from ...scenario.mission import load_mission
 from ...sim.mission import MissionSim, run_mission
+from ..faults import brake_gaps_when_known
 
 from . import SCENARIOS, mission_file, parse_seeds, summarize
 
@@ -138,28 +139,69 @@ def mission(opts):
                      planner_cycle_ms=metrics['planner_cycle_ms'])
 
 
+def _random_faults(opts, default_seeds, window):
+    """``(mission name, scenario, seed, agent, time [s])`` per seed (``--seeds`` or
+    ``default_seeds``; ``--quick``: the first) for Scenario 1 then 2: the agent drawn from the
+    mission's, the time uniform in ``window``, from ``default_rng(seed)``."""
+    seeds = parse_seeds(opts.seeds) if getattr(opts, 'seeds', None) else list(default_seeds)
+    if opts.quick:
+        seeds = seeds[:1]
+    for name in ('paper_scenario1.yaml', 'paper_scenario2.yaml'):
+        base = load_mission(SCENARIOS / name)
+        for seed in seeds:
+            rng = np.random.default_rng(seed)
+            yield name, base, seed, int(rng.choice(base.ids)), float(rng.uniform(*window))
+
+
 def planner_deaths(opts):
     """A planner that dies at a random time (in-process, ``MissionSim(planner_dies=...)``):
     for each seed, a random agent of Scenario 1 and of Scenario 2 loses its planner at a time
     drawn in [2, 14] s (its follower flies the last reference, then brakes); the flight runs
     8 s more. Reports each flight's least separation and clearance and how many kept 2 r
     (goal: all). Seeds 100-111 by default (``--seeds``); ``--quick`` flies one seed."""
-    seeds = parse_seeds(opts.seeds) if getattr(opts, 'seeds', None) else list(range(100, 112))
-    if opts.quick:
-        seeds = seeds[:1]
     flights = []
-    for name in ('paper_scenario1.yaml', 'paper_scenario2.yaml'):
-        base = load_mission(SCENARIOS / name)
-        for seed in seeds:
-            rng = np.random.default_rng(seed)
-            who, when = int(rng.choice(base.ids)), float(rng.uniform(2.0, 14.0))
-            m = MissionSim(replace(base, duration=when + 8.0), planner_dies=(who, when)).run()
-            flights.append(dict(mission=name, seed=seed, agent=who, dies_at_s=round(when, 2),
-                                min_separation=m['min_inter_agent_distance'],
-                                min_clearance=m['min_obstacle_clearance'],
-                                safe=bool(m['outcome']['safe'])))
+    for name, base, seed, who, when in _random_faults(opts, range(100, 112), (2.0, 14.0)):
+        m = MissionSim(replace(base, duration=when + 8.0), planner_dies=(who, when)).run()
+        flights.append(dict(mission=name, seed=seed, agent=who, dies_at_s=round(when, 2),
+                            min_separation=m['min_inter_agent_distance'],
+                            min_clearance=m['min_obstacle_clearance'],
+                            safe=bool(m['outcome']['safe'])))
     safe = [f['safe'] for f in flights]
     return summarize('planner-deaths', 'm', [f['min_separation'] for f in flights],
                      separation_required=2 * base.agent_radius, flights=len(flights),
                      safe=int(sum(safe)), unsafe=[f for f in flights if not f['safe']],
                      goal='every flight safe')
+
+
+def vehicle_lost(opts):
+    """A vehicle whose link is lost for 3 s at a random time (in-process, ``MissionSim(
+    vehicle_lost=...)``): per seed a random agent of Scenario 1 and of Scenario 2 stops dead
+    at a time drawn in [4, 16] s (its planner gets its state stale 0.5 s later, holds and stops
+    the swarm; back after 3 s, it rejoins); the whole mission is flown. Per flight: the least
+    separation, whether the mission completed, and :func:`~zeppelin_swarm.tools.faults.
+    brake_gaps` once the loss can be known (:func:`~zeppelin_swarm.tools.faults.
+    loss_known_at`): ``avoidable`` when every other agent, braking then at its own limits,
+    stops 2 r clear of the stopped vehicle. Goal: every avoidable flight safe (a
+    dead stop within another agent's braking distance is beyond any brake). Seeds 200-211
+    by default (``--seeds``); ``--quick`` flies one seed."""
+    flights = []
+    for name, base, seed, who, when in _random_faults(opts, range(200, 212), (4.0, 16.0)):
+        sep = 2 * base.agent_radius
+        sc = replace(base, duration=min(base.duration, when + 8.0)) if opts.quick else base
+        sim = MissionSim(sc, vehicle_lost=(who, when, when + 3.0))
+        m = sim.run()
+        gaps = brake_gaps_when_known(sc, sim.log, when, who, sim.link_timeout)
+        flights.append(dict(mission=name, seed=seed, agent=who, lost_at_s=round(when, 2),
+                            min_separation=m['min_inter_agent_distance'],
+                            min_clearance=m['min_obstacle_clearance'],
+                            safe=bool(m['outcome']['safe']),
+                            complete=bool(m['reached_all_targets']),
+                            brake_gap=min(gaps.values()), avoidable=min(gaps.values()) >= sep))
+    avoidable = [f for f in flights if f['avoidable']]
+    return summarize('vehicle-lost', 'm', [f['min_separation'] for f in flights],
+                     separation_required=sep, flights=len(flights),
+                     safe=sum(f['safe'] for f in flights),
+                     complete=sum(f['complete'] for f in flights),
+                     avoidable=len(avoidable), avoidable_safe=sum(f['safe'] for f in avoidable),
+                     unsafe=[f for f in flights if not f['safe']],
+                     goal='every avoidable flight safe')
