@@ -14,6 +14,8 @@ second target, agent 2's planner.
   limits (``CommandLossBrake``) and reports its state stale; its planner holds on that brake
   and proposes the stop, and rejoins once the new follower commands the vehicle again (which
   holds it where it is first, then tracks the planner's references).
+- vehicle link (``test_a_vehicle_link_lost_mid_flight_then_back``, a flight of its own): agent
+  3 flies the MAVLink stand-in through a bridge, and the stand-in is paused for 3 s.
 - plant: not killed. The simulated plant *is* the vehicle: a killed vehicle process restarted
   with the same arguments would begin at the mission's start point, a jump no vehicle makes,
   and one restarted from a saved state would have stood still in the air while it was dead.
@@ -107,3 +109,62 @@ def test_a_follower_and_a_planner_killed_and_restarted_mid_flight(tmp_path):
                    min_clearance_m=m['min_obstacle_clearance'],
                    deadline_misses=sum(t['summary'].get('summary', {}).get('deadline_misses', 0)
                                        for t in flight.timing().values()))
+
+
+LINK_LOST_S = 3.0     # the stand-in is paused (SIGSTOP) this long
+
+
+@fault_flight
+def test_a_vehicle_link_lost_mid_flight_then_back(tmp_path):
+    """Agent 3 flies the MAVLink stand-in through a bridge (``SwarmFlight(standins=[3])``: plant
+    in MAVLink mode, bridge over MAVLink 2 on UDP loopback, as a PX4-class vehicle is flown);
+    once the swarm has reached its first target and flies on, the stand-in is paused with
+    SIGSTOP for 3 s (issue 15, item 3: the vehicle link lost; the paused vehicle stands where
+    it was, as PX4 holding position on offboard loss does) and continued with SIGCONT.
+
+    Asserted: the bridge finds the heartbeat lost and the link up again; agent 3's planner
+    holds on its vehicle's brake, stops the swarm and rejoins (logs); every process exits 0.
+    Safety is asserted hard whenever it is possible at all: when every other agent, braking at
+    its own limits from its recorded state once the loss can be known (``loss_known_at``: the
+    bridge's 0.5 s heartbeat timeout, a cycle of agent 3's planner, one of theirs), stops 2 r
+    clear of the stopped vehicle (``brake_gaps``): then nobody comes within 2 r, no agent
+    within r of an obstacle, and every target is reached. A dead stop inside a peer's braking
+    distance is beyond any brake and is reported as an xfail with its figures (the in-process
+    sweep, ``zeppelin-swarm bench vehicle-lost``: README, Limits)."""
+    from zeppelin_swarm.tools.faults import brake_gaps_when_known
+    flight = SwarmFlight(SC1, tmp_path, DOMAIN + 1, log=lambda text: None, standins=[3])
+
+    def fault():
+        path = tmp_path / 'logs' / 'planner_uav1.log'
+        end = time.monotonic() + 240
+        while time.monotonic() < end and not (
+                path.exists() and 'target 0 reached' in path.read_text(errors='replace')):
+            time.sleep(0.05)
+        if time.monotonic() < end:
+            flight.pause('plant_uav3')
+            time.sleep(LINK_LOST_S)
+            flight.resume('plant_uav3')
+    logs, codes = fly_with_fault(flight, fault, 120.0)
+    assert [f['fault'] for f in flight.faults] == ['SIGSTOP plant_uav3'], flight.faults
+    assert all(code == 0 for code in codes.values()), codes
+    assert 'heartbeat lost' in logs['bridge_uav3'], logs['bridge_uav3'][-2000:]
+    assert logs['bridge_uav3'].count('link up') >= 2, logs['bridge_uav3'][-2000:]
+    assert 'its vehicle brakes to rest by itself' in logs['planner_uav3']
+    assert 'joined the swarm' in logs['planner_uav3'], logs['planner_uav3'][-3000:]
+    rec = read_recording(flight.mcap)
+    m = rec.metrics()
+    faults = fault_summary(rec, flight.timing(), flight.faults)
+    gaps = brake_gaps_when_known(rec.sc, rec.log, faults[0]['at_s'], 3)
+    report_figures('test_restarts: vehicle link of agent 3 lost for 3 s', faults=faults,
+                   brake_gaps=gaps, mission_time_s=m['mission_time_s'],
+                   min_distance_m=m['min_inter_agent_distance'],
+                   min_clearance_m=m['min_obstacle_clearance'],
+                   deadline_misses=sum(tm['summary'].get('summary', {}).get('deadline_misses', 0)
+                                       for tm in flight.timing().values()))
+    if min(gaps.values()) < m['separation_required']:
+        pytest.xfail(f'beyond braking: once the loss could be known, braking at their own '
+                     f'limits the agents come to {gaps} (m) of the stopped vehicle; the flight '
+                     f'came to {m["min_inter_agent_distance"]:.3f} m')
+    assert m['min_inter_agent_distance'] >= m['separation_required'], (m, gaps)
+    assert m['min_obstacle_clearance'] >= m['agent_radius'], m
+    assert m['reached_all_targets'], m['targets_reached_at_s']

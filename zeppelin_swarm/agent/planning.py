@@ -306,8 +306,16 @@ def navigation_function(sc):
                               sc.targets[0], inflate=sc.agent_radius)
 
 
-def measured_pva(x, s, a_max):
+def measured_pva(x, s, a_max, at_rest=False):
     """The planner's input from a follower's state: rows p [m], v [m/s] of ``x`` (2 D,) and
     the acceleration ``sigma_p(s)`` [m/s^2] its saturated actuator state ``s`` (D,) delivers
-    ((19): the actuator state is the acceleration), as ``(3, D)``."""
-    return np.vstack([np.asarray(x).reshape(2, -1), sigma_p(s, a_max)])
+    ((19): the actuator state is the acceleration), as ``(3, D)``.
+
+    ``at_rest``: the vehicle taken at rest at ``x``'s position: its telemetry stopped (link
+    lost), and a vehicle without its offboard setpoints holds position (PX4; the stand-in
+    stands still). (Braking on from the last velocity, a failsafe brake restarted every
+    cycle from that old state was a reference 0.7 m ahead, flown once the link came back.)"""
+    pva = np.vstack([np.asarray(x, float).reshape(2, -1), sigma_p(s, a_max)])
+    if at_rest:
+        pva[1:] = 0.0
+    return pva

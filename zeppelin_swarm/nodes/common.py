@@ -136,14 +136,15 @@ class Latest:
     reader returning a tuple whose first item is the stamp (s).
 
     A malformed sample is handed to ``node.reject`` (counted, first one logged) and the previous
-    sample stays; a sample stamped older than the one held is ignored. ``wake=False`` for a
+    sample stays; a sample stamped older than the one held is ignored. ``received`` is the ROS
+    time [s] the held sample (or one of the same stamp) last arrived. ``wake=False`` for a
     topic only a timer reads: its samples are taken just before the timer runs (see
     ``node.subscription``).
     """
 
     def __init__(self, node, topic, type_name, parse, qos='default', wake=True):
         self.node, self.parse = node, parse
-        self.value, self.t = None, -math.inf
+        self.value, self.t, self.received = None, -math.inf, -math.inf
         self.sub = node.subscription(topic, type_name, self._receive, qos, wake=wake)
         self.topic = self.sub.topic
 
@@ -154,7 +155,7 @@ class Latest:
             self.node.reject(self.topic, str(exc))
             return
         if value[0] >= self.t:
-            self.value, self.t = value, value[0]
+            self.value, self.t, self.received = value, value[0], self.node.now()
 
     def age(self, now):
         """Seconds since the held sample's stamp (inf when none)."""
@@ -162,6 +163,10 @@ class Latest:
 
     def fresh(self, now, timeout):
         return self.value is not None and now - self.t <= timeout
+
+    def heard(self, now, timeout):
+        """Whether a sample arrived within ``timeout`` [s] of ``now``, whatever its stamp."""
+        return self.value is not None and now - self.received <= timeout
 
 
 class LoopClock:
