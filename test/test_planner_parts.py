@@ -172,3 +172,28 @@ def test_a_planner_that_hears_a_peer_away_from_its_start_joins_however_recent_th
     assert not watch.flying(116)
     watch.plan_heard(116, 3, home[3] + [0.0, 1.01 * watch.moved])
     assert watch.flying(116) and watch.peer_cycle == 115
+
+
+def test_a_stale_report_is_news_and_a_vehicle_without_telemetry_is_taken_at_rest():
+    """What the planner node reads of its vehicle's ``state`` when its link is lost: the bridge
+    keeps sending the last measurement, stale and stamped with its time. ``Latest.fresh`` (by
+    the stamp) says old; ``Latest.heard`` (by the arrival) says it came, so the planner plans
+    its hold from it rather than skipping the cycle; ``measured_pva(at_rest=True)`` is that
+    vehicle at rest where it was last seen (velocity and acceleration zero, position kept)."""
+    import time
+    from zeppelin_swarm.agent.planning import measured_pva
+    from zeppelin_swarm.nodes.common import Latest
+    got = []
+    node = SimpleNamespace(subscription=lambda topic, *a, **k: (got.append(a[1]) or
+                                                               SimpleNamespace(topic=topic)))
+    state = Latest(node, 'state', 'x', lambda m: m)
+    t_meas, now = 100.0, 101.0                     # the last measurement is 1 s old
+    got[0]((t_meas, np.array([1.0, 2.0, 0.4, -0.1]), np.array([0.3, 0.0]), True))
+    assert not state.fresh(now, 0.5) and state.heard(0.5)
+    time.sleep(0.06)
+    assert not state.heard(0.05)                   # and not once reports stop coming
+    _, x, s, stale = state.value
+    pva = measured_pva(x, s, 2.0, at_rest=stale)
+    np.testing.assert_array_equal(pva[0], [1.0, 2.0])
+    assert not pva[1:].any()
+    assert measured_pva(x, s, 2.0)[1:].any()       # without it: the last velocity, braking on

@@ -136,8 +136,9 @@ class Latest:
     reader returning a tuple whose first item is the stamp (s).
 
     A malformed sample is handed to ``node.reject`` (counted, first one logged) and the previous
-    sample stays; a sample stamped older than the one held is ignored. ``received`` is the ROS
-    time [s] the held sample (or one of the same stamp) last arrived. ``wake=False`` for a
+    sample stays; a sample stamped older than the one held is ignored. ``received`` is the
+    monotonic time [s] the held sample (or one of the same stamp) last arrived (a clock read
+    that costs nothing beside the ROS clock's, on a 400 Hz topic). ``wake=False`` for a
     topic only a timer reads: its samples are taken just before the timer runs (see
     ``node.subscription``).
     """
@@ -155,7 +156,7 @@ class Latest:
             self.node.reject(self.topic, str(exc))
             return
         if value[0] >= self.t:
-            self.value, self.t, self.received = value, value[0], self.node.now()
+            self.value, self.t, self.received = value, value[0], time.monotonic()
 
     def age(self, now):
         """Seconds since the held sample's stamp (inf when none)."""
@@ -164,9 +165,9 @@ class Latest:
     def fresh(self, now, timeout):
         return self.value is not None and now - self.t <= timeout
 
-    def heard(self, now, timeout):
-        """Whether a sample arrived within ``timeout`` [s] of ``now``, whatever its stamp."""
-        return self.value is not None and now - self.received <= timeout
+    def heard(self, timeout):
+        """Whether a sample arrived in the last ``timeout`` [s], whatever its stamp."""
+        return self.value is not None and time.monotonic() - self.received <= timeout
 
 
 class LoopClock:

@@ -364,7 +364,7 @@ class PlannerNode:
         # a vehicle whose link is lost is reported stale, stamped with its last measurement:
         # that news, arriving, is what the failsafe hold plans from (not a missing state)
         reported_lost = (self.state.value is not None and self.state.value[3]
-                         and self.state.heard(now, timeout))
+                         and self.state.heard(timeout))
         if not (self.state.fresh(now, timeout) or reported_lost):
             self.log.skipped()
             self.node.warn_once('no-state', f'cycle {c}: no fresh state on {self.state.topic}: '
