@@ -352,20 +352,20 @@ class PlannerNode:
                               f'{self._start_of(self.next_cycle):.2f} s after the epoch')
         return True
 
-    def _pva(self, now):
+    def _pva(self, telemetry):
+        """The own state; without ``telemetry`` (link lost) at rest where it was last seen."""
         _, x, s, stale = self.state.value
         self.ap.vehicle_lost = bool(stale)      # its vehicle flies its failsafe brake
-        # stale and old: no telemetry (its link is lost): at rest where it was last seen
-        return measured_pva(x, s, self.sc.a_max, at_rest=bool(stale) and not self.state.fresh(
-            now, self.params.state_timeout))
+        return measured_pva(x, s, self.sc.a_max, at_rest=not telemetry)
 
     def _start(self, c, now):
         timeout = self.params.state_timeout
         # a vehicle whose link is lost is reported stale, stamped with its last measurement:
         # that news, arriving, is what the failsafe hold plans from (not a missing state)
+        fresh = self.state.fresh(now, timeout)
         reported_lost = (self.state.value is not None and self.state.value[3]
                          and self.state.heard(timeout))
-        if not (self.state.fresh(now, timeout) or reported_lost):
+        if not (fresh or reported_lost):
             self.log.skipped()
             self.node.warn_once('no-state', f'cycle {c}: no fresh state on {self.state.topic}: '
                                 'cycles are skipped until it arrives')
@@ -373,7 +373,7 @@ class PlannerNode:
         self.restarts.cycle_starts(self.planning, c, not self.log.records, self.targets)
         t0 = self._start_of(c)
         self._advance_target(t0)
-        out = self.rounds.start(c, t0, self._pva(now), self.sc.world.obstacle_vertices)
+        out = self.rounds.start(c, t0, self._pva(fresh), self.sc.world.obstacle_vertices)
         self.log.started(c, 1e3 * (self.mission_time(now) - t0))
         self._publish(0, out)
 

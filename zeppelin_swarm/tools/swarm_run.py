@@ -48,6 +48,11 @@ _COMPOSED = ('plant', 'follower')
 _COUNTS = ('cycles', 'deadline_misses', 'left_out', 'late', 'merged_late', 'skipped', 'stopped')
 
 
+def _ros_params(params):
+    """``['-p', 'name:=value', ...]`` of ``name:=value`` strings."""
+    return [a for p in params for a in ('-p', p)]
+
+
 def standin_port(domain_id, agent_id):
     """UDP port of agent ``agent_id``'s MAVLink stand-in in a flight on ROS domain
     ``domain_id`` (40000 + 20 domain + id: flights on other domains never share one)."""
@@ -234,10 +239,15 @@ class SwarmFlight:
             fh.flush()
             self.procs[label] = SimpleNamespace(popen=start(cmd, env, fh), fh=fh,
                                                 t0=time.monotonic(), spawn=p.spawn)
+        return self._fault_ended(f'kill -9 {label}')
+
+    def _fault_ended(self, name):
+        """Close the open fault record ``name`` now; returns the wall time [s]."""
+        now = time.time()
         for f in self.faults:
-            if f['fault'] == f'kill -9 {label}' and f['until'] is None:
-                f['until'] = time.time()
-        return time.time()
+            if f['fault'] == name and f['until'] is None:
+                f['until'] = now
+        return now
 
     def pause(self, label):
         """SIGSTOP process ``label`` (a fault: a stand-in paused is its vehicle link lost, a
@@ -257,10 +267,7 @@ class SwarmFlight:
             if self.paused.pop(label, None) is None:
                 raise RuntimeError(f'resume {label}: it is not paused')
             self.procs[label].popen.send_signal(signal.SIGCONT)
-        for f in self.faults:
-            if f['fault'] == f'SIGSTOP {label}' and f['until'] is None:
-                f['until'] = time.time()
-        return time.time()
+        return self._fault_ended(f'SIGSTOP {label}')
 
     def output(self, label):
         return (self.logs / f'{label}.log').read_text(errors='replace')
@@ -286,7 +293,7 @@ class SwarmFlight:
                 else:
                     params.append(rate)
                 params += self.extra[node]
-                args[node] = [a for p in params for a in ('-p', p)]
+                args[node] = _ros_params(params)
             ns = ['--ros-args', '-r', f'__ns:=/uav{i}']
             if self.container:        # the namespace common, the parameters each node's own
                 each = [a for node in _COMPOSED for a in ('--node', node, '--ros-args',
@@ -297,10 +304,9 @@ class SwarmFlight:
             if i in self.standins:
                 port = standin_port(self.domain_id, i)
                 args['plant'] += ['-p', f'mavlink:=udpout:127.0.0.1:{port}']
-                args['bridge'] = [a for p in (f'scenario:={self.path}', f'agent_id:={i}',
+                args['bridge'] = _ros_params([f'scenario:={self.path}', f'agent_id:={i}',
                                               f'link:=udpin:127.0.0.1:{port}',
-                                              'arm_on_start:=true', 'offboard_on_start:=true')
-                                  for a in ('-p', p)]
+                                              'arm_on_start:=true', 'offboard_on_start:=true'])
             for node in (n for n in _NODES if not (self.container and n in _COMPOSED)):
                 self._spawn(f'{node}_uav{i}', module_command(f'zeppelin_swarm.nodes.{node}',
                                                              *ns, *args[node]),
