@@ -13,7 +13,7 @@ from zeppelin_swarm.agent.ops import CommandLossBrake
 from zeppelin_swarm.agent.planning import _no_closer
 from zeppelin_swarm.agent.tracking import planner_bounds
 from zeppelin_swarm.agent.targets import leader_position
-from zeppelin_swarm.planning.protocol import Mode
+from zeppelin_swarm.planning.protocol import Mode, as_segments
 from zeppelin_swarm.planning.trajectories import trajectory_of
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -197,3 +197,36 @@ def test_a_stale_report_is_news_and_a_vehicle_without_telemetry_is_taken_at_rest
     np.testing.assert_array_equal(pva[0], [1.0, 2.0])
     assert not pva[1:].any()
     assert measured_pva(x, s, 2.0)[1:].any()       # without it: the last velocity, braking on
+
+
+def test_the_way_back_to_a_slot_ends_at_the_slot_not_at_the_target():
+    """The own MPC back to a slot (PlanningAssembly.plan_agent) with the leader at rest at
+    the target: the slot lies in the region, so the cost-to-go is the distance to it and the
+    plan ends there. (Aimed at the target by the navigation function, with the slot only
+    tracked along the way, two agents' ways back met at the target point: 0.052 m.) Starts
+    drawn around the slot (fixed seed), each plan feasible and ending at its slot."""
+    from zeppelin_swarm.agent.planning import PlanningAssembly
+    from zeppelin_swarm.planning.intersection import Polytope
+    from zeppelin_swarm.scenario.mission import load_mission
+    sc = load_mission(ROOT / 'config/scenarios/paper_scenario1.yaml')
+    target = np.array([2.8, 1.2])                     # the last target, the leader at rest
+    region = Polytope(np.vstack([np.eye(2), -np.eye(2)]), np.array([3.9, 2.35, -2.25, -0.55]))
+    rng = np.random.default_rng(20261224)
+    for k in range(4):
+        asm = PlanningAssembly(sc, sc.ids[k])
+        asm.nf.set_target(target)
+        w = np.zeros((4, 2))
+        w[0] = target
+        asm.machine._leader = (0.0, w, ())
+        slot = target + np.asarray(sc.formations['square'].offsets, float)[k]
+        goal = np.zeros((3, 2))
+        goal[0] = slot
+        away = rng.uniform(0.5, 0.9) * np.array([np.cos(a := rng.uniform(0, 2 * np.pi)),
+                                                   np.sin(a)])
+        start = np.zeros((3, 2))
+        start[0] = np.clip(slot + away, [2.4, 0.7], [3.75, 2.2])
+        res = asm.plan_agent(0.0, start, goal, region, {})
+        assert res.feasible, (k, start[0])
+        traj = trajectory_of(start, as_segments(res.segments))
+        end = traj.sample([traj.duration])[0][0]
+        assert np.linalg.norm(end - slot) <= 0.03, (k, start[0], end, slot)

@@ -141,9 +141,11 @@ class PlanningAssembly:
         ``goal`` following the slot it belongs to along the agreed leader trajectory, clear of
         the peers' plans (25); when nothing is feasible, the nearest stop at the agent's
         limits that keeps (25) and the region (PSO at rest), else the unchecked stop of
-        :meth:`_checked_stop` (a HOLD either way). With ``stop`` (the swarm rests while a
-        planner joins) the cost-to-go is the distance to ``goal`` and the plan ends at rest
-        there, instead of heading on to the target past a slot that does not move."""
+        :meth:`_checked_stop` (a HOLD either way). The cost-to-go is the distance to ``goal``
+        when the goal lies in ``region`` (convex, so the straight way has no local minimum),
+        else the agent's navigation function to the target. With ``stop`` (the swarm rests
+        while a planner joins) the plan ends at rest at ``goal``, instead of heading on to the
+        target past a slot that does not move."""
         times = t0 + self.own_pso.times
         # each peer's last plan as its vehicle flies it: braked where its pieces end
         flown = [self.machine.peer_commitment(j, p) for j, p in peer_plans.items()]
@@ -156,7 +158,13 @@ class PlanningAssembly:
         offset = goal[0] - lead.sample([t0 + self.sc.horizon - t_l])[0][0]
         track = lead.sample(times - t_l)[0] + offset
         reg = None if region is None else (region.A, region.b)
-        progress = distance_to(goal[0]) if stop else self.nf.point.value
+        # towards the slot, not the target: every agent's own MPC aimed at the target point
+        # (its slot only tracked along the way) drew agents flying back to their slots to
+        # one point, and two of them into each other at Scenario 1's last target (20 % drop,
+        # processes: 0.052 m)
+        direct = stop or (region is not None
+                          and bool(region.contains(goal[0], self.sc.agent_radius)[0]))
+        progress = distance_to(goal[0]) if direct else self.nf.point.value
         # in a stop the slot at rest itself, when that plan keeps every constraint: the
         # search's best overshot the slot (its cost counts the mean distance over the
         # horizon) and the next cycle came back, a rejoining agent circling its slot by
