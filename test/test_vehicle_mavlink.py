@@ -391,3 +391,53 @@ def test_fuzzed_byte_stream_never_breaks_the_link(pair):
     assert link.counts['bad_data'] > 100
     # None of the corrupted frames was taken for telemetry (CRC or prefix rejected them).
     assert np.linalg.norm(link.telemetry.position - [1.0, 2.0, 3.0]) < 0.01
+
+
+def test_a_bridge_without_commands_flies_the_failsafe_brake_and_reports_stale():
+    """BridgeLoop with a mission's failsafe (CommandLossBrake at the leader's limits, as the
+    plant): no stale report before the first command or while commands come; once they stop
+    for ``command_timeout`` the setpoints brake to rest within the leader's limits, continuous
+    with the commanded ones, and the state is stale until a command comes again, when the
+    command drives the references from where the brake left them."""
+    from zeppelin_swarm.agent.ops import CommandLossBrake
+    from zeppelin_swarm.vehicles.bridge_loop import BridgeConfig, BridgeLoop
+    limits = (0.6, 0.35, 0.22)
+    cfg = BridgeConfig(axes=2, dt=0.01, p=2.0, r=1.0, command_timeout=0.5)
+    loop = BridgeLoop(cfg, FakeLink(), CommandLossBrake(limits, 2))
+    t = 0.0
+    assert not loop.step(t).stale                 # anchored, never commanded: no failsafe
+    for _ in range(100):
+        t += 0.01
+        assert not loop.step(t).stale
+    rng = np.random.default_rng(7)
+    for k in range(200):                          # 2 s of commands: the vehicle speeds up
+        t += 0.01
+        if k % 10 == 0:
+            loop.command(rng.uniform([0.1, -0.3], [0.3, -0.1]), t)
+        assert not loop.step(t).stale
+    t_last = loop.t_command
+    speed = np.abs(loop.gen.x[2:]).copy()
+    assert speed.min() > 0.05
+    sent_before = len(loop.link.sent)
+    stale = []
+    for _ in range(1200):                         # 12 s without a command
+        t += 0.01
+        stale.append(loop.step(t).stale)
+    stale = np.array(stale)
+    t_stale = 0.01 * (np.argmax(stale) + 1)
+    assert t_last + cfg.command_timeout <= t - 12.0 + t_stale <= t_last + cfg.command_timeout + 0.02
+    assert stale[np.argmax(stale):].all()         # stale until commands come again
+    ts, p, v, a = (np.array([e[k] for e in loop.link.sent[sent_before:]]) for k in range(4))
+    v, a = v[:, :2], a[:, :2]
+    assert np.abs(v).max() <= max(limits[0], speed.max()) + 1e-9
+    braking = ts >= t_last + cfg.command_timeout + cfg.dt
+    assert np.abs(a[braking]).max() <= limits[1] + 1e-9
+    jerk = np.diff(a[braking], axis=0) / np.diff(ts[braking])[:, None]
+    assert np.abs(jerk).max() <= limits[2] * (1 + 1e-6) + 1e-9
+    assert np.all(v[-1] == 0) and np.all(a[-1] == 0)          # at rest
+    rest = p[-1, :2].copy()
+    loop.command([0.2, 0.0], t)                   # commands again: not stale, flown from rest
+    t += 0.01
+    st = loop.step(t)
+    assert not st.stale and not loop.failsafe.active
+    assert np.linalg.norm(loop.link.sent[-1][1][:2] - rest) < 1e-3

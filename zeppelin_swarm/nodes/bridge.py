@@ -8,7 +8,10 @@ BridgeLoop` step: the actuator model of (2) (rate limit r, position limit p) int
 command into position/velocity/acceleration references, sent to the vehicle as MAVLink
 SET_POSITION_TARGET_LOCAL_NED or Crazyflie full-state setpoints; ``state`` carries the measured
 position and velocity (stamped with the vehicle's measurement time), the bridge's own actuator
-state, and ``stale`` when the vehicle's heartbeat is older than ``heartbeat_timeout``.
+state, and ``stale`` when the vehicle's heartbeat is older than ``heartbeat_timeout``. With a
+mission ``scenario``, a vehicle whose commands stop in flight (its follower died) brakes to rest
+at the mission's leader limits, as the simulated ``plant`` does, and its state is ``stale``
+meanwhile, so that its planner stops the swarm and rejoins once commands come again.
 
 Parameters are listed by ``declare`` below and in docs/vehicles.md. Example::
 
@@ -25,6 +28,7 @@ from ..ros import convert
 from ..ros.base import exit_on_parameter_error
 from .. import scenario
 from ..agent.design import agent_model
+from ..agent.ops import CommandLossBrake
 from ..ros.topics import QOS, TYPES
 from ..vehicles.bridge_loop import BridgeConfig, BridgeLoop, uav_axes
 from .common import run_node
@@ -133,7 +137,11 @@ def build(node):
                        hold_position=tuple(P['hold_position']), yaw=P['yaw'],
                        arm=P['arm_on_start'], offboard=P['offboard_on_start'],
                        prestream_s=P['prestream_s'], command_timeout=P['command_timeout'])
-    loop = BridgeLoop(cfg, link)
+    # a mission vehicle whose commands stop brakes as its peers' slots stop (the plant's rule)
+    sc = scenario.load(P['scenario']) if P['scenario'] else None
+    failsafe = (CommandLossBrake(sc.leader_limits, D)
+                if sc is not None and sc.kind == 'mission' else None)
+    loop = BridgeLoop(cfg, link, failsafe)
     limits, on_ground, height = declare_ops(node, (1.0, p, r))
     # the vertical: beyond the model (D < 3: held at hold_position z, flown by take-off and
     # landing) or the model's z axis (D = 3: the follower's while FLYING, the operations'
@@ -171,7 +179,7 @@ def build(node):
             return
         loop.command(u, time.monotonic())
 
-    engaged = [False]
+    engaged, failing = [False], [False]
 
     def tick():
         now = time.monotonic()
@@ -189,6 +197,13 @@ def build(node):
             engaged[0] = st.engaged
             node.logger.info('vehicle engaged (armed, OFFBOARD/GUIDED): flying the command'
                              if st.engaged else 'vehicle not engaged: references follow it')
+        if failsafe is not None and failsafe.active != failing[0]:
+            failing[0] = failsafe.active
+            if failing[0]:
+                node.logger.warn(f'no command for {cfg.command_timeout:g} s: the vehicle brakes '
+                                 'to rest by itself (failsafe; its state is published stale)')
+            else:
+                node.logger.info('command received: the follower flies the vehicle again')
         if not (st.new or st.stale):
             return
         pub.publish(convert.agent_state_msg(State, convert.header(node, st.stamp, P['frame_id']),

@@ -8,9 +8,13 @@ or :class:`~zeppelin_swarm.vehicles.crazyflie_link.CrazyflieLink`), the actuator
 1. while the vehicle is not engaged (armed and in OFFBOARD/GUIDED) the references follow the
    measured state and the actuator state is zero, and that is streamed (PX4 wants a stream before
    it accepts OFFBOARD);
-2. once engaged, the newest jerk command (or :func:`~zeppelin_swarm.vehicles.actuator.brake_command`
-   when none arrived for ``command_timeout``) drives model (19)'s actuator, and ``(p, v, a)`` goes
-   out as the setpoint;
+2. once engaged, the newest jerk command drives model (19)'s actuator, and ``(p, v, a)`` goes
+   out as the setpoint. When none arrived for ``command_timeout`` after one did (the follower
+   died), the references fly the ``failsafe`` brake (a mission's
+   :class:`~zeppelin_swarm.agent.ops.CommandLossBrake`, at the leader's limits, as the simulated
+   ``plant`` brakes) and the state is reported stale meanwhile, so that the planner stops the
+   swarm; without a failsafe :func:`~zeppelin_swarm.vehicles.actuator.brake_command` brings
+   them to rest;
 3. after the link was stale the references are re-anchored on the measurement.
 
 The references run in real time: a step advances them by as many whole periods as the clock
@@ -97,16 +101,25 @@ class BridgeState:
     x: np.ndarray
     s: np.ndarray
     y: np.ndarray
-    stale: bool
+    stale: bool            # the vehicle's link is stale, or the failsafe brake flies it
     new: bool              # a telemetry sample not published before
     engaged: bool
 
 
 class BridgeLoop:
-    """One step per setpoint period: telemetry in, setpoint out (module docstring)."""
+    """One step per setpoint period: telemetry in, setpoint out (module docstring).
 
-    def __init__(self, cfg, link):
-        self.cfg, self.link = cfg, link
+    Parameters
+    ----------
+    cfg : BridgeConfig
+    link : MavlinkLink or CrazyflieLink
+    failsafe : CommandLossBrake, optional
+        The brake flown once the commands stopped (``begin(t, pva)``, ``state(t)``, ``end()``,
+        ``active``); None: :func:`brake_command`.
+    """
+
+    def __init__(self, cfg, link, failsafe=None):
+        self.cfg, self.link, self.failsafe = cfg, link, failsafe
         self.gen = SetpointGenerator(cfg.axes, cfg.dt, cfg.p, cfg.r)
         self.engager = Engager(cfg.offboard, cfg.arm, cfg.prestream_s)
         self.hold = np.array(cfg.hold_position, dtype=float).reshape(3)
@@ -159,6 +172,9 @@ class BridgeLoop:
             gen.reset(tel.position, tel.velocity, np.zeros(D))
         elif self.was_stale and not stale:
             gen.reset(tel.position, tel.velocity)
+        if self.failsafe is not None and self.failsafe.active and (
+                not engaged or reference is not None):
+            self.failsafe.end()                # the operations (or nobody) fly it now
         if engaged and reference is not None:
             ref = np.asarray(reference, float).reshape(3, D)
             gen.reset(ref[0], ref[1], ref[2])
@@ -170,13 +186,7 @@ class BridgeLoop:
                 self.skipped += 1
                 self.t_ref, steps = now - dt, 1
             for _ in range(steps):
-                if now - self.t_command <= self.cfg.command_timeout:
-                    u = self.u
-                else:
-                    u = brake_command(gen.x[D:], gen.s, self.cfg.r, self.cfg.brake_rate)
-                    self.brakes += 1
-                gen.step(u)
-            self.t_ref += steps * dt
+                self._step_references(dt)
         else:
             self.t_ref = now
         p, v, a = gen.setpoint()
@@ -189,5 +199,24 @@ class BridgeLoop:
             (link.request_offboard if action == 'mode' else link.request_arm)()
         self.was_stale = stale
         new, self.last_seq = tel.seq != self.last_seq, tel.seq
+        failing = self.failsafe is not None and self.failsafe.active
         return BridgeState(tel.stamp, np.concatenate([tel.position[:D], tel.velocity[:D]]),
-                           gen.s.copy(), tel.position[:D].copy(), stale, new, engaged)
+                           gen.s.copy(), tel.position[:D].copy(), stale or failing, new, engaged)
+
+    def _step_references(self, dt):
+        """One period of the references from ``t_ref``: the newest command, else the failsafe
+        brake (once a command came) or :func:`brake_command`."""
+        gen, D, fs = self.gen, self.cfg.axes, self.failsafe
+        fresh = self.t_ref - self.t_command <= self.cfg.command_timeout
+        if fresh or fs is None or not np.isfinite(self.t_command):
+            if fs is not None and fs.active:
+                fs.end()
+            gen.step(self.u if fresh else brake_command(gen.x[D:], gen.s, self.cfg.r,
+                                                        self.cfg.brake_rate))
+        else:
+            if not fs.active:
+                fs.begin(self.t_ref, np.vstack(gen.setpoint()))
+            p, v, a = fs.state(self.t_ref + dt)
+            gen.reset(p, v, a)
+        self.brakes += not fresh
+        self.t_ref += dt
