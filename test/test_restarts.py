@@ -19,8 +19,10 @@ second target, agent 2's planner.
 - plant: not killed. The simulated plant *is* the vehicle: a killed vehicle process restarted
   with the same arguments would begin at the mission's start point, a jump no vehicle makes,
   and one restarted from a saved state would have stood still in the air while it was dead.
-  The vehicle side's process that dies and comes back on a real vehicle is the bridge; the
-  vehicle flies on meanwhile (its link lost: item 3's SIGSTOP case).
+  The vehicle side's process that dies and comes back on a real vehicle is the bridge
+  (``test_a_px4_class_agents_follower_then_bridge_killed_and_restarted``: agent 3 on the
+  MAVLink stand-in, its follower killed, then its bridge; the vehicle holds meanwhile, as PX4
+  does when its offboard setpoints stop).
 
 Asserted from the recording (hard): no two agents closer than 2 r over the whole flight, no
 agent closer than r to an obstacle, the swarm at rest after each kill and moving again after
@@ -164,6 +166,82 @@ def test_a_vehicle_link_lost_mid_flight_then_back(tmp_path):
     if min(gaps.values()) < m['separation_required']:
         pytest.xfail(f'beyond braking: once the loss could be known, braking at their own '
                      f'limits the agents come to {gaps} (m) of the stopped vehicle; the flight '
+                     f'came to {m["min_inter_agent_distance"]:.3f} m')
+    assert m['min_inter_agent_distance'] >= m['separation_required'], (m, gaps)
+    assert m['min_obstacle_clearance'] >= m['agent_radius'], m
+    assert m['reached_all_targets'], m['targets_reached_at_s']
+
+
+#: agent 3's vehicle side killed, each restarted DEAD_S later (the flight of a PX4-class agent)
+VEHICLE_FAULTS = [('follower_uav3', [('planner_uav1', 'target 0 reached')]),
+                  ('bridge_uav3', [('planner_uav3', 'joined the swarm'),
+                                   ('planner_uav1', 'target 1 reached')])]
+
+
+@fault_flight
+def test_a_px4_class_agents_follower_then_bridge_killed_and_restarted(tmp_path):
+    """Agent 3 flies the MAVLink stand-in through a bridge (``standins=[3]``). Its follower is
+    killed once the swarm has reached its first target, and restarted 2 s later; once agent 3
+    has rejoined and the swarm has reached its second target, its bridge, restarted 2 s later.
+
+    - follower: the bridge gets no command; it flies the plant's failsafe (``CommandLossBrake``,
+      the leader's limits) and reports the state stale; agent 3's planner holds on that brake,
+      the swarm stops for it, and it rejoins once the new follower commands again.
+    - bridge: nothing reports the vehicle's state, and the stand-in holds where it is once its
+      setpoints stop (PX4's offboard loss); agent 3's planner, hearing no state for
+      ``state_timeout``, takes its vehicle as lost, at rest where last seen, and goes on
+      cycling (the swarm stops for it); the new bridge re-engages the vehicle and agent 3
+      rejoins.
+
+    Asserted hard: both failsafes and both rejoins (logs), every exit 0, and for the follower's
+    kill nobody within 2 r (the vehicle brakes as its peers' slots do). Over the whole flight:
+    nobody within 2 r, no agent within r of an obstacle, every target reached -- whenever the
+    bridge's dead stop was avoidable by braking (``brake_gaps_when_known``, as for the lost
+    link); otherwise an xfail with its figures."""
+    from zeppelin_swarm.tools.faults import brake_gaps_when_known
+    flight = SwarmFlight(SC1, tmp_path, DOMAIN + 2, log=lambda text: None, standins=[3])
+    done = []
+
+    def seen(label, text):
+        path = tmp_path / 'logs' / f'{label}.log'
+        return path.exists() and text in path.read_text(errors='replace')
+
+    def faults():
+        for label, before in VEHICLE_FAULTS:
+            end = time.monotonic() + 240
+            while time.monotonic() < end and not all(seen(*w) for w in before):
+                time.sleep(0.05)
+            if time.monotonic() >= end:
+                return
+            flight.kill(label)
+            time.sleep(DEAD_S)
+            flight.restart(label)
+            done.append(label)
+    logs, codes = fly_with_fault(flight, faults, 150.0)
+    assert done == [label for label, _ in VEHICLE_FAULTS], f'killed and restarted only {done}'
+    assert all(code == 0 for code in codes.values()), codes
+    bridge, planner = logs['bridge_uav3'], logs['planner_uav3']
+    assert 'brakes to rest by itself (failsafe' in bridge.split('--- restarted at')[0], bridge[-3000:]
+    assert 'vehicle engaged' in bridge.split('--- restarted at', 1)[-1], bridge[-3000:]
+    assert 'its vehicle brakes to rest by itself' in planner
+    assert 'its vehicle is lost, at rest where last seen' in planner, planner[-3000:]
+    assert 'state again' in planner, planner[-3000:]
+    assert planner.count('joined the swarm') >= 2, planner[-3000:]
+    rec = read_recording(flight.mcap)
+    m = rec.metrics()
+    faults = fault_summary(rec, flight.timing(), flight.faults)
+    assert all(f['to_stop_s'] is not None and f['to_resume_s'] is not None for f in faults), faults
+    gaps = brake_gaps_when_known(rec.sc, rec.log, faults[1]['at_s'], 3)
+    report_figures('test_restarts: follower 3, then bridge 3 killed and restarted (stand-in)',
+                   faults=faults, brake_gaps=gaps, mission_time_s=m['mission_time_s'],
+                   min_distance_m=m['min_inter_agent_distance'],
+                   min_clearance_m=m['min_obstacle_clearance'],
+                   deadline_misses=sum(tm['summary'].get('summary', {}).get('deadline_misses', 0)
+                                       for tm in flight.timing().values()))
+    assert faults[0]['min_distance_m'] >= m['separation_required'], faults
+    if min(gaps.values()) < m['separation_required']:
+        pytest.xfail(f'beyond braking: once the dead bridge could be known, braking at their '
+                     f'own limits the agents come to {gaps} (m) of the held vehicle; the flight '
                      f'came to {m["min_inter_agent_distance"]:.3f} m')
     assert m['min_inter_agent_distance'] >= m['separation_required'], (m, gaps)
     assert m['min_obstacle_clearance'] >= m['agent_radius'], m

@@ -110,8 +110,8 @@ class PlannerParams:
                                       'in-neighbours until its slot of it ends (they are then '
                                       'left out of that round)', lo=0.05, hi=1.0),
             state_timeout=node.declare('state_timeout', 0.5, 'own state older than this [s] '
-                                       'is stale: the cycle is skipped (follower holds)',
-                                       lo=1e-3, hi=60.0),
+                                       'is late (the cycle is skipped); none arrived for this '
+                                       'long: the vehicle is lost', lo=1e-3, hi=60.0),
             start_delay=node.declare('start_delay', 0.5, 'the first cycle starts at least '
                                      'this long [s] after the peers were discovered', lo=0.0,
                                      hi=60.0),
@@ -149,8 +149,7 @@ class PlannerNode:
         self.planning = PlanningAssembly(sc, prm.agent_id)
         self.ap = ap = self.planning.machine
         node.logger.info(self.planning.bounds.line())
-        self.period = 1.0 / sc.planner_rate
-        self.wait = prm.wait_for_start
+        self.period, self.wait = 1.0 / sc.planner_rate, prm.wait_for_start
         if prm.wait_for_start:
             node.subscription(MISSION_START, TYPES['mission_start'], self._on_operator_start,
                               'latched')
@@ -165,7 +164,7 @@ class PlannerNode:
                             wake=False)
         # its follower drives the vehicle once a command of it is seen: the start waits for it;
         # one is enough (the subscription goes then: the follower sends 100 a second)
-        self.commanded = False
+        self.commanded, self._heard = False, True
         self._command_sub = node.subscription('command', TYPES['command'], self._on_command,
                                               'sensor', wake=False)
         self.pub = {k: node.publisher(k, TYPES[k]) for k in PUBLISHES}
@@ -181,12 +180,10 @@ class PlannerNode:
                     topic, TYPES[PHASE_TOPIC[phase]],
                     lambda m, j=j, parse=parse, topic=topic: self._on_payload(j, m, parse,
                                                                               topic)))
-        self.plan_subs = []
-        for j in sc.ids:
-            if j != i:
-                topic = prm.peer_topic.format(id=j, topic='plan')
-                self.plan_subs.append(node.subscription(
-                    topic, TYPES['plan'], lambda m, j=j, topic=topic: self._on_plan(j, m, topic)))
+        plans = {j: prm.peer_topic.format(id=j, topic='plan') for j in sc.ids if j != i}
+        self.plan_subs = [node.subscription(t, TYPES['plan'],
+                                            lambda m, j=j, t=t: self._on_plan(j, m, t))
+                          for j, t in plans.items()]
 
         # the rounds: buffering, late merges, deadlines on the ROS clock (agent.rounds)
         self.rounds = RoundScheduler(ap, clock=node.now, deadline=self._round_deadline)
@@ -352,20 +349,23 @@ class PlannerNode:
                               f'{self._start_of(self.next_cycle):.2f} s after the epoch')
         return True
 
-    def _pva(self, telemetry):
-        """The own state; without ``telemetry`` (link lost) at rest where it was last seen."""
-        _, x, s, stale = self.state.value
-        self.ap.vehicle_lost = bool(stale)      # its vehicle flies its failsafe brake
+    def _pva(self, telemetry, lost):
+        """The own state, at rest where last seen without ``telemetry``; ``lost``: failsafe."""
+        self.ap.vehicle_lost = lost
+        _, x, s, _ = self.state.value
         return measured_pva(x, s, self.sc.a_max, at_rest=not telemetry)
 
     def _start(self, c, now):
         timeout = self.params.state_timeout
-        # a vehicle whose link is lost is reported stale, stamped with its last measurement:
-        # that news, arriving, is what the failsafe hold plans from (not a missing state)
-        fresh = self.state.fresh(now, timeout)
-        reported_lost = (self.state.value is not None and self.state.value[3]
-                         and self.state.heard(timeout))
-        if not (fresh or reported_lost):
+        # a lost link is reported stale (stamped with the last measurement), a dead bridge not at
+        # all (PX4 holds): the failsafe hold plans from either; a late state skips the cycle
+        fresh, heard = self.state.fresh(now, timeout), self.state.heard(timeout)
+        lost = self.state.value is not None and bool(self.state.value[3] or not heard)
+        if self.state.value is not None and heard != self._heard:
+            self._heard = heard
+            self.node.logger.info(f'cycle {c}: ' + ('state again' if heard else f'no state for '
+                                  f'{timeout:g} s: its vehicle is lost, at rest where last seen'))
+        if not (fresh or lost):
             self.log.skipped()
             self.node.warn_once('no-state', f'cycle {c}: no fresh state on {self.state.topic}: '
                                 'cycles are skipped until it arrives')
@@ -373,7 +373,7 @@ class PlannerNode:
         self.restarts.cycle_starts(self.planning, c, not self.log.records, self.targets)
         t0 = self._start_of(c)
         self._advance_target(t0)
-        out = self.rounds.start(c, t0, self._pva(fresh), self.sc.world.obstacle_vertices)
+        out = self.rounds.start(c, t0, self._pva(fresh, lost), self.sc.world.obstacle_vertices)
         self.log.started(c, 1e3 * (self.mission_time(now) - t0))
         self._publish(0, out)
 
