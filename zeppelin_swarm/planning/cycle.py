@@ -597,8 +597,8 @@ class CycleMachine:
         if self.vehicle_lost:
             # what the vehicle flies: its failsafe brake at the leader's limits
             mode, switch_start, plan = Mode.HOLD, None, self._failsafe(run)
-            hold_reason = ('its vehicle brakes to rest by itself (no commands from its '
-                           'follower): the swarm stops; it rejoins once commanded again')
+            hold_reason = ('its vehicle brakes to rest by itself (its commands, link or '
+                           'state lost): the swarm stops; it rejoins once flown again')
             self.joining, self._join_adopted = True, True
         if mode == Mode.HOLD and plan is None and self._brake is not None:
             # published even at rest (no segments): a holding agent is an obstacle to the
