@@ -396,9 +396,10 @@ def test_fuzzed_byte_stream_never_breaks_the_link(pair):
 def test_a_bridge_without_commands_flies_the_failsafe_brake_and_reports_stale():
     """BridgeLoop with a mission's failsafe (CommandLossBrake at the leader's limits, as the
     plant): no stale report before the first command or while commands come; once they stop
-    for ``command_timeout`` the setpoints brake to rest within the leader's limits, continuous
-    with the commanded ones, and the state is stale until a command comes again, when the
-    command drives the references from where the brake left them."""
+    the setpoints brake to rest within the leader's limits from ``command_hold`` on (the last
+    jerk is not flown on), continuous with the commanded ones, and the state is stale from
+    ``command_timeout`` until a command comes again, when the command drives the references
+    from where the brake left them."""
     from zeppelin_swarm.agent.ops import CommandLossBrake
     from zeppelin_swarm.vehicles.bridge_loop import BridgeConfig, BridgeLoop
     limits = (0.6, 0.35, 0.22)
@@ -430,7 +431,8 @@ def test_a_bridge_without_commands_flies_the_failsafe_brake_and_reports_stale():
     ts, p, v, a = (np.array([e[k] for e in loop.link.sent[sent_before:]]) for k in range(4))
     v, a = v[:, :2], a[:, :2]
     assert np.abs(v).max() <= max(limits[0], speed.max()) + 1e-9
-    braking = ts >= t_last + cfg.command_timeout + cfg.dt
+    # the brake from command_hold on, not the last jerk flown on until the timeout
+    braking = ts >= t_last + cfg.command_hold + 2 * cfg.dt
     assert np.abs(a[braking]).max() <= limits[1] + 1e-9
     jerk = np.diff(a[braking], axis=0) / np.diff(ts[braking])[:, None]
     assert np.abs(jerk).max() <= limits[2] * (1 + 1e-6) + 1e-9

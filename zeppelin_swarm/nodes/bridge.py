@@ -106,8 +106,10 @@ def _declare(node):
                             'prestream_s of setpoints)'),
         prestream_s=d('prestream_s', 1.0, 'setpoints streamed before the mode request [s]',
                       lo=0.0, hi=10.0),
-        command_timeout=d('command_timeout', 0.5, 'no command this long [s]: the bridge brakes',
-                          lo=0.01, hi=10.0),
+        command_timeout=d('command_timeout', 0.5, 'no command this long [s]: the bridge brakes '
+                          '(a mission: its state stale)', lo=0.01, hi=10.0),
+        command_hold=d('command_hold', 0.05, 'a mission vehicle flies the newest command this '
+                       'long [s], then its failsafe brakes', lo=0.001, hi=10.0),
         frame_id=d('frame_id', 'world', 'header.frame_id of state'),
     )
     if P['autopilot'] not in ('px4', 'ardupilot'):
@@ -136,7 +138,8 @@ def build(node):
     cfg = BridgeConfig(axes=D, dt=1.0 / P['setpoint_rate_hz'], p=p, r=r,
                        hold_position=tuple(P['hold_position']), yaw=P['yaw'],
                        arm=P['arm_on_start'], offboard=P['offboard_on_start'],
-                       prestream_s=P['prestream_s'], command_timeout=P['command_timeout'])
+                       prestream_s=P['prestream_s'], command_timeout=P['command_timeout'],
+                       command_hold=P['command_hold'])
     # a mission vehicle whose commands stop brakes as its peers' slots stop (the plant's rule)
     sc = scenario.load(P['scenario']) if P['scenario'] else None
     failsafe = (CommandLossBrake(sc.leader_limits, D)
@@ -197,8 +200,9 @@ def build(node):
             engaged[0] = st.engaged
             node.logger.info('vehicle engaged (armed, OFFBOARD/GUIDED): flying the command'
                              if st.engaged else 'vehicle not engaged: references follow it')
-        if failsafe is not None and failsafe.active != failing[0]:
-            failing[0] = failsafe.active
+        reported = failsafe is not None and failsafe.active and loop.reported
+        if reported != failing[0]:
+            failing[0] = reported
             if failing[0]:
                 node.logger.warn(f'no command for {cfg.command_timeout:g} s: the vehicle brakes '
                                  'to rest by itself (failsafe; its state is published stale)')

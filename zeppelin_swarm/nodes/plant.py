@@ -6,8 +6,10 @@ core.steppers.Plant`, applying the newest ``command``; a command older than
 (the applied sigma_p(s) -> 0) and the vehicle coasts under its own dynamics (2), decelerating
 where they are damped (bringing it to rest is the follower's hold mode); a mission vehicle that
 loses its commands in flight brakes to rest by itself instead (the failsafe,
-:class:`~zeppelin_swarm.agent.ops.CommandLossBrake`) and publishes its state stale meanwhile,
-so that its planner stops the swarm and rejoins when commands return. Publishes ``state``
+:class:`~zeppelin_swarm.agent.ops.CommandLossBrake`), from ``command_hold`` after the last
+command (not the last jerk flown on for ``command_timeout``), and publishes its state stale
+once ``command_timeout`` has passed, so that its planner stops the swarm and rejoins when
+commands return. Publishes ``state``
 (sensor-data QoS) stamped with the time at which it holds. The plant's own time advances in
 whole steps locked to the ROS clock, so a late tick is caught up with several steps instead of
 stretching time.
@@ -50,6 +52,7 @@ class PlantParams:
     agent_id: int
     rate_hz: float
     command_timeout: float
+    command_hold: float
     leader_topic: str
     frame_id: str
     timing_file: str
@@ -64,6 +67,10 @@ class PlantParams:
             command_timeout=node.declare('command_timeout', 0.25, 'a command older than this '
                                          '[s] is treated as zero input (the actuator winds down '
                                          'to zero at its rate limit)', lo=1e-3, hi=60.0),
+            command_hold=node.declare('command_hold', 0.05, 'a mission vehicle flies the '
+                                      'newest command this long [s], then brakes by itself '
+                                      '(its state stale after command_timeout)', lo=1e-3,
+                                      hi=60.0),
             leader_topic=node.declare('leader_topic', '/leader_state', 'leader state, heard '
                                       'only for the disturbance W w when W is not zero',
                                       kind='str'),
@@ -98,7 +105,7 @@ class PlantNode:
                                  lambda m: convert.leader_state_from_msg(m, d.S.shape[0]),
                                  wake=False)
             self.propagate = Propagator(d.S)
-        self.commanded = self.published = self.ever_commanded = False
+        self.commanded = self.published = self.ever_commanded = self.warned = False
         self.cls = node.message_class(TYPES['state'])
         self.pub = node.publisher('state', TYPES['state'], QOS['state'])
         sc = load_scenario_file(node, prm.scenario)
@@ -149,6 +156,9 @@ class PlantNode:
                                   f'no command for {self.params.command_timeout:g} s: zero input '
                                   '(actuator winding down)')
         self.ever_commanded = self.ever_commanded or fresh
+        if self.failsafe is not None:         # a mission vehicle: its failsafe takes over
+            fresh = self.command.fresh(now, min(self.params.command_hold,
+                                                self.params.command_timeout))
         return self.command.value[1] if fresh else None
 
     def _leader(self, t):
@@ -185,6 +195,8 @@ class PlantNode:
                 and self.ops.ops.follower_drives):
             if not fs.active:
                 fs.begin(self.t, self._pva())
+            if not (self.commanded or self.warned):
+                self.warned = True
                 self.node.logger.warn('no command: the vehicle brakes to rest by itself '
                                       '(failsafe; its state is published stale)')
             self.t += steps * self.dt
@@ -192,6 +204,7 @@ class PlantNode:
             steps = 0
         elif fs is not None and fs.active:
             fs.end()
+        self.warned = self.warned and not self.commanded
         for _ in range(steps):
             # no fresh command: wind the actuator down to zero (sigma_r limits the rate)
             u_k = -self.s / self.dt if u is None else u
@@ -201,7 +214,7 @@ class PlantNode:
         self.pub.publish(convert.agent_state_msg(
             self.cls, convert.header(self.node, self.t, self.params.frame_id),
             self.params.agent_id, self.x, self.s, d.C @ self.x,
-            stale=fs is not None and fs.active))
+            stale=fs is not None and fs.active and not self.commanded))
 
 
 # -- MAVLink mode (issue 6): the plant is the vehicle a ``bridge`` flies ---------------------

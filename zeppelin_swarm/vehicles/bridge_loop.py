@@ -9,12 +9,13 @@ or :class:`~zeppelin_swarm.vehicles.crazyflie_link.CrazyflieLink`), the actuator
    measured state and the actuator state is zero, and that is streamed (PX4 wants a stream before
    it accepts OFFBOARD);
 2. once engaged, the newest jerk command drives model (19)'s actuator, and ``(p, v, a)`` goes
-   out as the setpoint. When none arrived for ``command_timeout`` after one did (the follower
+   out as the setpoint. When none arrived for ``command_hold`` after one did (the follower
    died), the references fly the ``failsafe`` brake (a mission's
    :class:`~zeppelin_swarm.agent.ops.CommandLossBrake`, at the leader's limits, as the simulated
-   ``plant`` brakes) and the state is reported stale meanwhile, so that the planner stops the
-   swarm; without a failsafe :func:`~zeppelin_swarm.vehicles.actuator.brake_command` brings
-   them to rest;
+   ``plant`` brakes), and once none arrived for ``command_timeout`` the state is reported
+   stale, so that the planner stops the swarm; without a failsafe
+   :func:`~zeppelin_swarm.vehicles.actuator.brake_command` brings them to rest after
+   ``command_timeout``;
 3. after the link was stale the references are re-anchored on the measurement.
 
 The references run in real time: a step advances them by as many whole periods as the clock
@@ -77,7 +78,10 @@ class BridgeConfig:
     prestream_s : float
         Setpoints streamed before the mode request [s].
     command_timeout : float
-        [s] without a command after which the bridge brakes the references itself.
+        [s] without a command after which the bridge brakes the references itself (with a
+        failsafe: after which the state is reported stale).
+    command_hold : float
+        [s] a command is flown before the failsafe brakes (with a failsafe only).
     brake_rate : float
         w of :func:`brake_command` [1/s].
     """
@@ -91,6 +95,7 @@ class BridgeConfig:
     offboard: bool = False
     prestream_s: float = 1.0
     command_timeout: float = 0.5
+    command_hold: float = 0.05
     brake_rate: float = 1.0
 
 
@@ -131,6 +136,7 @@ class BridgeLoop:
         self.last_seq = 0
         self.brakes = 0
         self.t_ref = None          # time [s, monotonic] at which the references hold
+        self.reported = False      # the failsafe flies and the commands are over (stale)
         self.skipped = 0           # stalls longer than MOTION_CATCH_UP_S
         self.stopped = False       # emergency stop: no setpoint, no request from now on
 
@@ -199,20 +205,22 @@ class BridgeLoop:
             (link.request_offboard if action == 'mode' else link.request_arm)()
         self.was_stale = stale
         new, self.last_seq = tel.seq != self.last_seq, tel.seq
-        failing = self.failsafe is not None and self.failsafe.active
+        failing = self.failsafe is not None and self.failsafe.active and self.reported
         return BridgeState(tel.stamp, np.concatenate([tel.position[:D], tel.velocity[:D]]),
                            gen.s.copy(), tel.position[:D].copy(), stale or failing, new, engaged)
 
     def _step_references(self, dt):
         """One period of the references from ``t_ref``: the newest command, else the failsafe
         brake (once a command came) or :func:`brake_command`."""
-        gen, D, fs = self.gen, self.cfg.axes, self.failsafe
-        fresh = self.t_ref - self.t_command <= self.cfg.command_timeout
-        if fresh or fs is None or not np.isfinite(self.t_command):
+        gen, D, fs, cfg = self.gen, self.cfg.axes, self.failsafe, self.cfg
+        age = self.t_ref - self.t_command
+        fresh = age <= cfg.command_timeout
+        held = fresh and (fs is None or age <= min(cfg.command_hold, cfg.command_timeout))
+        self.reported = not fresh
+        if held or fs is None or not np.isfinite(self.t_command):
             if fs is not None and fs.active:
                 fs.end()
-            gen.step(self.u if fresh else brake_command(gen.x[D:], gen.s, self.cfg.r,
-                                                        self.cfg.brake_rate))
+            gen.step(self.u if held else brake_command(gen.x[D:], gen.s, cfg.r, cfg.brake_rate))
         else:
             if not fs.active:
                 fs.begin(self.t_ref, np.vstack(gen.setpoint()))
