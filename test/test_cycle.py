@@ -47,12 +47,13 @@ def ahead(t0, w0, formation):
 
 
 def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hold=2,
-         peer_timeout=np.inf, peer_dead=np.inf):
+         peer_timeout=np.inf, peer_dead=np.inf, follower_brake_after=np.inf):
     settings = CycleSettings(dimension=2, bounds=WORLD.bounds, agent_radius=RADIUS,
                              sensing_radius=SENSING, formation_every=2, dt3=0.5,
                              horizon=HORIZON,
                              upgrade_hold=upgrade_hold, transition_limits=(2.0, 4.0, 8.0),
-                             peer_timeout=peer_timeout, peer_dead=peer_dead)
+                             peer_timeout=peer_timeout, peer_dead=peer_dead,
+                             follower_brake_after=follower_brake_after)
     calls = []
 
     def plan_agent(t0, start, goal, region, peers, stop=False):
@@ -377,3 +378,23 @@ def test_a_peer_lost_for_longer_than_peer_dead_keeps_the_swarm_stopped():
     # feasible plan, and it holds where its vehicle is
     assert planners[3].liveness.stale and planners[3].mode == Mode.HOLD
     assert not planners[3].agreed.feasible or planners[3].agreed.agent_id != 3
+
+
+def test_an_agent_whose_follower_braked_after_missed_deadlines_flies_back_to_its_slot():
+    """Deadlines missed in a row for ``follower_brake_after``: the follower has braked its
+    reference, so the agent is off its slot and flies back by its own MPC (TRANSITION, checked
+    in its region), not the slot straight through whatever lies between (FORMATION). The same
+    offset after a shorter gap is a tracking error, flown on in FORMATION."""
+    for gap, expected in ((3, Mode.FORMATION), (5, Mode.TRANSITION)):
+        planners, calls = make(follower_brake_after=1.0)
+        fly(planners, 4)                                     # cycles 0-3, 0.25 s apart
+        assert all(ap.mode == Mode.FORMATION for ap in planners.values())
+        c = 3 + gap                                          # the cycles between were missed
+        t0 = 0.25 * c
+        states = on_slots(planners, t0)
+        states[1][0] += np.array([-0.2, 0.0])                # behind its slot, as braked
+        calls.clear()
+        run_cycle(planners, c, t0, states, WORLD.obstacle_vertices)
+        assert planners[1].mode == expected, (gap, planners[1].mode)
+        assert all(planners[i].mode == Mode.FORMATION for i in (2, 3, 4))
+        assert bool(calls) == (expected == Mode.TRANSITION)  # the own MPC planned the way back

@@ -15,7 +15,7 @@ from ..planning.primitives import PrimitiveGenerator
 from ..planning.protocol import Mode, MPCResult
 from ..planning.pso import TrajectoryPSO, distance_to
 from ..scenario.mission import leader_start
-from .tracking import planner_bounds
+from .tracking import planner_bounds, reference_timeout_of
 
 __all__ = ['PlanningAssembly', 'RestartWatch', 'formation_navigation', 'navigation_function',
            'measured_pva']
@@ -77,7 +77,9 @@ class PlanningAssembly:
                                  formation_every=int(round(sc.planner_rate / sc.formation_rate)),
                                  dt3=sc.dt3, horizon=sc.horizon, transition_limits=transition,
                                  slot_margin=kept - r, separation_margin=2 * (kept - r),
-                                 peer_timeout=sc.peer_timeout, peer_dead=sc.peer_dead)
+                                 peer_timeout=sc.peer_timeout, peer_dead=sc.peer_dead,
+                                 follower_brake_after=(reference_timeout_of(sc)
+                                                       - 1.0 / sc.planner_rate))
         w0 = np.zeros((4, D))
         w0[0] = leader_start(sc)
         # d rounds per phase reach everyone on a lossless network (Algorithm 2); the slack

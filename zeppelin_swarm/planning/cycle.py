@@ -533,9 +533,10 @@ class CycleMachine:
         if listened and best.adopted and best.agent_id != self.agent_id:
             self._adopt_swarm(best)
         self._leader = self._leader_after_agreement(run)
+        flown = self._flown_mode(run)
         inputs = ModeInputs(
             formations=self.formations, upgrade_hold=self.settings.upgrade_hold,
-            mode=self.mode, formation=self.formation, switching=self.transition is not None,
+            mode=flown, formation=self.formation, switching=self.transition is not None,
             agreed=run.best, has_region=run.region is not None,
             common_empty=bool(run.common_empty), fits=run.fits, streak=self._streak,
             stale=self.liveness.stale, lost=self.liveness.lost, paused=self.paused,
@@ -561,8 +562,8 @@ class CycleMachine:
         # continues the one its follower tracks (the old offsets at the switch's start, along
         # the same leader). Eight agents as processes, 0.07 m behind their line slots: seven
         # of eight failed the settle test at the switch, held beside each other and collided.
-        flew_slot = (self.mode == Mode.FORMATION
-                     or (self.mode == Mode.TRANSITION and self._on_switch_slot))
+        flew_slot = (flown == Mode.FORMATION
+                     or (flown == Mode.TRANSITION and self._on_switch_slot))
         self._on_switch_slot = False
         if (mode == Mode.TRANSITION and self.transition is not None
                 and (flew_slot or self._near_switch_slot(run))):
@@ -619,6 +620,16 @@ class CycleMachine:
         run.timings['decide_ms'] = 1e3 * (time.perf_counter() - tic)
         self.outcome = CycleOutcome(run.cycle, run.t0, reference, plan, decision, mode,
                                     hold_reason, run.best, run.region, run.common)
+
+    def _flown_mode(self, run):
+        """The mode the follower flies at t0: the last decided cycle's, or HOLD once that cycle
+        is ``follower_brake_after`` old (its follower braked the reference: on a starved host,
+        30 % loss across hosts, a planner missed five deadlines in a row, its follower braked,
+        and flying the slot on from 0.25-0.5 m behind it the vehicle went 0.115 m into a box)."""
+        out = self.outcome
+        if out is not None and run.t0 - out.t0 >= self.settings.follower_brake_after:
+            return Mode.HOLD
+        return self.mode
 
     def _rejoin_stop(self, run):
         """Whether this cycle's stop is one for a joining planner (this one, holding the

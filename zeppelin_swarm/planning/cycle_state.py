@@ -58,6 +58,12 @@ class CycleSettings:
         is heard again, since a planner that comes back after that long (restarted, or
         resumed after a stall) holds a plan its peers have long left and cannot rejoin safely
         (``inf``: never). Land the swarm then.
+    follower_brake_after : float
+        A reference this old (s, from the start of the cycle that decided it) may have been
+        braked by its follower (the follower node's ``reference_timeout``, less the cycle a
+        decision can take): an agent whose last decided cycle is that old -- deadlines missed
+        in a row -- flies a braked reference, off its slot, and is not taken to be in FORMATION
+        (``inf``: never).
     """
     dimension: int
     bounds: tuple
@@ -74,6 +80,7 @@ class CycleSettings:
     slot_margin: float = 0.0
     peer_timeout: float = np.inf
     peer_dead: float = np.inf
+    follower_brake_after: float = np.inf
 
 
 
