@@ -51,16 +51,18 @@ FAULTS = [('follower_uav3', [('planner_uav1', 'target 0 reached')]),
                             ('planner_uav1', 'target 1 reached')])]
 
 
-def _fly_with_kills(tmp_path):
-    flight = SwarmFlight(SC1, tmp_path, DOMAIN, log=lambda text: None)
+def _fly_with_kills(flight, kills, time_limit=120.0):
+    """Fly ``flight``, killing each process of ``kills`` (``[(label, [(log label, text), ...])]``)
+    once its texts are in those logs, and restarting it ``DEAD_S`` later; returns ``(logs,
+    exit codes)``, asserting that every kill was made."""
     done = []
 
     def seen(label, text):
-        path = tmp_path / 'logs' / f'{label}.log'
+        path = flight.logs / f'{label}.log'
         return path.exists() and text in path.read_text(errors='replace')
 
     def faults():
-        for label, before in FAULTS:
+        for label, before in kills:
             end = time.monotonic() + 240
             while time.monotonic() < end and not all(seen(*w) for w in before):
                 time.sleep(0.05)
@@ -70,9 +72,9 @@ def _fly_with_kills(tmp_path):
             time.sleep(DEAD_S)
             flight.restart(label)
             done.append(label)
-    logs, codes = fly_with_fault(flight, faults, 120.0)
-    assert done == [label for label, _ in FAULTS], f'killed and restarted only {done}'
-    return flight, logs, codes
+    logs, codes = fly_with_fault(flight, faults, time_limit)
+    assert done == [label for label, _ in kills], f'killed and restarted only {done}'
+    return logs, codes
 
 
 @fault_flight
@@ -87,7 +89,8 @@ def _fly_with_kills(tmp_path):
     'and found 2 lost a cycle after 1 and 4 did; after the join fix (15481de) 1 of 3 passed '
     '(0.529 m), two at 0.182 / 0.181 m, the same isolated agent 3; README Status'))
 def test_a_follower_and_a_planner_killed_and_restarted_mid_flight(tmp_path):
-    flight, logs, codes = _fly_with_kills(tmp_path)
+    flight = SwarmFlight(SC1, tmp_path, DOMAIN, log=lambda text: None)
+    logs, codes = _fly_with_kills(flight, FAULTS)
     assert all(code == 0 for code in codes.values()), codes
     rec = read_recording(flight.mcap)
     m = rec.metrics()
@@ -157,16 +160,27 @@ def test_a_vehicle_link_lost_mid_flight_then_back(tmp_path):
     m = rec.metrics()
     faults = fault_summary(rec, flight.timing(), flight.faults)
     gaps = brake_gaps_when_known(rec.sc, rec.log, faults[0]['at_s'], 3)
-    report_figures('test_restarts: vehicle link of agent 3 lost for 3 s', faults=faults,
-                   brake_gaps=gaps, mission_time_s=m['mission_time_s'],
+    _report_stop('test_restarts: vehicle link of agent 3 lost for 3 s', flight, m, faults, gaps)
+    _safe_unless_beyond_braking(m, gaps, 'the loss', 'the stopped vehicle')
+
+
+def _report_stop(title, flight, m, faults, gaps):
+    """The figures of a flight with a vehicle stopped dead, its brake gaps among them."""
+    report_figures(title, faults=faults, brake_gaps=gaps, mission_time_s=m['mission_time_s'],
                    min_distance_m=m['min_inter_agent_distance'],
                    min_clearance_m=m['min_obstacle_clearance'],
                    deadline_misses=sum(tm['summary'].get('summary', {}).get('deadline_misses', 0)
                                        for tm in flight.timing().values()))
+
+
+def _safe_unless_beyond_braking(m, gaps, fault, vehicle):
+    """Nobody within 2 r, nobody within r of an obstacle and every target reached, unless the
+    agents braking at their own limits once ``fault`` could be known come within 2 r of
+    ``vehicle`` anyway (``gaps``, ``brake_gaps_when_known``): then an xfail with the figures."""
     if min(gaps.values()) < m['separation_required']:
-        pytest.xfail(f'beyond braking: once the loss could be known, braking at their own '
-                     f'limits the agents come to {gaps} (m) of the stopped vehicle; the flight '
-                     f'came to {m["min_inter_agent_distance"]:.3f} m')
+        pytest.xfail(f'beyond braking: once {fault} could be known, braking at their own limits '
+                     f'the agents come to {gaps} (m) of {vehicle}; the flight came to '
+                     f'{m["min_inter_agent_distance"]:.3f} m')
     assert m['min_inter_agent_distance'] >= m['separation_required'], (m, gaps)
     assert m['min_obstacle_clearance'] >= m['agent_radius'], m
     assert m['reached_all_targets'], m['targets_reached_at_s']
@@ -200,25 +214,7 @@ def test_a_px4_class_agents_follower_then_bridge_killed_and_restarted(tmp_path):
     link); otherwise an xfail with its figures."""
     from zeppelin_swarm.tools.faults import brake_gaps_when_known
     flight = SwarmFlight(SC1, tmp_path, DOMAIN + 2, log=lambda text: None, standins=[3])
-    done = []
-
-    def seen(label, text):
-        path = tmp_path / 'logs' / f'{label}.log'
-        return path.exists() and text in path.read_text(errors='replace')
-
-    def faults():
-        for label, before in VEHICLE_FAULTS:
-            end = time.monotonic() + 240
-            while time.monotonic() < end and not all(seen(*w) for w in before):
-                time.sleep(0.05)
-            if time.monotonic() >= end:
-                return
-            flight.kill(label)
-            time.sleep(DEAD_S)
-            flight.restart(label)
-            done.append(label)
-    logs, codes = fly_with_fault(flight, faults, 150.0)
-    assert done == [label for label, _ in VEHICLE_FAULTS], f'killed and restarted only {done}'
+    logs, codes = _fly_with_kills(flight, VEHICLE_FAULTS, 150.0)
     assert all(code == 0 for code in codes.values()), codes
     bridge, planner = logs['bridge_uav3'], logs['planner_uav3']
     assert 'brakes to rest by itself (failsafe' in bridge.split('--- restarted at')[0], bridge[-3000:]
@@ -232,17 +228,7 @@ def test_a_px4_class_agents_follower_then_bridge_killed_and_restarted(tmp_path):
     faults = fault_summary(rec, flight.timing(), flight.faults)
     assert all(f['to_stop_s'] is not None and f['to_resume_s'] is not None for f in faults), faults
     gaps = brake_gaps_when_known(rec.sc, rec.log, faults[1]['at_s'], 3)
-    report_figures('test_restarts: follower 3, then bridge 3 killed and restarted (stand-in)',
-                   faults=faults, brake_gaps=gaps, mission_time_s=m['mission_time_s'],
-                   min_distance_m=m['min_inter_agent_distance'],
-                   min_clearance_m=m['min_obstacle_clearance'],
-                   deadline_misses=sum(tm['summary'].get('summary', {}).get('deadline_misses', 0)
-                                       for tm in flight.timing().values()))
+    _report_stop('test_restarts: follower 3, then bridge 3 killed and restarted (stand-in)',
+                 flight, m, faults, gaps)
     assert faults[0]['min_distance_m'] >= m['separation_required'], faults
-    if min(gaps.values()) < m['separation_required']:
-        pytest.xfail(f'beyond braking: once the dead bridge could be known, braking at their '
-                     f'own limits the agents come to {gaps} (m) of the held vehicle; the flight '
-                     f'came to {m["min_inter_agent_distance"]:.3f} m')
-    assert m['min_inter_agent_distance'] >= m['separation_required'], (m, gaps)
-    assert m['min_obstacle_clearance'] >= m['agent_radius'], m
-    assert m['reached_all_targets'], m['targets_reached_at_s']
+    _safe_unless_beyond_braking(m, gaps, 'the dead bridge', 'the held vehicle')
