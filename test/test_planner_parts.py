@@ -109,6 +109,8 @@ def test_a_vehicle_without_commands_brakes_to_rest_within_the_leader_limits():
     assert np.abs(jerk).max() <= limits[2] * (1 + 1e-6)
     assert np.all(v[-1] == 0) and np.all(a[-1] == 0)
     assert np.abs(np.diff(p[-100:], axis=0)).max() == 0.0     # at rest, not creeping
+    # the newest command is flown for its hold (0.05 s) only, and never past the timeout
+    assert fs.flies(0.04, 0.25) and not fs.flies(0.06, 0.25) and not fs.flies(0.04, 0.03)
 
 
 def test_the_way_back_keeps_no_closer_to_a_peer_than_now():

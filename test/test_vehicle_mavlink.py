@@ -396,7 +396,7 @@ def test_fuzzed_byte_stream_never_breaks_the_link(pair):
 def test_a_bridge_without_commands_flies_the_failsafe_brake_and_reports_stale():
     """BridgeLoop with a mission's failsafe (CommandLossBrake at the leader's limits, as the
     plant): no stale report before the first command or while commands come; once they stop
-    the setpoints brake to rest within the leader's limits from ``command_hold`` on (the last
+    the setpoints brake to rest within the leader's limits from ``command_hold`` (the failsafe's ``hold``) on (the last
     jerk is not flown on), continuous with the commanded ones, and the state is stale from
     ``command_timeout`` until a command comes again, when the command drives the references
     from where the brake left them."""
@@ -432,7 +432,7 @@ def test_a_bridge_without_commands_flies_the_failsafe_brake_and_reports_stale():
     v, a = v[:, :2], a[:, :2]
     assert np.abs(v).max() <= max(limits[0], speed.max()) + 1e-9
     # the brake from command_hold on, not the last jerk flown on until the timeout
-    braking = ts >= t_last + cfg.command_hold + 2 * cfg.dt
+    braking = ts >= t_last + loop.failsafe.hold + 2 * cfg.dt
     assert np.abs(a[braking]).max() <= limits[1] + 1e-9
     jerk = np.diff(a[braking], axis=0) / np.diff(ts[braking])[:, None]
     assert np.abs(jerk).max() <= limits[2] * (1 + 1e-6) + 1e-9

@@ -320,11 +320,20 @@ class CommandLossBrake:
         v [m/s], a [m/s^2], j [m/s^3] of the stop.
     dimension : int
         D, the model's axes.
+    hold : float
+        [s] the newest command is flown this long, then the brake begins (a jerk command flown
+        on for a whole timeout took a vehicle beyond the leader's limits and 1.3 m aside).
     """
 
-    def __init__(self, limits, dimension):
+    def __init__(self, limits, dimension, hold=0.05):
         self._gen = PrimitiveGenerator(int(dimension), *map(float, limits))
+        self.hold = float(hold)
         self.since, self._traj = None, None
+
+    def flies(self, age, timeout):
+        """Whether a command ``age`` s old is still flown: within ``hold`` (and ``timeout``, after
+        which the vehicle side reports its state stale); else the brake flies the vehicle."""
+        return age <= min(self.hold, timeout)
 
     @property
     def active(self):

@@ -138,11 +138,10 @@ def build(node):
     cfg = BridgeConfig(axes=D, dt=1.0 / P['setpoint_rate_hz'], p=p, r=r,
                        hold_position=tuple(P['hold_position']), yaw=P['yaw'],
                        arm=P['arm_on_start'], offboard=P['offboard_on_start'],
-                       prestream_s=P['prestream_s'], command_timeout=P['command_timeout'],
-                       command_hold=P['command_hold'])
+                       prestream_s=P['prestream_s'], command_timeout=P['command_timeout'])
     # a mission vehicle whose commands stop brakes as its peers' slots stop (the plant's rule)
     sc = scenario.load(P['scenario']) if P['scenario'] else None
-    failsafe = (CommandLossBrake(sc.leader_limits, D)
+    failsafe = (CommandLossBrake(sc.leader_limits, D, P['command_hold'])
                 if sc is not None and sc.kind == 'mission' else None)
     loop = BridgeLoop(cfg, link, failsafe)
     limits, on_ground, height = declare_ops(node, (1.0, p, r))

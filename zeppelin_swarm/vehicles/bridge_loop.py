@@ -9,7 +9,7 @@ or :class:`~zeppelin_swarm.vehicles.crazyflie_link.CrazyflieLink`), the actuator
    measured state and the actuator state is zero, and that is streamed (PX4 wants a stream before
    it accepts OFFBOARD);
 2. once engaged, the newest jerk command drives model (19)'s actuator, and ``(p, v, a)`` goes
-   out as the setpoint. When none arrived for ``command_hold`` after one did (the follower
+   out as the setpoint. When none arrived for the failsafe's ``hold`` after one did (the follower
    died), the references fly the ``failsafe`` brake (a mission's
    :class:`~zeppelin_swarm.agent.ops.CommandLossBrake`, at the leader's limits, as the simulated
    ``plant`` brakes), and once none arrived for ``command_timeout`` the state is reported
@@ -79,9 +79,8 @@ class BridgeConfig:
         Setpoints streamed before the mode request [s].
     command_timeout : float
         [s] without a command after which the bridge brakes the references itself (with a
-        failsafe: after which the state is reported stale).
-    command_hold : float
-        [s] a command is flown before the failsafe brakes (with a failsafe only).
+        failsafe: after which the state is reported stale; the failsafe's ``hold`` says when
+        its brake begins).
     brake_rate : float
         w of :func:`brake_command` [1/s].
     """
@@ -95,7 +94,6 @@ class BridgeConfig:
     offboard: bool = False
     prestream_s: float = 1.0
     command_timeout: float = 0.5
-    command_hold: float = 0.05
     brake_rate: float = 1.0
 
 
@@ -119,8 +117,8 @@ class BridgeLoop:
     cfg : BridgeConfig
     link : MavlinkLink or CrazyflieLink
     failsafe : CommandLossBrake, optional
-        The brake flown once the commands stopped (``begin(t, pva)``, ``state(t)``, ``end()``,
-        ``active``); None: :func:`brake_command`.
+        The brake flown once the commands stopped (``flies(age, timeout)``, ``begin(t, pva)``,
+        ``state(t)``, ``end()``, ``active``); None: :func:`brake_command`.
     """
 
     def __init__(self, cfg, link, failsafe=None):
@@ -215,7 +213,7 @@ class BridgeLoop:
         gen, D, fs, cfg = self.gen, self.cfg.axes, self.failsafe, self.cfg
         age = self.t_ref - self.t_command
         fresh = age <= cfg.command_timeout
-        held = fresh and (fs is None or age <= min(cfg.command_hold, cfg.command_timeout))
+        held = fresh and (fs is None or fs.flies(age, cfg.command_timeout))
         self.reported = not fresh
         if held or fs is None or not np.isfinite(self.t_command):
             if fs is not None and fs.active:
