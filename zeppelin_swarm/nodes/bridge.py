@@ -199,9 +199,8 @@ def build(node):
             engaged[0] = st.engaged
             node.logger.info('vehicle engaged (armed, OFFBOARD/GUIDED): flying the command'
                              if st.engaged else 'vehicle not engaged: references follow it')
-        reported = failsafe is not None and failsafe.active and loop.reported
-        if reported != failing[0]:
-            failing[0] = reported
+        if loop.failing != failing[0]:
+            failing[0] = loop.failing
             if failing[0]:
                 node.logger.warn(f'no command for {cfg.command_timeout:g} s: the vehicle brakes '
                                  'to rest by itself (failsafe; its state is published stale)')

@@ -134,7 +134,7 @@ class BridgeLoop:
         self.last_seq = 0
         self.brakes = 0
         self.t_ref = None          # time [s, monotonic] at which the references hold
-        self.reported = False      # the failsafe flies and the commands are over (stale)
+        self._over = False         # no command for command_timeout (the last step's verdict)
         self.skipped = 0           # stalls longer than MOTION_CATCH_UP_S
         self.stopped = False       # emergency stop: no setpoint, no request from now on
 
@@ -203,9 +203,15 @@ class BridgeLoop:
             (link.request_offboard if action == 'mode' else link.request_arm)()
         self.was_stale = stale
         new, self.last_seq = tel.seq != self.last_seq, tel.seq
-        failing = self.failsafe is not None and self.failsafe.active and self.reported
         return BridgeState(tel.stamp, np.concatenate([tel.position[:D], tel.velocity[:D]]),
-                           gen.s.copy(), tel.position[:D].copy(), stale or failing, new, engaged)
+                           gen.s.copy(), tel.position[:D].copy(), stale or self.failing, new,
+                           engaged)
+
+    @property
+    def failing(self):
+        """The failsafe brake flies the vehicle and the commands are over (state reported
+        stale)."""
+        return self.failsafe is not None and self.failsafe.active and self._over
 
     def _step_references(self, dt):
         """One period of the references from ``t_ref``: the newest command, else the failsafe
@@ -214,7 +220,7 @@ class BridgeLoop:
         age = self.t_ref - self.t_command
         fresh = age <= cfg.command_timeout
         held = fresh and (fs is None or fs.flies(age, cfg.command_timeout))
-        self.reported = not fresh
+        self._over = not fresh
         if held or fs is None or not np.isfinite(self.t_command):
             if fs is not None and fs.active:
                 fs.end()
