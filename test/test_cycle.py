@@ -289,6 +289,26 @@ def test_a_silent_peer_stops_the_swarm_until_it_is_heard_again():
     assert {ap.agreed.agent_id for ap in planners.values()} == {2}
 
 
+def test_the_agent_whose_only_in_neighbour_died_is_followed_until_the_death_is_found():
+    """Planner 3 of the ring dies: agent 4 hears no in-neighbour, so no proposal but its own.
+    Its proposal wins wherever it is forwarded (flagged ``isolated``), though costlier than
+    agent 2's: in every cycle until 3 is found lost, and in the stops after, the survivors fly
+    one leader (before, 4 flew its own and 1, 2 flew 2's: two leaders for a second)."""
+    costs = {1: 3.0, 2: 1.0, 3: 2.0, 4: 4.0}
+    planners, _ = make(cost_of=costs.get, peer_timeout=0.6, peer_dead=1.5)
+    fly(planners, 3)
+    assert not any(ap.agreed.isolated for ap in planners.values())
+    assert {ap.agreed.agent_id for ap in planners.values()} == {2}
+    planners.pop(3)
+    for c in range(3, 8):                              # t0 = 0.75 .. 1.75; lost from 1.25
+        t0 = 0.25 * c
+        run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices)
+        agreed = {i: ap.agreed for i, ap in planners.items()}
+        assert {a.agent_id for a in agreed.values()} == {4} and agreed[4].isolated, (t0, agreed)
+        assert all(ap.leader == planners[4].leader for ap in planners.values()), t0
+        assert all(a.stop == (t0 - 0.5 > 0.6) for a in agreed.values()), t0
+
+
 def _agent_3_dead_and_a_new_planner():
     """Agent 3's planner dead (found dead by cycle 12) while its peers fly towards target 2,
     and a new planner for it (the initial leader, target 0) that joins: ``(planners without

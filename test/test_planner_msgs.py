@@ -35,12 +35,12 @@ def test_every_payload_survives_the_round_trip():
     np.testing.assert_array_equal(back.offsets, hp.offsets)
 
     start = np.arange(8.0).reshape(4, 2)
-    for cost, feasible, stop in ((3.25, True, False), (math.inf, False, False),
-                                 (0.5, True, True)):
-        pr = ProposalData(3, 41, 2, cost, feasible, start, SEGS, stop)
+    cases = ((3.25, True, False, True), (math.inf, False, False, False), (0.5, True, True, False))
+    for cost, feasible, stop, isolated in cases:
+        pr = ProposalData(3, 41, 2, cost, feasible, start, SEGS, stop, isolated=isolated)
         back = convert.proposal_from_msg(_wire(convert.proposal_msg(struct_class, _header(),
                                                                       pr)), D)
-        assert back.key() == pr.key() and back.stop == stop
+        assert back.key() == pr.key() and (back.stop, back.isolated) == (stop, isolated)
         np.testing.assert_array_equal(back.start, start)
         assert [s.duration for s in back.segments] == [0.5, 1.25]
         np.testing.assert_array_equal(back.segments[1].jerk, SEGS[1].jerk)

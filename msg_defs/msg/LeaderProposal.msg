@@ -12,3 +12,5 @@ uint32 target               # index of the mission target the proposer aims at (
 string formation            # the template the proposer flies or switches to ("" individual)
 bool joining                # the proposer's planner (re)started and has not joined the swarm
                             # yet: it proposes nothing of its own, and its peers stop for it
+bool isolated               # the proposer heard no in-neighbour in this cycle's hyperplane
+                            # rounds, so it hears no proposal either: it wins the agreement

@@ -439,6 +439,7 @@ class CycleMachine:
         else:
             self.rejected += 1
             return False
+        run.sources.add(sender)
         if round_ == cur:
             run.heard.add(sender)
         else:
@@ -496,8 +497,20 @@ class CycleMachine:
         run.best = ProposalData(self.agent_id, run.cycle, self.d, float(plan.cost),
                                 bool(plan.feasible), run.w0, as_segments(plan.segments),
                                 bool(lost) or stale or self.paused or joining, self.target,
-                                self.heading or '', self.joining)
+                                self.heading or '', self.joining,
+                                self._isolated(run, plan))
         run.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
+
+    def _isolated(self, run, plan):
+        """Whether this agent heard no in-neighbour in the cycle's hyperplane rounds (its
+        in-neighbour's planner died, or every payload was lost) and proposes a leader the
+        swarm can fly (``plan`` feasible, or a fallback with pieces). Then it hears no proposal
+        either and flies its own, so its proposal wins the agreement (:meth:`ProposalData.key`)
+        wherever it is forwarded: the agents that hear it fly the leader it flies. Planner 2 of
+        the ring killed as a process: agent 3 flew its own leader, agent 4 a cheaper one, for
+        the second until 2 was found lost, and the two came to 0.18 m."""
+        return bool(self.in_neighbors) and not run.sources and (plan.feasible
+                                                                or bool(plan.segments))
 
     def _leader_after_agreement(self, run):
         if run.best.adopted:

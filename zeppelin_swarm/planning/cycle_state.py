@@ -114,6 +114,8 @@ class CycleRun:
         The open round (``rounds(cycle)`` once decided).
     heard : set of int
         In-neighbours heard in the open round.
+    sources : set of int
+        In-neighbours heard in any round of the cycle so far (late payloads too).
     common : Polytope or None
         The final common region, from the end of the hyperplane rounds.
     common_empty : bool or None
@@ -134,6 +136,7 @@ class CycleRun:
     timings: dict
     round: int = 0
     heard: set = field(default_factory=set)
+    sources: set = field(default_factory=set)
     common: Optional[Polytope] = None
     common_empty: Optional[bool] = None
     best: Optional[ProposalData] = None

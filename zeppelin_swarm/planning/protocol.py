@@ -55,11 +55,13 @@ class ProposalData:
     target: int = 0              # the mission target the proposer aims at (its index)
     formation: str = ''          # the template it flies or switches to ('' individual)
     joining: bool = False        # it (re)started, or flies back to its slot for one that did
+    isolated: bool = False       # it heard no in-neighbour in the cycle's hyperplane rounds
 
     def key(self):
-        """Order of agreement: a stop first, then feasible, then least cost, then least
-        proposer id."""
-        return (not self.stop, not self.feasible, self.cost, self.agent_id)
+        """Order of agreement: an isolated proposer's first (it hears no other, so the
+        others fly its leader or two leaders are flown), then a stop, then feasible, then
+        least cost, then least proposer id."""
+        return (not self.isolated, not self.stop, not self.feasible, self.cost, self.agent_id)
 
     @property
     def adopted(self):

@@ -177,7 +177,8 @@ def proposal_msg(mc, hdr, data):
         cost=float(data.cost), feasible=bool(data.feasible), stop=bool(data.stop),
         start=np.asarray(data.start, float).ravel().tolist(),
         segments=_segments_msg(mc, data.segments), target=int(data.target),
-        formation=str(data.formation), joining=bool(data.joining))
+        formation=str(data.formation), joining=bool(data.joining),
+        isolated=bool(data.isolated))
 
 
 def proposal_from_msg(msg, D):
@@ -188,7 +189,7 @@ def proposal_from_msg(msg, D):
     return ProposalData(int(msg.agent_id), int(msg.cycle), int(msg.round), cost,
                         bool(msg.feasible), _blocks(msg.start, 'start', 4, D),
                         _segments_from(msg.segments, D), bool(msg.stop), int(msg.target),
-                        str(msg.formation), bool(msg.joining))
+                        str(msg.formation), bool(msg.joining), bool(msg.isolated))
 
 
 def vote_msg(mc, hdr, data):
