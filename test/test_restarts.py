@@ -78,17 +78,11 @@ def _fly_with_kills(flight, kills, time_limit=120.0):
 
 
 @fault_flight
-@pytest.mark.xfail(strict=False, reason=(
-    'issue 15: not safe yet. 2026-12-23, final code, load 4-9: 1 of 3 flights safe (0.261 m); in '
-    'the two others 0.185 / 0.178 m between agents 3 and 4 in the stop after planner 2 died, before '
-    'its new process started (agent 3, whose one in-neighbour it is, flew its own stop: two '
-    'leaders, the known planner-death limit); both faults rejoined and 4/4 targets in all three. '
-    'At load 8-12 earlier code: 0 of 4. 2026-12-24, quiet VM: 0 of 4 (one: 0.155 m, 2/4 '
-    'targets); 13:00, after the converging way back (b4af3cb): 4/4 targets, 0.178 m between 3 '
-    'and 4 while planner 2 was dead: agent 3, its only in-neighbour gone, flew its own leader '
-    'and found 2 lost a cycle after 1 and 4 did; after the join fix (15481de) 1 of 3 passed '
-    '(0.529 m), two at 0.182 / 0.181 m, the same isolated agent 3; README Status'))
 def test_a_follower_and_a_planner_killed_and_restarted_mid_flight(tmp_path):
+    """Follower 3, then planner 2, killed and each restarted 2 s later. Until session 22 an
+    xfail: agent 3, whose only in-neighbour planner 2 is, flew its own leader while 1 and 4 flew
+    another until 2 was found lost (0.18 m in most flights); an isolated proposer's leader now
+    wins the agreement (6 of 6 flights, 0.52-0.56 m; the old code 1 of 3)."""
     flight = SwarmFlight(SC1, tmp_path, DOMAIN, log=lambda text: None)
     logs, codes = _fly_with_kills(flight, FAULTS)
     assert all(code == 0 for code in codes.values()), codes
