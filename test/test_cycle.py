@@ -30,13 +30,16 @@ assert SPEED * HORIZON <= SENSING * np.cos(np.pi / 8) - RADIUS - 0.9
 BRAKE = PrimitiveGenerator(2, 2.0, 4.0, 8.0)
 
 
-def cruise(cost_of):
-    """A leader proposer flying +x at SPEED (zero jerk); cost chosen per agent."""
+def cruise(cost_of, jerk_of=None):
+    """A leader proposer flying +x at SPEED (zero jerk, or ``jerk_of(agent_id)``); cost
+    chosen per agent."""
     def propose(agent_id):
+        jerk = np.zeros(2) if jerk_of is None else jerk_of(agent_id)
+
         def f(t0, start, region, formation, offsets, stop=False):
             if stop:                 # a brake to rest (and costlier than any cruise)
                 return MPCResult(99.0, True, BRAKE.brake(start[:3]).segments)
-            return MPCResult(cost_of(agent_id), True, ((2.0, np.zeros(2)),))
+            return MPCResult(cost_of(agent_id), True, ((2.0, jerk),))
         return f
     return propose
 
@@ -47,7 +50,7 @@ def ahead(t0, w0, formation):
 
 
 def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hold=2,
-         peer_timeout=np.inf, peer_dead=np.inf, follower_brake_after=np.inf):
+         peer_timeout=np.inf, peer_dead=np.inf, follower_brake_after=np.inf, jerk_of=None):
     settings = CycleSettings(dimension=2, bounds=WORLD.bounds, agent_radius=RADIUS,
                              sensing_radius=SENSING, formation_every=2, dt3=0.5,
                              horizon=HORIZON,
@@ -62,7 +65,7 @@ def make(cost_of=lambda i: 1.0, feasible=True, diameter=3, ins=RING, upgrade_hol
 
     w0 = np.zeros((4, 2))
     w0[0], w0[1, 0] = [1.0, 0.0], SPEED
-    propose = cruise(cost_of)
+    propose = cruise(cost_of, jerk_of)
     planners = {}
     for i in ins:
         leader = (propose(i) if feasible
@@ -289,24 +292,39 @@ def test_a_silent_peer_stops_the_swarm_until_it_is_heard_again():
     assert {ap.agreed.agent_id for ap in planners.values()} == {2}
 
 
-def test_the_agent_whose_only_in_neighbour_died_is_followed_until_the_death_is_found():
-    """Planner 3 of the ring dies: agent 4 hears no in-neighbour, so no proposal but its own.
-    Its proposal wins wherever it is forwarded (flagged ``isolated``), though costlier than
-    agent 2's: in every cycle until 3 is found lost, and in the stops after, the survivors fly
-    one leader (before, 4 flew its own and 1, 2 flew 2's: two leaders for a second)."""
+def _at(leader, times):
+    """Positions (T, D) of a leader ``(start_time, start, segments)`` at absolute ``times``."""
+    t_l, w_l, segs = leader
+    return trajectory_of(w_l, segs).sample(np.asarray(times) - t_l)[0]
+
+
+def test_the_agent_whose_only_in_neighbour_died_is_followed_back_onto_the_dead_ones_leader():
+    """Planner 3 of the ring dies after cycle 2. Agent 4 hears no in-neighbour, so no proposal
+    but its own, flagged ``isolated``: it wins wherever it is forwarded though agent 2's is
+    cheaper, so the survivors fly one leader (with the cheapest winning, 4 flew its own and 1
+    and 2 two others: three leaders). The first such cycle it is a fresh proposal (one lost
+    cycle of payloads looks the same); from the second on it is the leader agreed before the
+    silence, the one planner 3's follower flies on, so the survivors' slots keep the template's
+    spacing to its slot until 3 is found lost; the stop after that wins the same way."""
     costs = {1: 3.0, 2: 1.0, 3: 2.0, 4: 4.0}
-    planners, _ = make(cost_of=costs.get, peer_timeout=0.6, peer_dead=1.5)
+    jerks = {i: np.array([0.05 * i, -0.02 * i]) for i in costs}     # a leader per proposer
+    planners, _ = make(cost_of=costs.get, jerk_of=jerks.get, peer_timeout=1.0, peer_dead=3.0)
     fly(planners, 3)
     assert not any(ap.agreed.isolated for ap in planners.values())
     assert {ap.agreed.agent_id for ap in planners.values()} == {2}
-    planners.pop(3)
-    for c in range(3, 8):                              # t0 = 0.75 .. 1.75; lost from 1.25
+    dead = planners.pop(3).leader                      # what its follower flies on
+    for c in range(3, 9):                              # t0 = 0.75 .. 2.0; lost from 1.75
         t0 = 0.25 * c
         run_cycle(planners, c, t0, on_slots(planners, t0), WORLD.obstacle_vertices)
         agreed = {i: ap.agreed for i, ap in planners.items()}
         assert {a.agent_id for a in agreed.values()} == {4} and agreed[4].isolated, (t0, agreed)
         assert all(ap.leader == planners[4].leader for ap in planners.values()), t0
-        assert all(a.stop == (t0 - 0.5 > 0.6) for a in agreed.values()), t0
+        stop = t0 - 0.5 > 1.0
+        assert all(a.stop == stop for a in agreed.values()), t0
+        if c > 3 and not stop:
+            ahead = t0 + np.linspace(0.0, 1.0, 21)
+            np.testing.assert_allclose(_at(planners[4].leader, ahead), _at(dead, ahead),
+                                       atol=1e-9)
 
 
 def _agent_3_dead_and_a_new_planner():

@@ -41,7 +41,7 @@ regions, agreement, hold reason). The mode rules are the pure
 :mod:`~zeppelin_swarm.planning.transition`'s; the data classes live in
 :mod:`~zeppelin_swarm.planning.cycle_state`.
 
-Length (~790 lines): what is left here (~520 lines before joining, issue 15) are the steps
+Length (~900 lines): what is left here (~520 lines before joining, issue 15) are the steps
 of one cycle (region seeding, proposal, vote, decision, the plan of each mode, the reference) and
 joining a swarm in flight (:meth:`CycleMachine.join`), each reading and writing the machine's
 cross-cycle state (leader, template, switch, joining); splitting them further would pass that
@@ -181,6 +181,7 @@ class CycleMachine:
         t, w = leader_start
         w = np.zeros((4, settings.dimension)) + np.asarray(w, float).reshape(4, -1)
         self._leader = (float(t), w, ())
+        self._silence = None     # (last cycle no in-neighbour was heard, the leader before)
         if formation is not None:
             formations.index(formation)          # KeyError names an unknown template
         self.formation = formation
@@ -488,18 +489,45 @@ class CycleMachine:
         stale = self.listening
         joining = bool(self.joining_peers) or self.joining or self.vehicle_lost
         stop = {'stop': True} if lost or self.paused or joining else {}
-        plan = MPCResult(np.inf, False, ())
+        start, plan = run.w0, MPCResult(np.inf, False, ())
         if not stale and run.region is not None:
             run.common_empty = run.common.is_empty()
-            if not run.common_empty:
+            kept = self._leader_kept(run, bool(stop))
+            if kept is not None:
+                start, segments = kept
+                plan = MPCResult(0.0, True, segments)
+            elif not run.common_empty:
                 plan = self._propose(run.t0, run.w0, run.common, self.heading, self.offsets_at,
                                      **stop)
         run.best = ProposalData(self.agent_id, run.cycle, self.d, float(plan.cost),
-                                bool(plan.feasible), run.w0, as_segments(plan.segments),
+                                bool(plan.feasible), start, as_segments(plan.segments),
                                 bool(lost) or stale or self.paused or joining, self.target,
                                 self.heading or '', self.joining,
                                 self._isolated(run, plan))
         run.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
+
+    def _leader_kept(self, run, stop):
+        """From the second consecutive cycle in which this agent heard no in-neighbour on,
+        the leader agreed before that silence, cut at t0 (``(start (4, D), segments)``, while
+        its pieces last, not in a stop and not in a switch); else None. An in-neighbour silent
+        that long has most likely died, and its follower flies on the last leader it had (then
+        brakes it, as the stop after ``peer_timeout`` does), so the slots that follow this one
+        keep the template's spacing to its slot (``bench planner-deaths`` 23 of 24 safe,
+        against 20 with the isolated agent's own proposal). The first silent cycle it proposes
+        afresh: one cycle's payloads all lost looks the same, and flying the old leader then,
+        whoever missed the proposal flying a new one, made lossy flights less safe. In a
+        switch the dead agent's follower brakes its moving slot, not the template, so the old
+        leader keeps no spacing (Scenario 2, agent 1 dead in a switch: 0.151 m with it)."""
+        if not self.in_neighbors or run.sources:
+            self._silence = None
+            return None
+        again = self._silence is not None and self._silence[0] == run.cycle - 1
+        self._silence = (run.cycle, self._silence[1] if again else self._leader)
+        if not again or stop or self.transition is not None:
+            return None
+        t_l, w_l, segs = self._silence[1]
+        start, segments = sum_of(run.t0, [(t_l, trajectory_of(w_l, segs))])
+        return (start, segments) if segments else None
 
     def _isolated(self, run, plan):
         """Whether this agent heard no in-neighbour in the cycle's hyperplane rounds (its
