@@ -162,19 +162,15 @@ def test_a_mission_across_three_hosts(tmp_path_factory):
 
 
 @fault_flight
-@pytest.mark.xfail(strict=False, reason=(
-    'issue 15: not safe yet. 2026-12-23 (load ~5): 4/4 targets after the cut, but agents 3 and 4 '
-    'came to 0.162 m (< 2 r) 16 s after it, in the cross-host flight\'s late rounds (58 missed '
-    'deadlines, 32 disagreements); a second run was safe (0.541 m). 2026-12-24, quiet VM: passed '
-    'three runs in a row (0.535 m, 0 missed deadlines, mission 28 s): safe when the rounds keep '
-    'time, not yet when they are late'))
 def test_a_host_cut_off_for_3_s_mid_flight(hosts, tmp_path):
     """Issue 15, item 3, the partition: Scenario 1 across the three hosts (as above) with
     ``peer_dead_s`` 6 (a 3 s silence must not count as a death), host 3 (agent 4) cut off for
     3 s once the swarm has reached its first target and flies on. Asserted from the recording:
     the swarm was moving at the cut, nobody comes closer than 2 r or r to an obstacle, the
     swarm resumes after the heal and reaches every target, and every process exits 0. The
-    agents' peak speeds in the cut and their speeds at the heal are reported (FIGURES)."""
+    agents' peak speeds in the cut and their speeds at the heal are reported (FIGURES). An
+    xfail until session 22 (0.162 m once at 58 missed deadlines; 1 of 4 targets once, two
+    leaders in the cut); three sets of fault flights in a row passed since."""
     import numpy as np
     import yaml
     from zeppelin_swarm.tools.replay import read_recording
@@ -228,13 +224,6 @@ def test_a_host_cut_off_for_3_s_mid_flight(hosts, tmp_path):
 
 @fault_flight
 @pytest.mark.skipif(iptables_missing() is not None, reason=iptables_missing() or '')
-@pytest.mark.xfail(strict=False, reason=(
-    'issue 15: safe and complete on a host that keeps time, not yet on a starved one. '
-    '2026-12-24 (session 19): 30 % safe and complete in all five runs of the final code (three '
-    'by hand), 10 % in one of one; with a change since reverted two of three each, the third '
-    'on a starved host (load 9.4, 139 missed deadlines at 30 %, 807 late payloads at 10 %): '
-    '10 % came to 0.036 m among peers found lost again and again for a second without CPU, '
-    '30 % reached no target (stopped, safe)'))
 @pytest.mark.parametrize('loss', [0.1, 0.3], ids=['10%', '30%'])
 def test_a_mission_across_three_hosts_with_packet_loss(hosts, tmp_path, loss):
     """Issue 15, item 3, packet loss: Scenario 1 across the three hosts (as above) with
@@ -243,7 +232,9 @@ def test_a_mission_across_three_hosts_with_packet_loss(hosts, tmp_path, loss):
     whole flight. Asserted from the recording: every target reached by the agents, nobody
     closer than 2 r to another or r to an obstacle, every process exited 0. What loss costs
     (the start held for planners discovered late, the rounds' left-out and late payloads,
-    cycles stopped) is reported (FIGURES)."""
+    cycles stopped) is reported (FIGURES). An xfail until session 22 (a starved host: 0.036 m
+    at 10 %, no target at 30 %, 0.089 m at 30 % once); three sets of fault flights in a row
+    passed since."""
     for i in (1, 2, 3):
         hosts.loss(i, loss)
     # every process with the Cyclone timing for lossy links (docs/middleware.md)
