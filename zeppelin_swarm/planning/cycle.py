@@ -490,9 +490,14 @@ class CycleMachine:
         joining = bool(self.joining_peers) or self.joining or self.vehicle_lost
         stop = {'stop': True} if lost or self.paused or joining else {}
         start, plan = run.w0, MPCResult(np.inf, False, ())
+        # No in-neighbour heard in the hyperplane rounds: no proposal will be heard either, so
+        # the own one, flagged isolated when it has a leader to fly, wins wherever it is
+        # forwarded (ProposalData.key), and whoever hears it flies what this agent flies (ring
+        # planner 2 killed: agent 3 flew its own leader, 4 a cheaper one, 0.18 m apart)
+        alone = bool(self.in_neighbors) and not run.sources
         if not stale and run.region is not None:
             run.common_empty = run.common.is_empty()
-            kept = self._leader_kept(run, bool(stop))
+            kept = self._leader_kept(run, alone, bool(stop))
             if kept is not None:
                 start, segments = kept
                 plan = MPCResult(0.0, True, segments)
@@ -503,12 +508,12 @@ class CycleMachine:
                                 bool(plan.feasible), start, as_segments(plan.segments),
                                 bool(lost) or stale or self.paused or joining, self.target,
                                 self.heading or '', self.joining,
-                                self._isolated(run, plan))
+                                alone and (plan.feasible or bool(plan.segments)))
         run.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
 
-    def _leader_kept(self, run, stop):
-        """From the second consecutive cycle in which this agent heard no in-neighbour on,
-        the leader agreed before that silence, cut at t0 (``(start (4, D), segments)``, while
+    def _leader_kept(self, run, alone, stop):
+        """From the second cycle in a row that this agent heard no in-neighbour (``alone``)
+        on, the leader agreed before that silence, cut at t0 (``(start (4, D), segments)``, while
         its pieces last, not in a stop and not in a switch); else None. An in-neighbour silent
         that long has most likely died, and its follower flies on the last leader it had (then
         brakes it, as the stop after ``peer_timeout`` does), so the slots that follow this one
@@ -518,7 +523,7 @@ class CycleMachine:
         whoever missed the proposal flying a new one, made lossy flights less safe. In a
         switch the dead agent's follower brakes its moving slot, not the template, so the old
         leader keeps no spacing (Scenario 2, agent 1 dead in a switch: 0.151 m with it)."""
-        if not self.in_neighbors or run.sources:
+        if not alone:
             self._silence = None
             return None
         again = self._silence is not None and self._silence[0] == run.cycle - 1
@@ -528,17 +533,6 @@ class CycleMachine:
         t_l, w_l, segs = self._silence[1]
         start, segments = sum_of(run.t0, [(t_l, trajectory_of(w_l, segs))])
         return (start, segments) if segments else None
-
-    def _isolated(self, run, plan):
-        """Whether this agent heard no in-neighbour in the cycle's hyperplane rounds (its
-        in-neighbour's planner died, or every payload was lost) and proposes a leader the
-        swarm can fly (``plan`` feasible, or a fallback with pieces). Then it hears no proposal
-        either and flies its own, so its proposal wins the agreement (:meth:`ProposalData.key`)
-        wherever it is forwarded: the agents that hear it fly the leader it flies. Planner 2 of
-        the ring killed as a process: agent 3 flew its own leader, agent 4 a cheaper one, for
-        the second until 2 was found lost, and the two came to 0.18 m."""
-        return bool(self.in_neighbors) and not run.sources and (plan.feasible
-                                                                or bool(plan.segments))
 
     def _leader_after_agreement(self, run):
         if run.best.adopted:
