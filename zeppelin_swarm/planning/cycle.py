@@ -253,10 +253,10 @@ class CycleMachine:
         """The template the swarm flies or switches to (None: individual)."""
         return self.transition.target if self.transition is not None else self.formation
 
-    def leader_from(self, t):
-        """The agreed leader trajectory cut at time ``t``: ``(start (4, D), segments)``
-        (no segments once its pieces are over)."""
-        t_l, w_l, segs = self._leader
+    def leader_from(self, t, leader=None):
+        """The agreed leader trajectory (or ``leader``, ``(start_time, start, segments)``) cut
+        at time ``t``: ``(start (4, D), segments)`` (no segments once its pieces are over)."""
+        t_l, w_l, segs = self._leader if leader is None else leader
         return sum_of(t, [(t_l, trajectory_of(w_l, segs))])
 
     def offsets_at(self, times):
@@ -504,11 +504,11 @@ class CycleMachine:
             elif not run.common_empty:
                 plan = self._propose(run.t0, run.w0, run.common, self.heading, self.offsets_at,
                                      **stop)
-        run.best = ProposalData(self.agent_id, run.cycle, self.d, float(plan.cost),
-                                bool(plan.feasible), start, as_segments(plan.segments),
-                                bool(lost) or stale or self.paused or joining, self.target,
-                                self.heading or '', self.joining,
-                                alone and (plan.feasible or bool(plan.segments)))
+        best = ProposalData(self.agent_id, run.cycle, self.d, float(plan.cost),
+                            bool(plan.feasible), start, as_segments(plan.segments),
+                            bool(lost) or stale or self.paused or joining, self.target,
+                            self.heading or '', self.joining)
+        run.best = replace(best, isolated=alone and best.adopted)   # a leader to fly
         run.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
 
     def _leader_kept(self, run, alone, stop):
@@ -530,8 +530,7 @@ class CycleMachine:
         self._silence = (run.cycle, self._silence[1] if again else self._leader)
         if not again or stop or self.transition is not None:
             return None
-        t_l, w_l, segs = self._silence[1]
-        start, segments = sum_of(run.t0, [(t_l, trajectory_of(w_l, segs))])
+        start, segments = self.leader_from(run.t0, self._silence[1])
         return (start, segments) if segments else None
 
     def _leader_after_agreement(self, run):
