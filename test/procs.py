@@ -252,26 +252,29 @@ def fly_swarm(path, out, domain, **kw):
                 log='', mcap=Path(flight.mcap))
 
 
-_SCENARIO1 = {}
-SC1 = ROOT / 'config/scenarios/paper_scenario1.yaml'
+_LOSSLESS = {}
+#: the session's one lossless mission flight: Scenario 2 (square -> line -> square through the
+#: corridor), the richer of the paper's two (its formation votes and switches cross hosts too)
+LOSSLESS = ROOT / 'config/scenarios/paper_scenario2.yaml'
 
 
-def scenario1_flight(tmp_path_factory):
-    """Scenario 1 flown once per test session, lossless, for ``test_swarm``'s assertions on
-    a flight of 12 node processes and ``test_hosts``' on one across hosts: where network
+def lossless_flight(tmp_path_factory):
+    """:data:`LOSSLESS` flown once per test session, for ``test_swarm``'s assertions on a
+    flight of 12 node processes and ``test_hosts``' on one across hosts: where network
     namespaces can be made, across three test hosts (agents 1-2 and the recorder on host 1,
     agent 3 on host 2, agent 4 on host 3: ``zeppelin-swarm swarm --host`` run on host 1, so
     every peer message, reference and state between them crosses the bridge), else on this
     host. Returns :func:`fly_swarm`'s keys, ``hosts`` (the netns of agents 3 and 4, or None)
     and ``log`` (the command's output; '' on one host)."""
-    if 'flight' not in _SCENARIO1:
+    if 'flight' not in _LOSSLESS:
         from hosts import Hosts, hosts_missing
-        tmp = tmp_path_factory.mktemp('scenario1')
+        tmp = tmp_path_factory.mktemp('lossless')
         if hosts_missing() is None:
-            _SCENARIO1['flight'] = _fly_across_hosts(Hosts('zs1f', net='10.232.0'), tmp)
+            _LOSSLESS['flight'] = _fly_across_hosts(Hosts('zs1f', net='10.232.0'), LOSSLESS,
+                                                    tmp)
         else:
-            _SCENARIO1['flight'] = fly_swarm(SC1, tmp, 70)
-    return _SCENARIO1['flight']
+            _LOSSLESS['flight'] = fly_swarm(LOSSLESS, tmp, 70)
+    return _LOSSLESS['flight']
 
 
 def start_swarm_across(hosts, scenario, domain, tmp_path, links=False):
@@ -289,7 +292,7 @@ def start_swarm_across(hosts, scenario, domain, tmp_path, links=False):
     return out, log, processes.start(cmd, env, open(log, 'wb'), cwd=ROOT)
 
 
-def _fly_across_hosts(hosts, tmp):
+def _fly_across_hosts(hosts, scenario, tmp):
     import json
     from zeppelin_swarm.scenario.mission import load_mission
     from zeppelin_swarm.tools.replay import read_recording
@@ -297,7 +300,7 @@ def _fly_across_hosts(hosts, tmp):
     hosts.up(3)
     where = {3: f'{hosts.prefix}-2', 4: f'{hosts.prefix}-3'}
     try:
-        out, log, proc = start_swarm_across(hosts, SC1, 70, tmp)
+        out, log, proc = start_swarm_across(hosts, scenario, 70, tmp)
         rc = processes.wait_or_kill(proc, timeout=400)
     finally:
         hosts.down()
@@ -307,7 +310,7 @@ def _fly_across_hosts(hosts, tmp):
                            + text[-4000:])
     m = json.loads((out / 'm.json').read_text())
     rec = read_recording(out / 'flight.mcap')
-    sc = load_mission(SC1)
+    sc = load_mission(scenario)
     return dict(codes=m['exit_codes'], rec=rec, metrics=rec.metrics(), sc=sc,
                 watch=m['watched'], counts=planner_counts(read_timing(out / 'logs', sc.ids)),
                 spread=rec.leader_spread(), hosts=where, log=text, rc=rc, mcap=out / 'flight.mcap')
@@ -334,10 +337,10 @@ def jazzy_missing(tools=()):
 #: A fault flight that is a non-strict xfail (it reports figures, it cannot fail the suite) and
 #: takes 50-160 s: run only with ZEPPELIN_FAULT_FLIGHTS=1, to keep ./scripts/test.sh within its
 #: 15 minutes on the 2-core host.
-fault_flight = pytest.mark.skipif(os.environ.get('ZEPPELIN_FAULT_FLIGHTS') != '1', reason=(
-    'a fault flight that is a non-strict xfail and takes 50-160 s on a 2-core host; the suite '
-    'keeps its 15-minute budget without it: run it with ZEPPELIN_FAULT_FLIGHTS=1 ./scripts/test.sh '
-    'FILE'))
+#: A fault flight of issue 15 (50-80 s each on a 2-core host): run by ./scripts/test.sh;
+#: ZEPPELIN_FAULT_FLIGHTS=0 leaves them out of a quicker run by hand, with this reason.
+fault_flight = pytest.mark.skipif(os.environ.get('ZEPPELIN_FAULT_FLIGHTS') == '0', reason=(
+    'ZEPPELIN_FAULT_FLIGHTS=0 leaves the fault flights out (the suite runs them: unset it)'))
 
 
 def recording_channels(path):

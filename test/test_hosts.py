@@ -13,7 +13,7 @@ import time
 import pytest
 
 from hosts import Hosts, hosts_missing, iptables_missing
-from procs import ROOT, fault_flight, scenario1_flight, start_swarm_across
+from procs import ROOT, fault_flight, lossless_flight, start_swarm_across
 from zeppelin_swarm import processes
 from zeppelin_swarm.sim.mission import formation_sequence
 
@@ -135,15 +135,16 @@ def test_a_cut_link_stops_the_samples_until_healed(hosts, tmp_path):
 
 
 def test_a_mission_across_three_hosts(tmp_path_factory):
-    """Scenario 1 with agents 1-2 and the recorder on host 1, agent 3 on host 2, agent 4 on
-    host 3 (issue 15, item 2): ``zeppelin-swarm swarm --host`` run on host 1, so every peer
-    message, reference and state between the hosts crosses the bridge (the session's one
-    lossless Scenario 1 flight, :func:`procs.scenario1_flight`; test_swarm asserts the rest of
-    what a flight of 12 processes must show on it). Asserted from the recording, as on one
-    host: every target reached by the agents, 2 r and obstacle clearance kept, the formation
-    sequence of the in-process flight, every process exited 0. (The same flight with 30 % of
-    every host's packets dropped by iptables is not safe yet: README, Status.)"""
-    flight = scenario1_flight(tmp_path_factory)
+    """Scenario 2 (square -> line -> square through the corridor) with agents 1-2 and the
+    recorder on host 1, agent 3 on host 2, agent 4 on host 3 (issue 15, item 2): ``zeppelin-swarm
+    swarm --host`` run on host 1, so every peer message, vote, reference and state between the
+    hosts crosses the bridge (the session's one lossless mission flight,
+    :func:`procs.lossless_flight`; test_swarm asserts on it the rest of what a flight of 12
+    processes must show, the in-process flight's outcome among it). Asserted from the
+    recording, as on one host: every target reached by the agents, 2 r and obstacle clearance
+    kept, the square -> line -> square switches, every process exited 0. (Scenario 1 until
+    session 23; the fault flights below fly Scenario 1.)"""
+    flight = lossless_flight(tmp_path_factory)
     assert flight['hosts'] == {3: 'zs1f-2', 4: 'zs1f-3'}, flight['hosts']
     text = flight['log']
     assert flight['rc'] == 0, text[-4000:]
@@ -151,7 +152,8 @@ def test_a_mission_across_three_hosts(tmp_path_factory):
     assert m['reached_all_targets'], m['targets_reached_at_s']
     assert m['min_inter_agent_distance'] >= m['separation_required'], m
     assert m['min_obstacle_clearance'] >= m['agent_radius'], m
-    assert formation_sequence(m['formation_timeline'], individual=None) == ['square']
+    assert formation_sequence(m['formation_timeline'], individual=None)[:3] == [
+        'square', 'line', 'square'], m['formation_timeline']
     assert set(flight['codes'].values()) == {0}, flight['codes']
     assert 'agents [3, 4] on hosts' in text, text[-2000:]
     print('FIGURES ' + json.dumps(dict(
@@ -162,15 +164,21 @@ def test_a_mission_across_three_hosts(tmp_path_factory):
 
 
 @fault_flight
-def test_a_host_cut_off_for_3_s_mid_flight(hosts, tmp_path):
-    """Issue 15, item 3, the partition: Scenario 1 across the three hosts (as above) with
-    ``peer_dead_s`` 6 (a 3 s silence must not count as a death), host 3 (agent 4) cut off for
-    3 s once the swarm has reached its first target and flies on. Asserted from the recording:
-    the swarm was moving at the cut, nobody comes closer than 2 r or r to an obstacle, the
-    swarm resumes after the heal and reaches every target, and every process exits 0. The
-    agents' peak speeds in the cut and their speeds at the heal are reported (FIGURES). An
-    xfail until session 22 (0.162 m once at 58 missed deadlines; 1 of 4 targets once, two
-    leaders in the cut); three sets of fault flights in a row passed since."""
+@pytest.mark.skipif(iptables_missing() is not None, reason=iptables_missing() or '')
+def test_a_host_cut_off_for_3_s_mid_flight_with_10_percent_loss(hosts, tmp_path):
+    """Issue 15, item 3, the partition and 10 % loss in one flight (one flight's worth of the
+    suite's time; two flights until session 23): Scenario 1 across the three hosts (as above)
+    with 10 % of every packet each host receives dropped by iptables (``hosts.sh loss``: the
+    peers' messages, references and states alike, not the planner's test hook) for the whole
+    flight, every process with the Cyclone timing for lossy links, ``peer_dead_s`` 6 (a 3 s
+    silence must not count as a death), and host 3 (agent 4) cut off for 3 s once the swarm
+    has reached its first target and flies on. Asserted from the recording: the swarm was
+    moving at the cut, nobody comes closer than 2 r or r to an obstacle, the swarm resumes
+    after the heal and reaches every target, the loss left payloads out of rounds, and every
+    process exits 0. The agents' peak speeds in the cut and their speeds at the heal, and what
+    the loss cost, are reported (FIGURES). The partition and the loss flights were xfails
+    until session 22 (0.162 m once at 58 missed deadlines; 1 of 4 targets once, two leaders in
+    the cut; a starved host: 0.036 m at 10 %)."""
     import numpy as np
     import yaml
     from zeppelin_swarm.tools.replay import read_recording
@@ -178,7 +186,9 @@ def test_a_host_cut_off_for_3_s_mid_flight(hosts, tmp_path):
     doc['planner']['peer_dead_s'] = 6.0
     scenario = tmp_path / 'scenario1_dead6.yaml'
     scenario.write_text(yaml.safe_dump(doc))
-    out, log, proc = start_swarm_across(hosts, scenario, DOMAIN + 2, tmp_path)
+    for i in (1, 2, 3):
+        hosts.loss(i, 0.1)
+    out, log, proc = start_swarm_across(hosts, scenario, DOMAIN + 2, tmp_path, links=True)
     try:
         end = time.monotonic() + 300
         while 'targets 1/' not in log.read_text(errors='replace'):      # on to target 2
@@ -213,28 +223,31 @@ def test_a_host_cut_off_for_3_s_mid_flight(hosts, tmp_path):
     assert during.any(), (cut, heal, t[0], t[-1])
     assert m['reached_all_targets'], m['targets_reached_at_s']
     assert m['mission_time_s'] > heal, 'the mission was over before the cut ended'
+    assert m['left_out'] > 0, 'no payload was left out of a round: the loss did not happen'
     print('FIGURES ' + json.dumps(dict(
-        test='host cut off for 3 s', cut_at_s=round(cut, 2),
+        test='host cut off for 3 s, 10% loss', cut_at_s=round(cut, 2),
         peak_speeds_in_cut=[round(float(x), 3) for x in speed[during].max(axis=0)],
         speeds_at_heal=[round(float(x), 3) for x in speed[during][-1]],
-        mission_time_s=m['mission_time_s'],
+        mission_time_s=m['mission_time_s'], leader_spread_m=round(rec.leader_spread(), 4),
         min_distance_m=m['min_inter_agent_distance'],
-        min_clearance_m=m['min_obstacle_clearance'], deadline_misses=m['deadline_misses'])))
+        min_clearance_m=m['min_obstacle_clearance'],
+        **{k: m[k] for k in ('cycles', 'left_out', 'late', 'stopped', 'disagreements',
+                             'deadline_misses')})))
 
 
 @fault_flight
 @pytest.mark.skipif(iptables_missing() is not None, reason=iptables_missing() or '')
-@pytest.mark.parametrize('loss', [0.1, 0.3], ids=['10%', '30%'])
-def test_a_mission_across_three_hosts_with_packet_loss(hosts, tmp_path, loss):
-    """Issue 15, item 3, packet loss: Scenario 1 across the three hosts (as above) with
-    ``loss`` of every packet each host receives dropped by iptables (``hosts.sh loss``: the
-    peers' messages, references and states alike, not the planner's test hook), for the
-    whole flight. Asserted from the recording: every target reached by the agents, nobody
-    closer than 2 r to another or r to an obstacle, every process exited 0. What loss costs
-    (the start held for planners discovered late, the rounds' left-out and late payloads,
-    cycles stopped) is reported (FIGURES). An xfail until session 22 (a starved host: 0.036 m
-    at 10 %, no target at 30 %, 0.089 m at 30 % once); three sets of fault flights in a row
-    passed since."""
+def test_a_mission_across_three_hosts_with_30_percent_loss(hosts, tmp_path):
+    """Issue 15, item 3, packet loss: Scenario 1 across the three hosts (as above) with 30 %
+    of every packet each host receives dropped by iptables, for the whole flight (10 %: the
+    partition's flight above). Asserted from the recording: every target reached by the
+    agents, nobody closer than 2 r to another or r to an obstacle, the loss left payloads out
+    of rounds, every process exited 0. What loss costs (the start held for planners
+    discovered late, the rounds' left-out and late payloads, cycles stopped, how far apart the
+    agents' leaders came) is reported (FIGURES). An xfail until session 22 (no target once,
+    0.089 m once)."""
+    from zeppelin_swarm.tools.replay import read_recording
+    loss = 0.3
     for i in (1, 2, 3):
         hosts.loss(i, loss)
     # every process with the Cyclone timing for lossy links (docs/middleware.md)
@@ -251,11 +264,13 @@ def test_a_mission_across_three_hosts_with_packet_loss(hosts, tmp_path, loss):
         targets_reached_at_s=m['targets_reached_at_s'], first_cycles=firsts,
         min_distance_m=m['min_inter_agent_distance'],
         min_clearance_m=m['min_obstacle_clearance'],
+        leader_spread_m=round(read_recording(out / 'flight.mcap').leader_spread(), 4),
         **{k: m[k] for k in ('cycles', 'left_out', 'late', 'stopped', 'disagreements',
                              'deadline_misses')})))
     assert m['min_inter_agent_distance'] >= m['separation_required'], m
     assert m['min_obstacle_clearance'] >= m['agent_radius'], m
     assert m['reached_all_targets'], m['targets_reached_at_s']
+    assert m['left_out'] > 0, 'no payload was left out of a round: the loss did not happen'
     assert set(m['exit_codes'].values()) == {0}, m['exit_codes']
     assert rc == 0, text[-4000:]
 

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from procs import fly_swarm, fly_with_fault, recording_channels, report_figures, scenario1_flight
+from hosts import hosts_missing, iptables_missing
+from procs import LOSSLESS, fly_swarm, fly_with_fault, lossless_flight, recording_channels, report_figures
 from zeppelin_swarm.scenario.mission import load_mission
 from zeppelin_swarm.sim.mission import MissionSim, formation_sequence
 from zeppelin_swarm.tools.flight_bag import FlightBag
@@ -50,19 +51,23 @@ LEADER_SPREAD_LOSSY = 0.1
 
 @pytest.fixture(scope='module')
 def flight1(tmp_path_factory):
-    """Scenario 1, lossless: one flight for this module and test_hosts (across three test
-    hosts where namespaces can be made, else on this host: :func:`procs.scenario1_flight`)."""
-    return scenario1_flight(tmp_path_factory)
+    """Scenario 2, lossless: one flight for this module and test_hosts (across three test
+    hosts where namespaces can be made, else on this host: :func:`procs.lossless_flight`)."""
+    return lossless_flight(tmp_path_factory)
 
 
-def test_scenario1_as_12_processes(flight1):
+def test_scenario2_as_12_processes(flight1):
+    """Scenario 2 as processes: every target, the square -> line -> square switches, nobody
+    too close, one leader flown (until session 23 a flight of its own, beside a lossless
+    Scenario 1 one)."""
     m = flight1['metrics']
     assert all(code == 0 for code in flight1['codes'].values()), flight1['codes']
     assert m['reached_all_targets'], m['targets_reached_at_s']
     # the watcher ended the flight on the swarm's arrival, judged as the recording is
     assert len(flight1['watch']['reached']) == len(flight1['sc'].targets), flight1['watch']
     _no_collision(m)
-    assert _sequence(m['formation_timeline']) == ['square'], m['formation_timeline']
+    assert _sequence(m['formation_timeline'])[:3] == ['square', 'line', 'square'], \
+        m['formation_timeline']
     # a missed cycle never sends agents along diverging leaders
     assert flight1['spread'] <= LEADER_SPREAD, (flight1['spread'], flight1['counts'])
     assert m['messages']['sent'] > 0
@@ -71,7 +76,7 @@ def test_scenario1_as_12_processes(flight1):
     # `bench swarm` does, not a gate. What a miss must never do is asserted above (spread).
     c = flight1['counts']
     assert c['cycles'] > 0, c
-    report_figures('test_swarm: scenario 1 as 12 processes'
+    report_figures('test_swarm: scenario 2 as 12 processes'
                    + (' across three hosts' if flight1['hosts'] else ''), **c)
 
 
@@ -84,8 +89,8 @@ def test_flight_agrees_with_the_simulator(flight1, tmp_path):
     The in-process flight recorded (``mission --record``) has the recording's topics, each
     with its type, schema, type hash and QoS offer (``ops_state`` aside: the simulator flies
     no take-off or landing)."""
-    sc = load_mission(SC1)
-    bag = FlightBag(tmp_path / 'sim.mcap', sc, SC1)
+    sc = load_mission(LOSSLESS)
+    bag = FlightBag(tmp_path / 'sim.mcap', sc, LOSSLESS)
     sim = MissionSim(sc, recorder=bag).run()
     bag.close()
     mine, theirs = recording_channels(tmp_path / 'sim.mcap'), recording_channels(flight1['mcap'])
@@ -101,9 +106,18 @@ def test_flight_agrees_with_the_simulator(flight1, tmp_path):
         assert m['min_inter_agent_distance'] >= m['separation_required'], m
 
 
+#: the iptables loss flights of test_hosts (10 % and 30 % of every packet, on real links) run
+LOSS_ON_LINKS = (hosts_missing() is None and iptables_missing() is None
+                 and os.environ.get('ZEPPELIN_FAULT_FLIGHTS') != '0')
+
+
+@pytest.mark.skipif(LOSS_ON_LINKS, reason=(
+    'the loss flights of test_hosts run here (10 % and 30 % of every packet dropped by '
+    'iptables between test hosts, not only peer messages); this flight of the drop hook is '
+    'their stand-in where network namespaces or iptables are missing'))
 def test_scenario1_with_20_percent_of_peer_messages_dropped(tmp_path):
     """Scenario 1 as shipped (no slack round), 20 % of the peer messages dropped by the DDS
-    backend's drop option."""
+    backend's drop option (where the suite cannot drop packets between test hosts)."""
     res = fly_swarm(SC1, tmp_path, 72, drop_rate=0.2, drop_seed=3)
     m = res['metrics']
     assert all(code == 0 for code in res['codes'].values()), res['codes']
@@ -144,21 +158,6 @@ def test_a_planner_stalled_mid_flight_stops_the_swarm_for_good(tmp_path):
     _no_collision(m)
     t, V = np.array(rec.log['t']), np.array(rec.log['v'])
     assert np.linalg.norm(V[t >= t[-1] - 2.0], axis=2).max() < 0.02, 'not at rest'
-
-
-@pytest.mark.slow
-def test_scenario2_square_line_square(tmp_path):
-    """Scenario 2 as processes: every target, the square -> line -> square switches, nobody
-    too close. (The comparison with the in-process flight is Scenario 1's, above: flying
-    Scenario 2 in-process here too cost 17 s of the suite's serial part.)"""
-    res = fly_swarm(SC2, tmp_path, 74)
-    m = res['metrics']
-    assert all(code == 0 for code in res['codes'].values()), res['codes']
-    assert m['reached_all_targets'], m['targets_reached_at_s']
-    _no_collision(m)
-    seq = _sequence(m['formation_timeline'])
-    assert seq[:3] == ['square', 'line', 'square'], m['formation_timeline']
-    assert res['spread'] <= LEADER_SPREAD, (res['spread'], res['counts'])
 
 
 def test_bad_mission_file_exits_2(tmp_path):
