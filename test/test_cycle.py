@@ -436,3 +436,29 @@ def test_an_agent_whose_follower_braked_after_missed_deadlines_flies_back_to_its
         assert planners[1].mode == expected, (gap, planners[1].mode)
         assert all(planners[i].mode == Mode.FORMATION for i in (2, 3, 4))
         assert bool(calls) == (expected == Mode.TRANSITION)  # the own MPC planned the way back
+
+
+def test_an_agent_that_adopts_a_leader_away_from_its_own_flies_back_to_its_slot():
+    """After a partition, say, an agent that flew its own leader adopts the swarm's, which
+    starts elsewhere: its slot jumps under it. Flying that slot by law (6) from where the
+    vehicle is would cross the swarm (0.95 m after a 3 s partition, 0.05 m from a peer), so it
+    flies back by its own MPC (TRANSITION, checked in its region), and only a leader within
+    ``settle_tol`` of its own (a few mm, agents that decided on different proposals) is flown
+    on in FORMATION."""
+    complete = {i: [j for j in RING if j != i] for i in RING}
+    for shift, expected in ((0.01, Mode.FORMATION), (0.5, Mode.TRANSITION)):
+        planners, calls = make(cost_of={1: 1.0, 2: 2.0, 3: 3.0, 4: 4.0}.get, diameter=1,
+                               ins=complete)
+        fly(planners, 2)
+        assert all(ap.mode == Mode.FORMATION for ap in planners.values())
+        t, w, segs = planners[4]._leader               # agent 4 flew a leader of its own
+        w = w.copy()
+        w[0] += [0.0, shift]
+        planners[4]._leader = (t, w, segs)
+        states = on_slots(planners, 0.5)                # on the slot of the leader it flew
+        calls.clear()
+        run_cycle(planners, 2, 0.5, states, WORLD.obstacle_vertices)
+        assert {ap.agreed.agent_id for ap in planners.values()} == {1}
+        assert planners[4].mode == expected, (shift, planners[4].mode)
+        assert all(planners[i].mode == Mode.FORMATION for i in (1, 2, 3))
+        assert len(calls) == (expected == Mode.TRANSITION)   # only agent 4's way back

@@ -656,14 +656,30 @@ class CycleMachine:
                                     hold_reason, run.best, run.region, run.common)
 
     def _flown_mode(self, run):
-        """The mode the follower flies at t0: the last decided cycle's, or HOLD once that cycle
-        is ``follower_brake_after`` old (its follower braked the reference: on a starved host,
-        30 % loss across hosts, a planner missed five deadlines in a row, its follower braked,
-        and flying the slot on from 0.25-0.5 m behind it the vehicle went 0.115 m into a box)."""
+        """The mode the follower flies at t0 on the agreed leader: the last decided cycle's, or
+        HOLD when it flies no slot of that leader (so that it settles on the slot, or flies
+        back to it by the own MPC, before it is in FORMATION again):
+
+        - the last decided cycle is ``follower_brake_after`` old: its follower braked the
+          reference (on a starved host, 30 % loss across hosts, a planner missed five
+          deadlines in a row, its follower braked, and flying the slot on from 0.25-0.5 m
+          behind it the vehicle went 0.115 m into a box);
+        - the agreed leader does not start where this agent's leader is at t0 (within
+          ``settle_tol`` / ``settle_speed``): it adopted another agent's leader, and its slot
+          jumped. After a 3 s partition under 10 % loss across hosts the cut-off agent adopted
+          the swarm's leader 0.95 m from its own; flying that slot by law (6) from where it
+          was, the vehicle crossed a peer's way back to its slot and came to 0.05 m of it."""
         out = self.outcome
         if out is not None and run.t0 - out.t0 >= self.settings.follower_brake_after:
             return Mode.HOLD
+        if self.mode == Mode.FORMATION and not self._within(self._agreed_w0(run), run.w0):
+            return Mode.HOLD
         return self.mode
+
+    def _agreed_w0(self, run):
+        """The agreed virtual leader at t0, ``(4, D)``: the adopted proposal's start (the own
+        leader's state when none was adopted); agents that agree fly it from the same point."""
+        return state_at(*self._leader, run.t0)
 
     def _rejoin_stop(self, run):
         """Whether this cycle's stop is one for a joining planner (this one, holding the
@@ -777,8 +793,9 @@ class CycleMachine:
         return PlanData(self.agent_id, run.cycle, run.t0, start, segments)
 
     def _settled(self, run, name):
-        slot = slot_positions(self._offset(name)[None, :], run.w0[0])[0]
-        if not self._within_settle(run, slot, run.w0[1]):
+        w0 = self._agreed_w0(run)
+        slot = slot_positions(self._offset(name)[None, :], w0[0])[0]
+        if not self._within_settle(run, slot, w0[1]):
             return False
         return not self._stop_at_slot(run) or self._reference_on(run, slot)
 
@@ -807,8 +824,13 @@ class CycleMachine:
     def _within_settle(self, run, p, v):
         """The agent is within ``settle_tol`` of position ``p`` and ``settle_speed`` of velocity
         ``v`` at t0: a slot reference started there starts at the vehicle."""
-        return (np.linalg.norm(run.own[0] - p) <= self.settings.settle_tol
-                and np.linalg.norm(run.own[1] - v) <= self.settings.settle_speed)
+        return self._within(run.own, np.vstack([p, v]))
+
+    def _within(self, a, b):
+        """States ``a`` and ``b`` (rows p, v, ...) agree within ``settle_tol`` in position and
+        ``settle_speed`` in velocity."""
+        return (np.linalg.norm(a[0] - b[0]) <= self.settings.settle_tol
+                and np.linalg.norm(a[1] - b[1]) <= self.settings.settle_speed)
 
     def _near_switch_slot(self, run):
         """The agent is where its moving slot of the running switch is at t0 (``settle_tol``,
@@ -819,7 +841,8 @@ class CycleMachine:
         loss)."""
         trans = self.transition
         p, v, _, _ = trans.offset_trajectory(self.slot).sample([run.t0 - trans.start_time])
-        return self._within_settle(run, run.w0[0] + p[0], run.w0[1] + v[0])
+        w0 = self._agreed_w0(run)
+        return self._within_settle(run, w0[0] + p[0], w0[1] + v[0])
 
     def _plan_own(self, run, mode):
         """Own MPC to the slot at t0 + horizon (back to a template: that one; individual: the

@@ -55,7 +55,8 @@ class ModeInputs:
     upgrade_hold : int
         Consecutive fits before a higher-priority template replaces the current one.
     mode : Mode
-        The mode of the last decided cycle.
+        The mode of the last decided cycle, as flown on the agreed leader (HOLD when the
+        follower flies no slot of it: ``CycleMachine._flown_mode``).
     formation : str or None
         The template flown (None: individual).
     switching : bool
