@@ -120,6 +120,12 @@ class MissionSim:
         without telemetry, takes the vehicle at rest where it was last seen.
     link_timeout : float, optional
         [s] see ``vehicle_lost`` (default 0.5, the bridge's).
+    partition : (iterable of int, float, float), optional
+        ``(agent_ids, t_from, t_until)``: those agents are cut off from the others from
+        ``t_from`` to ``t_until`` (s), as a host whose link is down: no payload or plan
+        crosses the cut either way (each side still hears itself; the network's own loss
+        applies to what does not cross), and every agent's follower and vehicle fly what its
+        own planner decides (``test/test_hosts.py`` cuts a test host with iptables).
     recorder : object, optional
         Sees the flight as the nodes publish it: ``payload(t0, agent, round, payload,
         spent)`` for every round payload an agent sends in the cycle opened at t0 [s] (after
@@ -132,7 +138,7 @@ class MissionSim:
 
     def __init__(self, scenario, planner_dies=None, reference_timeout=None,
                  cycle_clock=time.perf_counter, planner_back=None, recorder=None,
-                 vehicle_lost=None, link_timeout=0.5):
+                 vehicle_lost=None, link_timeout=0.5, partition=None):
         sc = self.sc = scenario
         self.recorder = recorder
         self.cycle_clock = cycle_clock
@@ -147,6 +153,8 @@ class MissionSim:
         self.link = None if vehicle_lost is None else (
             int(vehicle_lost[0]), float(vehicle_lost[1]), float(vehicle_lost[2]))
         self.link_timeout = float(link_timeout)
+        self.partition = None if partition is None else (
+            frozenset(int(i) for i in partition[0]), float(partition[1]), float(partition[2]))
         self.reference_timeout = (reference_timeout_of(sc) if reference_timeout is None
                                   else float(reference_timeout))
         self.head = self.agents[0].machine          # a running agent's planner, for the logs
@@ -158,6 +166,14 @@ class MissionSim:
                         cycle_ms=[], slots=[], cycles=[])
 
     # planner cycle ----------------------------------------------------------------------------
+    def _linked(self, t0):
+        """``(sender, receiver) -> bool``: whether a message between them can cross the
+        ``partition`` in the cycle opened at t0 [s] (then the network's loss decides)."""
+        if self.partition is None or not self.partition[1] <= t0 < self.partition[2]:
+            return lambda j, i: True
+        side = self.partition[0]
+        return lambda j, i: (j in side) == (i in side)
+
     def planner_cycle(self, cycle, t0):
         """One cycle for every agent whose planner runs, round by round over the simulated
         network (:func:`~zeppelin_swarm.agent.rounds.run_cycle`)."""
@@ -186,9 +202,10 @@ class MissionSim:
         # a lost vehicle's planner has it at rest where it was last seen, as the node does
         states = {a.id: measured_pva(a.x, a.s, self.sc.a_max) for a in running}
         rec, by_id = self.recorder, {a.id: a for a in running}
+        linked = self._linked(t0)
         run_cycle({a.id: a.rounds for a in running}, cycle, t0, states, obstacles,
-                  deliver=lambda k, j, i: self.net.delivered(),
-                  deliver_plan=lambda i, j: self.net.delivered(),
+                  deliver=lambda k, j, i: linked(j, i) and self.net.delivered(),
+                  deliver_plan=lambda i, j: linked(i, j) and self.net.delivered(),
                   clock=self.cycle_clock, spent=spent,
                   sent=None if rec is None else lambda k, i, p: rec.payload(
                       t0, by_id[i], k, p, spent.get(i, 0.0)))

@@ -14,6 +14,14 @@ from .plots import draw_map, draw_polytope, plot_mission
 __all__ = ['mission_main', 'region_main', 'report_outcome']
 
 
+def _who_at_span(text):
+    """``'WHO@T1-T2'`` (a fault's agents and its time span [s]) -> ``(WHO, T1, T2)``;
+    ValueError when the text is not of that form."""
+    who, span = text.split('@')
+    t1, t2 = span.split('-')
+    return who, float(t1), float(t2)
+
+
 def mission_main(argv):
     """Fly a ``kind: mission`` scenario in one process; print metrics, draw the run."""
     ap = argparse.ArgumentParser(prog='zeppelin-swarm mission', description=mission_main.__doc__)
@@ -32,6 +40,10 @@ def mission_main(argv):
                     help='fault: agent ID\'s vehicle link is down from T1 to T2 s (the vehicle '
                          'stops dead where it is; its planner gets the state stale 0.5 s '
                          'later); the metrics include it')
+    ap.add_argument('--partition', metavar='ID[,ID...]@T1-T2',
+                    help='fault: those agents are cut off from the others from T1 to T2 s (no '
+                         'peer message crosses either way, as a host whose link is down); '
+                         'the metrics include it')
     opts = ap.parse_args(argv)
     scenario = load_mission(opts.file)
     dies = None
@@ -47,22 +59,34 @@ def mission_main(argv):
     lost = None
     if opts.vehicle_lost is not None:
         try:
-            who, span = opts.vehicle_lost.split('@')
-            t1, t2 = span.split('-')
-            lost = (int(who), float(t1), float(t2))
+            who, t1, t2 = _who_at_span(opts.vehicle_lost)
+            lost = (int(who), t1, t2)
         except ValueError:
             ap.error(f'--vehicle-lost: expected ID@T1-T2 (e.g. 3@12-15), got '
                      f'{opts.vehicle_lost!r}')
         if lost[0] not in scenario.ids or not 0 <= lost[1] < lost[2]:
             ap.error(f'--vehicle-lost: expected an agent id in {scenario.ids} and 0 <= T1 < T2, '
                      f'got {opts.vehicle_lost!r}')
+    cut = None
+    if opts.partition is not None:
+        try:
+            who, t1, t2 = _who_at_span(opts.partition)
+            cut = ([int(i) for i in who.split(',')], t1, t2)
+        except ValueError:
+            ap.error(f'--partition: expected ID[,ID...]@T1-T2 (e.g. 4@9-12), got '
+                     f'{opts.partition!r}')
+        if (not set(cut[0]) <= set(scenario.ids) or set(cut[0]) == set(scenario.ids)
+                or not 0 <= cut[1] < cut[2]):
+            ap.error(f'--partition: expected some (not all) agent ids of {scenario.ids} and '
+                     f'0 <= T1 < T2, got {opts.partition!r}')
     bag = None
     if opts.record is not None:
         # lazy: the DDS message classes (cyclonedds), which plot (replay) imports this module
         # without and must not load
         from .flight_bag import FlightBag
         bag = FlightBag(opts.record, scenario, opts.file)
-    sim = MissionSim(scenario, planner_dies=dies, recorder=bag, vehicle_lost=lost)
+    sim = MissionSim(scenario, planner_dies=dies, recorder=bag, vehicle_lost=lost,
+                     partition=cut)
     # the room the planner keeps for the followers' tracking error, computed (issue 11)
     print(sim.agents[0].planning.bounds.line(), file=sys.stderr)
     try:

@@ -29,6 +29,7 @@ BENCHES = {
     'mission': 'zeppelin_swarm.tools.bench.planning:mission',
     'planner-deaths': 'zeppelin_swarm.tools.bench.planning:planner_deaths',
     'vehicle-lost': 'zeppelin_swarm.tools.bench.planning:vehicle_lost',
+    'partitions': 'zeppelin_swarm.tools.bench.planning:partitions',
     'swarm': 'zeppelin_swarm.tools.bench.swarm:swarm',
     'bridge': 'zeppelin_swarm.tools.bench.vehicle:bridge',
     'maps': 'zeppelin_swarm.tools.maps_cli:bench_maps',
@@ -121,7 +122,7 @@ def main(argv):
                         help='planner-cycle: time each cycle by the wall clock (default) or by '
                              'the process\'s CPU time')
     maps = parser.add_argument_group('maps', 'options of bench maps')
-    maps.add_argument('--seeds', metavar='A-B[,C...]', help='seeds per layout (default 1-20); planner-deaths: seeds (default 100-111); vehicle-lost: seeds (default 200-211)')
+    maps.add_argument('--seeds', metavar='A-B[,C...]', help='seeds per layout (default 1-20); planner-deaths: seeds (default 100-111); vehicle-lost: seeds (default 200-211); partitions: seeds (default 300-311)')
     maps.add_argument('--layouts', metavar='L[,L...]', help='layouts (default: all four)')
     maps.add_argument('--base', metavar='MISSION.yaml', help='non-map keys from this mission '
                       'file (default: the paper\'s settings)')

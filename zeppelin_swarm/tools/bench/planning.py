@@ -173,6 +173,36 @@ def planner_deaths(opts):
                      goal='every flight safe')
 
 
+def partitions(opts):
+    """An agent cut off from the others for 3 s at a random time, under 10 % loss (in-process,
+    ``MissionSim(partition=...)``, the fault flight of ``test_hosts.py`` in one process): per
+    seed a random agent of Scenario 1 and of Scenario 2 hears no peer and is heard by none
+    from a time drawn in [4, 16] s, every other peer message lost with probability 0.1
+    (seeded by the seed), ``peer_dead`` 6 s (a 3 s silence is no death); the whole mission is
+    flown. Per flight: the least separation and clearance, whether it is safe and complete.
+    Goal: every flight safe and complete. Seeds 300-311 by default (``--seeds``); ``--quick``
+    flies one seed and 8 s past the cut."""
+    flights = []
+    for name, base, seed, who, when in _random_faults(opts, range(300, 312), (4.0, 16.0)):
+        sc = replace(base, network=dict(base.network, loss=0.1, seed=seed),
+                     peer_dead=max(6.0, base.peer_timeout))
+        if opts.quick:
+            sc = replace(sc, duration=min(sc.duration, when + 8.0))
+        m = MissionSim(sc, partition=([who], when, when + 3.0)).run()
+        flights.append(dict(mission=name, seed=seed, agent=who, cut_at_s=round(when, 2),
+                            min_separation=m['min_inter_agent_distance'],
+                            min_clearance=m['min_obstacle_clearance'],
+                            safe=bool(m['outcome']['safe']),
+                            complete=bool(m['reached_all_targets'])))
+    return summarize('partitions', 'm', [f['min_separation'] for f in flights],
+                     separation_required=2 * base.agent_radius, flights=len(flights),
+                     safe=sum(f['safe'] for f in flights),
+                     complete=sum(f['complete'] for f in flights),
+                     unsafe=[f for f in flights if not f['safe']],
+                     incomplete=[f for f in flights if not f['complete']],
+                     goal='every flight safe and complete')
+
+
 def vehicle_lost(opts):
     """A vehicle whose link is lost for 3 s at a random time (in-process, ``MissionSim(
     vehicle_lost=...)``): per seed a random agent of Scenario 1 and of Scenario 2 stops dead
