@@ -13,7 +13,7 @@ import time
 import pytest
 
 from hosts import Hosts, hosts_missing, iptables_missing
-from procs import ROOT, fault_flight, lossless_flight, start_swarm_across
+from procs import ROOT, fault_flight, lossless_flight, report_figures, start_swarm_across
 from zeppelin_swarm import processes
 from zeppelin_swarm.sim.mission import formation_sequence
 
@@ -156,11 +156,11 @@ def test_a_mission_across_three_hosts(tmp_path_factory):
         'square', 'line', 'square'], m['formation_timeline']
     assert set(flight['codes'].values()) == {0}, flight['codes']
     assert 'agents [3, 4] on hosts' in text, text[-2000:]
-    print('FIGURES ' + json.dumps(dict(
-        test='mission across three hosts', mission_time_s=m['mission_time_s'],
+    report_figures(
+        'mission across three hosts', mission_time_s=m['mission_time_s'],
         min_distance_m=m['min_inter_agent_distance'],
         min_clearance_m=m['min_obstacle_clearance'],
-        deadline_misses=flight['counts']['deadline_misses'])))
+        deadline_misses=flight['counts']['deadline_misses'])
 
 
 @fault_flight
@@ -224,15 +224,15 @@ def test_a_host_cut_off_for_3_s_mid_flight_with_10_percent_loss(hosts, tmp_path)
     assert m['reached_all_targets'], m['targets_reached_at_s']
     assert m['mission_time_s'] > heal, 'the mission was over before the cut ended'
     assert m['left_out'] > 0, 'no payload was left out of a round: the loss did not happen'
-    print('FIGURES ' + json.dumps(dict(
-        test='host cut off for 3 s, 10% loss', cut_at_s=round(cut, 2),
+    report_figures(
+        'host cut off for 3 s, 10% loss', cut_at_s=round(cut, 2),
         peak_speeds_in_cut=[round(float(x), 3) for x in speed[during].max(axis=0)],
         speeds_at_heal=[round(float(x), 3) for x in speed[during][-1]],
         mission_time_s=m['mission_time_s'], leader_spread_m=round(rec.leader_spread(), 4),
         min_distance_m=m['min_inter_agent_distance'],
         min_clearance_m=m['min_obstacle_clearance'],
         **{k: m[k] for k in ('cycles', 'left_out', 'late', 'stopped', 'disagreements',
-                             'deadline_misses')})))
+                             'deadline_misses')})
 
 
 @fault_flight
@@ -259,14 +259,14 @@ def test_a_mission_across_three_hosts_with_30_percent_loss(hosts, tmp_path):
     m = json.loads((out / 'm.json').read_text())
     firsts = [int(c) for f in sorted((out / 'logs').glob('planner_uav*.log'))
               for c in re.findall(r'first cycle (\d+) at t', f.read_text(errors='replace'))]
-    print('FIGURES ' + json.dumps(dict(
-        test=f'mission across three hosts, {loss:.0%} loss', mission_time_s=m['mission_time_s'],
+    report_figures(
+        f'mission across three hosts, {loss:.0%} loss', mission_time_s=m['mission_time_s'],
         targets_reached_at_s=m['targets_reached_at_s'], first_cycles=firsts,
         min_distance_m=m['min_inter_agent_distance'],
         min_clearance_m=m['min_obstacle_clearance'],
         leader_spread_m=round(read_recording(out / 'flight.mcap').leader_spread(), 4),
         **{k: m[k] for k in ('cycles', 'left_out', 'late', 'stopped', 'disagreements',
-                             'deadline_misses')})))
+                             'deadline_misses')})
     assert m['min_inter_agent_distance'] >= m['separation_required'], m
     assert m['min_obstacle_clearance'] >= m['agent_radius'], m
     assert m['reached_all_targets'], m['targets_reached_at_s']
