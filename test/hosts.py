@@ -3,9 +3,13 @@
 :class:`Hosts` is the fixture's object: ``up(n)`` makes hosts 1..n (each with its own address
 on a bridge that lives in a switch namespace of its own), ``command(i, cmd)`` prefixes a
 command so it runs on host i, ``cut`` / ``heal`` / ``loss`` change host i's link, and ``down``
-removes everything. Every address is inside namespaces made here. :func:`hosts_missing` says
-why hosts cannot be made on this machine (not root, no ``ip netns``), for a skip with a reason.
+removes everything. ``entered(i)`` puts the calling thread on host i for a while, so the
+test's own DDS probe can listen from a host. Every address is inside namespaces made here.
+:func:`hosts_missing` says why hosts cannot be made on this machine (not root, no ``ip netns``),
+for a skip with a reason.
 """
+import contextlib
+import ctypes
 import os
 import shutil
 import subprocess
@@ -63,6 +67,28 @@ class Hosts:
     def command(self, i, cmd):
         """``cmd`` (a list) run on host ``i``."""
         return ['ip', 'netns', 'exec', f'{self.prefix}-{i}', *map(str, cmd)]
+
+    @contextlib.contextmanager
+    def entered(self, i):
+        """Run the ``with`` block's code on host ``i``: the calling thread joins that host's
+        network namespace (setns(2) with CLONE_NEWNET; a Linux namespace is per thread) and goes
+        back to its own on leaving. Sockets and threads made inside, e.g. a DDS participant's,
+        stay on host ``i`` after the block."""
+        clone_newnet = 0x40000000
+        libc = ctypes.CDLL(None, use_errno=True)
+        own = os.open('/proc/thread-self/ns/net', os.O_RDONLY)
+        host = os.open(f'/var/run/netns/{self.prefix}-{i}', os.O_RDONLY)
+        try:
+            if libc.setns(host, clone_newnet) != 0:
+                raise OSError(ctypes.get_errno(), f'setns to {self.prefix}-{i}')
+            try:
+                yield
+            finally:
+                if libc.setns(own, clone_newnet) != 0:
+                    raise OSError(ctypes.get_errno(), 'setns back to the test\'s own network')
+        finally:
+            os.close(own)
+            os.close(host)
 
     def cut(self, i):
         self._run('cut', i, self.prefix)

@@ -39,15 +39,21 @@ class NodeProcess:
         Where the log file goes.
     label : str
         Name of the process in messages and of its log file.
+    netns : str, optional
+        Run it on that test host (``ip netns exec``, :mod:`hosts`), discovering its peers by
+        multicast on the hosts' segment; default: this host, discovery on loopback.
     """
 
-    def __init__(self, node, ros_args, domain_id, log_dir, label):
+    def __init__(self, node, ros_args, domain_id, log_dir, label, netns=None):
         self.label = label
         self.log_path = Path(log_dir) / f'{label}.log'
         self._log = open(self.log_path, 'wb')
-        self.popen = processes.start(
-            processes.module_command(f'zeppelin_swarm.nodes.{node}', '--ros-args', *ros_args),
-            node_env(domain_id), self._log, cwd=ROOT)
+        cmd = processes.module_command(f'zeppelin_swarm.nodes.{node}', '--ros-args', *ros_args)
+        env = node_env(domain_id)
+        if netns is not None:
+            cmd = ['ip', 'netns', 'exec', netns, *cmd]
+            env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
+        self.popen = processes.start(cmd, env, self._log, cwd=ROOT)
 
     def output(self):
         """Everything the process has printed so far."""
@@ -82,8 +88,8 @@ class Swarm:
         self.domain_id, self.log_dir = domain_id, Path(log_dir)
         self.procs = {}
 
-    def start(self, label, node, *ros_args):
-        proc = NodeProcess(node, list(ros_args), self.domain_id, self.log_dir, label)
+    def start(self, label, node, *ros_args, netns=None):
+        proc = NodeProcess(node, list(ros_args), self.domain_id, self.log_dir, label, netns)
         self.procs[label] = proc
         return proc
 
@@ -167,11 +173,14 @@ def wait_until(condition, timeout, what, swarm=None, poll=0.01):
 class Probe:
     """The test's own DDS node on the test's domain: records topics, publishes injected messages.
 
-    Use inside ``monkeypatch``-free code: the domain and loopback discovery are set in
-    ``os.environ`` for the lifetime of the probe and restored by :meth:`close`.
+    Use inside ``monkeypatch``-free code: the domain and the discovery are set in
+    ``os.environ`` for the lifetime of the probe and restored by :meth:`close`. Discovery is
+    on loopback, or as ``cyclonedds_uri`` says (the config of rclpy processes on the domain),
+    or by multicast on the segment with ``subnet=True`` (a probe made on a test host,
+    :meth:`hosts.Hosts.entered`).
     """
 
-    def __init__(self, domain_id, name='probe', cyclonedds_uri=None):
+    def __init__(self, domain_id, name='probe', cyclonedds_uri=None, subnet=False):
         keys = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS',
                 'CYCLONEDDS_URI', 'ZEPPELIN_BACKEND')
         self._saved = {k: os.environ.get(k) for k in keys}
@@ -180,6 +189,8 @@ class Probe:
         os.environ.update(ROS_DOMAIN_ID=str(domain_id), ZEPPELIN_BACKEND='dds')
         if cyclonedds_uri:          # the discovery config of rclpy processes on the domain
             os.environ['CYCLONEDDS_URI'] = cyclonedds_uri
+        elif subnet:
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
         else:
             os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         self.node = node_api.create_node(name, ['--ros-args'])
@@ -334,9 +345,6 @@ def jazzy_missing(tools=()):
     return None
 
 
-#: A fault flight that is a non-strict xfail (it reports figures, it cannot fail the suite) and
-#: takes 50-160 s: run only with ZEPPELIN_FAULT_FLIGHTS=1, to keep ./scripts/test.sh within its
-#: 15 minutes on the 2-core host.
 #: A fault flight of issue 15 (50-80 s each on a 2-core host): run by ./scripts/test.sh;
 #: ZEPPELIN_FAULT_FLIGHTS=0 leaves them out of a quicker run by hand, with this reason.
 fault_flight = pytest.mark.skipif(os.environ.get('ZEPPELIN_FAULT_FLIGHTS') == '0', reason=(

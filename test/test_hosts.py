@@ -1,10 +1,12 @@
 """DDS-backend nodes on separate test hosts (network namespaces on one bridge): discovery by
 multicast on the segment (ROS 2's default range, SUBNET) and by unicast static peers only
 (OFF + ROS_STATIC_PEERS, the setting for a network without multicast), and a cut link that
-stops the samples until it is healed; and Scenario 1 flown with its agents on three hosts.
-``scripts/hosts.sh`` makes the hosts (issue 15, items 1 and 2).
+stops the samples until it is healed; the test's own probe listening from a host; and the
+missions flown with their agents on three hosts. ``scripts/hosts.sh`` makes the hosts (issue 15,
+items 1 and 2; test_nodes_swarm flies the consensus study across them).
 """
 import json
+import os
 import re
 import sys
 import textwrap
@@ -13,7 +15,8 @@ import time
 import pytest
 
 from hosts import Hosts, hosts_missing, iptables_missing
-from procs import ROOT, fault_flight, lossless_flight, report_figures, start_swarm_across
+from procs import (ROOT, Probe, fault_flight, lossless_flight, report_figures,
+                   start_swarm_across)
 from zeppelin_swarm import processes
 from zeppelin_swarm.sim.mission import formation_sequence
 
@@ -132,6 +135,28 @@ def test_a_cut_link_stops_the_samples_until_healed(hosts, tmp_path):
         print(f'FIGURES cut for {time.monotonic() - t_cut:.1f} s; samples resumed')
     finally:
         _stop([talker, near.proc, far.proc])
+
+
+def test_a_probe_made_on_a_host_hears_the_others_from_there(hosts, tmp_path):
+    """``Hosts.entered(1)``: the thread is on host 1 inside the block (its network namespace is
+    host 1's) and back on its own after it, and the DDS probe made inside hears a talker on
+    host 2 across the bridge (multicast discovery) while the test goes on in its own namespace."""
+    def netns(path):
+        return os.stat(path).st_ino
+    own = netns('/proc/thread-self/ns/net')
+    with hosts.entered(1):
+        assert netns('/proc/thread-self/ns/net') == netns('/var/run/netns/zt15-1')
+        probe = Probe(DOMAIN, subnet=True)
+    assert netns('/proc/thread-self/ns/net') == own
+    talker = processes.start(hosts.command(2, [sys.executable, '-c', TALKER]), _env('SUBNET'),
+                             open(tmp_path / 'talker.log', 'wb'), cwd=ROOT)
+    try:
+        probe.record('/tick', 'std_msgs/msg/Bool')
+        probe.spin_until(lambda: len(probe.samples['/tick']) >= 25, 60,
+                         'the probe on host 1 hearing 25 ticks from host 2')
+    finally:
+        probe.close()
+        _stop([talker])
 
 
 def test_a_mission_across_three_hosts(tmp_path_factory):

@@ -4,14 +4,21 @@ One swarm is flown for the module, the whole experiment in its fixture (so that 
 on another's order): tracking for the scenario's duration, then the leader stopped (hold) and
 restarted (resume), then SIGINT to every process. The tests check convergence against the
 in-process simulator, saturation bounds on the wire, the hold and the resumption, and the clean
-exit. Everything is measured from the test's
-own DDS subscriber (the probe), never from inside a node.
+exit. Everything is measured from the test's own DDS subscriber (the probe), never from inside
+a node.
+
+Where network namespaces can be made (root, :func:`hosts.hosts_missing`) the swarm is spread
+over three test hosts, as issue 15 asks: the leader, agents 1-2 and the probe on host 1, agent 3
+on host 2, agent 4 on host 3, so the leader's state reaches followers 3 and 4 (and their states
+the probe) across the hosts' bridge, discovery by multicast on it. Elsewhere it flies on this
+host's loopback. The bars are the same: the outcome across hosts must be the one simulated.
 """
 import time
 
 import numpy as np
 import pytest
 
+from hosts import Hosts, hosts_missing
 from procs import ROOT, Probe, Swarm, by_stamp, check_samples, report_figures
 from zeppelin_swarm.core.latency import Propagator
 from zeppelin_swarm.ros import convert
@@ -32,6 +39,7 @@ PLANT_HZ = 400.0         # the plant's default rate
 SENSOR_DEEP = QosProfile('sensor-deep', reliable=False, transient_local=False, depth=400)
 HOLD_S = 10.0            # how long the swarm is watched holding without its leader
 RESUME_S = 6.0           # and tracking again once the leader is back
+HOST_OF = {3: 2, 4: 3}   # across hosts: agent -> host (the rest, the leader and the probe: 1)
 
 
 @pytest.fixture(scope='module')
@@ -42,7 +50,23 @@ def design():
 @pytest.fixture(scope='module')
 def fleet(tmp_path_factory, design):
     """The flight: the swarm, its probe, and the times of its phases (see the module doc)."""
-    probe = Probe(DOMAIN)
+    hosts = Hosts('zs31', net='10.233.0') if hosts_missing() is None else None
+    if hosts is None:
+        probe = Probe(DOMAIN)
+    else:
+        hosts.up(3)
+        with hosts.entered(1):
+            probe = Probe(DOMAIN, subnet=True)
+    try:
+        yield _fly(tmp_path_factory, design, probe, hosts)
+    finally:
+        probe.close()
+        if hosts is not None:
+            hosts.down()
+
+
+def _fly(tmp_path_factory, design, probe, hosts):
+    """Start the processes (across ``hosts`` when given) and :func:`_phases`; stop them."""
     N = design.scenario.N
     for i in range(1, N + 1):
         probe.record(f'/uav{i}/state', T['state'], SENSOR_DEEP)
@@ -51,22 +75,26 @@ def fleet(tmp_path_factory, design):
     swarm = Swarm(DOMAIN, tmp_path_factory.mktemp('swarm'))
     epoch = time.time()
     leader_args = ('-p', f'scenario:={SCENARIO}', '-p', f'epoch:={epoch}')
-    swarm.start('leader', 'leader', *leader_args)
+
+    def host(i):
+        return None if hosts is None else f'{hosts.prefix}-{HOST_OF.get(i, 1)}'
+    swarm.start('leader', 'leader', *leader_args, netns=host(0))
     for i in range(1, N + 1):
         for node in ('plant', 'follower'):
-            swarm.start(f'{node}{i}', node, '-r', f'__ns:=/uav{i}', '-p', f'scenario:={SCENARIO}')
+            swarm.start(f'{node}{i}', node, '-r', f'__ns:=/uav{i}', '-p', f'scenario:={SCENARIO}',
+                        netns=host(i))
     try:
-        times = _fly(swarm, probe, N, design.scenario, leader_args)
+        times = _phases(swarm, probe, N, design.scenario, leader_args, host(0))
     except BaseException:
         swarm.stop()
-        probe.close()
         raise
     codes = swarm.stop()
-    yield dict(swarm=swarm, probe=probe, N=N, codes=codes, **times)
-    probe.close()
+    where = 'this host' if hosts is None else {f'uav{i}': host(i) for i in range(1, N + 1)}
+    print(f'the consensus swarm flew on {where}')
+    return dict(swarm=swarm, probe=probe, N=N, codes=codes, where=where, **times)
 
 
-def _fly(swarm, probe, N, sc, leader_args):
+def _phases(swarm, probe, N, sc, leader_args, leader_host):
     """Track for ``sc.duration``; stop the leader and watch the hold for HOLD_S; restart it and
     watch the resumption for RESUME_S. Returns the phase times (wall clock, s)."""
     MODE_TRACK, MODE_HOLD = 0, 1
@@ -83,7 +111,7 @@ def _fly(swarm, probe, N, sc, leader_args):
                      'every follower in MODE_HOLD after the leader stopped', swarm)
     t_hold = time.time()
     probe.spin_for(HOLD_S, swarm)
-    swarm.start('leader', 'leader', *leader_args)
+    swarm.start('leader', 'leader', *leader_args, netns=leader_host)
     t_back = time.time()
     probe.spin_until(lambda: last_mode_is(probe, N, MODE_TRACK), 30,
                      'every follower tracking again after the leader came back', swarm)
@@ -160,7 +188,8 @@ def test_swarm_converges_to_the_simulated_tail_error(fleet, design):
             f'follower {i}: tail error {tail_proc:.4g} over the wire, {tail_sim:.4g} simulated')
         tail = modes(probe, i, tail_from, tail_to)
         assert MODE_TRACK in tail and 1 not in tail
-    report_figures('test_nodes_swarm: tail sample coverage', followers=coverage)
+    report_figures('test_nodes_swarm: tail sample coverage', followers=coverage,
+                   where=fleet['where'])
 
 
 def test_saturation_bounds_hold_on_the_wire(fleet, design):
