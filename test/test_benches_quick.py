@@ -9,7 +9,7 @@ from zeppelin_swarm import cli
 
 
 @pytest.mark.parametrize('name', ['planner-cycle', 'mission', 'planner-deaths', 'vehicle-lost',
-                                  'partitions'])
+                                  'partitions', 'follower-deaths'])
 def test_bench_quick_runs_and_prints_json(name, capsys):
     assert cli.main(['bench', name, '--quick']) in (0, None)
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

@@ -35,12 +35,15 @@ def test_every_payload_survives_the_round_trip():
     np.testing.assert_array_equal(back.offsets, hp.offsets)
 
     start = np.arange(8.0).reshape(4, 2)
-    cases = ((3.25, True, False, True), (math.inf, False, False, False), (0.5, True, True, False))
-    for cost, feasible, stop, isolated in cases:
-        pr = ProposalData(3, 41, 2, cost, feasible, start, SEGS, stop, isolated=isolated)
+    cases = ((3.25, True, False, True, False), (math.inf, False, False, False, False),
+             (0.5, True, True, False, False), (0.0, True, True, False, True))
+    for cost, feasible, stop, isolated, failsafe in cases:
+        pr = ProposalData(3, 41, 2, cost, feasible, start, SEGS, stop, isolated=isolated,
+                          failsafe=failsafe)
         back = convert.proposal_from_msg(_wire(convert.proposal_msg(struct_class, _header(),
                                                                       pr)), D)
-        assert back.key() == pr.key() and (back.stop, back.isolated) == (stop, isolated)
+        assert back.key() == pr.key()
+        assert (back.stop, back.isolated, back.failsafe) == (stop, isolated, failsafe)
         np.testing.assert_array_equal(back.start, start)
         assert [s.duration for s in back.segments] == [0.5, 1.25]
         np.testing.assert_array_equal(back.segments[1].jerk, SEGS[1].jerk)

@@ -14,3 +14,5 @@ bool joining                # the proposer's planner (re)started and has not joi
                             # yet: it proposes nothing of its own, and its peers stop for it
 bool isolated               # the proposer heard no in-neighbour in this cycle's hyperplane
                             # rounds, so it hears no proposal either: it wins the agreement
+bool failsafe               # the leader is the proposer's vehicle's failsafe brake less its
+                            # slot offset (its follower died): it wins, the slots brake with it

@@ -351,7 +351,7 @@ class PlannerNode:
 
     def _pva(self, telemetry, lost):
         """The own state, at rest where last seen without ``telemetry``; ``lost``: failsafe."""
-        self.ap.vehicle_lost = lost
+        self.ap.vehicle_lost, self.ap.vehicle_measured = lost, lost and telemetry
         _, x, s, _ = self.state.value
         return measured_pva(x, s, self.sc.a_max, at_rest=not telemetry)
 

@@ -207,6 +207,11 @@ class CycleMachine:
         # stopped and it brakes by itself): the agent holds on that brake, stops the swarm
         # and, once commanded again, rejoins (back to its slot while the swarm rests)
         self.vehicle_lost = False
+        # ... and its state is measured meanwhile (the failsafe brake flown, not a lost link's
+        # last position): flown in FORMATION, the agent's proposals are that brake less its
+        # slot offset (:meth:`_failsafe_leader`), and every slot brakes with the vehicle
+        self.vehicle_measured = False
+        self._failsafe_offset = None    # the slot offset of the failsafe leader, once begun
         self._on_switch_slot = False    # the last decided cycle flew the running switch's slot
         self.run: Optional[CycleRun] = None
         self.outcome: Optional[CycleOutcome] = None
@@ -495,7 +500,11 @@ class CycleMachine:
         # forwarded (ProposalData.key), and whoever hears it flies what this agent flies (ring
         # planner 2 killed: agent 3 flew its own leader, 4 a cheaper one, 0.18 m apart)
         alone = bool(self.in_neighbors) and not run.sources
-        if not stale and run.region is not None:
+        failsafe = self._failsafe_leader(run)
+        if failsafe is not None:
+            start, segments = failsafe
+            plan = MPCResult(0.0, True, segments)
+        elif not stale and run.region is not None:
             run.common_empty = run.common.is_empty()
             kept = self._leader_kept(run, alone, bool(stop))
             if kept is not None:
@@ -507,9 +516,36 @@ class CycleMachine:
         best = ProposalData(self.agent_id, run.cycle, self.d, float(plan.cost),
                             bool(plan.feasible), start, as_segments(plan.segments),
                             bool(lost) or stale or self.paused or joining, self.target,
-                            self.heading or '', self.joining)
+                            self.heading or '', self.joining, failsafe=failsafe is not None)
         run.best = replace(best, isolated=alone and best.adopted)   # a leader to fly
         run.timings['proposal_ms'] = 1e3 * (time.perf_counter() - tic)
+
+    def _failsafe_leader(self, run):
+        """``(start (4, D), segments)`` of the leader whose slot is this agent's vehicle on its
+        failsafe brake, ``w(t) = b(t) - Δp_i`` (b: the brake at the leader's limits from the
+        measured state at t0, what the vehicle flies by itself once its follower's commands
+        stopped), while the vehicle is lost with its state measured and the agent was in
+        FORMATION when it was lost; else None. Agreed (it wins: ``ProposalData.failsafe``),
+        every slot ``w + Δp_k`` keeps the template's spacing to the braking vehicle until it
+        rests. A plain stop of the agreed leader, begun a cycle or two after the vehicle's own
+        brake and from an accelerating leader, ran the slot behind 0.13-0.5 m farther, into the
+        vehicle (a follower killed in Scenario 2's line: 0.173 m in process, 0.014 m as
+        processes)."""
+        if not (self.vehicle_lost and self.vehicle_measured) or self._stop_gen is None:
+            self._failsafe_offset = None
+            return None
+        if self._failsafe_offset is None:
+            if (self.mode != Mode.FORMATION or self.formation is None
+                    or self.transition is not None):
+                return None
+            self._failsafe_offset = self._offset(self.formation)
+        segments = as_segments(self._stop_gen.brake(run.own).segments)
+        start = np.zeros((4, self.settings.dimension))
+        start[:3] = run.own
+        start[0] = start[0] - self._failsafe_offset
+        if segments:
+            start[3] = segments[0].jerk
+        return start, segments
 
     def _leader_kept(self, run, alone, stop):
         """From the second cycle in a row that this agent heard no in-neighbour (``alone``)
@@ -672,8 +708,9 @@ class CycleMachine:
         out = self.outcome
         if out is not None and run.t0 - out.t0 >= self.settings.follower_brake_after:
             return Mode.HOLD
-        if self.mode == Mode.FORMATION and not self._within(self._agreed_w0(run), run.w0):
-            return Mode.HOLD
+        if (self.mode == Mode.FORMATION and not self._within(self._agreed_w0(run), run.w0)
+                and not (run.best is not None and run.best.failsafe)):
+            return Mode.HOLD                    # (a failsafe leader moves every slot alike)
         return self.mode
 
     def _agreed_w0(self, run):

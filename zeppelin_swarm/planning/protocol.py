@@ -56,12 +56,16 @@ class ProposalData:
     formation: str = ''          # the template it flies or switches to ('' individual)
     joining: bool = False        # it (re)started, or flies back to its slot for one that did
     isolated: bool = False       # it heard no in-neighbour in the cycle's hyperplane rounds
+    failsafe: bool = False       # the leader is the proposer's vehicle's failsafe brake less
+                                 # its slot offset (its follower died in FORMATION)
 
     def key(self):
-        """Order of agreement: an isolated proposer's first (it hears no other, so the
-        others fly its leader or two leaders are flown), then a stop, then feasible, then
-        least cost, then least proposer id."""
-        return (not self.isolated, not self.stop, not self.feasible, self.cost, self.agent_id)
+        """Order of agreement: a failsafe leader first (a vehicle braking by itself: the
+        slots brake with it), then an isolated proposer's (it hears no other, so the others
+        fly its leader or two leaders are flown), then a stop, then feasible, then least cost,
+        then least proposer id."""
+        return (not self.failsafe, not self.isolated, not self.stop, not self.feasible,
+                self.cost, self.agent_id)
 
     @property
     def adopted(self):

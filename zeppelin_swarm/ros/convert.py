@@ -178,7 +178,7 @@ def proposal_msg(mc, hdr, data):
         start=np.asarray(data.start, float).ravel().tolist(),
         segments=_segments_msg(mc, data.segments), target=int(data.target),
         formation=str(data.formation), joining=bool(data.joining),
-        isolated=bool(data.isolated))
+        isolated=bool(data.isolated), failsafe=bool(data.failsafe))
 
 
 def proposal_from_msg(msg, D):
@@ -189,7 +189,8 @@ def proposal_from_msg(msg, D):
     return ProposalData(int(msg.agent_id), int(msg.cycle), int(msg.round), cost,
                         bool(msg.feasible), _blocks(msg.start, 'start', 4, D),
                         _segments_from(msg.segments, D), bool(msg.stop), int(msg.target),
-                        str(msg.formation), bool(msg.joining), bool(msg.isolated))
+                        str(msg.formation), bool(msg.joining), bool(msg.isolated),
+                        bool(msg.failsafe))
 
 
 def vote_msg(mc, hdr, data):

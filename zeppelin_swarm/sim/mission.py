@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 
+from ..agent.ops import CommandLossBrake
 from ..agent.planning import PlanningAssembly, formation_navigation, measured_pva
 from ..agent.rounds import RoundScheduler, run_cycle
 from ..agent.targets import TargetSequence, leader_position
@@ -64,6 +65,9 @@ class _Agent:
         self.brake_at = np.inf        # a dead planner's follower brakes its reference then
         self.braking = False          # ... and has (its commands are MODE_HOLD)
         self.link_lost = False        # its vehicle link is down: the vehicle stands still
+        self.follower_dead = None     # [s] when its follower died (None: it runs)
+        self.failsafe = CommandLossBrake(sc.leader_limits, D)     # the plant's, on its death
+        self.restarting = False       # a new follower: it takes the vehicle over where it is
 
     def restart_planner(self):
         """A new planner process: built afresh (the initial leader, target 0), joining."""
@@ -72,10 +76,40 @@ class _Agent:
         self.rounds = RoundScheduler(self.machine)
         self.machine.join()
 
+    def kill_follower(self, t):
+        """The follower process dies at ``t`` [s]: no command reaches the plant from now."""
+        self.follower_dead = float(t)
+
+    def restart_follower(self):
+        """A new follower process: its tracker built afresh (as the node builds it); it takes
+        the vehicle over where it is with the planner's next reference."""
+        self.tracker = ReferenceTracker(self.sc, self.id, self.tracker.dt, self.machine.leader[1])
+        self.follower_dead = None
+        self.restarting = True
+
     def control_step(self, t):
         """One control tick: observer (5) fed by the reference, law (6) on (20), plant (19);
         at ``brake_at`` the follower node's reaction to a stale reference
-        (:meth:`ReferenceTracker.brake`)."""
+        (:meth:`ReferenceTracker.brake`). With its follower dead the plant flies the last
+        command for the failsafe's ``hold``, then its failsafe brake
+        (:class:`~zeppelin_swarm.agent.ops.CommandLossBrake`, as the ``plant`` node does); a
+        restarted follower starts tracking from the vehicle's state (``tracker.restart``)."""
+        D = self.sc.dimension
+        if self.follower_dead is not None:
+            fs = self.failsafe
+            if fs.flies(t - self.follower_dead, np.inf):
+                self.x, self.s = self.plant.step(self.x, self.s, self.u)
+                return sigma_r(self.u, self.sc.j_max)
+            if not fs.active:
+                fs.begin(t, np.vstack([self.x[:D], self.x[D:], sigma_p(self.s, self.sc.a_max)]))
+            p, v, a = fs.state(t + self.tracker.dt)
+            self.x, self.s = np.concatenate([p, v]), a.copy()
+            return np.zeros(D)
+        if self.failsafe.active:
+            self.failsafe.end()
+        if self.restarting:
+            self.tracker.restart(self.x, self.s)
+            self.restarting = False
         if t >= self.brake_at:
             self.tracker.brake(t)
             self.brake_at, self.braking = np.inf, True
@@ -120,6 +154,17 @@ class MissionSim:
         without telemetry, takes the vehicle at rest where it was last seen.
     link_timeout : float, optional
         [s] see ``vehicle_lost`` (default 0.5, the bridge's).
+    follower_dies : (int, float, float), optional
+        ``(agent_id, t_dies, t_back)``: that agent's follower process dies at ``t_dies`` and a
+        new one starts at ``t_back`` (s; inf: never). The plant flies the last command for its
+        failsafe's ``hold`` and then brakes to rest by itself at the leader's limits
+        (:class:`~zeppelin_swarm.agent.ops.CommandLossBrake`, the ``plant`` node's failsafe);
+        its planner gets the state stale (its vehicle lost, flying its failsafe) from
+        ``t_dies + command_timeout`` until the new follower runs, which takes the vehicle over
+        where it is with the planner's first reference after ``t_back`` (the follower node:
+        it holds until its first reference).
+    command_timeout : float, optional
+        [s] see ``follower_dies`` (default 0.25, the ``plant`` node's).
     partition : (iterable of int, float, float), optional
         ``(agent_ids, t_from, t_until)``: those agents are cut off from the others from
         ``t_from`` to ``t_until`` (s), as a host whose link is down: no payload or plan
@@ -138,7 +183,8 @@ class MissionSim:
 
     def __init__(self, scenario, planner_dies=None, reference_timeout=None,
                  cycle_clock=time.perf_counter, planner_back=None, recorder=None,
-                 vehicle_lost=None, link_timeout=0.5, partition=None):
+                 vehicle_lost=None, link_timeout=0.5, partition=None, follower_dies=None,
+                 command_timeout=0.25):
         sc = self.sc = scenario
         self.recorder = recorder
         self.cycle_clock = cycle_clock
@@ -153,6 +199,9 @@ class MissionSim:
         self.link = None if vehicle_lost is None else (
             int(vehicle_lost[0]), float(vehicle_lost[1]), float(vehicle_lost[2]))
         self.link_timeout = float(link_timeout)
+        self.follower_death = None if follower_dies is None else (
+            int(follower_dies[0]), float(follower_dies[1]), float(follower_dies[2]))
+        self.command_timeout = float(command_timeout)
         self.partition = None if partition is None else (
             frozenset(int(i) for i in partition[0]), float(partition[1]), float(partition[2]))
         self.reference_timeout = (reference_timeout_of(sc) if reference_timeout is None
@@ -196,8 +245,18 @@ class MissionSim:
         if self.link is not None:
             lost, t_from, t_until = self.link
             for a in running:
-                if a.id == lost:
+                if a.id == lost:      # at rest where last seen: no state while lost
                     a.machine.vehicle_lost = t_from + self.link_timeout <= t0 < t_until
+                    a.machine.vehicle_measured = False
+        if self.follower_death is not None:
+            who, t_dies, t_back = self.follower_death
+            for a in running:
+                if a.id == who:
+                    if a.follower_dead is not None and t0 >= t_back:
+                        a.restart_follower()           # its first reference is set below
+                    a.machine.vehicle_lost = (a.follower_dead is not None
+                                              and t0 >= t_dies + self.command_timeout)
+                    a.machine.vehicle_measured = True    # the plant's state, braking
         spent = {}
         # a lost vehicle's planner has it at rest where it was last seen, as the node does
         states = {a.id: measured_pva(a.x, a.s, self.sc.a_max) for a in running}
@@ -249,6 +308,11 @@ class MissionSim:
             if self.link is not None:
                 for a in self.agents:
                     a.link_lost = a.id == self.link[0] and self.link[1] <= t < self.link[2]
+            if self.follower_death is not None:
+                who, t_dies, t_back = self.follower_death
+                a = self.agents[self.sc.ids.index(who)]
+                if a.follower_dead is None and t_dies <= t < t_back:
+                    a.kill_follower(t)
 
             jerks = [a.control_step(t) for a in self.agents]
             if self.recorder is not None:

@@ -29,6 +29,7 @@ BENCHES = {
     'mission': 'zeppelin_swarm.tools.bench.planning:mission',
     'planner-deaths': 'zeppelin_swarm.tools.bench.planning:planner_deaths',
     'vehicle-lost': 'zeppelin_swarm.tools.bench.planning:vehicle_lost',
+    'follower-deaths': 'zeppelin_swarm.tools.bench.planning:follower_deaths',
     'partitions': 'zeppelin_swarm.tools.bench.planning:partitions',
     'swarm': 'zeppelin_swarm.tools.bench.swarm:swarm',
     'bridge': 'zeppelin_swarm.tools.bench.vehicle:bridge',

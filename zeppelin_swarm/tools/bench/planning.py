@@ -203,6 +203,35 @@ def partitions(opts):
                      goal='every flight safe and complete')
 
 
+def follower_deaths(opts):
+    """A follower that dies at a random time and is restarted 2 s later (in-process,
+    ``MissionSim(follower_dies=...)``, the follower kill of ``test_restarts.py`` at any moment):
+    per seed a random agent of Scenario 1 and of Scenario 2 loses its follower at a time drawn
+    in [2, 16] s; its vehicle flies the last command for the failsafe's hold, then brakes to
+    rest by itself at the leader's limits, its planner gets the state stale 0.25 s after the
+    death (the plant's ``command_timeout``), holds and stops the swarm, and rejoins once the
+    new follower flies the vehicle. The whole mission is flown. Per flight: the least
+    separation and clearance, whether it is safe and complete. Goal: every flight safe and
+    complete. Seeds 400-411 by default (``--seeds``); ``--quick`` flies one seed and 8 s past
+    the death."""
+    flights = []
+    for name, base, seed, who, when in _random_faults(opts, range(400, 412), (2.0, 16.0)):
+        sc = replace(base, duration=min(base.duration, when + 8.0)) if opts.quick else base
+        m = MissionSim(sc, follower_dies=(who, when, when + 2.0)).run()
+        flights.append(dict(mission=name, seed=seed, agent=who, dies_at_s=round(when, 2),
+                            min_separation=m['min_inter_agent_distance'],
+                            min_clearance=m['min_obstacle_clearance'],
+                            safe=bool(m['outcome']['safe']),
+                            complete=bool(m['reached_all_targets'])))
+    return summarize('follower-deaths', 'm', [f['min_separation'] for f in flights],
+                     separation_required=2 * base.agent_radius, flights=len(flights),
+                     safe=sum(f['safe'] for f in flights),
+                     complete=sum(f['complete'] for f in flights),
+                     unsafe=[f for f in flights if not f['safe']],
+                     incomplete=[f for f in flights if not f['complete']],
+                     goal='every flight safe and complete')
+
+
 def vehicle_lost(opts):
     """A vehicle whose link is lost for 3 s at a random time (in-process, ``MissionSim(
     vehicle_lost=...)``): per seed a random agent of Scenario 1 and of Scenario 2 stops dead
