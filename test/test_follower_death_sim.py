@@ -4,7 +4,9 @@ moments."""
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
+from zeppelin_swarm import cli
 from zeppelin_swarm.agent.targets import leader_position
 from zeppelin_swarm.planning.protocol import ProposalData, agreed_proposal
 from zeppelin_swarm.scenario.mission import load_mission
@@ -112,3 +114,15 @@ def test_a_dead_follower_s_vehicle_brakes_by_itself_every_slot_with_it_and_flies
     assert np.linalg.norm(v[t >= restarted], axis=1).max() > 0.01, (
         'the new follower did not fly the vehicle again')
     assert m['min_inter_agent_distance'] >= m['separation_required'], m
+
+
+def test_mission_follower_dies_and_vehicle_lost_options_refuse_what_they_cannot_fly(capsys):
+    """``--follower-dies`` and ``--vehicle-lost`` with a bad form, an agent not in the file, or
+    T2 <= T1: exit 2, one line naming the option, no traceback."""
+    for option in ('--follower-dies', '--vehicle-lost'):
+        for arg in ('4', '4@9', 'x@1-2', '9@1-2', '1,2@1-2', '4@3-2'):
+            with pytest.raises(SystemExit) as stop:
+                cli.main(['mission', SC1, option, arg])
+            err = capsys.readouterr().err.strip().splitlines()
+            assert stop.value.code == 2, (option, arg, err)
+            assert option in err[-1] and not any('Traceback' in x for x in err), (arg, err)

@@ -22,6 +22,19 @@ def _who_at_span(text):
     return who, float(t1), float(t2)
 
 
+def _agent_span(ap, text, option, ids):
+    """``(agent id, T1, T2)`` of an option's ``ID@T1-T2`` (one agent of ``ids``, 0 <= T1 < T2);
+    anything else exits 2 naming the option (``ap.error``)."""
+    try:
+        who, t1, t2 = _who_at_span(text)
+        span = (int(who), t1, t2)
+    except ValueError:
+        ap.error(f'{option}: expected ID@T1-T2 (e.g. 3@12-15), got {text!r}')
+    if span[0] not in ids or not 0 <= span[1] < span[2]:
+        ap.error(f'{option}: expected an agent id in {ids} and 0 <= T1 < T2, got {text!r}')
+    return span
+
+
 def mission_main(argv):
     """Fly a ``kind: mission`` scenario in one process; print metrics, draw the run."""
     ap = argparse.ArgumentParser(prog='zeppelin-swarm mission', description=mission_main.__doc__)
@@ -40,6 +53,10 @@ def mission_main(argv):
                     help='fault: agent ID\'s vehicle link is down from T1 to T2 s (the vehicle '
                          'stops dead where it is; its planner gets the state stale 0.5 s '
                          'later); the metrics include it')
+    ap.add_argument('--follower-dies', metavar='ID@T1-T2',
+                    help='fault: agent ID\'s follower process dies at T1 s and a new one starts '
+                         'at T2 s (the vehicle brakes to rest by itself, as the plant does; its '
+                         'planner gets the state stale 0.25 s later); the metrics include it')
     ap.add_argument('--partition', metavar='ID[,ID...]@T1-T2',
                     help='fault: those agents are cut off from the others from T1 to T2 s (no '
                          'peer message crosses either way, as a host whose link is down); '
@@ -56,17 +73,9 @@ def mission_main(argv):
         if dies[0] not in scenario.ids or not dies[1] >= 0:
             ap.error(f'--planner-dies: expected an agent id in {scenario.ids} and T >= 0, '
                      f'got {opts.planner_dies!r}')
-    lost = None
-    if opts.vehicle_lost is not None:
-        try:
-            who, t1, t2 = _who_at_span(opts.vehicle_lost)
-            lost = (int(who), t1, t2)
-        except ValueError:
-            ap.error(f'--vehicle-lost: expected ID@T1-T2 (e.g. 3@12-15), got '
-                     f'{opts.vehicle_lost!r}')
-        if lost[0] not in scenario.ids or not 0 <= lost[1] < lost[2]:
-            ap.error(f'--vehicle-lost: expected an agent id in {scenario.ids} and 0 <= T1 < T2, '
-                     f'got {opts.vehicle_lost!r}')
+    lost, follower = (None if text is None else _agent_span(ap, text, option, scenario.ids)
+                      for text, option in ((opts.vehicle_lost, '--vehicle-lost'),
+                                           (opts.follower_dies, '--follower-dies')))
     cut = None
     if opts.partition is not None:
         try:
@@ -86,7 +95,7 @@ def mission_main(argv):
         from .flight_bag import FlightBag
         bag = FlightBag(opts.record, scenario, opts.file)
     sim = MissionSim(scenario, planner_dies=dies, recorder=bag, vehicle_lost=lost,
-                     partition=cut)
+                     partition=cut, follower_dies=follower)
     # the room the planner keeps for the followers' tracking error, computed (issue 11)
     print(sim.agents[0].planning.bounds.line(), file=sys.stderr)
     try:
