@@ -7,8 +7,12 @@ import numpy as np
 import pytest
 
 from zeppelin_swarm import cli
+from zeppelin_swarm.agent.ops import CommandLossBrake
 from zeppelin_swarm.agent.targets import leader_position
-from zeppelin_swarm.planning.protocol import ProposalData, agreed_proposal
+from zeppelin_swarm.agent.tracking import planner_bounds
+from zeppelin_swarm.planning.primitives import PrimitiveGenerator
+from zeppelin_swarm.planning.trajectories import trajectory_of
+from zeppelin_swarm.planning.protocol import ProposalData, agreed_proposal, as_segments
 from zeppelin_swarm.scenario.mission import load_mission
 from zeppelin_swarm.sim.mission import MissionSim
 
@@ -126,3 +130,21 @@ def test_mission_follower_dies_and_vehicle_lost_options_refuse_what_they_cannot_
             err = capsys.readouterr().err.strip().splitlines()
             assert stop.value.code == 2, (option, arg, err)
             assert option in err[-1] and not any('Traceback' in x for x in err), (arg, err)
+
+
+def test_a_vehicle_s_failsafe_brakes_as_its_planner_predicts_on_a_derated_map():
+    """The plant's and bridge's failsafe (``CommandLossBrake.of_mission``) brakes at the
+    leader's limits as ``planner_bounds`` derates them, the limits the planner predicts the
+    brake at (``CycleMachine._failsafe_leader``: its slot is that brake): on a file whose
+    ``planner.leader_limits`` are derated, the two agree to 1e-9 m (at the file's limits the
+    vehicle would stop short of its slot)."""
+    sc = replace(load_mission(SC1), leader_limits=(1.0, 1.0, 0.5))
+    bounds = planner_bounds(sc)
+    assert bounds.leader_derated, bounds
+    pva = np.array([[1.0, 2.0], [0.3, -0.2], [0.2, 0.1]])          # within the limits
+    fs = CommandLossBrake.of_mission(sc, 2)
+    fs.begin(0.0, pva)
+    predicted = trajectory_of(pva, as_segments(
+        PrimitiveGenerator(2, *bounds.leader_limits).brake(pva).segments))
+    for t in np.linspace(0.0, 6.0, 61):
+        assert np.linalg.norm(fs.state(t)[0] - predicted.sample([t])[0][0]) <= 1e-9, t

@@ -34,6 +34,7 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
 from ..planning.primitives import PrimitiveGenerator
+from .tracking import planner_bounds
 
 __all__ = ['OpsState', 'VerticalLimits', 'HoldLimits', 'VehicleOps', 'CommandLossBrake',
            'agent_mask']
@@ -329,6 +330,15 @@ class CommandLossBrake:
         self._gen = PrimitiveGenerator(int(dimension), *map(float, limits))
         self.hold = float(hold)
         self.since, self._traj = None, None
+
+    @classmethod
+    def of_mission(cls, sc, dimension, hold=0.05):
+        """The failsafe of a vehicle of mission ``sc`` (``dimension`` axes): at the limits
+        every stop of the swarm brakes at, the leader's as :func:`~zeppelin_swarm.agent.
+        tracking.planner_bounds` derates them (the planners' stops, the followers' brake and
+        the failsafe leader, which predicts this brake, use these; the file's
+        ``planner.leader_limits`` are higher on a derated map)."""
+        return cls(planner_bounds(sc).leader_limits, dimension, hold)
 
     def flies(self, age, timeout):
         """Whether a command ``age`` s old is still flown: within ``hold`` (and ``timeout``, after

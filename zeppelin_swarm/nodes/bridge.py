@@ -141,7 +141,7 @@ def build(node):
                        prestream_s=P['prestream_s'], command_timeout=P['command_timeout'])
     # a mission vehicle whose commands stop brakes as its peers' slots stop (the plant's rule)
     sc = scenario.load(P['scenario']) if P['scenario'] else None
-    failsafe = (CommandLossBrake(sc.leader_limits, D, P['command_hold'])
+    failsafe = (CommandLossBrake.of_mission(sc, D, P['command_hold'])
                 if sc is not None and sc.kind == 'mission' else None)
     loop = BridgeLoop(cfg, link, failsafe)
     limits, on_ground, height = declare_ops(node, (1.0, p, r))

@@ -127,7 +127,7 @@ class PlantNode:
             self.ops.ops.set_ground(self.x[2] - (0.0 if on_ground else height))
         # a mission vehicle whose follower's commands stop brakes to rest by itself (and says
         # so: state.stale), at the swarm's leader limits, as its peers' slots stop for it
-        self.failsafe = (CommandLossBrake(sc.leader_limits, self.D, prm.command_hold)
+        self.failsafe = (CommandLossBrake.of_mission(sc, self.D, prm.command_hold)
                          if sc.kind == 'mission' and self.D else None)
         self.clock = LoopClock(prm.rate_hz, prm.timing_file)
         node.timer(self.dt, self.clock.timed(self.tick))

@@ -66,7 +66,7 @@ class _Agent:
         self.braking = False          # ... and has (its commands are MODE_HOLD)
         self.link_lost = False        # its vehicle link is down: the vehicle stands still
         self.follower_dead = None     # [s] when its follower died (None: it runs)
-        self.failsafe = CommandLossBrake(sc.leader_limits, D)     # the plant's, on its death
+        self.failsafe = CommandLossBrake.of_mission(sc, D)      # the plant's, on its death
         self.restarting = False       # a new follower: it takes the vehicle over where it is
 
     def restart_planner(self):
