@@ -141,12 +141,14 @@ def mission(opts):
 
 def _random_faults(opts, default_seeds, window):
     """``(mission name, scenario, seed, agent, time [s])`` per seed (``--seeds`` or
-    ``default_seeds``; ``--quick``: the first) for Scenario 1 then 2: the agent drawn from the
-    mission's, the time uniform in ``window``, from ``default_rng(seed)``."""
+    ``default_seeds``) for Scenario 1 then 2 (``--quick``: the first seed, Scenario 1 only, a
+    check that the bench runs): the agent drawn from the mission's, the time uniform in
+    ``window``, from ``default_rng(seed)``."""
     seeds = parse_seeds(opts.seeds) if getattr(opts, 'seeds', None) else list(default_seeds)
+    names = ('paper_scenario1.yaml', 'paper_scenario2.yaml')
     if opts.quick:
-        seeds = seeds[:1]
-    for name in ('paper_scenario1.yaml', 'paper_scenario2.yaml'):
+        seeds, names = seeds[:1], names[:1]
+    for name in names:
         base = load_mission(SCENARIOS / name)
         for seed in seeds:
             rng = np.random.default_rng(seed)
@@ -158,7 +160,7 @@ def planner_deaths(opts):
     for each seed, a random agent of Scenario 1 and of Scenario 2 loses its planner at a time
     drawn in [2, 14] s (its follower flies the last reference, then brakes); the flight runs
     8 s more. Reports each flight's least separation and clearance and how many kept 2 r
-    (goal: all). Seeds 100-111 by default (``--seeds``); ``--quick`` flies one seed."""
+    (goal: all). Seeds 100-111 by default (``--seeds``); ``--quick`` flies one (Scenario 1)."""
     flights = []
     for name, base, seed, who, when in _random_faults(opts, range(100, 112), (2.0, 14.0)):
         m = MissionSim(replace(base, duration=when + 8.0), planner_dies=(who, when)).run()
@@ -181,7 +183,7 @@ def partitions(opts):
     (seeded by the seed), ``peer_dead`` 6 s (a 3 s silence is no death); the whole mission is
     flown. Per flight: the least separation and clearance, whether it is safe and complete.
     Goal: every flight safe and complete. Seeds 300-311 by default (``--seeds``); ``--quick``
-    flies one seed and 8 s past the cut."""
+    flies one (Scenario 1) and 8 s past the cut."""
     flights = []
     for name, base, seed, who, when in _random_faults(opts, range(300, 312), (4.0, 16.0)):
         sc = replace(base, network=dict(base.network, loss=0.1, seed=seed),
@@ -212,7 +214,7 @@ def follower_deaths(opts):
     death (the plant's ``command_timeout``), holds and stops the swarm, and rejoins once the
     new follower flies the vehicle. The whole mission is flown. Per flight: the least
     separation and clearance, whether it is safe and complete. Goal: every flight safe and
-    complete. Seeds 400-411 by default (``--seeds``); ``--quick`` flies one seed and 8 s past
+    complete. Seeds 400-411 by default (``--seeds``); ``--quick`` flies one (Scenario 1) and 8 s past
     the death."""
     flights = []
     for name, base, seed, who, when in _random_faults(opts, range(400, 412), (2.0, 16.0)):
@@ -242,7 +244,7 @@ def vehicle_lost(opts):
     loss_known_at`): ``avoidable`` when every other agent, braking then at its own limits,
     stops 2 r clear of the stopped vehicle. Goal: every avoidable flight safe (a
     dead stop within another agent's braking distance is beyond any brake). Seeds 200-211
-    by default (``--seeds``); ``--quick`` flies one seed."""
+    by default (``--seeds``); ``--quick`` flies one (Scenario 1)."""
     flights = []
     for name, base, seed, who, when in _random_faults(opts, range(200, 212), (4.0, 16.0)):
         sep = 2 * base.agent_radius
