@@ -210,14 +210,19 @@ def test_takeoff_mission_pause_resume_abort_land(tmp_path):
 
             def at_rest(since):
                 def check():
-                    t, p = positions(probe, ids[0], since)
-                    if t.size < 2 or t[-1] - t[0] < 1.0:
-                        return False
-                    # at rest: under 5 mm of path in the last second (the low-gain loop
-                    # settles asymptotically; at 1 cm a vehicle still creeping 1 cm/s passed
-                    # this and then failed the hold below by 0.05 mm)
-                    return all(np.abs(np.diff(positions(probe, i, time.time() - 1.0)[1],
-                                              axis=0)).sum() < 0.005 for i in ids)
+                    # at rest: under 5 mm of path in the last second of each vehicle's samples
+                    # (the low-gain loop settles asymptotically; at 1 cm a vehicle still
+                    # creeping 1 cm/s passed this and then failed the hold below by 0.05 mm).
+                    # The last second by stamp, not by the wall clock: a probe short of CPU
+                    # lags, and a wall-clock second of its samples was then a fraction of one
+                    # (a fresh-clone run, session 24: "at rest", then 10.3 mm in the hold)
+                    for i in ids:
+                        t, p = positions(probe, i, since)
+                        if t.size < 2 or t[-1] - t[0] < 1.0:
+                            return False
+                        if np.abs(np.diff(p[t >= t[-1] - 1.0], axis=0)).sum() >= 0.005:
+                            return False
+                    return True
                 return check
 
             probe.spin_until(at_rest(t_pause), 30, 'the paused swarm at rest', swarm)
