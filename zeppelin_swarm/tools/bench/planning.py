@@ -191,12 +191,22 @@ def partitions(opts):
         if opts.quick:
             sc = replace(sc, duration=min(sc.duration, when + 8.0))
         m = MissionSim(sc, partition=([who], when, when + 3.0)).run()
-        flights.append(dict(mission=name, seed=seed, agent=who, cut_at_s=round(when, 2),
-                            min_separation=m['min_inter_agent_distance'],
-                            min_clearance=m['min_obstacle_clearance'],
-                            safe=bool(m['outcome']['safe']),
-                            complete=bool(m['reached_all_targets'])))
-    return summarize('partitions', 'm', [f['min_separation'] for f in flights],
+        flights.append(_flight(name, seed, who, m, cut_at_s=round(when, 2)))
+    return _safe_and_complete('partitions', flights, base)
+
+
+def _flight(name, seed, who, m, **when):
+    """One flight's row of a fault bench: the mission, seed, agent, the fault's time
+    (``when``), least separation and clearance [m], safe, complete."""
+    return dict(mission=name, seed=seed, agent=who, **when,
+                min_separation=m['min_inter_agent_distance'],
+                min_clearance=m['min_obstacle_clearance'], safe=bool(m['outcome']['safe']),
+                complete=bool(m['reached_all_targets']))
+
+
+def _safe_and_complete(bench, flights, base):
+    """The JSON of a fault bench whose goal is every flight safe and complete."""
+    return summarize(bench, 'm', [f['min_separation'] for f in flights],
                      separation_required=2 * base.agent_radius, flights=len(flights),
                      safe=sum(f['safe'] for f in flights),
                      complete=sum(f['complete'] for f in flights),
@@ -214,24 +224,14 @@ def follower_deaths(opts):
     death (the plant's ``command_timeout``), holds and stops the swarm, and rejoins once the
     new follower flies the vehicle. The whole mission is flown. Per flight: the least
     separation and clearance, whether it is safe and complete. Goal: every flight safe and
-    complete. Seeds 400-411 by default (``--seeds``); ``--quick`` flies one (Scenario 1) and 8 s past
-    the death."""
+    complete. Seeds 400-411 by default (``--seeds``); ``--quick`` flies one (Scenario 1) and
+    8 s past the death."""
     flights = []
     for name, base, seed, who, when in _random_faults(opts, range(400, 412), (2.0, 16.0)):
         sc = replace(base, duration=min(base.duration, when + 8.0)) if opts.quick else base
         m = MissionSim(sc, follower_dies=(who, when, when + 2.0)).run()
-        flights.append(dict(mission=name, seed=seed, agent=who, dies_at_s=round(when, 2),
-                            min_separation=m['min_inter_agent_distance'],
-                            min_clearance=m['min_obstacle_clearance'],
-                            safe=bool(m['outcome']['safe']),
-                            complete=bool(m['reached_all_targets'])))
-    return summarize('follower-deaths', 'm', [f['min_separation'] for f in flights],
-                     separation_required=2 * base.agent_radius, flights=len(flights),
-                     safe=sum(f['safe'] for f in flights),
-                     complete=sum(f['complete'] for f in flights),
-                     unsafe=[f for f in flights if not f['safe']],
-                     incomplete=[f for f in flights if not f['complete']],
-                     goal='every flight safe and complete')
+        flights.append(_flight(name, seed, who, m, dies_at_s=round(when, 2)))
+    return _safe_and_complete('follower-deaths', flights, base)
 
 
 def vehicle_lost(opts):
@@ -252,12 +252,9 @@ def vehicle_lost(opts):
         sim = MissionSim(sc, vehicle_lost=(who, when, when + 3.0))
         m = sim.run()
         gaps = brake_gaps_when_known(sc, sim.log, when, who, sim.link_timeout)
-        flights.append(dict(mission=name, seed=seed, agent=who, lost_at_s=round(when, 2),
-                            min_separation=m['min_inter_agent_distance'],
-                            min_clearance=m['min_obstacle_clearance'],
-                            safe=bool(m['outcome']['safe']),
-                            complete=bool(m['reached_all_targets']),
-                            brake_gap=min(gaps.values()), avoidable=min(gaps.values()) >= sep))
+        flights.append(_flight(name, seed, who, m, lost_at_s=round(when, 2),
+                               brake_gap=min(gaps.values()),
+                               avoidable=min(gaps.values()) >= sep))
     avoidable = [f for f in flights if f['avoidable']]
     return summarize('vehicle-lost', 'm', [f['min_separation'] for f in flights],
                      separation_required=sep, flights=len(flights),
